@@ -1,0 +1,112 @@
+"""The robot's parameters: paper defaults, SI units, meanings and validation, in one place.
+
+Everything that needs a parameter name, default, unit or description (the model, the FMU's
+variable table, the docs, the CLI) reads it from :data:`PARAMETERS` or :class:`Parameters`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+
+class ParameterError(ValueError):
+    """A parameter value breaks a physical rule; the message names the parameter and the rule."""
+
+
+def _param(default: float, unit: str, description: str, rule: str):
+    return field(default=default, metadata={"unit": unit, "description": description, "rule": rule})
+
+
+# rule: "positive" (> 0) or "non-negative" (>= 0); every value must also be finite.
+@dataclass(frozen=True)
+class Parameters:
+    """Physical parameters of the robot (Chokshi & Mehta, Section 3; SI units)."""
+
+    m: float = _param(1.75, "kg", "Mass of the robot", "positive")
+    I_z: float = _param(0.1174, "kg.m2", "Moment of inertia about the wall normal through the centre of mass", "positive")
+    b: float = _param(0.61, "m", "Distance between the left and right wheels", "positive")
+    l_f: float = _param(0.17501, "m", "Distance from the centre of mass to the front axle", "non-negative")
+    l_r: float = _param(0.17501, "m", "Distance from the centre of mass to the rear axle", "non-negative")
+    H: float = _param(0.03338, "m", "Height of the centre of mass above the wall", "positive")
+    r: float = _param(0.035, "m", "Wheel radius", "positive")
+    J_r: float = _param(3.68e-5, "kg.m2", "Moment of inertia of one wheel about its axle", "positive")
+    c_r: float = _param(0.1, "N.m.s/rad", "Rotational damping of one wheel", "non-negative")
+    mu_r: float = _param(0.5, "1", "Longitudinal (rolling) friction coefficient", "non-negative")
+    mu_s: float = _param(0.9, "1", "Lateral (sliding) friction coefficient", "non-negative")
+    g: float = _param(9.81, "m/s2", "Gravitational acceleration (acts along -X)", "non-negative")
+    k_s: float = _param(90.0, "s/m", "Steepness of the friction curve S_f(s) = (2/pi) atan(k_s s)", "positive")
+
+    def __post_init__(self):
+        validate(self)
+
+    def replace(self, **changes: float) -> "Parameters":
+        """A copy with some values changed (validated)."""
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def validate(p: Parameters) -> None:
+    """Raise :class:`ParameterError` naming the first parameter that breaks its rule."""
+    for f in fields(p):
+        value = getattr(p, f.name)
+        unit = f.metadata["unit"]
+        what = f.metadata["description"].lower()
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"{f.name} = {value!r}: {what} must be a real number")
+        if not math.isfinite(value):
+            raise ParameterError(f"{f.name} = {value} {unit}: {what} must be finite")
+        if f.metadata["rule"] == "positive" and not value > 0:
+            raise ParameterError(f"{f.name} = {value} {unit}: {what} must be positive")
+        if f.metadata["rule"] == "non-negative" and not value >= 0:
+            raise ParameterError(f"{f.name} = {value} {unit}: {what} must not be negative")
+    if not p.l_f + p.l_r > 0:
+        raise ParameterError(
+            f"l_f + l_r = {p.l_f + p.l_r} m: the wheelbase (front to rear axle) must be positive")
+
+
+@dataclass(frozen=True)
+class ParameterInfo:
+    name: str
+    default: float
+    unit: str
+    description: str
+    rule: str
+
+
+#: The parameters in declaration order, with their metadata.
+PARAMETERS: tuple[ParameterInfo, ...] = tuple(
+    ParameterInfo(f.name, f.default, f.metadata["unit"], f.metadata["description"], f.metadata["rule"])
+    for f in fields(Parameters)
+)
+
+#: The adhesion (thrust) force of the paper's simulations, N. It is an input, not a parameter.
+F_A_PAPER = 51.5
+
+#: The state vector's components, in order, with units and meanings.
+STATE = (
+    ("X", "m", "Position up the wall (world X)"),
+    ("Y", "m", "Position across the wall (world Y, the robot's left at psi = 0)"),
+    ("psi", "rad", "Heading, clockwise seen from outside the wall; 0 = facing up"),
+    ("v_x", "m/s", "Forward velocity of the centre of mass (body x)"),
+    ("v_y", "m/s", "Leftward velocity of the centre of mass (body y)"),
+    ("omega", "rad/s", "Yaw rate, counter-clockwise seen from outside the wall (psi_dot = -omega)"),
+    ("omega_r1", "rad/s", "Spin rate of wheel 1 (front left)"),
+    ("omega_r2", "rad/s", "Spin rate of wheel 2 (front right)"),
+    ("omega_r3", "rad/s", "Spin rate of wheel 3 (rear left)"),
+    ("omega_r4", "rad/s", "Spin rate of wheel 4 (rear right)"),
+)
+STATE_NAMES = tuple(name for name, _, _ in STATE)
+
+#: The inputs, held constant over a step, in order.
+INPUTS = (
+    ("u_r1", "N.m", "Drive torque on wheel 1 (front left)", 0.0),
+    ("u_r2", "N.m", "Drive torque on wheel 2 (front right)", 0.0),
+    ("u_r3", "N.m", "Drive torque on wheel 3 (rear left)", 0.0),
+    ("u_r4", "N.m", "Drive torque on wheel 4 (rear right)", 0.0),
+    ("F_a", "N", "Adhesion (thrust) force pressing the robot to the wall", F_A_PAPER),
+)
+INPUT_NAMES = tuple(name for name, *_ in INPUTS)
+
+WHEELS = ("front left", "front right", "rear left", "rear right")

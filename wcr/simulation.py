@@ -1,0 +1,61 @@
+"""Running the core (no FMU) over a case or any piecewise-constant input schedule."""
+from __future__ import annotations
+
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .cases import Case
+from .integrator import Integrator
+from .model import OUTPUT_NAMES, Model
+from .parameters import INPUT_NAMES, Parameters, STATE_NAMES
+
+#: Column names of a result: time, state, the model's outputs, inputs.
+RESULT_COLUMNS = ("time", *STATE_NAMES, *OUTPUT_NAMES, *INPUT_NAMES)
+
+
+def output_grid(stop_time: float, interval: float, start_time: float = 0.0) -> np.ndarray:
+    """Communication points start, start+h, ..., stop (as an FMI master computes them)."""
+    n = int(round((stop_time - start_time) / interval))
+    return start_time + interval * np.arange(n + 1)
+
+
+def simulate(inputs: Callable[[float], Sequence[float]], x0: Sequence[float], times: Sequence[float],
+             parameters: Parameters | None = None, paper_signs: bool = False,
+             rtol: float = 1e-6) -> np.ndarray:
+    """Simulate with inputs(t_k) held over each [t_k, t_k+1); one row per time (RESULT_COLUMNS).
+
+    Raises the integrator's exceptions (LiftOff, Divergence); the partial result is attached to
+    the exception as ``exc.result``.
+    """
+    integrator = Integrator(Model(parameters, paper_signs), x0, times[0], rtol)
+    rows = []
+
+    def record(t, u):
+        e = integrator.model.evaluate(integrator.x, u)
+        rows.append((t, *integrator.x, *e.outputs(), *u))
+
+    u = tuple(inputs(times[0]))
+    integrator.advance(times[0], u)
+    record(times[0], u)
+    for t_prev, t in zip(times[:-1], times[1:]):
+        u = tuple(inputs(t_prev))
+        try:
+            integrator.advance(t, u)
+        except Exception as exc:
+            exc.result = np.array(rows)
+            raise
+        record(t, tuple(inputs(t)) if t == times[-1] else u)
+    return np.array(rows)
+
+
+def simulate_case(case: Case, interval: float = 0.01, parameters: Parameters | None = None,
+                  paper_signs: bool = False, rtol: float = 1e-6) -> np.ndarray:
+    """One of the paper's cases on a grid of ``interval`` seconds (result rows as in simulate)."""
+    times = output_grid(case.stop_time, interval)
+    return simulate(case.inputs_at, case.initial_state(), times, parameters, paper_signs, rtol)
+
+
+def column(result: np.ndarray, name: str) -> np.ndarray:
+    return result[:, RESULT_COLUMNS.index(name)]
