@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import math
+import types
 from typing import Sequence
 
 import numpy as np
@@ -27,8 +28,10 @@ from scipy.integrate import Radau
 from .model import Model
 from .parameters import INPUT_NAMES, STATE_NAMES, WHEELS
 
-#: Absolute tolerance per unit of relative tolerance (m, m/s, rad, rad/s alike).
-ATOL_PER_RTOL = 1e-3
+#: Absolute tolerance per unit of relative tolerance (m, m/s, rad, rad/s alike). A smaller floor
+#: (1e-3 was tried) lets round-off in the small modal components stall Newton's iteration at tight
+#: tolerances (measured: 50,000 steps instead of 1,300 on Case 2 at rtol 1e-10).
+ATOL_PER_RTOL = 1.0
 #: Lateral sliding speed, m/s, past which the paper-signs variant is declared diverged. Its
 #: printed lateral friction pushes along the sliding, so once a contact slides sideways the
 #: robot accelerates sideways without bound (about 26 m/s2 once friction saturates). 1 m/s is
@@ -180,13 +183,27 @@ class Integrator:
             return np.array(columns).T
 
         self.u = u
-        self._solver = Radau(rhs, self.t, np.array(to_modal(self.x)), math.inf, rtol=self.rtol,
-                             atol=self.rtol * ATOL_PER_RTOL, jac=jacobian)
+        z0 = to_modal(self.x)
+        self._solver = Radau(rhs, self.t, np.array(z0), math.inf, rtol=self.rtol,
+                             atol=self._atol(z0), jac=jacobian)
         self._interpolant = None
+
+    def _atol(self, z) -> np.ndarray:
+        """Absolute tolerances of the modal components.
+
+        The wheel-difference components are resolved only to the round-off of the wheel speeds
+        themselves, so their tolerance follows the wheel speeds' size, as it would in the wheels'
+        own coordinates; the rest are rtol times one SI unit.
+        """
+        wheels = max(1.0, abs(z[2]) + abs(z[3]) + abs(z[8]) + abs(z[9]))
+        atol = self.rtol * ATOL_PER_RTOL
+        return np.array([atol, atol, atol, atol * wheels, atol, atol, atol, atol,
+                         atol * wheels, atol * wheels])
 
     def _step(self) -> None:
         s = self._solver
         message = s.step()
+        s.atol = self._atol(s.y)
         self.steps += 1
         if s.status == "failed" or not np.all(np.isfinite(s.y)):
             state = self._interpolate(s.t_old) if s.t_old is not None else list(self.x)
@@ -285,7 +302,10 @@ class Integrator:
         """A deep copy of everything that determines the continuation (picklable)."""
         solver = None
         if self._solver is not None:
-            solver = {k: copy.deepcopy(v) for k, v in vars(self._solver).items() if not callable(v)}
+            # Everything but the solver's bound functions (which close over this integrator);
+            # its dense output is data: Radau starts each Newton iteration from it.
+            solver = {k: copy.deepcopy(v) for k, v in vars(self._solver).items()
+                      if not isinstance(v, types.FunctionType)}
         return {"t": self.t, "x": self.x, "u": self.u, "rtol": self._rtol, "steps": self.steps,
                 "solver": solver, "interpolant": copy.deepcopy(self._interpolant)}
 
