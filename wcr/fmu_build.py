@@ -1,0 +1,127 @@
+"""Building the project's FMUs: pythonfmu packs the slave, then modelDescription.xml is completed
+with what pythonfmu does not write (units, ModelStructure with InitialUnknowns, DefaultExperiment)."""
+from __future__ import annotations
+
+import hashlib
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.dom import minidom
+from xml.etree import ElementTree as ET
+
+from . import variables as variables_module
+from ._version import __version__
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+PROJECT_DIR = PACKAGE_DIR.parent
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """One FMU of the project: its slave script, model name and variable table."""
+    model_name: str
+    script: str                  # file name in fmu_src/
+    variables: tuple
+    stop_time: float = 20.0
+    step_size: float = 0.01
+
+
+FMUS = (
+    FmuSpec("WallClimbingRobot", "wcr_robot_slave.py", variables_module.ROBOT_VARIABLES),
+)
+
+
+def private_package_name() -> str:
+    """The name under which an FMU carries its copy of wcr: unique to this code's content, so
+    FMUs built from the same code share it and nothing else (an installed wcr, another version)
+    can be confused with it in sys.modules."""
+    digest = hashlib.sha256()
+    for path in sorted(PACKAGE_DIR.rglob("*.py")):
+        digest.update(path.relative_to(PACKAGE_DIR).as_posix().encode())
+        digest.update(path.read_bytes())
+    return f"wcr_{__version__.replace('.', '_')}_{digest.hexdigest()[:10]}"
+
+
+def build(spec: FmuSpec, dest_dir: Path, source_dir: Path = PROJECT_DIR / "fmu_src") -> Path:
+    from pythonfmu.builder import FmuBuilder
+
+    dest_dir = Path(dest_dir)
+    dest_dir.mkdir(parents=True, exist_ok=True)
+    private = private_package_name()
+    with tempfile.TemporaryDirectory(prefix="wcr_fmu_") as tmp:
+        staging = Path(tmp)
+        script = (source_dir / spec.script).read_text()
+        if 'CORE = "wcr"' not in script:
+            raise RuntimeError(f"{spec.script} must contain the line CORE = \"wcr\"")
+        (staging / spec.script).write_text(script.replace('CORE = "wcr"', f'CORE = "{private}"'))
+        shutil.copytree(PACKAGE_DIR, staging / private,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        fmu = FmuBuilder.build_FMU(staging / spec.script, dest=dest_dir / f"{spec.model_name}.fmu",
+                                   project_files=[staging / private],
+                                   canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+    complete_model_description(Path(fmu), spec)
+    return Path(fmu)
+
+
+def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
+    """Rewrite modelDescription.xml inside ``fmu`` with units, ModelStructure and DefaultExperiment."""
+    with zipfile.ZipFile(fmu) as z:
+        members = {name: z.read(name) for name in z.namelist()}
+    root = ET.fromstring(members["modelDescription.xml"])
+    table = {v.name: v for v in spec.variables}
+    scalars = root.find("ModelVariables").findall("ScalarVariable")
+    index = {sv.get("name"): i + 1 for i, sv in enumerate(scalars)}
+    if set(index) != set(table):
+        raise RuntimeError(f"{spec.model_name}: the slave's variables differ from the table: "
+                           f"{sorted(set(index) ^ set(table))}")
+
+    used_units = []
+    for sv in scalars:
+        v = table[sv.get("name")]
+        real = sv.find("Real")
+        if real is not None:
+            real.set("unit", v.unit)
+            if v.unit not in used_units:
+                used_units.append(v.unit)
+
+    # UnitDefinitions right after the CoSimulation element (the FMI 2.0 schema's order).
+    for old in root.findall("UnitDefinitions"):
+        root.remove(old)
+    units = ET.Element("UnitDefinitions")
+    for name in used_units:
+        unit = ET.SubElement(units, "Unit", name=name)
+        ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in variables_module.UNITS[name].items()})
+    children = list(root)
+    root.insert(children.index(root.find("CoSimulation")) + 1, units)
+
+    for old in root.findall("DefaultExperiment"):
+        root.remove(old)
+    experiment = ET.Element("DefaultExperiment", startTime="0", stopTime=f"{spec.stop_time:g}",
+                            stepSize=f"{spec.step_size:g}")
+    children = list(root)
+    root.insert(children.index(root.find("ModelVariables")), experiment)
+
+    root.remove(root.find("ModelStructure"))
+    structure = ET.SubElement(root, "ModelStructure")
+    outputs = ET.SubElement(structure, "Outputs")
+    initial = ET.Element("InitialUnknowns")
+    for sv in scalars:
+        v = table[sv.get("name")]
+        if v.causality != "output":
+            continue
+        # Outputs are those at the end of the last step: no direct feedthrough from the inputs.
+        ET.SubElement(outputs, "Unknown", index=str(index[v.name]), dependencies="")
+        if v.initial == "calculated":
+            deps = " ".join(str(i) for i in sorted(index[d] for d in v.depends_on))
+            ET.SubElement(initial, "Unknown", index=str(index[v.name]), dependencies=deps)
+    if len(initial):
+        structure.append(initial)
+
+    xml = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
+    xml = b"\n".join(line for line in xml.splitlines() if line.strip()) + b"\n"
+    members["modelDescription.xml"] = xml
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, data in members.items():
+            z.writestr(name, data)

@@ -1,0 +1,92 @@
+"""Running the built FMUs through fmpy: the paper's cases as fmpy inputs, and early ends reported.
+
+fmpy.simulate_fmu treats an FMU's refusal of doStep (fmi2Discard + terminated) as the end of the
+run and returns the results so far without a word; :func:`simulate` turns that into
+:class:`EarlyEnd`, carrying the FMU's own message and the partial result.
+"""
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from .cases import Case
+from .parameters import INPUT_NAMES
+
+BUILD_DIR = Path(__file__).resolve().parent.parent / "build"
+ROBOT_FMU = BUILD_DIR / "WallClimbingRobot.fmu"
+
+
+class EarlyEnd(RuntimeError):
+    """The FMU refused to go on before the stop time."""
+
+    def __init__(self, message: str, result: np.ndarray):
+        super().__init__(message)
+        self.result = result
+
+
+def case_input(case: Case) -> np.ndarray:
+    """The case's inputs as an fmpy input table: a row at each switching time for the old value and
+    another for the new one, which fmpy reads as a step (the later value applies from that time)."""
+    times = [0.0]
+    rows = [case.inputs_at(0.0)]
+    for t in case.switch_times():
+        times += [t, t]
+        rows += [case.inputs_at(t - 1e-9 * max(1.0, t)), case.inputs_at(t)]
+    times.append(case.stop_time)
+    rows.append(case.inputs_at(case.stop_time))
+    dtype = [("time", np.float64)] + [(name, np.float64) for name in INPUT_NAMES]
+    return np.array([(t, *u) for t, u in zip(times, rows)], dtype=dtype)
+
+
+def write_input_csv(case: Case, path: Path) -> None:
+    table = case_input(case)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(table.dtype.names)
+        for row in table:
+            w.writerow([repr(float(v)) for v in row])
+
+
+def ensure_robot_fmu(path: Path = ROBOT_FMU) -> Path:
+    """The robot FMU, built first if it is missing."""
+    if not Path(path).exists():
+        from .fmu_build import FMUS, build
+        build(FMUS[0], Path(path).parent)
+    return Path(path)
+
+
+def simulate(fmu: Path, stop_time: float, output_interval: float, input: np.ndarray | None = None,
+             start_values: dict | None = None, start_time: float = 0.0, **options) -> np.ndarray:
+    """fmpy.simulate_fmu, but an early end raises EarlyEnd with the FMU's message."""
+    import fmpy
+
+    messages = []
+
+    def logger(component, instance_name, status, category, message):
+        if status >= 3:  # fmi2Error, fmi2Fatal
+            messages.append(message.decode() if isinstance(message, bytes) else str(message))
+
+    result = fmpy.simulate_fmu(str(fmu), start_time=start_time, stop_time=stop_time,
+                               output_interval=output_interval, input=input,
+                               start_values=start_values or {}, debug_logging=True,
+                               logger=logger, **options)
+    if result["time"][-1] < stop_time - 0.5 * output_interval:
+        text = messages[-1] if messages else "the FMU stopped without saying why"
+        raise EarlyEnd(f"{Path(fmu).name} ended at t = {result['time'][-1]:.9g} s "
+                       f"instead of {stop_time:g} s: {text}", result)
+    return result
+
+
+def simulate_case(case: Case, output_interval: float = 0.01, fmu: Path | None = None,
+                  paper_signs: bool = False, rtol: float | None = None, **options) -> np.ndarray:
+    """One of the paper's cases through the robot FMU with fmpy."""
+    fmu = ensure_robot_fmu() if fmu is None else Path(fmu)
+    start_values = {"psi_start": case.psi0}
+    if paper_signs:
+        start_values["paper_signs"] = True
+    if rtol is not None:
+        start_values["rtol"] = rtol
+    return simulate(fmu, case.stop_time, output_interval, input=case_input(case),
+                    start_values=start_values, **options)

@@ -1,0 +1,193 @@
+"""A pythonfmu slave whose variables come from a variable table (see variables.py).
+
+It supplies what every FMU of this project needs and pythonfmu leaves out: registration from the
+table, fast value access, refusal of fixed parameters after initialisation, whole-state save and
+serialisation, and the mapping of errors to FMI statuses with a readable ``message`` output.
+
+Error mapping (pythonfmu 0.7.0): a foreseeable refusal in doStep returns False, which pythonfmu
+reports as fmi2Discard with fmi2Terminated (FMI's "cannot go on"); never an exception there, which
+would become fmi2Fatal. Elsewhere an exception becomes fmi2Error. Either way the reason is logged
+with status Error and kept in the String output ``message``.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import pickle
+import sys
+import traceback
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+_TYPES = {"Real": Real, "Boolean": Boolean, "Integer": Integer, "String": String}
+
+
+class Refusal(Exception):
+    """A request the FMU refuses; the message is for the user."""
+
+
+class TableSlave(Fmi2Slave):
+    """Base of the project's slaves. Subclasses set ``variables`` and implement ``initialize``
+    (after parameters are set), ``step(t, h)`` and ``get_core_state``/``set_core_state``."""
+
+    variables: tuple = ()
+
+    def __init_subclass__(cls, **kwargs):
+        # pythonfmu 0.7.0's loader (findClass) runs the slave script's code again on every
+        # instantiation, in the script module's namespace, and then releases one reference to
+        # that namespace that it never took (a borrowed reference). From the second instance in
+        # a process on, the namespace is freed under the module: "module has no attribute
+        # 'WallClimbingRobot'". The class statement runs each time just before that release, so
+        # taking one reference here keeps the count balanced.
+        super().__init_subclass__(**kwargs)
+        module = sys.modules.get(cls.__module__)
+        if module is not None:
+            ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._names = {}
+        self._fixed = set()
+        for vr, v in enumerate(self.variables):
+            setattr(self, v.name, v.start if v.start is not None else 0.0)
+            options = {"causality": getattr(Fmi2Causality, v.causality),
+                       "variability": getattr(Fmi2Variability, v.variability),
+                       "description": v.description}
+            if v.initial is not None:
+                options["initial"] = getattr(Fmi2Initial, v.initial)
+            if v.start is not None and v.initial != "calculated":
+                options["start"] = v.start
+            self.register_variable(_TYPES[v.type](v.name, **options))
+            self._names[vr] = v.name
+            if v.variability in ("fixed", "constant"):
+                self._fixed.add(vr)
+        self._initialized = False
+        self._explicit = set()          # names the master set before initialisation
+        self.tolerance = None           # from fmi2SetupExperiment, if given
+        self.time = 0.0
+
+    # --- initialisation -------------------------------------------------------------------
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.time = float(start_time)
+        self.tolerance = tolerance
+
+    def exit_initialization_mode(self):
+        try:
+            self.initialize()
+        except Exception as exc:
+            self._refuse(f"initialisation refused: {exc}")
+            raise
+        self._initialized = True
+
+    # --- values ------------------------------------------------------------------------------
+
+    def _get(self, vrs, kind):
+        names = self._names
+        try:
+            return [kind(getattr(self, names[vr])) for vr in vrs]
+        except KeyError as exc:
+            self._refuse(f"no variable has value reference {exc.args[0]}")
+            raise
+
+    def _set(self, vrs, values, kind):
+        for vr, value in zip(vrs, values):
+            name = self._names.get(vr)
+            if name is None:
+                self._refuse(f"no variable has value reference {vr}")
+                raise KeyError(vr)
+            if self._initialized and vr in self._fixed:
+                self._refuse(f"{name} is a fixed parameter: it cannot be changed after initialisation")
+                raise ValueError(name)
+            setattr(self, name, kind(value))
+            if not self._initialized:
+                self._explicit.add(name)
+
+    def get_real(self, vrs):
+        return self._get(vrs, float)
+
+    def get_integer(self, vrs):
+        return self._get(vrs, int)
+
+    def get_boolean(self, vrs):
+        return self._get(vrs, bool)
+
+    def get_string(self, vrs):
+        return self._get(vrs, str)
+
+    def set_real(self, vrs, values):
+        self._set(vrs, values, float)
+
+    def set_integer(self, vrs, values):
+        self._set(vrs, values, int)
+
+    def set_boolean(self, vrs, values):
+        self._set(vrs, values, bool)
+
+    def set_string(self, vrs, values):
+        self._set(vrs, values, str)
+
+    # --- stepping ----------------------------------------------------------------------------
+
+    def do_step(self, current_time, step_size):
+        try:
+            if not self._initialized:
+                raise Refusal("doStep before the end of initialisation")
+            if not (math.isfinite(step_size) and step_size >= 0):
+                raise Refusal(f"communication step size {step_size} s: it must be finite and not negative")
+            if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
+                raise Refusal(f"doStep from t = {current_time:.9g} s, but the FMU is at t = {self.time:.9g} s: "
+                              "steps must follow each other in time (restore a saved FMU state to go back)")
+            self.step(self.time, step_size)
+        except Exception as exc:
+            detail = "" if isinstance(exc, (Refusal, ValueError, ArithmeticError, RuntimeError)) else \
+                "\n" + traceback.format_exc()
+            self._refuse(f"doStep at t = {current_time:.9g} s refused: {exc}{detail}")
+            return False
+        self.message = ""
+        return True
+
+    def _refuse(self, text):
+        self.message = text
+        self.log(f"{self.instance_name}: {text}", Fmi2Status.error)
+
+    # --- FMU state ---------------------------------------------------------------------------
+
+    def _get_fmu_state(self):
+        values = {v.name: getattr(self, v.name) for v in self.variables}
+        return {"values": values, "time": self.time, "initialized": self._initialized,
+                "explicit": set(self._explicit), "tolerance": self.tolerance,
+                "core": self.get_core_state()}
+
+    def _set_fmu_state(self, state):
+        for name, value in state["values"].items():
+            setattr(self, name, value)
+        self.time = state["time"]
+        self._initialized = state["initialized"]
+        self._explicit = set(state["explicit"])
+        self.tolerance = state["tolerance"]
+        self.set_core_state(state["core"])
+
+    @staticmethod
+    def _fmu_state_to_bytes(state):
+        return pickle.dumps(state, protocol=4)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data):
+        return pickle.loads(bytes(data))
+
+    # --- for subclasses ----------------------------------------------------------------------
+
+    def initialize(self):
+        pass
+
+    def step(self, t, h):
+        raise NotImplementedError
+
+    def get_core_state(self):
+        return None
+
+    def set_core_state(self, state):
+        pass

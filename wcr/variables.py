@@ -1,0 +1,98 @@
+"""The FMUs' variable tables: one row per variable, read by the slaves, the build and the docs.
+
+A row gives the FMI name, type, causality, variability, initial, SI unit, one-line description and
+start value; ``depends_on`` lists the names an output's initial value is computed from (the build
+writes it to ModelStructure/InitialUnknowns). Units are spelled as in UNITS below.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .model import OUTPUT_NAMES
+from .parameters import INPUTS, PARAMETERS, STATE, STATE_NAMES, WHEELS
+
+#: SI units used by the FMUs, as exponents of the SI base units (and rad), for UnitDefinitions.
+UNITS = {
+    "1": {},
+    "s": {"s": 1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "s/m": {"s": 1, "m": -1},
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    type: str                 # "Real", "Boolean", "Integer" or "String"
+    causality: str            # "input", "output" or "parameter"
+    variability: str          # "continuous", "discrete", "fixed" or "tunable"
+    description: str
+    unit: str | None = None
+    start: object = None
+    initial: str | None = None   # "exact" or "calculated" (outputs)
+    depends_on: tuple = field(default=())
+
+    def __post_init__(self):
+        if self.type == "Real" and self.unit not in UNITS:
+            raise ValueError(f"{self.name}: unit {self.unit!r} is not declared in UNITS")
+
+
+def _wheel_outputs():
+    """Descriptions and units of the model's outputs other than the state (OUTPUT_NAMES)."""
+    rows = {}
+    for i, wheel in enumerate(WHEELS, start=1):
+        rows[f"s_x{i}"] = ("m/s", f"Longitudinal slip of wheel {i} ({wheel}): r omega_r{i} minus the contact's forward speed; > 0 driving, < 0 braking")
+        rows[f"s_y{i}"] = ("m/s", f"Lateral slip of wheel {i} ({wheel}): leftward sliding speed of its contact point")
+        rows[f"F_N{i}"] = ("N", f"Normal force of the wall on wheel {i} ({wheel}); must stay > 0")
+        rows[f"F_x{i}"] = ("N", f"Longitudinal friction force on wheel {i} ({wheel}), forward > 0")
+        rows[f"F_y{i}"] = ("N", f"Lateral friction force on wheel {i} ({wheel}), leftward > 0")
+    rows["a_x"] = ("m/s2", "Forward acceleration of the centre of mass in the body frame (dv_x/dt - omega v_y)")
+    rows["a_y"] = ("m/s2", "Leftward acceleration of the centre of mass in the body frame (dv_y/dt + omega v_x)")
+    return rows
+
+
+def robot_variables() -> tuple:
+    """The WallClimbingRobot FMU's variables, in value-reference order."""
+    rows = []
+    input_names = tuple(name for name, *_ in INPUTS)
+    for name, unit, description, start in INPUTS:
+        rows.append(Variable(name, "Real", "input", "continuous", description, unit, start))
+    start_names = tuple(f"{name}_start" for name in STATE_NAMES)
+    parameter_names = tuple(p.name for p in PARAMETERS) + ("paper_signs",)
+    for (name, unit, description), start_name in zip(STATE, start_names):
+        rows.append(Variable(name, "Real", "output", "continuous", description, unit,
+                             initial="calculated", depends_on=(start_name,)))
+    everything = input_names + start_names + parameter_names
+    derived = _wheel_outputs()
+    for name in OUTPUT_NAMES:
+        unit, description = derived[name]
+        rows.append(Variable(name, "Real", "output", "continuous", description, unit,
+                             initial="calculated", depends_on=everything))
+    rows.append(Variable("message", "String", "output", "discrete",
+                         "Why the last call was refused (empty while all is well)", start="", initial="exact"))
+    for p in PARAMETERS:
+        rows.append(Variable(p.name, "Real", "parameter", "fixed", p.description, p.unit, p.default))
+    for (name, unit, description), start_name in zip(STATE, start_names):
+        rows.append(Variable(start_name, "Real", "parameter", "fixed", f"Initial value of {name}: {description[0].lower()}{description[1:]}", unit, 0.0))
+    rows.append(Variable("paper_signs", "Boolean", "parameter", "fixed",
+                         "Use the paper's printed signs (diverges; for comparison only)", start=False))
+    rows.append(Variable("rtol", "Real", "parameter", "fixed",
+                         "Relative tolerance of the internal solver (a tolerance from fmi2SetupExperiment replaces the default unless this is set)",
+                         "1", 1e-6))
+    return tuple(rows)
+
+
+ROBOT_VARIABLES = robot_variables()
+
+
+def by_name(variables) -> dict:
+    return {v.name: v for v in variables}
