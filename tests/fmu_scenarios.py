@@ -1,0 +1,134 @@
+"""Error scenarios run in a child process each, so that a crash of the host would show as an exit
+code (python tests/fmu_scenarios.py NAME prints one JSON line with what was observed)."""
+import json
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from fmpy.fmi1 import FMICallException  # noqa: E402
+
+from fmu_helpers import OpenSlave  # noqa: E402
+
+CLIMB = {"u_r1": 0.5, "u_r2": 0.5, "u_r3": 0.5, "u_r4": 0.5}
+
+
+def refused(call):
+    try:
+        call()
+    except FMICallException as exc:
+        return {"refused": True, "status": int(exc.status)}
+    return {"refused": False}
+
+
+def invalid_parameter():
+    s = OpenSlave(start_values={"m": -1.0}, initialize=False)
+    out = refused(s.fmu.exitInitializationMode)
+    out["message"] = s.message()
+    return out
+
+
+def _stepping_then(bad):
+    s = OpenSlave(start_values=CLIMB)
+    for _ in range(10):
+        s.step(0.1)
+    before = s.get("X", "F_N1", "v_x")
+    t_before = s.time
+    bad(s)
+    out = refused(lambda: s.fmu.doStep(s.time, 0.1))
+    out["message"] = s.message()
+    out["outputs_kept"] = s.get("X", "F_N1", "v_x") == before
+    out["t_before"] = t_before
+    return s, out
+
+
+def nan_adhesion():
+    s, out = _stepping_then(lambda s: s.set("F_a", math.nan))
+    # The master fixes the input and goes on from the same time: the FMU continues.
+    s.set("F_a", 51.5)
+    s.fmu.doStep(s.time, 0.1)
+    out["continues"] = s.get("X") > 0
+    return out
+
+
+def negative_adhesion():
+    return _stepping_then(lambda s: s.set("F_a", -3.0))[1]
+
+
+def infinite_torque():
+    return _stepping_then(lambda s: s.set("u_r2", math.inf))[1]
+
+
+def lift_off():
+    s = OpenSlave(start_values={"H": 0.5, "u_r1": 2.0, "u_r2": 2.0, "u_r3": 2.0, "u_r4": 2.0})
+    out = refused(lambda: s.fmu.doStep(0.0, 0.01))
+    out["message"] = s.message()
+    out["X"] = s.get("X")
+    return out
+
+
+def paper_divergence():
+    s = OpenSlave(start_values={"paper_signs": True, "u_r1": 2.0, "u_r2": 0.5, "u_r3": 2.0, "u_r4": 0.5})
+    out = {"refused": False}
+    while s.time < 20 and not out["refused"]:
+        out = refused(lambda: s.fmu.doStep(s.time, 0.01))
+        if not out["refused"]:
+            s.time += 0.01
+    out["message"] = s.message()
+    out["finite"] = all(math.isfinite(v) for v in s.get("X", "Y", "v_y", "F_N1"))
+    out["t"] = s.time
+    return out
+
+
+def bad_step_sizes():
+    s = OpenSlave(start_values=CLIMB)
+    s.step(0.1)
+    out = {"negative": refused(lambda: s.fmu.doStep(s.time, -0.1)), "negative_message": s.message()}
+    out["nan"] = refused(lambda: s.fmu.doStep(s.time, math.nan))
+    out["out_of_order"] = refused(lambda: s.fmu.doStep(5.0, 0.1))
+    out["out_of_order_message"] = s.message()
+    return out
+
+
+def unknown_value_reference():
+    s = OpenSlave()
+    out = refused(lambda: s.fmu.getReal([9999]))
+    out["message"] = s.message()
+    return out
+
+
+def fixed_parameter_after_initialisation():
+    s = OpenSlave()
+    out = refused(lambda: s.set("m", 3.0))
+    out["message"] = s.message()
+    out["m"] = s.get("m")
+    return out
+
+
+def restore_after_refusal():
+    s = OpenSlave(start_values=CLIMB)
+    for _ in range(10):
+        s.step(0.1)
+    state = s.fmu.getFMUstate()
+    t_saved = s.time
+    s.step(0.1)
+    reference = s.get("X")
+    s.set("F_a", math.nan)
+    refused(lambda: s.fmu.doStep(s.time, 0.1))
+    s.fmu.setFMUstate(state)
+    s.time = t_saved
+    s.set("F_a", 51.5)
+    s.step(0.1)
+    out = {"same_after_restore": s.get("X") == reference}
+    fresh = OpenSlave(start_values=CLIMB, instance_name="fresh")
+    for _ in range(11):
+        fresh.step(0.1)
+    out["fresh_instance_agrees"] = fresh.get("X") == reference
+    fresh.close()
+    s.close()
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(globals()[sys.argv[1]]()))

@@ -1,0 +1,83 @@
+"""What the FMU refuses, how (FMI status) and with which message; the host always survives."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fmu_helpers import robot_fmu
+
+SCENARIOS = Path(__file__).resolve().parent / "fmu_scenarios.py"
+DISCARD = 2
+# pythonfmu 0.7.0 turns any exception outside doStep into fmi2Fatal: the only non-OK status it can
+# return from exitInitializationMode, getReal or setReal (see docs/reliability.md).
+REFUSED_OUTSIDE_STEP = 4
+
+
+def run(name):
+    robot_fmu()
+    out = subprocess.run([sys.executable, str(SCENARIOS), name], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, f"host process died ({out.returncode}): {out.stderr[-2000:]}"
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_an_invalid_parameter_is_refused_at_exit_initialization_naming_it():
+    r = run("invalid_parameter")
+    assert r["refused"] and r["status"] == REFUSED_OUTSIDE_STEP
+    assert "m = -1.0 kg: mass of the robot must be positive" in r["message"]
+
+
+@pytest.mark.parametrize("scenario,words", [
+    ("nan_adhesion", "F_a = nan: inputs must be finite"),
+    ("negative_adhesion", "F_a = -3 N: the adhesion force must be positive"),
+    ("infinite_torque", "u_r2 = inf: inputs must be finite"),
+])
+def test_a_bad_input_makes_do_step_discard_and_keeps_the_last_valid_outputs(scenario, words):
+    r = run(scenario)
+    assert r["refused"] and r["status"] == DISCARD
+    assert words in r["message"]
+    assert f"doStep at t = {r['t_before']:.9g} s refused" in r["message"]
+    assert r["outputs_kept"]
+    if scenario == "nan_adhesion":
+        assert r["continues"]
+
+
+def test_lift_off_names_the_wheels_and_the_time():
+    r = run("lift_off")
+    assert r["refused"] and r["status"] == DISCARD
+    assert "wheel 1 (front left" in r["message"] and "wheel 2 (front right" in r["message"]
+    assert "lifted off the wall at t = 1.28" in r["message"]
+    assert r["X"] == 0.0
+
+
+def test_the_paper_variant_fails_with_a_divergence_message_not_nan():
+    r = run("paper_divergence")
+    assert r["refused"] and r["status"] == DISCARD
+    assert "paper-signs variant diverged" in r["message"]
+    assert r["finite"] and r["t"] < 1.0
+
+
+def test_bad_step_sizes_and_out_of_order_steps_are_refused():
+    r = run("bad_step_sizes")
+    assert r["negative"]["refused"] and "must be finite and not negative" in r["negative_message"]
+    assert r["nan"]["refused"]
+    assert r["out_of_order"]["refused"] and "steps must follow each other in time" in r["out_of_order_message"]
+
+
+def test_an_unknown_value_reference_is_an_error():
+    r = run("unknown_value_reference")
+    assert r["refused"] and r["status"] == REFUSED_OUTSIDE_STEP
+    assert "no variable has value reference 9999" in r["message"]
+
+
+def test_a_fixed_parameter_cannot_be_changed_after_initialisation():
+    r = run("fixed_parameter_after_initialisation")
+    assert r["refused"] and r["status"] == REFUSED_OUTSIDE_STEP
+    assert "m is a fixed parameter" in r["message"]
+    assert r["m"] == 1.75
+
+
+def test_after_a_refusal_a_restored_state_and_a_new_instance_continue_correctly():
+    r = run("restore_after_refusal")
+    assert r["same_after_restore"] and r["fresh_instance_agrees"]

@@ -1,0 +1,95 @@
+"""The built FMU's description: the specification's names, units, structure, and validators."""
+import subprocess
+import sys
+import zipfile
+from xml.etree import ElementTree as ET
+
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from wcr import __version__
+from wcr.variables import ROBOT_VARIABLES
+
+from fmu_helpers import robot_fmu
+
+# The names of the specification's Section 9, written out here on purpose: the test compares the
+# variable table against the specification, not against itself.
+SPEC_INPUTS = {"u_r1": "N.m", "u_r2": "N.m", "u_r3": "N.m", "u_r4": "N.m", "F_a": "N"}
+SPEC_OUTPUTS = {"X": "m", "Y": "m", "psi": "rad", "v_x": "m/s", "v_y": "m/s", "omega": "rad/s",
+                **{f"omega_r{i}": "rad/s" for i in range(1, 5)},
+                **{f"s_{a}{i}": "m/s" for a in "xy" for i in range(1, 5)},
+                **{f"F_{a}{i}": "N" for a in ("N", "x", "y") for i in range(1, 5)},
+                "a_x": "m/s2", "a_y": "m/s2"}
+SPEC_PARAMETERS = {"b": "m", "l_f": "m", "l_r": "m", "H": "m", "r": "m", "c_r": "N.m.s/rad",
+                   "J_r": "kg.m2", "mu_r": "1", "mu_s": "1", "m": "kg", "I_z": "kg.m2",
+                   "g": "m/s2", "k_s": "s/m", "rtol": "1",
+                   **{f"{s}_start": u for s, u in [("X", "m"), ("Y", "m"), ("psi", "rad"), ("v_x", "m/s"),
+                                                   ("v_y", "m/s"), ("omega", "rad/s")]},
+                   **{f"omega_r{i}_start": "rad/s" for i in range(1, 5)}}
+
+
+@pytest.fixture(scope="module")
+def md():
+    return read_model_description(str(robot_fmu()))
+
+
+def test_fmpy_validate_finds_no_problem():
+    assert validate_fmu(str(robot_fmu())) == []
+
+
+def test_fmu_manipulation_toolbox_finds_it_compliant():
+    out = subprocess.run([sys.executable, "-m", "fmu_manipulation_toolbox.cli.fmutool", "-input",
+                          str(robot_fmu()), "-check"], capture_output=True, text=True, timeout=120)
+    text = out.stdout + out.stderr
+    assert out.returncode == 0, text
+    assert "compliant" in text.lower() and "not compliant" not in text.lower(), text
+
+
+def test_every_specified_variable_is_present_with_its_causality_and_unit(md):
+    by_name = {v.name: v for v in md.modelVariables}
+    for table, causality in ((SPEC_INPUTS, "input"), (SPEC_OUTPUTS, "output"), (SPEC_PARAMETERS, "parameter")):
+        for name, unit in table.items():
+            assert name in by_name, name
+            v = by_name[name]
+            assert v.causality == causality, name
+            assert v.unit == unit, name
+            assert v.description, name
+    assert by_name["paper_signs"].type == "Boolean" and by_name["paper_signs"].start == "false"
+    assert by_name["F_a"].start == "51.5"
+    assert by_name["rtol"].start == "1e-06"
+
+
+def test_every_real_has_a_declared_unit_and_the_table_matches_the_description(md):
+    declared = {u.name for u in md.unitDefinitions}
+    for v in md.modelVariables:
+        if v.type == "Real":
+            assert v.unit in declared, v.name
+    assert [v.name for v in md.modelVariables] == [v.name for v in ROBOT_VARIABLES]
+
+
+def test_model_structure_lists_outputs_and_initial_unknowns_with_dependencies(md):
+    outputs = [u.variable.name for u in md.outputs]
+    assert set(SPEC_OUTPUTS) | {"message"} == set(outputs)
+    initial = {u.variable.name: {d.name for d in u.dependencies} for u in md.initialUnknowns}
+    assert set(initial) == set(SPEC_OUTPUTS)
+    assert initial["X"] == {"X_start"}
+    assert {"F_a", "H", "psi_start", "omega_r1_start"} <= initial["F_N1"]
+    calculated = {v.name for v in md.modelVariables if v.initial == "calculated"}
+    assert calculated == set(SPEC_OUTPUTS)
+
+
+def test_description_names_the_version_and_variant_and_declares_a_default_experiment(md):
+    assert md.version == __version__
+    assert "paper_signs" in md.description
+    assert md.defaultExperiment.startTime == "0" and md.defaultExperiment.stopTime == "20"
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+
+
+def test_the_fmu_carries_its_own_privately_named_copy_of_wcr():
+    with zipfile.ZipFile(robot_fmu()) as z:
+        names = z.namelist()
+        script = z.read("resources/wcr_robot_slave.py").decode()
+    private = [n.split("/")[1] for n in names if n.startswith("resources/wcr_") and n.endswith("/model.py")]
+    assert len(private) == 1 and private[0] != "wcr"
+    assert f'CORE = "{private[0]}"' in script

@@ -1,0 +1,100 @@
+"""The FMU driven by fmpy reproduces the core, independently of the communication step."""
+import numpy as np
+import pytest
+
+from wcr.cases import CASES
+from wcr import fmu_simulation, simulation
+
+from fmu_helpers import OpenSlave
+
+
+@pytest.mark.parametrize("number", [1, 2, 3])
+def test_paper_cases_through_the_fmu_equal_the_core_within_1e9(number):
+    case = CASES[number]
+    fmu = fmu_simulation.simulate_case(case, 0.01)
+    core = simulation.simulate_case(case, 0.01)
+    assert len(fmu) == len(core) == 2001
+    for name in ("X", "Y", "psi", "v_x", "omega", "omega_r3", "s_x1", "s_y4", "F_N2", "F_x3", "F_y1", "a_x", "a_y"):
+        assert np.abs(fmu[name] - simulation.column(core, name)).max() <= 1e-9, name
+
+
+def test_results_do_not_depend_on_the_communication_step():
+    fine = fmu_simulation.simulate_case(CASES[3], 0.001)
+    coarse = fmu_simulation.simulate_case(CASES[3], 0.1)
+    for name in ("X", "Y", "psi"):
+        assert abs(fine[name][-1] - coarse[name][-1]) < 1e-5, name
+        np.testing.assert_allclose(fine[name][::100], coarse[name], rtol=0, atol=1e-5)
+
+
+def test_variable_step_sizes_are_accepted_and_agree():
+    s = OpenSlave(start_values={"u_r1": 2.0, "u_r2": 0.5, "u_r3": 2.0, "u_r4": 0.5})
+    try:
+        for h in (0.001, 0.25, 0.013, 1.0, 0.736):
+            s.step(h)
+        x, y = s.get("X", "Y")
+    finally:
+        s.close()
+    core = simulation.simulate(CASES[3].inputs_at, CASES[3].initial_state(), [0.0, 2.0])
+    assert x == pytest.approx(simulation.column(core, "X")[-1], abs=1e-12)
+    assert y == pytest.approx(simulation.column(core, "Y")[-1], abs=1e-12)
+
+
+def test_tolerance_from_setup_experiment_replaces_the_default_but_not_an_explicit_rtol():
+    a = OpenSlave(tolerance=1e-9)
+    b = OpenSlave(tolerance=1e-9, start_values={"rtol": 1e-5})
+    c = OpenSlave()
+    try:
+        assert a.get("rtol") == 1e-9
+        assert b.get("rtol") == 1e-5
+        assert c.get("rtol") == 1e-6
+    finally:
+        for s in (a, b, c):
+            s.close()
+
+
+def test_two_instances_with_different_parameters_stay_independent():
+    light = OpenSlave(instance_name="light", start_values={"u_r1": 0.5, "u_r2": 0.5, "u_r3": 0.5, "u_r4": 0.5})
+    heavy = OpenSlave(instance_name="heavy", start_values={"u_r1": 0.5, "u_r2": 0.5, "u_r3": 0.5, "u_r4": 0.5,
+                                                           "m": 2.5})
+    try:
+        for _ in range(100):                  # interleaved steps
+            light.step(0.02)
+            heavy.step(0.02)
+        x_light, x_heavy = light.get("X"), heavy.get("X")
+    finally:
+        light.close()
+        heavy.close()
+    alone = simulation.simulate(CASES[1].inputs_at, CASES[1].initial_state(), [0.0, 2.0])
+    assert x_light == pytest.approx(simulation.column(alone, "X")[-1], abs=1e-12)
+    assert x_heavy < x_light - 0.05            # the heavier robot climbs more slowly
+
+
+def test_a_restored_fmu_state_reproduces_the_continuation_exactly():
+    s = OpenSlave(start_values={"u_r1": 2.0, "u_r2": 0.5, "u_r3": 2.0, "u_r4": 0.5})
+    try:
+        for _ in range(50):
+            s.step(0.02)
+        state = s.fmu.getFMUstate()
+        serialized = s.fmu.serializeFMUstate(state)
+        t_saved = s.time
+        first = []
+        for _ in range(30):
+            s.step(0.05)
+            first.append(s.get("X", "Y", "psi", "F_N1"))
+        s.fmu.setFMUstate(state)
+        s.time = t_saved
+        again = []
+        for _ in range(30):
+            s.step(0.05)
+            again.append(s.get("X", "Y", "psi", "F_N1"))
+        assert again == first
+        s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(serialized))
+        s.time = t_saved
+        from_bytes = []
+        for _ in range(30):
+            s.step(0.05)
+            from_bytes.append(s.get("X", "Y", "psi", "F_N1"))
+        assert from_bytes == first
+        s.fmu.freeFMUstate(state)
+    finally:
+        s.close()
