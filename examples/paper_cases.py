@@ -1,0 +1,29 @@
+"""Run the paper's Cases 1-3 through build/WallClimbingRobot.fmu with fmpy (building it if missing).
+
+    python examples/paper_cases.py --out results [--variant paper] [--interval 0.01]
+
+Writes results/caseN.csv (time and every FMU output) and results/caseN.png, and prints a summary.
+"""
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from wcr.reproduction import run_paper_cases  # noqa: E402
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", default="results", help="output folder (default: results)")
+    parser.add_argument("--variant", choices=("consistent", "paper"), default="consistent",
+                        help="'paper' uses the printed signs, which diverge")
+    parser.add_argument("--interval", type=float, default=0.01, help="communication step, s")
+    parser.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3], choices=[1, 2, 3])
+    args = parser.parse_args(argv)
+    run_paper_cases(Path(args.out), args.interval, args.variant == "paper", args.cases)
+    print(f"figures and CSVs in {Path(args.out).resolve()}")
+
+
+if __name__ == "__main__":
+    main()
