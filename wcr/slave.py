@@ -24,6 +24,37 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 _TYPES = {"Real": Real, "Boolean": Boolean, "Integer": Integer, "String": String}
 
 
+def _end_python_hosts_without_c_teardown():
+    """Work around a use-after-free in pythonfmu 0.7.0's binary at process exit.
+
+    Its library keeps a static shared_ptr (pyState) that the C++ runtime destroys among the exit
+    handlers, and then its unload hook assigns to it again: the freed control block is written
+    to, and depending on the heap the process aborts after all work is done ("corrupted
+    double-linked list", exit status 134; seen with the fmpy command line). In a Python host,
+    once Python itself has finalised (our atexit callback runs during that), we flush C stdio
+    and register an on_exit handler that ends the process with its real exit status before
+    those C-level teardown handlers run. C hosts never run Python's atexit, so they are not
+    affected by this.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    import atexit
+
+    def register_exit():
+        try:
+            libc = ctypes.CDLL(None)
+            libc.fflush(None)
+            handler = ctypes.cast(libc._exit, ctypes.c_void_p)
+            libc.on_exit(handler, None)
+        except (AttributeError, OSError):
+            pass
+
+    atexit.register(register_exit)
+
+
+_exit_workaround_installed = False
+
+
 class Refusal(Exception):
     """A request the FMU refuses; the message is for the user."""
 
@@ -47,6 +78,10 @@ class TableSlave(Fmi2Slave):
             ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
 
     def __init__(self, **kwargs):
+        global _exit_workaround_installed
+        if not _exit_workaround_installed:
+            _exit_workaround_installed = True
+            _end_python_hosts_without_c_teardown()
         super().__init__(**kwargs)
         self._names = {}
         self._fixed = set()

@@ -96,3 +96,13 @@ ROBOT_VARIABLES = robot_variables()
 
 def by_name(variables) -> dict:
     return {v.name: v for v in variables}
+
+
+def markdown_table(variables=ROBOT_VARIABLES) -> str:
+    """The variable table as Markdown (the README embeds it; a test keeps them equal)."""
+    lines = ["| name | causality | type | unit | start | description |", "|---|---|---|---|---|---|"]
+    for v in variables:
+        start = "" if v.start is None else (str(v.start).lower() if isinstance(v.start, bool) else f"{v.start:g}"
+                                            if isinstance(v.start, float) else repr(v.start))
+        lines.append(f"| `{v.name}` | {v.causality} | {v.type} | {v.unit or ''} | {start} | {v.description} |")
+    return "\n".join(lines)

@@ -1,0 +1,13 @@
+"""The README's variable table is the variable table."""
+from pathlib import Path
+
+from wcr.variables import markdown_table
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def test_readme_variable_table_matches_the_variable_table():
+    text = README.read_text()
+    begin, end = "<!-- variables:begin -->\n", "\n<!-- variables:end -->"
+    embedded = text[text.index(begin) + len(begin):text.index(end)]
+    assert embedded == markdown_table(), "refresh with: python -c 'from wcr.variables import markdown_table; print(markdown_table())'"
