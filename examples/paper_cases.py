@@ -2,7 +2,10 @@
 
     python examples/paper_cases.py --out results [--variant paper] [--interval 0.01]
 
-Writes results/caseN.csv (time and every FMU output) and results/caseN.png, and prints a summary.
+Writes results/caseN.csv (time and every FMU output) and results/caseN.png, and prints a summary
+(with --variant paper: caseN_paper_signs.*). docs/figures is made with
+    python examples/paper_cases.py --out docs/figures --figures-only
+    python examples/paper_cases.py --out docs/figures --figures-only --variant paper --cases 3
 """
 import argparse
 import sys
@@ -20,8 +23,11 @@ def main(argv=None):
                         help="'paper' uses the printed signs, which diverge")
     parser.add_argument("--interval", type=float, default=0.01, help="communication step, s")
     parser.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3], choices=[1, 2, 3])
+    parser.add_argument("--figures-only", action="store_true",
+                        help="write only the PNGs (as for docs/figures)")
     args = parser.parse_args(argv)
-    run_paper_cases(Path(args.out), args.interval, args.variant == "paper", args.cases)
+    run_paper_cases(Path(args.out), args.interval, args.variant == "paper", args.cases,
+                    csv=not args.figures_only)
     print(f"figures and CSVs in {Path(args.out).resolve()}")
 
 

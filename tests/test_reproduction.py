@@ -39,4 +39,4 @@ def test_paper_variant_reports_where_and_why_it_fails(tmp_path):
                            "--variant", "paper", "--cases", "3"], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     assert "ended early" in done.stdout and "paper-signs variant diverged at t = 0.078" in done.stdout
-    assert (tmp_path / "case3.png").exists()
+    assert (tmp_path / "case3_paper_signs.png").exists()

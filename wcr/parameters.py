@@ -110,3 +110,11 @@ INPUTS = (
 INPUT_NAMES = tuple(name for name, *_ in INPUTS)
 
 WHEELS = ("front left", "front right", "rear left", "rear right")
+
+
+def markdown_table() -> str:
+    """The parameters as Markdown (docs/model.md embeds it; a test keeps them equal)."""
+    lines = ["| name | paper value | unit | meaning | rule |", "|---|---|---|---|---|"]
+    for p in PARAMETERS:
+        lines.append(f"| `{p.name}` | {p.default:g} | {p.unit} | {p.description} | {p.rule} |")
+    return "\n".join(lines)

@@ -33,7 +33,8 @@ def summarize(result) -> dict:
 
 
 def run_paper_cases(out: Path, interval: float = 0.01, paper_signs: bool = False,
-                    numbers=(1, 2, 3), fmu: Path | None = None, dpi: int = 80, echo=print) -> dict:
+                    numbers=(1, 2, 3), fmu: Path | None = None, dpi: int = 80, echo=print,
+                    csv: bool = True) -> dict:
     """Run the cases through the FMU; write DIR/caseN.csv and DIR/caseN.png; return summaries."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -46,8 +47,10 @@ def run_paper_cases(out: Path, interval: float = 0.01, paper_signs: bool = False
             result = simulate_case(case, interval, fmu=fmu, paper_signs=paper_signs)
         except EarlyEnd as exc:
             result, failure = exc.result, str(exc).split(": ", 1)[-1]
-        write_result_csv(result, out / f"{case.name}.csv")
-        case_figure(result, f"Case {n} ({variant}): {case.title}", out / f"{case.name}.png",
+        suffix = "_paper_signs" if paper_signs else ""
+        if csv:
+            write_result_csv(result, out / f"{case.name}{suffix}.csv")
+        case_figure(result, f"Case {n} ({variant}): {case.title}", out / f"{case.name}{suffix}.png",
                     failure=failure, dpi=dpi)
         s = summarize(result)
         s["failure"] = failure
