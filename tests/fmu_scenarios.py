@@ -24,8 +24,10 @@ def refused(call):
 
 def invalid_parameter():
     s = OpenSlave(start_values={"m": -1.0}, initialize=False)
-    out = refused(s.fmu.exitInitializationMode)
+    out = {"exit_init": refused(s.fmu.exitInitializationMode), "message_at_init": s.message()}
+    out["step"] = refused(lambda: s.fmu.doStep(0.0, 0.1))
     out["message"] = s.message()
+    s.close()
     return out
 
 
@@ -93,17 +95,34 @@ def bad_step_sizes():
 
 def unknown_value_reference():
     s = OpenSlave()
-    out = refused(lambda: s.fmu.getReal([9999]))
-    out["message"] = s.message()
+    values = s.fmu.getReal([s.vr["X"], 9999])
+    out = {"values": [repr(v) for v in values], "message": s.message(),
+           "step": refused(lambda: s.fmu.doStep(0.0, 0.1))}
+    out["then"] = refused(lambda: s.fmu.doStep(0.0, 0.1))
+    s.close()
     return out
 
 
 def fixed_parameter_after_initialisation():
     s = OpenSlave()
-    out = refused(lambda: s.set("m", 3.0))
-    out["message"] = s.message()
-    out["m"] = s.get("m")
+    s.set("m", 3.0)
+    out = {"message": s.message(), "m": s.get("m"), "step": refused(lambda: s.fmu.doStep(0.0, 0.1))}
+    s.close()
     return out
+
+
+def many_refusals_then_free():
+    # every kind of refusal on many instances, each freed: the host must survive its clean-up
+    for k in range(30):
+        s = OpenSlave(start_values={"m": -1.0} if k % 3 == 0 else {"H": 0.5, "u_r1": 2.0, "u_r2": 2.0},
+                      instance_name=f"robot{k}", initialize=False)
+        s.fmu.exitInitializationMode()
+        refused(lambda: s.fmu.doStep(0.0, 0.1))
+        s.fmu.getReal([12345])
+        s.close()
+    import gc
+    gc.collect()
+    return {"survived": True}
 
 
 def restore_after_refusal():

@@ -10,9 +10,9 @@ from fmu_helpers import robot_fmu
 
 SCENARIOS = Path(__file__).resolve().parent / "fmu_scenarios.py"
 DISCARD = 2
-# pythonfmu 0.7.0 turns any exception outside doStep into fmi2Fatal: the only non-OK status it can
-# return from exitInitializationMode, getReal or setReal (see docs/reliability.md).
-REFUSED_OUTSIDE_STEP = 4
+# pythonfmu 0.7.0 can return no error status outside doStep without an exception, and an exception
+# (fmi2Fatal) later corrupts the heap at fmi2FreeInstance. Refusals there are logged, kept in
+# `message`, and returned by the next doStep as Discard (see docs/reliability.md).
 
 
 def run(name):
@@ -22,10 +22,12 @@ def run(name):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def test_an_invalid_parameter_is_refused_at_exit_initialization_naming_it():
+def test_an_invalid_parameter_is_reported_at_exit_initialization_and_refused_by_do_step():
     r = run("invalid_parameter")
-    assert r["refused"] and r["status"] == REFUSED_OUTSIDE_STEP
-    assert "m = -1.0 kg: mass of the robot must be positive" in r["message"]
+    words = "initialisation refused: m = -1.0 kg: mass of the robot must be positive"
+    assert not r["exit_init"]["refused"] and r["message_at_init"] == words
+    assert r["step"]["refused"] and r["step"]["status"] == DISCARD
+    assert words in r["message"]
 
 
 @pytest.mark.parametrize("scenario,words", [
@@ -65,17 +67,23 @@ def test_bad_step_sizes_and_out_of_order_steps_are_refused():
     assert r["out_of_order"]["refused"] and "steps must follow each other in time" in r["out_of_order_message"]
 
 
-def test_an_unknown_value_reference_is_an_error():
+def test_an_unknown_value_reference_reads_nan_and_the_next_step_is_refused():
     r = run("unknown_value_reference")
-    assert r["refused"] and r["status"] == REFUSED_OUTSIDE_STEP
+    assert r["values"] == ["0.0", "nan"]
     assert "no variable has value reference 9999" in r["message"]
+    assert r["step"]["refused"] and r["step"]["status"] == DISCARD
+    assert not r["then"]["refused"]                 # reported once; the FMU goes on
 
 
 def test_a_fixed_parameter_cannot_be_changed_after_initialisation():
     r = run("fixed_parameter_after_initialisation")
-    assert r["refused"] and r["status"] == REFUSED_OUTSIDE_STEP
-    assert "m is a fixed parameter" in r["message"]
+    assert "m is a fixed parameter: it cannot be changed after initialisation (it stays 1.75)" in r["message"]
     assert r["m"] == 1.75
+    assert r["step"]["refused"] and r["step"]["status"] == DISCARD
+
+
+def test_the_host_survives_many_refusals_and_frees():
+    assert run("many_refusals_then_free")["survived"]
 
 
 def test_after_a_refusal_a_restored_state_and_a_new_instance_continue_correctly():

@@ -57,21 +57,82 @@ def ensure_robot_fmu(path: Path = ROBOT_FMU) -> Path:
     return Path(path)
 
 
+_messages: list = []          # error messages logged by the FMU during the current run
+_callbacks = None
+_unpacked: dict = {}          # FMU file -> (modification time, unpacked folder, model description)
+
+
+def _log(component, instance_name, status, category, message):
+    if status >= 3:  # fmi2Error, fmi2Fatal
+        _messages.append(message.decode(errors="replace") if isinstance(message, bytes) else str(message))
+
+
+def logging_callbacks():
+    """fmi2CallbackFunctions that collect the FMU's error messages, made once per process.
+
+    They must outlive every instance: pythonfmu 0.7.0's binary keeps using the callbacks of an
+    earlier instance after it was freed, so callbacks made per run (as fmpy.simulate_fmu makes
+    them for a custom logger) are called after Python freed them and the host segfaults later.
+    """
+    global _callbacks
+    if _callbacks is None:
+        from ctypes import byref
+        from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+        from fmpy.logging import addLoggerProxy
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(_log)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(callbacks))
+        _callbacks = callbacks
+    return _callbacks
+
+
+def unpack(fmu: Path):
+    """(folder, model description) of an FMU, unpacked once per file version and reused, so
+    repeated runs load one copy of its binary."""
+    import atexit
+    import shutil
+
+    from fmpy import extract, read_model_description
+
+    key = str(Path(fmu).resolve())
+    mtime = Path(fmu).stat().st_mtime_ns
+    cached = _unpacked.get(key)
+    if cached is None or cached[0] != mtime:
+        folder = extract(key)
+        atexit.register(shutil.rmtree, folder, True)
+        cached = _unpacked[key] = (mtime, folder, read_model_description(key))
+    return cached[1], cached[2]
+
+
+def instantiate(fmu: Path, instance_name: str = "instance"):
+    """An fmpy FMU2Slave of ``fmu`` whose error messages are collected (see logging_callbacks)."""
+    from fmpy.fmi2 import FMU2Slave
+
+    folder, md = unpack(fmu)
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=folder,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+    slave.instantiate(callbacks=logging_callbacks(), loggingOn=True)
+    return slave, folder, md
+
+
 def simulate(fmu: Path, stop_time: float, output_interval: float, input: np.ndarray | None = None,
              start_values: dict | None = None, start_time: float = 0.0, **options) -> np.ndarray:
     """fmpy.simulate_fmu, but an early end raises EarlyEnd with the FMU's message."""
     import fmpy
 
-    messages = []
-
-    def logger(component, instance_name, status, category, message):
-        if status >= 3:  # fmi2Error, fmi2Fatal
-            messages.append(message.decode() if isinstance(message, bytes) else str(message))
-
-    result = fmpy.simulate_fmu(str(fmu), start_time=start_time, stop_time=stop_time,
-                               output_interval=output_interval, input=input,
-                               start_values=start_values or {}, debug_logging=True,
-                               logger=logger, **options)
+    slave, folder, md = instantiate(fmu, Path(fmu).stem)
+    del _messages[:]
+    try:
+        result = fmpy.simulate_fmu(folder, start_time=start_time, stop_time=stop_time,
+                                   output_interval=output_interval, input=input,
+                                   start_values=start_values or {}, model_description=md,
+                                   fmu_instance=slave, **options)
+    finally:
+        slave.freeInstance()
+    messages = list(_messages)
     if result["time"][-1] < stop_time - 0.5 * output_interval:
         text = messages[-1] if messages else "the FMU stopped without saying why"
         raise EarlyEnd(f"{Path(fmu).name} ended at t = {result['time'][-1]:.9g} s "

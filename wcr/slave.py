@@ -4,10 +4,15 @@ It supplies what every FMU of this project needs and pythonfmu leaves out: regis
 table, fast value access, refusal of fixed parameters after initialisation, whole-state save and
 serialisation, and the mapping of errors to FMI statuses with a readable ``message`` output.
 
-Error mapping (pythonfmu 0.7.0): a foreseeable refusal in doStep returns False, which pythonfmu
-reports as fmi2Discard with fmi2Terminated (FMI's "cannot go on"); never an exception there, which
-would become fmi2Fatal. Elsewhere an exception becomes fmi2Error. Either way the reason is logged
-with status Error and kept in the String output ``message``.
+Error mapping, within what pythonfmu 0.7.0 can do (measured):
+* doStep returning False is reported as fmi2Discard with fmi2Terminated: FMI's "cannot go on".
+* Any Python exception becomes fmi2Fatal, and pythonfmu's clean-up then releases the instance's
+  Python objects a second time at fmi2FreeInstance, which corrupts the heap (a fuzz test crashed
+  the host this way). So no callback here ever raises.
+* Other calls can only return fmi2OK. A refusal outside doStep (invalid parameters at
+  exitInitializationMode, an unknown value reference, a fixed parameter set after
+  initialisation) is therefore logged with status Error, kept in the String output ``message``,
+  and the next doStep is refused with it (Discard), so no master can miss it.
 """
 from __future__ import annotations
 
@@ -53,6 +58,28 @@ def _end_python_hosts_without_c_teardown():
 
 
 _exit_workaround_installed = False
+_pinned_binaries = {}
+
+
+def _pin_own_binary(resources, model_identifier):
+    """Keep this FMU's binary loaded for the life of the process.
+
+    pythonfmu 0.7.0's binary starts a worker thread (its PyState) that outlives the library's
+    unloading: once a master unloads the binary (fmpy's freeLibrary, libcosim), that thread runs
+    unmapped code and the host segfaults at some later point (seen after fmpy.simulate_fmu and
+    libcosim runs, followed by new instances). Holding one more reference to the library prevents
+    the unload; the cost is one mapping per distinct unpacked copy of the FMU.
+    """
+    if not resources or not sys.platform.startswith("linux"):
+        return
+    from pathlib import Path
+    binary = Path(resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
+    key = str(binary.resolve())
+    if key not in _pinned_binaries and binary.exists():
+        try:
+            _pinned_binaries[key] = ctypes.CDLL(key)
+        except OSError:
+            pass
 
 
 class Refusal(Exception):
@@ -83,6 +110,7 @@ class TableSlave(Fmi2Slave):
             _exit_workaround_installed = True
             _end_python_hosts_without_c_teardown()
         super().__init__(**kwargs)
+        _pin_own_binary(self.resources, self.modelName)
         self._names = {}
         self._fixed = set()
         for vr, v in enumerate(self.variables):
@@ -99,6 +127,7 @@ class TableSlave(Fmi2Slave):
             if v.variability in ("fixed", "constant"):
                 self._fixed.add(vr)
         self._initialized = False
+        self._pending = None            # a refusal outside doStep, reported by the next doStep
         self._explicit = set()          # names the master set before initialisation
         self.tolerance = None           # from fmi2SetupExperiment, if given
         self.time = 0.0
@@ -112,30 +141,34 @@ class TableSlave(Fmi2Slave):
     def exit_initialization_mode(self):
         try:
             self.initialize()
+            self._initialized = True
         except Exception as exc:
             self._refuse(f"initialisation refused: {exc}")
-            raise
-        self._initialized = True
 
     # --- values ------------------------------------------------------------------------------
+
+    _UNKNOWN = {float: math.nan, int: 0, bool: False, str: ""}
 
     def _get(self, vrs, kind):
         names = self._names
         try:
             return [kind(getattr(self, names[vr])) for vr in vrs]
-        except KeyError as exc:
-            self._refuse(f"no variable has value reference {exc.args[0]}")
-            raise
+        except KeyError:
+            unknown = [vr for vr in vrs if vr not in names]
+            self._refuse(f"no variable has value reference {unknown[0]} (returned "
+                         f"{self._UNKNOWN[kind]!r})", pending=True)
+            return [kind(getattr(self, names[vr])) if vr in names else self._UNKNOWN[kind] for vr in vrs]
 
     def _set(self, vrs, values, kind):
         for vr, value in zip(vrs, values):
             name = self._names.get(vr)
             if name is None:
-                self._refuse(f"no variable has value reference {vr}")
-                raise KeyError(vr)
+                self._refuse(f"no variable has value reference {vr}: the value was ignored", pending=True)
+                continue
             if self._initialized and vr in self._fixed:
-                self._refuse(f"{name} is a fixed parameter: it cannot be changed after initialisation")
-                raise ValueError(name)
+                self._refuse(f"{name} is a fixed parameter: it cannot be changed after initialisation "
+                             f"(it stays {getattr(self, name)!r})", pending=True)
+                continue
             setattr(self, name, kind(value))
             if not self._initialized:
                 self._explicit.add(name)
@@ -168,8 +201,11 @@ class TableSlave(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         try:
+            if self._pending is not None:
+                pending, self._pending = self._pending, None
+                raise Refusal(pending)
             if not self._initialized:
-                raise Refusal("doStep before the end of initialisation")
+                raise Refusal(self.message or "doStep before the end of initialisation")
             if not (math.isfinite(step_size) and step_size >= 0):
                 raise Refusal(f"communication step size {step_size} s: it must be finite and not negative")
             if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
@@ -184,34 +220,53 @@ class TableSlave(Fmi2Slave):
         self.message = ""
         return True
 
-    def _refuse(self, text):
+    def _refuse(self, text, pending=False):
         self.message = text
+        if pending:
+            self._pending = text
         self.log(f"{self.instance_name}: {text}", Fmi2Status.error)
 
     # --- FMU state ---------------------------------------------------------------------------
 
     def _get_fmu_state(self):
-        values = {v.name: getattr(self, v.name) for v in self.variables}
-        return {"values": values, "time": self.time, "initialized": self._initialized,
-                "explicit": set(self._explicit), "tolerance": self.tolerance,
-                "core": self.get_core_state()}
+        try:
+            values = {v.name: getattr(self, v.name) for v in self.variables}
+            return {"format": "wcr-fmu-state-1", "values": values, "time": self.time,
+                    "initialized": self._initialized, "explicit": set(self._explicit),
+                    "tolerance": self.tolerance, "core": self.get_core_state()}
+        except Exception as exc:
+            self._refuse(f"getFMUstate failed: {exc}", pending=True)
+            return None
 
     def _set_fmu_state(self, state):
-        for name, value in state["values"].items():
-            setattr(self, name, value)
-        self.time = state["time"]
-        self._initialized = state["initialized"]
-        self._explicit = set(state["explicit"])
-        self.tolerance = state["tolerance"]
-        self.set_core_state(state["core"])
+        try:
+            if not isinstance(state, dict) or state.get("format") != "wcr-fmu-state-1":
+                raise Refusal("not an FMU state of this FMU")
+            for name, value in state["values"].items():
+                setattr(self, name, value)
+            self.time = state["time"]
+            self._initialized = state["initialized"]
+            self._explicit = set(state["explicit"])
+            self.tolerance = state["tolerance"]
+            self.set_core_state(state["core"])
+            self._pending = None
+        except Exception as exc:
+            self._refuse(f"setFMUstate refused: {exc}", pending=True)
 
+    # The FMU state is this FMU's own pickle: restore only states it serialised itself.
     @staticmethod
     def _fmu_state_to_bytes(state):
-        return pickle.dumps(state, protocol=4)
+        try:
+            return pickle.dumps(state, protocol=4)
+        except Exception:
+            return b""
 
     @staticmethod
     def _fmu_state_from_bytes(data):
-        return pickle.loads(bytes(data))
+        try:
+            return pickle.loads(bytes(data))
+        except Exception:
+            return None
 
     # --- for subclasses ----------------------------------------------------------------------
 
