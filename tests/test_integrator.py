@@ -6,6 +6,9 @@ import pytest
 
 from wcr import InputError, Integrator, Model
 from wcr.cases import CASES
+from wcr.solvers import lsoda_is_reentrant
+
+SOLVERS_HERE = ["radau"] + (["lsoda"] if lsoda_is_reentrant() else [])
 
 U3 = CASES[3].inputs_at(0.0)
 
@@ -59,10 +62,31 @@ def test_going_back_in_time_is_refused_and_changes_nothing():
     assert it.t == 1.0 and it.x == x
 
 
-def test_interpolated_state_matches_scipys_own_dense_output():
+def test_radau_interpolation_matches_scipys_own_dense_output():
     from wcr.integrator import from_modal
-    it = Integrator(Model(), CASES[3].initial_state())
+    it = Integrator(Model(), CASES[3].initial_state(), solver="radau")
     it.advance(1.0, U3)
-    s = it._solver
+    s = it._solver._s
     for t in np.linspace(s.t_old, s.t, 7):
         np.testing.assert_allclose(it._interpolate(t), from_modal(s.sol(t)), rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("solver", SOLVERS_HERE)
+def test_both_solvers_keep_the_contract(solver):
+    # cut independence, exact restore, exact symmetry, agreement with the other solver
+    one = Integrator(Model(), CASES[3].initial_state(), solver=solver)
+    one.advance(5.0, U3)
+    many = Integrator(Model(), CASES[3].initial_state(), solver=solver)
+    for k in range(1, 5001):
+        many.advance(k * 1e-3, U3)
+    assert max(abs(a - b) for a, b in zip(one.x[:3], many.x[:3])) < 1e-9
+    saved = pickle.loads(pickle.dumps(many.get_state()))
+    first = [many.advance(5.0 + 0.1 * k, U3) for k in range(1, 6)]
+    many.set_state(saved)
+    assert [many.advance(5.0 + 0.1 * k, U3) for k in range(1, 6)] == first
+    sym = Integrator(Model(), [0.0] * 10, solver=solver)
+    sym.advance(3.0, (0.5, 0.5, 0.5, 0.5, 51.5))
+    assert sym.x[1] == sym.x[2] == sym.x[4] == sym.x[5] == 0.0
+    reference = Integrator(Model(), CASES[3].initial_state(), rtol=1e-10, solver="radau")
+    reference.advance(5.0, U3)
+    assert max(abs(a - b) for a, b in zip(one.x[:3], reference.x[:3])) < 1e-5

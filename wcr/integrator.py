@@ -1,32 +1,26 @@
 """Advancing the robot's state over communication intervals with the inputs held constant.
 
-Method: SciPy's Radau IIA (order 5, L-stable), kept alive across intervals and stepping freely
-past the requested time; the state at the end of an interval is read from its collocation
-polynomial. So the trajectory does not depend on how the interval is cut: 20 s in one call and
-20,000 calls of 1 ms give the same internal steps.
+Method: a stiff solver kept alive across intervals and stepping freely past the requested time;
+the state at the end of an interval is read from the solver's interpolant, so the trajectory does
+not depend on how a run is cut into intervals (20 s in one call and 20,000 calls of 1 ms take the
+same internal steps). A change of input restarts the solver at the interval's start.
 
-Why Radau (measured on the paper's three cases, 20 s, rtol 1e-6, against rtol 1e-11):
-    Radau  250-320 steps, 0.16 s, pose error 4e-10 .. 6e-9 m
-    BDF    460-630 steps, 0.10 s, pose error 5e-8  .. 1.1e-5 m
-    LSODA  890-1190 steps, 0.03-0.05 s, pose error 2e-8 .. 8e-6 m
-The slip modes are stiff (time constants 70-370 us), so an explicit method is stability-bound.
-Radau is the only one whose error stays well inside the tolerance on every case (the others
-exceed 1e-5 m at rtol 1e-6 on Case 3), and, unlike LSODA, its whole state is plain Python and
-NumPy objects: it can be saved, restored and serialised exactly, and any number of independent
-instances can live in one process.
+The solver (solvers.py) is LSODA where SciPy's LSODA is re-entrant (SciPy >= 1.17), Radau IIA
+otherwise; WCR_SOLVER=radau|lsoda overrides. Measured on the paper's three cases (20 s, rtol 1e-6,
+against rtol 1e-10): LSODA 0.04-0.06 s per case, pose error <= 3e-6 m; Radau 0.10-0.15 s, pose
+error <= 7e-7 m; BDF was also tried (0.10 s, 1.1e-5 m on Case 3). The slip modes are stiff (time
+constants 70-370 us), so explicit methods are stability-bound (40,000-90,000 steps per case).
 """
 from __future__ import annotations
 
-import copy
 import math
-import types
 from typing import Sequence
 
 import numpy as np
-from scipy.integrate import Radau
 
 from .model import Model
 from .parameters import INPUT_NAMES, STATE_NAMES, WHEELS
+from .solvers import SOLVERS, SolverFailure, default_solver, lsoda_is_reentrant
 
 #: Absolute tolerance per unit of relative tolerance (m, m/s, rad, rad/s alike). A smaller floor
 #: (1e-3 was tried) lets round-off in the small modal components stall Newton's iteration at tight
@@ -39,9 +33,6 @@ ATOL_PER_RTOL = 1.0
 #: until then, so the reported time hardly depends on this choice. The consistent model's friction
 #: always opposes sliding and is not subject to this limit.
 PAPER_SLIDING_LIMIT = 1.0
-#: Relative step and smallest scale of the finite-difference Jacobian.
-JACOBIAN_STEP = 1.5e-8
-JACOBIAN_SCALE = 1e-2
 #: Input changes at or below this relative size are taken as interpolation noise, not a new input.
 INPUT_NOISE = 1e-12
 
@@ -135,14 +126,19 @@ class Integrator:
     :meth:`advance`, and the next call starts the solver afresh from there.
     """
 
-    def __init__(self, model: Model, x0: Sequence[float], t0: float = 0.0, rtol: float = 1e-6):
+    def __init__(self, model: Model, x0: Sequence[float], t0: float = 0.0, rtol: float = 1e-6,
+                 solver: str | None = None):
         self.model = model
         self.t = float(t0)
         self.x = check_state(x0)
         self.u: tuple | None = None
+        self.solver_name = solver or default_solver()
+        if self.solver_name not in SOLVERS:
+            raise InputError(f"solver = {solver!r}: choose one of {sorted(SOLVERS)}")
+        if self.solver_name == "lsoda" and not lsoda_is_reentrant():
+            raise InputError("solver = 'lsoda' needs SciPy >= 1.17 (re-entrant C LSODA)")
         self.rtol = rtol
-        self._solver: Radau | None = None
-        self._interpolant = None        # (t_old, h, y_old, Q rows) of the last solver step
+        self._solver = None
         self.steps = 0                  # solver steps taken, for diagnostics and benchmarks
 
     @property
@@ -165,28 +161,8 @@ class Integrator:
         def f(z):
             return to_modal(model.evaluate(from_modal(z), u).derivatives)
 
-        def rhs(t, z):
-            return f(z.tolist())
-
-        def jacobian(t, z):
-            # Forward differences in pure Python. SciPy's adaptive num_jac grows its step without
-            # bound on columns with no effect (X, Y) and then returns poor columns (measured:
-            # 4,700 steps instead of 250 on Case 2); a fixed relative step is accurate here.
-            z = z.tolist()
-            f0 = f(z)
-            columns = []
-            for j, zj in enumerate(z):
-                zp = list(z)
-                zp[j] = zj + JACOBIAN_STEP * max(abs(zj), JACOBIAN_SCALE)
-                h = zp[j] - zj
-                columns.append([(a - b) / h for a, b in zip(f(zp), f0)])
-            return np.array(columns).T
-
         self.u = u
-        z0 = to_modal(self.x)
-        self._solver = Radau(rhs, self.t, np.array(z0), math.inf, rtol=self.rtol,
-                             atol=self._atol(z0), jac=jacobian)
-        self._interpolant = None
+        self._solver = SOLVERS[self.solver_name](f, self.t, to_modal(self.x), self.rtol, self._atol)
 
     def _atol(self, z) -> np.ndarray:
         """Absolute tolerances of the modal components.
@@ -202,27 +178,19 @@ class Integrator:
 
     def _step(self) -> None:
         s = self._solver
-        message = s.step()
-        s.atol = self._atol(s.y)
-        self.steps += 1
-        if s.status == "failed" or not np.all(np.isfinite(s.y)):
-            state = self._interpolate(s.t_old) if s.t_old is not None else list(self.x)
+        t_before, y_before = s.t, s.y
+        try:
+            s.step()
+        except SolverFailure as exc:
             self._solver = None
-            raise Divergence(f"the solution diverged at t = {float(s.t_old):.9g} s ({message or 'non-finite state'}); "
-                             "last finite state: " + _describe_state(state), s.t_old, state)
-        sol = s.sol
-        self._interpolant = (float(sol.t_old), float(sol.h), sol.y_old.tolist(), sol.Q.tolist())
+            state = from_modal(y_before)
+            raise Divergence(f"the solution diverged at t = {t_before:.9g} s ({exc}); "
+                             "last finite state: " + _describe_state(state), t_before, state)
+        self.steps += 1
 
     def _interpolate(self, t: float) -> list:
-        """The state at t within the last solver step, from its collocation polynomial."""
-        s = self._solver
-        if t == s.t:
-            return from_modal(s.y.tolist())
-        t_old, h, y_old, Q = self._interpolant
-        a = (t - t_old) / h
-        a2 = a * a
-        a3 = a2 * a
-        return from_modal([y0 + q0 * a + q1 * a2 + q2 * a3 for y0, (q0, q1, q2) in zip(y_old, Q)])
+        """The state at t within the last solver step."""
+        return from_modal(self._solver.interpolate(t))
 
     def _violation(self, x: list):
         """None while the model is valid at state x, else the exception class and its details."""
@@ -236,11 +204,11 @@ class Integrator:
     def _check_validity(self, t_lo: float, x_lo: list) -> None:
         """Raise LiftOff or Divergence if the model is void at the solver's new point.
 
-        The first violation inside the last step is located by bisection on its polynomial.
+        The first violation inside the last step is located by bisection on its interpolant.
         """
         s = self._solver
-        t_hi = float(s.t)
-        found = self._violation(from_modal(s.y.tolist()))
+        t_hi = s.t
+        found = self._violation(from_modal(s.y))
         if found is None:
             return
         for _ in range(200):
@@ -285,7 +253,7 @@ class Integrator:
         if s.t == self.t:
             self._check_validity(self.t, list(self.x))
         while s.t < t_end:
-            t_lo, x_lo = float(s.t), from_modal(s.y.tolist())
+            t_lo, x_lo = s.t, from_modal(s.y)
             self._step()
             self._check_validity(t_lo, x_lo)
         x = self._interpolate(t_end)
@@ -300,24 +268,19 @@ class Integrator:
 
     def get_state(self) -> dict:
         """A deep copy of everything that determines the continuation (picklable)."""
-        solver = None
-        if self._solver is not None:
-            # Everything but the solver's bound functions (which close over this integrator);
-            # its dense output is data: Radau starts each Newton iteration from it.
-            solver = {k: copy.deepcopy(v) for k, v in vars(self._solver).items()
-                      if not isinstance(v, types.FunctionType)}
         return {"t": self.t, "x": self.x, "u": self.u, "rtol": self._rtol, "steps": self.steps,
-                "solver": solver, "interpolant": copy.deepcopy(self._interpolant)}
+                "solver_name": self.solver_name,
+                "solver": None if self._solver is None else self._solver.get_state()}
 
     def set_state(self, state: dict) -> None:
         """Restore a state from :meth:`get_state`; the continuation is then bit-identical."""
+        self.solver_name = state["solver_name"]
         self.rtol = state["rtol"]
         self.t, self.x, self.u, self.steps = state["t"], tuple(state["x"]), state["u"], state["steps"]
         self._solver = None
         if state["solver"] is not None:
             self._start(self.u)
-            vars(self._solver).update(copy.deepcopy(state["solver"]))
-        self._interpolant = copy.deepcopy(state["interpolant"])
+            self._solver.set_state(state["solver"])
 
 
 def _describe_state(x: Sequence[float]) -> str:

@@ -1,0 +1,187 @@
+"""The two stiff solvers the integrator can use, behind one small interface.
+
+* ``LsodaSolver``: SciPy's LSODA (automatic switching between Adams and BDF). Used when SciPy's
+  LSODA is its re-entrant C implementation (SciPy >= 1.17), whose whole state lives in NumPy
+  arrays that can be copied, so it can be saved, restored and run in many instances at once.
+* ``RadauSolver``: SciPy's Radau IIA (order 5), pure Python and NumPy; used with older SciPy,
+  whose Fortran LSODA keeps its state in global common blocks.
+
+Measured on the paper's three cases (20 s, 0.1 s output, against rtol 1e-10; see
+docs/performance.md): LSODA 0.02-0.04 s per case, Radau 0.14-0.15 s; both within 1e-5 m.
+
+Both work on lists of floats (the modal coordinates of integrator.py) and expose: ``t`` and
+``y`` (the last step point), ``step()`` (one step; SolverFailure if it cannot), ``interpolate(t)``
+within the last step, and ``get_state()``/``set_state()`` (exact).
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+import types
+
+import numpy as np
+
+
+class SolverFailure(RuntimeError):
+    pass
+
+
+#: Relative step and smallest scale of the finite-difference Jacobian (Radau).
+JACOBIAN_STEP = 1.5e-8
+JACOBIAN_SCALE = 1e-2
+#: LSODA's error control is local; its global error on these problems is about ten times the
+#: tolerance (measured), so it runs at a tenth of the requested tolerance.
+LSODA_TOLERANCE_FACTOR = 0.1
+#: LSODA's first step after a (re)start, s: fixed, so that the trajectory does not depend on the
+#: first requested output time (LSODA would otherwise scale it by that distance).
+LSODA_FIRST_STEP = 1e-6
+
+
+def lsoda_is_reentrant() -> bool:
+    from scipy.integrate._ode import lsoda
+    return hasattr(lsoda(), "state_doubles")
+
+
+def default_solver() -> str:
+    choice = os.environ.get("WCR_SOLVER", "").lower()
+    if choice in ("radau", "lsoda"):
+        return choice
+    return "lsoda" if lsoda_is_reentrant() else "radau"
+
+
+class RadauSolver:
+    name = "radau"
+
+    def __init__(self, f, t0, z0, rtol, atol):
+        from scipy.integrate import Radau
+
+        def rhs(t, z):
+            return f(z.tolist())
+
+        def jacobian(t, z):
+            # Forward differences in pure Python. SciPy's adaptive num_jac grows its step without
+            # bound on columns with no effect (X, Y) and then returns poor columns (measured:
+            # 4,700 steps instead of 250 on Case 2); a fixed relative step is accurate here.
+            z = z.tolist()
+            f0 = f(z)
+            columns = []
+            for j, zj in enumerate(z):
+                zp = list(z)
+                zp[j] = zj + JACOBIAN_STEP * max(abs(zj), JACOBIAN_SCALE)
+                h = zp[j] - zj
+                columns.append([(a - b) / h for a, b in zip(f(zp), f0)])
+            return np.array(columns).T
+
+        self._atol = atol
+        self._s = Radau(rhs, t0, np.array(z0), math.inf, rtol=rtol, atol=atol(z0), jac=jacobian)
+        self._interpolant = None
+        self.t = float(t0)
+        self.y = list(z0)
+
+    def step(self):
+        s = self._s
+        message = s.step()
+        if s.status == "failed" or not np.all(np.isfinite(s.y)):
+            raise SolverFailure(message or "non-finite state")
+        s.atol = self._atol(s.y)
+        sol = s.sol
+        self._interpolant = (float(sol.t_old), float(sol.h), sol.y_old.tolist(), sol.Q.tolist())
+        self.t = float(s.t)
+        self.y = s.y.tolist()
+
+    def interpolate(self, t):
+        if t == self.t:
+            return list(self.y)
+        t_old, h, y_old, Q = self._interpolant
+        a = (t - t_old) / h
+        a2 = a * a
+        a3 = a2 * a
+        return [y0 + q0 * a + q1 * a2 + q2 * a3 for y0, (q0, q1, q2) in zip(y_old, Q)]
+
+    def get_state(self):
+        # Everything but the bound functions (which close over this solver); the dense output
+        # is data: Radau starts each Newton iteration from it.
+        inner = {k: copy.deepcopy(v) for k, v in vars(self._s).items()
+                 if not isinstance(v, types.FunctionType)}
+        return {"inner": inner, "interpolant": copy.deepcopy(self._interpolant), "t": self.t,
+                "y": list(self.y)}
+
+    def set_state(self, state):
+        vars(self._s).update(copy.deepcopy(state["inner"]))
+        self._interpolant = copy.deepcopy(state["interpolant"])
+        self.t, self.y = state["t"], list(state["y"])
+
+
+class LsodaSolver:
+    name = "lsoda"
+
+    def __init__(self, f, t0, z0, rtol, atol):
+        from scipy.integrate import ode
+
+        def rhs(t, z):
+            return f(z.tolist())
+
+        self._atol = atol
+        self._factor = LSODA_TOLERANCE_FACTOR
+        self._ode = ode(rhs).set_integrator("lsoda", rtol=rtol * self._factor,
+                                            atol=atol(z0) * self._factor, nsteps=1_000_000,
+                                            first_step=LSODA_FIRST_STEP)
+        self._ode.set_initial_value(np.array(z0, dtype=float), float(t0))
+        self.t = float(t0)
+        self.y = list(z0)
+        self._t_prev = self.t
+
+    def _check(self):
+        if not self._ode.successful():
+            code = self._ode.get_return_code()
+            raise SolverFailure(self._ode._integrator.messages.get(code, f"LSODA istate {code}"))
+
+    def step(self):
+        o = self._ode
+        self._t_prev = self.t
+        # One internal step (itask 2). SciPy's ode.integrate(step=True) does not offer it for
+        # LSODA, so the integrator's own step method is called.
+        o._y, o.t = o._integrator.step(o.f, o.jac or (lambda: None), o._y, o.t, self.t + 1e6,
+                                       o.f_params, o.jac_params)
+        self._check()
+        y = o.y.tolist()
+        if not all(math.isfinite(v) for v in y):
+            raise SolverFailure("non-finite state")
+        self.t, self.y = float(o.t), y
+        o._integrator.call_args[1] = self._atol(y) * self._factor
+
+    def interpolate(self, t):
+        if t == self.t:
+            return list(self.y)
+        o = self._ode
+        o.t = self._t_prev               # LSODA refuses a tout behind the t it is handed
+        z = o.integrate(t).tolist()      # tout inside the last step: LSODA only interpolates
+        self._check()
+        # Leave the solver exactly as the step left it.
+        o._y = np.array(self.y)
+        o.t = self.t
+        return z
+
+    _ARRAYS = ("rwork", "iwork", "state_doubles", "state_ints")
+
+    def get_state(self):
+        integ = self._ode._integrator
+        return {"arrays": {k: getattr(integ, k).copy() for k in self._ARRAYS},
+                "istate": integ.call_args[3], "atol": np.array(integ.call_args[1], copy=True),
+                "t": self.t, "y": list(self.y), "t_prev": self._t_prev}
+
+    def set_state(self, state):
+        integ = self._ode._integrator
+        for k in self._ARRAYS:
+            np.copyto(getattr(integ, k), state["arrays"][k])
+        integ.call_args[3] = state["istate"]
+        integ.call_args[1] = np.array(state["atol"], copy=True)
+        integ.istate = state["istate"]
+        integ.success = 1
+        self.t, self.y, self._t_prev = state["t"], list(state["y"]), state["t_prev"]
+        self._ode._y = np.array(self.y)
+        self._ode.t = self.t
+
+
+SOLVERS = {"radau": RadauSolver, "lsoda": LsodaSolver}
