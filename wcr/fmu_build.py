@@ -31,6 +31,8 @@ class FmuSpec:
 FMUS = (
     FmuSpec("WallClimbingRobot", "wcr_robot_slave.py", variables_module.ROBOT_VARIABLES),
 )
+#: Built by the benchmarks, not shipped: the robot's interface with no physics.
+NULL_FMU = FmuSpec("WallClimbingRobotNull", "wcr_null_slave.py", variables_module.ROBOT_VARIABLES)
 
 
 def private_package_name() -> str:
