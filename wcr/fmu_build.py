@@ -46,6 +46,17 @@ def private_package_name() -> str:
     return f"wcr_{__version__.replace('.', '_')}_{digest.hexdigest()[:10]}"
 
 
+def is_current(fmu: Path) -> bool:
+    """True if ``fmu`` exists and carries the wcr code of this source tree."""
+    if not Path(fmu).exists():
+        return False
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            return f"resources/{private_package_name()}/model.py" in z.namelist()
+    except zipfile.BadZipFile:
+        return False
+
+
 def build(spec: FmuSpec, dest_dir: Path, source_dir: Path = PROJECT_DIR / "fmu_src") -> Path:
     from pythonfmu.builder import FmuBuilder
 

@@ -50,9 +50,9 @@ def write_input_csv(case: Case, path: Path) -> None:
 
 
 def ensure_robot_fmu(path: Path = ROBOT_FMU) -> Path:
-    """The robot FMU, built first if it is missing."""
-    if not Path(path).exists():
-        from .fmu_build import FMUS, build
+    """The robot FMU, built first if it is missing or was built from other wcr code."""
+    from .fmu_build import FMUS, build, is_current
+    if not is_current(Path(path)):
         build(FMUS[0], Path(path).parent)
     return Path(path)
 

@@ -11,6 +11,7 @@ Two variants share this code (``../docs/model.md`` explains them):
 from __future__ import annotations
 
 import math
+from math import atan, cos, sin, sqrt
 from typing import NamedTuple, Sequence
 
 from .parameters import Parameters
@@ -53,7 +54,7 @@ def friction_gain(k_s, s):
     if z < 1e-3:
         z2 = z * z
         return _TWO_OVER_PI * k_s * (1.0 - z2 * (1.0 / 3.0 - z2 * 0.2))
-    return _TWO_OVER_PI * math.atan(z) / s
+    return _TWO_OVER_PI * atan(z) / s
 
 
 def friction_coefficients(k_s, mu_r, mu_s, s_x, s_y, lateral_sign):
@@ -62,13 +63,15 @@ def friction_coefficients(k_s, mu_r, mu_s, s_x, s_y, lateral_sign):
     F_xi = k_xi F_Ni and F_yi = k_yi F_Ni. ``lateral_sign`` is -1 in the consistent model (the
     lateral force opposes the sliding of the contact point) and +1 with the printed sign.
     """
-    k_x = []
-    k_y = []
-    for sx, sy in zip(s_x, s_y):
-        phi = friction_gain(k_s, math.sqrt(sx * sx + sy * sy))
-        k_x.append(mu_r * phi * sx)
-        k_y.append(lateral_sign * mu_s * phi * sy)
-    return k_x, k_y
+    sx1, sx2, sx3, sx4 = s_x
+    sy1, sy2, sy3, sy4 = s_y
+    phi1 = friction_gain(k_s, sqrt(sx1 * sx1 + sy1 * sy1))
+    phi2 = friction_gain(k_s, sqrt(sx2 * sx2 + sy2 * sy2))
+    phi3 = friction_gain(k_s, sqrt(sx3 * sx3 + sy3 * sy3))
+    phi4 = friction_gain(k_s, sqrt(sx4 * sx4 + sy4 * sy4))
+    c = lateral_sign * mu_s
+    return ((mu_r * phi1 * sx1, mu_r * phi2 * sx2, mu_r * phi3 * sx3, mu_r * phi4 * sx4),
+            (c * phi1 * sy1, c * phi2 * sy2, c * phi3 * sy3, c * phi4 * sy4))
 
 
 def yaw_moment(b, l_f, l_r, F_x, F_y):
@@ -85,21 +88,27 @@ def normal_forces(F0, alpha, beta, k_x, k_y):
     The normal forces depend on the friction resultants (load transfer) and the friction on the
     normal forces: F_N = F0 + alpha S_x + beta S_y with S_x = sum k_xi F_Ni, S_y = sum k_yi F_Ni.
     That loop is linear, so it is solved here in closed form (a 2x2 system; no iteration, no delay).
+    Sums run over (1 + 2) + (3 + 4) so that a left-right mirror of the inputs mirrors the result
+    exactly.
     """
-    kxa = kxb = kya = kyb = kx0 = ky0 = 0.0
-    for kx, ky, f0, a, c in zip(k_x, k_y, F0, alpha, beta):
-        kxa += kx * a
-        kxb += kx * c
-        kya += ky * a
-        kyb += ky * c
-        kx0 += kx * f0
-        ky0 += ky * f0
+    f1, f2, f3, f4 = F0
+    a1, a2, a3, a4 = alpha
+    c1, c2, c3, c4 = beta
+    x1, x2, x3, x4 = k_x
+    y1, y2, y3, y4 = k_y
+    kxa = (x1 * a1 + x2 * a2) + (x3 * a3 + x4 * a4)
+    kxb = (x1 * c1 + x2 * c2) + (x3 * c3 + x4 * c4)
+    kya = (y1 * a1 + y2 * a2) + (y3 * a3 + y4 * a4)
+    kyb = (y1 * c1 + y2 * c2) + (y3 * c3 + y4 * c4)
+    kx0 = (x1 * f1 + x2 * f2) + (x3 * f3 + x4 * f4)
+    ky0 = (y1 * f1 + y2 * f2) + (y3 * f3 + y4 * f4)
     a11 = 1.0 - kxa
     a22 = 1.0 - kyb
     det = a11 * a22 - kxb * kya
     S_x = (kx0 * a22 + kxb * ky0) / det
     S_y = (a11 * ky0 + kya * kx0) / det
-    F_N = tuple(f0 + a * S_x + c * S_y for f0, a, c in zip(F0, alpha, beta))
+    F_N = (f1 + a1 * S_x + c1 * S_y, f2 + a2 * S_x + c2 * S_y,
+           f3 + a3 * S_x + c3 * S_y, f4 + a4 * S_x + c4 * S_y)
     return F_N, S_x, S_y
 
 
@@ -107,20 +116,22 @@ def normal_forces(F0, alpha, beta, k_x, k_y):
 
 def body_dynamics(m, I_z, g, psi, v_x, v_y, omega, S_x, S_y, M_z):
     """(v_x_dot, v_y_dot, omega_dot) in m/s2, m/s2, rad/s2 (Eq. 6); gravity is (-g cos psi, -g sin psi)."""
-    return (S_x / m + v_y * omega - g * math.cos(psi),
-            S_y / m - v_x * omega - g * math.sin(psi),
+    return (S_x / m + v_y * omega - g * cos(psi),
+            S_y / m - v_x * omega - g * sin(psi),
             M_z / I_z)
 
 
 def wheel_dynamics(J_r, c_r, r, omega_r, u_r, F_x):
     """Wheel spin accelerations, rad/s2: J_r omega_ri_dot + c_r omega_ri = u_ri - r F_xi (Eq. 9)."""
-    return tuple((u - c_r * w - r * fx) / J_r for w, u, fx in zip(omega_r, u_r, F_x))
+    w1, w2, w3, w4 = omega_r
+    return ((u_r[0] - c_r * w1 - r * F_x[0]) / J_r, (u_r[1] - c_r * w2 - r * F_x[1]) / J_r,
+            (u_r[2] - c_r * w3 - r * F_x[2]) / J_r, (u_r[3] - c_r * w4 - r * F_x[3]) / J_r)
 
 
 def kinematics(psi, v_x, v_y, omega, yaw_sign):
     """(X_dot, Y_dot, psi_dot), m/s and rad/s (Eq. 5); psi_dot = yaw_sign * omega (-1 consistent)."""
-    c = math.cos(psi)
-    s = math.sin(psi)
+    c = cos(psi)
+    s = sin(psi)
     return v_x * c + v_y * s, -v_x * s + v_y * c, yaw_sign * omega
 
 
@@ -150,6 +161,7 @@ class Model:
     def __init__(self, parameters: Parameters | None = None, paper_signs: bool = False):
         p = parameters if parameters is not None else Parameters()
         self.parameters = p
+        self._constants = (p.r, p.b, p.l_f, p.l_r, p.k_s, p.mu_r, p.mu_s, p.m, p.I_z, p.g, p.J_r, p.c_r)
         self.paper_signs = bool(paper_signs)
         L = p.l_f + p.l_r
         # sigma: sign of the CoM acceleration in the load-transfer terms (a_xc = sigma a_x);
@@ -168,35 +180,40 @@ class Model:
 
     def load_terms(self, psi: float, F_a: float):
         """(F0, alpha, beta) of F_N = F0 + alpha S_x + beta S_y, Eqs. 1-4."""
+        front, _, rear, _ = self._axle_share
+        F0 = (F_a * front, F_a * front, F_a * rear, F_a * rear)
         if self.paper_signs:
             c, s = math.cos(psi), math.sin(psi)
-            F0 = tuple(F_a * share + gx * c + gy * s for share, gx, gy
-                       in zip(self._axle_share, self._gravity_x, self._gravity_y))
-        else:
-            F0 = tuple(F_a * share for share in self._axle_share)
+            F0 = tuple(f + gx * c + gy * s for f, gx, gy in zip(F0, self._gravity_x, self._gravity_y))
         return F0, self._alpha, self._beta
 
-    def evaluate(self, x: Sequence[float], u: Sequence[float]) -> Evaluation:
-        """State derivative and every published output at state ``x`` and input ``u``."""
-        p = self.parameters
-        _, _, psi, v_x, v_y, omega = x[:6]
-        omega_r = x[6:10]
-        s_x, s_y = wheel_slips(p.r, p.b, p.l_f, p.l_r, v_x, v_y, omega, omega_r)
-        k_x, k_y = friction_coefficients(p.k_s, p.mu_r, p.mu_s, s_x, s_y, self._lateral_sign)
+    def _forces(self, x, u):
+        r, b, l_f, l_r, k_s, mu_r, mu_s, m, I_z, g, J_r, c_r = self._constants
+        X, Y, psi, v_x, v_y, omega, w1, w2, w3, w4 = x
+        omega_r = (w1, w2, w3, w4)
+        s_x, s_y = wheel_slips(r, b, l_f, l_r, v_x, v_y, omega, omega_r)
+        k_x, k_y = friction_coefficients(k_s, mu_r, mu_s, s_x, s_y, self._lateral_sign)
         F0, alpha, beta = self.load_terms(psi, u[4])
         F_N, S_x, S_y = normal_forces(F0, alpha, beta, k_x, k_y)
-        F_x = tuple(k * f for k, f in zip(k_x, F_N))
-        F_y = tuple(k * f for k, f in zip(k_y, F_N))
-        M_z = yaw_moment(p.b, p.l_f, p.l_r, F_x, F_y)
-        v_x_dot, v_y_dot, omega_dot = body_dynamics(p.m, p.I_z, p.g, psi, v_x, v_y, omega, S_x, S_y, M_z)
-        wheels_dot = wheel_dynamics(p.J_r, p.c_r, p.r, omega_r, u[:4], F_x)
-        X_dot, Y_dot, psi_dot = kinematics(psi, v_x, v_y, omega, self._yaw_sign)
-        derivatives = [X_dot, Y_dot, psi_dot, v_x_dot, v_y_dot, omega_dot, *wheels_dot]
-        # Body-frame accelerations of the centre of mass (not the time derivatives of v_x, v_y).
-        a_x = v_x_dot - omega * v_y
-        a_y = v_y_dot + omega * v_x
-        return Evaluation(derivatives, s_x, s_y, F_N, F_x, F_y, a_x, a_y)
+        F_x = (k_x[0] * F_N[0], k_x[1] * F_N[1], k_x[2] * F_N[2], k_x[3] * F_N[3])
+        F_y = (k_y[0] * F_N[0], k_y[1] * F_N[1], k_y[2] * F_N[2], k_y[3] * F_N[3])
+        M_z = yaw_moment(b, l_f, l_r, F_x, F_y)
+        body = body_dynamics(m, I_z, g, psi, v_x, v_y, omega, S_x, S_y, M_z)
+        wheels = wheel_dynamics(J_r, c_r, r, omega_r, u, F_x)
+        pose = kinematics(psi, v_x, v_y, omega, self._yaw_sign)
+        return s_x, s_y, F_N, F_x, F_y, body, wheels, pose
 
     def derivatives(self, t: float, x: Sequence[float], u: Sequence[float]) -> list:
         """dx/dt at state ``x`` and input ``u`` (``t`` is unused: the model is autonomous)."""
-        return self.evaluate(x, u).derivatives
+        *_, body, wheels, pose = self._forces(x, u)
+        return [*pose, *body, *wheels]
+
+    def evaluate(self, x: Sequence[float], u: Sequence[float]) -> Evaluation:
+        """State derivative and every published output at state ``x`` and input ``u``."""
+        s_x, s_y, F_N, F_x, F_y, body, wheels, pose = self._forces(x, u)
+        v_x_dot, v_y_dot, omega_dot = body
+        omega = x[5]
+        # Body-frame accelerations of the centre of mass (not the time derivatives of v_x, v_y).
+        a_x = v_x_dot - omega * x[4]
+        a_y = v_y_dot + omega * x[3]
+        return Evaluation([*pose, *body, *wheels], s_x, s_y, F_N, F_x, F_y, a_x, a_y)
