@@ -16,8 +16,9 @@ def test_symmetric_torques_at_psi_zero_keep_the_lateral_motion_exactly_zero():
 def test_swapping_left_and_right_torques_mirrors_the_motion():
     left_strong = CASES[3]
     right_strong = Case(3, "mirrored", 0.0, (Segment(0.0, (0.5, 2.0, 0.5, 2.0)),), stop_time=5.0)
-    a = simulate_case(Case(3, "", 0.0, left_strong.segments, stop_time=5.0), interval=0.05)
-    b = simulate_case(right_strong, interval=0.05)
+    # At a tight tolerance, so that what remains is the solver's round-off, not its error.
+    a = simulate_case(Case(3, "", 0.0, left_strong.segments, stop_time=5.0), interval=0.05, rtol=1e-10)
+    b = simulate_case(right_strong, interval=0.05, rtol=1e-10)
     scale = np.abs(column(a, "Y")).max()
     assert scale > 0.1                              # it really turns
     for name, sign in (("X", 1), ("v_x", 1), ("Y", -1), ("psi", -1), ("omega", -1), ("v_y", -1)):
