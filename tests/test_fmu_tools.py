@@ -67,3 +67,13 @@ def test_libcosim_runs_the_same_fmu_with_the_same_results_as_fmpy():
     for name, value in zip(names, cosim):
         assert value == pytest.approx(fmpy_result[name][-1], abs=1e-9), name
     assert math.hypot(cosim[0], cosim[1]) > 0.5         # it really moved
+
+
+def test_two_project_fmus_run_one_after_the_other_in_one_process(tmp_path):
+    # fmpy deletes each unpacked folder after a run; the second FMU must not find the first
+    # one's (deleted) copy of wcr in sys.modules.
+    from wcr.fmu_build import NULL_FMU, build
+    null = build(NULL_FMU, tmp_path)
+    a = fmu_simulation.simulate(null, 0.5, 0.1)
+    b = fmu_simulation.simulate(robot_fmu(), 0.5, 0.1)
+    assert a["X"][-1] == 0.0 and b["X"][-1] < 0

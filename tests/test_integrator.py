@@ -90,3 +90,20 @@ def test_both_solvers_keep_the_contract(solver):
     reference = Integrator(Model(), CASES[3].initial_state(), rtol=1e-10, solver="radau")
     reference.advance(5.0, U3)
     assert max(abs(a - b) for a, b in zip(one.x[:3], reference.x[:3])) < 1e-5
+
+
+@pytest.mark.skipif("lsoda" not in SOLVERS_HERE, reason="needs SciPy's C LSODA")
+def test_python_evaluation_of_lsodas_interpolant_equals_lsodas_own():
+    it = Integrator(Model(), CASES[3].initial_state(), solver="lsoda")
+    worst = 0.0
+    for T in np.linspace(0.01, 3.0, 40):
+        it.advance(T, U3)
+        s = it._solver
+        o = s._ode
+        for t in np.linspace(s._t_prev, s.t, 4):
+            ours = s.interpolate(t)
+            o.t = s._t_prev
+            theirs = o.integrate(t).tolist()
+            o._y, o.t = np.array(s.y), s.t
+            worst = max(worst, max(abs(a - b) / (1 + abs(b)) for a, b in zip(ours, theirs)))
+    assert worst <= 1e-14

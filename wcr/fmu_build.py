@@ -35,15 +35,15 @@ FMUS = (
 NULL_FMU = FmuSpec("WallClimbingRobotNull", "wcr_null_slave.py", variables_module.ROBOT_VARIABLES)
 
 
-def private_package_name() -> str:
-    """The name under which an FMU carries its copy of wcr: unique to this code's content, so
-    FMUs built from the same code share it and nothing else (an installed wcr, another version)
-    can be confused with it in sys.modules."""
+def private_package_name(model_name: str = "WallClimbingRobot") -> str:
+    """The name under which an FMU carries its copy of wcr: unique to the FMU and to this code's
+    content, so nothing else (an installed wcr, another version, another FMU whose unpacked
+    folder a master has already deleted) can be confused with it in sys.modules."""
     digest = hashlib.sha256()
     for path in sorted(PACKAGE_DIR.rglob("*.py")):
         digest.update(path.relative_to(PACKAGE_DIR).as_posix().encode())
         digest.update(path.read_bytes())
-    return f"wcr_{__version__.replace('.', '_')}_{digest.hexdigest()[:10]}"
+    return f"wcr_{__version__.replace('.', '_')}_{digest.hexdigest()[:10]}_{model_name.lower()}"
 
 
 def is_current(fmu: Path) -> bool:
@@ -52,7 +52,7 @@ def is_current(fmu: Path) -> bool:
         return False
     try:
         with zipfile.ZipFile(fmu) as z:
-            return f"resources/{private_package_name()}/model.py" in z.namelist()
+            return f"resources/{private_package_name(Path(fmu).stem)}/model.py" in z.namelist()
     except zipfile.BadZipFile:
         return False
 
@@ -62,7 +62,7 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path = PROJECT_DIR / "fmu_s
 
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
-    private = private_package_name()
+    private = private_package_name(spec.model_name)
     with tempfile.TemporaryDirectory(prefix="wcr_fmu_") as tmp:
         staging = Path(tmp)
         script = (source_dir / spec.script).read_text()

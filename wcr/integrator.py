@@ -116,6 +116,8 @@ def from_modal(z: Sequence[float]) -> list:
 
 
 def _same_inputs(a: tuple, b: tuple) -> bool:
+    if a == b:
+        return True
     return all(abs(x - y) <= INPUT_NOISE * max(1.0, abs(x)) for x, y in zip(a, b))
 
 
@@ -243,7 +245,8 @@ class Integrator:
         if not math.isfinite(t_end) or t_end < self.t:
             raise InputError(f"cannot advance from t = {self.t:.9g} s to t = {t_end} s: "
                              "time must be finite and must not go backwards")
-        u = check_inputs(u)
+        if u != self.u:                 # the same inputs as the last step were checked then
+            u = check_inputs(u)
         if self._solver is None or not _same_inputs(u, self.u):
             if t_end == self.t:
                 self.u = u

@@ -131,6 +131,7 @@ class LsodaSolver:
         self.t = float(t0)
         self.y = list(z0)
         self._t_prev = self.t
+        self._nordsieck = None
 
     def _check(self):
         if not self._ode.successful():
@@ -149,19 +150,28 @@ class LsodaSolver:
         if not all(math.isfinite(v) for v in y):
             raise SolverFailure("non-finite state")
         self.t, self.y = float(o.t), y
-        o._integrator.call_args[1] = self._atol(y) * self._factor
+        integ = o._integrator
+        integ.call_args[1] = self._atol(y) * self._factor
+        self._nordsieck = None
 
     def interpolate(self, t):
+        """LSODA's own interpolant (its intdy), evaluated in Python: y(t) = sum_j yh_j s^j with
+        s = (t - tn)/h over the Nordsieck array (rwork[20:], order iwork[14], step rwork[11]).
+        A test checks it against LSODA's interpolation; it is cheaper than calling it."""
         if t == self.t:
             return list(self.y)
-        o = self._ode
-        o.t = self._t_prev               # LSODA refuses a tout behind the t it is handed
-        z = o.integrate(t).tolist()      # tout inside the last step: LSODA only interpolates
-        self._check()
-        # Leave the solver exactly as the step left it.
-        o._y = np.array(self.y)
-        o.t = self.t
-        return z
+        if self._nordsieck is None:
+            integ = self._ode._integrator
+            n = len(self.y)
+            nq = int(integ.iwork[14])
+            yh = integ.rwork[20:20 + (nq + 1) * n].tolist()
+            self._nordsieck = (float(integ.rwork[11]), [yh[j * n:(j + 1) * n] for j in range(nq, -1, -1)])
+        h, rows = self._nordsieck
+        s = (t - self.t) / h
+        y = rows[0]
+        for row in rows[1:]:
+            y = [a * s + b for a, b in zip(y, row)]
+        return y
 
     _ARRAYS = ("rwork", "iwork", "state_doubles", "state_ints")
 
@@ -180,6 +190,7 @@ class LsodaSolver:
         integ.istate = state["istate"]
         integ.success = 1
         self.t, self.y, self._t_prev = state["t"], list(state["y"]), state["t_prev"]
+        self._nordsieck = None
         self._ode._y = np.array(self.y)
         self._ode.t = self.t
 

@@ -1,0 +1,163 @@
+"""Benchmarks: the FMU against what a user would otherwise pick, in one process and one run.
+
+    python benchmarks/run.py [--repeat 5] [--quick] [--no-docs]
+
+For each of the paper's cases (20 s): the FMU through fmpy.simulate_fmu at 1, 10 and 100 ms
+communication steps; the wcr core alone at the same steps; idiomatic SciPy (solve_ivp Radau,
+rtol 1e-6, NumPy right-hand side); the paper's setting (solve_ivp RK45, rtol 1e-4); and the
+overhead floor (an FMU with the same variable table and no physics). Times are medians of
+--repeat runs; only ratios measured in this run are compared with the targets. Writes the table
+to docs/performance.md (between markers) and a plot to docs/performance.png, and exits 1 if a
+target is missed.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import fmpy  # noqa: E402
+
+from peers import solve_case  # noqa: E402
+from wcr.cases import CASES  # noqa: E402
+from wcr.fmu_build import NULL_FMU, build  # noqa: E402
+from wcr.fmu_simulation import case_input, ensure_robot_fmu  # noqa: E402
+from wcr.simulation import column, simulate_case  # noqa: E402
+from wcr.solvers import default_solver  # noqa: E402
+
+INTERVALS = (0.001, 0.01, 0.1)
+TARGETS = {  # name: (description, limit)
+    "fmu100_vs_scipy": ("FMU at 100 ms / idiomatic SciPy", 0.15),
+    "fmu10_vs_scipy": ("FMU at 10 ms / idiomatic SciPy", 0.4),
+    "fmu1_vs_floor": ("FMU at 1 ms / do-nothing FMU at 1 ms", 1.25),
+    "fmu100_vs_paper": ("FMU at 100 ms / paper's RK45 setting", 0.01),
+}
+
+
+def timed(fn, repeat):
+    times, result = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), result
+
+
+def pose_error(final, reference):
+    return max(abs(final[i] - reference[i]) for i in range(3))
+
+
+def run(repeat: int, quick: bool):
+    robot = str(ensure_robot_fmu())
+    null = str(build(NULL_FMU, Path(tempfile.mkdtemp(prefix="wcr_bench_"))))
+    rows = {}
+    for n, case in CASES.items():
+        ref = simulate_case(case, 0.5, rtol=1e-10)
+        reference = [column(ref, name)[-1] for name in ("X", "Y", "psi")]
+        inp = case_input(case)
+        start = {"psi_start": case.psi0}
+        row = rows[n] = {}
+        for h in INTERVALS:
+            t, r = timed(lambda: fmpy.simulate_fmu(robot, stop_time=20, output_interval=h, input=inp,
+                                                   start_values=start), repeat)
+            row[f"fmu_{h}"] = t
+            row[f"fmu_{h}_err"] = pose_error([r["X"][-1], r["Y"][-1], r["psi"][-1]], reference)
+            t, r = timed(lambda: simulate_case(case, h), repeat)
+            row[f"core_{h}"] = t
+            row[f"core_{h}_err"] = pose_error([column(r, k)[-1] for k in ("X", "Y", "psi")], reference)
+        t, _ = timed(lambda: fmpy.simulate_fmu(null, stop_time=20, output_interval=0.001, input=inp), repeat)
+        row["floor_0.001"] = t
+        t, (x, steps, _) = timed(lambda: solve_case(case, "Radau", 1e-6), repeat)
+        row["scipy"], row["scipy_err"], row["scipy_steps"] = t, pose_error(x, reference), steps
+        if not quick:
+            t, (x, steps, _) = timed(lambda: solve_case(case, "RK45", 1e-4), 1)
+            row["paper"], row["paper_err"], row["paper_steps"] = t, pose_error(x, reference), steps
+        print(f"case {n}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()), flush=True)
+    return rows
+
+
+def ratios(rows):
+    out = {}
+    for n, r in rows.items():
+        out[n] = {"fmu100_vs_scipy": r["fmu_0.1"] / r["scipy"], "fmu10_vs_scipy": r["fmu_0.01"] / r["scipy"],
+                  "fmu1_vs_floor": r["fmu_0.001"] / r["floor_0.001"]}
+        if "paper" in r:
+            out[n]["fmu100_vs_paper"] = r["fmu_0.1"] / r["paper"]
+    return out
+
+
+def table(rows, rat):
+    lines = [f"Solver: {default_solver()}. Times in seconds (median), pose error in m against rtol 1e-10.", "",
+             "| case | FMU 1 ms | FMU 10 ms | FMU 100 ms | core 1 ms | core 100 ms | do-nothing FMU 1 ms | SciPy Radau 1e-6 | paper RK45 1e-4 (steps) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for n, r in rows.items():
+        paper = f"{r['paper']:.2f} ({r['paper_steps']})" if "paper" in r else "-"
+        lines.append(f"| {n} | {r['fmu_0.001']:.3f} | {r['fmu_0.01']:.3f} | {r['fmu_0.1']:.3f} | {r['core_0.001']:.3f} | "
+                     f"{r['core_0.1']:.3f} | {r['floor_0.001']:.3f} | {r['scipy']:.3f} ({r['scipy_steps']} steps) | {paper} |")
+    lines += ["", "| case | FMU pose error 1 / 10 / 100 ms | SciPy Radau error | RK45 error |", "|---|---|---|---|"]
+    for n, r in rows.items():
+        lines.append(f"| {n} | {r['fmu_0.001_err']:.1e} / {r['fmu_0.01_err']:.1e} / {r['fmu_0.1_err']:.1e} | "
+                     f"{r['scipy_err']:.1e} | {r.get('paper_err', float('nan')):.1e} |")
+    lines += ["", "| ratio | target | " + " | ".join(f"case {n}" for n in rows) + " |",
+              "|---|---|" + "---|" * len(rows)]
+    for key, (label, limit) in TARGETS.items():
+        cells = []
+        for n in rows:
+            v = rat[n].get(key)
+            cells.append("-" if v is None else f"{v:.3f} {'ok' if v <= limit else 'MISSED'}")
+        lines.append(f"| {label} | <= {limit} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot(rows, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    labels = ["FMU 1 ms", "FMU 10 ms", "FMU 100 ms", "core 100 ms", "do-nothing 1 ms", "SciPy Radau", "RK45 1e-4"]
+    keys = ["fmu_0.001", "fmu_0.01", "fmu_0.1", "core_0.1", "floor_0.001", "scipy", "paper"]
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    width = 0.25
+    for i, (n, r) in enumerate(rows.items()):
+        vals = [r.get(k, float("nan")) for k in keys]
+        ax.bar([j + i * width for j in range(len(keys))], vals, width, label=f"case {n}")
+    ax.set_xticks([j + width for j in range(len(keys))], labels, rotation=20)
+    ax.set_yscale("log")
+    ax.set_ylabel("wall time for 20 s simulated [s]")
+    ax.legend()
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="skip the (slow) RK45 runs")
+    parser.add_argument("--no-docs", action="store_true", help="do not rewrite docs/performance.md")
+    args = parser.parse_args(argv)
+    rows = run(args.repeat, args.quick)
+    rat = ratios(rows)
+    text = table(rows, rat)
+    print(text)
+    if not args.no_docs:
+        doc = ROOT / "docs" / "performance.md"
+        content = doc.read_text()
+        begin, end = "<!-- benchmark:begin -->\n", "\n<!-- benchmark:end -->"
+        i, j = content.index(begin) + len(begin), content.index(end)
+        doc.write_text(content[:i] + text + content[j:])
+        plot(rows, ROOT / "docs" / "performance.png")
+    missed = [(n, k) for n in rat for k, v in rat[n].items() if v > TARGETS[k][1]]
+    for n, k in missed:
+        print(f"target missed on case {n}: {TARGETS[k][0]} = {rat[n][k]:.3f} > {TARGETS[k][1]}")
+    return 1 if missed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
