@@ -149,5 +149,63 @@ def restore_after_refusal():
     return out
 
 
+
+
+def _rss_mb():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 / 2 ** 20
+
+
+def long_run():
+    """Simulated time (s) from argv[2]: 10 ms steps, torques from a controller-like periodic law."""
+    duration = float(sys.argv[2])
+    s = OpenSlave(start_values={"psi_start": 0.3})
+    steps = int(round(duration / 0.01))
+    rss = []
+    finite = True
+    for k in range(steps):
+        t = k * 0.01
+        # a slow sinusoidal speed demand with a heading correction, sampled every step
+        u = 0.45 + 0.2 * math.sin(2 * math.pi * t / 20.0)
+        d = 0.05 * math.sin(2 * math.pi * t / 60.0)
+        for name, value in zip(("u_r1", "u_r2", "u_r3", "u_r4"), (u + d, u - d, u + d, u - d)):
+            s.set(name, value)
+        s.fmu.doStep(t, 0.01)
+        s.time = t + 0.01
+        if k % max(1, steps // 20) == 0:
+            values = s.get("X", "Y", "psi", "v_x", "F_N1", "F_N2", "F_N3", "F_N4")
+            finite = finite and all(math.isfinite(v) for v in values)
+            rss.append(_rss_mb())
+    values = s.get("X", "Y", "psi", "v_x")
+    s.close()
+    return {"finite": finite and all(math.isfinite(v) for v in values), "rss": rss,
+            "t": s.time, "X": values[0]}
+
+
+def cycles():
+    n = int(sys.argv[2])
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmu_helpers import robot_fmu
+    md = read_model_description(str(robot_fmu()))
+    folder = extract(str(robot_fmu()))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    rss = []
+    for k in range(n):
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName=f"robot{k}")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.doStep(0.0, 0.05)
+        fmu.getReal([vr["X"], vr["F_N1"]])
+        fmu.terminate()
+        fmu.freeInstance()
+        if k % max(1, n // 10) == 0:
+            rss.append(_rss_mb())
+    return {"rss": rss}
+
+
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]]()))

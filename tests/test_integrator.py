@@ -45,12 +45,12 @@ def test_restored_state_works_in_a_fresh_integrator():
 def test_last_digit_noise_on_an_input_does_not_restart_the_solver():
     it = Integrator(Model(), CASES[3].initial_state())
     it.advance(1.0, U3)
-    solver = it._solver
+    assert it.restarts == 1
     noisy = tuple(v * (1 + 2e-16) for v in U3)
     it.advance(1.1, noisy)
-    assert it._solver is solver
+    assert it.restarts == 1
     it.advance(1.2, (2.0, 0.6, 2.0, 0.5, 51.5))     # a real change does restart
-    assert it._solver is not solver
+    assert it.restarts == 2
 
 
 def test_going_back_in_time_is_refused_and_changes_nothing():

@@ -57,9 +57,22 @@ def is_current(fmu: Path) -> bool:
         return False
 
 
-def build(spec: FmuSpec, dest_dir: Path, source_dir: Path = PROJECT_DIR / "fmu_src") -> Path:
-    from pythonfmu.builder import FmuBuilder
+def _pythonfmu_build(script: Path, dest: Path, project_dir: Path) -> None:
+    """Run pythonfmu's builder in a child process. In a process that has loaded one of these FMUs,
+    'pythonfmu' may be the FMU's embedded copy (which has no binaries to pack), so the build never
+    runs in the caller's interpreter state."""
+    import subprocess
+    import sys
+    code = ("import sys; from pythonfmu.builder import FmuBuilder; "
+            "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=[sys.argv[3]], "
+            "canGetAndSetFMUstate=True, canSerializeFMUstate=True)")
+    done = subprocess.run([sys.executable, "-c", code, str(script), str(dest), str(project_dir)],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"pythonfmu could not build {dest.name}:\n{done.stderr[-3000:]}")
 
+
+def build(spec: FmuSpec, dest_dir: Path, source_dir: Path = PROJECT_DIR / "fmu_src") -> Path:
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     private = private_package_name(spec.model_name)
@@ -71,11 +84,10 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path = PROJECT_DIR / "fmu_s
         (staging / spec.script).write_text(script.replace('CORE = "wcr"', f'CORE = "{private}"'))
         shutil.copytree(PACKAGE_DIR, staging / private,
                         ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-        fmu = FmuBuilder.build_FMU(staging / spec.script, dest=dest_dir / f"{spec.model_name}.fmu",
-                                   project_files=[staging / private],
-                                   canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    complete_model_description(Path(fmu), spec)
-    return Path(fmu)
+        fmu = dest_dir / f"{spec.model_name}.fmu"
+        _pythonfmu_build(staging / spec.script, fmu, staging / private)
+    complete_model_description(fmu, spec)
+    return fmu
 
 
 def complete_model_description(fmu: Path, spec: FmuSpec) -> None:

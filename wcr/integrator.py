@@ -5,10 +5,10 @@ the state at the end of an interval is read from the solver's interpolant, so th
 not depend on how a run is cut into intervals (20 s in one call and 20,000 calls of 1 ms take the
 same internal steps). A change of input restarts the solver at the interval's start.
 
-The solver (solvers.py) is LSODA where SciPy's LSODA is re-entrant (SciPy >= 1.17), Radau IIA
-otherwise; WCR_SOLVER=radau|lsoda overrides. Measured on the paper's three cases (20 s, rtol 1e-6,
-against rtol 1e-10): LSODA 0.04-0.06 s per case, pose error <= 3e-6 m; Radau 0.10-0.15 s, pose
-error <= 7e-7 m; BDF was also tried (0.10 s, 1.1e-5 m on Case 3). The slip modes are stiff (time
+The solver (solvers.py) is Radau IIA by default, LSODA on request (faster, but SciPy 1.17's LSODA
+leaks at every restart). Measured on the paper's three cases (20 s, rtol 1e-6, against rtol
+1e-10): Radau 0.10-0.15 s per case, pose error <= 7e-7 m; LSODA 0.04-0.06 s, <= 5e-6 m; BDF was
+also tried (0.10 s, 1.1e-5 m on Case 3). The slip modes are stiff (time
 constants 70-370 us), so explicit methods are stability-bound (40,000-90,000 steps per case).
 """
 from __future__ import annotations
@@ -142,6 +142,7 @@ class Integrator:
         self.rtol = rtol
         self._solver = None
         self.steps = 0                  # solver steps taken, for diagnostics and benchmarks
+        self.restarts = 0               # solver (re)starts: the first, then one per input change
 
     @property
     def rtol(self) -> float:
@@ -158,12 +159,18 @@ class Integrator:
     # --- the solver ---------------------------------------------------------------------
 
     def _start(self, u: tuple) -> None:
+        """(Re)start the solver at (t, x) with inputs u: a warm restart where the solver has one."""
+        self.u = u
+        self.restarts += 1
+        if self._solver is not None and hasattr(self._solver, "restart"):
+            self._solver.restart(self.t, to_modal(self.x))
+            return
         model = self.model
+        integrator = self
 
         def f(z):
-            return to_modal(model.evaluate(from_modal(z), u).derivatives)
+            return to_modal(model.derivatives(0.0, from_modal(z), integrator.u))
 
-        self.u = u
         self._solver = SOLVERS[self.solver_name](f, self.t, to_modal(self.x), self.rtol, self._atol)
 
     def _atol(self, z) -> np.ndarray:

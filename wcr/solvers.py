@@ -1,13 +1,17 @@
 """The two stiff solvers the integrator can use, behind one small interface.
 
-* ``LsodaSolver``: SciPy's LSODA (automatic switching between Adams and BDF). Used when SciPy's
-  LSODA is its re-entrant C implementation (SciPy >= 1.17), whose whole state lives in NumPy
-  arrays that can be copied, so it can be saved, restored and run in many instances at once.
-* ``RadauSolver``: SciPy's Radau IIA (order 5), pure Python and NumPy; used with older SciPy,
-  whose Fortran LSODA keeps its state in global common blocks.
+* ``RadauSolver`` (the default): SciPy's Radau IIA (order 5), pure Python and NumPy. A change
+  of inputs is a warm restart (it is a one-step method).
+* ``LsodaSolver`` (``WCR_SOLVER=lsoda`` or ``solver="lsoda"``): SciPy's LSODA, available where
+  it is the re-entrant C implementation (SciPy >= 1.17), whose whole state lives in NumPy arrays
+  that can be copied. Two to three times faster while inputs stay constant, but every restart
+  (each change of inputs) leaks about 2 KB inside SciPy 1.17's LSODA (measured: 2 MB per 1,000
+  changes; 0.75 KB per restart on a two-state problem), which a long closed-loop run cannot
+  afford; hence not the default.
 
 Measured on the paper's three cases (20 s, 0.1 s output, against rtol 1e-10; see
-docs/performance.md): LSODA 0.02-0.04 s per case, Radau 0.14-0.15 s; both within 1e-5 m.
+docs/performance.md): Radau 0.10-0.15 s per case, pose error <= 7e-7 m; LSODA 0.04-0.06 s,
+<= 5e-6 m.
 
 Both work on lists of floats (the modal coordinates of integrator.py) and expose: ``t`` and
 ``y`` (the last step point), ``step()`` (one step; SolverFailure if it cannot), ``interpolate(t)``
@@ -45,9 +49,7 @@ def lsoda_is_reentrant() -> bool:
 
 def default_solver() -> str:
     choice = os.environ.get("WCR_SOLVER", "").lower()
-    if choice in ("radau", "lsoda"):
-        return choice
-    return "lsoda" if lsoda_is_reentrant() else "radau"
+    return choice if choice in ("radau", "lsoda") else "radau"
 
 
 class RadauSolver:
@@ -78,6 +80,24 @@ class RadauSolver:
         self._interpolant = None
         self.t = float(t0)
         self.y = list(z0)
+
+    def restart(self, t0, z0):
+        """Go on from (t0, z0) with a changed right-hand side (new inputs), keeping the step size
+        and Jacobian as first guesses: Radau is a one-step method, so nothing else carries over.
+        Much cheaper than a new solver when inputs change every communication step."""
+        s = self._s
+        s.t = float(t0)
+        s.y = np.array(z0, dtype=float)
+        s.f = s.fun(s.t, s.y)
+        s.t_old = None
+        s.sol = None
+        s.h_abs_old = None
+        s.error_norm_old = None
+        s.LU_real = s.LU_complex = None
+        s.current_jac = False
+        s.atol = self._atol(z0)
+        self._interpolant = None
+        self.t, self.y = float(t0), list(z0)
 
     def step(self):
         s = self._s
