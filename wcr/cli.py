@@ -50,6 +50,20 @@ def _simulate(args):
     return code
 
 
+def _sweep(args):
+    import time as _time
+
+    from .sweep import figure, run_study, write_results
+    t0 = _time.perf_counter()
+    rows = run_study(args.study, args.samples, args.workers, args.scheduler, iterations=args.iterations)
+    out = Path(args.out)
+    csv_path = write_results(rows, out)
+    png = figure(args.study, rows, out)
+    failed = sum(1 for r in rows if str(r.get("outcome", "")).startswith("error"))
+    print(f"{len(rows)} samples in {_time.perf_counter() - t0:.1f} s ({failed} errors): {csv_path}, {png}")
+    return 1 if failed else 0
+
+
 def _host_env(args):
     from .host_env import shell_lines
     print(shell_lines())
@@ -79,6 +93,15 @@ def main(argv=None):
     p.add_argument("--start-values", nargs="+", help="name value pairs")
     p.add_argument("--output", help="result CSV")
     p.set_defaults(run=_simulate)
+
+    p = sub.add_parser("sweep", help="a parameter study on Dask (holding-envelope, monte-carlo)")
+    p.add_argument("study", choices=["holding-envelope", "monte-carlo"])
+    p.add_argument("--samples", type=int, default=40)
+    p.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:8786)")
+    p.add_argument("--iterations", type=int, default=12, help="bisection steps per search")
+    p.add_argument("--out", default="sweep")
+    p.set_defaults(run=_sweep)
 
     p = sub.add_parser("host-env", help="environment a C/C++ FMI host needs for these FMUs")
     p.set_defaults(run=_host_env)

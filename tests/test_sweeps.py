@@ -1,0 +1,35 @@
+"""Sweeps on Dask: results independent of the number of workers; failures are outcomes."""
+import math
+
+import pytest
+
+from wcr.sweep import feed_forward_torques, run_study
+from wcr.parameters import Parameters
+
+from fmu_helpers import robot_fmu
+
+
+def test_a_small_sweep_gives_identical_results_on_one_and_two_workers():
+    robot_fmu()
+    one = run_study("holding-envelope", 8, workers=1, iterations=6, progress=None)
+    two = run_study("holding-envelope", 8, workers=2, iterations=6, progress=None)
+    assert one == two
+    assert len(one) == 8 and all(r["outcome"] == "ok" for r in one)
+    # sideways, holding is limited by the lateral creep (closed form: F_a = pi m g / (2 mu_s atan(k_s v)))
+    p = Parameters()
+    sideways = next(r for r in one if abs(r["psi"] - math.pi / 2) < 1e-12 and r["payload"] == 0.0)
+    creep_limit = math.pi * p.m * p.g / (2 * p.mu_s * math.atan(p.k_s * 0.005))
+    assert sideways["limit_hold"] == "slides"
+    assert creep_limit <= sideways["F_a_hold"] <= creep_limit + 600 / 2 ** 6
+
+
+def test_a_run_that_lifts_off_is_recorded_as_such_not_a_crash():
+    rows = run_study("monte-carlo", 4, workers=2, overrides={"H": 0.5}, progress=None)
+    assert [r["outcome"] for r in rows] == ["lift-off"] * 4
+    assert all("lifted off" in r["message"] and r["t_end"] < 0.5 for r in rows)
+
+
+def test_feed_forward_refuses_a_load_friction_cannot_carry():
+    p = Parameters()
+    assert feed_forward_torques(p, 1.75, 0.0, 51.5, 0.0) is not None
+    assert feed_forward_torques(p, 1.75, 0.0, 20.0, 0.0) is None      # mu_r F_a < m g
