@@ -71,30 +71,26 @@ def test_two_instances_with_different_parameters_stay_independent():
 
 def test_a_restored_fmu_state_reproduces_the_continuation_exactly():
     s = OpenSlave(start_values={"u_r1": 2.0, "u_r2": 0.5, "u_r3": 2.0, "u_r4": 0.5})
+
+    def continuation(t_saved):
+        s.time = t_saved
+        out = []
+        for _ in range(30):
+            s.step(0.05)
+            out.append(s.get("X", "Y", "psi", "F_N1"))
+        return out
+
     try:
         for _ in range(50):
             s.step(0.02)
         state = s.fmu.getFMUstate()
         serialized = s.fmu.serializeFMUstate(state)
         t_saved = s.time
-        first = []
-        for _ in range(30):
-            s.step(0.05)
-            first.append(s.get("X", "Y", "psi", "F_N1"))
+        first = continuation(t_saved)
         s.fmu.setFMUstate(state)
-        s.time = t_saved
-        again = []
-        for _ in range(30):
-            s.step(0.05)
-            again.append(s.get("X", "Y", "psi", "F_N1"))
-        assert again == first
+        assert continuation(t_saved) == first
         s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(serialized))
-        s.time = t_saved
-        from_bytes = []
-        for _ in range(30):
-            s.step(0.05)
-            from_bytes.append(s.get("X", "Y", "psi", "F_N1"))
-        assert from_bytes == first
+        assert continuation(t_saved) == first
         s.fmu.freeFMUstate(state)
     finally:
         s.close()
