@@ -30,6 +30,9 @@ class FmuSpec:
 
 FMUS = (
     FmuSpec("WallClimbingRobot", "wcr_robot_slave.py", variables_module.ROBOT_VARIABLES),
+    FmuSpec("MotionController", "wcr_motion_slave.py", variables_module.MOTION_VARIABLES, 90.0),
+    FmuSpec("WaypointGuide", "wcr_guide_slave.py", variables_module.GUIDE_VARIABLES, 90.0),
+    FmuSpec("AdhesionController", "wcr_adhesion_slave.py", variables_module.ADHESION_VARIABLES, 90.0),
 )
 #: Built by the benchmarks, not shipped: the robot's interface with no physics.
 NULL_FMU = FmuSpec("WallClimbingRobotNull", "wcr_null_slave.py", variables_module.ROBOT_VARIABLES)

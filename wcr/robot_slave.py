@@ -37,8 +37,8 @@ class RobotSlave(TableSlave):
     def initialize(self):
         parameters = Parameters(**{p.name: getattr(self, p.name) for p in PARAMETERS})
         rtol = self.rtol
-        if "rtol" not in self._explicit and self.tolerance is not None and self.tolerance > 0:
-            rtol = float(self.tolerance)
+        if "rtol" not in self._explicit and self._master_tolerance is not None and self._master_tolerance > 0:
+            rtol = float(self._master_tolerance)
         self.integrator = Integrator(Model(parameters, bool(self.paper_signs)),
                                      [getattr(self, name) for name in _STARTS], self.time, rtol)
         self.rtol = self.integrator.rtol

@@ -129,14 +129,14 @@ class TableSlave(Fmi2Slave):
         self._initialized = False
         self._pending = None            # a refusal outside doStep, reported by the next doStep
         self._explicit = set()          # names the master set before initialisation
-        self.tolerance = None           # from fmi2SetupExperiment, if given
+        self._master_tolerance = None   # from fmi2SetupExperiment, if given
         self.time = 0.0
 
     # --- initialisation -------------------------------------------------------------------
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.time = float(start_time)
-        self.tolerance = tolerance
+        self._master_tolerance = tolerance
 
     def exit_initialization_mode(self):
         try:
@@ -233,7 +233,7 @@ class TableSlave(Fmi2Slave):
             values = {v.name: getattr(self, v.name) for v in self.variables}
             return {"format": "wcr-fmu-state-1", "values": values, "time": self.time,
                     "initialized": self._initialized, "explicit": set(self._explicit),
-                    "tolerance": self.tolerance, "core": self.get_core_state()}
+                    "tolerance": self._master_tolerance, "core": self.get_core_state()}
         except Exception as exc:
             self._refuse(f"getFMUstate failed: {exc}", pending=True)
             return None
@@ -247,7 +247,7 @@ class TableSlave(Fmi2Slave):
             self.time = state["time"]
             self._initialized = state["initialized"]
             self._explicit = set(state["explicit"])
-            self.tolerance = state["tolerance"]
+            self._master_tolerance = state["tolerance"]
             self.set_core_state(state["core"])
             self._pending = None
         except Exception as exc:

@@ -26,6 +26,9 @@ UNITS = {
     "N.m": {"kg": 1, "m": 2, "s": -2},
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
     "s/m": {"s": 1, "m": -1},
+    "N.m.s/m": {"kg": 1, "m": 1, "s": -1},
+    "N.m/m": {"kg": 1, "m": 1, "s": -2},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
 }
 
 
@@ -106,3 +109,87 @@ def markdown_table(variables=ROBOT_VARIABLES) -> str:
                                             if isinstance(v.start, float) else repr(v.start))
         lines.append(f"| `{v.name}` | {v.causality} | {v.type} | {v.unit or ''} | {start} | {v.description} |")
     return "\n".join(lines)
+
+
+# --- controller FMUs ------------------------------------------------------------------------
+
+def _message():
+    return Variable("message", "String", "output", "discrete",
+                    "Why the last call was refused (empty while all is well)", start="", initial="exact")
+
+
+def _params(obj, rows):
+    """Parameter rows whose defaults come from a controller dataclass instance."""
+    return [Variable(name, "Real", "parameter", "fixed", description, unit, float(getattr(obj, name)))
+            for name, unit, description in rows]
+
+
+def motion_variables() -> tuple:
+    from .controllers import MotionController
+    c = MotionController()
+    inputs = [("v_cmd", "m/s", "Commanded forward speed"), ("psi_cmd", "rad", "Commanded heading (clockwise, 0 = up)"),
+              ("v_x", "m/s", "Measured forward speed (robot output v_x)"),
+              ("psi", "rad", "Measured heading (robot output psi)"),
+              ("omega", "rad/s", "Measured yaw rate, counter-clockwise (robot output omega)")]
+    rows = [Variable(n, "Real", "input", "continuous", d, u, 0.0) for n, u, d in inputs]
+    names = [n for n, *_ in inputs]
+    rows += [Variable(f"u_r{i}", "Real", "output", "continuous", f"Torque for wheel {i} ({w})", "N.m",
+                      initial="calculated", depends_on=tuple(names) + ("mass",))
+             for i, w in enumerate(WHEELS, start=1)]
+    rows.append(_message())
+    rows += _params(c, [("k_v", "N.m.s/m", "Speed proportional gain, per wheel"),
+                        ("k_i", "N.m/m", "Speed integral gain, per wheel"),
+                        ("k_psi", "N.m/rad", "Heading proportional gain"),
+                        ("k_omega", "N.m.s/rad", "Heading damping gain"),
+                        ("u_max", "N.m", "Torque limit per wheel"),
+                        ("mass", "kg", "Robot mass used by the gravity feed-forward")])
+    return tuple(rows)
+
+
+def guide_variables() -> tuple:
+    from .controllers import WaypointGuide
+    g = WaypointGuide(waypoints=[(0.0, 0.0, 0.0)])
+    inputs = [("X", "m", "Measured position up the wall (robot output X)"),
+              ("Y", "m", "Measured position across the wall (robot output Y)"),
+              ("psi", "rad", "Measured heading (robot output psi)")]
+    rows = [Variable(n, "Real", "input", "continuous", d, u, 0.0) for n, u, d in inputs]
+    deps = tuple(n for n, *_ in inputs) + ("waypoints",)
+    rows += [Variable("v_cmd", "Real", "output", "continuous", "Commanded forward speed", "m/s",
+                      initial="calculated", depends_on=deps),
+             Variable("psi_cmd", "Real", "output", "continuous", "Commanded heading", "rad",
+                      initial="calculated", depends_on=deps),
+             Variable("waypoint", "Integer", "output", "discrete", "Waypoint being approached or held (1-based)",
+                      initial="calculated", depends_on=deps),
+             Variable("holding", "Boolean", "output", "discrete", "Holding station at the waypoint",
+                      initial="calculated", depends_on=deps),
+             Variable("done", "Boolean", "output", "discrete", "The mission is complete (last hold finished)",
+                      initial="calculated", depends_on=deps),
+             _message(),
+             Variable("waypoints", "String", "parameter", "fixed",
+                      "Waypoints 'X,Y,hold; X,Y,hold; ...' in m, m, s (FMI 2 has no arrays)",
+                      start="1.0,0.0,0; 1.0,-1.0,5; 0.2,-1.0,3")]
+    rows += _params(g, [("v_max", "m/s", "Largest commanded speed"),
+                        ("slow_radius", "m", "Distance within which the speed is reduced"),
+                        ("tolerance", "m", "Distance at which a waypoint counts as reached"),
+                        ("turn_first", "rad", "Heading error above which the robot turns before driving")])
+    return tuple(rows)
+
+
+def adhesion_variables() -> tuple:
+    from .controllers import AdhesionController
+    a = AdhesionController()
+    rows = [Variable(f"F_N{i}", "Real", "input", "continuous", f"Measured normal force on wheel {i} ({w})", "N", 12.875)
+            for i, w in enumerate(WHEELS, start=1)]
+    rows.append(Variable("F_a", "Real", "output", "continuous", "Thrust (adhesion force) command after the lag", "N",
+                         initial="calculated", depends_on=("F_a_start",)))
+    rows.append(_message())
+    rows += _params(a, [("margin", "N", "Smallest normal force to keep"),
+                        ("F_a_min", "N", "Lower thrust limit"), ("F_a_max", "N", "Upper thrust limit"),
+                        ("tau", "s", "Time constant of the thrust lag")])
+    rows.append(Variable("F_a_start", "Real", "parameter", "fixed", "Thrust at the start", "N", a.F_a))
+    return tuple(rows)
+
+
+MOTION_VARIABLES = motion_variables()
+GUIDE_VARIABLES = guide_variables()
+ADHESION_VARIABLES = adhesion_variables()

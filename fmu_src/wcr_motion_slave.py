@@ -1,0 +1,11 @@
+"""pythonfmu slave script of MotionController.fmu: glue only, the behaviour lives in wcr."""
+import importlib
+
+CORE = "wcr"
+
+_slaves = importlib.import_module(CORE + ".controller_slaves")
+
+
+class MotionController(_slaves.MotionSlave):
+    author = "wcr developers"
+    license = "MIT"
