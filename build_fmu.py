@@ -18,6 +18,8 @@ def main(argv=None):
         t0 = time.perf_counter()
         fmu = build(spec, Path(args.out))
         print(f"built {fmu} ({fmu.stat().st_size / 1024:.0f} KiB, {time.perf_counter() - t0:.1f} s)")
+    from wcr import mission
+    print(f"wrote {mission.write(build_dir=Path(args.out))} (the closed loop as SSP 1.0)")
 
 
 if __name__ == "__main__":

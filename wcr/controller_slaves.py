@@ -29,12 +29,12 @@ class MotionSlave(TableSlave):
     description = "Speed and heading controller for WallClimbingRobot (wcr)"
 
     def initialize(self):
-        _positive(self, ("u_max", "mass"))
+        _positive(self, ("u_max", "turn_max", "mass"))
         for name in ("k_v", "k_i", "k_psi", "k_omega"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise Refusal(f"{name} = {getattr(self, name)}: gains must be finite and not negative")
         self.controller = MotionController(self.k_v, self.k_i, self.k_psi, self.k_omega, self.u_max,
-                                           self.mass, Parameters())
+                                           self.turn_max, self.mass, Parameters())
         self._output(self.controller.step(0.0, self.v_cmd, self.psi_cmd, self.v_x, self.psi, self.omega))
 
     def _output(self, u):
@@ -91,6 +91,13 @@ class GuideSlave(TableSlave):
 class AdhesionSlave(TableSlave):
     variables = ADHESION_VARIABLES
     description = "Adhesion (thrust) controller for WallClimbingRobot (wcr)"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.initial_outputs()
+
+    def initial_outputs(self):
+        self.F_a = self.F_a_start
 
     def initialize(self):
         _positive(self, ("margin", "F_a_min", "F_a_max", "tau", "F_a_start"))

@@ -34,6 +34,8 @@ class MotionController:
     k_psi: float = 0.8        # N m per rad, heading proportional gain
     k_omega: float = 0.15     # N m per (rad/s), heading damping
     u_max: float = 2.0        # N m, torque limit per wheel
+    turn_max: float = 1.3     # N m, limit of the differential (turning) torque: turning harder
+    #                           uses up the friction that holds the robot against gravity
     mass: float = Parameters().m
     p: Parameters = field(default_factory=Parameters)
     integral: float = 0.0     # N m, the integral part of the common torque
@@ -47,6 +49,7 @@ class MotionController:
         error = v_cmd - v_x
         common = self.feed_forward(v_cmd, psi) + self.k_v * error + self.integral
         turn = self.k_psi * wrap(psi_cmd - psi) + self.k_omega * omega
+        turn = max(-self.turn_max, min(self.turn_max, turn))
         room = max(0.0, self.u_max - abs(turn))
         # Anti-windup: integrate only while the common torque is not pinned at its limit, or
         # when the error would bring it back.
@@ -84,7 +87,7 @@ class WaypointGuide:
     waypoints: list
     v_max: float = 0.08       # m/s
     slow_radius: float = 0.15  # m
-    tolerance: float = 0.01   # m
+    tolerance: float = 0.005  # m
     turn_first: float = 0.35  # rad: above this heading error, turn before driving
     index: int = 0            # 0-based waypoint being approached or held
     held: float = 0.0         # s held at the current waypoint

@@ -16,6 +16,7 @@ from ._version import __version__
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 PROJECT_DIR = PACKAGE_DIR.parent
+BUILD_DIR = PROJECT_DIR / "build"
 
 
 @dataclass(frozen=True)

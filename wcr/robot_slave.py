@@ -2,8 +2,10 @@
 stepped by doStep, every published output refreshed at the end of each step."""
 from __future__ import annotations
 
+import math
+
 from ._version import __version__
-from .integrator import Integrator, check_inputs
+from .integrator import Integrator
 from .model import OUTPUT_NAMES, Model
 from .parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES
 from .slave import TableSlave
@@ -42,7 +44,9 @@ class RobotSlave(TableSlave):
         self.integrator = Integrator(Model(parameters, bool(self.paper_signs)),
                                      [getattr(self, name) for name in _STARTS], self.time, rtol)
         self.rtol = self.integrator.rtol
-        self._inputs_held = check_inputs(self._inputs())
+        # Inputs are judged at each doStep: during initialisation a master may not have set them
+        # yet (libcosim initialises connections from outputs that are still 0).
+        self._inputs_held = tuple(v if math.isfinite(v) else 0.0 for v in self._inputs())
         self._publish()
 
     def step(self, t, h):

@@ -172,6 +172,10 @@ class TableSlave(Fmi2Slave):
             setattr(self, name, kind(value))
             if not self._initialized:
                 self._explicit.add(name)
+                try:
+                    self.initial_outputs()
+                except Exception:
+                    pass              # judged at exitInitializationMode, not here
 
     def get_real(self, vrs):
         return self._get(vrs, float)
@@ -272,6 +276,10 @@ class TableSlave(Fmi2Slave):
 
     def initialize(self):
         pass
+
+    def initial_outputs(self):
+        """Refresh calculated outputs while the master sets values in initialisation mode
+        (masters such as libcosim read them to initialise their connections)."""
 
     def step(self, t, h):
         raise NotImplementedError

@@ -142,6 +142,7 @@ def motion_variables() -> tuple:
                         ("k_psi", "N.m/rad", "Heading proportional gain"),
                         ("k_omega", "N.m.s/rad", "Heading damping gain"),
                         ("u_max", "N.m", "Torque limit per wheel"),
+                        ("turn_max", "N.m", "Limit of the differential (turning) torque"),
                         ("mass", "kg", "Robot mass used by the gravity feed-forward")])
     return tuple(rows)
 
