@@ -64,6 +64,27 @@ def _sweep(args):
     return 1 if failed else 0
 
 
+def _cosim(args):
+    import numpy as np
+
+    from .cosim import CosimError, simulate
+    from .mission import RECORD
+    record = args.record.split(",") if args.record else list(RECORD)
+    try:
+        result = simulate(Path(args.ssp), args.stop_time, args.step, args.algorithm, record)
+        code = 0
+    except CosimError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        if exc.result is None:
+            return 2
+        result, code = exc.result, 2
+    if args.output:
+        np.savetxt(args.output, np.column_stack([result[n] for n in result.dtype.names]), delimiter=",",
+                   header=",".join(result.dtype.names), comments="")
+    print(f"t = {result['time'][-1]:g} s; " + ", ".join(f"{n} = {result[n][-1]:.6g}" for n in result.dtype.names[1:4]))
+    return code
+
+
 def _host_env(args):
     from .host_env import shell_lines
     print(shell_lines())
@@ -102,6 +123,15 @@ def main(argv=None):
     p.add_argument("--iterations", type=int, default=12, help="bisection steps per search")
     p.add_argument("--out", default="sweep")
     p.set_defaults(run=_sweep)
+
+    p = sub.add_parser("cosim", help="run an SSP system of FMUs with the project's master")
+    p.add_argument("ssp")
+    p.add_argument("--stop-time", type=float, default=90.0)
+    p.add_argument("--step", type=float, default=0.01)
+    p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
+    p.add_argument("--record", help="comma-separated component.variable names (default: the mission's)")
+    p.add_argument("--output", help="result CSV")
+    p.set_defaults(run=_cosim)
 
     p = sub.add_parser("host-env", help="environment a C/C++ FMI host needs for these FMUs")
     p.set_defaults(run=_host_env)

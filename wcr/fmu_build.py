@@ -154,3 +154,12 @@ def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
         for name, data in members.items():
             z.writestr(name, data)
+
+
+def ensure_all(build_dir: Path = BUILD_DIR) -> list:
+    """Every FMU of the project in ``build_dir``, (re)built where missing or stale."""
+    out = []
+    for spec in FMUS:
+        fmu = Path(build_dir) / f"{spec.model_name}.fmu"
+        out.append(fmu if is_current(fmu) else build(spec, Path(build_dir)))
+    return out

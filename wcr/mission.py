@@ -41,6 +41,9 @@ def components(build_dir: Path = BUILD_DIR):
 
 
 def write(path: Path = SSP_PATH, build_dir: Path = BUILD_DIR) -> Path:
+    """Write the SSP archive, building the FMUs first where they are missing or stale."""
+    from .fmu_build import ensure_all
+    ensure_all(build_dir)
     return write_ssp(path, "closed_loop", components(build_dir), CONNECTIONS, STOP_TIME)
 
 
