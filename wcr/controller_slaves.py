@@ -80,12 +80,12 @@ class GuideSlave(TableSlave):
 
     def get_core_state(self):
         g = getattr(self, "guide", None)
-        return None if g is None else (g.index, g.held, g.holding, g.done)
+        return None if g is None else (g.index, g.held, g.holding, g.done, g.hold_psi)
 
     def set_core_state(self, state):
         if state is not None:
             self.initialize()
-            self.guide.index, self.guide.held, self.guide.holding, self.guide.done = state
+            self.guide.index, self.guide.held, self.guide.holding, self.guide.done, self.guide.hold_psi = state
 
 
 class AdhesionSlave(TableSlave):

@@ -93,6 +93,7 @@ class WaypointGuide:
     held: float = 0.0         # s held at the current waypoint
     holding: bool = False
     done: bool = False
+    hold_psi: float = 0.0     # heading kept while holding
 
     def step(self, h: float, X: float, Y: float, psi: float):
         """(v_cmd, psi_cmd) for the next h seconds, from the measured pose."""
@@ -100,6 +101,10 @@ class WaypointGuide:
         dX, dY = tx - X, ty - Y
         distance = math.hypot(dX, dY)
         if self.holding or distance <= self.tolerance:
+            if not self.holding:
+                # keep the arrival heading (turning in place drags the robot), unless it is
+                # sideways, where the robot would creep downhill: then face up or down
+                self.hold_psi = psi if abs(math.sin(psi)) < 0.5 else (0.0 if math.cos(psi) >= 0 else math.pi)
             self.holding = True
             self.held += h
             if self.held >= hold and self.index + 1 < len(self.waypoints):
@@ -108,11 +113,9 @@ class WaypointGuide:
                 self.holding = False
             elif self.held >= hold:
                 self.done = True
-            # station keeping: creep back towards the point along the up/down axis
-            up = abs(wrap(psi)) <= math.pi / 2
-            psi_cmd = 0.0 if up else math.pi
-            along = dX if up else -dX
-            return max(-0.02, min(0.02, 0.5 * along)), psi_cmd
+            # station keeping: creep back towards the point along the held heading
+            along = dX * math.cos(self.hold_psi) - dY * math.sin(self.hold_psi)
+            return max(-0.02, min(0.02, 0.5 * along)), self.hold_psi
         psi_cmd = bearing(dX, dY)
         if abs(wrap(psi_cmd - psi)) > self.turn_first:
             return 0.0, psi_cmd
