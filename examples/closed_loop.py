@@ -71,7 +71,8 @@ def figure(result, path):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="results")
-    parser.add_argument("--algorithm", default="gauss-seidel", choices=["gauss-seidel", "jacobi"])
+    parser.add_argument("--algorithm", default="jacobi", choices=["gauss-seidel", "jacobi"],
+                        help="jacobi (default) exchanges values as libcosim does")
     parser.add_argument("--no-libcosim", action="store_true")
     args = parser.parse_args(argv)
     mission.write()              # builds the FMUs first where they are missing or stale

@@ -87,7 +87,7 @@ class WaypointGuide:
     waypoints: list
     v_max: float = 0.08       # m/s
     slow_radius: float = 0.15  # m
-    tolerance: float = 0.005  # m
+    tolerance: float = 0.01   # m
     turn_first: float = 0.35  # rad: above this heading error, turn before driving
     index: int = 0            # 0-based waypoint being approached or held
     held: float = 0.0         # s held at the current waypoint

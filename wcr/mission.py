@@ -13,7 +13,7 @@ from .fmu_build import BUILD_DIR, PROJECT_DIR
 from .ssp import ComponentSpec, write_ssp
 
 SSP_PATH = PROJECT_DIR / "examples" / "closed_loop.ssp"
-WAYPOINTS = "1.0,0.0,0; 1.0,-1.0,5; 0.2,-1.0,3"
+WAYPOINTS = "1.0,0.0,0; 1.0,-1.0,5; 0.2,-1.0,1"
 FINAL = (0.2, -1.0)
 STOP_TIME = 90.0
 STEP = 0.01

@@ -168,7 +168,7 @@ def guide_variables() -> tuple:
              _message(),
              Variable("waypoints", "String", "parameter", "fixed",
                       "Waypoints 'X,Y,hold; X,Y,hold; ...' in m, m, s (FMI 2 has no arrays)",
-                      start="1.0,0.0,0; 1.0,-1.0,5; 0.2,-1.0,3")]
+                      start="1.0,0.0,0; 1.0,-1.0,5; 0.2,-1.0,1")]
     rows += _params(g, [("v_max", "m/s", "Largest commanded speed"),
                         ("slow_radius", "m", "Distance within which the speed is reduced"),
                         ("tolerance", "m", "Distance at which a waypoint counts as reached"),
