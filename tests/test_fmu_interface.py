@@ -93,3 +93,16 @@ def test_the_fmu_carries_its_own_privately_named_copy_of_wcr():
     private = [n.split("/")[1] for n in names if n.startswith("resources/wcr_") and n.endswith("/model.py")]
     assert len(private) == 1 and private[0] != "wcr"
     assert f'CORE = "{private[0]}"' in script
+
+
+@pytest.mark.parametrize("name", ["MotionController", "WaypointGuide", "AdhesionController"])
+def test_controller_fmus_validate_and_carry_units(name):
+    from wcr.fmu_build import ensure_all
+    fmu = next(f for f in ensure_all() if f.stem == name)
+    assert validate_fmu(str(fmu)) == []
+    md = read_model_description(str(fmu))
+    assert md.version == __version__
+    for v in md.modelVariables:
+        assert v.description, v.name
+        if v.type == "Real":
+            assert v.unit, v.name

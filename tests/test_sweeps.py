@@ -33,3 +33,39 @@ def test_feed_forward_refuses_a_load_friction_cannot_carry():
     p = Parameters()
     assert feed_forward_torques(p, 1.75, 0.0, 51.5, 0.0) is not None
     assert feed_forward_torques(p, 1.75, 0.0, 20.0, 0.0) is None      # mu_r F_a < m g
+
+
+def test_a_worker_that_dies_mid_sweep_is_replaced_its_tasks_rerun_and_reported():
+    import os
+    import signal
+
+    from dask.distributed import Client, LocalCluster
+
+    robot_fmu()
+    clean = run_study("monte-carlo", 10, workers=1, progress=None)
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=50)
+    client = Client(cluster)
+
+    class KillAfterFirstResult:
+        """A progress stream that kills one worker when the first sample is done."""
+        killed = False
+
+        def write(self, text):
+            if not self.killed:
+                self.killed = True
+                os.kill(next(iter(client.run(os.getpid).values())), signal.SIGKILL)
+
+        def flush(self):
+            pass
+
+    try:
+        progress = KillAfterFirstResult()
+        rows = run_study("monte-carlo", 10, scheduler=cluster.scheduler_address, progress=progress)
+    finally:
+        client.close()
+        cluster.close()
+    assert progress.killed
+    strip = [{k: v for k, v in r.items() if k != "reruns"} for r in rows]
+    assert strip == [{k: v for k, v in r.items() if k != "reruns"} for r in clean]
+    assert sum(r["reruns"] for r in rows) >= 1

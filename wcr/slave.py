@@ -23,6 +23,8 @@ import sys
 import traceback
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+
+from ._version import __version__
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
@@ -91,6 +93,7 @@ class TableSlave(Fmi2Slave):
     (after parameters are set), ``step(t, h)`` and ``get_core_state``/``set_core_state``."""
 
     variables: tuple = ()
+    version = __version__           # written to modelDescription.xml: the wcr that built the FMU
 
     def __init_subclass__(cls, **kwargs):
         # pythonfmu 0.7.0's loader (findClass) runs the slave script's code again on every

@@ -263,6 +263,16 @@ def _progress(done, total, failed, started, stream):
     stream.flush()
 
 
+def _reruns(keys, dask_scheduler=None):
+    """How often each task ran again: after its worker died (suspicious) or after a failure (retries)."""
+    out = {}
+    for key in keys:
+        ts = dask_scheduler.tasks.get(key)
+        if ts is not None:
+            out[key] = int(ts.suspicious) + (2 - int(ts.retries))
+    return out
+
+
 def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None = None,
               fmu: Path | None = None, iterations: int = 12, overrides: dict | None = None,
               progress=sys.stderr) -> list:
@@ -301,8 +311,13 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
                              "outcome": f"error: {type(exc).__name__}: {exc}"})
             if progress is not None:
                 _progress(len(rows), len(todo), failed, started, progress)
+        reruns = client.run_on_scheduler(_reruns, [f.key for f in futures])
+        for row in rows:
+            key = next(k for k, i in index_of.items() if i == row["index"])
+            row["reruns"] = reruns.get(key, 0)
         if progress is not None:
-            progress.write("\n")
+            lost = sum(reruns.values())
+            progress.write(f"\n{lost} task run(s) repeated after a worker died or a run failed\n" if lost else "\n")
     finally:
         client.close()
         if cluster is not None:
