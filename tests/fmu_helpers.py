@@ -1,6 +1,5 @@
 """Shared helpers for the FMU tests: build once per session, open an FMU2Slave on it."""
 import shutil
-import tempfile
 from pathlib import Path
 
 from fmpy import extract, read_model_description

@@ -2,7 +2,6 @@
 import subprocess
 import sys
 import zipfile
-from xml.etree import ElementTree as ET
 
 import pytest
 from fmpy import read_model_description

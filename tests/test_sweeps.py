@@ -1,7 +1,6 @@
 """Sweeps on Dask: results independent of the number of workers; failures are outcomes."""
 import math
 
-import pytest
 
 from wcr.sweep import feed_forward_torques, run_study
 from wcr.parameters import Parameters

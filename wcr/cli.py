@@ -18,7 +18,6 @@ def _paper(args):
 
 
 def _simulate(args):
-    import numpy as np
     from fmpy.util import read_csv
 
     from .cases import CASES

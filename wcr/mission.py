@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .cases import CASES  # noqa: F401  (kept for symmetry with the paper cases)
 from .fmu_build import BUILD_DIR, PROJECT_DIR
 from .ssp import ComponentSpec, write_ssp
 

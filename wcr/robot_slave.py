@@ -15,7 +15,7 @@ _PUBLISHED = STATE_NAMES + OUTPUT_NAMES
 _STARTS = tuple(f"{name}_start" for name in STATE_NAMES)
 
 
-def fmu_description(paper_signs_default: bool = False) -> str:
+def fmu_description() -> str:
     return (f"Four-wheeled wall-climbing robot (Chokshi & Mehta), wcr {__version__}: consistent-sign "
             "model by default; paper_signs = true selects the printed signs (diverges)")
 

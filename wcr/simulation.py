@@ -1,7 +1,6 @@
 """Running the core (no FMU) over a case or any piecewise-constant input schedule."""
 from __future__ import annotations
 
-import math
 from typing import Callable, Sequence
 
 import numpy as np
