@@ -127,7 +127,8 @@ def main(argv=None):
     p.add_argument("ssp")
     p.add_argument("--stop-time", type=float, default=90.0)
     p.add_argument("--step", type=float, default=0.01)
-    p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
+    p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="jacobi",
+                   help="jacobi (default: as libcosim) or gauss-seidel (in the order of the SSD)")
     p.add_argument("--record", help="comma-separated component.variable names (default: the mission's)")
     p.add_argument("--output", help="result CSV")
     p.set_defaults(run=_cosim)

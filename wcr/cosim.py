@@ -6,10 +6,11 @@ records no chosen signals and reports no component by name when an FMU fails. Th
 
 * instantiates every component with fmpy's FMU2Slave, applies the SSD's parameter values before
   initialisation, and initialises all components;
-* steps with a fixed communication step, either **Gauss-Seidel** (components stepped in the order
-  of the SSD's Elements; each takes its inputs from the outputs as they are at that moment, so a
-  component later in the order sees this step's outputs of earlier ones) or **Jacobi** (all
-  components take their inputs from the outputs at the start of the macro step);
+* steps with a fixed communication step, either **Jacobi** (the default: all components take
+  their inputs from the outputs at the start of the macro step, as libcosim's fixed-step
+  algorithm does) or **Gauss-Seidel** (components stepped in the order of the SSD's Elements;
+  each takes its inputs from the outputs as they are at that moment, so a component later in the
+  order sees this step's outputs of earlier ones);
 * records the chosen signals ("component.variable") at every communication point;
 * raises CosimError naming the component, the time and the FMU's own message when a component
   refuses a step, and names any connection or variable that does not exist.
@@ -106,7 +107,7 @@ def load(ssp: Path):
     return specs, connections
 
 
-def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "gauss-seidel",
+def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi",
              record: list | None = None, start_time: float = 0.0) -> np.ndarray:
     """Run the system; return a structured array with 'time' and the recorded signals."""
     import shutil
