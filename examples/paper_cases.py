@@ -27,7 +27,7 @@ def main(argv=None):
                         help="write only the PNGs (as for docs/figures)")
     args = parser.parse_args(argv)
     run_paper_cases(Path(args.out), args.interval, args.variant == "paper", args.cases,
-                    csv=not args.figures_only)
+                    write_csv=not args.figures_only)
     print(f"figures and CSVs in {Path(args.out).resolve()}")
 
 

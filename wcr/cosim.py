@@ -112,10 +112,9 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
     """Run the system; return a structured array with 'time' and the recorded signals."""
     import shutil
 
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
+    from fmpy import extract
 
-    from .fmu_simulation import logging_callbacks
+    from .fmu_simulation import instantiate
 
     if algorithm not in ("gauss-seidel", "jacobi"):
         raise CosimError(f"algorithm {algorithm!r}: choose 'gauss-seidel' or 'jacobi'")
@@ -126,11 +125,7 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
     components = []
     try:
         for name, source, params in specs:
-            md = read_model_description(str(Path(folder) / source))
-            unzip = extract(str(Path(folder) / source))
-            fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
-                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-            fmu.instantiate(callbacks=logging_callbacks(), loggingOn=True)
+            fmu, _, md = instantiate(Path(folder) / source, name)
             vr = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
             inputs = [(b_c, a, a_c) for a, a_c, b, b_c in connections if b == name]
             components.append(_Component(name, fmu, vr, inputs))

@@ -107,14 +107,15 @@ def unpack(fmu: Path):
     return cached[1], cached[2]
 
 
-def instantiate(fmu: Path, instance_name: str = "instance"):
-    """An fmpy FMU2Slave of ``fmu`` whose error messages are collected (see logging_callbacks)."""
+def instantiate(fmu: Path, instance_name: str = "instance", logging: bool = True):
+    """An fmpy FMU2Slave of ``fmu`` (unpacked once, see unpack) with the process-wide callbacks
+    (see logging_callbacks); with ``logging`` its error messages are collected."""
     from fmpy.fmi2 import FMU2Slave
 
     folder, md = unpack(fmu)
     slave = FMU2Slave(guid=md.guid, unzipDirectory=folder,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
-    slave.instantiate(callbacks=logging_callbacks(), loggingOn=True)
+    slave.instantiate(callbacks=logging_callbacks(), loggingOn=logging)
     return slave, folder, md
 
 

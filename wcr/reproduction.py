@@ -34,7 +34,7 @@ def summarize(result) -> dict:
 
 def run_paper_cases(out: Path, interval: float = 0.01, paper_signs: bool = False,
                     numbers=(1, 2, 3), fmu: Path | None = None, dpi: int = 80, echo=print,
-                    csv: bool = True) -> dict:
+                    write_csv: bool = True) -> dict:
     """Run the cases through the FMU; write DIR/caseN.csv and DIR/caseN.png; return summaries."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -48,7 +48,7 @@ def run_paper_cases(out: Path, interval: float = 0.01, paper_signs: bool = False
         except EarlyEnd as exc:
             result, failure = exc.result, str(exc).split(": ", 1)[-1]
         suffix = "_paper_signs" if paper_signs else ""
-        if csv:
+        if write_csv:
             write_result_csv(result, out / f"{case.name}{suffix}.csv")
         case_figure(result, f"Case {n} ({variant}): {case.title}", out / f"{case.name}{suffix}.png",
                     failure=failure, dpi=dpi)

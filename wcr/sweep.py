@@ -59,19 +59,12 @@ class _WorkerFmu:
     """One unpacked FMU and one instance per worker process, reset between runs."""
 
     def __init__(self, data: bytes):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
-        from .fmu_simulation import logging_callbacks
-        folder = tempfile.mkdtemp(prefix="wcr_worker_")
-        path = Path(folder) / "model.fmu"
+        from .fmu_simulation import instantiate
+        path = Path(tempfile.mkdtemp(prefix="wcr_worker_")) / "model.fmu"
         path.write_bytes(data)
-        self.md = read_model_description(str(path))
-        self.folder = extract(str(path))
+        # refusals are read from the FMU's `message` output, so its log is not collected
+        self.fmu, self.folder, self.md = instantiate(path, f"sweep{os.getpid()}", logging=False)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.folder,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=f"sweep{os.getpid()}")
-        self.fmu.instantiate(callbacks=logging_callbacks(), loggingOn=False)
         self.fresh = True
         self.runs = 0
 
