@@ -14,6 +14,7 @@ import math
 from math import atan, cos, sin, sqrt
 from typing import NamedTuple, Sequence
 
+from .jit import jitable
 from .parameters import Parameters
 
 _TWO_OVER_PI = 2.0 / math.pi
@@ -28,6 +29,7 @@ OUTPUT_NAMES = (
 
 # --- Eq. 8: wheel slips -----------------------------------------------------------------------
 
+@jitable
 def wheel_slips(r, b, l_f, l_r, v_x, v_y, omega, omega_r):
     """Longitudinal and lateral slip velocities of the four contact points, m/s (Eq. 8).
 
@@ -45,6 +47,7 @@ def wheel_slips(r, b, l_f, l_r, v_x, v_y, omega, omega_r):
 
 # --- Eq. 7: friction and yaw moment ---------------------------------------------------------
 
+@jitable
 def friction_gain(k_s, s):
     """phi(s) = S_f(s)/s with S_f(s) = (2/pi) atan(k_s s), in s/m; smooth and even, phi(0) = 2 k_s/pi.
 
@@ -57,6 +60,7 @@ def friction_gain(k_s, s):
     return _TWO_OVER_PI * atan(z) / s
 
 
+@jitable
 def friction_coefficients(k_s, mu_r, mu_s, s_x, s_y, lateral_sign):
     """Friction force per newton of normal force, (k_xi, k_yi), from the slips (Eq. 7).
 
@@ -74,6 +78,7 @@ def friction_coefficients(k_s, mu_r, mu_s, s_x, s_y, lateral_sign):
             (c * phi1 * sy1, c * phi2 * sy2, c * phi3 * sy3, c * phi4 * sy4))
 
 
+@jitable
 def yaw_moment(b, l_f, l_r, F_x, F_y):
     """Moment of the friction forces about the centre of mass, N m, counter-clockwise > 0 (Eq. 7)."""
     return (l_f * (F_y[0] + F_y[1]) + 0.5 * b * (-F_x[0] + F_x[1] - F_x[2] + F_x[3])
@@ -82,6 +87,7 @@ def yaw_moment(b, l_f, l_r, F_x, F_y):
 
 # --- Eqs. 1-4: normal forces, with the algebraic loop through the friction solved exactly --------
 
+@jitable
 def normal_forces(F0, alpha, beta, k_x, k_y):
     """Normal forces F_Ni, N, and the friction resultants (S_x, S_y), N (Eqs. 1-4 with Eq. 7).
 
@@ -114,6 +120,7 @@ def normal_forces(F0, alpha, beta, k_x, k_y):
 
 # --- Eq. 6: body dynamics; Eq. 9: wheel dynamics; Eq. 5: kinematics -----------------------------
 
+@jitable
 def body_dynamics(m, I_z, g, psi, v_x, v_y, omega, S_x, S_y, M_z):
     """(v_x_dot, v_y_dot, omega_dot) in m/s2, m/s2, rad/s2 (Eq. 6); gravity is (-g cos psi, -g sin psi)."""
     return (S_x / m + v_y * omega - g * cos(psi),
@@ -121,6 +128,7 @@ def body_dynamics(m, I_z, g, psi, v_x, v_y, omega, S_x, S_y, M_z):
             M_z / I_z)
 
 
+@jitable
 def wheel_dynamics(J_r, c_r, r, omega_r, u_r, F_x):
     """Wheel spin accelerations, rad/s2: J_r omega_ri_dot + c_r omega_ri = u_ri - r F_xi (Eq. 9)."""
     w1, w2, w3, w4 = omega_r
@@ -128,11 +136,81 @@ def wheel_dynamics(J_r, c_r, r, omega_r, u_r, F_x):
             (u_r[2] - c_r * w3 - r * F_x[2]) / J_r, (u_r[3] - c_r * w4 - r * F_x[3]) / J_r)
 
 
+@jitable
 def kinematics(psi, v_x, v_y, omega, yaw_sign):
     """(X_dot, Y_dot, psi_dot), m/s and rad/s (Eq. 5); psi_dot = yaw_sign * omega (-1 consistent)."""
     c = cos(psi)
     s = sin(psi)
     return v_x * c + v_y * s, -v_x * s + v_y * c, yaw_sign * omega
+
+
+# --- all groups together ------------------------------------------------------------------------
+
+#: Layout of the flat tuple of constants that :func:`forces` reads (``Model.constants``): the
+#: parameters the equations use, the variant's signs, then the 4-vectors of Eqs. 1-4.
+CONSTANT_NAMES = ("r", "b", "l_f", "l_r", "k_s", "mu_r", "mu_s", "m", "I_z", "g", "J_r", "c_r",
+                  "lateral_sign", "yaw_sign",
+                  *(f"share_{i}" for i in range(1, 5)), *(f"alpha_{i}" for i in range(1, 5)),
+                  *(f"beta_{i}" for i in range(1, 5)), *(f"gravity_x{i}" for i in range(1, 5)),
+                  *(f"gravity_y{i}" for i in range(1, 5)))
+
+
+@jitable
+def forces(k, x, u):
+    """Every equation group at state ``x`` and input ``u`` with constants ``k`` (CONSTANT_NAMES).
+
+    Returns (s_x, s_y, F_N, F_x, F_y, (v_x_dot, v_y_dot, omega_dot), wheel accelerations,
+    (X_dot, Y_dot, psi_dot)). ``x``, ``u`` and ``k`` are indexable (tuples, lists or arrays), so
+    the same function runs in Python and compiled.
+    """
+    r, b, l_f, l_r, k_s, mu_r, mu_s = k[0], k[1], k[2], k[3], k[4], k[5], k[6]
+    m, I_z, g, J_r, c_r, lateral_sign, yaw_sign = k[7], k[8], k[9], k[10], k[11], k[12], k[13]
+    psi, v_x, v_y, omega = x[2], x[3], x[4], x[5]
+    omega_r = (x[6], x[7], x[8], x[9])
+    u_r = (u[0], u[1], u[2], u[3])
+    F_a = u[4]
+    s_x, s_y = wheel_slips(r, b, l_f, l_r, v_x, v_y, omega, omega_r)                  # Eq. 8
+    k_x, k_y = friction_coefficients(k_s, mu_r, mu_s, s_x, s_y, lateral_sign)         # Eq. 7
+    # Eqs. 1-4: F_N = F0 + alpha S_x + beta S_y. F0 is the adhesion force's share per wheel plus,
+    # with the printed signs only, a gravity term (its coefficients are exactly 0 otherwise).
+    c, s = cos(psi), sin(psi)
+    F0 = (F_a * k[14] + k[26] * c + k[30] * s, F_a * k[15] + k[27] * c + k[31] * s,
+          F_a * k[16] + k[28] * c + k[32] * s, F_a * k[17] + k[29] * c + k[33] * s)
+    alpha = (k[18], k[19], k[20], k[21])
+    beta = (k[22], k[23], k[24], k[25])
+    F_N, S_x, S_y = normal_forces(F0, alpha, beta, k_x, k_y)
+    F_x = (k_x[0] * F_N[0], k_x[1] * F_N[1], k_x[2] * F_N[2], k_x[3] * F_N[3])
+    F_y = (k_y[0] * F_N[0], k_y[1] * F_N[1], k_y[2] * F_N[2], k_y[3] * F_N[3])
+    M_z = yaw_moment(b, l_f, l_r, F_x, F_y)                                             # Eq. 7
+    body = body_dynamics(m, I_z, g, psi, v_x, v_y, omega, S_x, S_y, M_z)                # Eq. 6
+    wheels = wheel_dynamics(J_r, c_r, r, omega_r, u_r, F_x)                            # Eq. 9
+    pose = kinematics(psi, v_x, v_y, omega, yaw_sign)                                  # Eq. 5
+    return s_x, s_y, F_N, F_x, F_y, body, wheels, pose
+
+
+@jitable
+def state_derivative(k, x, u):
+    """dx/dt as a 10-tuple in the order of the state (X, Y, psi, v_x, v_y, omega, omega_r1..4)."""
+    _, _, _, _, _, body, wheels, pose = forces(k, x, u)
+    return (pose[0], pose[1], pose[2], body[0], body[1], body[2],
+            wheels[0], wheels[1], wheels[2], wheels[3])
+
+
+@jitable
+def body_acceleration(x, body):
+    """(a_x, a_y), m/s2: the body-frame acceleration of the centre of mass, which is not the time
+    derivative of (v_x, v_y) in a rotating frame."""
+    return body[0] - x[5] * x[4], body[1] + x[5] * x[3]
+
+
+@jitable
+def published_outputs(k, x, u):
+    """The values of :data:`OUTPUT_NAMES`, in order, at state ``x`` and input ``u``."""
+    s_x, s_y, F_N, F_x, F_y, body, _, _ = forces(k, x, u)
+    a_x, a_y = body_acceleration(x, body)
+    return (s_x[0], s_x[1], s_x[2], s_x[3], s_y[0], s_y[1], s_y[2], s_y[3],
+            F_N[0], F_N[1], F_N[2], F_N[3], F_x[0], F_x[1], F_x[2], F_x[3],
+            F_y[0], F_y[1], F_y[2], F_y[3], a_x, a_y)
 
 
 class Evaluation(NamedTuple):
@@ -161,59 +239,32 @@ class Model:
     def __init__(self, parameters: Parameters | None = None, paper_signs: bool = False):
         p = parameters if parameters is not None else Parameters()
         self.parameters = p
-        self._constants = (p.r, p.b, p.l_f, p.l_r, p.k_s, p.mu_r, p.mu_s, p.m, p.I_z, p.g, p.J_r, p.c_r)
         self.paper_signs = bool(paper_signs)
         L = p.l_f + p.l_r
         # sigma: sign of the CoM acceleration in the load-transfer terms (a_xc = sigma a_x);
         # lam: sign of the lateral load-transfer term. Consistent: (+1, -1); printed: (-1, +1).
         sigma, lam = (-1.0, 1.0) if paper_signs else (1.0, -1.0)
-        self._lateral_sign = 1.0 if paper_signs else -1.0
-        self._yaw_sign = 1.0 if paper_signs else -1.0
-        self._axle_share = (p.l_r / (2 * L), p.l_r / (2 * L), p.l_f / (2 * L), p.l_f / (2 * L))
+        lateral_sign = 1.0 if paper_signs else -1.0
+        yaw_sign = 1.0 if paper_signs else -1.0
+        share = (p.l_r / (2 * L), p.l_r / (2 * L), p.l_f / (2 * L), p.l_f / (2 * L))
         longitudinal = (-1.0, -1.0, 1.0, 1.0)
         lateral = (p.l_r, -p.l_r, p.l_f, -p.l_f)
-        self._alpha = tuple(sigma * p.H / (2 * L) * e for e in longitudinal)
-        self._beta = tuple(lam * sigma * p.H / (p.b * L) * e for e in lateral)
+        alpha = tuple(sigma * p.H / (2 * L) * e for e in longitudinal)
+        beta = tuple(lam * sigma * p.H / (p.b * L) * e for e in lateral)
         # With a_xc = -a_x the gravity terms no longer cancel into S_x: they stay as a load term.
-        self._gravity_x = tuple((1 - sigma) * p.m * p.g * p.H / (2 * L) * e for e in longitudinal)
-        self._gravity_y = tuple(lam * (1 - sigma) * p.m * p.g * p.H / (p.b * L) * e for e in lateral)
-
-    def load_terms(self, psi: float, F_a: float):
-        """(F0, alpha, beta) of F_N = F0 + alpha S_x + beta S_y, Eqs. 1-4."""
-        front, _, rear, _ = self._axle_share
-        F0 = (F_a * front, F_a * front, F_a * rear, F_a * rear)
-        if self.paper_signs:
-            c, s = math.cos(psi), math.sin(psi)
-            F0 = tuple(f + gx * c + gy * s for f, gx, gy in zip(F0, self._gravity_x, self._gravity_y))
-        return F0, self._alpha, self._beta
-
-    def _forces(self, x, u):
-        r, b, l_f, l_r, k_s, mu_r, mu_s, m, I_z, g, J_r, c_r = self._constants
-        X, Y, psi, v_x, v_y, omega, w1, w2, w3, w4 = x
-        omega_r = (w1, w2, w3, w4)
-        s_x, s_y = wheel_slips(r, b, l_f, l_r, v_x, v_y, omega, omega_r)
-        k_x, k_y = friction_coefficients(k_s, mu_r, mu_s, s_x, s_y, self._lateral_sign)
-        F0, alpha, beta = self.load_terms(psi, u[4])
-        F_N, S_x, S_y = normal_forces(F0, alpha, beta, k_x, k_y)
-        F_x = (k_x[0] * F_N[0], k_x[1] * F_N[1], k_x[2] * F_N[2], k_x[3] * F_N[3])
-        F_y = (k_y[0] * F_N[0], k_y[1] * F_N[1], k_y[2] * F_N[2], k_y[3] * F_N[3])
-        M_z = yaw_moment(b, l_f, l_r, F_x, F_y)
-        body = body_dynamics(m, I_z, g, psi, v_x, v_y, omega, S_x, S_y, M_z)
-        wheels = wheel_dynamics(J_r, c_r, r, omega_r, u, F_x)
-        pose = kinematics(psi, v_x, v_y, omega, self._yaw_sign)
-        return s_x, s_y, F_N, F_x, F_y, body, wheels, pose
+        gravity_x = tuple((1 - sigma) * p.m * p.g * p.H / (2 * L) * e for e in longitudinal)
+        gravity_y = tuple(lam * (1 - sigma) * p.m * p.g * p.H / (p.b * L) * e for e in lateral)
+        self.constants = (p.r, p.b, p.l_f, p.l_r, p.k_s, p.mu_r, p.mu_s, p.m, p.I_z, p.g, p.J_r,
+                          p.c_r, lateral_sign, yaw_sign, *share, *alpha, *beta, *gravity_x,
+                          *gravity_y)
+        assert len(self.constants) == len(CONSTANT_NAMES)
 
     def derivatives(self, t: float, x: Sequence[float], u: Sequence[float]) -> list:
         """dx/dt at state ``x`` and input ``u`` (``t`` is unused: the model is autonomous)."""
-        *_, body, wheels, pose = self._forces(x, u)
-        return [*pose, *body, *wheels]
+        return list(state_derivative(self.constants, x, u))
 
     def evaluate(self, x: Sequence[float], u: Sequence[float]) -> Evaluation:
         """State derivative and every published output at state ``x`` and input ``u``."""
-        s_x, s_y, F_N, F_x, F_y, body, wheels, pose = self._forces(x, u)
-        v_x_dot, v_y_dot, omega_dot = body
-        omega = x[5]
-        # Body-frame accelerations of the centre of mass (not the time derivatives of v_x, v_y).
-        a_x = v_x_dot - omega * x[4]
-        a_y = v_y_dot + omega * x[3]
+        s_x, s_y, F_N, F_x, F_y, body, wheels, pose = forces(self.constants, x, u)
+        a_x, a_y = body_acceleration(x, body)
         return Evaluation([*pose, *body, *wheels], s_x, s_y, F_N, F_x, F_y, a_x, a_y)
