@@ -6,9 +6,11 @@ import pytest
 
 from wcr import InputError, Integrator, Model
 from wcr.cases import CASES
+from wcr import jit
 from wcr.solvers import lsoda_is_reentrant
 
-SOLVERS_HERE = ["radau"] + (["lsoda"] if lsoda_is_reentrant() else [])
+SOLVERS_HERE = (["radau"] if jit.AVAILABLE else []) + ["scipy-radau"] + \
+    (["lsoda"] if lsoda_is_reentrant() else [])
 
 U3 = CASES[3].inputs_at(0.0)
 
@@ -64,7 +66,7 @@ def test_going_back_in_time_is_refused_and_changes_nothing():
 
 def test_radau_interpolation_matches_scipys_own_dense_output():
     from wcr.integrator import from_modal
-    it = Integrator(Model(), CASES[3].initial_state(), solver="radau")
+    it = Integrator(Model(), CASES[3].initial_state(), solver="scipy-radau")
     it.advance(1.0, U3)
     s = it._solver._s
     for t in np.linspace(s.t_old, s.t, 7):
@@ -87,7 +89,7 @@ def test_both_solvers_keep_the_contract(solver):
     sym = Integrator(Model(), [0.0] * 10, solver=solver)
     sym.advance(3.0, (0.5, 0.5, 0.5, 0.5, 51.5))
     assert sym.x[1] == sym.x[2] == sym.x[4] == sym.x[5] == 0.0
-    reference = Integrator(Model(), CASES[3].initial_state(), rtol=1e-10, solver="radau")
+    reference = Integrator(Model(), CASES[3].initial_state(), rtol=1e-10, solver="scipy-radau")
     reference.advance(5.0, U3)
     assert max(abs(a - b) for a, b in zip(one.x[:3], reference.x[:3])) < 1e-5
 

@@ -5,27 +5,21 @@ the state at the end of an interval is read from the solver's interpolant, so th
 not depend on how a run is cut into intervals (20 s in one call and 20,000 calls of 1 ms take the
 same internal steps). A change of input restarts the solver at the interval's start.
 
-The solver (solvers.py) is Radau IIA by default, LSODA on request (faster, but SciPy 1.17's LSODA
-leaks at every restart). Measured on the paper's three cases (20 s, rtol 1e-6, against rtol
-1e-10): Radau 0.10-0.15 s per case, pose error <= 7e-7 m; LSODA 0.04-0.06 s, <= 5e-6 m; BDF was
-also tried (0.10 s, 1.1e-5 m on Case 3). The slip modes are stiff (time
-constants 70-370 us), so explicit methods are stability-bound (40,000-90,000 steps per case).
+The solver (solvers.py) is Radau IIA, compiled with the model where Numba is installed (radau.py),
+else SciPy's; LSODA on request. The slip modes are stiff (time constants 70-370 us), so explicit
+methods are stability-bound (40,000-90,000 steps per case); BDF was also tried (as many steps as
+Radau, 1.1e-5 m pose error on Case 3 at rtol 1e-6). Times: docs/performance.md.
 """
 from __future__ import annotations
 
 import math
 from typing import Sequence
 
-import numpy as np
-
+from .modal import from_modal, to_modal
 from .model import Model
 from .parameters import INPUT_NAMES, STATE_NAMES, WHEELS
 from .solvers import SOLVERS, SolverFailure, default_solver, lsoda_is_reentrant
 
-#: Absolute tolerance per unit of relative tolerance (m, m/s, rad, rad/s alike). A smaller floor
-#: (1e-3 was tried) lets round-off in the small modal components stall Newton's iteration at tight
-#: tolerances (measured: 50,000 steps instead of 1,300 on Case 2 at rtol 1e-10).
-ATOL_PER_RTOL = 1.0
 #: Lateral sliding speed, m/s, past which the paper-signs variant is declared diverged. Its
 #: printed lateral friction pushes along the sliding, so once a contact slides sideways the
 #: robot accelerates sideways without bound (about 26 m/s2 once friction saturates). 1 m/s is
@@ -95,26 +89,6 @@ def check_state(x: Sequence[float]) -> tuple:
     return values
 
 
-# The solver works in the modal coordinates of the robot's left-right mirror symmetry: first the
-# components a mirror leaves alone (X, v_x, the mean wheel speed, front minus rear), then those it
-# flips (Y, psi, v_y, omega, left minus right, the cross term). At a mirror-symmetric state the
-# Jacobian is then block triangular with an exactly zero lower-left block, so Newton's corrections
-# keep the flipped components exactly zero: symmetric torques give exactly Y = psi = omega = 0,
-# not round-off noise. The map is exact where the flipped components vanish.
-
-def to_modal(x: Sequence[float]) -> list:
-    X, Y, psi, v_x, v_y, omega, w1, w2, w3, w4 = x
-    return [X, v_x, 0.25 * (w1 + w2 + w3 + w4), 0.25 * (w1 + w2 - w3 - w4),
-            Y, psi, v_y, omega, 0.25 * (w1 - w2 + w3 - w4), 0.25 * (w1 - w2 - w3 + w4)]
-
-
-def from_modal(z: Sequence[float]) -> list:
-    X, v_x, mean, front, Y, psi, v_y, omega, left, cross = z
-    return [X, Y, psi, v_x, v_y, omega,
-            mean + left + front + cross, mean - left + front - cross,
-            mean + left - front - cross, mean - left - front + cross]
-
-
 def _same_inputs(a: tuple, b: tuple) -> bool:
     if a == b:
         return True
@@ -141,6 +115,7 @@ class Integrator:
             raise InputError("solver = 'lsoda' needs SciPy >= 1.17 (re-entrant C LSODA)")
         self.rtol = rtol
         self._solver = None
+        self._published = None          # state and outputs at (t, x, u), once computed
         self.steps = 0                  # solver steps taken, for diagnostics and benchmarks
         self.restarts = 0               # solver (re)starts: the first, then one per input change
 
@@ -162,28 +137,11 @@ class Integrator:
         """(Re)start the solver at (t, x) with inputs u: a warm restart where the solver has one."""
         self.u = u
         self.restarts += 1
+        self._published = None
         if self._solver is not None and hasattr(self._solver, "restart"):
-            self._solver.restart(self.t, to_modal(self.x))
+            self._solver.restart(self.t, to_modal(self.x), u)
             return
-        model = self.model
-        integrator = self
-
-        def f(z):
-            return to_modal(model.derivatives(0.0, from_modal(z), integrator.u))
-
-        self._solver = SOLVERS[self.solver_name](f, self.t, to_modal(self.x), self.rtol, self._atol)
-
-    def _atol(self, z) -> np.ndarray:
-        """Absolute tolerances of the modal components.
-
-        The wheel-difference components are resolved only to the round-off of the wheel speeds
-        themselves, so their tolerance follows the wheel speeds' size, as it would in the wheels'
-        own coordinates; the rest are rtol times one SI unit.
-        """
-        wheels = max(1.0, abs(z[2]) + abs(z[3]) + abs(z[8]) + abs(z[9]))
-        atol = self.rtol * ATOL_PER_RTOL
-        return np.array([atol, atol, atol, atol * wheels, atol, atol, atol, atol,
-                         atol * wheels, atol * wheels])
+        self._solver = SOLVERS[self.solver_name](self.model, u, self.t, to_modal(self.x), self.rtol)
 
     def _step(self) -> None:
         s = self._solver
@@ -248,6 +206,11 @@ class Integrator:
         Raises :class:`InputError` (nothing changed), :class:`LiftOff` or :class:`Divergence`
         (``t`` and ``x`` stay at the last valid point).
         """
+        s = self._solver
+        if s is not None and self.t < t_end <= s.t and u == self.u:
+            # Within the solver's last step with the inputs held: only read the interpolant.
+            # (The usual case at short communication steps: the solver steps past many of them.)
+            return self._read(s, t_end)
         t_end = float(t_end)
         if not math.isfinite(t_end) or t_end < self.t:
             raise InputError(f"cannot advance from t = {self.t:.9g} s to t = {t_end} s: "
@@ -257,6 +220,7 @@ class Integrator:
         if self._solver is None or not _same_inputs(u, self.u):
             if t_end == self.t:
                 self.u = u
+                self._published = None
                 return self.x
             self._start(u)
         s = self._solver
@@ -266,13 +230,29 @@ class Integrator:
             t_lo, x_lo = s.t, from_modal(s.y)
             self._step()
             self._check_validity(t_lo, x_lo)
-        x = self._interpolate(t_end)
-        self.t, self.x = t_end, tuple(x)
+        return self._read(s, t_end)
+
+    def _read(self, s, t_end):
+        """Move to t_end within the solver's last step."""
+        observe = getattr(s, "observe", None)
+        if observe is not None:         # state and outputs in one compiled call
+            self._published = observe(t_end)
+            x = self._published[:len(STATE_NAMES)]
+        else:
+            self._published = None
+            x = self._interpolate(t_end)
+        self.t, self.x = float(t_end), tuple(x)
         return self.x
 
     def evaluate(self):
         """The model's outputs (slips, forces, accelerations) at the current state and inputs."""
         return self.model.evaluate(self.x, self.u)
+
+    def published(self) -> list:
+        """The state, then the values of model.OUTPUT_NAMES, at the current state and inputs."""
+        if self._published is None:
+            self._published = [*self.x, *self.model.evaluate(self.x, self.u).outputs()]
+        return self._published
 
     # --- saving and restoring -------------------------------------------------------------
 

@@ -1,21 +1,22 @@
-"""The two stiff solvers the integrator can use, behind one small interface.
+"""The stiff solvers the integrator can use, behind one small interface.
 
-* ``RadauSolver`` (the default): SciPy's Radau IIA (order 5), pure Python and NumPy. A change
-  of inputs is a warm restart (it is a one-step method).
-* ``LsodaSolver`` (``WCR_SOLVER=lsoda`` or ``solver="lsoda"``): SciPy's LSODA, available where
-  it is the re-entrant C implementation (SciPy >= 1.17), whose whole state lives in NumPy arrays
-  that can be copied. Two to three times faster while inputs stay constant, but every restart
-  (each change of inputs) leaks about 2 KB inside SciPy 1.17's LSODA (measured: 2 MB per 1,000
-  changes; 0.75 KB per restart on a two-state problem), which a long closed-loop run cannot
-  afford; hence not the default.
+* ``CompiledRadauSolver`` (``radau``, the default where Numba is installed): Radau IIA (order 5)
+  compiled together with the model (radau.py); a change of inputs is a warm restart.
+* ``ScipyRadauSolver`` (``scipy-radau``, the default without Numba): SciPy's Radau, the same
+  method step for step, in Python and NumPy with the Python right-hand side; kept as the
+  independent reference the compiled solver is tested against.
+* ``LsodaSolver`` (``lsoda``, opt-in): SciPy's LSODA where it is the re-entrant C implementation
+  (SciPy >= 1.17), whose whole state lives in NumPy arrays that can be copied. Every restart (each
+  change of inputs) leaks about 2 KB inside SciPy 1.17's LSODA (measured: 2 MB per 1,000 changes;
+  0.75 KB per restart on a two-state problem), which a long closed-loop run cannot afford.
 
-Measured on the paper's three cases (20 s, 0.1 s output, against rtol 1e-10; see
-docs/performance.md): Radau 0.10-0.15 s per case, pose error <= 7e-7 m; LSODA 0.04-0.06 s,
-<= 5e-6 m.
+``WCR_SOLVER`` selects one for a whole process (FMUs included). Measured on the paper's three
+cases (20 s, 0.1 s output, against rtol 1e-10; see docs/performance.md).
 
-Both work on lists of floats (the modal coordinates of integrator.py) and expose: ``t`` and
-``y`` (the last step point), ``step()`` (one step; SolverFailure if it cannot), ``interpolate(t)``
-within the last step, and ``get_state()``/``set_state()`` (exact).
+All work on the modal coordinates of modal.py, are built as ``Solver(model, u, t0, z0, rtol)``
+and expose: ``t`` and ``y`` (the last step point, y a list), ``step()`` (one step; SolverFailure
+if it cannot), ``interpolate(t)`` within the last step, ``restart(t0, z0, u)`` (new inputs;
+LSODA has none: it starts anew) and ``get_state()``/``set_state()`` (exact).
 """
 from __future__ import annotations
 
@@ -26,14 +27,15 @@ import types
 
 import numpy as np
 
+from . import jit, radau
+from .modal import from_modal, modal_atol, to_modal
+from .model import OUTPUT_NAMES, state_derivative
+
 
 class SolverFailure(RuntimeError):
     pass
 
 
-#: Relative step and smallest scale of the finite-difference Jacobian (Radau).
-JACOBIAN_STEP = 1.5e-8
-JACOBIAN_SCALE = 1e-2
 #: LSODA's error control is local; its global error on these problems is about ten times the
 #: tolerance (measured), so it runs at a tenth of the requested tolerance.
 LSODA_TOLERANCE_FACTOR = 0.1
@@ -48,43 +50,117 @@ def lsoda_is_reentrant() -> bool:
 
 
 def default_solver() -> str:
+    """``WCR_SOLVER`` if it names a solver, else the compiled Radau (SciPy's without Numba)."""
     choice = os.environ.get("WCR_SOLVER", "").lower()
-    return choice if choice in ("radau", "lsoda") else "radau"
+    if choice in SOLVERS and (choice != "radau" or jit.AVAILABLE):
+        return choice
+    return "radau" if jit.AVAILABLE else "scipy-radau"
 
 
-class RadauSolver:
+def modal_rhs(model, inputs):
+    """f(z) of the model in modal coordinates, reading the inputs from ``inputs[0]``."""
+    k = model.constants
+
+    def f(z):
+        return to_modal(state_derivative(k, from_modal(z), inputs[0]))
+
+    return f
+
+
+class CompiledRadauSolver:
+    """Radau IIA compiled with the model (radau.py); its whole state is three arrays."""
     name = "radau"
 
-    def __init__(self, f, t0, z0, rtol, atol):
+    def __init__(self, model, u, t0, z0, rtol):
+        n = radau.N
+        self.w = np.zeros(radau.W_SIZE)
+        self.LUc = np.zeros((n, n), dtype=complex)
+        self.piv = np.zeros((2, n), dtype=np.int64)
+        self.w[radau._K:radau._U] = model.constants
+        self.w[radau._U:radau._S] = u
+        self._scalars = self.w[radau._S:radau._Z]
+        self._z = self.w[radau._Z:radau._F]
+        self._buffer = np.zeros(n)
+        self._out = np.zeros(n + len(OUTPUT_NAMES))
+        radau.start(self.w, float(t0), np.array(z0, dtype=float), float(rtol))
+        self.t = float(t0)
+        self.y = list(z0)
+
+    def restart(self, t0, z0, u):
+        self.w[radau._U:radau._S] = u
+        radau.restart(self.w, float(t0), np.array(z0, dtype=float))
+        self.t = float(t0)
+        self.y = list(z0)
+
+    def step(self):
+        status = radau.step(self.w, self.LUc, self.piv)
+        if status == radau.STEP_TOO_SMALL:
+            raise SolverFailure("the step size fell below the resolution of time")
+        if status == radau.NOT_FINITE:
+            raise SolverFailure("non-finite state")
+        self.t = float(self._scalars[radau.S_T])
+        self.y = self._z.tolist()
+
+    def interpolate(self, t):
+        if t == self.t:
+            return list(self.y)
+        radau.interpolate(self.w, t, self._buffer)
+        return self._buffer.tolist()
+
+    def observe(self, t):
+        """State and published outputs at t (see radau.observe), as a list of floats."""
+        radau.observe(self.w, t, self._out)
+        return self._out.tolist()
+
+    def get_state(self):
+        return {"w": self.w.copy(), "LUc": self.LUc.copy(), "piv": self.piv.copy(), "t": self.t,
+                "y": list(self.y)}
+
+    def set_state(self, state):
+        np.copyto(self.w, state["w"])
+        np.copyto(self.LUc, state["LUc"])
+        np.copyto(self.piv, state["piv"])
+        self.t, self.y = state["t"], list(state["y"])
+
+
+class ScipyRadauSolver:
+    name = "scipy-radau"
+
+    def __init__(self, model, u, t0, z0, rtol):
         from scipy.integrate import Radau
+
+        self._inputs = [tuple(u)]
+        f = modal_rhs(model, self._inputs)
+        self._rtol = rtol
 
         def rhs(t, z):
             return f(z.tolist())
 
         def jacobian(t, z):
-            # Forward differences in pure Python. SciPy's adaptive num_jac grows its step without
-            # bound on columns with no effect (X, Y) and then returns poor columns (measured:
-            # 4,700 steps instead of 250 on Case 2); a fixed relative step is accurate here.
+            # Forward differences with radau.py's fixed relative step (see there why).
             z = z.tolist()
             f0 = f(z)
             columns = []
             for j, zj in enumerate(z):
                 zp = list(z)
-                zp[j] = zj + JACOBIAN_STEP * max(abs(zj), JACOBIAN_SCALE)
+                zp[j] = zj + radau.JACOBIAN_STEP * max(abs(zj), radau.JACOBIAN_SCALE)
                 h = zp[j] - zj
                 columns.append([(a - b) / h for a, b in zip(f(zp), f0)])
             return np.array(columns).T
 
-        self._atol = atol
-        self._s = Radau(rhs, t0, np.array(z0), math.inf, rtol=rtol, atol=atol(z0), jac=jacobian)
+        self._s = Radau(rhs, t0, np.array(z0), math.inf, rtol=rtol, atol=self._atol(z0), jac=jacobian)
         self._interpolant = None
         self.t = float(t0)
         self.y = list(z0)
 
-    def restart(self, t0, z0):
-        """Go on from (t0, z0) with a changed right-hand side (new inputs), keeping the step size
-        and Jacobian as first guesses: Radau is a one-step method, so nothing else carries over.
-        Much cheaper than a new solver when inputs change every communication step."""
+    def _atol(self, z):
+        return np.array(modal_atol(z, self._rtol))
+
+    def restart(self, t0, z0, u):
+        """Go on from (t0, z0) with new inputs, keeping the step size and Jacobian as first
+        guesses: Radau is a one-step method, so nothing else carries over. Much cheaper than a new
+        solver when inputs change every communication step."""
+        self._inputs[0] = tuple(u)
         s = self._s
         s.t = float(t0)
         s.y = np.array(z0, dtype=float)
@@ -136,22 +212,27 @@ class RadauSolver:
 class LsodaSolver:
     name = "lsoda"
 
-    def __init__(self, f, t0, z0, rtol, atol):
+    def __init__(self, model, u, t0, z0, rtol):
         from scipy.integrate import ode
+
+        f = modal_rhs(model, [tuple(u)])
+        self._rtol = rtol
 
         def rhs(t, z):
             return f(z.tolist())
 
-        self._atol = atol
         self._factor = LSODA_TOLERANCE_FACTOR
         self._ode = ode(rhs).set_integrator("lsoda", rtol=rtol * self._factor,
-                                            atol=atol(z0) * self._factor, nsteps=1_000_000,
+                                            atol=self._atol(z0) * self._factor, nsteps=1_000_000,
                                             first_step=LSODA_FIRST_STEP)
         self._ode.set_initial_value(np.array(z0, dtype=float), float(t0))
         self.t = float(t0)
         self.y = list(z0)
         self._t_prev = self.t
         self._nordsieck = None
+
+    def _atol(self, z):
+        return np.array(modal_atol(z, self._rtol))
 
     def _check(self):
         if not self._ode.successful():
@@ -215,4 +296,4 @@ class LsodaSolver:
         self._ode.t = self.t
 
 
-SOLVERS = {"radau": RadauSolver, "lsoda": LsodaSolver}
+SOLVERS = {"radau": CompiledRadauSolver, "scipy-radau": ScipyRadauSolver, "lsoda": LsodaSolver}
