@@ -2,7 +2,6 @@
 with what pythonfmu does not write (units, ModelStructure with InitialUnknowns, DefaultExperiment)."""
 from __future__ import annotations
 
-import hashlib
 import shutil
 import tempfile
 import zipfile
@@ -13,6 +12,7 @@ from xml.etree import ElementTree as ET
 
 from . import variables as variables_module
 from ._version import __version__
+from .fmu_import import content_digest
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 PROJECT_DIR = PACKAGE_DIR.parent
@@ -43,11 +43,7 @@ def private_package_name(model_name: str = "WallClimbingRobot") -> str:
     """The name under which an FMU carries its copy of wcr: unique to the FMU and to this code's
     content, so nothing else (an installed wcr, another version, another FMU whose unpacked
     folder a master has already deleted) can be confused with it in sys.modules."""
-    digest = hashlib.sha256()
-    for path in sorted(PACKAGE_DIR.rglob("*.py")):
-        digest.update(path.relative_to(PACKAGE_DIR).as_posix().encode())
-        digest.update(path.read_bytes())
-    return f"wcr_{__version__.replace('.', '_')}_{digest.hexdigest()[:10]}_{model_name.lower()}"
+    return f"wcr_{__version__.replace('.', '_')}_{content_digest(PACKAGE_DIR)}_{model_name.lower()}"
 
 
 def is_current(fmu: Path) -> bool:

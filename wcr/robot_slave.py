@@ -3,6 +3,7 @@ stepped by doStep, every published output refreshed at the end of each step."""
 from __future__ import annotations
 
 import math
+import operator
 
 from ._version import __version__
 from .integrator import Integrator
@@ -13,6 +14,8 @@ from .variables import ROBOT_VARIABLES
 
 _PUBLISHED = STATE_NAMES + OUTPUT_NAMES
 _STARTS = tuple(f"{name}_start" for name in STATE_NAMES)
+_read_inputs = operator.attrgetter(*INPUT_NAMES)          # slave -> tuple of the input values
+_PUBLISHED_INDEX = {name: i for i, name in enumerate(_PUBLISHED)}
 
 
 def fmu_description() -> str:
@@ -25,16 +28,49 @@ class RobotSlave(TableSlave):
     version = __version__
     description = fmu_description()
 
+    # The published outputs (state, slips, forces, accelerations) live in one list, as the
+    # compiled model returns them, not in 32 attributes: getReal of exactly those outputs (what
+    # masters ask at every step) returns a copy of the list; reads of single outputs go through
+    # __getattr__. That saves about 2 us per step (measured) of a 20-40 us step.
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.integrator = None
+        self._values = []
+        self._adopt_published()
+        self._published_vrs = [vr for vr, name in sorted(self._names.items()) if name in _PUBLISHED_INDEX]
+        assert [self._names[vr] for vr in self._published_vrs] == list(_PUBLISHED)
+
+    def _adopt_published(self):
+        """Move published outputs that were set as attributes (at construction, by a restored FMU
+        state) into the list."""
+        values = self._values or [0.0] * len(_PUBLISHED)
+        for name, i in _PUBLISHED_INDEX.items():
+            if name in self.__dict__:
+                values[i] = self.__dict__.pop(name)
+        self._values = values
+
+    def __getattr__(self, name):
+        index = _PUBLISHED_INDEX.get(name)
+        values = self.__dict__.get("_values")
+        if index is None or values is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return values[index]
+
+    def get_real(self, vrs):
+        if vrs == self._published_vrs:
+            return self._values[:]
+        return super().get_real(vrs)
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        self._adopt_published()
 
     def _inputs(self):
-        return tuple(getattr(self, name) for name in INPUT_NAMES)
+        return _read_inputs(self)
 
-    def _publish(self):
-        e = self.integrator.model.evaluate(self.integrator.x, self._inputs_held)
-        self.__dict__.update(zip(_PUBLISHED, (*self.integrator.x, *e.outputs())))
+    def _publish(self, values):
+        self._values = list(values)
 
     def initialize(self):
         parameters = Parameters(**{p.name: getattr(self, p.name) for p in PARAMETERS})
@@ -47,14 +83,15 @@ class RobotSlave(TableSlave):
         # Inputs are judged at each doStep: during initialisation a master may not have set them
         # yet (libcosim initialises connections from outputs that are still 0).
         self._inputs_held = tuple(v if math.isfinite(v) else 0.0 for v in self._inputs())
-        self._publish()
+        x = self.integrator.x
+        self._publish((*x, *self.integrator.model.evaluate(x, self._inputs_held).outputs()))
 
     def step(self, t, h):
         u = self._inputs()
         self.integrator.advance(t + h, u)
         self._inputs_held = self.integrator.u
         self.time = t + h
-        self._publish()
+        self._publish(self.integrator.published())
 
     def get_core_state(self):
         if self.integrator is None:

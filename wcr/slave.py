@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import operator
 import pickle
 import sys
 import traceback
@@ -84,6 +85,18 @@ def _pin_own_binary(resources, model_identifier):
             pass
 
 
+def _reader(names, kind):
+    """A function returning the values of attributes ``names`` of a slave as a list of ``kind``.
+    Reals are returned as stored (always floats here: the table's starts, set_real and the models
+    write floats); the other types are converted, as the FMI types require."""
+    getter = operator.attrgetter(*names)
+    if len(names) == 1:
+        return (lambda slave: [getter(slave)]) if kind is float else (lambda slave: [kind(getter(slave))])
+    if kind is float:
+        return lambda slave: list(getter(slave))
+    return lambda slave: list(map(kind, getter(slave)))
+
+
 class Refusal(Exception):
     """A request the FMU refuses; the message is for the user."""
 
@@ -129,6 +142,7 @@ class TableSlave(Fmi2Slave):
             self._names[vr] = v.name
             if v.variability in ("fixed", "constant"):
                 self._fixed.add(vr)
+        self._readers = {}              # (type, value references) -> function reading their values
         self._initialized = False
         self._pending = None            # a refusal outside doStep, reported by the next doStep
         self._explicit = set()          # names the master set before initialisation
@@ -152,15 +166,24 @@ class TableSlave(Fmi2Slave):
 
     _UNKNOWN = {float: math.nan, int: 0, bool: False, str: ""}
 
+    #: Distinct value-reference lists whose readers are kept (a master asks for a few, each step).
+    READERS_KEPT = 64
+
     def _get(self, vrs, kind):
-        names = self._names
-        try:
-            return [kind(getattr(self, names[vr])) for vr in vrs]
-        except KeyError:
+        key = (kind, tuple(vrs))
+        read = self._readers.get(key)
+        if read is None:
+            names = self._names
             unknown = [vr for vr in vrs if vr not in names]
-            self._refuse(f"no variable has value reference {unknown[0]} (returned "
-                         f"{self._UNKNOWN[kind]!r})", pending=True)
-            return [kind(getattr(self, names[vr])) if vr in names else self._UNKNOWN[kind] for vr in vrs]
+            if unknown:
+                self._refuse(f"no variable has value reference {unknown[0]} (returned "
+                             f"{self._UNKNOWN[kind]!r})", pending=True)
+                return [kind(getattr(self, names[vr])) if vr in names else self._UNKNOWN[kind]
+                        for vr in vrs]
+            read = _reader([names[vr] for vr in vrs], kind)
+            if len(self._readers) < self.READERS_KEPT:
+                self._readers[key] = read
+        return read(self)
 
     def _set(self, vrs, values, kind):
         for vr, value in zip(vrs, values):
