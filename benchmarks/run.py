@@ -33,6 +33,7 @@ from wcr.simulation import column, simulate_case  # noqa: E402
 from wcr.solvers import default_solver  # noqa: E402
 
 INTERVALS = (0.001, 0.01, 0.1)
+FLOOR_INTERVAL = 0.001
 TARGETS = {  # name: (description, limit)
     "fmu100_vs_scipy": ("FMU at 100 ms / idiomatic SciPy", 0.15),
     "fmu10_vs_scipy": ("FMU at 10 ms / idiomatic SciPy", 0.4),
@@ -50,37 +51,70 @@ def timed(fn, repeat):
     return statistics.median(times), result
 
 
+def timed_pair(first, second, repeat):
+    """timed() of two functions called alternately: ((median, result), (median, result))."""
+    times, results = ([], []), [None, None]
+    for _ in range(repeat):
+        for i, fn in enumerate((first, second)):
+            t0 = time.perf_counter()
+            results[i] = fn()
+            times[i].append(time.perf_counter() - t0)
+    return tuple((statistics.median(times[i]), results[i]) for i in range(2))
+
+
 def pose_error(final, reference):
     return max(abs(final[i] - reference[i]) for i in range(3))
+
+
+def first_run_in_a_new_process(fmu: str) -> float:
+    """Seconds from a new interpreter's start to the end of one 20 s run of ``fmu`` at 100 ms:
+    the imports and the loading of the compiled model from its cache, which the medians below
+    leave out."""
+    import subprocess
+    code = ("import sys, time; t0 = time.perf_counter(); import fmpy; "
+            "fmpy.simulate_fmu(sys.argv[1], stop_time=20, output_interval=0.1); "
+            "print(time.perf_counter() - t0)")
+    done = subprocess.run([sys.executable, "-c", code, fmu], capture_output=True, text=True, check=True)
+    return float(done.stdout.split()[-1])
 
 
 def run(repeat: int, quick: bool):
     robot = str(ensure_robot_fmu())
     null = str(build(NULL_FMU, Path(tempfile.mkdtemp(prefix="wcr_bench_"))))
+    first_run_in_a_new_process(robot)           # compiles the model once, if not cached yet
+    startup = first_run_in_a_new_process(robot)
     rows = {}
     for n, case in CASES.items():
-        ref = simulate_case(case, 0.5, rtol=1e-10)
+        # The reference comes from SciPy's Radau (not the compiled one being measured).
+        ref = simulate_case(case, 0.5, rtol=1e-10, solver="scipy-radau")
         reference = [column(ref, name)[-1] for name in ("X", "Y", "psi")]
         inp = case_input(case)
         start = {"psi_start": case.psi0}
         row = rows[n] = {}
+        fmpy.simulate_fmu(robot, stop_time=0.1, output_interval=0.1)     # this process's first load
         for h in INTERVALS:
-            t, r = timed(lambda: fmpy.simulate_fmu(robot, stop_time=20, output_interval=h, input=inp,
-                                                   start_values=start), repeat)
+            def run_robot():
+                return fmpy.simulate_fmu(robot, stop_time=20, output_interval=h, input=inp,
+                                         start_values=start)
+            if h == FLOOR_INTERVAL:
+                # The FMU and its do-nothing twin alternate, so that a change in the machine's load
+                # during the run affects both sides of the ratio alike.
+                (t, r), (row["floor_0.001"], _) = timed_pair(run_robot, lambda: fmpy.simulate_fmu(
+                    null, stop_time=20, output_interval=h, input=inp), repeat)
+            else:
+                t, r = timed(run_robot, repeat)
             row[f"fmu_{h}"] = t
             row[f"fmu_{h}_err"] = pose_error([r["X"][-1], r["Y"][-1], r["psi"][-1]], reference)
             t, r = timed(lambda: simulate_case(case, h), repeat)
             row[f"core_{h}"] = t
             row[f"core_{h}_err"] = pose_error([column(r, k)[-1] for k in ("X", "Y", "psi")], reference)
-        t, _ = timed(lambda: fmpy.simulate_fmu(null, stop_time=20, output_interval=0.001, input=inp), repeat)
-        row["floor_0.001"] = t
         t, (x, steps, _) = timed(lambda: solve_case(case, "Radau", 1e-6), repeat)
         row["scipy"], row["scipy_err"], row["scipy_steps"] = t, pose_error(x, reference), steps
         if not quick:
             t, (x, steps, _) = timed(lambda: solve_case(case, "RK45", 1e-4), 1)
             row["paper"], row["paper_err"], row["paper_steps"] = t, pose_error(x, reference), steps
         print(f"case {n}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()), flush=True)
-    return rows
+    return rows, startup
 
 
 def ratios(rows):
@@ -93,8 +127,11 @@ def ratios(rows):
     return out
 
 
-def table(rows, rat):
-    lines = [f"Solver: {default_solver()}. Times in seconds (median), pose error in m against rtol 1e-10.", "",
+def table(rows, rat, startup):
+    lines = [f"Solver: {default_solver()}. Times in seconds (median of the repeats, after one run that "
+             "loads the compiled model), pose error in m against SciPy's Radau at rtol 1e-10. "
+             f"A new process's first run (imports, loading the compiled model from its cache, one "
+             f"20 s run at 100 ms) took {startup:.2f} s.", "",
              "| case | FMU 1 ms | FMU 10 ms | FMU 100 ms | core 1 ms | core 100 ms | do-nothing FMU 1 ms | SciPy Radau 1e-6 | paper RK45 1e-4 (steps) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for n, r in rows.items():
@@ -142,9 +179,9 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="skip the (slow) RK45 runs")
     parser.add_argument("--no-docs", action="store_true", help="do not rewrite docs/performance.md")
     args = parser.parse_args(argv)
-    rows = run(args.repeat, args.quick)
+    rows, startup = run(args.repeat, args.quick)
     rat = ratios(rows)
-    text = table(rows, rat)
+    text = table(rows, rat, startup)
     print(text)
     if not args.no_docs:
         doc = ROOT / "docs" / "performance.md"

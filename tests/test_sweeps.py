@@ -47,13 +47,16 @@ def test_a_worker_that_dies_mid_sweep_is_replaced_its_tasks_rerun_and_reported()
     client = Client(cluster)
 
     class KillAfterFirstResult:
-        """A progress stream that kills one worker when the first sample is done."""
+        """A progress stream that kills a worker busy with a sample once the first one is done."""
         killed = False
 
         def write(self, text):
-            if not self.killed:
+            if self.killed:
+                return
+            busy = [worker for worker, keys in client.processing().items() if keys]
+            if busy:
                 self.killed = True
-                os.kill(next(iter(client.run(os.getpid).values())), signal.SIGKILL)
+                os.kill(client.run(os.getpid, workers=busy[:1])[busy[0]], signal.SIGKILL)
 
         def flush(self):
             pass

@@ -22,18 +22,22 @@ def output_grid(stop_time: float, interval: float, start_time: float = 0.0) -> n
 
 def simulate(inputs: Callable[[float], Sequence[float]], x0: Sequence[float], times: Sequence[float],
              parameters: Parameters | None = None, paper_signs: bool = False,
-             rtol: float = 1e-6) -> np.ndarray:
+             rtol: float = 1e-6, solver: str | None = None) -> np.ndarray:
     """Simulate with inputs(t_k) held over each [t_k, t_k+1); one row per time (RESULT_COLUMNS).
 
     Raises the integrator's exceptions (LiftOff, Divergence); the partial result is attached to
-    the exception as ``exc.result``.
+    the exception as ``exc.result``. ``solver`` names one of solvers.SOLVERS (default: the
+    fastest available).
     """
-    integrator = Integrator(Model(parameters, paper_signs), x0, times[0], rtol)
+    integrator = Integrator(Model(parameters, paper_signs), x0, times[0], rtol, solver)
     rows = []
 
     def record(t, u):
-        e = integrator.model.evaluate(integrator.x, u)
-        rows.append((t, *integrator.x, *e.outputs(), *u))
+        if u == integrator.u:
+            values = integrator.published()
+        else:                       # the last row: outputs with the inputs at the stop time
+            values = (*integrator.x, *integrator.model.evaluate(integrator.x, u).outputs())
+        rows.append((t, *values, *u))
 
     u = tuple(inputs(times[0]))
     integrator.advance(times[0], u)
@@ -50,10 +54,10 @@ def simulate(inputs: Callable[[float], Sequence[float]], x0: Sequence[float], ti
 
 
 def simulate_case(case: Case, interval: float = 0.01, parameters: Parameters | None = None,
-                  paper_signs: bool = False, rtol: float = 1e-6) -> np.ndarray:
+                  paper_signs: bool = False, rtol: float = 1e-6, solver: str | None = None) -> np.ndarray:
     """One of the paper's cases on a grid of ``interval`` seconds (result rows as in simulate)."""
     times = output_grid(case.stop_time, interval)
-    return simulate(case.inputs_at, case.initial_state(), times, parameters, paper_signs, rtol)
+    return simulate(case.inputs_at, case.initial_state(), times, parameters, paper_signs, rtol, solver)
 
 
 def column(result: np.ndarray, name: str) -> np.ndarray:
