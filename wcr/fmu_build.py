@@ -2,6 +2,7 @@
 with what pythonfmu does not write (units, ModelStructure with InitialUnknowns, DefaultExperiment)."""
 from __future__ import annotations
 
+import ast
 import shutil
 import tempfile
 import zipfile
@@ -25,25 +26,56 @@ class FmuSpec:
     model_name: str
     script: str                  # file name in fmu_src/
     variables: tuple
+    modules: tuple               # the wcr modules the script imports (the FMU carries their closure)
     stop_time: float = 20.0
     step_size: float = 0.01
 
 
 FMUS = (
-    FmuSpec("WallClimbingRobot", "wcr_robot_slave.py", variables_module.ROBOT_VARIABLES),
-    FmuSpec("MotionController", "wcr_motion_slave.py", variables_module.MOTION_VARIABLES, 90.0),
-    FmuSpec("WaypointGuide", "wcr_guide_slave.py", variables_module.GUIDE_VARIABLES, 90.0),
-    FmuSpec("AdhesionController", "wcr_adhesion_slave.py", variables_module.ADHESION_VARIABLES, 90.0),
+    FmuSpec("WallClimbingRobot", "wcr_robot_slave.py", variables_module.ROBOT_VARIABLES,
+            ("robot_slave", "fmu_import")),
+    FmuSpec("MotionController", "wcr_motion_slave.py", variables_module.MOTION_VARIABLES,
+            ("controller_slaves",), 90.0),
+    FmuSpec("WaypointGuide", "wcr_guide_slave.py", variables_module.GUIDE_VARIABLES,
+            ("controller_slaves",), 90.0),
+    FmuSpec("AdhesionController", "wcr_adhesion_slave.py", variables_module.ADHESION_VARIABLES,
+            ("controller_slaves",), 90.0),
 )
 #: Built by the benchmarks, not shipped: the robot's interface with no physics.
-NULL_FMU = FmuSpec("WallClimbingRobotNull", "wcr_null_slave.py", variables_module.ROBOT_VARIABLES)
+NULL_FMU = FmuSpec("WallClimbingRobotNull", "wcr_null_slave.py", variables_module.ROBOT_VARIABLES,
+                   ("slave", "variables"))
 
 
-def private_package_name(model_name: str = "WallClimbingRobot") -> str:
-    """The name under which an FMU carries its copy of wcr: unique to the FMU and to this code's
-    content, so nothing else (an installed wcr, another version, another FMU whose unpacked
-    folder a master has already deleted) can be confused with it in sys.modules."""
-    return f"wcr_{__version__.replace('.', '_')}_{content_digest(PACKAGE_DIR)}_{model_name.lower()}"
+def module_closure(roots) -> list:
+    """The files of wcr that the modules ``roots`` import, directly or not (relative imports,
+    including those inside functions), with the package's __init__: what an FMU must carry.
+    Fewer files make every run faster: masters unpack the FMU at each run (measured with fmpy:
+    10.1 ms for the whole package compressed, 2.9 ms for the closure stored)."""
+    todo, seen = ["__init__", *roots], set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        for node in ast.walk(ast.parse((PACKAGE_DIR / f"{name}.py").read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                todo.extend([node.module.split(".")[0]] if node.module else [a.name for a in node.names])
+    return sorted(PACKAGE_DIR / f"{name}.py" for name in seen)
+
+
+def _spec_named(model_name: str) -> FmuSpec:
+    for spec in (*FMUS, NULL_FMU):
+        if spec.model_name == model_name:
+            return spec
+    raise KeyError(f"no FMU of this project is called {model_name!r}")
+
+
+def private_package_name(spec: FmuSpec = FMUS[0]) -> str:
+    """The name under which an FMU carries its copy of wcr: unique to the FMU and to the content
+    of the code it carries, so nothing else (an installed wcr, another version, another FMU whose
+    unpacked folder a master has already deleted) can be confused with it in sys.modules."""
+    digest = content_digest(PACKAGE_DIR, module_closure(spec.modules))
+    return f"wcr_{__version__.replace('.', '_')}_{digest}_{spec.model_name.lower()}"
 
 
 def is_current(fmu: Path) -> bool:
@@ -52,8 +84,8 @@ def is_current(fmu: Path) -> bool:
         return False
     try:
         with zipfile.ZipFile(fmu) as z:
-            return f"resources/{private_package_name(Path(fmu).stem)}/model.py" in z.namelist()
-    except zipfile.BadZipFile:
+            return f"resources/{private_package_name(_spec_named(Path(fmu).stem))}/__init__.py" in z.namelist()
+    except (zipfile.BadZipFile, KeyError):
         return False
 
 
@@ -75,15 +107,16 @@ def _pythonfmu_build(script: Path, dest: Path, project_dir: Path) -> None:
 def build(spec: FmuSpec, dest_dir: Path, source_dir: Path = PROJECT_DIR / "fmu_src") -> Path:
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
-    private = private_package_name(spec.model_name)
+    private = private_package_name(spec)
     with tempfile.TemporaryDirectory(prefix="wcr_fmu_") as tmp:
         staging = Path(tmp)
         script = (source_dir / spec.script).read_text()
         if 'CORE = "wcr"' not in script:
             raise RuntimeError(f"{spec.script} must contain the line CORE = \"wcr\"")
         (staging / spec.script).write_text(script.replace('CORE = "wcr"', f'CORE = "{private}"'))
-        shutil.copytree(PACKAGE_DIR, staging / private,
-                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        (staging / private).mkdir()
+        for path in module_closure(spec.modules):
+            shutil.copy2(path, staging / private / path.name)
         fmu = dest_dir / f"{spec.model_name}.fmu"
         _pythonfmu_build(staging / spec.script, fmu, staging / private)
     complete_model_description(fmu, spec)
@@ -147,7 +180,9 @@ def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
     xml = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
     xml = b"\n".join(line for line in xml.splitlines() if line.strip()) + b"\n"
     members["modelDescription.xml"] = xml
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+    # Stored, not deflated: masters unpack the FMU at every run, and inflating its binaries costs
+    # more than reading the larger file (measured: about 5 ms of a 30 ms run with fmpy).
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
         for name, data in members.items():
             z.writestr(name, data)
 

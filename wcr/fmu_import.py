@@ -26,14 +26,16 @@ from pathlib import Path
 DIGEST_LENGTH = 10
 
 
-def content_digest(package_dir: Path) -> str:
-    """Hex digest of a package's Python sources (relative paths and bytes), as in its FMU name."""
+def content_digest(package_dir: Path, files=None) -> str:
+    """Hex digest of a package's Python sources (relative paths and bytes; ``files``, or all of
+    them), as in an FMU's private package name."""
+    package_dir = Path(package_dir)
+    if files is None:
+        files = [p for p in package_dir.rglob("*.py") if "__pycache__" not in p.parts]
     digest = hashlib.sha256()
-    for path in sorted(Path(package_dir).rglob("*.py")):
-        if "__pycache__" in path.parts:
-            continue
-        digest.update(path.relative_to(package_dir).as_posix().encode())
-        digest.update(path.read_bytes())
+    for name, path in sorted((Path(p).relative_to(package_dir).as_posix(), p) for p in files):
+        digest.update(name.encode())
+        digest.update(Path(path).read_bytes())
     return digest.hexdigest()[:DIGEST_LENGTH]
 
 

@@ -175,6 +175,9 @@ class Integrator:
         """
         s = self._solver
         t_hi = s.t
+        quick = getattr(s, "valid_at_end", None)
+        if quick is not None and quick(PAPER_SLIDING_LIMIT if self.model.paper_signs else math.inf):
+            return
         found = self._violation(from_modal(s.y))
         if found is None:
             return

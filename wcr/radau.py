@@ -19,7 +19,7 @@ import numpy as np
 
 from .jit import kernel
 from .modal import from_modal, modal_atol, to_modal
-from .model import CONSTANT_NAMES, published_outputs, state_derivative
+from .model import CONSTANT_NAMES, forces, published_outputs, state_derivative
 
 N = 10                           # states
 NEWTON_MAXITER = 6
@@ -464,3 +464,17 @@ def observe(w, t, out):
         out[j] = x[j]
     for j in range(len(values)):
         out[N + j] = values[j]
+
+
+@kernel
+def valid_at_end(w, sliding_limit):
+    """False if at the last step's end a normal force is not positive or a contact slides sideways
+    faster than ``sliding_limit`` (m/s): the cheap test the integrator makes at every step before
+    it locates a violation with the Python model."""
+    x = from_modal(w[_Z:_F])
+    u = (w[_U], w[_U + 1], w[_U + 2], w[_U + 3], w[_U + 4])
+    _, s_y, F_N, _, _, _, _, _ = forces(w, x, u)
+    for i in range(4):
+        if not F_N[i] > 0 or abs(s_y[i]) > sliding_limit:
+            return False
+    return True

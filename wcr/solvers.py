@@ -112,6 +112,10 @@ class CompiledRadauSolver:
         radau.observe(self.w, t, self._out)
         return self._out.tolist()
 
+    def valid_at_end(self, sliding_limit):
+        """See radau.valid_at_end."""
+        return radau.valid_at_end(self.w, sliding_limit)
+
     def get_state(self):
         return {"w": self.w.copy(), "LUc": self.LUc.copy(), "piv": self.piv.copy(), "t": self.t,
                 "y": list(self.y)}
