@@ -1,12 +1,13 @@
 """Benchmarks: the FMU against what a user would otherwise pick, in one process and one run.
 
-    python benchmarks/run.py [--repeat 5] [--quick] [--no-docs]
+    python benchmarks/run.py [--repeat 7] [--quick] [--no-docs]
 
 For each of the paper's cases (20 s): the FMU through fmpy.simulate_fmu at 1, 10 and 100 ms
 communication steps; the wcr core alone at the same steps; idiomatic SciPy (solve_ivp Radau,
 rtol 1e-6, NumPy right-hand side); the paper's setting (solve_ivp RK45, rtol 1e-4); and the
 overhead floor (an FMU with the same variable table and no physics). Times are medians of
---repeat runs; only ratios measured in this run are compared with the targets. Writes the table
+--repeat runs, made in rounds (each run once per round); a ratio is the median of its ratios
+within the rounds. Only ratios measured in this run are compared with the targets. Writes the table
 to docs/performance.md (between markers) and a plot to docs/performance.png, and exits 1 if a
 target is missed.
 """
@@ -17,6 +18,7 @@ import statistics
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -33,7 +35,7 @@ from wcr.simulation import column, simulate_case  # noqa: E402
 from wcr.solvers import default_solver  # noqa: E402
 
 INTERVALS = (0.001, 0.01, 0.1)
-FLOOR_INTERVAL = 0.001
+FLOOR_INTERVAL = 0.001           # the do-nothing FMU runs at the shortest step only
 TARGETS = {  # name: (description, limit)
     "fmu100_vs_scipy": ("FMU at 100 ms / idiomatic SciPy", 0.15),
     "fmu10_vs_scipy": ("FMU at 10 ms / idiomatic SciPy", 0.4),
@@ -51,15 +53,23 @@ def timed(fn, repeat):
     return statistics.median(times), result
 
 
-def timed_pair(first, second, repeat):
-    """timed() of two functions called alternately: ((median, result), (median, result))."""
-    times, results = ([], []), [None, None]
+def rounds(functions: dict, repeat: int):
+    """Call each of ``functions`` once per round, ``repeat`` rounds: (times per name, last result
+    per name). Runs compared in a ratio are then seconds apart, not minutes, so a drift of the
+    machine's speed during the benchmark lands on both sides of the ratio."""
+    times = {name: [] for name in functions}
+    results = {}
     for _ in range(repeat):
-        for i, fn in enumerate((first, second)):
+        for name, fn in functions.items():
             t0 = time.perf_counter()
-            results[i] = fn()
-            times[i].append(time.perf_counter() - t0)
-    return tuple((statistics.median(times[i]), results[i]) for i in range(2))
+            results[name] = fn()
+            times[name].append(time.perf_counter() - t0)
+    return times, results
+
+
+def paired_ratio(times, a, b):
+    """Median over the rounds of the ratio of a's time to b's time in the same round."""
+    return statistics.median(x / y for x, y in zip(times[a], times[b]))
 
 
 def pose_error(final, reference):
@@ -90,46 +100,46 @@ def run(repeat: int, quick: bool):
         reference = [column(ref, name)[-1] for name in ("X", "Y", "psi")]
         inp = case_input(case)
         start = {"psi_start": case.psi0}
-        row = rows[n] = {}
         fmpy.simulate_fmu(robot, stop_time=0.1, output_interval=0.1)     # this process's first load
+        fmpy.simulate_fmu(null, stop_time=0.1, output_interval=0.1)
+        functions = {}
         for h in INTERVALS:
-            def run_robot():
-                return fmpy.simulate_fmu(robot, stop_time=20, output_interval=h, input=inp,
-                                         start_values=start)
-            if h == FLOOR_INTERVAL:
-                # The FMU and its do-nothing twin alternate, so that a change in the machine's load
-                # during the run affects both sides of the ratio alike.
-                (t, r), (row["floor_0.001"], _) = timed_pair(run_robot, lambda: fmpy.simulate_fmu(
-                    null, stop_time=20, output_interval=h, input=inp), repeat)
-            else:
-                t, r = timed(run_robot, repeat)
-            row[f"fmu_{h}"] = t
+            functions[f"fmu_{h}"] = partial(fmpy.simulate_fmu, robot, stop_time=20, output_interval=h,
+                                            input=inp, start_values=start)
+            if h == FLOOR_INTERVAL:       # right after the FMU it is compared with
+                functions["floor_0.001"] = partial(fmpy.simulate_fmu, null, stop_time=20,
+                                                   output_interval=FLOOR_INTERVAL, input=inp)
+            functions[f"core_{h}"] = partial(simulate_case, case, h)
+        functions["scipy"] = partial(solve_case, case, "Radau", 1e-6)
+        times, results = rounds(functions, repeat)
+        row = rows[n] = {name: statistics.median(t) for name, t in times.items()}
+        row["ratios"] = {"fmu100_vs_scipy": paired_ratio(times, "fmu_0.1", "scipy"),
+                         "fmu10_vs_scipy": paired_ratio(times, "fmu_0.01", "scipy"),
+                         "fmu1_vs_floor": paired_ratio(times, "fmu_0.001", "floor_0.001")}
+        for h in INTERVALS:
+            r = results[f"fmu_{h}"]
             row[f"fmu_{h}_err"] = pose_error([r["X"][-1], r["Y"][-1], r["psi"][-1]], reference)
-            t, r = timed(lambda: simulate_case(case, h), repeat)
-            row[f"core_{h}"] = t
+            r = results[f"core_{h}"]
             row[f"core_{h}_err"] = pose_error([column(r, k)[-1] for k in ("X", "Y", "psi")], reference)
-        t, (x, steps, _) = timed(lambda: solve_case(case, "Radau", 1e-6), repeat)
-        row["scipy"], row["scipy_err"], row["scipy_steps"] = t, pose_error(x, reference), steps
+        x, row["scipy_steps"], _ = results["scipy"]
+        row["scipy_err"] = pose_error(x, reference)
         if not quick:
             t, (x, steps, _) = timed(lambda: solve_case(case, "RK45", 1e-4), 1)
             row["paper"], row["paper_err"], row["paper_steps"] = t, pose_error(x, reference), steps
-        print(f"case {n}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()), flush=True)
+            row["ratios"]["fmu100_vs_paper"] = row["fmu_0.1"] / row["paper"]
+        print(f"case {n}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items() if k != "ratios")
+              + ", " + ", ".join(f"{k} {v:.3f}" for k, v in row["ratios"].items()), flush=True)
     return rows, startup
 
 
 def ratios(rows):
-    out = {}
-    for n, r in rows.items():
-        out[n] = {"fmu100_vs_scipy": r["fmu_0.1"] / r["scipy"], "fmu10_vs_scipy": r["fmu_0.01"] / r["scipy"],
-                  "fmu1_vs_floor": r["fmu_0.001"] / r["floor_0.001"]}
-        if "paper" in r:
-            out[n]["fmu100_vs_paper"] = r["fmu_0.1"] / r["paper"]
-    return out
+    return {n: r["ratios"] for n, r in rows.items()}
 
 
 def table(rows, rat, startup):
     lines = [f"Solver: {default_solver()}. Times in seconds (median of the repeats, after one run that "
-             "loads the compiled model), pose error in m against SciPy's Radau at rtol 1e-10. "
+             "loads the compiled model); ratios are medians of the ratios within each round of runs; "
+             "pose error in m against SciPy's Radau at rtol 1e-10. "
              f"A new process's first run (imports, loading the compiled model from its cache, one "
              f"20 s run at 100 ms) took {startup:.2f} s.", "",
              "| case | FMU 1 ms | FMU 10 ms | FMU 100 ms | core 1 ms | core 100 ms | do-nothing FMU 1 ms | SciPy Radau 1e-6 | paper RK45 1e-4 (steps) |",
@@ -175,7 +185,7 @@ def plot(rows, path):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--repeat", type=int, default=7, help="rounds of runs (default 7)")
     parser.add_argument("--quick", action="store_true", help="skip the (slow) RK45 runs")
     parser.add_argument("--no-docs", action="store_true", help="do not rewrite docs/performance.md")
     args = parser.parse_args(argv)

@@ -32,8 +32,7 @@ def kernel(function):
     """``function`` compiled (nopython, IEEE arithmetic: no fast-math reassociation, so the mirror
     symmetry of the equations survives bit for bit), or unchanged without Numba.
 
-    The GIL is kept: releasing it for calls of a few microseconds only hands it to other threads
-    (pythonfmu's binary runs one), which measurably slowed each doStep."""
+    The GIL is kept: the calls last microseconds, and threads do not make FMU calls scale anyway."""
     if not AVAILABLE:
         return function
     return numba.njit(cache=True, error_model="numpy")(function)

@@ -70,7 +70,7 @@ class RobotSlave(TableSlave):
         return _read_inputs(self)
 
     def _publish(self, values):
-        self._values = list(values)
+        self._values = values           # a new list each time (get_real hands out copies)
 
     def initialize(self):
         parameters = Parameters(**{p.name: getattr(self, p.name) for p in PARAMETERS})
@@ -84,14 +84,14 @@ class RobotSlave(TableSlave):
         # yet (libcosim initialises connections from outputs that are still 0).
         self._inputs_held = tuple(v if math.isfinite(v) else 0.0 for v in self._inputs())
         x = self.integrator.x
-        self._publish((*x, *self.integrator.model.evaluate(x, self._inputs_held).outputs()))
+        self._publish([*x, *self.integrator.model.evaluate(x, self._inputs_held).outputs()])
 
     def step(self, t, h):
-        u = self._inputs()
-        self.integrator.advance(t + h, u)
-        self._inputs_held = self.integrator.u
+        integrator = self.integrator
+        integrator.advance(t + h, _read_inputs(self))
+        self._inputs_held = integrator.u
         self.time = t + h
-        self._publish(self.integrator.published())
+        self._values = integrator.published()   # a new list each step (get_real hands out copies)
 
     def get_core_state(self):
         if self.integrator is None:
