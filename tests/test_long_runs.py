@@ -1,6 +1,6 @@
 """Long runs and many instances stay finite and do not leak (each in a child process).
 
-CI runs 2 minutes of simulated time; WCR_SLOW=1 runs the full hour (about 20 minutes here).
+CI runs 2 minutes of simulated time; WCR_SLOW=1 runs the full hour (45 s here).
 """
 import json
 import os
