@@ -6,7 +6,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from wcr.fmu_build import FMUS, build  # noqa: E402
+from wcr.fmu_build import FMUS, build, compile_ahead  # noqa: E402
 
 
 def main(argv=None):
@@ -18,6 +18,8 @@ def main(argv=None):
         t0 = time.perf_counter()
         fmu = build(spec, Path(args.out))
         print(f"built {fmu} ({fmu.stat().st_size / 1024:.0f} KiB, {time.perf_counter() - t0:.1f} s)")
+        if "fmu_import" in spec.modules:
+            print(f"  its compiled model is cached for this machine ({compile_ahead(fmu):.1f} s)")
     from wcr import mission
     print(f"wrote {mission.write(build_dir=Path(args.out))} (the closed loop as SSP 1.0)")
 

@@ -7,9 +7,12 @@ from pathlib import Path
 
 
 def _build(args):
-    from .fmu_build import FMUS, build
+    from .fmu_build import FMUS, build, compile_ahead
     for spec in FMUS:
-        print(f"built {build(spec, Path(args.out))}")
+        fmu = build(spec, Path(args.out))
+        print(f"built {fmu}")
+        if "fmu_import" in spec.modules:
+            print(f"  its compiled model is cached for this machine ({compile_ahead(fmu):.1f} s)")
 
 
 def _paper(args):

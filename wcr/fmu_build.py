@@ -187,6 +187,21 @@ def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
             z.writestr(name, data)
 
 
+def compile_ahead(fmu: Path) -> float:
+    """Run ``fmu`` briefly in a child process so that its compiled model lands in the per-user code
+    cache (fmu_import.py) now, not in a user's first simulation; returns the seconds it took
+    (compiling takes 13-20 s once per build and machine, loading it about 1 s)."""
+    import subprocess
+    import sys
+    import time
+    code = "import sys, fmpy; fmpy.simulate_fmu(sys.argv[1], stop_time=0.01, output_interval=0.01)"
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", code, str(fmu)], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"{Path(fmu).name} did not run after its build:\n{done.stderr[-3000:]}")
+    return time.perf_counter() - t0
+
+
 def ensure_all(build_dir: Path = BUILD_DIR) -> list:
     """Every FMU of the project in ``build_dir``, (re)built where missing or stale."""
     out = []

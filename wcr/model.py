@@ -1,8 +1,9 @@
 """The equations of the wall-climbing robot, grouped as the paper groups them (its Figure 2).
 
 Wheel quantities are 4-tuples in the order 1 front-left, 2 front-right, 3 rear-left, 4 rear-right.
-Everything is in SI units and plain Python floats: for a 10-state system a float right-hand side is
-about 15 times cheaper than the same on numpy arrays, and the integrator calls it thousands of times.
+Everything is in SI units and plain floats and tuples, so that the same functions run in Python
+(about 15 times cheaper than on NumPy arrays for 10 states) and compiled inside the solver
+(radau.py; ``@jitable`` only registers them for that, see jit.py).
 
 Two variants share this code (``../docs/model.md`` explains them):
 * the consistent model (default), with the sign corrections of the project's specification;
