@@ -7,12 +7,8 @@ from pathlib import Path
 
 
 def _build(args):
-    from .fmu_build import FMUS, build, compile_ahead
-    for spec in FMUS:
-        fmu = build(spec, Path(args.out))
-        print(f"built {fmu}")
-        if "fmu_import" in spec.modules:
-            print(f"  its compiled model is cached for this machine ({compile_ahead(fmu):.1f} s)")
+    from .fmu_build import build_all
+    build_all(Path(args.out))
 
 
 def _paper(args):

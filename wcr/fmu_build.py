@@ -13,7 +13,7 @@ from xml.etree import ElementTree as ET
 
 from . import variables as variables_module
 from ._version import __version__
-from .fmu_import import content_digest
+from .fmu_import import content_digest, private_name
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 PROJECT_DIR = PACKAGE_DIR.parent
@@ -74,8 +74,8 @@ def private_package_name(spec: FmuSpec = FMUS[0]) -> str:
     """The name under which an FMU carries its copy of wcr: unique to the FMU and to the content
     of the code it carries, so nothing else (an installed wcr, another version, another FMU whose
     unpacked folder a master has already deleted) can be confused with it in sys.modules."""
-    digest = content_digest(PACKAGE_DIR, module_closure(spec.modules))
-    return f"wcr_{__version__.replace('.', '_')}_{digest}_{spec.model_name.lower()}"
+    return private_name(__version__, content_digest(PACKAGE_DIR, module_closure(spec.modules)),
+                        spec.model_name)
 
 
 def is_current(fmu: Path) -> bool:
@@ -200,6 +200,21 @@ def compile_ahead(fmu: Path) -> float:
     if done.returncode != 0:
         raise RuntimeError(f"{Path(fmu).name} did not run after its build:\n{done.stderr[-3000:]}")
     return time.perf_counter() - t0
+
+
+def build_all(dest_dir: Path = BUILD_DIR, log=print) -> list:
+    """Build every FMU of the project into ``dest_dir``; the robot's compiled model is cached for
+    this machine right away (compile_ahead). ``log`` receives a line per FMU."""
+    import time
+    out = []
+    for spec in FMUS:
+        t0 = time.perf_counter()
+        fmu = build(spec, Path(dest_dir))
+        log(f"built {fmu} ({fmu.stat().st_size / 1024:.0f} KiB, {time.perf_counter() - t0:.1f} s)")
+        if "fmu_import" in spec.modules:
+            log(f"  its compiled model is cached for this machine ({compile_ahead(fmu):.1f} s)")
+        out.append(fmu)
+    return out
 
 
 def ensure_all(build_dir: Path = BUILD_DIR) -> list:

@@ -46,8 +46,12 @@ def cache_dir() -> Path:
     return Path(base) / "wcr"
 
 
+def private_name(version: str, digest: str, model_name: str) -> str:
+    """wcr_<version>_<digest>_<model name>: the name of the wcr copy an FMU carries."""
+    return f"wcr_{version.replace('.', '_')}_{digest}_{model_name.lower()}"
+
+
 def _digest_in_name(package: str) -> str:
-    # wcr_<version>_<digest>_<model name>
     return package.split("_")[-2]
 
 

@@ -248,15 +248,6 @@ def _views(w):
 
 
 @kernel
-def _dense(s, y_old, Q, t, out):
-    x = (t - s[S_T_OLD]) / (s[S_T] - s[S_T_OLD])
-    x2 = x * x
-    x3 = x2 * x
-    for j in range(N):
-        out[j] = y_old[j] + Q[j, 0] * x + Q[j, 1] * x2 + Q[j, 2] * x3
-
-
-@kernel
 def start(w, t0, z0, rtol):
     """A new solver at (t0, z0) (w holds the constants and inputs): first step size by Hairer's
     rule (order 3, as SciPy), the Jacobian at z0."""
@@ -338,7 +329,7 @@ def step(w, LUc, piv):
         h_abs = abs(h)
         if s[S_HAVE_DENSE] != 0:
             for i in range(3):
-                _dense(s, y_old, Q, t + h * C[i], stage)
+                _interpolate(w, t + h * C[i], stage)     # the last step's polynomial, extended
                 for j in range(N):
                     Z0[i, j] = stage[j] - y[j]
         else:

@@ -66,11 +66,6 @@ class RobotSlave(TableSlave):
         super()._set_fmu_state(state)
         self._adopt_published()
 
-    def _inputs(self):
-        return _read_inputs(self)
-
-    def _publish(self, values):
-        self._values = values           # a new list each time (get_real hands out copies)
 
     def initialize(self):
         parameters = Parameters(**{p.name: getattr(self, p.name) for p in PARAMETERS})
@@ -82,9 +77,9 @@ class RobotSlave(TableSlave):
         self.rtol = self.integrator.rtol
         # Inputs are judged at each doStep: during initialisation a master may not have set them
         # yet (libcosim initialises connections from outputs that are still 0).
-        self._inputs_held = tuple(v if math.isfinite(v) else 0.0 for v in self._inputs())
+        self._inputs_held = tuple(v if math.isfinite(v) else 0.0 for v in _read_inputs(self))
         x = self.integrator.x
-        self._publish([*x, *self.integrator.model.evaluate(x, self._inputs_held).outputs()])
+        self._values = [*x, *self.integrator.model.evaluate(x, self._inputs_held).outputs()]
 
     def step(self, t, h):
         integrator = self.integrator

@@ -57,6 +57,10 @@ def default_solver() -> str:
     return "radau" if jit.AVAILABLE else "scipy-radau"
 
 
+def _atol_array(z, rtol):
+    return np.array(modal_atol(z, rtol))
+
+
 def modal_rhs(model, inputs):
     """f(z) of the model in modal coordinates, reading the inputs from ``inputs[0]``."""
     k = model.constants
@@ -158,7 +162,7 @@ class ScipyRadauSolver:
         self.y = list(z0)
 
     def _atol(self, z):
-        return np.array(modal_atol(z, self._rtol))
+        return _atol_array(z, self._rtol)
 
     def restart(self, t0, z0, u):
         """Go on from (t0, z0) with new inputs, keeping the step size and Jacobian as first
@@ -236,7 +240,7 @@ class LsodaSolver:
         self._nordsieck = None
 
     def _atol(self, z):
-        return np.array(modal_atol(z, self._rtol))
+        return _atol_array(z, self._rtol)
 
     def _check(self):
         if not self._ode.successful():
