@@ -52,7 +52,7 @@ print(json.dumps({"file": radau.__file__, "misses": sum(radau.step.stats.cache_m
 """
 
 
-@pytest.mark.skipif(not jit.AVAILABLE, reason="needs Numba")
+@pytest.mark.skipif(not jit.available(), reason="needs Numba")
 def test_a_new_process_loads_the_fmus_compiled_model_from_the_cache():
     fmu = str(ensure_robot_fmu())
     runs = []
@@ -75,7 +75,7 @@ it = Integrator(Model(), CASES[3].initial_state())
 it.advance(2.0, CASES[3].inputs_at(0.0))
 r = fmpy.simulate_fmu(sys.argv[1], stop_time=2.0, output_interval=0.1,
                       start_values={"u_r1": 2.0, "u_r2": 0.5, "u_r3": 2.0, "u_r4": 0.5})
-print(json.dumps({"numba": jit.AVAILABLE, "solver": default_solver(), "x": it.x[:3],
+print(json.dumps({"numba": jit.available(), "solver": default_solver(), "x": it.x[:3],
                   "fmu": [float(r["X"][-1]), float(r["Y"][-1]), float(r["psi"][-1])]}))
 """
     env = dict(os.environ, WCR_NO_NUMBA="1")

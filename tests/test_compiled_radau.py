@@ -8,7 +8,7 @@ import pytest
 from wcr import Integrator, Model, jit, radau
 from wcr.cases import CASES
 
-pytestmark = pytest.mark.skipif(not jit.AVAILABLE, reason="needs Numba")
+pytestmark = pytest.mark.skipif(not jit.available(), reason="needs Numba")
 
 
 def test_method_constants_equal_hairer_wanners_closed_forms():

@@ -9,7 +9,7 @@ from wcr.cases import CASES
 from wcr import jit
 from wcr.solvers import lsoda_is_reentrant
 
-SOLVERS_HERE = (["radau"] if jit.AVAILABLE else []) + ["scipy-radau"] + \
+SOLVERS_HERE = (["radau"] if jit.available() else []) + ["scipy-radau"] + \
     (["lsoda"] if lsoda_is_reentrant() else [])
 
 U3 = CASES[3].inputs_at(0.0)

@@ -20,16 +20,12 @@ import numpy as np
 from .jit import kernel
 from .modal import from_modal, modal_atol, to_modal
 from .model import CONSTANT_NAMES, forces, published_outputs, state_derivative
+from .solvers import JACOBIAN_SCALE, JACOBIAN_STEP
 
 N = 10                           # states
 NEWTON_MAXITER = 6
 MIN_FACTOR = 0.2                 # bounds of one step-size change
 MAX_FACTOR = 10.0
-#: Relative step and smallest scale of the finite-difference Jacobian. SciPy's adaptive num_jac
-#: grows its step without bound on columns with no effect (X, Y) and then returns poor columns
-#: (measured: 4,700 steps instead of 250 on Case 2); a fixed relative step is accurate here.
-JACOBIAN_STEP = 1.5e-8
-JACOBIAN_SCALE = 1e-2
 EPS = float(np.finfo(np.float64).eps)
 
 

@@ -27,13 +27,21 @@ import types
 
 import numpy as np
 
-from . import jit, radau
+from . import jit
 from .modal import from_modal, modal_atol, to_modal
 from .model import OUTPUT_NAMES, state_derivative
 
 
 class SolverFailure(RuntimeError):
     pass
+
+
+#: Relative step and smallest scale of the finite-difference Jacobian (both Radau solvers).
+#: SciPy's adaptive num_jac grows its step without bound on columns with no effect (X, Y) and then
+#: returns poor columns (measured: 4,700 steps instead of 250 on Case 2); a fixed relative step is
+#: accurate here.
+JACOBIAN_STEP = 1.5e-8
+JACOBIAN_SCALE = 1e-2
 
 
 #: LSODA's error control is local; its global error on these problems is about ten times the
@@ -52,9 +60,9 @@ def lsoda_is_reentrant() -> bool:
 def default_solver() -> str:
     """``WCR_SOLVER`` if it names a solver, else the compiled Radau (SciPy's without Numba)."""
     choice = os.environ.get("WCR_SOLVER", "").lower()
-    if choice in SOLVERS and (choice != "radau" or jit.AVAILABLE):
+    if choice in SOLVERS and (choice != "radau" or jit.available()):
         return choice
-    return "radau" if jit.AVAILABLE else "scipy-radau"
+    return "radau" if jit.available() else "scipy-radau"
 
 
 def _atol_array(z, rtol):
@@ -76,6 +84,9 @@ class CompiledRadauSolver:
     name = "radau"
 
     def __init__(self, model, u, t0, z0, rtol):
+        from . import radau         # compiles (or loads) the kernels: only when first needed
+        self._radau = radau
+        self._observe = radau.observe
         n = radau.N
         self.w = np.zeros(radau.W_SIZE)
         self.LUc = np.zeros((n, n), dtype=complex)
@@ -91,34 +102,34 @@ class CompiledRadauSolver:
         self.y = list(z0)
 
     def restart(self, t0, z0, u):
-        self.w[radau._U:radau._S] = u
-        radau.restart(self.w, float(t0), np.array(z0, dtype=float))
+        self.w[self._radau._U:self._radau._S] = u
+        self._radau.restart(self.w, float(t0), np.array(z0, dtype=float))
         self.t = float(t0)
         self.y = list(z0)
 
     def step(self):
-        status = radau.step(self.w, self.LUc, self.piv)
-        if status == radau.STEP_TOO_SMALL:
+        status = self._radau.step(self.w, self.LUc, self.piv)
+        if status == self._radau.STEP_TOO_SMALL:
             raise SolverFailure("the step size fell below the resolution of time")
-        if status == radau.NOT_FINITE:
+        if status == self._radau.NOT_FINITE:
             raise SolverFailure("non-finite state")
-        self.t = float(self._scalars[radau.S_T])
+        self.t = float(self._scalars[self._radau.S_T])
         self.y = self._z.tolist()
 
     def interpolate(self, t):
         if t == self.t:
             return list(self.y)
-        radau.interpolate(self.w, t, self._buffer)
+        self._radau.interpolate(self.w, t, self._buffer)
         return self._buffer.tolist()
 
     def observe(self, t):
         """State and published outputs at t (see radau.observe), as a list of floats."""
-        radau.observe(self.w, t, self._out)
+        self._observe(self.w, t, self._out)
         return self._out.tolist()
 
     def valid_at_end(self, sliding_limit):
         """See radau.valid_at_end."""
-        return radau.valid_at_end(self.w, sliding_limit)
+        return self._radau.valid_at_end(self.w, sliding_limit)
 
     def get_state(self):
         return {"w": self.w.copy(), "LUc": self.LUc.copy(), "piv": self.piv.copy(), "t": self.t,
@@ -145,13 +156,13 @@ class ScipyRadauSolver:
             return f(z.tolist())
 
         def jacobian(t, z):
-            # Forward differences with radau.py's fixed relative step (see there why).
+            # Forward differences with the fixed relative step (see JACOBIAN_STEP).
             z = z.tolist()
             f0 = f(z)
             columns = []
             for j, zj in enumerate(z):
                 zp = list(z)
-                zp[j] = zj + radau.JACOBIAN_STEP * max(abs(zj), radau.JACOBIAN_SCALE)
+                zp[j] = zj + JACOBIAN_STEP * max(abs(zj), JACOBIAN_SCALE)
                 h = zp[j] - zj
                 columns.append([(a - b) / h for a, b in zip(f(zp), f0)])
             return np.array(columns).T
