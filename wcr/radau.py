@@ -20,6 +20,7 @@ import numpy as np
 from .jit import kernel
 from .modal import from_modal, modal_atol, to_modal
 from .model import CONSTANT_NAMES, forces, published_outputs, state_derivative
+from .parameters import INPUT_NAMES
 from .solvers import JACOBIAN_SCALE, JACOBIAN_STEP
 
 N = 10                           # states
@@ -60,22 +61,21 @@ def _method_constants():
 C, T, TI, MU_REAL, MU_COMPLEX, E, P = _method_constants()
 TI_COMPLEX = TI[1] + 1j * TI[2]
 
+# Slots of the solver's scalar section.
+S_T, S_H_ABS, S_H_ABS_OLD, S_ERROR_OLD, S_RTOL, S_CURRENT_JAC, S_HAVE_LU, S_HAVE_DENSE, \
+    S_T_OLD, S_NEWTON_TOL, S_STEPS, S_NFEV, S_NJEV, S_NLU = range(14)
+N_SCALARS = 14
+
 # The solver's state is one float array ``w`` (so that a call passes few arguments: Numba's
-# dispatch costs about 0.1 us per argument), the complex LU factors ``c`` and the pivots ``piv``.
-# Sections of w, in order: model constants, inputs, scalars (slots below), state z, f(z), the
+# dispatch costs about 0.1 us per argument), the complex LU factors ``LUc`` and the pivots ``piv``.
+# Sections of w, in order: model constants, inputs, scalars (slots above), state z, f(z), the
 # previous step's z, dense-output coefficients Q (N x 3), Jacobian (N x N), real LU (N x N).
-N_CONSTANTS = len(CONSTANT_NAMES)
-N_INPUTS = 5
-SECTIONS = (N_CONSTANTS, N_INPUTS, 14, N, N, N, 3 * N, N * N, N * N)
+SECTIONS = (len(CONSTANT_NAMES), len(INPUT_NAMES), N_SCALARS, N, N, N, 3 * N, N * N, N * N)
 OFFSETS = tuple(int(v) for v in np.cumsum((0,) + SECTIONS))
 W_SIZE = OFFSETS[-1]
 _K, _U, _S, _Z, _F, _ZOLD, _Q, _J, _LU, _END = OFFSETS
 assert _K == 0                   # observe() passes w itself as the constants
 
-# Slots of the solver's scalar array.
-S_T, S_H_ABS, S_H_ABS_OLD, S_ERROR_OLD, S_RTOL, S_CURRENT_JAC, S_HAVE_LU, S_HAVE_DENSE, \
-    S_T_OLD, S_NEWTON_TOL, S_STEPS, S_NFEV, S_NJEV, S_NLU = range(14)
-N_SCALARS = 14
 #: Status codes of :func:`step`.
 OK, STEP_TOO_SMALL, NOT_FINITE = 0, 1, 2
 

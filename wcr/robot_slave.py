@@ -31,7 +31,8 @@ class RobotSlave(TableSlave):
     # The published outputs (state, slips, forces, accelerations) live in one list, as the
     # compiled model returns them, not in 32 attributes: getReal of exactly those outputs (what
     # masters ask at every step) returns a copy of the list; reads of single outputs go through
-    # __getattr__. That saves about 2 us per step (measured) of a 20-40 us step.
+    # __getattr__. That spares the 32 attribute writes of each step (1 us measured) and their
+    # 32 reads in getReal.
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -65,7 +66,6 @@ class RobotSlave(TableSlave):
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)
         self._adopt_published()
-
 
     def initialize(self):
         parameters = Parameters(**{p.name: getattr(self, p.name) for p in PARAMETERS})

@@ -87,8 +87,8 @@ def _pin_own_binary(resources, model_identifier):
 
 def _reader(names, kind):
     """A function returning the values of attributes ``names`` of a slave as a list of ``kind``.
-    Reals are returned as stored (always floats here: the table's starts, set_real and the models
-    write floats); the other types are converted, as the FMI types require."""
+    Reals are returned as stored (pythonfmu's binary reads them with PyFloat_AsDouble, which takes
+    any number); the other types are converted, as their FMI types require."""
     getter = operator.attrgetter(*names)
     if len(names) == 1:
         return (lambda slave: [getter(slave)]) if kind is float else (lambda slave: [kind(getter(slave))])
