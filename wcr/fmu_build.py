@@ -50,7 +50,21 @@ def module_closure(roots) -> list:
     """The files of wcr that the modules ``roots`` import, directly or not (relative imports,
     including those inside functions), with the package's __init__: what an FMU must carry.
     Fewer files make every run faster: masters unpack the FMU at each run (measured with fmpy:
-    10.1 ms for the whole package compressed, 2.9 ms for the closure stored)."""
+    10.1 ms for the whole package compressed, 2.9 ms for the closure stored).
+
+    Kept per process while no source file changes: parsing costs about 35 ms, and
+    ensure_robot_fmu asks before every run."""
+    key = (tuple(roots), tuple((p.name, p.stat().st_mtime_ns, p.stat().st_size)
+                               for p in sorted(PACKAGE_DIR.glob("*.py"))))
+    if key not in _closures:
+        _closures[key] = _parse_closure(roots)
+    return _closures[key]
+
+
+_closures: dict = {}
+
+
+def _parse_closure(roots) -> list:
     todo, seen = ["__init__", *roots], set()
     while todo:
         name = todo.pop()
