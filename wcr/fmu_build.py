@@ -54,8 +54,8 @@ def module_closure(roots) -> list:
 
     Kept per process while no source file changes: parsing costs about 35 ms, and
     ensure_robot_fmu asks before every run."""
-    key = (tuple(roots), tuple((p.name, p.stat().st_mtime_ns, p.stat().st_size)
-                               for p in sorted(PACKAGE_DIR.glob("*.py"))))
+    key = (tuple(roots), tuple((p.name, st.st_mtime_ns, st.st_size)
+                               for p in sorted(PACKAGE_DIR.glob("*.py")) for st in (p.stat(),)))
     if key not in _closures:
         _closures[key] = _parse_closure(roots)
     return _closures[key]

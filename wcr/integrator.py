@@ -271,6 +271,7 @@ class Integrator:
         self.rtol = state["rtol"]
         self.t, self.x, self.u, self.steps = state["t"], tuple(state["x"]), state["u"], state["steps"]
         self._solver = None
+        self._published = None
         if state["solver"] is not None:
             self._start(self.u)
             self._solver.set_state(state["solver"])

@@ -45,7 +45,8 @@ class RobotSlave(TableSlave):
     def _adopt_published(self):
         """Move published outputs that were set as attributes (at construction, by a restored FMU
         state) into the list."""
-        values = self._values or [0.0] * len(_PUBLISHED)
+        # a new list: the old one may be the integrator's cached outputs
+        values = list(self._values) if self._values else [0.0] * len(_PUBLISHED)
         for name, i in _PUBLISHED_INDEX.items():
             if name in self.__dict__:
                 values[i] = self.__dict__.pop(name)
