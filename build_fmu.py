@@ -5,7 +5,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from wcr.fmu_build import build_all  # noqa: E402
+from wcr.fmi.build import build_all  # noqa: E402
 
 
 def main(argv=None):
@@ -14,7 +14,7 @@ def main(argv=None):
                         help="destination folder (default: build/)")
     args = parser.parse_args(argv)
     build_all(Path(args.out))
-    from wcr import mission
+    from wcr.cosim import mission
     print(f"wrote {mission.write(build_dir=Path(args.out))} (the closed loop as SSP 1.0)")
 
 

@@ -4,8 +4,8 @@ straightforward vectorised version a scientist would write."""
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from wcr.cases import Case
-from wcr.parameters import Parameters
+from wcr.physics.cases import Case
+from wcr.physics.parameters import Parameters
 
 
 def make_rhs(p: Parameters, u: np.ndarray, F_a: float):

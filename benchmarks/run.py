@@ -28,11 +28,11 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import fmpy  # noqa: E402
 
 from peers import solve_case  # noqa: E402
-from wcr.cases import CASES  # noqa: E402
-from wcr.fmu_build import NULL_FMU, build  # noqa: E402
-from wcr.fmu_simulation import case_input, ensure_robot_fmu  # noqa: E402
-from wcr.simulation import column, simulate_case  # noqa: E402
-from wcr.solvers import default_solver  # noqa: E402
+from wcr.physics.cases import CASES  # noqa: E402
+from wcr.fmi.build import NULL_FMU, build  # noqa: E402
+from wcr.fmi.runner import case_input, ensure_robot_fmu  # noqa: E402
+from wcr.solver.simulation import column, simulate_case  # noqa: E402
+from wcr.solver.solvers import default_solver  # noqa: E402
 
 INTERVALS = (0.001, 0.01, 0.1)
 FLOOR_INTERVAL = 0.001           # the do-nothing FMU runs at the shortest step only

@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from wcr import cosim, mission  # noqa: E402
+from wcr.cosim import master as cosim, mission  # noqa: E402
 
 
 def run_libcosim(ssp, stop_time, step):

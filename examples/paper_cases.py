@@ -13,7 +13,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from wcr.reproduction import run_paper_cases  # noqa: E402
+from wcr.studies.reproduction import run_paper_cases  # noqa: E402
 
 
 def main(argv=None):

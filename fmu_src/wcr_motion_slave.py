@@ -3,7 +3,7 @@ import importlib
 
 CORE = "wcr"
 
-_slaves = importlib.import_module(CORE + ".controller_slaves")
+_slaves = importlib.import_module(CORE + ".fmi.controller_slaves")
 
 
 class MotionController(_slaves.MotionSlave):

@@ -4,8 +4,8 @@ import importlib
 
 CORE = "wcr"
 
-_slave = importlib.import_module(CORE + ".slave")
-_variables = importlib.import_module(CORE + ".variables")
+_slave = importlib.import_module(CORE + ".fmi.slave")
+_variables = importlib.import_module(CORE + ".fmi.variables")
 
 
 class WallClimbingRobotNull(_slave.TableSlave):

@@ -10,16 +10,16 @@ CORE = "wcr"
 
 if CORE in sys.modules:
     # pythonfmu 0.7.0 runs this script again at every instantiation, with the __file__ of the
-    # first import, whose folder the master may have deleted since.
-    _robot = importlib.import_module(CORE + ".robot_slave")
+    # first import, whose folder the master may have deleted since (wcr/stack_defects.py).
+    _robot = importlib.import_module(CORE + ".fmi.robot_slave")
 else:
-    # The copy is imported through its fmu_import module (loaded by path: it decides where the
+    # The copy is imported through its code_cache module (loaded by path: it decides where the
     # package is imported from), so that compiled code is cached across runs (see there).
     _resources = Path(__file__).resolve().parent
-    _spec = importlib.util.spec_from_file_location(f"{CORE}_fmu_import", _resources / CORE / "fmu_import.py")
-    _fmu_import = importlib.util.module_from_spec(_spec)
-    _spec.loader.exec_module(_fmu_import)
-    _robot = _fmu_import.import_core(CORE, _resources, "robot_slave")
+    _spec = importlib.util.spec_from_file_location(f"{CORE}_code_cache", _resources / CORE / "fmi" / "code_cache.py")
+    _code_cache = importlib.util.module_from_spec(_spec)
+    _spec.loader.exec_module(_code_cache)
+    _robot = _code_cache.import_core(CORE, _resources, "fmi.robot_slave")
 
 
 class WallClimbingRobot(_robot.RobotSlave):

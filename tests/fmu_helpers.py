@@ -5,7 +5,7 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from wcr.fmu_simulation import ensure_robot_fmu
+from wcr.fmi.runner import ensure_robot_fmu
 
 
 def robot_fmu() -> Path:

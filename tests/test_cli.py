@@ -35,6 +35,6 @@ def test_host_env_names_libpython_and_the_packages():
 def test_build_writes_every_fmu_and_leaves_the_robots_compiled_model_cached(tmp_path):
     done = wcr("build", "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr[-2000:]
-    from wcr.fmu_build import FMUS
+    from wcr.fmi.build import FMUS
     assert {p.name for p in tmp_path.glob("*.fmu")} == {f"{spec.model_name}.fmu" for spec in FMUS}
     assert "its compiled model is cached for this machine" in done.stdout

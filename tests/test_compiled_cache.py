@@ -8,9 +8,10 @@ import sys
 
 import pytest
 
-from wcr import fmu_import, jit
-from wcr.cases import CASES
-from wcr.fmu_simulation import ensure_robot_fmu
+from wcr.fmi import code_cache
+from wcr.physics import jit
+from wcr.physics.cases import CASES
+from wcr.fmi.runner import ensure_robot_fmu
 
 
 def _package(tmp_path, text="x = 1\n"):
@@ -18,20 +19,20 @@ def _package(tmp_path, text="x = 1\n"):
     source.mkdir()
     (source / "__init__.py").write_text(text)
     (source / "model.py").write_text("y = 2\n")
-    return f"wcr_0_1_0_{fmu_import.content_digest(source)}_robot", source
+    return f"wcr_0_1_0_{code_cache.content_digest(source)}_robot", source
 
 
 def test_an_fmus_code_is_copied_once_and_an_altered_copy_is_replaced(tmp_path, monkeypatch):
     monkeypatch.setenv("WCR_CACHE_DIR", str(tmp_path / "cache"))
     name, source = _package(tmp_path)
-    home = fmu_import._stable_copy(name, source)
+    home = code_cache._stable_copy(name, source)
     assert home == tmp_path / "cache" / "fmu-code" / name
     assert (home / "model.py").read_text() == "y = 2\n"
     stamp = (home / "model.py").stat().st_mtime_ns
-    assert fmu_import._stable_copy(name, source) == home          # reused, not copied again
+    assert code_cache._stable_copy(name, source) == home          # reused, not copied again
     assert (home / "model.py").stat().st_mtime_ns == stamp
     (home / "model.py").write_text("y = 3\n")                      # altered or half-written
-    assert fmu_import._stable_copy(name, source) == home
+    assert code_cache._stable_copy(name, source) == home
     assert (home / "model.py").read_text() == "y = 2\n"
 
 
@@ -39,7 +40,7 @@ def test_code_that_does_not_match_its_digest_is_not_cached(tmp_path, monkeypatch
     monkeypatch.setenv("WCR_CACHE_DIR", str(tmp_path / "cache"))
     name, source = _package(tmp_path)
     (source / "model.py").write_text("y = 4\n")                    # content no longer matches name
-    assert fmu_import._stable_copy(name, source) is None
+    assert code_cache._stable_copy(name, source) is None
 
 
 _CHILD = """
@@ -61,16 +62,17 @@ def test_a_new_process_loads_the_fmus_compiled_model_from_the_cache():
                               timeout=600)
         assert done.returncode == 0, done.stderr[-2000:]
         runs.append(json.loads(done.stdout.splitlines()[-1]))
-    assert str(fmu_import.cache_dir()) in runs[1]["file"]           # not the unpacked FMU's folder
+    assert str(code_cache.cache_dir()) in runs[1]["file"]           # not the unpacked FMU's folder
     assert runs[1]["misses"] == 0 and runs[1]["hits"] >= 1
 
 
 def test_without_numba_the_core_and_the_fmu_run_on_scipys_radau():
     code = """
 import json, sys, fmpy
-from wcr import Integrator, Model, jit
-from wcr.cases import CASES
-from wcr.solvers import default_solver
+from wcr import Integrator, Model
+from wcr.physics import jit
+from wcr.physics.cases import CASES
+from wcr.solver.solvers import default_solver
 it = Integrator(Model(), CASES[3].initial_state())
 it.advance(2.0, CASES[3].inputs_at(0.0))
 r = fmpy.simulate_fmu(sys.argv[1], stop_time=2.0, output_interval=0.1,

@@ -5,8 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from wcr import Integrator, Model, jit, radau
-from wcr.cases import CASES
+from wcr import Integrator, Model
+from wcr.physics import jit
+from wcr.solver import radau
+from wcr.physics.cases import CASES
 
 pytestmark = pytest.mark.skipif(not jit.available(), reason="needs Numba")
 
@@ -59,7 +61,7 @@ def test_published_outputs_of_the_compiled_path_equal_the_python_model():
 
 
 def test_paper_signs_variant_runs_compiled_and_diverges_as_in_python():
-    from wcr.integrator import Divergence
+    from wcr.solver.integrator import Divergence
     times = {}
     for solver in ("radau", "scipy-radau"):
         it = Integrator(Model(paper_signs=True), CASES[3].initial_state(), solver=solver)

@@ -1,8 +1,8 @@
 """The default tolerance is accurate: rtol 1e-6 against rtol 1e-10 on the paper's cases."""
 import pytest
 
-from wcr.cases import CASES
-from wcr.simulation import column, simulate_case
+from wcr.physics.cases import CASES
+from wcr.solver.simulation import column, simulate_case
 
 
 @pytest.mark.parametrize("number", [1, 2, 3])

@@ -5,8 +5,8 @@ import zipfile
 import pytest
 
 from wcr import Integrator, Model
-from wcr.controllers import AdhesionController, MotionController, parse_waypoints
-from wcr.cosim import CosimError, load
+from wcr.control.controllers import AdhesionController, MotionController, parse_waypoints
+from wcr.cosim.master import CosimError, load
 
 
 def test_motion_controller_reaches_the_commanded_speed_without_overshoot_beyond_20_percent():
@@ -62,7 +62,7 @@ def test_waypoints_are_validated_in_the_users_terms():
 
 
 def _broken_copy(tmp_path, old, new):
-    from wcr import mission
+    from wcr.cosim import mission
     src = zipfile.ZipFile(mission.write(tmp_path / "closed_loop.ssp"))
     path = tmp_path / "broken.ssp"
     with zipfile.ZipFile(path, "w") as z:

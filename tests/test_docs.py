@@ -1,7 +1,7 @@
 """The README's variable table is the variable table."""
 from pathlib import Path
 
-from wcr.variables import markdown_table
+from wcr.fmi.variables import markdown_table
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
@@ -10,11 +10,11 @@ def test_readme_variable_table_matches_the_variable_table():
     text = README.read_text()
     begin, end = "<!-- variables:begin -->\n", "\n<!-- variables:end -->"
     embedded = text[text.index(begin) + len(begin):text.index(end)]
-    assert embedded == markdown_table(), "refresh with: python -c 'from wcr.variables import markdown_table; print(markdown_table())'"
+    assert embedded == markdown_table(), "refresh with: python -c 'from wcr.fmi.variables import markdown_table; print(markdown_table())'"
 
 
 def test_model_doc_parameter_table_matches_the_parameters():
-    from wcr.parameters import markdown_table as parameters_table
+    from wcr.physics.parameters import markdown_table as parameters_table
     text = (README.parent / "docs" / "model.md").read_text()
     begin, end = "<!-- parameters:begin -->\n", "\n<!-- parameters:end -->"
     assert text[text.index(begin) + len(begin):text.index(end)] == parameters_table()

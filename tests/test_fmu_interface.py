@@ -8,7 +8,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from wcr import __version__
-from wcr.variables import ROBOT_VARIABLES
+from wcr.fmi.variables import ROBOT_VARIABLES
 
 from fmu_helpers import robot_fmu
 
@@ -96,7 +96,7 @@ def test_the_fmu_carries_its_own_privately_named_copy_of_wcr():
 
 @pytest.mark.parametrize("name", ["MotionController", "WaypointGuide", "AdhesionController"])
 def test_controller_fmus_validate_and_carry_units(name):
-    from wcr.fmu_build import ensure_all
+    from wcr.fmi.build import ensure_all
     fmu = next(f for f in ensure_all() if f.stem == name)
     assert validate_fmu(str(fmu)) == []
     md = read_model_description(str(fmu))

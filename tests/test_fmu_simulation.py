@@ -2,8 +2,9 @@
 import numpy as np
 import pytest
 
-from wcr.cases import CASES
-from wcr import fmu_simulation, simulation
+from wcr.physics.cases import CASES
+from wcr.fmi import runner as fmu_simulation
+from wcr.solver import simulation
 
 from fmu_helpers import OpenSlave
 

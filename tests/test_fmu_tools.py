@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wcr.cases import CASES
-from wcr import fmu_simulation, simulation
+from wcr.physics.cases import CASES
+from wcr.fmi import runner as fmu_simulation
+from wcr.solver import simulation
 
 from fmu_helpers import robot_fmu
 
@@ -72,7 +73,7 @@ def test_libcosim_runs_the_same_fmu_with_the_same_results_as_fmpy():
 def test_two_project_fmus_run_one_after_the_other_in_one_process(tmp_path):
     # fmpy deletes each unpacked folder after a run; the second FMU must not find the first
     # one's (deleted) copy of wcr in sys.modules.
-    from wcr.fmu_build import NULL_FMU, build
+    from wcr.fmi.build import NULL_FMU, build
     null = build(NULL_FMU, tmp_path)
     a = fmu_simulation.simulate(null, 0.5, 0.1)
     b = fmu_simulation.simulate(robot_fmu(), 0.5, 0.1)

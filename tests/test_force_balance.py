@@ -49,7 +49,7 @@ def test_friction_resultant_equals_mass_times_acceleration_plus_gravity():
 
 
 def test_friction_gain_is_smooth_through_zero_slip():
-    from wcr.model import friction_gain
+    from wcr.physics.model import friction_gain
     k_s = 90.0
     phi0 = 2 * k_s / math.pi
     assert friction_gain(k_s, 0.0) == phi0

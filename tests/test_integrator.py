@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from wcr import InputError, Integrator, Model
-from wcr.cases import CASES
-from wcr import jit
-from wcr.solvers import lsoda_is_reentrant
+from wcr.physics.cases import CASES
+from wcr.physics import jit
+from wcr.solver.solvers import lsoda_is_reentrant
 
 SOLVERS_HERE = (["radau"] if jit.available() else []) + ["scipy-radau"] + \
     (["lsoda"] if lsoda_is_reentrant() else [])
@@ -65,7 +65,7 @@ def test_going_back_in_time_is_refused_and_changes_nothing():
 
 
 def test_radau_interpolation_matches_scipys_own_dense_output():
-    from wcr.integrator import from_modal
+    from wcr.solver.integrator import from_modal
     it = Integrator(Model(), CASES[3].initial_state(), solver="scipy-radau")
     it.advance(1.0, U3)
     s = it._solver._s

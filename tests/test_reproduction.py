@@ -5,10 +5,10 @@ from pathlib import Path
 
 import numpy as np
 
-from wcr.cases import CASES
-from wcr.model import OUTPUT_NAMES
-from wcr.parameters import STATE_NAMES
-from wcr import simulation
+from wcr.physics.cases import CASES
+from wcr.physics.model import OUTPUT_NAMES
+from wcr.physics.parameters import STATE_NAMES
+from wcr.solver import simulation
 
 from fmu_helpers import robot_fmu
 

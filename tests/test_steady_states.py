@@ -15,7 +15,7 @@ import pytest
 from scipy.optimize import brentq
 
 from wcr import Integrator, Model, Parameters
-from wcr.parameters import F_A_PAPER
+from wcr.physics.parameters import F_A_PAPER
 
 P = Parameters()
 L = P.l_f + P.l_r

@@ -2,8 +2,8 @@
 import math
 
 
-from wcr.sweep import feed_forward_torques, run_study
-from wcr.parameters import Parameters
+from wcr.studies.sweep import feed_forward_torques, run_study
+from wcr.physics.parameters import Parameters
 
 from fmu_helpers import robot_fmu
 

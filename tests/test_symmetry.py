@@ -1,8 +1,8 @@
 """Mirror symmetry of the robot: what symmetric inputs must keep exactly, what mirrored ones flip."""
 import numpy as np
 
-from wcr.cases import CASES, Case, Segment
-from wcr.simulation import column, simulate_case
+from wcr.physics.cases import CASES, Case, Segment
+from wcr.solver.simulation import column, simulate_case
 
 
 def test_symmetric_torques_at_psi_zero_keep_the_lateral_motion_exactly_zero():

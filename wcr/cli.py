@@ -7,21 +7,21 @@ from pathlib import Path
 
 
 def _build(args):
-    from .fmu_build import build_all
+    from .fmi.build import build_all
     build_all(Path(args.out))
 
 
 def _paper(args):
-    from .reproduction import run_paper_cases
+    from .studies.reproduction import run_paper_cases
     run_paper_cases(Path(args.out), args.interval, args.variant == "paper", args.cases)
 
 
 def _simulate(args):
     from fmpy.util import read_csv
 
-    from .cases import CASES
-    from .fmu_simulation import EarlyEnd, case_input, ensure_robot_fmu, simulate
-    from .reproduction import write_result_csv
+    from .physics.cases import CASES
+    from .fmi.runner import EarlyEnd, case_input, ensure_robot_fmu, simulate
+    from .studies.reproduction import write_result_csv
 
     fmu = Path(args.fmu) if args.fmu else ensure_robot_fmu()
     start_values = dict(zip(args.start_values[::2], args.start_values[1::2])) if args.start_values else {}
@@ -51,7 +51,7 @@ def _simulate(args):
 def _sweep(args):
     import time as _time
 
-    from .sweep import figure, run_study, write_results
+    from .studies.sweep import figure, run_study, write_results
     t0 = _time.perf_counter()
     rows = run_study(args.study, args.samples, args.workers, args.scheduler, iterations=args.iterations)
     out = Path(args.out)
@@ -65,8 +65,8 @@ def _sweep(args):
 def _cosim(args):
     import numpy as np
 
-    from .cosim import CosimError, simulate
-    from .mission import RECORD
+    from .cosim.master import CosimError, simulate
+    from .cosim.mission import RECORD
     record = args.record.split(",") if args.record else list(RECORD)
     try:
         result = simulate(Path(args.ssp), args.stop_time, args.step, args.algorithm, record)
@@ -84,7 +84,7 @@ def _cosim(args):
 
 
 def _host_env(args):
-    from .host_env import shell_lines
+    from .fmi.host_env import shell_lines
     print(shell_lines())
 
 

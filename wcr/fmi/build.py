@@ -11,11 +11,12 @@ from pathlib import Path
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
+from .. import stack_defects
 from . import variables as variables_module
-from ._version import __version__
-from .fmu_import import content_digest, private_name
+from .._version import __version__
+from .code_cache import content_digest, private_name
 
-PACKAGE_DIR = Path(__file__).resolve().parent
+PACKAGE_DIR = Path(__file__).resolve().parent.parent        # wcr/
 PROJECT_DIR = PACKAGE_DIR.parent
 BUILD_DIR = PROJECT_DIR / "build"
 
@@ -26,36 +27,38 @@ class FmuSpec:
     model_name: str
     script: str                  # file name in fmu_src/
     variables: tuple
-    modules: tuple               # the wcr modules the script imports (the FMU carries their closure)
+    modules: tuple               # the wcr modules the script imports, dotted below wcr (the FMU
+                                 # carries their closure)
     stop_time: float = 20.0
     step_size: float = 0.01
 
 
 FMUS = (
     FmuSpec("WallClimbingRobot", "wcr_robot_slave.py", variables_module.ROBOT_VARIABLES,
-            ("robot_slave", "fmu_import")),
+            ("fmi.robot_slave", "fmi.code_cache")),
     FmuSpec("MotionController", "wcr_motion_slave.py", variables_module.MOTION_VARIABLES,
-            ("controller_slaves",), 90.0),
+            ("fmi.controller_slaves",), 90.0),
     FmuSpec("WaypointGuide", "wcr_guide_slave.py", variables_module.GUIDE_VARIABLES,
-            ("controller_slaves",), 90.0),
+            ("fmi.controller_slaves",), 90.0),
     FmuSpec("AdhesionController", "wcr_adhesion_slave.py", variables_module.ADHESION_VARIABLES,
-            ("controller_slaves",), 90.0),
+            ("fmi.controller_slaves",), 90.0),
 )
 #: Built by the benchmarks, not shipped: the robot's interface with no physics.
 NULL_FMU = FmuSpec("WallClimbingRobotNull", "wcr_null_slave.py", variables_module.ROBOT_VARIABLES,
-                   ("slave", "variables"))
+                   ("fmi.slave", "fmi.variables"))
 
 
 def module_closure(roots) -> list:
-    """The files of wcr that the modules ``roots`` import, directly or not (relative imports,
-    including those inside functions), with the package's __init__: what an FMU must carry.
-    Fewer files make every run faster: masters unpack the FMU at each run (measured with fmpy:
-    10.1 ms for the whole package compressed, 2.9 ms for the closure stored).
+    """The files of wcr that the modules ``roots`` (dotted below wcr) import, directly or not
+    (relative imports, including those inside functions), with the __init__ of every package on
+    the way: what an FMU must carry. Fewer files make every run faster: masters unpack the FMU at
+    each run (measured with fmpy: 10.1 ms for the whole package compressed, 2.9 ms for the
+    closure stored).
 
     Kept per process while no source file changes: parsing costs about 35 ms, and
     ensure_robot_fmu asks before every run."""
-    key = (tuple(roots), tuple((p.name, st.st_mtime_ns, st.st_size)
-                               for p in sorted(PACKAGE_DIR.glob("*.py")) for st in (p.stat(),)))
+    key = (tuple(roots), tuple((str(p), st.st_mtime_ns, st.st_size)
+                               for p in sorted(PACKAGE_DIR.rglob("*.py")) for st in (p.stat(),)))
     if key not in _closures:
         _closures[key] = _parse_closure(roots)
     return _closures[key]
@@ -64,17 +67,38 @@ def module_closure(roots) -> list:
 _closures: dict = {}
 
 
+def _module_file(parts: tuple) -> Path | None:
+    """The file of module ``parts`` (below wcr): a module or a package's __init__, None if neither."""
+    module = PACKAGE_DIR.joinpath(*parts).with_suffix(".py") if parts else None
+    if module is not None and module.is_file():
+        return module
+    package = PACKAGE_DIR.joinpath(*parts, "__init__.py")
+    return package if package.is_file() else None
+
+
 def _parse_closure(roots) -> list:
-    todo, seen = ["__init__", *roots], set()
+    todo, seen = [(), *(tuple(r.split(".")) for r in roots)], set()
     while todo:
-        name = todo.pop()
-        if name in seen:
+        parts = todo.pop()
+        if parts in seen:
             continue
-        seen.add(name)
-        for node in ast.walk(ast.parse((PACKAGE_DIR / f"{name}.py").read_text())):
-            if isinstance(node, ast.ImportFrom) and node.level == 1:
-                todo.extend([node.module.split(".")[0]] if node.module else [a.name for a in node.names])
-    return sorted(PACKAGE_DIR / f"{name}.py" for name in seen)
+        seen.add(parts)
+        todo.extend(parts[:i] for i in range(len(parts)))         # the packages on the way
+        path = _module_file(parts)
+        if path is None:
+            raise RuntimeError(f"wcr.{'.'.join(parts)} does not exist")
+        package = parts if path.name == "__init__.py" else parts[:-1]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not (isinstance(node, ast.ImportFrom) and node.level >= 1):
+                continue
+            base = package[:len(package) - (node.level - 1)]
+            target = base + tuple(node.module.split(".")) if node.module else base
+            if node.module:
+                todo.append(target)
+            for alias in node.names:                               # submodules named in the import
+                if _module_file(target + (alias.name,)) is not None:
+                    todo.append(target + (alias.name,))
+    return sorted(_module_file(parts) for parts in seen)
 
 
 def _spec_named(model_name: str) -> FmuSpec:
@@ -103,21 +127,6 @@ def is_current(fmu: Path) -> bool:
         return False
 
 
-def _pythonfmu_build(script: Path, dest: Path, project_dir: Path) -> None:
-    """Run pythonfmu's builder in a child process. In a process that has loaded one of these FMUs,
-    'pythonfmu' may be the FMU's embedded copy (which has no binaries to pack), so the build never
-    runs in the caller's interpreter state."""
-    import subprocess
-    import sys
-    code = ("import sys; from pythonfmu.builder import FmuBuilder; "
-            "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=[sys.argv[3]], "
-            "canGetAndSetFMUstate=True, canSerializeFMUstate=True)")
-    done = subprocess.run([sys.executable, "-c", code, str(script), str(dest), str(project_dir)],
-                          capture_output=True, text=True)
-    if done.returncode != 0:
-        raise RuntimeError(f"pythonfmu could not build {dest.name}:\n{done.stderr[-3000:]}")
-
-
 def build(spec: FmuSpec, dest_dir: Path, source_dir: Path = PROJECT_DIR / "fmu_src") -> Path:
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
@@ -130,9 +139,11 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path = PROJECT_DIR / "fmu_s
         (staging / spec.script).write_text(script.replace('CORE = "wcr"', f'CORE = "{private}"'))
         (staging / private).mkdir()
         for path in module_closure(spec.modules):
-            shutil.copy2(path, staging / private / path.name)
+            target = staging / private / path.relative_to(PACKAGE_DIR)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(path, target)
         fmu = dest_dir / f"{spec.model_name}.fmu"
-        _pythonfmu_build(staging / spec.script, fmu, staging / private)
+        stack_defects.build_in_child_process(staging / spec.script, fmu, staging / private)
     complete_model_description(fmu, spec)
     return fmu
 
@@ -203,7 +214,7 @@ def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
 
 def compile_ahead(fmu: Path) -> float:
     """Run ``fmu`` briefly in a child process so that its compiled model lands in the per-user code
-    cache (fmu_import.py) now, not in a user's first simulation; returns the seconds it took
+    cache (code_cache.py) now, not in a user's first simulation; returns the seconds it took
     (compiling takes 13-20 s once per build and machine, loading it about 1 s)."""
     import subprocess
     import sys
@@ -225,7 +236,7 @@ def build_all(dest_dir: Path = BUILD_DIR, log=print) -> list:
         t0 = time.perf_counter()
         fmu = build(spec, Path(dest_dir))
         log(f"built {fmu} ({fmu.stat().st_size / 1024:.0f} KiB, {time.perf_counter() - t0:.1f} s)")
-        if "fmu_import" in spec.modules:
+        if "fmi.code_cache" in spec.modules:
             log(f"  its compiled model is cached for this machine ({compile_ahead(fmu):.1f} s)")
         out.append(fmu)
     return out

@@ -27,21 +27,13 @@ import types
 
 import numpy as np
 
-from . import jit
-from .modal import from_modal, modal_atol, to_modal
-from .model import OUTPUT_NAMES, state_derivative
+from ..physics import jit
+from ..physics.modal import from_modal, modal_atol, to_modal
+from ..physics.model import OUTPUT_NAMES, state_derivative
+from ..stack_defects import lsoda_single_step, scipy_radau_warm_restart
+from .base import JACOBIAN_SCALE, JACOBIAN_STEP, SolverFailure
 
 
-class SolverFailure(RuntimeError):
-    pass
-
-
-#: Relative step and smallest scale of the finite-difference Jacobian (both Radau solvers).
-#: SciPy's adaptive num_jac grows its step without bound on columns with no effect (X, Y) and then
-#: returns poor columns (measured: 4,700 steps instead of 250 on Case 2); a fixed relative step is
-#: accurate here.
-JACOBIAN_STEP = 1.5e-8
-JACOBIAN_SCALE = 1e-2
 
 
 #: LSODA's error control is local; its global error on these problems is about ten times the
@@ -180,17 +172,7 @@ class ScipyRadauSolver:
         guesses: Radau is a one-step method, so nothing else carries over. Much cheaper than a new
         solver when inputs change every communication step."""
         self._inputs[0] = tuple(u)
-        s = self._s
-        s.t = float(t0)
-        s.y = np.array(z0, dtype=float)
-        s.f = s.fun(s.t, s.y)
-        s.t_old = None
-        s.sol = None
-        s.h_abs_old = None
-        s.error_norm_old = None
-        s.LU_real = s.LU_complex = None
-        s.current_jac = False
-        s.atol = self._atol(z0)
+        scipy_radau_warm_restart(self._s, t0, np.array(z0, dtype=float), self._atol(z0))
         self._interpolant = None
         self.t, self.y = float(t0), list(z0)
 
@@ -261,10 +243,7 @@ class LsodaSolver:
     def step(self):
         o = self._ode
         self._t_prev = self.t
-        # One internal step (itask 2). SciPy's ode.integrate(step=True) does not offer it for
-        # LSODA, so the integrator's own step method is called.
-        o._y, o.t = o._integrator.step(o.f, o.jac or (lambda: None), o._y, o.t, self.t + 1e6,
-                                       o.f_params, o.jac_params)
+        lsoda_single_step(o, self.t + 1e6)
         self._check()
         y = o.y.tolist()
         if not all(math.isfinite(v) for v in y):

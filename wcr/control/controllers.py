@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .parameters import Parameters
+from ..physics.parameters import Parameters
 
 
 def wrap(angle: float) -> float:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .parameters import Parameters, WHEELS
+from ..physics.parameters import Parameters, WHEELS
 
 
 def _robot_outline(X, Y, psi, p: Parameters):

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .fmu_build import BUILD_DIR, PROJECT_DIR
+from ..fmi.build import BUILD_DIR, PROJECT_DIR
 from .ssp import ComponentSpec, write_ssp
 
 SSP_PATH = PROJECT_DIR / "examples" / "closed_loop.ssp"
@@ -41,7 +41,7 @@ def components(build_dir: Path = BUILD_DIR):
 
 def write(path: Path = SSP_PATH, build_dir: Path = BUILD_DIR) -> Path:
     """Write the SSP archive, building the FMUs first where they are missing or stale."""
-    from .fmu_build import ensure_all
+    from ..fmi.build import ensure_all
     ensure_all(build_dir)
     return write_ssp(path, "closed_loop", components(build_dir), CONNECTIONS, STOP_TIME)
 

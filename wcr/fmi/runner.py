@@ -11,10 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import Case
-from .parameters import INPUT_NAMES
+from .. import stack_defects
+from ..physics.cases import Case
+from ..physics.parameters import INPUT_NAMES
 
-BUILD_DIR = Path(__file__).resolve().parent.parent / "build"
+BUILD_DIR = Path(__file__).resolve().parent.parent.parent / "build"
 ROBOT_FMU = BUILD_DIR / "WallClimbingRobot.fmu"
 
 
@@ -51,14 +52,13 @@ def write_input_csv(case: Case, path: Path) -> None:
 
 def ensure_robot_fmu(path: Path = ROBOT_FMU) -> Path:
     """The robot FMU, built first if it is missing or was built from other wcr code."""
-    from .fmu_build import FMUS, build, is_current
+    from .build import FMUS, build, is_current
     if not is_current(Path(path)):
         build(FMUS[0], Path(path).parent)
     return Path(path)
 
 
 _messages: list = []          # error messages logged by the FMU during the current run
-_callbacks = None
 _unpacked: dict = {}          # FMU file -> (modification time, unpacked folder, model description)
 
 
@@ -68,25 +68,9 @@ def _log(component, instance_name, status, category, message):
 
 
 def logging_callbacks():
-    """fmi2CallbackFunctions that collect the FMU's error messages, made once per process.
-
-    They must outlive every instance: pythonfmu 0.7.0's binary keeps using the callbacks of an
-    earlier instance after it was freed, so callbacks made per run (as fmpy.simulate_fmu makes
-    them for a custom logger) are called after Python freed them and the host segfaults later.
-    """
-    global _callbacks
-    if _callbacks is None:
-        from ctypes import byref
-        from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
-        from fmpy.logging import addLoggerProxy
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(_log)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(callbacks))
-        _callbacks = callbacks
-    return _callbacks
+    """fmi2CallbackFunctions that collect the FMU's error messages, made once per process (see
+    wcr.stack_defects.process_wide_callbacks)."""
+    return stack_defects.process_wide_callbacks(_log)
 
 
 def unpack(fmu: Path):

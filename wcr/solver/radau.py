@@ -17,11 +17,11 @@ import math
 
 import numpy as np
 
-from .jit import kernel
-from .modal import from_modal, modal_atol, to_modal
-from .model import CONSTANT_NAMES, forces, published_outputs, state_derivative
-from .parameters import INPUT_NAMES
-from .solvers import JACOBIAN_SCALE, JACOBIAN_STEP
+from ..physics.jit import kernel
+from ..physics.modal import from_modal, modal_atol, to_modal
+from ..physics.model import CONSTANT_NAMES, forces, published_outputs, state_derivative
+from ..physics.parameters import INPUT_NAMES
+from .base import JACOBIAN_SCALE, JACOBIAN_STEP
 
 N = 10                           # states
 NEWTON_MAXITER = 6

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .model import OUTPUT_NAMES
-from .parameters import INPUTS, PARAMETERS, STATE, STATE_NAMES, WHEELS
+from ..physics.model import OUTPUT_NAMES
+from ..physics.parameters import INPUTS, PARAMETERS, STATE, STATE_NAMES, WHEELS
 
 #: SI units used by the FMUs, as exponents of the SI base units (and rad), for UnitDefinitions.
 UNITS = {
@@ -125,7 +125,7 @@ def _params(obj, rows):
 
 
 def motion_variables() -> tuple:
-    from .controllers import MotionController
+    from ..control.controllers import MotionController
     c = MotionController()
     inputs = [("v_cmd", "m/s", "Commanded forward speed"), ("psi_cmd", "rad", "Commanded heading (clockwise, 0 = up)"),
               ("v_x", "m/s", "Measured forward speed (robot output v_x)"),
@@ -148,7 +148,7 @@ def motion_variables() -> tuple:
 
 
 def guide_variables() -> tuple:
-    from .controllers import WaypointGuide
+    from ..control.controllers import WaypointGuide
     g = WaypointGuide(waypoints=[(0.0, 0.0, 0.0)])
     inputs = [("X", "m", "Measured position up the wall (robot output X)"),
               ("Y", "m", "Measured position across the wall (robot output Y)"),
@@ -177,7 +177,7 @@ def guide_variables() -> tuple:
 
 
 def adhesion_variables() -> tuple:
-    from .controllers import AdhesionController
+    from ..control.controllers import AdhesionController
     a = AdhesionController()
     rows = [Variable(f"F_N{i}", "Real", "input", "continuous", f"Measured normal force on wheel {i} ({w})", "N", 12.875)
             for i, w in enumerate(WHEELS, start=1)]

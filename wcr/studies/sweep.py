@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import CASES
-from .parameters import Parameters
+from ..physics.cases import CASES
+from ..physics.parameters import Parameters
 
 #: How runs are judged (holding-envelope).
 SETTLE_TIME = 2.0          # s of constant inputs before the judgement
@@ -59,7 +59,7 @@ class _WorkerFmu:
     """One unpacked FMU and one instance per worker process, reset between runs."""
 
     def __init__(self, data: bytes):
-        from .fmu_simulation import instantiate
+        from ..fmi.runner import instantiate
         path = Path(tempfile.mkdtemp(prefix="wcr_worker_")) / "model.fmu"
         path.write_bytes(data)
         # refusals are read from the FMU's `message` output, so its log is not collected
@@ -272,7 +272,7 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
     """Run a study on a LocalCluster of ``workers`` processes (or an existing scheduler)."""
     from dask.distributed import Client, LocalCluster, as_completed
 
-    from .fmu_simulation import ensure_robot_fmu
+    from ..fmi.runner import ensure_robot_fmu
 
     if study not in STUDIES:
         raise ValueError(f"unknown study {study!r}: choose one of {sorted(STUDIES)}")
@@ -338,7 +338,7 @@ def figure(study: str, rows: list, out: Path) -> Path:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from .parameters import F_A_PAPER
+    from ..physics.parameters import F_A_PAPER
     path = out / f"{study}.png"
     if study == "holding-envelope":
         psis = sorted({r["psi"] for r in rows})

@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 import operator
 
-from ._version import __version__
-from .integrator import Integrator
-from .model import OUTPUT_NAMES, Model
-from .parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES
+from .._version import __version__
+from ..solver.integrator import Integrator
+from ..physics.model import OUTPUT_NAMES, Model
+from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES
 from .slave import TableSlave
 from .variables import ROBOT_VARIABLES
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import CASES
-from .fmu_simulation import EarlyEnd, simulate_case
+from ..physics.cases import CASES
+from ..fmi.runner import EarlyEnd, simulate_case
 from .plotting import case_figure
 
 

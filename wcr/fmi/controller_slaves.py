@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from .controllers import AdhesionController, MotionController, WaypointGuide, parse_waypoints
-from .parameters import Parameters
+from ..control.controllers import AdhesionController, MotionController, WaypointGuide, parse_waypoints
+from ..physics.parameters import Parameters
 from .slave import Refusal, TableSlave
 from .variables import ADHESION_VARIABLES, GUIDE_VARIABLES, MOTION_VARIABLES
 

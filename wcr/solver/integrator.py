@@ -15,10 +15,11 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from .modal import from_modal, to_modal
-from .model import Model
-from .parameters import INPUT_NAMES, STATE_NAMES, WHEELS
-from .solvers import SOLVERS, SolverFailure, default_solver, lsoda_is_reentrant
+from ..physics.modal import from_modal, to_modal
+from ..physics.model import Model
+from ..physics.parameters import INPUT_NAMES, STATE_NAMES, WHEELS
+from .base import SolverFailure
+from .solvers import SOLVERS, default_solver, lsoda_is_reentrant
 
 #: Lateral sliding speed, m/s, past which the paper-signs variant is declared diverged. Its
 #: printed lateral friction pushes along the sliding, so once a contact slides sideways the

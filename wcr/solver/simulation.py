@@ -5,10 +5,10 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .cases import Case
+from ..physics.cases import Case
 from .integrator import Integrator
-from .model import OUTPUT_NAMES, Model
-from .parameters import INPUT_NAMES, Parameters, STATE_NAMES
+from ..physics.model import OUTPUT_NAMES, Model
+from ..physics.parameters import INPUT_NAMES, Parameters, STATE_NAMES
 
 #: Column names of a result: time, state, the model's outputs, inputs.
 RESULT_COLUMNS = ("time", *STATE_NAMES, *OUTPUT_NAMES, *INPUT_NAMES)

@@ -114,7 +114,7 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
 
     from fmpy import extract
 
-    from .fmu_simulation import instantiate
+    from ..fmi.runner import instantiate
 
     if algorithm not in ("gauss-seidel", "jacobi"):
         raise CosimError(f"algorithm {algorithm!r}: choose 'gauss-seidel' or 'jacobi'")

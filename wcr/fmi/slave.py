@@ -16,7 +16,6 @@ Error mapping, within what pythonfmu 0.7.0 can do (measured):
 """
 from __future__ import annotations
 
-import ctypes
 import math
 import operator
 import pickle
@@ -25,64 +24,12 @@ import traceback
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 
-from ._version import __version__
+from .. import stack_defects
+from .._version import __version__
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 _TYPES = {"Real": Real, "Boolean": Boolean, "Integer": Integer, "String": String}
-
-
-def _end_python_hosts_without_c_teardown():
-    """Work around a use-after-free in pythonfmu 0.7.0's binary at process exit.
-
-    Its library keeps a static shared_ptr (pyState) that the C++ runtime destroys among the exit
-    handlers, and then its unload hook assigns to it again: the freed control block is written
-    to, and depending on the heap the process aborts after all work is done ("corrupted
-    double-linked list", exit status 134; seen with the fmpy command line). In a Python host,
-    once Python itself has finalised (our atexit callback runs during that), we flush C stdio
-    and register an on_exit handler that ends the process with its real exit status before
-    those C-level teardown handlers run. C hosts never run Python's atexit, so they are not
-    affected by this.
-    """
-    if not sys.platform.startswith("linux"):
-        return
-    import atexit
-
-    def register_exit():
-        try:
-            libc = ctypes.CDLL(None)
-            libc.fflush(None)
-            handler = ctypes.cast(libc._exit, ctypes.c_void_p)
-            libc.on_exit(handler, None)
-        except (AttributeError, OSError):
-            pass
-
-    atexit.register(register_exit)
-
-
-_exit_workaround_installed = False
-_pinned_binaries = {}
-
-
-def _pin_own_binary(resources, model_identifier):
-    """Keep this FMU's binary loaded for the life of the process.
-
-    pythonfmu 0.7.0's binary starts a worker thread (its PyState) that outlives the library's
-    unloading: once a master unloads the binary (fmpy's freeLibrary, libcosim), that thread runs
-    unmapped code and the host segfaults at some later point (seen after fmpy.simulate_fmu and
-    libcosim runs, followed by new instances). Holding one more reference to the library prevents
-    the unload; the cost is one mapping per distinct unpacked copy of the FMU.
-    """
-    if not resources or not sys.platform.startswith("linux"):
-        return
-    from pathlib import Path
-    binary = Path(resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
-    key = str(binary.resolve())
-    if key not in _pinned_binaries and binary.exists():
-        try:
-            _pinned_binaries[key] = ctypes.CDLL(key)
-        except OSError:
-            pass
 
 
 def _reader(names, kind):
@@ -109,24 +56,13 @@ class TableSlave(Fmi2Slave):
     version = __version__           # written to modelDescription.xml: the wcr that built the FMU
 
     def __init_subclass__(cls, **kwargs):
-        # pythonfmu 0.7.0's loader (findClass) runs the slave script's code again on every
-        # instantiation, in the script module's namespace, and then releases one reference to
-        # that namespace that it never took (a borrowed reference). From the second instance in
-        # a process on, the namespace is freed under the module: "module has no attribute
-        # 'WallClimbingRobot'". The class statement runs each time just before that release, so
-        # taking one reference here keeps the count balanced.
         super().__init_subclass__(**kwargs)
-        module = sys.modules.get(cls.__module__)
-        if module is not None:
-            ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
+        stack_defects.balance_loader_namespace_reference(cls.__module__)
 
     def __init__(self, **kwargs):
-        global _exit_workaround_installed
-        if not _exit_workaround_installed:
-            _exit_workaround_installed = True
-            _end_python_hosts_without_c_teardown()
+        stack_defects.install_exit_guard()
         super().__init__(**kwargs)
-        _pin_own_binary(self.resources, self.modelName)
+        stack_defects.pin_own_binary(self.resources, self.modelName)
         self._names = {}
         self._fixed = set()
         for vr, v in enumerate(self.variables):
