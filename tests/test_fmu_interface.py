@@ -20,6 +20,9 @@ SPEC_OUTPUTS = {"X": "m", "Y": "m", "psi": "rad", "v_x": "m/s", "v_y": "m/s", "o
                 **{f"s_{a}{i}": "m/s" for a in "xy" for i in range(1, 5)},
                 **{f"F_{a}{i}": "N" for a in ("N", "x", "y") for i in range(1, 5)},
                 "a_x": "m/s2", "a_y": "m/s2"}
+# Published beyond the specification, for controllers: each wheel's friction use S_f(s_i).
+EXTRA_OUTPUTS = {f"S_f{i}": "1" for i in range(1, 5)}
+OUTPUTS = {**SPEC_OUTPUTS, **EXTRA_OUTPUTS}
 SPEC_PARAMETERS = {"b": "m", "l_f": "m", "l_r": "m", "H": "m", "r": "m", "c_r": "N.m.s/rad",
                    "J_r": "kg.m2", "mu_r": "1", "mu_s": "1", "m": "kg", "I_z": "kg.m2",
                    "g": "m/s2", "k_s": "s/m", "rtol": "1",
@@ -47,7 +50,7 @@ def test_fmu_manipulation_toolbox_finds_it_compliant():
 
 def test_every_specified_variable_is_present_with_its_causality_and_unit(md):
     by_name = {v.name: v for v in md.modelVariables}
-    for table, causality in ((SPEC_INPUTS, "input"), (SPEC_OUTPUTS, "output"), (SPEC_PARAMETERS, "parameter")):
+    for table, causality in ((SPEC_INPUTS, "input"), (OUTPUTS, "output"), (SPEC_PARAMETERS, "parameter")):
         for name, unit in table.items():
             assert name in by_name, name
             v = by_name[name]
@@ -69,13 +72,13 @@ def test_every_real_has_a_declared_unit_and_the_table_matches_the_description(md
 
 def test_model_structure_lists_outputs_and_initial_unknowns_with_dependencies(md):
     outputs = [u.variable.name for u in md.outputs]
-    assert set(SPEC_OUTPUTS) | {"message"} == set(outputs)
+    assert set(OUTPUTS) | {"message"} == set(outputs)
     initial = {u.variable.name: {d.name for d in u.dependencies} for u in md.initialUnknowns}
-    assert set(initial) == set(SPEC_OUTPUTS)
+    assert set(initial) == set(OUTPUTS)
     assert initial["X"] == {"X_start"}
     assert {"F_a", "H", "psi_start", "omega_r1_start"} <= initial["F_N1"]
     calculated = {v.name for v in md.modelVariables if v.initial == "calculated"}
-    assert calculated == set(SPEC_OUTPUTS)
+    assert calculated == set(OUTPUTS)
 
 
 def test_description_names_the_version_and_variant_and_declares_a_default_experiment(md):

@@ -56,3 +56,19 @@ def test_friction_gain_is_smooth_through_zero_slip():
     for s in (1e-12, 1e-8, 1e-6, 1.1e-5, 1e-4):
         exact = (2 / math.pi) * math.atan(k_s * s) / s
         assert friction_gain(k_s, s) == pytest.approx(exact, rel=1e-14)
+
+
+def test_friction_use_is_the_friction_force_over_its_elliptic_limit_and_stays_below_1():
+    # Eq. 7: (F_xi / (mu_r F_Ni))^2 + (F_yi / (mu_s F_Ni))^2 = S_f(s_i)^2, S_f in [0, 1).
+    p = Parameters()
+    model = Model(p)
+    for x, u in random_states(300, seed=3):
+        e = model.evaluate(x, u)
+        for i in range(4):
+            ellipse = math.hypot(e.F_x[i] / (p.mu_r * e.F_N[i]), e.F_y[i] / (p.mu_s * e.F_N[i]))
+            assert 0.0 <= e.S_f[i] < 1.0
+            assert e.S_f[i] == pytest.approx(ellipse, rel=1e-9, abs=1e-15)
+
+
+def test_a_wheel_at_rest_on_the_wall_uses_no_friction():
+    assert Model().evaluate([0.0] * 10, [0.0] * 4 + [51.5]).S_f == (0.0, 0.0, 0.0, 0.0)

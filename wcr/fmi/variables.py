@@ -60,6 +60,10 @@ def _wheel_outputs():
         rows[f"F_y{i}"] = ("N", f"Lateral friction force on wheel {i} ({wheel}), leftward > 0")
     rows["a_x"] = ("m/s2", "Forward acceleration of the centre of mass in the body frame (dv_x/dt - omega v_y)")
     rows["a_y"] = ("m/s2", "Leftward acceleration of the centre of mass in the body frame (dv_y/dt + omega v_x)")
+    for i, wheel in enumerate(WHEELS, start=1):
+        rows[f"S_f{i}"] = ("1", f"Friction use of wheel {i} ({wheel}): S_f(s_{i}) = (2/pi) atan(k_s s_{i}) in [0, 1), "
+                                f"the friction force over its limit, sqrt((F_x{i}/(mu_r F_N{i}))^2 + (F_y{i}/(mu_s F_N{i}))^2); "
+                                "near 1 the wheel slides")
     return rows
 
 

@@ -24,7 +24,7 @@ _TWO_OVER_PI = 2.0 / math.pi
 OUTPUT_NAMES = (
     "s_x1", "s_x2", "s_x3", "s_x4", "s_y1", "s_y2", "s_y3", "s_y4",
     "F_N1", "F_N2", "F_N3", "F_N4", "F_x1", "F_x2", "F_x3", "F_x4",
-    "F_y1", "F_y2", "F_y3", "F_y4", "a_x", "a_y",
+    "F_y1", "F_y2", "F_y3", "F_y4", "a_x", "a_y", "S_f1", "S_f2", "S_f3", "S_f4",
 )
 
 
@@ -59,6 +59,20 @@ def friction_gain(k_s, s):
         z2 = z * z
         return _TWO_OVER_PI * k_s * (1.0 - z2 * (1.0 / 3.0 - z2 * 0.2))
     return _TWO_OVER_PI * atan(z) / s
+
+
+@jitable
+def friction_use(k_s, s_x, s_y):
+    """S_f(s_i) = (2/pi) atan(k_s s_i) of the four wheels, in [0, 1) (Eq. 7's friction curve).
+
+    It is how much of the available friction each wheel uses: by Eq. 7,
+    (F_xi / (mu_r F_Ni))^2 + (F_yi / (mu_s F_Ni))^2 = S_f(s_i)^2, so 0 is a freely rolling wheel
+    and values near 1 a wheel that can give no more force (any more demand makes it slide).
+    """
+    return (_TWO_OVER_PI * atan(k_s * sqrt(s_x[0] * s_x[0] + s_y[0] * s_y[0])),
+            _TWO_OVER_PI * atan(k_s * sqrt(s_x[1] * s_x[1] + s_y[1] * s_y[1])),
+            _TWO_OVER_PI * atan(k_s * sqrt(s_x[2] * s_x[2] + s_y[2] * s_y[2])),
+            _TWO_OVER_PI * atan(k_s * sqrt(s_x[3] * s_x[3] + s_y[3] * s_y[3])))
 
 
 @jitable
@@ -209,9 +223,10 @@ def published_outputs(k, x, u):
     """The values of :data:`OUTPUT_NAMES`, in order, at state ``x`` and input ``u``."""
     s_x, s_y, F_N, F_x, F_y, body, _, _ = forces(k, x, u)
     a_x, a_y = body_acceleration(x, body)
+    S_f = friction_use(k[4], s_x, s_y)
     return (s_x[0], s_x[1], s_x[2], s_x[3], s_y[0], s_y[1], s_y[2], s_y[3],
             F_N[0], F_N[1], F_N[2], F_N[3], F_x[0], F_x[1], F_x[2], F_x[3],
-            F_y[0], F_y[1], F_y[2], F_y[3], a_x, a_y)
+            F_y[0], F_y[1], F_y[2], F_y[3], a_x, a_y, S_f[0], S_f[1], S_f[2], S_f[3])
 
 
 class Evaluation(NamedTuple):
@@ -224,10 +239,11 @@ class Evaluation(NamedTuple):
     F_y: tuple
     a_x: float
     a_y: float
+    S_f: tuple
 
     def outputs(self) -> tuple:
         """The values of :data:`OUTPUT_NAMES`, in order."""
-        return (*self.s_x, *self.s_y, *self.F_N, *self.F_x, *self.F_y, self.a_x, self.a_y)
+        return (*self.s_x, *self.s_y, *self.F_N, *self.F_x, *self.F_y, self.a_x, self.a_y, *self.S_f)
 
 
 class Model:
@@ -268,4 +284,5 @@ class Model:
         """State derivative and every published output at state ``x`` and input ``u``."""
         s_x, s_y, F_N, F_x, F_y, body, wheels, pose = forces(self.constants, x, u)
         a_x, a_y = body_acceleration(x, body)
-        return Evaluation([*pose, *body, *wheels], s_x, s_y, F_N, F_x, F_y, a_x, a_y)
+        return Evaluation([*pose, *body, *wheels], s_x, s_y, F_N, F_x, F_y, a_x, a_y,
+                          friction_use(self.parameters.k_s, s_x, s_y))
