@@ -1,5 +1,6 @@
 """The waypoint mission in closed loop: robot + motion controller + waypoint guide + adhesion
-controller, described once as examples/closed_loop.ssp (written by build_fmu.py).
+controller, described once as build/closed_loop.ssp (wcr/cosim/mission.py; written by wcr build,
+and here where missing or stale).
 
     python examples/closed_loop.py --out DIR [--algorithm gauss-seidel|jacobi] [--no-libcosim]
 
@@ -75,6 +76,13 @@ def main(argv=None):
                         help="jacobi (default) exchanges values as libcosim does")
     parser.add_argument("--no-libcosim", action="store_true")
     args = parser.parse_args(argv)
+    if not args.no_libcosim:     # before any work: say which extra is missing
+        from wcr.cli import UsageError, require_extra
+        try:
+            require_extra("libcosim", "examples/closed_loop.py (without --no-libcosim)")
+        except UsageError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     mission.write()              # builds the FMUs first where they are missing or stale
     result = cosim.simulate(mission.SSP_PATH, mission.STOP_TIME, mission.STEP, args.algorithm,
                             record=mission.RECORD)

@@ -38,3 +38,71 @@ def test_build_writes_every_fmu_and_leaves_the_robots_compiled_model_cached(tmp_
     from wcr.fmi.build import FMUS
     assert {p.name for p in tmp_path.glob("*.fmu")} == {f"{spec.model_name}.fmu" for spec in FMUS}
     assert "its compiled model is cached for this machine" in done.stdout
+
+
+def test_simulate_refuses_a_start_value_for_an_input_the_case_table_sets_and_names_the_option():
+    done = wcr("simulate", "--case", "1", "--start-values", "F_a", "5")
+    assert done.returncode == 2 and done.stdout == ""
+    assert "F_a is an input, and case 1's input table sets it" in done.stderr
+    assert "--F-a" in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+def test_simulate_with_too_little_adhesion_warns_that_the_robot_is_not_holding():
+    # F_a = 5 N against m g = 17.2 N: every wheel slides at full friction from the start (the
+    # issue's case: about 42 m/s down the wall after 5 s); the nominal case does not warn.
+    robot_fmu()
+    weak = wcr("simulate", "--case", "1", "--F-a", "5", "--stop-time", "5")
+    assert weak.returncode == 0, weak.stderr
+    assert "warning: the robot is not holding" in weak.stderr
+    X = float(weak.stdout.split("X = ")[1].split()[0])
+    assert X < -90.0                           # 104.8 m down the wall (measured)
+    nominal = wcr("simulate", "--case", "1", "--stop-time", "5")
+    assert nominal.returncode == 0 and "warning" not in nominal.stderr
+
+
+def test_cosim_of_a_missing_ssp_file_is_a_one_line_error():
+    done = wcr("cosim", "nothing.ssp")
+    assert done.returncode == 2
+    assert done.stderr.strip() == "wcr cosim: error: nothing.ssp: no such SSP file"
+
+
+def test_sweep_without_dask_says_which_extra_to_install():
+    code = ("import sys; sys.modules['dask'] = None; from wcr.cli import main; "
+            "sys.exit(main(['sweep', 'holding-envelope', '--samples', '2']))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.strip() == "wcr sweep: error: wcr sweep needs Dask: pip install 'wcr[sweep]'"
+
+
+def test_version_prints_the_package_version():
+    from wcr import __version__
+    done = wcr("--version")
+    assert done.returncode == 0 and done.stdout.strip() == f"wcr {__version__}"
+
+
+def test_help_states_the_default_of_every_option():
+    import argparse
+
+    from wcr.cli import build_parser
+    parser = build_parser()
+    subparsers = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, sub in subparsers.choices.items():
+        for action in sub._actions:
+            if action.option_strings and action.dest != "help":
+                helptext = (sub._get_formatter()._get_help_string(action) or "") if action.help else ""
+                if "default" not in helptext:
+                    missing.append(f"{name} {action.option_strings[0]}")
+    assert missing == []
+    assert "(default: 0.01)" in subparsers.choices["simulate"].format_help()
+
+
+def test_an_unknown_WCR_SOLVER_is_refused_naming_the_solvers(monkeypatch):
+    import pytest
+
+    from wcr.solver import solvers
+    monkeypatch.setenv("WCR_SOLVER", "rk45")
+    with pytest.raises(ValueError, match="WCR_SOLVER='rk45' is not a solver: choose one of radau, scipy-radau, lsoda"):
+        solvers.default_solver()
+    monkeypatch.setenv("WCR_SOLVER", "lsoda")
+    assert solvers.default_solver() == "lsoda"

@@ -12,7 +12,7 @@ from fmu_helpers import OpenSlave
 @pytest.mark.parametrize("number", [1, 2, 3])
 def test_paper_cases_through_the_fmu_equal_the_core_within_1e9(number):
     case = CASES[number]
-    fmu = fmu_simulation.simulate_case(case, 0.01)
+    fmu = fmu_simulation.simulate_fmu_case(case, 0.01)
     core = simulation.simulate_case(case, 0.01)
     assert len(fmu) == len(core) == 2001
     for name in ("X", "Y", "psi", "v_x", "omega", "omega_r3", "s_x1", "s_y4", "F_N2", "F_x3", "F_y1", "a_x", "a_y"):
@@ -20,8 +20,8 @@ def test_paper_cases_through_the_fmu_equal_the_core_within_1e9(number):
 
 
 def test_results_do_not_depend_on_the_communication_step():
-    fine = fmu_simulation.simulate_case(CASES[3], 0.001)
-    coarse = fmu_simulation.simulate_case(CASES[3], 0.1)
+    fine = fmu_simulation.simulate_fmu_case(CASES[3], 0.001)
+    coarse = fmu_simulation.simulate_fmu_case(CASES[3], 0.1)
     for name in ("X", "Y", "psi"):
         assert abs(fine[name][-1] - coarse[name][-1]) < 1e-5, name
         np.testing.assert_allclose(fine[name][::100], coarse[name], rtol=0, atol=1e-5)

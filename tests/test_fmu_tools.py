@@ -64,7 +64,7 @@ def test_libcosim_runs_the_same_fmu_with_the_same_results_as_fmpy():
     names = ["X", "Y", "psi", "F_N1", "s_x3"]
     cosim = observer.last_real_values(index, [variables[n] for n in names])
     case = CASES[3]
-    fmpy_result = fmu_simulation.simulate(robot_fmu(), 5.0, step, input=fmu_simulation.case_input(case))
+    fmpy_result = fmu_simulation.simulate_fmu(robot_fmu(), 5.0, step, input=fmu_simulation.case_input(case))
     for name, value in zip(names, cosim):
         assert value == pytest.approx(fmpy_result[name][-1], abs=1e-9), name
     assert math.hypot(cosim[0], cosim[1]) > 0.5         # it really moved
@@ -75,6 +75,6 @@ def test_two_project_fmus_run_one_after_the_other_in_one_process(tmp_path):
     # one's (deleted) copy of wcr in sys.modules.
     from wcr.fmi.build import NULL_FMU, build
     null = build(NULL_FMU, tmp_path)
-    a = fmu_simulation.simulate(null, 0.5, 0.1)
-    b = fmu_simulation.simulate(robot_fmu(), 0.5, 0.1)
+    a = fmu_simulation.simulate_fmu(null, 0.5, 0.1)
+    b = fmu_simulation.simulate_fmu(robot_fmu(), 0.5, 0.1)
     assert a["X"][-1] == 0.0 and b["X"][-1] < 0

@@ -20,7 +20,10 @@ import importlib
 
 from ._version import __version__
 
-#: public name -> module (below wcr) that defines it
+#: public name -> module (below wcr) that defines it; docs/python-api.md shows them in use.
+#: One name per concept: ``simulate``/``simulate_case`` run the core (no FMU; rows of
+#: RESULT_COLUMNS), ``simulate_fmu``/``simulate_fmu_case`` the robot FMU through fmpy (a
+#: structured array of its outputs by name).
 _API = {
     "Parameters": "physics.parameters", "ParameterError": "physics.parameters",
     "Model": "physics.model", "CASES": "physics.cases", "Case": "physics.cases",
@@ -28,9 +31,15 @@ _API = {
     "Integrator": "solver.integrator", "LiftOff": "solver.integrator",
     "Divergence": "solver.integrator", "InputError": "solver.integrator",
     "ModelInvalid": "solver.integrator",
+    "simulate": "solver.simulation", "simulate_case": "solver.simulation",
+    "column": "solver.simulation", "RESULT_COLUMNS": "solver.simulation",
     "build_fmus": "fmi.build", "EarlyEnd": "fmi.runner", "simulate_fmu": "fmi.runner",
+    "simulate_fmu_case": "fmi.runner", "case_input": "fmi.runner",
+    "ensure_robot_fmu": "fmi.runner", "friction_use": "fmi.runner", "not_holding": "fmi.runner",
+    "simulate_ssp": "cosim.master", "CosimError": "cosim.master",
+    "run_study": "studies.sweep",
 }
-_ALIASES = {"build_fmus": "build_all", "simulate_fmu": "simulate"}
+_ALIASES = {"build_fmus": "build_all", "simulate_ssp": "simulate"}
 
 __all__ = sorted(_API) + ["__version__"]
 

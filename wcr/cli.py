@@ -1,14 +1,47 @@
-"""The wcr command: build the FMU, run the paper's cases or an input file, print host settings."""
+"""The wcr command: build the FMUs, run the paper's cases or an input file through the robot FMU,
+run the closed-loop mission or another SSP system, parameter studies, host settings."""
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 from pathlib import Path
 
+from ._version import __version__
+
+
+class UsageError(Exception):
+    """A request the command refuses; main prints it as one line and exits 2."""
+
+
+#: optional feature -> (module it needs, what it is called, the extra that brings it)
+EXTRAS = {"sweep": ("dask.distributed", "Dask", "sweep"),
+          "libcosim": ("libcosimpy", "OSP libcosim (libcosimpy)", "cosim")}
+
+
+def require_extra(feature: str, who: str) -> None:
+    """Refuse with the pip command to run if ``feature``'s optional dependency is missing."""
+    module, name, extra = EXTRAS[feature]
+    try:
+        found = importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):     # a parent package is missing, or blocked
+        found = False
+    if not found:
+        raise UsageError(f"{who} needs {name}: pip install 'wcr[{extra}]'")
+
+
+def _existing(path: str, what: str) -> Path:
+    if not Path(path).is_file():
+        raise UsageError(f"{path}: no such {what}")
+    return Path(path)
+
 
 def _build(args):
+    from .cosim import mission
     from .fmi.build import build_all
-    build_all(Path(args.out))
+    out = Path(args.out)
+    build_all(out)
+    print(f"wrote {mission.write(build_dir=out)} (the closed-loop mission as SSP 1.0)")
 
 
 def _paper(args):
@@ -16,31 +49,71 @@ def _paper(args):
     run_paper_cases(Path(args.out), args.interval, args.variant == "paper", args.cases)
 
 
+def _start_values(pairs) -> dict:
+    if not pairs:
+        return {}
+    if len(pairs) % 2:
+        raise UsageError(f"--start-values takes name value pairs; {pairs[-1]!r} has no value")
+    values = {}
+    for name, text in zip(pairs[::2], pairs[1::2]):
+        if text.lower() in ("true", "false"):
+            values[name] = text.lower() == "true"
+            continue
+        try:
+            values[name] = float(text)
+        except ValueError:
+            raise UsageError(f"--start-values {name} {text}: not a number, true or false") from None
+    return values
+
+
 def _simulate(args):
+    import dataclasses
+
     from fmpy.util import read_csv
 
     from .physics.cases import CASES
-    from .fmi.runner import EarlyEnd, case_input, ensure_robot_fmu, simulate
+    from .physics.parameters import INPUT_NAMES
+    from .fmi.runner import (EarlyEnd, case_input, compile_notice, ensure_robot_fmu, not_holding,
+                             simulate_fmu)
     from .studies.reproduction import write_result_csv
 
-    fmu = Path(args.fmu) if args.fmu else ensure_robot_fmu()
-    start_values = dict(zip(args.start_values[::2], args.start_values[1::2])) if args.start_values else {}
-    start_values = {k: (v.lower() == "true") if v.lower() in ("true", "false") else float(v)
-                    for k, v in start_values.items()}
+    start_values = _start_values(args.start_values)
     if args.case:
         case = CASES[args.case]
-        table = case_input(case)
+        if args.F_a is not None:
+            case = dataclasses.replace(case, F_a=args.F_a)
+        table, source = case_input(case), f"case {args.case}'s input table"
         start_values.setdefault("psi_start", case.psi0)
         stop = args.stop_time or case.stop_time
     else:
-        table = read_csv(args.input) if args.input else None
+        table = read_csv(str(_existing(args.input, "input file"))) if args.input else None
+        source = f"the input file {args.input}"
+        if table is not None and args.F_a is not None:
+            if "F_a" not in table.dtype.names:
+                raise UsageError(f"--F-a: {args.input} has no F_a column to replace")
+            table["F_a"] = args.F_a
+        elif args.F_a is not None:
+            start_values["F_a"] = args.F_a
         stop = args.stop_time or 20.0
+    for name in start_values:
+        if name in INPUT_NAMES and table is not None and name in table.dtype.names:
+            hint = "use --F-a VALUE to set F_a in the table" if name == "F_a" else \
+                "edit the input table (--input FILE)"
+            raise UsageError(f"--start-values {name}: {name} is an input, and {source} sets it "
+                             f"(the start value would be replaced at t = 0); {hint}")
+    fmu = _existing(args.fmu, "FMU") if args.fmu else ensure_robot_fmu()
+    notice = compile_notice(fmu)
+    if notice:
+        print(notice, file=sys.stderr, flush=True)
     try:
-        result = simulate(fmu, stop, args.output_interval, input=table, start_values=start_values)
+        result = simulate_fmu(fmu, stop, args.output_interval, input=table, start_values=start_values)
         code = 0
     except EarlyEnd as exc:
         result, code = exc.result, 2
         print(f"error: {exc}", file=sys.stderr)
+    warning = not_holding(result, start_values.get("k_s"))
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
     if args.output:
         write_result_csv(result, Path(args.output))
     last = {n: float(result[n][-1]) for n in ("time", "X", "Y", "psi")}
@@ -51,6 +124,7 @@ def _simulate(args):
 def _sweep(args):
     import time as _time
 
+    require_extra("sweep", "wcr sweep")
     from .studies.sweep import figure, run_study, write_results
     t0 = _time.perf_counter()
     rows = run_study(args.study, args.samples, args.workers, args.scheduler, iterations=args.iterations)
@@ -68,8 +142,13 @@ def _cosim(args):
     from .cosim.master import CosimError, simulate
     from .cosim.mission import RECORD
     record = args.record.split(",") if args.record else list(RECORD)
+    if args.ssp is None:                  # the mission: written (and its FMUs built) on demand
+        from .cosim import mission
+        ssp = mission.write()
+    else:
+        ssp = _existing(args.ssp, "SSP file")
     try:
-        result = simulate(Path(args.ssp), args.stop_time, args.step, args.algorithm, record)
+        result = simulate(ssp, args.stop_time, args.step, args.algorithm, record)
         code = 0
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -88,55 +167,106 @@ def _host_env(args):
     print(shell_lines())
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(prog="wcr", description=__doc__)
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's default in its help, unless the help states it already."""
+
+    def _get_help_string(self, action):
+        if action.default is None or "default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .fmi.build import BUILD_DIR
+
+    fmt = _HelpFormatter
+    parser = argparse.ArgumentParser(prog="wcr", description=__doc__, formatter_class=fmt)
+    parser.add_argument("--version", action="version", version=f"wcr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("build", help="build the FMUs")
-    p.add_argument("--out", default="build")
+    p = sub.add_parser("build", formatter_class=fmt,
+                       help="build the four FMUs and the closed-loop mission's SSP",
+                       description="Build WallClimbingRobot.fmu, MotionController.fmu, WaypointGuide.fmu "
+                                   "and AdhesionController.fmu and the mission's closed_loop.ssp into a "
+                                   "folder, and cache the robot's compiled model for this machine.")
+    p.add_argument("--out", default=str(BUILD_DIR),
+                   help=f"destination folder (default: {BUILD_DIR}: build/ of a source tree, else a "
+                        "per-user folder; wcr simulate and wcr cosim look there)")
     p.set_defaults(run=_build)
 
-    p = sub.add_parser("paper", help="the paper's cases through the FMU, with figures")
-    p.add_argument("--out", default="results")
-    p.add_argument("--interval", type=float, default=0.01)
-    p.add_argument("--variant", choices=("consistent", "paper"), default="consistent")
-    p.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3], choices=[1, 2, 3])
+    p = sub.add_parser("paper", formatter_class=fmt, help="the paper's cases through the FMU, with figures",
+                       description="Run the paper's Cases 1-3 through the robot FMU with fmpy; write "
+                                   "OUT/caseN.csv and OUT/caseN.png and print a summary.")
+    p.add_argument("--out", default="results", help="output folder")
+    p.add_argument("--interval", type=float, default=0.01, help="communication step, s")
+    p.add_argument("--variant", choices=("consistent", "paper"), default="consistent",
+                   help="'paper' uses the printed signs, which diverge")
+    p.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3], choices=[1, 2, 3],
+                   help="which cases")
     p.set_defaults(run=_paper)
 
-    p = sub.add_parser("simulate", help="run the robot FMU with fmpy; says why if it ends early")
-    p.add_argument("--fmu", help="FMU file (default: build/WallClimbingRobot.fmu, built if missing)")
-    p.add_argument("--case", type=int, choices=[1, 2, 3], help="one of the paper's cases")
-    p.add_argument("--input", help="input CSV (time, u_r1..u_r4, F_a)")
-    p.add_argument("--stop-time", type=float)
-    p.add_argument("--output-interval", type=float, default=0.01)
-    p.add_argument("--start-values", nargs="+", help="name value pairs")
-    p.add_argument("--output", help="result CSV")
+    p = sub.add_parser("simulate", formatter_class=fmt,
+                       help="run the robot FMU with fmpy; says why if it ends early",
+                       description="Run the robot FMU with fmpy over a paper case, an input file or "
+                                   "constant inputs; say why if it ends early (exit 2) and warn if "
+                                   "the robot is not held by the wall.")
+    p.add_argument("--fmu", help="FMU file (default: WallClimbingRobot.fmu in wcr build's default "
+                                 "folder, built if missing or stale)")
+    p.add_argument("--case", type=int, choices=[1, 2, 3],
+                   help="one of the paper's cases (its input table; default: none)")
+    p.add_argument("--input", help="input CSV: time [s], u_r1..u_r4 [N m], F_a [N] (default: none: "
+                                   "the inputs' start values, all torques 0)")
+    p.add_argument("--F-a", dest="F_a", type=float,
+                   help="adhesion force F_a, N, for the whole run: replaces the F_a of the case's or "
+                        "the input file's table (default: the table's; 51.5 N without one)")
+    p.add_argument("--stop-time", type=float, help="stop time, s (default: the case's, else 20 s)")
+    p.add_argument("--output-interval", type=float, default=0.01, help="communication step, s")
+    p.add_argument("--start-values", nargs="+", metavar="NAME VALUE",
+                   help="parameters (SI units, as in the README's table) as name value pairs, "
+                        "e.g. m 2.0 paper_signs true (default: none: the README table's start values)")
+    p.add_argument("--output", help="result CSV (default: none)")
     p.set_defaults(run=_simulate)
 
-    p = sub.add_parser("sweep", help="a parameter study on Dask (holding-envelope, monte-carlo)")
+    p = sub.add_parser("sweep", formatter_class=fmt,
+                       help="a parameter study on Dask (holding-envelope, monte-carlo)")
     p.add_argument("study", choices=["holding-envelope", "monte-carlo"])
-    p.add_argument("--samples", type=int, default=40)
+    p.add_argument("--samples", type=int, default=40, help="samples of the study")
     p.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
-    p.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:8786)")
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786 (default: a "
+                        "LocalCluster)")
     p.add_argument("--iterations", type=int, default=12, help="bisection steps per search")
-    p.add_argument("--out", default="sweep")
+    p.add_argument("--out", default="sweep", help="output folder (CSV and figure)")
     p.set_defaults(run=_sweep)
 
-    p = sub.add_parser("cosim", help="run an SSP system of FMUs with the project's master")
-    p.add_argument("ssp")
-    p.add_argument("--stop-time", type=float, default=90.0)
-    p.add_argument("--step", type=float, default=0.01)
+    p = sub.add_parser("cosim", formatter_class=fmt,
+                       help="run an SSP system of FMUs with the project's master",
+                       description="Run an SSP system of FMUs with the project's fmpy-driven master "
+                                   "(default: the closed-loop mission, built first where missing or stale).")
+    p.add_argument("ssp", nargs="?",
+                   help="SSP file (default: the mission's closed_loop.ssp in wcr build's default folder)")
+    p.add_argument("--stop-time", type=float, default=90.0, help="stop time, s")
+    p.add_argument("--step", type=float, default=0.01, help="communication step, s")
     p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="jacobi",
-                   help="jacobi (default: as libcosim) or gauss-seidel (in the order of the SSD)")
+                   help="jacobi (as libcosim) or gauss-seidel (in the order of the SSD)")
     p.add_argument("--record", help="comma-separated component.variable names (default: the mission's)")
-    p.add_argument("--output", help="result CSV")
+    p.add_argument("--output", help="result CSV (default: none)")
     p.set_defaults(run=_cosim)
 
-    p = sub.add_parser("host-env", help="environment a C/C++ FMI host needs for these FMUs")
+    p = sub.add_parser("host-env", formatter_class=fmt,
+                       help="environment a C/C++ FMI host needs for these FMUs")
     p.set_defaults(run=_host_env)
 
+    return parser
+
+
+def main(argv=None):
+    parser = build_parser()
     args = parser.parse_args(argv)
-    return args.run(args) or 0
+    try:
+        return args.run(args) or 0
+    except UsageError as exc:
+        print(f"wcr {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

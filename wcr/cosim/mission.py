@@ -1,17 +1,20 @@
 """The closed-loop mission: robot, motion controller, waypoint guide and adhesion controller.
 
-This module is the one description of the loop: build_fmu.py writes it as an SSP archive
-(examples/closed_loop.ssp), which both the project's master (wcr.cosim) and OSP libcosim run.
+This module is the one description of the loop: ``wcr build`` (and build_fmu.py) writes it as an
+SSP archive next to the FMUs (build/closed_loop.ssp, or DIR/closed_loop.ssp with ``--out DIR``),
+which both the project's master (wcr.cosim) and OSP libcosim run; ``wcr cosim`` with no SSP file
+writes it first.
 """
 from __future__ import annotations
 
 import math
 from pathlib import Path
 
-from ..fmi.build import BUILD_DIR, PROJECT_DIR
+from ..fmi.build import BUILD_DIR
 from .ssp import ComponentSpec, write_ssp
 
-SSP_PATH = PROJECT_DIR / "examples" / "closed_loop.ssp"
+SSP_NAME = "closed_loop.ssp"
+SSP_PATH = BUILD_DIR / SSP_NAME
 WAYPOINTS = "1.0,0.0,0; 1.0,-1.0,5; 0.2,-1.0,1"
 FINAL = (0.2, -1.0)
 STOP_TIME = 90.0
@@ -39,9 +42,12 @@ def components(build_dir: Path = BUILD_DIR):
             ComponentSpec("robot", build_dir / "WallClimbingRobot.fmu", {"rtol": 1e-6})]
 
 
-def write(path: Path = SSP_PATH, build_dir: Path = BUILD_DIR) -> Path:
-    """Write the SSP archive, building the FMUs first where they are missing or stale."""
+def write(path: Path | None = None, build_dir: Path = BUILD_DIR) -> Path:
+    """Write the SSP archive (default: ``build_dir/closed_loop.ssp``), building the FMUs in
+    ``build_dir`` first where they are missing or stale."""
     from ..fmi.build import ensure_all
+    build_dir = Path(build_dir)
+    path = build_dir / SSP_NAME if path is None else Path(path)
     ensure_all(build_dir)
     return write_ssp(path, "closed_loop", components(build_dir), CONNECTIONS, STOP_TIME)
 

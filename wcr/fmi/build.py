@@ -18,14 +18,35 @@ from .code_cache import content_digest, private_name
 
 PACKAGE_DIR = Path(__file__).resolve().parent.parent        # wcr/
 PROJECT_DIR = PACKAGE_DIR.parent
-BUILD_DIR = PROJECT_DIR / "build"
+
+
+def in_source_tree() -> bool:
+    """True if this wcr is a source tree's (a clone, or an editable install), not an installed copy."""
+    return (PROJECT_DIR / "pyproject.toml").is_file() and (PROJECT_DIR / "fmu_src").is_dir()
+
+
+def slave_scripts_dir() -> Path:
+    """The folder of the pythonfmu slave scripts: fmu_src/ of the source tree, which an installed
+    wcr carries as wcr/fmi/fmu_src (pyproject.toml maps it there)."""
+    installed = Path(__file__).resolve().parent / "fmu_src"
+    return installed if installed.is_dir() else PROJECT_DIR / "fmu_src"
+
+
+def default_build_dir() -> Path:
+    """Where the FMUs go unless told otherwise: build/ of the source tree; for an installed wcr
+    ``<cache>/build`` (``$WCR_CACHE_DIR``, else ``$XDG_CACHE_HOME/wcr``, else ``~/.cache/wcr``)."""
+    from .code_cache import cache_dir
+    return PROJECT_DIR / "build" if in_source_tree() else cache_dir() / "build"
+
+
+BUILD_DIR = default_build_dir()
 
 
 @dataclass(frozen=True)
 class FmuSpec:
     """One FMU of the project: its slave script, model name and variable table."""
     model_name: str
-    script: str                  # file name in fmu_src/
+    script: str                  # file name in slave_scripts_dir()
     variables: tuple
     modules: tuple               # the wcr modules the script imports, dotted below wcr (the FMU
                                  # carries their closure)
@@ -127,8 +148,9 @@ def is_current(fmu: Path) -> bool:
         return False
 
 
-def build(spec: FmuSpec, dest_dir: Path, source_dir: Path = PROJECT_DIR / "fmu_src") -> Path:
+def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path:
     dest_dir = Path(dest_dir)
+    source_dir = slave_scripts_dir() if source_dir is None else Path(source_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     private = private_package_name(spec)
     with tempfile.TemporaryDirectory(prefix="wcr_fmu_") as tmp:
@@ -148,10 +170,18 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path = PROJECT_DIR / "fmu_s
     return fmu
 
 
+#: Platforms whose binaries pythonfmu packs but that nobody has run these FMUs on: dropped from
+#: the FMU, so that it does not claim them (win64: pythonfmu's DLL; the host settings, the code
+#: cache and the tests are Linux-only so far).
+UNTESTED_PLATFORMS = ("win64",)
+
+
 def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
-    """Rewrite modelDescription.xml inside ``fmu`` with units, ModelStructure and DefaultExperiment."""
+    """Rewrite modelDescription.xml inside ``fmu`` with units, ModelStructure and DefaultExperiment,
+    and drop the binaries of UNTESTED_PLATFORMS."""
     with zipfile.ZipFile(fmu) as z:
-        members = {name: z.read(name) for name in z.namelist()}
+        members = {name: z.read(name) for name in z.namelist()
+                   if not name.startswith(tuple(f"binaries/{p}/" for p in UNTESTED_PLATFORMS))}
     root = ET.fromstring(members["modelDescription.xml"])
     table = {v.name: v for v in spec.variables}
     scalars = root.find("ModelVariables").findall("ScalarVariable")

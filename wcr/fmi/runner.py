@@ -1,7 +1,7 @@
 """Running the built FMUs through fmpy: the paper's cases as fmpy inputs, and early ends reported.
 
 fmpy.simulate_fmu treats an FMU's refusal of doStep (fmi2Discard + terminated) as the end of the
-run and returns the results so far without a word; :func:`simulate` turns that into
+run and returns the results so far without a word; :func:`simulate_fmu` turns that into
 :class:`EarlyEnd`, carrying the FMU's own message and the partial result.
 """
 from __future__ import annotations
@@ -15,7 +15,8 @@ from .. import stack_defects
 from ..physics.cases import Case
 from ..physics.parameters import INPUT_NAMES
 
-BUILD_DIR = Path(__file__).resolve().parent.parent.parent / "build"
+from .build import BUILD_DIR
+
 ROBOT_FMU = BUILD_DIR / "WallClimbingRobot.fmu"
 
 
@@ -103,7 +104,7 @@ def instantiate(fmu: Path, instance_name: str = "instance", logging: bool = True
     return slave, folder, md
 
 
-def simulate(fmu: Path, stop_time: float, output_interval: float, input: np.ndarray | None = None,
+def simulate_fmu(fmu: Path, stop_time: float, output_interval: float, input: np.ndarray | None = None,
              start_values: dict | None = None, start_time: float = 0.0, **options) -> np.ndarray:
     """fmpy.simulate_fmu, but an early end raises EarlyEnd with the FMU's message."""
     import fmpy
@@ -125,7 +126,7 @@ def simulate(fmu: Path, stop_time: float, output_interval: float, input: np.ndar
     return result
 
 
-def simulate_case(case: Case, output_interval: float = 0.01, fmu: Path | None = None,
+def simulate_fmu_case(case: Case, output_interval: float = 0.01, fmu: Path | None = None,
                   paper_signs: bool = False, rtol: float | None = None, **options) -> np.ndarray:
     """One of the paper's cases through the robot FMU with fmpy."""
     fmu = ensure_robot_fmu() if fmu is None else Path(fmu)
@@ -134,5 +135,70 @@ def simulate_case(case: Case, output_interval: float = 0.01, fmu: Path | None = 
         start_values["paper_signs"] = True
     if rtol is not None:
         start_values["rtol"] = rtol
-    return simulate(fmu, case.stop_time, output_interval, input=case_input(case),
+    return simulate_fmu(fmu, case.stop_time, output_interval, input=case_input(case),
                     start_values=start_values, **options)
+
+
+def compile_notice(fmu: Path) -> str | None:
+    """The line to print before the robot FMU ``fmu`` first runs on this machine, if its compiled
+    model is not in the per-user code cache yet (code_cache.py); None otherwise. The one place
+    that says so: drop it when the model ships compiled."""
+    import importlib.util
+    import os
+
+    from .build import _spec_named, private_package_name
+    from .code_cache import cache_dir
+    if os.environ.get("WCR_NO_NUMBA") or importlib.util.find_spec("numba") is None:
+        return None
+    try:
+        package = private_package_name(_spec_named(Path(fmu).stem))
+    except KeyError:                      # not one of this project's FMUs
+        return None
+    if any((cache_dir() / "fmu-code" / package).rglob("*.nbi")):
+        return None
+    return "compiling the model for this machine, once: about 15 s"
+
+
+#: The rule for "not holding": every wheel uses more than this fraction of its friction ...
+SLIDING_FRICTION_USE = 0.99
+#: ... for at least this long, s.
+SLIDING_DURATION = 1.0
+
+
+def friction_use(result, k_s: float | None = None) -> np.ndarray:
+    """Per wheel (columns 1-4), the fraction of the available friction each contact uses:
+    (2/pi) atan(k_s |s_i|) with |s_i| the slip speed hypot(s_xi, s_yi) (Eq. 7's regularised law,
+    so 1 is full sliding friction). Computed from the slip outputs.
+
+    When the robot FMU has its own friction-use outputs, read them instead."""
+    from ..physics.parameters import Parameters
+    k_s = Parameters().k_s if k_s is None else k_s
+    slip = np.column_stack([np.hypot(result[f"s_x{i}"], result[f"s_y{i}"]) for i in range(1, 5)])
+    return (2 / np.pi) * np.arctan(k_s * slip)
+
+
+def not_holding(result, k_s: float | None = None) -> str | None:
+    """Why the robot in ``result`` (an FMU result) is not held by the wall, or None if it is.
+
+    The rule: all four wheels use more than SLIDING_FRICTION_USE of their friction (they slide:
+    at k_s = 90 s/m a slip speed above 0.71 m/s) for SLIDING_DURATION or longer. The paper's three
+    cases stay below 0.96 at the wheel that uses least (measured); with F_a = 5 N every wheel is
+    at 1.00 from the start."""
+    t = np.asarray(result["time"], dtype=float)
+    if len(t) < 2:
+        return None
+    sliding = friction_use(result, k_s).min(axis=1) > SLIDING_FRICTION_USE
+    start = None
+    for k, flag in enumerate(sliding):
+        if flag and start is None:
+            start = k
+        elif not flag:
+            start = None
+        if start is not None and t[k] - t[start] >= SLIDING_DURATION:
+            X = np.asarray(result["X"], dtype=float)
+            v = np.gradient(X, t)
+            return (f"the robot is not holding: from t = {t[start]:.3g} s every wheel slides at full "
+                    f"friction; at t = {t[-1]:.3g} s it moves at {abs(v[-1]):.3g} m/s "
+                    f"{'down' if v[-1] < 0 else 'up'} the wall (X = {X[-1]:.4g} m): more adhesion "
+                    "force F_a (or less payload) is needed")
+    return None

@@ -50,8 +50,11 @@ def lsoda_is_reentrant() -> bool:
 
 
 def default_solver() -> str:
-    """``WCR_SOLVER`` if it names a solver, else the compiled Radau (SciPy's without Numba)."""
+    """``WCR_SOLVER`` if set (a name that is not a solver is refused, naming those that are),
+    else the compiled Radau (SciPy's without Numba)."""
     choice = os.environ.get("WCR_SOLVER", "").lower()
+    if choice and choice not in SOLVERS:
+        raise ValueError(f"WCR_SOLVER={choice!r} is not a solver: choose one of {', '.join(SOLVERS)}")
     if choice in SOLVERS and (choice != "radau" or jit.available()):
         return choice
     return "radau" if jit.available() else "scipy-radau"

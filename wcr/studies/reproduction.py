@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..physics.cases import CASES
-from ..fmi.runner import EarlyEnd, simulate_case
+from ..fmi.runner import EarlyEnd, simulate_fmu_case
 from .plotting import case_figure
 
 
@@ -44,7 +44,7 @@ def run_paper_cases(out: Path, interval: float = 0.01, paper_signs: bool = False
         case = CASES[n]
         failure = None
         try:
-            result = simulate_case(case, interval, fmu=fmu, paper_signs=paper_signs)
+            result = simulate_fmu_case(case, interval, fmu=fmu, paper_signs=paper_signs)
         except EarlyEnd as exc:
             result, failure = exc.result, str(exc).split(": ", 1)[-1]
         suffix = "_paper_signs" if paper_signs else ""
