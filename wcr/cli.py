@@ -111,7 +111,7 @@ def _simulate(args):
     except EarlyEnd as exc:
         result, code = exc.result, 2
         print(f"error: {exc}", file=sys.stderr)
-    warning = not_holding(result, start_values.get("k_s"))
+    warning = not_holding(result)
     if warning:
         print(f"warning: {warning}", file=sys.stderr)
     if args.output:

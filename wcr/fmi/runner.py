@@ -165,29 +165,23 @@ SLIDING_FRICTION_USE = 0.99
 SLIDING_DURATION = 1.0
 
 
-def friction_use(result, k_s: float | None = None) -> np.ndarray:
-    """Per wheel (columns 1-4), the fraction of the available friction each contact uses:
-    (2/pi) atan(k_s |s_i|) with |s_i| the slip speed hypot(s_xi, s_yi) (Eq. 7's regularised law,
-    so 1 is full sliding friction). Computed from the slip outputs.
-
-    When the robot FMU has its own friction-use outputs, read them instead."""
-    from ..physics.parameters import Parameters
-    k_s = Parameters().k_s if k_s is None else k_s
-    slip = np.column_stack([np.hypot(result[f"s_x{i}"], result[f"s_y{i}"]) for i in range(1, 5)])
-    return (2 / np.pi) * np.arctan(k_s * slip)
+def friction_use(result) -> np.ndarray:
+    """Per wheel (columns 1-4), the fraction of the available friction its contact uses: the
+    robot FMU's outputs S_f1..S_f4 (1 is full sliding friction)."""
+    return np.column_stack([np.asarray(result[f"S_f{i}"], dtype=float) for i in range(1, 5)])
 
 
-def not_holding(result, k_s: float | None = None) -> str | None:
+def not_holding(result) -> str | None:
     """Why the robot in ``result`` (an FMU result) is not held by the wall, or None if it is.
 
-    The rule: all four wheels use more than SLIDING_FRICTION_USE of their friction (they slide:
-    at k_s = 90 s/m a slip speed above 0.71 m/s) for SLIDING_DURATION or longer. The paper's three
+    The rule: all four wheels use more than SLIDING_FRICTION_USE of their friction (S_fi; they
+    slide: at k_s = 90 s/m a slip speed above 0.71 m/s) for SLIDING_DURATION or longer. The paper's three
     cases stay below 0.96 at the wheel that uses least (measured); with F_a = 5 N every wheel is
     at 1.00 from the start."""
     t = np.asarray(result["time"], dtype=float)
     if len(t) < 2:
         return None
-    sliding = friction_use(result, k_s).min(axis=1) > SLIDING_FRICTION_USE
+    sliding = friction_use(result).min(axis=1) > SLIDING_FRICTION_USE
     start = None
     for k, flag in enumerate(sliding):
         if flag and start is None:
