@@ -3,9 +3,9 @@
     python examples/paper_cases.py --out results [--variant paper] [--interval 0.01]
 
 Writes results/caseN.csv (time and every FMU output) and results/caseN.png, and prints a summary
-(with --variant paper: caseN_paper_signs.*). docs/figures is made with
-    python examples/paper_cases.py --out docs/figures --figures-only
-    python examples/paper_cases.py --out docs/figures --figures-only --variant paper --cases 3
+(with --variant paper: caseN_paper_signs.*). docs/figures and the summary in docs/reproduction.md
+are made with
+    python examples/paper_cases.py --write-docs
 """
 import argparse
 import sys
@@ -13,7 +13,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from wcr.studies.reproduction import run_paper_cases  # noqa: E402
+from wcr.studies.reproduction import DOC, run_paper_cases, write_docs  # noqa: E402
 
 
 def main(argv=None):
@@ -25,7 +25,14 @@ def main(argv=None):
     parser.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3], choices=[1, 2, 3])
     parser.add_argument("--figures-only", action="store_true",
                         help="write only the PNGs (as for docs/figures)")
+    parser.add_argument("--write-docs", action="store_true",
+                        help="make docs/figures and write the summary into docs/reproduction.md "
+                             "(ignores the other options)")
     args = parser.parse_args(argv)
+    if args.write_docs:
+        write_docs()
+        print(f"figures in docs/figures, summary in {DOC}")
+        return
     run_paper_cases(Path(args.out), args.interval, args.variant == "paper", args.cases,
                     write_csv=not args.figures_only)
     print(f"figures and CSVs in {Path(args.out).resolve()}")
