@@ -6,7 +6,9 @@ import math
 
 from ..control.controllers import AdhesionController, MotionController, WaypointGuide, parse_waypoints
 from ..physics.parameters import Parameters
-from .slave import Refusal, TableSlave
+from ..solver import state_fields
+from ..solver.state_fields import StateError
+from .slave import ERROR, STEPPING, TERMINATED, Refusal, TableSlave
 from .variables import ADHESION_VARIABLES, GUIDE_VARIABLES, MOTION_VARIABLES
 
 
@@ -46,12 +48,16 @@ class MotionSlave(TableSlave):
         self.time = t + h
 
     def get_core_state(self):
-        return getattr(self, "controller", None) and self.controller.integral
+        c = getattr(self, "controller", None)
+        return {"integral": None if c is None else c.integral}
 
-    def set_core_state(self, state):
-        if state is not None:
+    def check_core_state(self, core, values, fields):
+        _check_core(core, fields, {"integral": float})
+
+    def set_core_state(self, core):
+        if core["integral"] is not None:
             self.initialize()
-            self.controller.integral = state
+            self.controller.integral = core["integral"]
 
 
 class GuideSlave(TableSlave):
@@ -78,14 +84,27 @@ class GuideSlave(TableSlave):
         self._output(self.guide.step(h, self.X, self.Y, self.psi))
         self.time = t + h
 
+    _CORE = {"index": int, "held": float, "holding": bool, "done": bool, "hold_psi": float}
+
     def get_core_state(self):
         g = getattr(self, "guide", None)
-        return None if g is None else (g.index, g.held, g.holding, g.done, g.hold_psi)
+        return {name: None if g is None else getattr(g, name) for name in self._CORE}
 
-    def set_core_state(self, state):
-        if state is not None:
+    def check_core_state(self, core, values, fields):
+        _check_core(core, fields, self._CORE)
+        if core["index"] is not None:
+            try:
+                count = len(parse_waypoints(values["waypoints"]))
+            except ValueError as exc:
+                raise StateError(f"its waypoints are invalid: {exc}") from None
+            if not 0 <= core["index"] < count:
+                raise StateError(f"field core.index = {core['index']}: there are {count} waypoints")
+
+    def set_core_state(self, core):
+        if core["index"] is not None:
             self.initialize()
-            self.guide.index, self.guide.held, self.guide.holding, self.guide.done, self.guide.hold_psi = state
+            for name in self._CORE:
+                setattr(self.guide, name, core[name])
 
 
 class AdhesionSlave(TableSlave):
@@ -114,9 +133,32 @@ class AdhesionSlave(TableSlave):
 
     def get_core_state(self):
         c = getattr(self, "controller", None)
-        return None if c is None else c.F_a
+        return {"F_a": None if c is None else c.F_a}
 
-    def set_core_state(self, state):
-        if state is not None:
+    def check_core_state(self, core, values, fields):
+        _check_core(core, fields, {"F_a": float})
+
+    def set_core_state(self, core):
+        if core["F_a"] is not None:
             self.initialize()
-            self.controller.F_a = self.F_a = state
+            self.controller.F_a = self.F_a = core["F_a"]
+
+
+def _check_core(core, fields, kinds):
+    """A controller's fields: all of ``kinds`` (name -> type), all set (finite) once the FMU is
+    initialised, or all None before."""
+    state_fields.require_names(core, kinds)
+    initialised = core[next(iter(kinds))] is not None
+    if initialised != (fields["fmu.phase"] in (STEPPING, TERMINATED)) and fields["fmu.phase"] != ERROR:
+        raise StateError("the controller's fields do not match the FMU's phase "
+                         f"{fields['fmu.phase']!r}")
+    for name, kind in kinds.items():
+        if not initialised:
+            if core[name] is not None:
+                raise StateError(f"field core.{name}: set although the controller is not initialised")
+        elif kind is float:
+            state_fields.require_float(core, name)
+        elif kind is int:
+            state_fields.require_int(core, name, 0, 1 << 31)
+        else:
+            state_fields.require(core, name, kind, kind.__name__)

@@ -5,13 +5,19 @@ from __future__ import annotations
 import math
 import operator
 
+import numpy as np
+
 from .._version import __version__
 from ..solver.integrator import Integrator
 from ..physics.model import OUTPUT_NAMES, Model
-from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES
-from .slave import TableSlave
+from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES, WHEELS
+from ..solver import state_fields
+from ..solver.state_fields import StateError
+from .slave import STEPPING, Refusal, TableSlave
 from .variables import ROBOT_VARIABLES
 
+_STATES = STATE_NAMES
+_F_N = len(STATE_NAMES) + OUTPUT_NAMES.index("F_N1")      # where F_N1..F_N4 are in the published list
 _PUBLISHED = STATE_NAMES + OUTPUT_NAMES
 _STARTS = tuple(f"{name}_start" for name in STATE_NAMES)
 _read_inputs = operator.attrgetter(*INPUT_NAMES)          # slave -> tuple of the input values
@@ -41,6 +47,8 @@ class RobotSlave(TableSlave):
         self._adopt_published()
         self._published_vrs = [vr for vr, name in sorted(self._names.items()) if name in _PUBLISHED_INDEX]
         assert [self._names[vr] for vr in self._published_vrs] == list(_PUBLISHED)
+        self._inputs_held = None
+        self.initial_outputs()          # outputs of the start values from the start
 
     def _adopt_published(self):
         """Move published outputs that were set as attributes (at construction, by a restored FMU
@@ -60,45 +68,93 @@ class RobotSlave(TableSlave):
         return values[index]
 
     def get_real(self, vrs):
-        if vrs == self._published_vrs:
-            return self._values[:]
+        try:
+            if vrs == self._published_vrs:
+                return self._values[:]
+        except BaseException:
+            pass
         return super().get_real(vrs)
 
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state)
+    def _apply(self, fields):
+        super()._apply(fields)
         self._adopt_published()
 
+    def _model(self, values=None) -> Model:
+        """The model of the parameters in ``values`` (a name -> value mapping; default: the
+        slave's attributes); ParameterError names the first that breaks its rule."""
+        get = values.__getitem__ if values is not None else (lambda name: getattr(self, name))
+        return Model(Parameters(**{p.name: get(p.name) for p in PARAMETERS}), bool(get("paper_signs")))
+
+    def initial_outputs(self):
+        """The outputs of the start values (and the inputs as set), before the first step."""
+        x0 = [getattr(self, name) for name in _STARTS]
+        u = tuple(v if math.isfinite(v) else 0.0 for v in _read_inputs(self))
+        self._values = [*x0, *self._model().evaluate(x0, u).outputs()]
+
     def initialize(self):
-        parameters = Parameters(**{p.name: getattr(self, p.name) for p in PARAMETERS})
+        model = self._model()
         rtol = self.rtol
         if "rtol" not in self._explicit and self._master_tolerance is not None and self._master_tolerance > 0:
             rtol = float(self._master_tolerance)
-        self.integrator = Integrator(Model(parameters, bool(self.paper_signs)),
-                                     [getattr(self, name) for name in _STARTS], self.time, rtol)
-        self.rtol = self.integrator.rtol
+        integrator = Integrator(model, [getattr(self, name) for name in _STARTS], self.time, rtol)
         # Inputs are judged at each doStep: during initialisation a master may not have set them
         # yet (libcosim initialises connections from outputs that are still 0).
-        self._inputs_held = tuple(v if math.isfinite(v) else 0.0 for v in _read_inputs(self))
-        x = self.integrator.x
-        self._values = [*x, *self.integrator.model.evaluate(x, self._inputs_held).outputs()]
+        held = tuple(v if math.isfinite(v) else 0.0 for v in _read_inputs(self))
+        x = integrator.x
+        values = [*x, *model.evaluate(x, held).outputs()]
+        if held[4] > 0:
+            lifted = [i for i in range(4) if not values[_F_N + i] > 0]
+            if lifted:
+                raise Refusal("at the start values " + " and ".join(
+                    f"wheel {i + 1} ({WHEELS[i]}, F_N{i + 1} = {values[_F_N + i]:.3g} N)"
+                    for i in lifted) + " would not touch the wall (with F_a = "
+                    f"{held[4]:g} N): the model assumes all four wheels touch the wall")
+        self.integrator, self._inputs_held, self._values = integrator, held, values
+        self.rtol = integrator.rtol
 
     def step(self, t, h):
         integrator = self.integrator
         integrator.advance(t + h, _read_inputs(self))
-        self._inputs_held = integrator.u
-        self.time = t + h
-        self._values = integrator.published()   # a new list each step (get_real hands out copies)
+        self._inputs_held, self.time, self._values = integrator.u, t + h, integrator.published()
+
+    def abandon_step(self):
+        if self.integrator is not None:
+            self.integrator.abandon(self.time, self._values[:len(_STATES)])
 
     def get_core_state(self):
         if self.integrator is None:
-            return None
-        return {"integrator": self.integrator.get_state(), "held": self._inputs_held}
+            return {"running": False}
+        fields = {f"integrator.{k}": v for k, v in self.integrator.get_state().items()}
+        fields.update({"running": True, "held": np.array(self._inputs_held, dtype=float)})
+        return fields
 
-    def set_core_state(self, state):
-        if state is None:
-            self.integrator = None
+    def check_core_state(self, core, values, fields):
+        running = state_fields.require(core, "running", bool, "a boolean")
+        if not running:
+            state_fields.require_names(core, ["running"])
+            if fields["fmu.phase"] == STEPPING:
+                raise StateError("field core.running: a stepping FMU has a running integrator")
             return
-        if self.integrator is None:
-            self.initialize()
-        self.integrator.set_state(state["integrator"])
-        self._inputs_held = state["held"]
+        try:
+            model = self._model(values)
+        except ValueError as exc:
+            raise StateError(f"its parameters are invalid: {exc}") from None
+        state_fields.require_array(core, "held", np.float64, (len(INPUT_NAMES),))
+        integrator = {k[len("integrator."):]: v for k, v in core.items() if k.startswith("integrator.")}
+        state_fields.require_names({k: v for k, v in core.items() if not k.startswith("integrator.")},
+                                   ["running", "held"])
+        Integrator.check_state(integrator, model)
+        if integrator["t"] != fields["fmu.time"]:
+            raise StateError(f"the integrator is at t = {integrator['t']!r} s, the FMU at "
+                             f"t = {fields['fmu.time']!r} s")
+
+    def set_core_state(self, core):
+        if not core["running"]:
+            self.integrator = None
+            self._inputs_held = None
+            return
+        integrator = {k[len("integrator."):]: v for k, v in core.items() if k.startswith("integrator.")}
+        self.integrator = Integrator(self._model(), integrator["x"].tolist(), integrator["t"],
+                                     integrator["rtol"], integrator["solver_name"])
+        self.integrator.set_state(integrator)
+        self._inputs_held = tuple(core["held"].tolist())

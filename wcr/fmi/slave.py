@@ -1,41 +1,67 @@
 """A pythonfmu slave whose variables come from a variable table (see variables.py).
 
 It supplies what every FMU of this project needs and pythonfmu leaves out: registration from the
-table, fast value access, refusal of fixed parameters after initialisation, whole-state save and
-serialisation, and the mapping of errors to FMI statuses with a readable ``message`` output.
+table, fast value access checked against each variable's declared type and causality, FMI 2.0's
+state machine, whole-state save and data-only serialisation (state_format.py), and the mapping of
+errors to FMI statuses with a readable ``message`` output.
 
-Error mapping, within what pythonfmu 0.7.0 can do (measured):
-* doStep returning False is reported as fmi2Discard with fmi2Terminated: FMI's "cannot go on".
-* Any Python exception becomes fmi2Fatal, and pythonfmu's clean-up then releases the instance's
-  Python objects a second time at fmi2FreeInstance, which corrupts the heap (a fuzz test crashed
-  the host this way). So no callback here ever raises.
-* Other calls can only return fmi2OK. A refusal outside doStep (invalid parameters at
-  exitInitializationMode, an unknown value reference, a fixed parameter set after
-  initialisation) is therefore logged with status Error, kept in the String output ``message``,
-  and the next doStep is refused with it (Discard), so no master can miss it.
+What pythonfmu 0.7.0 lets a slave do (read from its sources and measured; docs/reliability.md):
+* doStep returning False is reported as fmi2Discard, and from then on the C layer answers
+  fmi2GetBooleanStatus(fmi2Terminated) with true for good (Python cannot reset it).
+* Any Python exception (BaseException included) leaving a callback becomes fmi2Fatal, and
+  pythonfmu's clean-up then releases the instance's Python objects a second time at
+  fmi2FreeInstance, which corrupts the heap. So no callback here lets anything out.
+* Every other call returns fmi2OK unless an exception escapes: getters, setters, setupExperiment,
+  enter/exitInitializationMode, terminate and the FMU-state calls cannot signal an error. A
+  refusal there is logged with status Error, kept in the String output ``message``, and the next
+  doStep is refused with it (Discard), so no master can miss it.
+* A getter's returned list is converted by C code that does not check for errors: it must hold
+  exactly one value of the right Python type per value reference (a str encodable as UTF-8, an
+  int within a C int), or the host gets a Python error set, fmi2Fatal or a crash.
+* The log message reaches the master's logger as its printf format: every '%' is doubled.
 """
 from __future__ import annotations
 
 import math
 import operator
-import pickle
-import sys
-import traceback
+import re
+import weakref
+from pathlib import Path
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 
 from .. import stack_defects
 from .._version import __version__
+from ..solver import state_fields
+from ..solver.state_fields import StateError
+from . import state_format
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 _TYPES = {"Real": Real, "Boolean": Boolean, "Integer": Integer, "String": String}
+_KIND = {"Real": float, "Boolean": bool, "Integer": int, "String": str}
+_GETTER = {float: "getReal", int: "getInteger", bool: "getBoolean", str: "getString"}
+_SETTER = {float: "setReal", int: "setInteger", bool: "setBoolean", str: "setString"}
+
+# FMI 2.0 co-simulation states (the standard's Figure 8, "slaveInitialized" being STEPPING).
+INSTANTIATED, INITIALISING, STEPPING, TERMINATED, ERROR = (
+    "instantiated", "initialisation mode", "stepping", "terminated", "error")
+PHASES = (INSTANTIATED, INITIALISING, STEPPING, TERMINATED, ERROR)
+
+#: Relative resolution of time used to match a master's communication point with the FMU's
+#: time: a few ulps, plus a millionth of the step (masters that compute t = k h differ by
+#: round-off from the FMU's t + h).
+TIME_ULPS = 1e-15
+STEP_FRACTION = 1e-6
+#: Longest text a String variable takes (a hostile master cannot make the FMU hold megabytes).
+MAX_STRING = 1 << 16
+INT32 = (-(1 << 31), (1 << 31) - 1)
 
 
 def _reader(names, kind):
     """A function returning the values of attributes ``names`` of a slave as a list of ``kind``.
-    Reals are returned as stored (pythonfmu's binary reads them with PyFloat_AsDouble, which takes
-    any number); the other types are converted, as their FMI types require."""
+    Reals are returned as stored (floats already); the other types are converted, as
+    pythonfmu's C conversions require."""
     getter = operator.attrgetter(*names)
     if len(names) == 1:
         return (lambda slave: [getter(slave)]) if kind is float else (lambda slave: [kind(getter(slave))])
@@ -44,13 +70,56 @@ def _reader(names, kind):
     return lambda slave: list(map(kind, getter(slave)))
 
 
+def _vr_text(vr) -> str:
+    """pythonfmu hands value references over as C ints: 0xFFFFFFFF arrives as -1."""
+    return str(vr % (1 << 32)) if isinstance(vr, int) else repr(vr)
+
+
+def verbatim(text: str) -> str:
+    """``text`` as a printf format that prints it unchanged (FMI loggers take a format)."""
+    return text.replace("%", "%%")
+
+
+def _utf8(text: str) -> str:
+    """``text`` as pythonfmu can encode it (strict UTF-8: no lone surrogates)."""
+    return text if text.isascii() else text.encode("utf-8", "replace").decode("utf-8")
+
+
+_guids: dict = {}
+
+
+def _model_guid(resources) -> str:
+    """The GUID in the modelDescription.xml next to ``resources`` ('' if it cannot be read)."""
+    key = str(resources)
+    if key not in _guids:
+        guid = ""
+        try:
+            head = (Path(resources).parent / "modelDescription.xml").read_bytes()[:4096]
+            found = re.search(rb'\sguid="([^"]{1,100})"', head)
+            guid = found.group(1).decode("ascii", "replace") if found else ""
+        except (OSError, TypeError, ValueError):
+            pass
+        _guids[key] = guid
+    return _guids[key]
+
+
 class Refusal(Exception):
     """A request the FMU refuses; the message is for the user."""
 
 
+class FmuState:
+    """What fmi2GetFMUstate hands out and fmi2DeSerializeFMUstate makes: plain fields (see
+    state_format.py) of one FMU, or the reason bytes were refused (``refusal``)."""
+    __slots__ = ("identity", "fields", "refusal", "encoded", "owner", "__weakref__")
+
+    def __init__(self, identity, fields=None, refusal=None, owner=None):
+        self.identity, self.fields, self.refusal, self.encoded = identity, fields, refusal, None
+        self.owner = owner
+
+
 class TableSlave(Fmi2Slave):
     """Base of the project's slaves. Subclasses set ``variables`` and implement ``initialize``
-    (after parameters are set), ``step(t, h)`` and ``get_core_state``/``set_core_state``."""
+    (after parameters are set), ``step(t, h)`` and the core-state hooks."""
 
     variables: tuple = ()
     version = __version__           # written to modelDescription.xml: the wcr that built the FMU
@@ -62,9 +131,12 @@ class TableSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         stack_defects.install_exit_guard()
         super().__init__(**kwargs)
+        self.instance_name = _utf8(str(self.instance_name))
         stack_defects.pin_own_binary(self.resources, self.modelName)
         self._names = {}
+        self._kinds = {}
         self._fixed = set()
+        self._outputs = set()
         for vr, v in enumerate(self.variables):
             setattr(self, v.name, v.start if v.start is not None else 0.0)
             options = {"causality": getattr(Fmi2Causality, v.causality),
@@ -76,27 +148,98 @@ class TableSlave(Fmi2Slave):
                 options["start"] = v.start
             self.register_variable(_TYPES[v.type](v.name, **options))
             self._names[vr] = v.name
+            self._kinds[vr] = _KIND[v.type]
             if v.variability in ("fixed", "constant"):
                 self._fixed.add(vr)
+            if v.causality == "output":
+                self._outputs.add(vr)
+        self._by_name = {v.name: v for v in self.variables}
         self._readers = {}              # (type, value references) -> function reading their values
-        self._initialized = False
+        self._phase = INSTANTIATED
         self._pending = None            # a refusal outside doStep, reported by the next doStep
+        self._error = None              # why the FMU is in the error state
         self._explicit = set()          # names the master set before initialisation
         self._master_tolerance = None   # from fmi2SetupExperiment, if given
+        self._guid = _model_guid(self.resources)
         self.time = 0.0
+
+    # --- the state machine and refusals ----------------------------------------------------
+
+    def _out_of_order(self, call, allowed):
+        """Refuse ``call`` unless the FMU is in one of the phases ``allowed``; True if refused."""
+        if self._phase in allowed:
+            return False
+        hint = {INSTANTIATED: "call fmi2EnterInitializationMode first",
+                INITIALISING: "call fmi2ExitInitializationMode first",
+                STEPPING: "the FMU is initialised already (fmi2Reset starts over)",
+                TERMINATED: "the FMU was terminated (fmi2Reset starts over)",
+                ERROR: f"the FMU is in the error state since: {self._error}"}[self._phase]
+        self._refuse(f"{call} refused: the FMU is in {self._phase}: {hint}", pending=True)
+        return True
+
+    def _refuse(self, text, pending=False):
+        self.message = text
+        if pending:
+            self._pending = text
+        self.log(f"{self.instance_name}: {text}", Fmi2Status.error)
+
+    def _failed(self, call, exc):
+        """A refusal for exception ``exc`` raised inside ``call`` (never raises)."""
+        try:
+            self._refuse(f"{call} refused: {_reason(exc)}", pending=True)
+        except BaseException:
+            pass
+
+    def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
+        """Queue ``msg`` for the master's logger, verbatim (its '%' escaped for printf)."""
+        super().log(verbatim(_utf8(str(msg))), status, category)
+
+    def _get_log_queue(self):
+        return self.log_queue
 
     # --- initialisation -------------------------------------------------------------------
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.time = float(start_time)
-        self._master_tolerance = tolerance
+        try:
+            if self._out_of_order("setupExperiment", (INSTANTIATED,)):
+                return
+            if not (isinstance(start_time, float) and math.isfinite(start_time)):
+                raise Refusal(f"startTime = {start_time}: it must be finite (it stays {self.time!r} s)")
+            if tolerance is not None and not (isinstance(tolerance, float) and math.isfinite(tolerance)):
+                raise Refusal(f"tolerance = {tolerance}: it must be finite")
+            self.time = start_time
+            self._master_tolerance = tolerance
+        except BaseException as exc:
+            self._failed("setupExperiment", exc)
+
+    def enter_initialization_mode(self):
+        try:
+            if not self._out_of_order("enterInitializationMode", (INSTANTIATED,)):
+                self._phase = INITIALISING
+        except BaseException as exc:
+            self._failed("enterInitializationMode", exc)
 
     def exit_initialization_mode(self):
         try:
-            self.initialize()
-            self._initialized = True
-        except Exception as exc:
-            self._refuse(f"initialisation refused: {exc}")
+            if self._out_of_order("exitInitializationMode", (INITIALISING,)):
+                return
+            try:
+                self.initialize()
+            except BaseException as exc:
+                self._error = f"initialisation refused: {_reason(exc)}"
+                self._phase = ERROR
+                self._refuse(self._error)
+                return
+            self._phase = STEPPING
+        except BaseException as exc:
+            self._failed("exitInitializationMode", exc)
+
+    def terminate(self):
+        try:
+            if not self._out_of_order("terminate", (STEPPING, ERROR)):
+                self._phase = TERMINATED
+        except BaseException as exc:
+            self._failed("terminate", exc)
 
     # --- values ------------------------------------------------------------------------------
 
@@ -106,38 +249,88 @@ class TableSlave(Fmi2Slave):
     READERS_KEPT = 64
 
     def _get(self, vrs, kind):
-        key = (kind, tuple(vrs))
-        read = self._readers.get(key)
-        if read is None:
-            names = self._names
-            unknown = [vr for vr in vrs if vr not in names]
-            if unknown:
-                self._refuse(f"no variable has value reference {unknown[0]} (returned "
-                             f"{self._UNKNOWN[kind]!r})", pending=True)
-                return [kind(getattr(self, names[vr])) if vr in names else self._UNKNOWN[kind]
-                        for vr in vrs]
-            read = _reader([names[vr] for vr in vrs], kind)
-            if len(self._readers) < self.READERS_KEPT:
-                self._readers[key] = read
-        return read(self)
+        try:
+            key = (kind, tuple(vrs))
+            read = self._readers.get(key)
+            if read is None:
+                bad = self._bad_read(vrs, kind)
+                if bad is not None:
+                    self._refuse(bad, pending=True)
+                    return self._read_each(vrs, kind)
+                read = _reader([self._names[vr] for vr in vrs], kind)
+                if len(self._readers) < self.READERS_KEPT:
+                    self._readers[key] = read
+            values = read(self)
+            if kind is str:
+                values = [_utf8(v) for v in values]
+            return values
+        except BaseException as exc:
+            self._failed(_GETTER[kind], exc)
+            return [self._UNKNOWN[kind]] * _length(vrs)
+
+    def _bad_read(self, vrs, kind):
+        """Why reading ``vrs`` as ``kind`` is refused (the first wrong reference), or None."""
+        for vr in vrs:
+            declared = self._kinds.get(vr)
+            if declared is None:
+                return (f"{_GETTER[kind]} refused: no variable has value reference {_vr_text(vr)} "
+                        f"(returned {self._UNKNOWN[kind]!r})")
+            if declared is not kind:
+                name = self._names[vr]
+                return (f"{_GETTER[kind]} refused: {name} (value reference {vr}) is a "
+                        f"{self._by_name[name].type}, not {_GETTER[kind][3:]} (returned "
+                        f"{self._UNKNOWN[kind]!r})")
+        return None
+
+    def _read_each(self, vrs, kind):
+        out = []
+        for vr in vrs:
+            if self._kinds.get(vr) is kind:
+                value = kind(getattr(self, self._names[vr]))
+                out.append(_utf8(value) if kind is str else value)
+            else:
+                out.append(self._UNKNOWN[kind])
+        return out
 
     def _set(self, vrs, values, kind):
-        for vr, value in zip(vrs, values):
-            name = self._names.get(vr)
-            if name is None:
-                self._refuse(f"no variable has value reference {vr}: the value was ignored", pending=True)
-                continue
-            if self._initialized and vr in self._fixed:
-                self._refuse(f"{name} is a fixed parameter: it cannot be changed after initialisation "
-                             f"(it stays {getattr(self, name)!r})", pending=True)
-                continue
-            setattr(self, name, kind(value))
-            if not self._initialized:
-                self._explicit.add(name)
+        call = _SETTER[kind]
+        try:
+            if self._out_of_order(call, (INSTANTIATED, INITIALISING, STEPPING)):
+                return
+            changed = False
+            for vr, value in zip(vrs, values):
+                name = self._names.get(vr)
+                if name is None:
+                    self._refuse(f"{call} refused: no variable has value reference {_vr_text(vr)}: "
+                                 "the value was ignored", pending=True)
+                    continue
+                if self._kinds[vr] is not kind:
+                    self._refuse(f"{call} refused: {name} is a {self._by_name[name].type}, not "
+                                 f"{call[3:]}: the value was ignored", pending=True)
+                    continue
+                if vr in self._outputs:
+                    self._refuse(f"{call} refused: {name} is an output: only the FMU sets it "
+                                 "(the value was ignored)", pending=True)
+                    continue
+                if self._phase is STEPPING and vr in self._fixed:
+                    self._refuse(f"{call} refused: {name} is a fixed parameter: it cannot be changed "
+                                 f"after initialisation (it stays {getattr(self, name)!r})", pending=True)
+                    continue
+                if kind is str and len(value) > MAX_STRING:
+                    self._refuse(f"{call} refused: {name}: a text of {len(value)} characters "
+                                 f"(at most {MAX_STRING}): the value was ignored", pending=True)
+                    continue
+                setattr(self, name, kind(value))
+                changed = True
+                if self._phase is not STEPPING:
+                    self._explicit.add(name)
+            if changed and self._phase is not STEPPING:
                 try:
                     self.initial_outputs()
                 except Exception:
                     pass              # judged at exitInitializationMode, not here
+        except BaseException as exc:
+            self._failed(call, exc)
 
     def get_real(self, vrs):
         return self._get(vrs, float)
@@ -167,72 +360,189 @@ class TableSlave(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         try:
-            if self._pending is not None:
-                pending, self._pending = self._pending, None
-                raise Refusal(pending)
-            if not self._initialized:
-                raise Refusal(self.message or "doStep before the end of initialisation")
-            if not (math.isfinite(step_size) and step_size >= 0):
-                raise Refusal(f"communication step size {step_size} s: it must be finite and not negative")
-            if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
-                raise Refusal(f"doStep from t = {current_time:.9g} s, but the FMU is at t = {self.time:.9g} s: "
-                              "steps must follow each other in time (restore a saved FMU state to go back)")
-            self.step(self.time, step_size)
-        except Exception as exc:
-            detail = "" if isinstance(exc, (Refusal, ValueError, ArithmeticError, RuntimeError)) else \
-                "\n" + traceback.format_exc()
-            self._refuse(f"doStep at t = {current_time:.9g} s refused: {exc}{detail}")
+            t = self.time
+            if (self._phase is not STEPPING or self._pending is not None
+                    or not 0.0 <= step_size < math.inf
+                    or not abs(current_time - t) <= STEP_FRACTION * step_size + TIME_ULPS * abs(t)
+                    or (t + step_size == t and step_size > 0)):
+                return self._refuse_step(current_time, step_size)
+            self.step(current_time, step_size)
+        except BaseException as exc:
+            self._step_failed(current_time, exc)
             return False
         self.message = ""
         return True
 
-    def _refuse(self, text, pending=False):
-        self.message = text
-        if pending:
-            self._pending = text
-        self.log(f"{self.instance_name}: {text}", Fmi2Status.error)
+    def _refuse_step(self, current_time, step_size):
+        """Refuse a doStep that may not run (the checks of do_step's first test, spelt out)."""
+        try:
+            t = self.time
+            if self._pending is not None:
+                reason, self._pending = self._pending, None
+            elif self._phase is not STEPPING:
+                if self._phase is ERROR:
+                    reason = f"the FMU is in the error state since: {self._error}"
+                else:
+                    reason = {INSTANTIATED: "the FMU is not initialised (call fmi2EnterInitializationMode "
+                                            "and fmi2ExitInitializationMode first)",
+                              INITIALISING: "the FMU is in initialisation mode (call "
+                                            "fmi2ExitInitializationMode first)",
+                              TERMINATED: "the FMU was terminated (fmi2Reset starts over)"}[self._phase]
+            elif not 0.0 <= step_size < math.inf:
+                reason = f"communication step size {step_size} s: it must be finite and not negative"
+            elif t + step_size == t and step_size > 0:
+                reason = (f"communication step size {step_size:g} s is below the resolution of time at "
+                          f"t = {t:.9g} s: time would not move")
+            else:
+                reason = (f"doStep from t = {current_time!r} s, but the FMU is at t = {t!r} s: steps must "
+                          "follow each other in time (restore a saved FMU state to go back)")
+            self._refuse(f"doStep at t = {current_time:.9g} s refused: {reason}")
+        except BaseException as exc:
+            self._failed("doStep", exc)
+        return False
+
+    def _step_failed(self, current_time, exc):
+        if not isinstance(exc, (Refusal, ValueError, ArithmeticError, RuntimeError)):
+            try:                        # interrupted half-way (KeyboardInterrupt, SystemExit...)
+                self.abandon_step()
+            except BaseException:
+                pass
+        try:
+            self._refuse(f"doStep at t = {current_time:.9g} s refused: {_reason(exc)}")
+        except BaseException:
+            pass
 
     # --- FMU state ---------------------------------------------------------------------------
 
+    @classmethod
+    def _identity(cls) -> str:
+        """The FMU a state belongs to: the private package (wcr version and code digest) and the
+        model."""
+        return f"{__name__.split('.')[0]}/{cls.__name__}"
+
+    def _fields(self) -> dict:
+        fields = {"fmu.identity": self._identity(), "fmu.guid": self._guid, "fmu.phase": self._phase,
+                  "fmu.time": self.time, "fmu.tolerance": self._master_tolerance,
+                  "fmu.explicit": "\n".join(sorted(self._explicit)), "fmu.pending": self._pending,
+                  "fmu.error": self._error}
+        for v in self.variables:
+            fields[f"var.{v.name}"] = getattr(self, v.name)
+        fields.update({f"core.{k}": v for k, v in self.get_core_state().items()})
+        return fields
+
+    def _check_fields(self, fields) -> None:
+        """Raise StateError unless ``fields`` are a state of this FMU that can be applied."""
+        f = state_fields
+        identity = f.require(fields, "fmu.identity", str, "text")
+        if identity != self._identity():
+            raise StateError(f"it is a state of {identity}, not of {self._identity()}")
+        guid = f.require(fields, "fmu.guid", str, "text")
+        if guid != self._guid:
+            raise StateError(f"it was saved by an FMU with GUID {guid!r}, this one's is {self._guid!r}")
+        phase = f.require(fields, "fmu.phase", str, "text")
+        if phase not in PHASES:
+            raise StateError(f"field fmu.phase = {phase!r}: not an FMI state")
+        f.require_float(fields, "fmu.time")
+        tolerance = f.require(fields, "fmu.tolerance", (float, type(None)), "a float or none")
+        if tolerance is not None:
+            f.require_float(fields, "fmu.tolerance")
+        explicit = f.require(fields, "fmu.explicit", str, "text")
+        unknown = [n for n in explicit.split("\n") if n and n not in self._by_name]
+        if unknown:
+            raise StateError(f"field fmu.explicit names {unknown[0]!r}, which is no variable")
+        for name in ("fmu.pending", "fmu.error"):
+            text = f.require(fields, name, (str, type(None)), "text or none")
+            if text is not None and len(text) > MAX_STRING:
+                raise StateError(f"field {name}: a text of {len(text)} characters")
+        if (phase == ERROR) != (fields["fmu.error"] is not None):
+            raise StateError("fields fmu.phase and fmu.error disagree")
+        for v in self.variables:
+            name = f"var.{v.name}"
+            if v.type == "Real":
+                f.require_float(fields, name, finite=v.causality == "output" and phase == STEPPING)
+            elif v.type == "Integer":
+                f.require_int(fields, name, *INT32)
+            elif v.type == "Boolean":
+                f.require(fields, name, bool, "a boolean")
+            else:
+                text = f.require(fields, name, str, "text")
+                if len(text) > MAX_STRING:
+                    raise StateError(f"field {name}: a text of {len(text)} characters")
+        core = {k[5:]: v for k, v in fields.items() if k.startswith("core.")}
+        f.require_names({k: v for k, v in fields.items() if not k.startswith("core.")},
+                        [k for k in self._fields_template()])
+        self.check_core_state(core, {v.name: fields[f"var.{v.name}"] for v in self.variables}, fields)
+
+    def _fields_template(self):
+        return ["fmu.identity", "fmu.guid", "fmu.phase", "fmu.time", "fmu.tolerance", "fmu.explicit",
+                "fmu.pending", "fmu.error"] + [f"var.{v.name}" for v in self.variables]
+
+    def _apply(self, fields) -> None:
+        self._phase = PHASES[PHASES.index(fields["fmu.phase"])]     # the constant itself
+        self.time = fields["fmu.time"]
+        self._master_tolerance = fields["fmu.tolerance"]
+        self._explicit = {n for n in fields["fmu.explicit"].split("\n") if n}
+        self._pending = fields["fmu.pending"]
+        self._error = fields["fmu.error"]
+        for v in self.variables:
+            setattr(self, v.name, fields[f"var.{v.name}"])
+        self.set_core_state({k[5:]: v for k, v in fields.items() if k.startswith("core.")})
+        for v in self.variables:           # the saved outputs, whatever set_core_state computed
+            if v.causality == "output":
+                setattr(self, v.name, fields[f"var.{v.name}"])
+
     def _get_fmu_state(self):
         try:
-            values = {v.name: getattr(self, v.name) for v in self.variables}
-            return {"format": "wcr-fmu-state-1", "values": values, "time": self.time,
-                    "initialized": self._initialized, "explicit": set(self._explicit),
-                    "tolerance": self._master_tolerance, "core": self.get_core_state()}
-        except Exception as exc:
-            self._refuse(f"getFMUstate failed: {exc}", pending=True)
-            return None
+            return FmuState(self._identity(), self._fields(), owner=weakref.ref(self))
+        except BaseException as exc:
+            self._failed("getFMUstate", exc)
+            return FmuState(self._identity(), refusal=f"getFMUstate had failed: {_reason(exc)}")
 
     def _set_fmu_state(self, state):
         try:
-            if not isinstance(state, dict) or state.get("format") != "wcr-fmu-state-1":
-                raise Refusal("not an FMU state of this FMU")
-            for name, value in state["values"].items():
-                setattr(self, name, value)
-            self.time = state["time"]
-            self._initialized = state["initialized"]
-            self._explicit = set(state["explicit"])
-            self._master_tolerance = state["tolerance"]
-            self.set_core_state(state["core"])
-            self._pending = None
-        except Exception as exc:
-            self._refuse(f"setFMUstate refused: {exc}", pending=True)
+            if not isinstance(state, FmuState):
+                other = getattr(state, "identity", None) if type(state).__name__ == "FmuState" else None
+                raise Refusal("not an FMU state of this FMU" + (f" (it is one of {other})" if isinstance(other, str) else ""))
+            if state.refusal is not None:
+                raise Refusal(state.refusal)
+            self._check_fields(state.fields)
+            before = self._fields()
+            try:
+                self._apply(state.fields)
+            except BaseException:
+                self._apply(before)
+                raise
+        except BaseException as exc:
+            self._failed("setFMUstate", exc)
 
-    # The FMU state is this FMU's own pickle: restore only states it serialised itself.
-    @staticmethod
-    def _fmu_state_to_bytes(state):
+    @classmethod
+    def _fmu_state_to_bytes(cls, state):
         try:
-            return pickle.dumps(state, protocol=4)
-        except Exception:
+            if not isinstance(state, FmuState) or state.fields is None:
+                raise Refusal("not an FMU state of this FMU")
+            if state.encoded is None:
+                state.encoded = state_format.encode(state.fields)
+            return state.encoded
+        except BaseException as exc:
+            owner = state.owner() if isinstance(state, FmuState) and state.owner is not None else None
+            if owner is not None:
+                owner._failed("serializeFMUstate", exc)
             return b""
 
-    @staticmethod
-    def _fmu_state_from_bytes(data):
+    @classmethod
+    def _fmu_state_from_bytes(cls, data):
         try:
-            return pickle.loads(bytes(data))
-        except Exception:
-            return None
+            fields = state_format.decode(data)
+            identity = fields.get("fmu.identity")
+            if identity != cls._identity():
+                raise StateError(f"it is a state of {identity}, not of {cls._identity()}"
+                                 if isinstance(identity, str) else "it carries no FMU identity")
+            return FmuState(cls._identity(), fields)
+        except BaseException as exc:
+            try:
+                return FmuState(cls._identity(), refusal=f"the serialized state was refused: {_reason(exc)}")
+            except BaseException:
+                return None
 
     # --- for subclasses ----------------------------------------------------------------------
 
@@ -246,8 +556,39 @@ class TableSlave(Fmi2Slave):
     def step(self, t, h):
         raise NotImplementedError
 
-    def get_core_state(self):
-        return None
+    def abandon_step(self):
+        """Undo whatever a step interrupted by an exception changed (default: nothing)."""
 
-    def set_core_state(self, state):
+    def get_core_state(self) -> dict:
+        """The subclass's own state as plain fields (see state_format.py)."""
+        return {}
+
+    def check_core_state(self, core: dict, values: dict, fields: dict) -> None:
+        """Raise StateError unless ``core`` (the subclass's fields) can be applied together with
+        the variable ``values`` of the same state."""
+        state_fields.require_names(core, ())
+
+    def set_core_state(self, core: dict) -> None:
         pass
+
+
+def _length(vrs) -> int:
+    try:
+        return len(vrs)
+    except BaseException:
+        return 0
+
+
+def _reason(exc: BaseException) -> str:
+    """The user's words for why a call failed with ``exc``."""
+    if isinstance(exc, (Refusal, ValueError, ArithmeticError, RuntimeError)):
+        text = str(exc)
+        if isinstance(exc, ZeroDivisionError):
+            text = f"a computation divided by zero ({text}): some parameter is too small or too large"
+        elif isinstance(exc, OverflowError):
+            text = f"a computation overflowed ({text}): some parameter or input is too large"
+        return text
+    if isinstance(exc, (KeyboardInterrupt, SystemExit, GeneratorExit)):
+        return (f"interrupted ({type(exc).__name__}) before the call completed: nothing of it was "
+                "applied")
+    return f"internal error {type(exc).__name__}: {exc}"

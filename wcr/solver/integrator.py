@@ -15,10 +15,14 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+import numpy as np
+
 from ..physics.modal import from_modal, to_modal
 from ..physics.model import Model
 from ..physics.parameters import INPUT_NAMES, STATE_NAMES, WHEELS
+from . import state_fields
 from .base import SolverFailure
+from .state_fields import StateError
 from .solvers import SOLVERS, default_solver, lsoda_is_reentrant
 
 #: Lateral sliding speed, m/s, past which the paper-signs variant is declared diverged. Its
@@ -222,11 +226,7 @@ class Integrator:
         if u != self.u:                 # the same inputs as the last step were checked then
             u = check_inputs(u)
         if self._solver is None or not _same_inputs(u, self.u):
-            if t_end == self.t:
-                self.u = u
-                self._published = None
-                return self.x
-            self._start(u)
+            self._start(u)              # also for a zero-length advance: the new inputs hold from now
         s = self._solver
         if s.t == self.t:
             self._check_validity(self.t, list(self.x))
@@ -235,6 +235,13 @@ class Integrator:
             self._step()
             self._check_validity(t_lo, x_lo)
         return self._read(s, t_end)
+
+    def abandon(self, t: float, x: Sequence[float]) -> None:
+        """Go back to (t, x), the last point a caller accepted, after an advance was interrupted
+        (a KeyboardInterrupt between two solver steps); the solver starts afresh from there."""
+        self.t, self.x = float(t), tuple(x)
+        self._solver = None
+        self._published = None
 
     def _read(self, s, t_end):
         """Move to t_end within the solver's last step."""
@@ -261,21 +268,62 @@ class Integrator:
     # --- saving and restoring -------------------------------------------------------------
 
     def get_state(self) -> dict:
-        """A deep copy of everything that determines the continuation (picklable)."""
-        return {"t": self.t, "x": self.x, "u": self.u, "rtol": self._rtol, "steps": self.steps,
-                "solver_name": self.solver_name,
-                "solver": None if self._solver is None else self._solver.get_state()}
+        """A copy of everything that determines the continuation, as plain fields (numbers, text,
+        NumPy arrays; see state_fields.py), so that it can be checked and serialized as data."""
+        fields = {"t": self.t, "x": np.array(self.x, dtype=float),
+                  "u": None if self.u is None else np.array(self.u, dtype=float),
+                  "rtol": self._rtol, "steps": self.steps, "restarts": self.restarts,
+                  "solver_name": self.solver_name, "solver": self._solver is not None}
+        if self._solver is not None:
+            fields.update({f"solver.{k}": v for k, v in self._solver.get_state().items()})
+        return fields
+
+    @staticmethod
+    def check_state(fields: dict, model: Model) -> None:
+        """Raise :class:`StateError` unless ``fields`` are a state of an integrator of ``model``
+        (see :meth:`get_state`) that it can continue from: finite time, state and inputs, a
+        tolerance in range, and the solver's own fields valid for them."""
+        f = state_fields
+        t = f.require_float(fields, "t")
+        f.require_array(fields, "x", np.float64, (len(STATE_NAMES),))
+        u = f.require(fields, "u", (np.ndarray, type(None)), "an array or none")
+        if u is not None:
+            f.require_array(fields, "u", np.float64, (len(INPUT_NAMES),))
+            try:
+                check_inputs(u.tolist())
+            except InputError as exc:
+                raise StateError(f"field u: {exc}") from None
+        f.require_float(fields, "rtol", low=1e-13, high=1e-2)
+        f.require_int(fields, "steps", 0, 2 ** 62)
+        f.require_int(fields, "restarts", 0, 2 ** 62)
+        name = f.require(fields, "solver_name", str, "a solver name")
+        if name not in SOLVERS:
+            raise StateError(f"field solver_name = {name!r}: not one of {sorted(SOLVERS)}")
+        own = ("t", "x", "u", "rtol", "steps", "restarts", "solver_name", "solver")
+        if f.require(fields, "solver", bool, "a boolean"):
+            if u is None:
+                raise StateError("field u: a running solver needs the inputs it runs with")
+            solver_fields = {k: v for k, v in fields.items() if k.startswith("solver.")}
+            f.require_names({k: v for k, v in fields.items() if not k.startswith("solver.")}, own)
+            SOLVERS[name].check_state(solver_fields, "solver.", model.constants, tuple(u.tolist()),
+                                      fields["rtol"], t)
+        else:
+            f.require_names(fields, own)
 
     def set_state(self, state: dict) -> None:
-        """Restore a state from :meth:`get_state`; the continuation is then bit-identical."""
+        """Restore a state from :meth:`get_state` (checked with :meth:`check_state`); the
+        continuation is then bit-identical."""
         self.solver_name = state["solver_name"]
         self.rtol = state["rtol"]
-        self.t, self.x, self.u, self.steps = state["t"], tuple(state["x"]), state["u"], state["steps"]
+        self.t, self.x = float(state["t"]), tuple(state["x"].tolist())
+        self.u = None if state["u"] is None else tuple(state["u"].tolist())
+        self.steps, self.restarts = state["steps"], state["restarts"]
         self._solver = None
         self._published = None
-        if state["solver"] is not None:
+        if state["solver"]:
             self._start(self.u)
-            self._solver.set_state(state["solver"])
+            self.restarts = state["restarts"]
+            self._solver.set_state({k[len("solver."):]: v for k, v in state.items() if k.startswith("solver.")})
 
 
 def _describe_state(x: Sequence[float]) -> str:

@@ -31,7 +31,9 @@ from ..physics import jit
 from ..physics.modal import from_modal, modal_atol, to_modal
 from ..physics.model import OUTPUT_NAMES, state_derivative
 from ..stack_defects import lsoda_single_step, scipy_radau_warm_restart
+from . import state_fields
 from .base import JACOBIAN_SCALE, JACOBIAN_STEP, SolverFailure
+from .state_fields import StateError
 
 
 
@@ -127,14 +129,56 @@ class CompiledRadauSolver:
         return self._radau.valid_at_end(self.w, sliding_limit)
 
     def get_state(self):
-        return {"w": self.w.copy(), "LUc": self.LUc.copy(), "piv": self.piv.copy(), "t": self.t,
-                "y": list(self.y)}
+        """The solver's whole state as fields (see state_fields.py): exact copies of its arrays."""
+        return {"w": self.w.copy(), "LUc": self.LUc.copy(), "piv": self.piv.copy()}
 
     def set_state(self, state):
         np.copyto(self.w, state["w"])
         np.copyto(self.LUc, state["LUc"])
         np.copyto(self.piv, state["piv"])
-        self.t, self.y = state["t"], list(state["y"])
+        self.t = float(self._scalars[self._radau.S_T])
+        self.y = self._z.tolist()
+
+    @staticmethod
+    def check_state(fields, prefix, constants, u, rtol, t):
+        """Raise StateError unless ``fields`` (names under ``prefix``) are a state of this solver
+        for the model ``constants``, inputs ``u`` and tolerance ``rtol`` that the integrator at
+        time ``t`` may continue from. Everything the compiled kernels index with (the pivots) or
+        divide by is checked, so that no state can make them read or write out of bounds."""
+        from . import radau
+        n = radau.N
+        state_fields.require_names(fields, (prefix + k for k in ("w", "LUc", "piv")))
+        w = state_fields.require_array(fields, prefix + "w", np.float64, (radau.W_SIZE,), finite=False)
+        state_fields.require_array(fields, prefix + "LUc", np.complex128, (n, n))
+        piv = state_fields.require_array(fields, prefix + "piv", np.int64, (2, n))
+        if not np.all((piv >= np.arange(n)) & (piv < n)):
+            raise StateError(f"field {prefix}piv: the LU pivots must lie in [j, {n}) for row j")
+        s = w[radau._S:radau._Z]
+        maybe_unset = np.zeros(radau.N_SCALARS, dtype=bool)
+        maybe_unset[[radau.S_H_ABS_OLD, radau.S_ERROR_OLD]] = True     # NaN until a second step
+        if not (np.all(np.isfinite(np.delete(w, np.arange(radau._S, radau._Z))))
+                and np.all(np.isfinite(s) | (maybe_unset & np.isnan(s)))):
+            raise StateError(f"field {prefix}w: the solver's values must be finite")
+        if tuple(w[radau._K:radau._U]) != tuple(constants):
+            raise StateError(f"field {prefix}w: the solver's model constants differ from the "
+                             "parameters of this state")
+        if u is None or tuple(w[radau._U:radau._S]) != tuple(u):
+            raise StateError(f"field {prefix}w: the solver's inputs differ from the state's inputs")
+        if s[radau.S_RTOL] != rtol:
+            raise StateError(f"field {prefix}w: the solver's tolerance differs from rtol = {rtol}")
+        for slot in (radau.S_CURRENT_JAC, radau.S_HAVE_LU, radau.S_HAVE_DENSE):
+            if s[slot] not in (0.0, 1.0):
+                raise StateError(f"field {prefix}w: solver flag {slot} = {s[slot]} (0 or 1 expected)")
+        for slot in (radau.S_STEPS, radau.S_NFEV, radau.S_NJEV, radau.S_NLU):
+            if not (0 <= s[slot] < 2.0 ** 53 and s[slot] == int(s[slot])):
+                raise StateError(f"field {prefix}w: solver counter {slot} = {s[slot]} is not a count")
+        if not (s[radau.S_H_ABS] > 0 and s[radau.S_NEWTON_TOL] > 0):
+            raise StateError(f"field {prefix}w: the solver's step size and Newton tolerance must be positive")
+        t_solver, t_old = s[radau.S_T], s[radau.S_T_OLD]
+        dense = s[radau.S_HAVE_DENSE] != 0
+        if not (t <= t_solver and (t >= t_old if dense else t == t_solver) and t_old <= t_solver):
+            raise StateError(f"field {prefix}w: the solver's last step [{t_old!r}, {t_solver!r}] "
+                             f"does not hold the state's time t = {t!r}")
 
 
 class ScipyRadauSolver:
@@ -204,10 +248,13 @@ class ScipyRadauSolver:
         # is data: Radau starts each Newton iteration from it.
         inner = {k: copy.deepcopy(v) for k, v in vars(self._s).items()
                  if not isinstance(v, types.FunctionType)}
-        return {"inner": inner, "interpolant": copy.deepcopy(self._interpolant), "t": self.t,
-                "y": list(self.y)}
+        return {"opaque": {"inner": inner, "interpolant": copy.deepcopy(self._interpolant),
+                           "t": self.t, "y": list(self.y)}}
+
+    check_state = staticmethod(lambda fields, prefix, *_: _check_in_memory(fields, prefix, "scipy-radau"))
 
     def set_state(self, state):
+        state = state["opaque"]
         vars(self._s).update(copy.deepcopy(state["inner"]))
         self._interpolant = copy.deepcopy(state["interpolant"])
         self.t, self.y = state["t"], list(state["y"])
@@ -279,11 +326,14 @@ class LsodaSolver:
 
     def get_state(self):
         integ = self._ode._integrator
-        return {"arrays": {k: getattr(integ, k).copy() for k in self._ARRAYS},
-                "istate": integ.call_args[3], "atol": np.array(integ.call_args[1], copy=True),
-                "t": self.t, "y": list(self.y), "t_prev": self._t_prev}
+        return {"opaque": {"arrays": {k: getattr(integ, k).copy() for k in self._ARRAYS},
+                           "istate": integ.call_args[3], "atol": np.array(integ.call_args[1], copy=True),
+                           "t": self.t, "y": list(self.y), "t_prev": self._t_prev}}
+
+    check_state = staticmethod(lambda fields, prefix, *_: _check_in_memory(fields, prefix, "lsoda"))
 
     def set_state(self, state):
+        state = state["opaque"]
         integ = self._ode._integrator
         for k in self._ARRAYS:
             np.copyto(getattr(integ, k), state["arrays"][k])
@@ -295,6 +345,15 @@ class LsodaSolver:
         self._nordsieck = None
         self._ode._y = np.array(self.y)
         self._ode.t = self.t
+
+
+def _check_in_memory(fields, prefix, name):
+    """SciPy's solvers keep Python objects in their state: such a state is this process's own
+    (saved by getFMUstate), never read back from bytes."""
+    state_fields.require_names(fields, [prefix + "opaque"])
+    if not isinstance(fields[prefix + "opaque"], dict):
+        raise StateError(f"a serialized state of solver {name!r}: only the compiled Radau's state "
+                         "can be serialized")
 
 
 SOLVERS = {"radau": CompiledRadauSolver, "scipy-radau": ScipyRadauSolver, "lsoda": LsodaSolver}

@@ -1,0 +1,426 @@
+"""Attacks on the FMUs (issue 13), each run in a child process so that a crash of the host shows as
+an exit code: python tests/hardening_scenarios.py NAME prints one JSON line with what was observed."""
+import json
+import math
+import os
+import pickle
+import random
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from fmpy.fmi1 import FMICallException  # noqa: E402
+
+from fmu_helpers import OpenSlave  # noqa: E402
+
+CLIMB = {"u_r1": 0.5, "u_r2": 0.5, "u_r3": 0.5, "u_r4": 0.5}
+OUTPUTS = ("X", "Y", "psi", "v_x", "omega", "F_N1", "F_N3", "omega_r1")
+
+
+def status(call):
+    """0 if ``call`` returned OK, else the FMI status it raised."""
+    try:
+        call()
+    except FMICallException as exc:
+        return int(exc.status)
+    return 0
+
+
+def fmu_path(model):
+    from wcr.fmi.build import BUILD_DIR, FMUS, build, is_current
+    spec = next(s for s in FMUS if s.model_name == model)
+    path = BUILD_DIR / f"{model}.fmu"
+    if not is_current(path):
+        build(spec, BUILD_DIR)
+    return path
+
+
+def continuation(s, steps=5, h=0.1):
+    """The outputs after ``steps`` more steps of ``h`` from the slave's time."""
+    for _ in range(steps):
+        s.fmu.doStep(s.time, h)
+        s.time += h
+    return list(s.get(*OUTPUTS))
+
+
+def reference_after(seconds, h=0.1, then=5):
+    r = OpenSlave(start_values=CLIMB, instance_name="reference")
+    for _ in range(round(seconds / h)):
+        r.step(h)
+    out = continuation(r, then, h)
+    r.close()
+    return out
+
+
+# --- A1: state bytes are data, checked before anything is applied ---------------------------
+
+class _Plant:
+    def __reduce__(self):
+        return (os.system, (f"touch {MARKER}",))
+
+
+MARKER = Path(os.environ.get("WCR_TEST_MARKER", "/tmp/wcr-hardening-marker"))
+
+
+def state_bytes_refused():
+    """Hostile, truncated, random, foreign and out-of-range state bytes: each refused, the instance
+    unchanged (its continuation equals an untouched instance's)."""
+    from wcr.fmi import state_format
+    MARKER.unlink(missing_ok=True)
+    s = OpenSlave(start_values=CLIMB)
+    for _ in range(10):
+        s.step(0.1)
+    good = s.fmu.serializeFMUstate(s.fmu.getFMUstate())
+    fields = state_format.decode(good)
+
+    def crafted(**changes):
+        f = dict(fields)
+        f.update(changes)
+        return state_format.encode(f)
+
+    piv = fields["core.integrator.solver.piv"].copy()
+    piv[0, 0] = 50_000_000
+    guide = OpenSlave(fmu_path("WaypointGuide"), instance_name="guide")
+    guide.step(0.1)
+    foreign = guide.fmu.serializeFMUstate(guide.fmu.getFMUstate())
+    cases = {
+        "pickle": pickle.dumps(_Plant()),
+        "empty": b"",
+        "header only": good[:16],
+        "half": good[:len(good) // 2],
+        "one byte short": good[:-1],
+        "one byte more": good + b"\0",
+        "random": bytes(random.Random(1).randrange(256) for _ in range(len(good))),
+        "random after header": good[:20] + bytes(random.Random(2).randrange(256) for _ in range(400)),
+        "foreign": foreign,
+        "pivots out of range": crafted(**{"core.integrator.solver.piv": piv}),
+        "time nan": crafted(**{"fmu.time": math.nan, "core.integrator.t": math.nan}),
+        "time a string": crafted(**{"fmu.time": "0"}),
+        "state not finite": crafted(**{"core.integrator.x": fields["core.integrator.x"] * math.inf}),
+        "other constants": crafted(**{"var.k_s": 91.0}),
+        "unknown field": crafted(**{"fmu.extra": 1}),
+    }
+    out = {"cases": {}}
+    for name, data in cases.items():
+        restored = s.fmu.deSerializeFMUstate(data)
+        st = status(lambda: s.fmu.setFMUstate(restored))
+        message = s.message()
+        step = status(lambda: s.fmu.doStep(s.time, 0.0))    # returns the pending refusal
+        out["cases"][name] = {"status": st, "message": message, "step": step}
+    out["marker"] = MARKER.exists()
+    # in-memory: another FMU's state object
+    other = guide.fmu.getFMUstate()
+    out["foreign_in_memory"] = status(lambda: s.fmu.setFMUstate(other))
+    out["foreign_in_memory_message"] = s.message()
+    out["foreign_step"] = status(lambda: s.fmu.doStep(s.time, 0.0))
+    out["time"] = s.time
+    out["continuation"] = continuation(s)
+    out["reference"] = reference_after(1.0)
+    out["good_roundtrip"] = status(lambda: s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(good)))
+    s.time = 1.0
+    out["after_roundtrip"] = continuation(s)
+    guide.close()
+    s.close()
+    return out
+
+
+# --- B: the FMI state machine and silent wrong results ---------------------------------------
+
+def zero_length_step_applies_new_inputs():
+    """0.5 s idle, torques 1 N m, doStep(t, 0), 4 x 0.5 s: the same as without the empty step."""
+    out = {}
+    for label, empty in (("with", True), ("without", False)):
+        s = OpenSlave(instance_name=label)
+        s.step(0.5)
+        for i in range(1, 5):
+            s.set(f"u_r{i}", 1.0)
+        if empty:
+            s.fmu.doStep(s.time, 0.0)
+        for _ in range(4):
+            s.step(0.5)
+        out[label] = s.get("X")
+        s.close()
+    return out
+
+
+def call_order():
+    """Calls out of FMI 2.0's order are refused, named, and change nothing."""
+    out = {}
+    s = OpenSlave(start_values=CLIMB)
+    for _ in range(10):
+        s.step(0.1)
+    s.fmu.exitInitializationMode()
+    out["second_exit"] = s.message()
+    out["second_exit_step"] = status(lambda: s.fmu.doStep(s.time, 0.0))
+    s.fmu.setupExperiment(startTime=100.0)
+    out["setup_after_init"] = s.message()
+    status(lambda: s.fmu.doStep(s.time, 0.0))
+    s.fmu.enterInitializationMode()
+    out["enter_after_init"] = s.message()
+    status(lambda: s.fmu.doStep(s.time, 0.0))
+    out["continuation"] = continuation(s)
+    out["reference"] = reference_after(1.0)
+    # outputs are the FMU's: setReal on X and setString on message are refused
+    x = s.get("X")
+    s.fmu.setReal([s.vr["X"]], [-7.0])
+    out["set_output"] = s.message()
+    out["X_alone"], out["X_in_all"] = s.get("X"), s.get(*OUTPUTS)[0]
+    out["X_before"] = x
+    s.fmu.setString([s.vr["message"]], ["all is well"])
+    out["set_message"] = s.message()
+    status(lambda: s.fmu.doStep(s.time, 0.0))
+    s.fmu.terminate()
+    out["step_after_terminate"] = status(lambda: s.fmu.doStep(s.time, 0.1))
+    out["step_after_terminate_message"] = s.message()
+    out["X_after_terminate"] = s.get("X")
+    s.fmu.freeInstance()
+    # doStep before initialisation, and setupExperiment with a bad start time
+    u = OpenSlave(initialize=False, instance_name="early")
+    out["step_in_init_mode"] = status(lambda: u.fmu.doStep(0.0, 0.1))
+    out["step_in_init_mode_message"] = u.message()
+    u.close()
+    for label, start in (("nan", math.nan), ("inf", math.inf)):
+        v = OpenSlave(initialize=False, instance_name=label)
+        v.fmu.reset()
+        v.fmu.setupExperiment(startTime=start)
+        out[f"start_{label}"] = v.message()
+        v.fmu.enterInitializationMode()
+        v.fmu.exitInitializationMode()
+        out[f"start_{label}_step"] = status(lambda: v.fmu.doStep(0.0, 0.1))
+        out[f"start_{label}_then"] = status(lambda: v.fmu.doStep(0.0, 0.1))
+        v.close()
+    return out
+
+
+def times_at_large_t():
+    """At t = 1e17 a step that cannot move time is refused; at t = 1e9 a point 0.9 s off is."""
+    out = {}
+    for label, t0 in (("1e17", 1e17), ("1e9", 1e9)):
+        s = OpenSlave(initialize=False, instance_name=f"t{label}")
+        s.fmu.reset()
+        s.fmu.setupExperiment(startTime=t0)
+        s.fmu.enterInitializationMode()
+        s.fmu.exitInitializationMode()
+        if label == "1e17":
+            out["no_move"] = status(lambda: s.fmu.doStep(t0, 0.1))
+            out["no_move_message"] = s.message()
+        else:
+            out["off"] = status(lambda: s.fmu.doStep(t0 + 0.9, 0.1))
+            out["off_message"] = s.message()
+            out["on"] = status(lambda: s.fmu.doStep(t0, 0.1))
+            out["next"] = status(lambda: s.fmu.doStep(t0 + 0.1, 0.1))
+        s.close()
+    return out
+
+
+def controllers_restore_outputs():
+    """MotionController and WaypointGuide give back their outputs with setFMUstate."""
+    out = {}
+    m = OpenSlave(fmu_path("MotionController"), instance_name="motion")
+    m.set("v_cmd", 0.1)
+    m.step(0.1)
+    saved, before = m.fmu.getFMUstate(), m.get("u_r1", "u_r2")
+    m.set("v_cmd", 0.0)
+    m.set("psi_cmd", 1.0)
+    for _ in range(5):
+        m.step(0.1)
+    m.fmu.setFMUstate(saved)
+    out["motion"] = [before, m.get("u_r1", "u_r2")]
+    m.close()
+    g = OpenSlave(fmu_path("WaypointGuide"), instance_name="guide")
+    vr = g.vr
+    states = []
+    for X, Y in ((1.0, 0.0), (1.0, 0.0)):       # at the first waypoint (hold 0 s): the next one
+        g.set("X", X)
+        g.set("Y", Y)
+        g.step(0.1)
+    saved = g.fmu.getFMUstate()
+    before = (g.fmu.getInteger([vr["waypoint"]])[0], g.get("v_cmd", "psi_cmd"))
+    g.set("X", 0.0)
+    g.set("Y", -1.0)
+    g.step(0.1)
+    states.append(g.fmu.getInteger([vr["waypoint"]])[0])
+    g.fmu.setFMUstate(saved)
+    out["guide"] = [before, (g.fmu.getInteger([vr["waypoint"]])[0], g.get("v_cmd", "psi_cmd"))]
+    g.close()
+    return out
+
+
+def outputs_in_initialisation_mode():
+    """Outputs read in initialisation mode are those of the start values."""
+    s = OpenSlave(start_values={"psi_start": math.pi / 2, "F_a": 40.0}, initialize=False)
+    out = {"psi": s.get("psi"), "F_N": list(s.get("F_N1", "F_N2", "F_N3", "F_N4"))}
+    s.fmu.exitInitializationMode()
+    out["after_init"] = list(s.get("psi", "F_N1", "F_N2", "F_N3", "F_N4"))
+    s.close()
+    return out
+
+
+def wheels_off_the_wall_at_the_start():
+    s = OpenSlave(start_values={"H": 0.5, **{f"omega_r{i}_start": 60.0 for i in range(1, 5)}},
+                  initialize=False)
+    out = {"F_N": list(s.get("F_N1", "F_N2", "F_N3", "F_N4"))}
+    s.fmu.exitInitializationMode()
+    out["message"] = s.message()
+    out["step"] = status(lambda: s.fmu.doStep(0.0, 0.1))
+    s.close()
+    return out
+
+
+def recovery_after_a_refused_step():
+    """A refused step leaves the FMU at its last valid point; a corrected step goes on from there
+    as if nothing happened (fmi2Terminated, pythonfmu's flag, stays true: see docs)."""
+    from ctypes import byref, c_int
+    from fmpy.fmi2 import fmi2Terminated
+    s = OpenSlave(start_values=CLIMB)
+    for _ in range(10):
+        s.step(0.1)
+    s.set("F_a", math.nan)
+    out = {"refused": status(lambda: s.fmu.doStep(s.time, 0.1))}
+    s.set("F_a", 51.5)
+    out["continuation"] = continuation(s)
+    out["reference"] = reference_after(1.0)
+    flag = c_int(-1)
+    s.fmu.fmi2GetBooleanStatus(s.fmu.component, fmi2Terminated, byref(flag))
+    out["terminated_flag"] = flag.value
+    s.close()
+    return out
+
+
+# --- A3, C12, C13, D, E -----------------------------------------------------------------------
+
+def percent_in_the_instance_name():
+    """fmpy's logger formats the message: it must arrive verbatim, and the host must survive."""
+    name = "robot%s%s%s%s%s%s%s%s"
+    s = OpenSlave(start_values={"F_a": -3.0}, instance_name=name)
+    st = status(lambda: s.fmu.doStep(0.0, 0.1))
+    s.close()
+    g = OpenSlave(fmu_path("WaypointGuide"), instance_name="guide%d%n", initialize=False)
+    g.fmu.setString([g.vr["waypoints"]], ["%s%s%s%n%d"])
+    g.fmu.exitInitializationMode()
+    message = g.message()
+    g.close()
+    sys.stdout.flush()
+    return {"status": st, "guide_message": message}
+
+
+def interrupted_step():
+    """A KeyboardInterrupt or SystemExit raised by a SIGALRM handler while the FMU's own code runs
+    inside doStep: a refused step (Discard), not fmi2Fatal; the FMU then goes on from its last
+    valid point. The handler re-arms the timer until the signal arrives inside the FMU's code."""
+    import signal
+    out = {}
+    for label, exc in (("keyboard_interrupt", KeyboardInterrupt), ("system_exit", SystemExit)):
+        def handler(signum, frame, exc=exc):
+            name = frame.f_code.co_filename
+            if any(part in name for part in ("/fmi/", "/solver/", "/physics/")):
+                raise exc
+            signal.setitimer(signal.ITIMER_REAL, 0.0002)
+
+        s = OpenSlave(start_values={"u_r1": 1.0, "u_r2": 0.2, "u_r3": 1.0, "u_r4": 0.2}, instance_name=label)
+        signal.signal(signal.SIGALRM, handler)
+        signal.setitimer(signal.ITIMER_REAL, 0.0002)
+        result, before = 0, None
+        for _ in range(50_000):
+            before = list(s.get(*OUTPUTS))
+            result = status(lambda: s.fmu.doStep(s.time, 0.01))
+            if result:
+                break
+            s.time += 0.01
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        out[label] = {"status": result, "message": s.message(), "kept": list(s.get(*OUTPUTS)) == before,
+                      "then": status(lambda: s.fmu.doStep(s.time, 0.01))}
+        s.close()
+    return out
+
+
+def wrong_type_access():
+    s = OpenSlave()
+    vr = s.vr
+    out = {}
+    f = s.fmu
+    out["int_of_message"] = [status(lambda: out.setdefault("v1", f.getInteger([vr["message"]])))]
+    out["message1"] = s.message()
+    out["real_of_message_and_unknown"] = [status(lambda: out.setdefault("v2", f.getReal([vr["message"], 99999])))]
+    out["real_of_message"] = [status(lambda: out.setdefault("v3", f.getReal([vr["message"]])))]
+    s.set("F_a", 1e300)
+    out["int_of_huge_real"] = [status(lambda: out.setdefault("v4", f.getInteger([vr["F_a"]])))]
+    out["message4"] = s.message()
+    out["bool_of_real"] = [status(lambda: out.setdefault("v5", f.getBoolean([vr["X"]])))]
+    out["string_of_real"] = [status(lambda: out.setdefault("v6", [x.decode() for x in f.getString([vr["X"]])]))]
+    out["unknown_vr"] = [status(lambda: f.getReal([0xFFFFFFFF]))]
+    out["message7"] = s.message()
+    out["set_int_on_real"] = [status(lambda: f.setInteger([vr["F_a"]], [3]))]
+    out["message8"] = s.message()
+    out["set_string_on_real"] = [status(lambda: f.setString([vr["F_a"]], ["x"]))]
+    out["F_a"] = s.get("F_a")
+    out["v1"], out["v2"], out["v3"], out["v4"], out["v5"] = (list(out[k]) for k in ("v1", "v2", "v3", "v4", "v5"))
+    out["v2"] = [repr(x) for x in out["v2"]]
+    out["v3"] = [repr(x) for x in out["v3"]]
+    s.set("F_a", 51.5)
+    status(lambda: f.doStep(0.0, 0.1))       # the pending refusal
+    out["then"] = status(lambda: f.doStep(0.0, 0.1))
+    s.close()
+    return out
+
+
+def out_of_range_values_are_refused_quickly():
+    import time
+    out = {}
+    for label, values in (("k_s", {"k_s": 1e9}), ("omega_r1_start", {"omega_r1_start": 1e6}),
+                          ("torque", {"u_r1": 1e9}), ("b", {"b": 5e-324}), ("r", {"r": 1e308})):
+        t0 = time.perf_counter()
+        s = OpenSlave(start_values=values, instance_name=label)
+        st = status(lambda: s.fmu.doStep(0.0, 0.001))
+        out[label] = {"status": st, "message": s.message(), "seconds": time.perf_counter() - t0}
+        s.close()
+    return out
+
+
+def messages_do_not_grow():
+    import time
+    s = OpenSlave(start_values={"m": -1.0}, initialize=False)
+    s.fmu.exitInitializationMode()
+    sizes, t0 = set(), time.perf_counter()
+    for _ in range(20_000):
+        try:
+            s.fmu.doStep(0.0, 0.1)
+        except FMICallException:
+            pass
+    seconds = time.perf_counter() - t0
+    for _ in range(3):
+        status(lambda: s.fmu.doStep(0.0, 0.1))
+        sizes.add(len(s.message()))
+    out = {"seconds": seconds, "sizes": sorted(sizes), "message": s.message()}
+    s.close()
+    return out
+
+
+def state_reuse_memory():
+    """getFMUstate into an existing state, 20,000 times (a rollback master's pattern)."""
+    from ctypes import byref
+    from fmpy.fmi2 import fmi2FMUstate
+
+    def rss():
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * 4096 / 2 ** 20
+
+    s = OpenSlave(start_values=CLIMB)
+    state = fmi2FMUstate()
+    n = int(sys.argv[2]) if len(sys.argv) > 2 else 20_000
+    samples = []
+    for k in range(n):
+        s.fmu.fmi2GetFMUstate(s.fmu.component, byref(state))
+        if k % 1000 == 0:
+            s.step(0.001)
+        if k in (n // 10, n - 1):
+            samples.append(rss())
+    s.fmu.fmi2FreeFMUstate(s.fmu.component, byref(state))
+    s.close()
+    return {"growth_mb": samples[1] - samples[0], "calls": n - 1 - n // 10}
+
+
+if __name__ == "__main__":
+    print(json.dumps(globals()[sys.argv[1]]()))

@@ -1,0 +1,169 @@
+"""Issue 13's findings, each proved in a child process whose exit status is checked (the attacks
+live in hardening_scenarios.py). Numbers as in the issue (A1, B4, ...); docs/reliability.md has
+the table finding -> behaviour -> test."""
+import functools
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fmu_helpers import robot_fmu
+
+SCENARIOS = Path(__file__).resolve().parent / "hardening_scenarios.py"
+OK, DISCARD, FATAL = 0, 2, 4
+
+
+@functools.lru_cache(maxsize=None)
+def _run(name, *args):
+    robot_fmu()
+    out = subprocess.run([sys.executable, str(SCENARIOS), name, *args], capture_output=True, text=True,
+                         timeout=600, cwd=SCENARIOS.parent.parent)
+    assert out.returncode == 0, f"host process died ({out.returncode}): {out.stderr[-3000:]}"
+    return json.loads(out.stdout.strip().splitlines()[-1]), out.stdout
+
+
+def run(name, *args):
+    return _run(name, *args)[0]
+
+
+# --- A. code execution -------------------------------------------------------------------------
+
+def test_a1_state_bytes_are_data_checked_before_anything_is_applied():
+    r = run("state_bytes_refused")
+    assert not r["marker"], "the pickled payload ran a command"
+    for name, case in r["cases"].items():
+        assert case["status"] == OK and "setFMUstate refused" in case["message"], (name, case)
+        assert case["step"] == DISCARD, name             # the refusal is returned by the next doStep
+    words = {"pickle": "not a serialized FMU state", "half": "truncated", "foreign": "it is a state of",
+             "pivots out of range": "pivots must lie in [j, 10)", "time nan": "fmu.time = nan: it must be finite",
+             "other constants": "model constants differ", "unknown field": "unexpected field fmu.extra"}
+    for name, text in words.items():
+        assert text in r["cases"][name]["message"], (name, r["cases"][name]["message"])
+    assert "waypointguide" in r["cases"]["foreign"]["message"]
+    # nothing was applied: the instance goes on exactly as an untouched one
+    assert r["time"] == pytest.approx(1.0, abs=1e-12)
+    assert r["continuation"] == r["reference"]
+    assert r["good_roundtrip"] == OK and r["after_roundtrip"] == r["reference"]
+
+
+def test_a3_log_text_reaches_a_printf_logger_verbatim():
+    r, stdout = _run("percent_in_the_instance_name")
+    assert r["status"] == DISCARD
+    assert "[ERROR] robot%s%s%s%s%s%s%s%s: doStep at t = 0 s refused: F_a = -3 N" in stdout
+    assert "[ERROR] guide%d%n: initialisation refused:" in stdout and "'%s%s%s%n%d'" in stdout
+    assert "'%s%s%s%n%d'" in r["guide_message"]
+
+
+# --- B. silent wrong results --------------------------------------------------------------------
+
+def test_b4_a_zero_length_step_applies_the_new_inputs_to_the_running_solver():
+    r = run("zero_length_step_applies_new_inputs")
+    assert r["with"] == r["without"]
+    assert r["with"] > 0.4                       # the robot climbs (+0.51 m); it slid to -0.18 m before
+
+
+def test_b5_another_fmus_state_is_refused_and_nothing_applied():
+    r = run("state_bytes_refused")
+    assert "it is one of wcr_" in r["foreign_in_memory_message"] and r["foreign_step"] == DISCARD
+    assert r["continuation"] == r["reference"]
+
+
+def test_b6_b7_calls_out_of_order_are_refused_by_name_and_change_nothing():
+    r = run("call_order")
+    assert r["second_exit"].startswith("exitInitializationMode refused: the FMU is in stepping")
+    assert r["second_exit_step"] == DISCARD
+    assert r["setup_after_init"].startswith("setupExperiment refused: the FMU is in stepping")
+    assert r["enter_after_init"].startswith("enterInitializationMode refused")
+    assert r["continuation"] == r["reference"]            # not reset, the clock not moved
+
+
+def test_b8_outputs_cannot_be_set_by_the_master():
+    r = run("call_order")
+    assert r["set_output"] == "setReal refused: X is an output: only the FMU sets it (the value was ignored)"
+    assert r["X_alone"] == r["X_in_all"] == r["X_before"]
+    assert r["set_message"].startswith("setString refused: message is an output")
+
+
+def test_b9_controllers_restore_their_outputs_with_the_fmu_state():
+    r = run("controllers_restore_outputs")
+    before, after = r["motion"]
+    assert after == before
+    before, after = r["guide"]
+    assert after == before and before[0] == 2
+
+
+def test_b10_outputs_in_initialisation_mode_are_those_of_the_start_values():
+    r = run("outputs_in_initialisation_mode")
+    assert r["psi"] == pytest.approx(math.pi / 2, abs=1e-15)
+    assert sum(r["F_N"]) == pytest.approx(40.0, rel=1e-12)     # the normal forces carry F_a
+    assert r["after_init"] == [r["psi"], *r["F_N"]]
+
+
+def test_b11_terminate_and_initialisation_are_enforced():
+    r = run("call_order")
+    assert r["step_after_terminate"] == DISCARD
+    assert "the FMU was terminated" in r["step_after_terminate_message"]
+    assert r["step_in_init_mode"] == DISCARD and "initialisation mode" in r["step_in_init_mode_message"]
+    for label in ("nan", "inf"):
+        assert r[f"start_{label}"] == f"setupExperiment refused: startTime = {label}: it must be finite (it stays 0.0 s)"
+        assert r[f"start_{label}_step"] == DISCARD and r[f"start_{label}_then"] == OK
+
+
+def test_b11_start_values_with_wheels_off_the_wall_are_refused_at_initialisation():
+    r = run("wheels_off_the_wall_at_the_start")
+    assert min(r["F_N"]) == pytest.approx(-5.45, abs=0.01)
+    assert r["message"].startswith("initialisation refused: at the start values wheel 1 (front left, "
+                                   "F_N1 = -5.45 N) and wheel 2")
+    assert r["step"] == DISCARD
+
+
+def test_b11_steps_that_cannot_move_time_or_miss_the_fmus_time_are_refused():
+    r = run("times_at_large_t")
+    assert r["no_move"] == DISCARD and "below the resolution of time at t = 1e+17 s" in r["no_move_message"]
+    assert r["off"] == DISCARD and "steps must follow each other in time" in r["off_message"]
+    assert r["on"] == OK and r["next"] == OK
+
+
+def test_b11_after_a_refused_step_a_corrected_one_continues_exactly():
+    r = run("recovery_after_a_refused_step")
+    assert r["refused"] == DISCARD
+    assert r["continuation"] == r["reference"]
+    assert r["terminated_flag"] == 1             # pythonfmu's C flag, documented in reliability.md
+
+
+# --- C. host crashes ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", ["keyboard_interrupt", "system_exit"])
+def test_c12_an_interrupt_inside_do_step_is_a_refused_step_not_fatal(kind):
+    r = run("interrupted_step")[kind]
+    assert r["status"] == DISCARD
+    assert "interrupted (" in r["message"] and "nothing of it was applied" in r["message"]
+    assert r["kept"] and r["then"] == OK
+
+
+def test_c13_wrong_type_access_is_refused_without_a_python_error():
+    r = run("wrong_type_access")
+    for key in ("int_of_message", "real_of_message_and_unknown", "real_of_message", "int_of_huge_real",
+                "bool_of_real", "string_of_real", "unknown_vr", "set_int_on_real", "set_string_on_real"):
+        assert r[key] == [OK], key
+    assert r["v1"] == [0] and r["v2"] == ["nan", "nan"] and r["v3"] == ["nan"] and r["v4"] == [0]
+    assert r["message1"] == "getInteger refused: message (value reference 37) is a String, not Integer (returned 0)"
+    assert r["message4"].startswith("getInteger refused: F_a (value reference 4) is a Real")
+    assert r["F_a"] == 1e300                      # the mistyped sets changed nothing
+    assert r["then"] == OK
+
+
+def test_e_value_reference_0xffffffff_is_printed_unsigned():
+    assert "value reference 4294967295" in run("wrong_type_access")["message7"]
+
+
+# --- D. hangs -------------------------------------------------------------------------------------
+
+def test_d19_messages_neither_nest_nor_grow_after_a_failed_initialisation():
+    r = run("messages_do_not_grow")
+    assert len(r["sizes"]) == 1 and r["sizes"][0] < 300
+    assert r["message"].count("initialisation refused") == 1
+    assert r["seconds"] < 20                     # hang guard (was 20 s and 540 KB); not a benchmark
