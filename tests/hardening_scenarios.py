@@ -314,9 +314,11 @@ def interrupted_step():
     out = {}
     for label, exc in (("keyboard_interrupt", KeyboardInterrupt), ("system_exit", SystemExit)):
         def handler(signum, frame, exc=exc):
-            name = frame.f_code.co_filename
-            if any(part in name for part in ("/fmi/", "/solver/", "/physics/")):
-                raise exc
+            f = frame
+            while f is not None:                  # inside the FMU's do_step?
+                if f.f_code.co_name == "do_step" and "/fmi/" in f.f_code.co_filename:
+                    raise exc
+                f = f.f_back
             signal.setitimer(signal.ITIMER_REAL, 0.0002)
 
         s = OpenSlave(start_values={"u_r1": 1.0, "u_r2": 0.2, "u_r3": 1.0, "u_r4": 0.2}, instance_name=label)
@@ -359,6 +361,7 @@ def wrong_type_access():
     out["v1"], out["v2"], out["v3"], out["v4"], out["v5"] = (list(out[k]) for k in ("v1", "v2", "v3", "v4", "v5"))
     out["v2"] = [repr(x) for x in out["v2"]]
     out["v3"] = [repr(x) for x in out["v3"]]
+    out["vr_message"] = vr["message"]
     s.set("F_a", 51.5)
     status(lambda: f.doStep(0.0, 0.1))       # the pending refusal
     out["then"] = status(lambda: f.doStep(0.0, 0.1))

@@ -150,7 +150,8 @@ def test_c13_wrong_type_access_is_refused_without_a_python_error():
                 "bool_of_real", "string_of_real", "unknown_vr", "set_int_on_real", "set_string_on_real"):
         assert r[key] == [OK], key
     assert r["v1"] == [0] and r["v2"] == ["nan", "nan"] and r["v3"] == ["nan"] and r["v4"] == [0]
-    assert r["message1"] == "getInteger refused: message (value reference 37) is a String, not Integer (returned 0)"
+    assert r["message1"] == (f"getInteger refused: message (value reference {r['vr_message']}) is a String, "
+                             "not Integer (returned 0)")
     assert r["message4"].startswith("getInteger refused: F_a (value reference 4) is a Real")
     assert r["F_a"] == 1e300                      # the mistyped sets changed nothing
     assert r["then"] == OK
