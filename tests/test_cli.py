@@ -106,3 +106,34 @@ def test_an_unknown_WCR_SOLVER_is_refused_naming_the_solvers(monkeypatch):
         solvers.default_solver()
     monkeypatch.setenv("WCR_SOLVER", "lsoda")
     assert solvers.default_solver() == "lsoda"
+
+
+def test_cosim_without_a_file_builds_and_runs_the_mission(tmp_path):
+    # The mission's SSP is written next to the FMUs on demand (here build/ of the source tree).
+    done = wcr("cosim", "--stop-time", "0.5", "--output", str(tmp_path / "mission.csv"))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.startswith("t = 0.5 s; robot.X = ")
+    from wcr.cosim import mission
+    assert mission.SSP_PATH.is_file() and (tmp_path / "mission.csv").stat().st_size > 1000
+
+
+def test_simulate_with_a_missing_input_file_is_a_one_line_error():
+    done = wcr("simulate", "--input", "nothing.csv")
+    assert done.returncode == 2
+    assert done.stderr.strip() == "wcr simulate: error: nothing.csv: no such input file"
+
+
+def test_the_compile_notice_is_given_only_while_the_compiled_model_is_not_cached(tmp_path, monkeypatch):
+    import importlib.util
+
+    import pytest
+
+    from wcr.fmi.runner import compile_notice
+    if importlib.util.find_spec("numba") is None:
+        pytest.skip("without Numba nothing is compiled")
+    fmu = robot_fmu()
+    done = wcr("simulate", "--case", "1", "--stop-time", "0.1")     # caches the compiled model
+    assert done.returncode == 0, done.stderr
+    assert compile_notice(fmu) is None
+    monkeypatch.setenv("WCR_CACHE_DIR", str(tmp_path))               # a machine that has not run it
+    assert compile_notice(fmu) == "compiling the model for this machine, once: about 15 s"
