@@ -125,12 +125,19 @@ def _sweep(args):
     import time as _time
 
     require_extra("sweep", "wcr sweep")
-    from .studies.sweep import figure, run_study, write_results
+    from .fmi.runner import ensure_robot_fmu
+    from .studies.sweep import figure, nominal_row, run_study, write_results
     t0 = _time.perf_counter()
-    rows = run_study(args.study, args.samples, args.workers, args.scheduler, iterations=args.iterations)
+    fmu = ensure_robot_fmu()
+    try:
+        rows = run_study(args.study, args.samples, args.workers, args.scheduler, fmu=fmu,
+                         iterations=args.iterations, batch=args.batch)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out)
     csv_path = write_results(rows, out)
-    png = figure(args.study, rows, out)
+    png = figure(args.study, rows, out, nominal=nominal_row(args.study, fmu))
     failed = sum(1 for r in rows if str(r.get("outcome", "")).startswith("error"))
     print(f"{len(rows)} samples in {_time.perf_counter() - t0:.1f} s ({failed} errors): {csv_path}, {png}")
     return 1 if failed else 0
@@ -228,13 +235,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_simulate)
 
     p = sub.add_parser("sweep", formatter_class=fmt,
-                       help="a parameter study on Dask (holding-envelope, monte-carlo)")
-    p.add_argument("study", choices=["holding-envelope", "monte-carlo"])
-    p.add_argument("--samples", type=int, default=40, help="samples of the study")
+                       help="a parameter study on Dask (holding-envelope, monte-carlo, lift-off)")
+    p.add_argument("study", choices=["holding-envelope", "monte-carlo", "lift-off"])
+    p.add_argument("--samples", type=int, default=40, help="samples of the study (grid points or draws)")
     p.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786 (default: a "
                         "LocalCluster)")
     p.add_argument("--iterations", type=int, default=12, help="bisection steps per search")
+    p.add_argument("--batch", type=int, help="samples per Dask task (default: about 0.5 s of work, at "
+                                             "least 4 tasks per worker)")
     p.add_argument("--out", default="sweep", help="output folder (CSV and figure)")
     p.set_defaults(run=_sweep)
 

@@ -1,18 +1,22 @@
 """Parameter studies of the robot FMU on Dask (dask.distributed).
 
-Each run is one short FMU simulation with constant inputs, judged by :func:`judge`. A study is a
-list of samples; each sample is one task, deterministic and independent of the others, so results
-do not depend on the number of workers or on the order in which tasks finish. The FMU travels to
-the workers once (scattered as bytes); each worker process unpacks it once and reuses one
-instance, reset between runs (fmi2Reset), never reloaded.
+Each run is one short FMU simulation with constant inputs. A study is a list of samples, each
+deterministic and independent of the others; samples are grouped into batches (one Dask task
+each, about :data:`TASK_SECONDS` of work) so that Dask's fixed cost per task stays a small share
+of the sweep. Results do not depend on the batching, the number of workers or the order in which
+tasks finish. The FMU travels to the workers once (scattered as bytes); each worker process
+unpacks it once and reuses one instance, reset between runs (fmi2Reset), never reloaded.
 
 Built-in studies:
 
 * ``holding-envelope``: over a grid of headings psi in [0, 2 pi) and payload masses, the smallest
   adhesion force F_a with which the robot (a) holds station and (b) climbs at 5 cm/s, found by
-  bisection on F_a (see docs/sweeps.md for how each run is judged).
+  bisection on F_a; both judged by the same rule (see :func:`judge` and docs/sweeps.md).
 * ``monte-carlo``: the paper's Case 3 with mu_r, mu_s, m and H drawn from stated distributions
   (seeded); the end pose of each run.
+* ``lift-off``: over the centre-of-mass height H and an equal drive torque on the four wheels
+  (facing up, from rest, the paper's F_a), the smallest normal force of the run: the wheels'
+  lift-off margin, zero where a wheel lifts.
 """
 from __future__ import annotations
 
@@ -22,22 +26,21 @@ import os
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..physics.cases import CASES
-from ..physics.parameters import Parameters
+from ..physics.parameters import F_A_PAPER, Parameters
 
 #: How runs are judged (holding-envelope).
 SETTLE_TIME = 2.0          # s of constant inputs before the judgement
 JUDGE_TIME = 3.0           # s: the state at this time is judged
 STEP = 0.05                # s, communication step of the study runs
-HOLD_SPEED = 0.005         # m/s: holding station means moving slower than this
+SPEED_TOLERANCE = 0.005    # m/s: the velocity may differ from the one asked for by at most this
 CLIMB_SPEED = 0.05         # m/s: the climbing speed asked for
-CLIMB_TOLERANCE = 0.01     # m/s: climbing means forward speed within CLIMB_SPEED +/- this, ...
-SLIP_LIMIT = 0.05          # m/s: ... and no contact slipping faster than this
+SLIP_LIMIT = 0.05          # m/s: no contact may slip faster than this
 F_A_RANGE = (2.0, 600.0)   # N, searched by bisection
 PAYLOADS = (0.0, 1.5)      # kg, range of payload masses (added to m; I_z kept)
 
@@ -49,10 +52,26 @@ MONTE_CARLO = {
     "H": ("uniform", 0.03, 0.04),
 }
 
+#: Lift-off margin study: ranges of H and of the drive torque on each wheel; run length.
+LIFT_OFF_H = (0.05, 0.65)        # m
+LIFT_OFF_TORQUE = (0.0, 0.6)     # N m on each wheel, facing up (psi = 0), from rest
+LIFT_OFF_TIME = 3.0              # s
+
+#: Batching: a task should hold about this much work (Dask's guidance: 100 ms or more per task),
+#: and each worker should get at least TASKS_PER_WORKER tasks, so that the last tasks balance.
+TASK_SECONDS = 0.5
+TASKS_PER_WORKER = 4
+#: Seconds per sample with the compiled model (measured on one core; the SciPy fallback is about
+#: ten times slower, which only makes the batches' tasks longer). Holding envelope: per FMU run.
+RUN_SECONDS = {"holding-envelope": 0.0018, "monte-carlo": 0.0042, "lift-off": 0.0025}
+
 
 # --- running the FMU on a worker ------------------------------------------------------------
 
 _worker_fmus: dict = {}
+
+OUTPUTS = ("X", "Y", "psi", "v_x", "v_y", "omega", "F_N1", "F_N2", "F_N3", "F_N4",
+           "s_x1", "s_x2", "s_x3", "s_x4", "s_y1", "s_y3")
 
 
 class _WorkerFmu:
@@ -65,11 +84,15 @@ class _WorkerFmu:
         # refusals are read from the FMU's `message` output, so its log is not collected
         self.fmu, self.folder, self.md = instantiate(path, f"sweep{os.getpid()}", logging=False)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.refs = [self.vr[n] for n in OUTPUTS]
+        self.normal_refs = [self.vr[f"F_N{i}"] for i in range(1, 5)]
         self.fresh = True
         self.runs = 0
 
-    def run(self, values: dict, stop_time: float, step: float) -> dict:
-        """Simulate with start values/inputs ``values``; the outputs at the end or the refusal."""
+    def run(self, values: dict, stop_time: float, step: float, smallest_normal: bool = False) -> dict:
+        """Simulate with start values/inputs ``values``; the outputs at the end or at the refusal.
+        With ``smallest_normal`` also ``F_N_min``, the smallest normal force seen at any
+        communication point (0 if a wheel lifted off)."""
         from fmpy.fmi1 import FMICallException
         fmu = self.fmu
         if not self.fresh:
@@ -84,19 +107,23 @@ class _WorkerFmu:
             else:
                 fmu.setReal([self.vr[name]], [float(value)])
         fmu.exitInitializationMode()
-        names = ["X", "Y", "psi", "v_x", "v_y", "omega", "F_N1", "F_N2", "F_N3", "F_N4",
-                 "s_x1", "s_x2", "s_x3", "s_x4", "s_y1", "s_y3"]
-        refs = [self.vr[n] for n in names]
-        t = 0.0
+        t, ok, message = 0.0, True, ""
+        smallest = min(fmu.getReal(self.normal_refs)) if smallest_normal else math.nan
         n_steps = int(round(stop_time / step))
         try:
             for k in range(n_steps):
                 fmu.doStep(t, step)
                 t = (k + 1) * step
+                if smallest_normal:
+                    smallest = min(smallest, *fmu.getReal(self.normal_refs))
         except FMICallException:
-            message = fmu.getString([self.vr["message"]])[0].decode()
-            return {"ok": False, "t": t, "message": message, **dict(zip(names, fmu.getReal(refs)))}
-        return {"ok": True, "t": t, "message": "", **dict(zip(names, fmu.getReal(refs)))}
+            ok, message = False, fmu.getString([self.vr["message"]])[0].decode()
+            if "lifted off" in message:
+                smallest = 0.0
+        out = {"ok": ok, "t": t, "message": message, **dict(zip(OUTPUTS, fmu.getReal(self.refs)))}
+        if smallest_normal:
+            out["F_N_min"] = smallest
+        return out
 
 
 def _fmu_on_worker(data: bytes) -> _WorkerFmu:
@@ -109,23 +136,23 @@ def _fmu_on_worker(data: bytes) -> _WorkerFmu:
 # --- judging runs -----------------------------------------------------------------------------
 
 def judge(out: dict, task: str) -> str:
-    """'ok', or why not: 'lift-off', 'refused', 'slides', 'slips', 'too slow', 'too fast'."""
+    """'ok', or why not: 'lift-off', 'refused', 'slides', 'too slow', 'too fast', 'slips'.
+
+    Hold and climb are judged by one rule: the velocity at JUDGE_TIME differs from the one asked
+    for (0 for 'hold', CLIMB_SPEED along the heading for 'climb') by at most SPEED_TOLERANCE, and
+    no contact slips faster than SLIP_LIMIT. A velocity error is called 'slides' when its lateral
+    part dominates, else 'too slow' or 'too fast' (for 'hold': rolling back or forward).
+    """
     if not out["ok"]:
         return "lift-off" if "lifted off" in out["message"] else "refused"
-    slip = max(abs(out[k]) for k in ("s_x1", "s_x2", "s_x3", "s_x4", "s_y1", "s_y3"))
-    if task == "hold":
-        if math.hypot(out["v_x"], out["v_y"]) > HOLD_SPEED:
+    e_x = out["v_x"] - (0.0 if task == "hold" else CLIMB_SPEED)
+    e_y = out["v_y"]
+    if math.hypot(e_x, e_y) > SPEED_TOLERANCE:
+        if abs(e_y) >= abs(e_x):
             return "slides"
-        return "slips" if slip > SLIP_LIMIT else "ok"
-    if abs(out["v_y"]) > HOLD_SPEED:
-        return "slides"
-    if slip > SLIP_LIMIT:
-        return "slips"
-    if out["v_x"] < CLIMB_SPEED - CLIMB_TOLERANCE:
-        return "too slow"
-    if out["v_x"] > CLIMB_SPEED + CLIMB_TOLERANCE:
-        return "too fast"
-    return "ok"
+        return "too slow" if e_x < 0 else "too fast"
+    slip = max(abs(out[k]) for k in ("s_x1", "s_x2", "s_x3", "s_x4", "s_y1", "s_y3"))
+    return "slips" if slip > SLIP_LIMIT else "ok"
 
 
 def feed_forward_torques(p: Parameters, mass: float, psi: float, F_a: float, speed: float):
@@ -157,21 +184,31 @@ def feed_forward_torques(p: Parameters, mass: float, psi: float, F_a: float, spe
     return tuple(torques)
 
 
+def _parameters(overrides: dict) -> Parameters:
+    return Parameters().replace(**{k: v for k, v in overrides.items() if k in Parameters.__dataclass_fields__})
+
+
+def steady_run(worker: _WorkerFmu, psi: float, mass: float, F_a: float, task: str,
+               overrides: dict) -> dict | None:
+    """One judged run: the feed-forward torques for ``task`` held constant for JUDGE_TIME;
+    the outputs at the end, or None if friction cannot carry the load."""
+    speed = 0.0 if task == "hold" else CLIMB_SPEED
+    torques = feed_forward_torques(_parameters(overrides), mass, psi, F_a, speed)
+    if torques is None:
+        return None
+    values = {**overrides, "m": mass, "psi_start": psi, "F_a": F_a,
+              **dict(zip(("u_r1", "u_r2", "u_r3", "u_r4"), torques))}
+    return worker.run(values, JUDGE_TIME, STEP)
+
+
 def smallest_adhesion(worker: _WorkerFmu, psi: float, mass: float, task: str, iterations: int,
                       overrides: dict) -> dict:
     """Bisection on F_a for one heading, mass and task; the counts of each failure seen."""
-    p = Parameters().replace(**{k: v for k, v in overrides.items() if k in Parameters.__dataclass_fields__})
-    speed = 0.0 if task == "hold" else CLIMB_SPEED
-    base = {**overrides, "m": mass, "psi_start": psi}
     seen: dict = {}
 
     def feasible(F_a):
-        torques = feed_forward_torques(p, mass, psi, F_a, speed)
-        if torques is None:
-            verdict = "friction cannot carry the load"
-        else:
-            values = {**base, "F_a": F_a, **dict(zip(("u_r1", "u_r2", "u_r3", "u_r4"), torques))}
-            verdict = judge(worker.run(values, JUDGE_TIME, STEP), task)
+        out = steady_run(worker, psi, mass, F_a, task, overrides)
+        verdict = "friction cannot carry the load" if out is None else judge(out, task)
         seen[verdict] = seen.get(verdict, 0) + 1
         return verdict
 
@@ -190,6 +227,49 @@ def smallest_adhesion(worker: _WorkerFmu, psi: float, mass: float, task: str, it
         else:
             lo, limit = mid, verdict
     return {"F_a": hi, "limit": limit, "seen": seen}
+
+
+def creep_limit(p: Parameters, mass: float, speed: float = SPEED_TOLERANCE) -> float:
+    """N: the adhesion with which the robot, sideways, creeps down at ``speed`` (m/s): the
+    lateral friction mu_s F_a (2/pi) atan(k_s v) carries m g (the wheels roll freely along the
+    heading, so all of the contacts' slip is the creep)."""
+    return math.pi * mass * p.g / (2 * p.mu_s * math.atan(p.k_s * speed))
+
+
+def holding_facts(fmu_data: bytes, iterations: int = 12) -> dict:
+    """The numbers docs/sweeps.md quotes, for the paper's robot, measured now: the smallest F_a to
+    hold facing up, down and sideways (with what limits each), the closed-form creep limit, and
+    the creep speed sideways at the paper's F_a."""
+    worker = _fmu_on_worker(fmu_data)
+    p = Parameters()
+    facts = {}
+    for name, psi in (("up", 0.0), ("sideways", 0.5 * math.pi), ("down", math.pi)):
+        r = smallest_adhesion(worker, psi, p.m, "hold", iterations, {})
+        facts[f"F_a_{name}"], facts[f"limit_{name}"] = r["F_a"], r["limit"]
+    facts["resolution"] = (F_A_RANGE[1] - F_A_RANGE[0]) / 2 ** iterations
+    facts["creep_limit"] = creep_limit(p, p.m)
+    out = steady_run(worker, 0.5 * math.pi, p.m, F_A_PAPER, "hold", {})
+    facts["creep_at_paper_F_a"] = abs(out["v_y"])
+    return facts
+
+
+_LIMITS = {"slips": "a contact slips faster than 5 cm/s", "slides": "the robot creeps sideways faster than 5 mm/s",
+           "too slow": "the robot rolls back", "too fast": "the robot rolls forward", "lift-off": "a wheel lifts off",
+           "friction cannot carry the load": "friction cannot carry the load"}
+
+
+def holding_facts_markdown(facts: dict) -> str:
+    """The sentence of docs/sweeps.md that quotes :func:`holding_facts` (written there by
+    benchmarks/sweeps.py --write-docs, compared with a fresh measurement by the tests)."""
+    def why(name):
+        return _LIMITS.get(facts[f"limit_{name}"], facts[f"limit_{name}"])
+    return (f"With the paper's robot (1.75 kg) holding station needs F_a = {facts['F_a_up']:.2f} N facing up "
+            f"(below it {why('up')}), {facts['F_a_down']:.2f} N facing down (below it {why('down')}) and "
+            f"{facts['F_a_sideways']:.2f} N sideways (below it {why('sideways')}), to the bisection's "
+            f"resolution of {facts['resolution']:.2f} N. Sideways the limit is the lateral creep, which has "
+            f"the closed form F_a = pi m g / (2 mu_s atan(k_s v)): {facts['creep_limit']:.2f} N for "
+            f"v = 5 mm/s. The paper's {F_A_PAPER} N therefore holds facing up or down but lets the robot "
+            f"creep sideways at {1000 * facts['creep_at_paper_F_a']:.1f} mm/s.")
 
 
 # --- studies ----------------------------------------------------------------------------------
@@ -218,8 +298,18 @@ def monte_carlo_samples(n: int, seed: int = 20261214) -> list:
     return [Sample(i, {name: float(draws[name][i]) for name in MONTE_CARLO}) for i in range(n)]
 
 
+def lift_off_samples(n: int) -> list:
+    """A grid of H (rows) by drive torque (columns), about n points."""
+    n_H = max(1, int(round(math.sqrt(n))))
+    n_u = max(1, n // n_H)
+    Hs = np.linspace(*LIFT_OFF_H, n_H) if n_H > 1 else [LIFT_OFF_H[0]]
+    us = np.linspace(*LIFT_OFF_TORQUE, n_u) if n_u > 1 else [LIFT_OFF_TORQUE[1]]
+    return [Sample(i, {"H": float(H), "u_r": float(u)})
+            for i, (H, u) in enumerate((H, u) for H in Hs for u in us)]
+
+
 def run_sample(study: str, sample: Sample, fmu_data: bytes, iterations: int, overrides: dict) -> dict:
-    """One task: everything for one sample, on whichever worker runs it."""
+    """Everything for one sample, on whichever worker runs it."""
     worker = _fmu_on_worker(fmu_data)
     row = {"index": sample.index, **sample.values}
     if study == "holding-envelope":
@@ -239,20 +329,83 @@ def run_sample(study: str, sample: Sample, fmu_data: bytes, iterations: int, ove
         row["outcome"] = "ok" if out["ok"] else ("lift-off" if "lifted off" in out["message"] else "refused")
         row["t_end"] = out["t"]
         row["message"] = out["message"]
+    elif study == "lift-off":
+        u = sample.values["u_r"]
+        values = {"F_a": F_A_PAPER, **overrides, "H": sample.values["H"], "psi_start": 0.0,
+                  "u_r1": u, "u_r2": u, "u_r3": u, "u_r4": u}
+        out = worker.run(values, LIFT_OFF_TIME, STEP, smallest_normal=True)
+        row["F_N_min"] = out["F_N_min"]
+        row["outcome"] = "ok" if out["ok"] else ("lift-off" if "lifted off" in out["message"] else "refused")
+        row["t_end"] = out["t"]
+        row["message"] = out["message"]
     else:
-        raise ValueError(f"unknown study {study!r}: choose holding-envelope or monte-carlo")
+        raise ValueError(f"unknown study {study!r}: choose one of {sorted(STUDIES)}")
     return row
 
 
-STUDIES = {"holding-envelope": holding_envelope_samples, "monte-carlo": monte_carlo_samples}
+def run_batch(study: str, samples: list, fmu_data: bytes, iterations: int, overrides: dict) -> dict:
+    """One Dask task: the rows of a batch of samples, with the worker's pid and busy seconds."""
+    started = time.perf_counter()
+    rows = [run_sample(study, s, fmu_data, iterations, overrides) for s in samples]
+    return {"rows": rows, "pid": os.getpid(), "seconds": time.perf_counter() - started}
+
+
+STUDIES = {"holding-envelope": holding_envelope_samples, "monte-carlo": monte_carlo_samples,
+           "lift-off": lift_off_samples}
+
+
+def sample_seconds(study: str, iterations: int = 12) -> float:
+    """Estimated seconds of one sample (compiled model, one core)."""
+    runs = 2 * (iterations + 2) if study == "holding-envelope" else 1
+    return runs * RUN_SECONDS[study]
+
+
+def batch_size(study: str, n: int, threads: int, iterations: int = 12) -> int:
+    """Samples per task: about TASK_SECONDS of work, but at least TASKS_PER_WORKER tasks per
+    worker thread (so that the last tasks are spread over the workers)."""
+    by_cost = math.ceil(TASK_SECONDS / sample_seconds(study, iterations))
+    by_balance = math.ceil(n / (TASKS_PER_WORKER * max(1, threads)))
+    return max(1, min(by_cost, by_balance))
+
+
+def nominal_row(study: str, fmu: Path, overrides: dict | None = None) -> dict | None:
+    """The study's nominal run in this process (monte-carlo: Case 3 with the paper's
+    parameters), for the figure; None for studies without one."""
+    if study != "monte-carlo":
+        return None
+    p = Parameters()
+    return run_sample(study, Sample(-1, {k: getattr(p, k) for k in MONTE_CARLO}), Path(fmu).read_bytes(),
+                      0, overrides or {})
+
+
+# --- running a study on Dask --------------------------------------------------------------------
+
+@dataclass
+class SweepStats:
+    """What a run of :func:`run_study` measured (filled in when passed to it)."""
+    batch: int = 0                   # samples per task
+    tasks: int = 0
+    threads: int = 0                 # worker threads of the cluster
+    start_seconds: float = 0.0       # cluster start (or connection) and scattering the FMU
+    sweep_seconds: float = 0.0       # first submission to last result
+    busy_seconds: float = 0.0        # sum over tasks of the time spent in run_batch
+    worker_rss: list = field(default_factory=list)   # (seconds into the sweep, {pid: bytes})
+
+    @property
+    def dask_share(self) -> float:
+        """Share of the workers' time during the sweep not spent in the tasks' own work
+        (scheduling, communication, idle waiting)."""
+        capacity = self.threads * self.sweep_seconds
+        return 1 - self.busy_seconds / capacity if capacity else math.nan
 
 
 def _progress(done, total, failed, started, stream):
     elapsed = time.perf_counter() - started
-    left = elapsed / done * (total - done) if done else float("nan")
-    bar = "#" * int(30 * done / total) + "-" * (30 - int(30 * done / total))
-    stream.write(f"\r[{bar}] {done}/{total} samples, {failed} failed, {elapsed:.0f} s elapsed, "
-                 f"{left:.0f} s left ")
+    rate = done / elapsed if elapsed > 0 else float("nan")
+    left = (total - done) / rate if done else float("nan")
+    filled = int(30 * done / total)
+    stream.write(f"\r[{'#' * filled}{'-' * (30 - filled)}] {done}/{total} samples, {failed} failed, "
+                 f"{rate:.1f} samples/s, {elapsed:.0f} s elapsed, {left:.0f} s left ")
     stream.flush()
 
 
@@ -266,16 +419,35 @@ def _reruns(keys, dask_scheduler=None):
     return out
 
 
+def _rss():
+    import psutil
+    return os.getpid(), psutil.Process().memory_info().rss
+
+
 def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None = None,
               fmu: Path | None = None, iterations: int = 12, overrides: dict | None = None,
-              progress=sys.stderr) -> list:
-    """Run a study on a LocalCluster of ``workers`` processes (or an existing scheduler)."""
+              progress=sys.stderr, batch: int | None = None, stats: SweepStats | None = None,
+              memory_every: float | None = None) -> list:
+    """Run a study on a LocalCluster of ``workers`` processes (or an existing scheduler); the rows
+    in sample order.
+
+    ``batch`` samples per task (default :func:`batch_size`). At most a few tasks per worker
+    thread are in flight at a time, so neither the scheduler nor the client holds a million
+    futures. With ``memory_every`` (s) the workers' resident memory is sampled into ``stats``.
+    """
     from dask.distributed import Client, LocalCluster, as_completed
 
     from ..fmi.runner import ensure_robot_fmu
 
     if study not in STUDIES:
         raise ValueError(f"unknown study {study!r}: choose one of {sorted(STUDIES)}")
+    if samples < 1:
+        raise ValueError(f"samples = {samples}: a study needs at least 1 sample")
+    if batch is not None and batch < 1:
+        raise ValueError(f"batch = {batch}: the samples per task must be at least 1")
+    stats = SweepStats() if stats is None else stats
+    overrides = overrides or {}
+    t0 = time.perf_counter()
     fmu_path = ensure_robot_fmu() if fmu is None else Path(fmu)
     data = fmu_path.read_bytes()
     todo = STUDIES[study](samples)
@@ -286,28 +458,57 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=40)
         client = Client(cluster)
-    rows, failed = [], 0
-    started = time.perf_counter()
+    rows_of, failed, reruns = {}, 0, {}
     try:
+        stats.threads = sum(client.nthreads().values()) or workers
+        stats.batch = batch or batch_size(study, len(todo), stats.threads, iterations)
+        batches = [todo[i:i + stats.batch] for i in range(0, len(todo), stats.batch)]
+        stats.tasks = len(batches)
         shared = client.scatter(data, broadcast=True)
-        futures = [client.submit(run_sample, study, s, shared, iterations, overrides or {},
-                                 key=f"{study}-{s.index}-{hashlib.sha1(repr(s.values).encode()).hexdigest()[:8]}",
+        started = time.perf_counter()
+        stats.start_seconds = started - t0
+        digest = hashlib.sha1(repr((study, iterations, sorted(overrides.items()))).encode()).hexdigest()[:8]
+
+        def submit(b):
+            key = f"{study}-{b[0].index}-{b[-1].index}-{digest}"
+            return client.submit(run_batch, study, b, shared, iterations, overrides, key=key,
                                  retries=2, pure=False)
-                   for s in todo]
-        index_of = {f.key: s.index for f, s in zip(futures, todo)}
-        for future in as_completed(futures):
+
+        window = TASKS_PER_WORKER * max(1, stats.threads)
+        queue = iter(batches)
+        batch_of, rows_of = {}, {}
+        running = as_completed()
+
+        def launch():
+            b = next(queue, None)
+            if b is not None:
+                f = submit(b)
+                batch_of[f.key] = b
+                running.add(f)
+
+        for _ in range(window):
+            launch()
+        last_rss, done = -math.inf, 0
+        for future in running:
+            b = batch_of[future.key]
             try:
-                rows.append(future.result())
+                result = future.result()
+                rows_of[future.key] = result["rows"]
+                stats.busy_seconds += result["seconds"]
             except Exception as exc:   # a task that failed even after Dask's retries
-                failed += 1
-                rows.append({"index": index_of[future.key], **todo[index_of[future.key]].values,
-                             "outcome": f"error: {type(exc).__name__}: {exc}"})
+                failed += len(b)
+                rows_of[future.key] = [{"index": s.index, **s.values,
+                                        "outcome": f"error: {type(exc).__name__}: {exc}"} for s in b]
+            done += len(b)
+            launch()
+            now = time.perf_counter()
+            if memory_every is not None and now - last_rss >= memory_every:
+                stats.worker_rss.append((now - started, dict(client.run(_rss).values())))
+                last_rss = now
             if progress is not None:
-                _progress(len(rows), len(todo), failed, started, progress)
-        reruns = client.run_on_scheduler(_reruns, [f.key for f in futures])
-        for row in rows:
-            key = next(k for k, i in index_of.items() if i == row["index"])
-            row["reruns"] = reruns.get(key, 0)
+                _progress(done, len(todo), failed, started, progress)
+        stats.sweep_seconds = time.perf_counter() - started
+        reruns = client.run_on_scheduler(_reruns, list(rows_of))
         if progress is not None:
             lost = sum(reruns.values())
             progress.write(f"\n{lost} task run(s) repeated after a worker died or a run failed\n" if lost else "\n")
@@ -315,6 +516,7 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
         client.close()
         if cluster is not None:
             cluster.close()
+    rows = [{**row, "reruns": reruns.get(key, 0)} for key, batch_rows in rows_of.items() for row in batch_rows]
     rows.sort(key=lambda r: r["index"])
     return rows
 
@@ -334,42 +536,144 @@ def write_results(rows: list, out: Path) -> Path:
     return path
 
 
-def figure(study: str, rows: list, out: Path) -> Path:
+# --- figures ------------------------------------------------------------------------------------
+
+def _heading_axis(ax):
+    ax.set_xlim(0, 2 * math.pi)
+    ax.set_xticks([k * math.pi / 2 for k in range(5)], ["0\n(up)", "pi/2\n(left)", "pi\n(down)",
+                                                        "3 pi/2\n(right)", "2 pi"])
+    ax.set_xlabel("heading psi [rad]")
+
+
+def _envelope_figure(rows, plt):
+    psis = sorted({r["psi"] for r in rows})
+    masses = sorted({r["mass"] for r in rows})
+    grids = {}
+    for task in ("hold", "climb"):
+        grid = np.full((len(masses), len(psis)), np.nan)
+        for r in rows:
+            grid[masses.index(r["mass"]), psis.index(r["psi"])] = r.get(f"F_a_{task}", np.nan)
+        grids[task] = grid
+    diff = grids["climb"] - grids["hold"]
+    spread = np.nanmax(np.abs(diff)) if np.isfinite(diff).any() else math.nan
+    # headings are periodic: the column at 2 pi repeats the one at 0
+    wrap = len(psis) > 1 and psis[0] == 0.0
+    x = np.array(psis + [2 * math.pi]) if wrap else np.array(psis)
+    ext = {k: (np.hstack([g, g[:, :1]]) if wrap else g) for k, g in {**grids, "diff": diff}.items()}
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    ax = axes[0]
+    if len(masses) > 1 and len(psis) > 1:
+        cs = ax.contourf(x, masses, ext["hold"], levels=12, cmap="viridis")
+        ax.contour(x, masses, ext["hold"], levels=[F_A_PAPER], colors="red", linewidths=2)
+        fig.colorbar(cs, ax=ax, label="smallest F_a to hold [N]")
+        ax.plot([r["psi"] for r in rows], [r["mass"] for r in rows], "k.", ms=3, label="samples")
+        ax.plot([], [], color="red", lw=2, label=f"paper's F_a = {F_A_PAPER} N")
+        ax.set_ylabel("robot + payload mass [kg]")
+        ax.legend(loc="upper right", fontsize=8)
+        _heading_axis(ax)
+        ax2 = axes[1]
+        mesh = ax2.pcolormesh(x, masses, ext["diff"], shading="nearest", cmap="coolwarm",
+                              vmin=-max(spread, 0.5), vmax=max(spread, 0.5))
+        fig.colorbar(mesh, ax=ax2, label="climb minus hold [N]")
+        ax2.plot([r["psi"] for r in rows], [r["mass"] for r in rows], "k.", ms=3)
+        ax2.set_ylabel("robot + payload mass [kg]")
+        _heading_axis(ax2)
+    else:
+        # one mass (or one heading): F_a along the other axis
+        along_psi = len(psis) > 1 or len(masses) == 1
+        for task, style in (("hold", "o-"), ("climb", "s--")):
+            values = ext[task].ravel() if along_psi else grids[task].ravel()
+            ax.plot(x if along_psi else masses, values, style, label=task, mfc="none")
+        ax.axhline(F_A_PAPER, color="red", lw=2, label=f"paper's F_a = {F_A_PAPER} N")
+        ax.set_ylabel("smallest F_a [N]")
+        ax.legend(fontsize=8)
+        if along_psi:
+            _heading_axis(ax)
+            ax.set_title(f"mass {masses[0]:g} kg")
+        else:
+            ax.set_xlabel("robot + payload mass [kg]")
+        axes[1].plot(x if along_psi else masses, ext["diff"].ravel() if along_psi else diff.ravel(), "o-")
+        axes[1].set_ylabel("climb minus hold [N]")
+        if along_psi:
+            _heading_axis(axes[1])
+        else:
+            axes[1].set_xlabel("robot + payload mass [kg]")
+    axes[0].set_title("smallest F_a to hold station (|v| <= 5 mm/s)", fontsize=10)
+    axes[1].set_title(f"climbing at 5 cm/s needs {spread:.2f} N more at most\n"
+                      f"(same rule: velocity within 5 mm/s of the one asked for)", fontsize=10)
+    return fig
+
+
+def _monte_carlo_figure(rows, plt, nominal):
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    ok = [r for r in rows if r["outcome"] == "ok"]
+    ax.scatter([r["Y"] for r in ok], [r["X"] for r in ok], s=4 if len(ok) > 1000 else 12, alpha=0.5,
+               label=f"{len(ok)} runs")
+    bad = [r for r in rows if r["outcome"] != "ok"]
+    if bad:
+        ax.scatter([r.get("Y", np.nan) for r in bad], [r.get("X", np.nan) for r in bad], marker="x",
+                   color="red", label=f"{len(bad)} failed")
+    if nominal is not None:
+        ax.plot(nominal["Y"], nominal["X"], "*", color="black", ms=14, label="nominal (paper's parameters)")
+    ax.invert_xaxis()
+    ax.set_xlabel("end Y [m] (+ to the left)")
+    ax.set_ylabel("end X [m] (up)")
+    ax.set_title("Case 3 end pose at 20 s: mu_r, mu_s, m, H uncertain", fontsize=10)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def _lift_off_figure(rows, plt, overrides):
+    p = _parameters(overrides)
+    F_a = overrides.get("F_a", F_A_PAPER)
+    Hs = sorted({r["H"] for r in rows})
+    us = sorted({r["u_r"] for r in rows})
+    grid = np.full((len(Hs), len(us)), np.nan)
+    for r in rows:
+        grid[Hs.index(r["H"]), us.index(r["u_r"])] = r["F_N_min"]
+    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    if len(Hs) > 1 and len(us) > 1:
+        cs = ax.contourf(us, Hs, grid, levels=12, cmap="viridis")
+        fig.colorbar(cs, ax=ax, label="smallest normal force of the run [N]")
+    # the boundary: for each torque, between the highest H that held and the lowest that lifted off
+    edge_u, edge_H = [], []
+    for j, u in enumerate(us):
+        lifted_H = [H for i, H in enumerate(Hs) if grid[i, j] == 0.0]
+        if lifted_H:
+            below = [H for H in Hs if H < min(lifted_H)]
+            edge_u.append(u)
+            edge_H.append(0.5 * (min(lifted_H) + max(below)) if below else min(lifted_H))
+    if edge_u:
+        ax.plot(edge_u, edge_H, color="red", lw=2, label="lift-off boundary (between samples)")
+    lifted = [r for r in rows if r["outcome"] == "lift-off"]
+    held = [r for r in rows if r["outcome"] != "lift-off"]
+    ax.plot([r["u_r"] for r in held], [r["H"] for r in held], "k.", ms=3, label="samples")
+    ax.plot([r["u_r"] for r in lifted], [r["H"] for r in lifted], "rx", ms=4, label="samples that lift off")
+    L = p.l_f + p.l_r
+    ax.axhline(p.l_r / p.mu_r, color="orange", ls="--",
+               label=f"H = l_r/mu_r = {p.l_r / p.mu_r:.3f} m (friction saturated)")
+    ax.axhline(F_a * p.l_r / (p.m * p.g), color="magenta", ls=":",
+               label=f"H = F_a l_r/(m g) = {F_a * p.l_r / (p.m * p.g):.3f} m (friction carries gravity)")
+    ax.set_xlabel("drive torque on each wheel [N m] (facing up, from rest)")
+    ax.set_ylabel("centre-of-mass height H [m]")
+    ax.set_title(f"lift-off margin: smallest F_N in {LIFT_OFF_TIME:g} s, F_a = {F_a:g} N "
+                 f"(L = {L:.2f} m)", fontsize=10)
+    ax.legend(fontsize=7, loc="lower right")
+    return fig
+
+
+def figure(study: str, rows: list, out: Path, nominal: dict | None = None,
+           overrides: dict | None = None) -> Path:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from ..physics.parameters import F_A_PAPER
-    path = out / f"{study}.png"
+    path = Path(out) / f"{study}.png"
     if study == "holding-envelope":
-        psis = sorted({r["psi"] for r in rows})
-        masses = sorted({r["mass"] for r in rows})
-        fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
-        for ax, task in zip(axes, ("hold", "climb")):
-            grid = np.full((len(masses), len(psis)), np.nan)
-            for r in rows:
-                grid[masses.index(r["mass"]), psis.index(r["psi"])] = r.get(f"F_a_{task}", np.nan)
-            if len(psis) > 1 and len(masses) > 1:
-                cs = ax.contourf(psis, masses, grid, levels=12, cmap="viridis")
-                ax.contour(psis, masses, grid, levels=[F_A_PAPER], colors="red", linewidths=2)
-                fig.colorbar(cs, ax=ax, label="smallest F_a [N]")
-            else:
-                ax.plot(psis if len(psis) > 1 else masses, grid.ravel(), "o-")
-            ax.set_title(f"{task}: smallest F_a (red: paper's {F_A_PAPER} N)")
-            ax.set_xlabel("heading psi [rad] (0 = up, pi/2 = sideways)")
-        axes[0].set_ylabel("robot + payload mass [kg]")
+        fig = _envelope_figure(rows, plt)
+    elif study == "monte-carlo":
+        fig = _monte_carlo_figure(rows, plt, nominal)
     else:
-        fig, ax = plt.subplots(figsize=(6, 5))
-        ok = [r for r in rows if r["outcome"] == "ok"]
-        ax.scatter([r["Y"] for r in ok], [r["X"] for r in ok], s=12, label=f"{len(ok)} runs")
-        bad = [r for r in rows if r["outcome"] != "ok"]
-        if bad:
-            ax.scatter([r.get("Y", np.nan) for r in bad], [r.get("X", np.nan) for r in bad], marker="x",
-                       color="red", label=f"{len(bad)} failed")
-        ax.invert_xaxis()
-        ax.set_xlabel("end Y [m] (+ to the left)")
-        ax.set_ylabel("end X [m] (up)")
-        ax.set_title("Case 3 end pose: mu_r, mu_s, m, H uncertain")
-        ax.legend()
+        fig = _lift_off_figure(rows, plt, overrides or {})
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)

@@ -1,0 +1,200 @@
+"""Benchmark of the Dask sweeps, in one run: speed-up, per-worker throughput, Dask's share,
+and a large Monte-Carlo study's time and worker memory.
+
+    python benchmarks/sweeps.py [--samples 1000] [--mc-samples 10000] [--write-docs]
+
+1. The holding envelope with --samples samples in one plain process without Dask (a fresh
+   interpreter that loads the FMU and runs the same judged runs in a loop): the baseline.
+2. The same study on a LocalCluster of 1 worker, then of 2 workers (wall time of
+   wcr.studies.sweep.run_study: cluster start, FMU scatter and sweep). Rows of 1 worker, 2 workers
+   and the plain process must be identical.
+3. A Monte-Carlo study of --mc-samples samples on 2 workers, the workers' resident memory
+   sampled every second.
+
+Prints the ratios against their targets (exit status 1 if one is missed) and the machine's load
+average before and after (the cores may be shared). With --write-docs it writes the numbers into
+docs/sweeps.md (between markers) and the studies' figures into docs/figures/.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from wcr.fmi.runner import ensure_robot_fmu  # noqa: E402
+from wcr.studies import sweep  # noqa: E402
+
+TARGETS = {  # name: (description, limit, "max" or "min")
+    "speedup": ("1,000-sample holding envelope: time on 1 worker / time on 2 workers", 1.8, "min"),
+    "per_worker": ("per-worker time per sample on 2 workers / plain process without Dask", 1.5, "max"),
+    "dask_share": ("share of the 2 workers' time not spent in the runs (scheduler, transfers, idle)", 0.05, "max"),
+    "memory_growth": ("10,000-sample Monte-Carlo: worker memory growth, last quarter / second quarter - 1",
+                      0.05, "max"),
+}
+
+
+def loadavg() -> str:
+    return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+
+
+def plain_run(study: str, n: int, iterations: int, fmu: str, out: str) -> None:
+    """In this (fresh) process, without Dask: load the FMU, run the study's samples in a loop."""
+    t0 = time.perf_counter()
+    data = Path(fmu).read_bytes()
+    sweep._fmu_on_worker(data)
+    t1 = time.perf_counter()
+    rows = [sweep.run_sample(study, s, data, iterations, {}) for s in sweep.STUDIES[study](n)]
+    t2 = time.perf_counter()
+    sweep.write_results(rows, Path(out))
+    print(json.dumps({"load": t1 - t0, "run": t2 - t1}))
+
+
+def without_reruns(rows):
+    return [{k: v for k, v in r.items() if k != "reruns"} for r in rows]
+
+
+def timed_study(study, n, workers, iterations, fmu, memory_every=None):
+    stats = sweep.SweepStats()
+    t0 = time.perf_counter()
+    rows = sweep.run_study(study, n, workers=workers, fmu=fmu, iterations=iterations, stats=stats,
+                           memory_every=memory_every)
+    return time.perf_counter() - t0, rows, stats
+
+
+def memory_summary(stats: sweep.SweepStats) -> dict:
+    """Peak RSS and growth per worker (last quarter of the sweep against its second quarter;
+    the first quarter includes loading the FMU)."""
+    per_pid: dict = {}
+    for t, sample in stats.worker_rss:
+        for pid, rss in sample.items():
+            per_pid.setdefault(pid, []).append((t, rss))
+    peak = max(rss for series in per_pid.values() for _, rss in series)
+    growth = []
+    for series in per_pid.values():
+        T = series[-1][0]
+        second = [rss for t, rss in series if 0.25 * T <= t < 0.5 * T]
+        last = [rss for t, rss in series if t >= 0.75 * T]
+        if second and last:
+            growth.append(max(last) / max(second) - 1)
+    return {"peak_mb": peak / 2 ** 20, "growth": max(growth) if growth else float("nan"),
+            "samples": len(stats.worker_rss), "workers": len(per_pid)}
+
+
+def lift_off_sentence(rows) -> str:
+    """Where the smallest normal force reaches zero, read from the lift-off study's rows."""
+    torques = sorted({r["u_r"] for r in rows})
+    parts = []
+    for u in (torques[0], torques[-1]):
+        held = [r["H"] for r in rows if r["u_r"] == u and r["outcome"] != "lift-off"]
+        lifted = [r["H"] for r in rows if r["u_r"] == u and r["outcome"] == "lift-off"]
+        parts.append(f"{u:g} N m: between H = {max(held):.3f} m (held) and {min(lifted):.3f} m (lifted)"
+                     if held and lifted else f"{u:g} N m: no boundary in the range")
+    return "; ".join(parts)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=1000, help="holding-envelope samples")
+    ap.add_argument("--iterations", type=int, default=12)
+    ap.add_argument("--mc-samples", type=int, default=10000, help="Monte-Carlo samples")
+    ap.add_argument("--lift-off-samples", type=int, default=400)
+    ap.add_argument("--write-docs", action="store_true", help="write the numbers into docs/sweeps.md")
+    ap.add_argument("--plain-run", nargs=2, metavar=("FMU", "OUT"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.plain_run:
+        return plain_run("holding-envelope", args.samples, args.iterations, *args.plain_run)
+
+    load_before = loadavg()
+    fmu = str(ensure_robot_fmu())
+    n, it = args.samples, args.iterations
+    work = Path(tempfile.mkdtemp(prefix="wcr_sweep_bench_"))
+    print(f"load average before: {load_before}; {os.cpu_count()} cores", flush=True)
+
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, __file__, "--samples", str(n), "--iterations", str(it),
+                           "--plain-run", fmu, str(work / "plain")], check=True, capture_output=True, text=True)
+    plain = json.loads(done.stdout)
+    plain["total"] = time.perf_counter() - t0
+    plain_work = plain["load"] + plain["run"]
+    print(f"plain process: load {plain['load']:.2f} s, {n} samples {plain['run']:.1f} s", flush=True)
+
+    t1, rows1, s1 = timed_study("holding-envelope", n, 1, it, fmu)
+    print(f"\n1 worker: {t1:.1f} s (start {s1.start_seconds:.1f} s, batch {s1.batch}, {s1.tasks} tasks)", flush=True)
+    t2, rows2, s2 = timed_study("holding-envelope", n, 2, it, fmu)
+    print(f"\n2 workers: {t2:.1f} s (start {s2.start_seconds:.1f} s, batch {s2.batch}, {s2.tasks} tasks)", flush=True)
+    sweep.write_results(without_reruns(rows1), work / "one")
+    sweep.write_results(without_reruns(rows2), work / "two")
+    identical = ((work / "one" / "results.csv").read_bytes() == (work / "two" / "results.csv").read_bytes()
+                 == (work / "plain" / "results.csv").read_bytes())
+
+    t_mc, rows_mc, s_mc = timed_study("monte-carlo", args.mc_samples, 2, it, fmu, memory_every=1.0)
+    mem = memory_summary(s_mc)
+    print(f"\nMonte-Carlo {args.mc_samples}: {t_mc:.1f} s, peak worker RSS {mem['peak_mb']:.0f} MB", flush=True)
+    t_lo, rows_lo, _ = timed_study("lift-off", args.lift_off_samples, 2, it, fmu)
+    load_after = loadavg()
+
+    ratios = {"speedup": t1 / t2, "per_worker": 2 * t2 / plain_work, "dask_share": s2.dask_share,
+              "memory_growth": mem["growth"]}
+    print(f"\nload average after: {load_after}")
+    print(f"rows of the plain process, 1 worker and 2 workers identical: {identical}")
+    missed = []
+    for name, (what, limit, kind) in TARGETS.items():
+        ok = ratios[name] >= limit if kind == "min" else ratios[name] <= limit
+        missed += [] if ok else [name]
+        print(f"{what}: {ratios[name]:.3f} (target {'>=' if kind == 'min' else '<='} {limit}) "
+              f"{'ok' if ok else 'MISSED'}")
+    print(f"sweep part only (without cluster start): speed-up {s1.sweep_seconds / s2.sweep_seconds:.2f}, "
+          f"per worker {2 * s2.sweep_seconds / plain['run']:.2f}; Dask share on 1 worker {s1.dask_share:.3f}")
+
+    if args.write_docs:
+        doc = ROOT / "docs" / "sweeps.md"
+        text = doc.read_text()
+        speed = "\n".join([
+            f"Measured by `python benchmarks/sweeps.py --write-docs` (2 cores; load average "
+            f"{load_before} before, {load_after} after: the cores were shared with other work):",
+            "",
+            "| | time | per sample |",
+            "|---|---|---|",
+            f"| {n} samples, plain process without Dask (loading the FMU {plain['load']:.1f} s) | "
+            f"{plain_work:.1f} s | {1000 * plain_work / n:.1f} ms |",
+            f"| {n} samples, LocalCluster of 1 worker (start {s1.start_seconds:.1f} s, {s1.tasks} tasks "
+            f"of {s1.batch}) | {t1:.1f} s | {1000 * t1 / n:.1f} ms |",
+            f"| {n} samples, LocalCluster of 2 workers (start {s2.start_seconds:.1f} s, {s2.tasks} tasks "
+            f"of {s2.batch}) | {t2:.1f} s | {1000 * t2 / n:.1f} ms |",
+            f"| {args.mc_samples} Monte-Carlo samples, 2 workers ({s_mc.tasks} tasks of {s_mc.batch}) | "
+            f"{t_mc:.1f} s | {1000 * t_mc / args.mc_samples:.2f} ms |",
+            "",
+            f"Speed-up on 2 workers: {ratios['speedup']:.2f}x (target 1.8x). Time per sample and worker "
+            f"on 2 workers / plain process: {ratios['per_worker']:.2f} (target at most 1.5). Share of the "
+            f"workers' time not spent in the runs: {100 * ratios['dask_share']:.1f} % (target below 5 %). "
+            f"Rows of the plain process, 1 and 2 workers identical: {identical}.",
+            "",
+            f"The {args.mc_samples}-sample Monte-Carlo study: peak worker memory {mem['peak_mb']:.0f} MB "
+            f"(resident, {mem['samples']} samples of {mem['workers']} workers), growth from the second to "
+            f"the last quarter of the sweep {100 * mem['growth']:.1f} %.",
+        ])
+        for name, block in (("speedup", speed),
+                            ("holding-facts", sweep.holding_facts_markdown(sweep.holding_facts(Path(fmu).read_bytes()))),
+                            ("lift-off", f"Lift-off boundary of the {len(rows_lo)}-sample study, by drive "
+                                         f"torque: {lift_off_sentence(rows_lo)}.")):
+            begin, end = f"<!-- {name}:begin -->\n", f"\n<!-- {name}:end -->"
+            i, j = text.index(begin) + len(begin), text.index(end)
+            text = text[:i] + block + text[j:]
+        doc.write_text(text)
+        figures = ROOT / "docs" / "figures"
+        for study, rows in (("holding-envelope", rows2), ("monte-carlo", rows_mc), ("lift-off", rows_lo)):
+            sweep.figure(study, rows, figures, nominal=sweep.nominal_row(study, Path(fmu)))
+        print(f"wrote {doc} and the figures in {figures}")
+    return 1 if missed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
