@@ -89,7 +89,12 @@ def memory_summary(stats: sweep.SweepStats) -> dict:
 
 
 def lift_off_sentence(rows) -> str:
-    """Where the smallest normal force reaches zero, read from the lift-off study's rows."""
+    """The closed-form bounds and where the smallest normal force reaches zero, read from the
+    lift-off study's rows."""
+    from wcr.physics.parameters import F_A_PAPER, Parameters
+    p = Parameters()
+    bounds = (f"For the paper's robot l_r / mu_r = {p.l_r / p.mu_r:.3f} m and F_a l_r / (m g) = "
+              f"{F_A_PAPER * p.l_r / (p.m * p.g):.3f} m. ")
     torques = sorted({r["u_r"] for r in rows})
     parts = []
     for u in (torques[0], torques[-1]):
@@ -97,7 +102,8 @@ def lift_off_sentence(rows) -> str:
         lifted = [r["H"] for r in rows if r["u_r"] == u and r["outcome"] == "lift-off"]
         parts.append(f"{u:g} N m: between H = {max(held):.3f} m (held) and {min(lifted):.3f} m (lifted)"
                      if held and lifted else f"{u:g} N m: no boundary in the range")
-    return "; ".join(parts)
+    return (bounds + f"The boundary of the {len(rows)}-sample study at a drive torque of "
+            + "; at ".join(parts) + ".")
 
 
 def main(argv=None):
@@ -183,8 +189,7 @@ def main(argv=None):
         ])
         for name, block in (("speedup", speed),
                             ("holding-facts", sweep.holding_facts_markdown(sweep.holding_facts(Path(fmu).read_bytes()))),
-                            ("lift-off", f"Lift-off boundary of the {len(rows_lo)}-sample study, by drive "
-                                         f"torque: {lift_off_sentence(rows_lo)}.")):
+                            ("lift-off", lift_off_sentence(rows_lo))):
             begin, end = f"<!-- {name}:begin -->\n", f"\n<!-- {name}:end -->"
             i, j = text.index(begin) + len(begin), text.index(end)
             text = text[:i] + block + text[j:]

@@ -35,7 +35,6 @@ from ..physics.cases import CASES
 from ..physics.parameters import F_A_PAPER, Parameters
 
 #: How runs are judged (holding-envelope).
-SETTLE_TIME = 2.0          # s of constant inputs before the judgement
 JUDGE_TIME = 3.0           # s: the state at this time is judged
 STEP = 0.05                # s, communication step of the study runs
 SPEED_TOLERANCE = 0.005    # m/s: the velocity may differ from the one asked for by at most this
@@ -64,6 +63,11 @@ TASKS_PER_WORKER = 4
 #: Seconds per sample with the compiled model (measured on one core; the SciPy fallback is about
 #: ten times slower, which only makes the batches' tasks longer). Holding envelope: per FMU run.
 RUN_SECONDS = {"holding-envelope": 0.0018, "monte-carlo": 0.0042, "lift-off": 0.0025}
+
+#: Dask settings of the LocalCluster's workers: its statistical profiler samples the running task's
+#: stack every 10 ms, a cost our short FMU calls pay in full; on another cluster set it with
+#: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False in the workers' environment.
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
 # --- running the FMU on a worker ------------------------------------------------------------
@@ -435,6 +439,7 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
     thread are in flight at a time, so neither the scheduler nor the client holds a million
     futures. With ``memory_every`` (s) the workers' resident memory is sampled into ``stats``.
     """
+    import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
     from ..fmi.runner import ensure_robot_fmu
@@ -455,8 +460,9 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
     if scheduler:
         client = Client(scheduler)
     else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
+        with dask.config.set(WORKER_CONFIG):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=40)
         client = Client(cluster)
     rows_of, failed, reruns = {}, 0, {}
     try:
