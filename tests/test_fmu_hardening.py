@@ -168,3 +168,31 @@ def test_d19_messages_neither_nest_nor_grow_after_a_failed_initialisation():
     assert len(r["sizes"]) == 1 and r["sizes"][0] < 300
     assert r["message"].count("initialisation refused") == 1
     assert r["seconds"] < 20                     # hang guard (was 20 s and 540 KB); not a benchmark
+
+
+@pytest.mark.parametrize("label,words", [
+    ("k_s", "initialisation refused: k_s = 1e+09 s/m: steepness of the friction curve"),
+    ("omega_r1_start", "initialisation refused: omega_r1_start = 1e+06 rad/s: the initial spin rate of wheel 1"),
+    ("torque", "refused: u_r1 = 1e+09 N.m: drive torque on wheel 1 (front left) must lie within [-50, 50] N.m"),
+    ("b", "initialisation refused: b = 4.94066e-324 m: distance between the left and right wheels must lie within"),
+    ("r", "initialisation refused: r = 1e+308 m: wheel radius must lie within [0.001, 1] m"),
+])
+def test_d18_e_values_outside_the_physical_ranges_are_refused_quickly_in_the_users_terms(label, words):
+    r = run("out_of_range_values_are_refused_quickly")[label]
+    assert r["status"] == DISCARD and words in r["message"], r["message"]
+    assert "division" not in r["message"]
+    assert r["seconds"] < 5                      # a hang guard, not a benchmark
+
+
+def test_d18_the_solvers_work_per_step_is_bounded_and_the_refusal_says_why():
+    from wcr import Integrator, Model
+    from wcr.solver.integrator import TooStiff
+    it = Integrator(Model(), [0.0] * 10)
+    it.max_steps, it.max_step_rate = 20, 1000.0          # 20 + 1000/s: the bound of a stiff model
+    with pytest.raises(TooStiff, match=r"the model became too stiff to follow: the solver took 21 internal "
+                                       r"steps from t = 0 s"):
+        it.advance(0.001, (2.0, 2.0, 2.0, 2.0, 51.5))
+    assert it.t == 0.0 and it.x == (0.0,) * 10           # left at the last valid point
+    it.max_steps = 10_000
+    it.advance(0.001, (2.0, 2.0, 2.0, 2.0, 51.5))        # and it goes on once the bound allows
+    assert it.t == 0.001

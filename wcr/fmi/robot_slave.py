@@ -154,7 +154,7 @@ class RobotSlave(TableSlave):
             self._inputs_held = None
             return
         integrator = {k[len("integrator."):]: v for k, v in core.items() if k.startswith("integrator.")}
-        self.integrator = Integrator(self._model(), integrator["x"].tolist(), integrator["t"],
+        self.integrator = Integrator(self._model(), [0.0] * len(_STATES), integrator["t"],
                                      integrator["rtol"], integrator["solver_name"])
         self.integrator.set_state(integrator)
         self._inputs_held = tuple(core["held"].tolist())

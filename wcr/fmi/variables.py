@@ -9,7 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ..physics.model import OUTPUT_NAMES
-from ..physics.parameters import INPUTS, PARAMETERS, STATE, STATE_NAMES, WHEELS
+from ..physics.parameters import (INPUT_RANGES, INPUTS, PARAMETERS, RTOL_RANGE, STATE, STATE_NAMES, STATE_RANGES,
+                                  WHEELS)
 
 #: SI units used by the FMUs, as exponents of the SI base units (and rad), for UnitDefinitions.
 UNITS = {
@@ -43,6 +44,7 @@ class Variable:
     start: object = None
     initial: str | None = None   # "exact" or "calculated" (outputs)
     depends_on: tuple = field(default=())
+    range: tuple | None = None   # (low, high) the FMU accepts, from physics/parameters.py
 
     def __post_init__(self):
         if self.type == "Real" and self.unit not in UNITS:
@@ -72,7 +74,8 @@ def robot_variables() -> tuple:
     rows = []
     input_names = tuple(name for name, *_ in INPUTS)
     for name, unit, description, start in INPUTS:
-        rows.append(Variable(name, "Real", "input", "continuous", description, unit, start))
+        rows.append(Variable(name, "Real", "input", "continuous", description, unit, start,
+                             range=INPUT_RANGES[name]))
     start_names = tuple(f"{name}_start" for name in STATE_NAMES)
     parameter_names = tuple(p.name for p in PARAMETERS) + ("paper_signs",)
     for (name, unit, description), start_name in zip(STATE, start_names):
@@ -87,14 +90,16 @@ def robot_variables() -> tuple:
     rows.append(Variable("message", "String", "output", "discrete",
                          "Why the last call was refused (empty while all is well)", start="", initial="exact"))
     for p in PARAMETERS:
-        rows.append(Variable(p.name, "Real", "parameter", "fixed", p.description, p.unit, p.default))
+        rows.append(Variable(p.name, "Real", "parameter", "fixed", p.description, p.unit, p.default,
+                             range=p.range))
     for (name, unit, description), start_name in zip(STATE, start_names):
-        rows.append(Variable(start_name, "Real", "parameter", "fixed", f"Initial value of {name}: {description[0].lower()}{description[1:]}", unit, 0.0))
+        rows.append(Variable(start_name, "Real", "parameter", "fixed", f"Initial value of {name}: {description[0].lower()}{description[1:]}", unit, 0.0,
+                             range=STATE_RANGES[name]))
     rows.append(Variable("paper_signs", "Boolean", "parameter", "fixed",
                          "Use the paper's printed signs (diverges; for comparison only)", start=False))
     rows.append(Variable("rtol", "Real", "parameter", "fixed",
                          "Relative tolerance of the internal solver (a tolerance from fmi2SetupExperiment replaces the default unless this is set)",
-                         "1", 1e-6))
+                         "1", 1e-6, range=RTOL_RANGE))
     return tuple(rows)
 
 
@@ -107,11 +112,12 @@ def by_name(variables) -> dict:
 
 def markdown_table(variables=ROBOT_VARIABLES) -> str:
     """The variable table as Markdown (the README embeds it; a test keeps them equal)."""
-    lines = ["| name | causality | type | unit | start | description |", "|---|---|---|---|---|---|"]
+    lines = ["| name | causality | type | unit | start | range | description |", "|---|---|---|---|---|---|---|"]
     for v in variables:
         start = "" if v.start is None else (str(v.start).lower() if isinstance(v.start, bool) else f"{v.start:g}"
                                             if isinstance(v.start, float) else repr(v.start))
-        lines.append(f"| `{v.name}` | {v.causality} | {v.type} | {v.unit or ''} | {start} | {v.description} |")
+        accepted = "" if v.range is None else f"{v.range[0]:g} to {v.range[1]:g}"
+        lines.append(f"| `{v.name}` | {v.causality} | {v.type} | {v.unit or ''} | {start} | {accepted} | {v.description} |")
     return "\n".join(lines)
 
 

@@ -13,28 +13,32 @@ class ParameterError(ValueError):
     """A parameter value breaks a physical rule; the message names the parameter and the rule."""
 
 
-def _param(default: float, unit: str, description: str, rule: str):
-    return field(default=default, metadata={"unit": unit, "description": description, "rule": rule})
+def _param(default: float, unit: str, description: str, rule: str, low: float, high: float):
+    return field(default=default, metadata={"unit": unit, "description": description, "rule": rule,
+                                            "range": (low, high)})
 
 
-# rule: "positive" (> 0) or "non-negative" (>= 0); every value must also be finite.
+# rule: "positive" (> 0) or "non-negative" (>= 0); every value must also be finite and lie within
+# its range [low, high]: generous physical bounds for a robot of this kind, which also keep the
+# model's time scales within what the solver resolves (k_s = 1e9 or b = 5e-324 are refused here,
+# not found out by a hung or failing solver).
 @dataclass(frozen=True)
 class Parameters:
     """Physical parameters of the robot (Chokshi & Mehta, Section 3; SI units)."""
 
-    m: float = _param(1.75, "kg", "Mass of the robot", "positive")
-    I_z: float = _param(0.1174, "kg.m2", "Moment of inertia about the wall normal through the centre of mass", "positive")
-    b: float = _param(0.61, "m", "Distance between the left and right wheels", "positive")
-    l_f: float = _param(0.17501, "m", "Distance from the centre of mass to the front axle", "non-negative")
-    l_r: float = _param(0.17501, "m", "Distance from the centre of mass to the rear axle", "non-negative")
-    H: float = _param(0.03338, "m", "Height of the centre of mass above the wall", "positive")
-    r: float = _param(0.035, "m", "Wheel radius", "positive")
-    J_r: float = _param(3.68e-5, "kg.m2", "Moment of inertia of one wheel about its axle", "positive")
-    c_r: float = _param(0.1, "N.m.s/rad", "Rotational damping of one wheel", "non-negative")
-    mu_r: float = _param(0.5, "1", "Longitudinal (rolling) friction coefficient", "non-negative")
-    mu_s: float = _param(0.9, "1", "Lateral (sliding) friction coefficient", "non-negative")
-    g: float = _param(9.81, "m/s2", "Gravitational acceleration (acts along -X)", "non-negative")
-    k_s: float = _param(90.0, "s/m", "Steepness of the friction curve S_f(s) = (2/pi) atan(k_s s)", "positive")
+    m: float = _param(1.75, "kg", "Mass of the robot", "positive", 0.01, 100)
+    I_z: float = _param(0.1174, "kg.m2", "Moment of inertia about the wall normal through the centre of mass", "positive", 1e-05, 100)
+    b: float = _param(0.61, "m", "Distance between the left and right wheels", "positive", 0.01, 10)
+    l_f: float = _param(0.17501, "m", "Distance from the centre of mass to the front axle", "non-negative", 0, 10)
+    l_r: float = _param(0.17501, "m", "Distance from the centre of mass to the rear axle", "non-negative", 0, 10)
+    H: float = _param(0.03338, "m", "Height of the centre of mass above the wall", "positive", 0.0001, 10)
+    r: float = _param(0.035, "m", "Wheel radius", "positive", 0.001, 1)
+    J_r: float = _param(3.68e-5, "kg.m2", "Moment of inertia of one wheel about its axle", "positive", 1e-08, 1)
+    c_r: float = _param(0.1, "N.m.s/rad", "Rotational damping of one wheel", "non-negative", 0, 100)
+    mu_r: float = _param(0.5, "1", "Longitudinal (rolling) friction coefficient", "non-negative", 0, 5)
+    mu_s: float = _param(0.9, "1", "Lateral (sliding) friction coefficient", "non-negative", 0, 5)
+    g: float = _param(9.81, "m/s2", "Gravitational acceleration (acts along -X)", "non-negative", 0, 100)
+    k_s: float = _param(90.0, "s/m", "Steepness of the friction curve S_f(s) = (2/pi) atan(k_s s)", "positive", 0.001, 10000.0)
 
     def __post_init__(self):
         validate(self)
@@ -61,6 +65,10 @@ def validate(p: Parameters) -> None:
             raise ParameterError(f"{f.name} = {value} {unit}: {what} must be positive")
         if f.metadata["rule"] == "non-negative" and not value >= 0:
             raise ParameterError(f"{f.name} = {value} {unit}: {what} must not be negative")
+        low, high = f.metadata["range"]
+        if not low <= value <= high:
+            raise ParameterError(f"{f.name} = {value:g} {unit}: {what} must lie within "
+                                 f"[{low:g}, {high:g}] {unit}")
     if not p.l_f + p.l_r > 0:
         raise ParameterError(
             f"l_f + l_r = {p.l_f + p.l_r} m: the wheelbase (front to rear axle) must be positive")
@@ -73,11 +81,13 @@ class ParameterInfo:
     unit: str
     description: str
     rule: str
+    range: tuple
 
 
 #: The parameters in declaration order, with their metadata.
 PARAMETERS: tuple[ParameterInfo, ...] = tuple(
-    ParameterInfo(f.name, f.default, f.metadata["unit"], f.metadata["description"], f.metadata["rule"])
+    ParameterInfo(f.name, f.default, f.metadata["unit"], f.metadata["description"], f.metadata["rule"],
+                  f.metadata["range"])
     for f in fields(Parameters)
 )
 
@@ -98,6 +108,11 @@ STATE = (
     ("omega_r4", "rad/s", "Spin rate of wheel 4 (rear right)"),
 )
 STATE_NAMES = tuple(name for name, _, _ in STATE)
+#: Range of each start value (same units as STATE): positions anywhere on a (large) wall, speeds
+#: and spin rates a robot of this size can have (r = 35 mm at 1000 rad/s is 35 m/s).
+STATE_RANGES = {"X": (-1e6, 1e6), "Y": (-1e6, 1e6), "psi": (-1e3, 1e3), "v_x": (-20.0, 20.0),
+                "v_y": (-20.0, 20.0), "omega": (-100.0, 100.0),
+                **{f"omega_r{i}": (-1000.0, 1000.0) for i in range(1, 5)}}
 
 #: The inputs, held constant over a step, in order.
 INPUTS = (
@@ -108,13 +123,19 @@ INPUTS = (
     ("F_a", "N", "Adhesion (thrust) force pressing the robot to the wall", F_A_PAPER),
 )
 INPUT_NAMES = tuple(name for name, *_ in INPUTS)
+#: Range of each input: a wheel motor of a robot of this kind, a thrust unit's force.
+INPUT_RANGES = {**{f"u_r{i}": (-50.0, 50.0) for i in range(1, 5)}, "F_a": (0.0, 5000.0)}
+
+#: Relative tolerances the solver accepts (rtol).
+RTOL_RANGE = (1e-13, 1e-2)
 
 WHEELS = ("front left", "front right", "rear left", "rear right")
 
 
 def markdown_table() -> str:
     """The parameters as Markdown (docs/model.md embeds it; a test keeps them equal)."""
-    lines = ["| name | paper value | unit | meaning | rule |", "|---|---|---|---|---|"]
+    lines = ["| name | paper value | unit | meaning | rule | range |", "|---|---|---|---|---|---|"]
     for p in PARAMETERS:
-        lines.append(f"| `{p.name}` | {p.default:g} | {p.unit} | {p.description} | {p.rule} |")
+        lines.append(f"| `{p.name}` | {p.default:g} | {p.unit} | {p.description} | {p.rule} | "
+                     f"{p.range[0]:g} to {p.range[1]:g} |")
     return "\n".join(lines)

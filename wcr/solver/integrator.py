@@ -19,7 +19,7 @@ import numpy as np
 
 from ..physics.modal import from_modal, to_modal
 from ..physics.model import Model
-from ..physics.parameters import INPUT_NAMES, STATE_NAMES, WHEELS
+from ..physics.parameters import INPUT_NAMES, INPUT_RANGES, INPUTS, RTOL_RANGE, STATE, STATE_NAMES, STATE_RANGES, WHEELS
 from . import state_fields
 from .base import SolverFailure
 from .state_fields import StateError
@@ -34,6 +34,13 @@ from .solvers import SOLVERS, default_solver, lsoda_is_reentrant
 PAPER_SLIDING_LIMIT = 1.0
 #: Input changes at or below this relative size are taken as interpolation noise, not a new input.
 INPUT_NOISE = 1e-12
+#: The solver's work per advance is bounded: at most MAX_STEPS + MAX_STEP_RATE * (t_end - t)
+#: internal steps. The consistent model at the paper's parameters takes about 65 steps per
+#: simulated second, and a controller changing the inputs every 1 ms about 5 per interval; a
+#: model that needs more than 100,000 steps per second (steps below 10 us on average) has become
+#: too stiff to follow, and a doStep refuses rather than hangs (a compiled step costs 5-10 us).
+MAX_STEPS = 5_000
+MAX_STEP_RATE = 100_000.0
 
 
 class ModelInvalid(RuntimeError):
@@ -65,6 +72,10 @@ class Divergence(ModelInvalid):
     """The solution stopped being finite or the solver could not continue."""
 
 
+class TooStiff(ModelInvalid):
+    """The solver needed more steps than the work bound allows (MAX_STEPS, MAX_STEP_RATE)."""
+
+
 class InputError(ValueError):
     """An input or a step request that cannot be integrated; nothing was changed."""
 
@@ -81,6 +92,11 @@ def check_inputs(u: Sequence[float]) -> tuple:
     if not F_a > 0:
         raise InputError(f"F_a = {F_a:g} N: the adhesion force must be positive "
                          "(it presses the robot to the wall)")
+    for (name, unit, description, _), v in zip(INPUTS, values):
+        low, high = INPUT_RANGES[name]
+        if not low <= v <= high:
+            raise InputError(f"{name} = {v:g} {unit}: {description[0].lower()}{description[1:]} must lie "
+                             f"within [{low:g}, {high:g}] {unit}")
     return values
 
 
@@ -88,9 +104,13 @@ def check_state(x: Sequence[float]) -> tuple:
     if len(x) != len(STATE_NAMES):
         raise InputError(f"expected {len(STATE_NAMES)} state values {STATE_NAMES}, got {len(x)}")
     values = tuple(float(v) for v in x)
-    for name, v in zip(STATE_NAMES, values):
+    for (name, unit, description), v in zip(STATE, values):
         if not math.isfinite(v):
             raise InputError(f"{name}_start = {v}: the initial state must be finite")
+        low, high = STATE_RANGES[name]
+        if not low <= v <= high:
+            raise InputError(f"{name}_start = {v:g} {unit}: the initial {description[0].lower()}"
+                             f"{description[1:]} must lie within [{low:g}, {high:g}] {unit}")
     return values
 
 
@@ -122,6 +142,7 @@ class Integrator:
         self._solver = None
         self._published = None          # state and outputs at (t, x, u), once computed
         self.steps = 0                  # solver steps taken, for diagnostics and benchmarks
+        self.max_steps, self.max_step_rate = MAX_STEPS, MAX_STEP_RATE      # the work bound
         self.restarts = 0               # solver (re)starts: the first, then one per input change
 
     @property
@@ -131,8 +152,9 @@ class Integrator:
     @rtol.setter
     def rtol(self, value: float) -> None:
         value = float(value)
-        if not (math.isfinite(value) and 1e-13 <= value <= 1e-2):
-            raise InputError(f"rtol = {value}: the relative tolerance must lie in [1e-13, 1e-2]")
+        low, high = RTOL_RANGE
+        if not (math.isfinite(value) and low <= value <= high):
+            raise InputError(f"rtol = {value}: the relative tolerance must lie in [{low:g}, {high:g}]")
         self._rtol = value
         self._solver = None
 
@@ -230,11 +252,24 @@ class Integrator:
         s = self._solver
         if s.t == self.t:
             self._check_validity(self.t, list(self.x))
+        limit = self.steps + self.max_steps + int(min(self.max_step_rate * (t_end - self.t), 2.0 ** 62))
         while s.t < t_end:
+            if self.steps >= limit:
+                self._too_stiff(t_end, limit)
             t_lo, x_lo = s.t, from_modal(s.y)
             self._step()
             self._check_validity(t_lo, x_lo)
         return self._read(s, t_end)
+
+    def _too_stiff(self, t_end: float, limit: int) -> None:
+        s = self._solver
+        self._solver = None
+        n = self.max_steps + int(min(self.max_step_rate * (t_end - self.t), 2.0 ** 62))
+        raise TooStiff(
+            f"the model became too stiff to follow: the solver took {n} internal steps from "
+            f"t = {self.t:.9g} s and reached only t = {s.t:.9g} s of {t_end:.9g} s (the bound is "
+            f"{self.max_steps} steps plus {self.max_step_rate:g} per simulated second); check the "
+            "parameters (k_s, J_r, c_r), the start values and the inputs", self.t, self.x)
 
     def abandon(self, t: float, x: Sequence[float]) -> None:
         """Go back to (t, x), the last point a caller accepted, after an advance was interrupted
@@ -293,7 +328,7 @@ class Integrator:
                 check_inputs(u.tolist())
             except InputError as exc:
                 raise StateError(f"field u: {exc}") from None
-        f.require_float(fields, "rtol", low=1e-13, high=1e-2)
+        f.require_float(fields, "rtol", low=RTOL_RANGE[0], high=RTOL_RANGE[1])
         f.require_int(fields, "steps", 0, 2 ** 62)
         f.require_int(fields, "restarts", 0, 2 ** 62)
         name = f.require(fields, "solver_name", str, "a solver name")
