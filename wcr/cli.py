@@ -39,7 +39,11 @@ def _existing(path: str, what: str) -> Path:
 def _build(args):
     from .cosim import mission
     from .fmi.build import build_all
+    from .fmi.runner import compile_notice
     out = Path(args.out)
+    notice = compile_notice(out / "WallClimbingRobot.fmu")    # names the code, not the file
+    if notice:
+        print(notice, flush=True)
     build_all(out)
     print(f"wrote {mission.write(build_dir=out)} (the closed-loop mission as SSP 1.0)")
 
