@@ -5,6 +5,8 @@ and a large Monte-Carlo study's time and worker memory.
 
 1. The holding envelope with --samples samples in one plain process without Dask (a fresh
    interpreter that loads the FMU and runs the same judged runs in a loop): the baseline.
+   Then two such processes at once, half of the samples each: what the machine's cores allow
+   right now (they may be shared).
 2. The same study on a LocalCluster of 1 worker, then of 2 workers (wall time of
    wcr.studies.sweep.run_study: cluster start, FMU scatter and sweep). Rows of 1 worker, 2 workers
    and the plain process must be identical.
@@ -36,6 +38,7 @@ TARGETS = {  # name: (description, limit, "max" or "min")
     "speedup": ("1,000-sample holding envelope: time on 1 worker / time on 2 workers", 1.8, "min"),
     "per_worker": ("per-worker time per sample on 2 workers / plain process without Dask", 1.5, "max"),
     "dask_share": ("share of the 2 workers' time not spent in the runs (scheduler, transfers, idle)", 0.05, "max"),
+    "client_share": ("CPU of the client and scheduler per second of the runs' work, 2 workers", 0.05, "max"),
     "memory_growth": ("10,000-sample Monte-Carlo: worker memory growth, last quarter / second quarter - 1",
                       0.05, "max"),
 }
@@ -45,13 +48,15 @@ def loadavg() -> str:
     return " ".join(Path("/proc/loadavg").read_text().split()[:3])
 
 
-def plain_run(study: str, n: int, iterations: int, fmu: str, out: str) -> None:
-    """In this (fresh) process, without Dask: load the FMU, run the study's samples in a loop."""
+def plain_run(study: str, n: int, iterations: int, fmu: str, out: str, part: str = "0/1") -> None:
+    """In this (fresh) process, without Dask: load the FMU, run the study's samples in a loop
+    (with ``part`` k/K only every K-th sample from the k-th on)."""
+    k, K = (int(x) for x in part.split("/"))
     t0 = time.perf_counter()
     data = Path(fmu).read_bytes()
     sweep._fmu_on_worker(data)
     t1 = time.perf_counter()
-    rows = [sweep.run_sample(study, s, data, iterations, {}) for s in sweep.STUDIES[study](n)]
+    rows = [sweep.run_sample(study, s, data, iterations, {}) for s in sweep.STUDIES[study](n)[k::K]]
     t2 = time.perf_counter()
     sweep.write_results(rows, Path(out))
     print(json.dumps({"load": t1 - t0, "run": t2 - t1}))
@@ -114,9 +119,10 @@ def main(argv=None):
     ap.add_argument("--lift-off-samples", type=int, default=400)
     ap.add_argument("--write-docs", action="store_true", help="write the numbers into docs/sweeps.md")
     ap.add_argument("--plain-run", nargs=2, metavar=("FMU", "OUT"), help=argparse.SUPPRESS)
+    ap.add_argument("--part", default="0/1", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.plain_run:
-        return plain_run("holding-envelope", args.samples, args.iterations, *args.plain_run)
+        return plain_run("holding-envelope", args.samples, args.iterations, *args.plain_run, args.part)
 
     load_before = loadavg()
     fmu = str(ensure_robot_fmu())
@@ -124,14 +130,18 @@ def main(argv=None):
     work = Path(tempfile.mkdtemp(prefix="wcr_sweep_bench_"))
     print(f"load average before: {load_before}; {os.cpu_count()} cores", flush=True)
 
-    t0 = time.perf_counter()
-    done = subprocess.run([sys.executable, __file__, "--samples", str(n), "--iterations", str(it),
-                           "--plain-run", fmu, str(work / "plain")], check=True, capture_output=True, text=True)
-    plain = json.loads(done.stdout)
-    plain["total"] = time.perf_counter() - t0
-    plain_work = plain["load"] + plain["run"]
-    print(f"plain process: load {plain['load']:.2f} s, {n} samples {plain['run']:.1f} s", flush=True)
+    def plain(out, part="0/1"):
+        return subprocess.Popen([sys.executable, __file__, "--samples", str(n), "--iterations", str(it),
+                                 "--plain-run", fmu, str(out), "--part", part], stdout=subprocess.PIPE, text=True)
 
+    one = json.loads(plain(work / "plain").communicate()[0])
+    plain_work = one["load"] + one["run"]
+    print(f"plain process: load {one['load']:.2f} s, {n} samples {one['run']:.1f} s", flush=True)
+    # the machine's own ceiling: two plain processes at once, half of the samples each
+    halves = [plain(work / f"half{k}", f"{k}/2") for k in range(2)]
+    halves = [json.loads(h.communicate()[0]) for h in halves]
+    ceiling = plain_work / max(h["load"] + h["run"] for h in halves)
+    print(f"two plain processes at once: {ceiling:.2f} times as fast as one", flush=True)
     t1, rows1, s1 = timed_study("holding-envelope", n, 1, it, fmu)
     print(f"\n1 worker: {t1:.1f} s (start {s1.start_seconds:.1f} s, batch {s1.batch}, {s1.tasks} tasks)", flush=True)
     t2, rows2, s2 = timed_study("holding-envelope", n, 2, it, fmu)
@@ -148,6 +158,7 @@ def main(argv=None):
     load_after = loadavg()
 
     ratios = {"speedup": t1 / t2, "per_worker": 2 * t2 / plain_work, "dask_share": s2.dask_share,
+              "client_share": s2.client_share,
               "memory_growth": mem["growth"]}
     print(f"\nload average after: {load_after}")
     print(f"rows of the plain process, 1 worker and 2 workers identical: {identical}")
@@ -157,8 +168,10 @@ def main(argv=None):
         missed += [] if ok else [name]
         print(f"{what}: {ratios[name]:.3f} (target {'>=' if kind == 'min' else '<='} {limit}) "
               f"{'ok' if ok else 'MISSED'}")
+    print(f"two plain processes at once (the machine's ceiling now): {ceiling:.2f}x; "
+          f"Dask's speed-up is {ratios['speedup'] / ceiling:.2f} of it")
     print(f"sweep part only (without cluster start): speed-up {s1.sweep_seconds / s2.sweep_seconds:.2f}, "
-          f"per worker {2 * s2.sweep_seconds / plain['run']:.2f}; Dask share on 1 worker {s1.dask_share:.3f}")
+          f"per worker {2 * s2.sweep_seconds / one['run']:.2f}; Dask share on 1 worker {s1.dask_share:.3f}")
 
     if args.write_docs:
         doc = ROOT / "docs" / "sweeps.md"
@@ -169,7 +182,7 @@ def main(argv=None):
             "",
             "| | time | per sample |",
             "|---|---|---|",
-            f"| {n} samples, plain process without Dask (loading the FMU {plain['load']:.1f} s) | "
+            f"| {n} samples, plain process without Dask (loading the FMU {one['load']:.1f} s) | "
             f"{plain_work:.1f} s | {1000 * plain_work / n:.1f} ms |",
             f"| {n} samples, LocalCluster of 1 worker (start {s1.start_seconds:.1f} s, {s1.tasks} tasks "
             f"of {s1.batch}) | {t1:.1f} s | {1000 * t1 / n:.1f} ms |",
@@ -178,9 +191,11 @@ def main(argv=None):
             f"| {args.mc_samples} Monte-Carlo samples, 2 workers ({s_mc.tasks} tasks of {s_mc.batch}) | "
             f"{t_mc:.1f} s | {1000 * t_mc / args.mc_samples:.2f} ms |",
             "",
-            f"Speed-up on 2 workers: {ratios['speedup']:.2f}x (target 1.8x). Time per sample and worker "
+            f"Speed-up on 2 workers: {ratios['speedup']:.2f}x (target 1.8x); two plain processes at once "
+            f"ran {ceiling:.2f}x as fast as one in the same run (what the shared cores allowed). Time per sample and worker "
             f"on 2 workers / plain process: {ratios['per_worker']:.2f} (target at most 1.5). Share of the "
-            f"workers' time not spent in the runs: {100 * ratios['dask_share']:.1f} % (target below 5 %). "
+            f"workers' time not spent in the runs: {100 * ratios['dask_share']:.1f} % (target below 5 %); CPU of "
+            f"the client and scheduler: {100 * ratios['client_share']:.1f} % of the runs' work. "
             f"Rows of the plain process, 1 and 2 workers identical: {identical}.",
             "",
             f"The {args.mc_samples}-sample Monte-Carlo study: peak worker memory {mem['peak_mb']:.0f} MB "

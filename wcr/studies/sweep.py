@@ -64,8 +64,8 @@ TASKS_PER_WORKER = 4
 #: ten times slower, which only makes the batches' tasks longer). Holding envelope: per FMU run.
 RUN_SECONDS = {"holding-envelope": 0.0018, "monte-carlo": 0.0042, "lift-off": 0.0025}
 
-#: Dask settings of the LocalCluster's workers: its statistical profiler samples the running task's
-#: stack every 10 ms, a cost our short FMU calls pay in full; on another cluster set it with
+#: Dask settings of the LocalCluster's workers: no statistical profiler (it samples the running
+#: task's stack every 10 ms, and nothing here reads the profiles). On another cluster:
 #: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False in the workers' environment.
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 
@@ -393,6 +393,8 @@ class SweepStats:
     start_seconds: float = 0.0       # cluster start (or connection) and scattering the FMU
     sweep_seconds: float = 0.0       # first submission to last result
     busy_seconds: float = 0.0        # sum over tasks of the time spent in run_batch
+    client_cpu_seconds: float = 0.0  # CPU time of this process during the sweep (client; with a
+                                     # LocalCluster also the scheduler, which runs in it)
     worker_rss: list = field(default_factory=list)   # (seconds into the sweep, {pid: bytes})
 
     @property
@@ -401,6 +403,11 @@ class SweepStats:
         (scheduling, communication, idle waiting)."""
         capacity = self.threads * self.sweep_seconds
         return 1 - self.busy_seconds / capacity if capacity else math.nan
+
+    @property
+    def client_share(self) -> float:
+        """CPU time of the client (and a LocalCluster's scheduler) per second of the tasks' work."""
+        return self.client_cpu_seconds / self.busy_seconds if self.busy_seconds else math.nan
 
 
 def _progress(done, total, failed, started, stream):
@@ -471,7 +478,7 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
         batches = [todo[i:i + stats.batch] for i in range(0, len(todo), stats.batch)]
         stats.tasks = len(batches)
         shared = client.scatter(data, broadcast=True)
-        started = time.perf_counter()
+        started, cpu_started = time.perf_counter(), time.process_time()
         stats.start_seconds = started - t0
         digest = hashlib.sha1(repr((study, iterations, sorted(overrides.items()))).encode()).hexdigest()[:8]
 
@@ -514,6 +521,7 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
             if progress is not None:
                 _progress(done, len(todo), failed, started, progress)
         stats.sweep_seconds = time.perf_counter() - started
+        stats.client_cpu_seconds = time.process_time() - cpu_started
         reruns = client.run_on_scheduler(_reruns, list(rows_of))
         if progress is not None:
             lost = sum(reruns.values())
