@@ -111,6 +111,14 @@ def lift_off_sentence(rows) -> str:
             + "; at ".join(parts) + ".")
 
 
+def climb_sentence(rows) -> str:
+    c = sweep.climb_versus_hold(rows)
+    step = (sweep.F_A_RANGE[1] - sweep.F_A_RANGE[0]) / 2 ** 12
+    return (f"In the benchmark's {c['rows']}-sample holding envelope (12 bisection steps of "
+            f"{step:.2f} N), climb and hold differ in {c['differ']} rows, by at most {c['max_abs']:.2f} N; "
+            f"in {c['climb_less']} of them climbing needs less.")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1000, help="holding-envelope samples")
@@ -204,7 +212,8 @@ def main(argv=None):
         ])
         for name, block in (("speedup", speed),
                             ("holding-facts", sweep.holding_facts_markdown(sweep.holding_facts(Path(fmu).read_bytes()))),
-                            ("lift-off", lift_off_sentence(rows_lo))):
+                            ("lift-off", lift_off_sentence(rows_lo)),
+                            ("climb-versus-hold", climb_sentence(rows2))):
             begin, end = f"<!-- {name}:begin -->\n", f"\n<!-- {name}:end -->"
             i, j = text.index(begin) + len(begin), text.index(end)
             text = text[:i] + block + text[j:]

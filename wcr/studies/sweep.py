@@ -262,6 +262,14 @@ _LIMITS = {"slips": "a contact slips faster than 5 cm/s", "slides": "the robot c
            "friction cannot carry the load": "friction cannot carry the load"}
 
 
+def climb_versus_hold(rows: list) -> dict:
+    """How the smallest F_a to climb differs from the one to hold, over a study's rows."""
+    both = [r for r in rows if math.isfinite(r.get("F_a_hold", math.nan)) and math.isfinite(r.get("F_a_climb", math.nan))]
+    diff = [r["F_a_climb"] - r["F_a_hold"] for r in both]
+    return {"rows": len(both), "differ": sum(1 for d in diff if d != 0), "max_abs": max(map(abs, diff), default=0.0),
+            "climb_less": sum(1 for d in diff if d < 0)}
+
+
 def holding_facts_markdown(facts: dict) -> str:
     """The sentence of docs/sweeps.md that quotes :func:`holding_facts` (written there by
     benchmarks/sweeps.py --write-docs, compared with a fresh measurement by the tests)."""
@@ -613,7 +621,8 @@ def _envelope_figure(rows, plt):
         else:
             axes[1].set_xlabel("robot + payload mass [kg]")
     axes[0].set_title("smallest F_a to hold station (|v| <= 5 mm/s)", fontsize=10)
-    axes[1].set_title(f"climbing at 5 cm/s needs {spread:.2f} N more at most\n"
+    low, high = (np.nanmin(diff), np.nanmax(diff)) if np.isfinite(diff).any() else (math.nan, math.nan)
+    axes[1].set_title(f"climbing at 5 cm/s minus holding: {low:+.2f} to {high:+.2f} N in {len(rows)} samples\n"
                       f"(same rule: velocity within 5 mm/s of the one asked for)", fontsize=10)
     return fig
 
