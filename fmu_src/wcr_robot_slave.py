@@ -7,6 +7,9 @@ from pathlib import Path
 # build_fmu.py rewrites this to the private name of the wcr copy packed into the FMU's resources,
 # so that the FMU never picks up (or clashes with) another wcr loaded in the same process.
 CORE = "wcr"
+# ... and this to the SHA-256 of the model compiled ahead of time that the FMU carries, by path
+# below the package (the code cache loads nothing that does not match).
+COMPILED = {}
 
 if CORE in sys.modules:
     # pythonfmu 0.7.0 runs this script again at every instantiation, with the __file__ of the
@@ -19,7 +22,7 @@ else:
     _spec = importlib.util.spec_from_file_location(f"{CORE}_code_cache", _resources / CORE / "fmi" / "code_cache.py")
     _code_cache = importlib.util.module_from_spec(_spec)
     _spec.loader.exec_module(_code_cache)
-    _robot = _code_cache.import_core(CORE, _resources, "fmi.robot_slave")
+    _robot = _code_cache.import_core(CORE, _resources, "fmi.robot_slave", COMPILED)
 
 
 class WallClimbingRobot(_robot.RobotSlave):

@@ -32,12 +32,16 @@ def test_host_env_names_libpython_and_the_packages():
     assert "libpython" in lines["LD_PRELOAD"] and lines["PYTHONPATH"] and lines["PYTHONHOME"]
 
 
-def test_build_writes_every_fmu_and_leaves_the_robots_compiled_model_cached(tmp_path):
+def test_build_writes_every_fmu_and_the_robot_carries_its_compiled_model(tmp_path):
     done = wcr("build", "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr[-2000:]
     from wcr.fmi.build import FMUS
     assert {p.name for p in tmp_path.glob("*.fmu")} == {f"{spec.model_name}.fmu" for spec in FMUS}
-    assert "its compiled model is cached for this machine" in done.stdout
+    from wcr.fmi.build import carries_compiled_model
+    from wcr.physics import jit
+    if jit.available():
+        assert carries_compiled_model(tmp_path / "WallClimbingRobot.fmu")
+        assert "it carries its model compiled ahead of time" in done.stdout
 
 
 def test_simulate_refuses_a_start_value_for_an_input_the_case_table_sets_and_names_the_option():
@@ -123,17 +127,18 @@ def test_simulate_with_a_missing_input_file_is_a_one_line_error():
     assert done.stderr.strip() == "wcr simulate: error: nothing.csv: no such input file"
 
 
-def test_the_compile_notice_is_given_only_while_the_compiled_model_is_not_cached(tmp_path, monkeypatch):
+def test_no_compile_notice_for_an_fmu_that_carries_its_compiled_model(tmp_path, monkeypatch):
     import importlib.util
 
     import pytest
 
+    from wcr.fmi.build import carries_compiled_model
     from wcr.fmi.runner import compile_notice
     if importlib.util.find_spec("numba") is None:
         pytest.skip("without Numba nothing is compiled")
     fmu = robot_fmu()
-    done = wcr("simulate", "--case", "1", "--stop-time", "0.1")     # caches the compiled model
-    assert done.returncode == 0, done.stderr
-    assert compile_notice(fmu) is None
+    assert carries_compiled_model(fmu)
     monkeypatch.setenv("WCR_CACHE_DIR", str(tmp_path))               # a machine that has not run it
-    assert compile_notice(fmu) == "compiling the model for this machine, once: about 15 s"
+    assert compile_notice(fmu) is None
+    done = wcr("simulate", "--case", "1", "--stop-time", "0.1")
+    assert done.returncode == 0 and "compiling" not in done.stdout + done.stderr

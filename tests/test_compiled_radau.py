@@ -30,8 +30,9 @@ def test_lu_solve_of_a_complex_system_matches_numpy():
     A = rng.normal(size=(10, 10)) + 1j * rng.normal(size=(10, 10))
     b = rng.normal(size=10) + 1j * rng.normal(size=10)
     LU, piv, x = A.copy(), np.zeros(10, dtype=np.int64), b.copy()
-    radau.lu_factor(LU, piv)
-    radau.lu_solve(LU, piv, x)
+    jit.available()                           # registers the helpers with Numba
+    import numba
+    numba.njit(lambda A, piv, b: (radau.lu_factor(A, piv), radau.lu_solve(A, piv, b)))(LU, piv, x)
     np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
 
 

@@ -3,6 +3,7 @@ with what pythonfmu does not write (units, ModelStructure with InitialUnknowns, 
 from __future__ import annotations
 
 import ast
+import os
 import shutil
 import tempfile
 import zipfile
@@ -164,6 +165,12 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path
             target = staging / private / path.relative_to(PACKAGE_DIR)
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(path, target)
+        compiled = compile_model(staging / private)
+        if compiled:
+            script = (staging / spec.script).read_text()
+            if "\nCOMPILED = {}\n" not in script:
+                raise RuntimeError(f"{spec.script} must contain the line COMPILED = {{}}")
+            (staging / spec.script).write_text(script.replace("\nCOMPILED = {}\n", f"\nCOMPILED = {compiled!r}\n"))
         fmu = dest_dir / f"{spec.model_name}.fmu"
         stack_defects.build_in_child_process(staging / spec.script, fmu, staging / private)
     complete_model_description(fmu, spec)
@@ -174,6 +181,54 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path
 #: the FMU, so that it does not claim them (win64: pythonfmu's DLL; the host settings, the code
 #: cache and the tests are Linux-only so far).
 UNTESTED_PLATFORMS = ("win64",)
+
+
+def compile_model(package: Path) -> dict:
+    """Compile the solver and model of the wcr copy ``package`` (a folder) ahead of time into the
+    extension module it will carry (radau.EXTENSION, next to radau.py), if it holds the solver;
+    returns {path below the package: SHA-256} for the slave script ({} if there is nothing to
+    compile, or no Numba or C compiler: the FMU then compiles at its first run, with a warning).
+
+    Compiling takes about 20 s, so the result is kept in BUILD_DIR/compiled per package (the name
+    carries the digest of the code), Python ABI and Numba version."""
+    import importlib.machinery
+    import hashlib
+    import subprocess
+    import sys
+    import warnings
+    package = Path(package)
+    if not (package / "solver" / "radau.py").is_file():
+        return {}
+    try:
+        import numba
+    except ImportError:
+        return {}
+    from ..solver import radau
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    name = radau.EXTENSION + suffix
+    kept = BUILD_DIR / "compiled" / f"{package.name}-numba{numba.__version__}" / name
+    if not kept.is_file():
+        code = ("import importlib, sys; sys.path.insert(0, sys.argv[1]); "
+                "jit = importlib.import_module(sys.argv[2] + '.physics.jit'); "
+                "radau = importlib.import_module(sys.argv[2] + '.solver.radau'); "
+                "jit.compile_ahead_of_time({n: getattr(radau, n) for n in radau.ENTRY_POINTS}, "
+                "radau.EXTENSION, sys.argv[3])")
+        out = Path(tempfile.mkdtemp(prefix="wcr_aot_"))
+        try:
+            done = subprocess.run([sys.executable, "-c", code, str(package.parent), package.name, str(out)],
+                                  capture_output=True, text=True)
+            if done.returncode != 0 or not (out / name).is_file():
+                warnings.warn(f"the model could not be compiled ahead of time (the FMU will compile "
+                              f"it at its first run on each machine):\n{done.stderr[-2000:]}")
+                return {}
+            kept.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(out / name, kept.with_suffix(".incoming"))
+            os.replace(kept.with_suffix(".incoming"), kept)
+        finally:
+            shutil.rmtree(out, ignore_errors=True)
+    target = package / "solver" / name
+    shutil.copyfile(kept, target)
+    return {f"solver/{name}": hashlib.sha256(target.read_bytes()).hexdigest()}
 
 
 def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
@@ -242,10 +297,17 @@ def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
             z.writestr(name, data)
 
 
+def carries_compiled_model(fmu: Path) -> bool:
+    """True if ``fmu`` carries its model compiled ahead of time (compile_model)."""
+    from ..solver import radau
+    with zipfile.ZipFile(fmu) as z:
+        return any(f"/solver/{radau.EXTENSION}." in name for name in z.namelist())
+
+
 def compile_ahead(fmu: Path) -> float:
-    """Run ``fmu`` briefly in a child process so that its compiled model lands in the per-user code
-    cache (code_cache.py) now, not in a user's first simulation; returns the seconds it took
-    (compiling takes 13-20 s once per build and machine, loading it about 1 s)."""
+    """Run ``fmu`` briefly in a child process so that, where it does not carry its model compiled
+    ahead of time, Numba's compiled model lands in the per-user code cache (code_cache.py) now,
+    not in a user's first simulation; returns the seconds it took."""
     import subprocess
     import sys
     import time
@@ -258,8 +320,7 @@ def compile_ahead(fmu: Path) -> float:
 
 
 def build_all(dest_dir: Path = BUILD_DIR, log=print) -> list:
-    """Build every FMU of the project into ``dest_dir``; the robot's compiled model is cached for
-    this machine right away (compile_ahead). ``log`` receives a line per FMU."""
+    """Build every FMU of the project into ``dest_dir``. ``log`` receives a line per FMU."""
     import time
     out = []
     for spec in FMUS:
@@ -267,7 +328,11 @@ def build_all(dest_dir: Path = BUILD_DIR, log=print) -> list:
         fmu = build(spec, Path(dest_dir))
         log(f"built {fmu} ({fmu.stat().st_size / 1024:.0f} KiB, {time.perf_counter() - t0:.1f} s)")
         if "fmi.code_cache" in spec.modules:
-            log(f"  its compiled model is cached for this machine ({compile_ahead(fmu):.1f} s)")
+            if carries_compiled_model(fmu):
+                log("  it carries its model compiled ahead of time: no machine compiles it")
+            else:
+                log(f"  its model could not be compiled ahead of time; compiled for this machine "
+                    f"instead ({compile_ahead(fmu):.1f} s)")
         out.append(fmu)
     return out
 

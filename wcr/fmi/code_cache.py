@@ -1,13 +1,25 @@
-"""How an FMU imports the copy of wcr it carries: from a per-user folder that outlives the FMU.
+"""How an FMU imports the copy of wcr it carries, running nothing it did not verify.
 
-Masters unpack an FMU into a new temporary folder for every run (fmpy does, at each
-simulate_fmu), and Numba keys its on-disk cache of compiled code by the source file's path. Imported
-from the unpacked folder, the model would be compiled again in every new process (about 15 s).
-So the FMU's slave script hands its package to :func:`import_core`, which copies it once to
-``<cache>/fmu-code/<package>`` and imports it from there; the package's name carries a digest of
-its content, so a folder of that name holds exactly that code (checked on every load). The cache is
-``$WCR_CACHE_DIR``, else ``$XDG_CACHE_HOME/wcr``, else ``~/.cache/wcr``; deleting it is safe.
-Where it cannot be written, the package is imported from the FMU's folder as it is.
+The slave script hands its package to :func:`import_core` at the first instantiation in a
+process. It reads every Python source of the package from the FMU's resources folder once,
+checks their digest against the one in the package's name, and imports the package from those
+bytes (a finder on ``sys.meta_path`` that answers for this package only, and refuses any module
+it does not hold): no bytecode file is read or written, and nothing on disk between the check and
+the import matters. The extension module the build compiled ahead of time (the model and its
+solver; the slave script lists its SHA-256) is checked when it is imported and loaded from an
+anonymous in-memory file made of the checked bytes.
+
+Only where the model must be compiled by Numba instead (the extension does not fit this Python,
+or is missing) is a folder of this user needed: Numba keys its cache by the source file's path,
+and masters unpack an FMU into a new folder at every run. The sources are then copied to
+``<cache>/fmu-code/<package>`` (the modules' code carries those file names) and Numba's cache
+goes to ``<cache>/numba`` (Numba reads its index with pickle: whoever can write there can run
+code as this user). ``<cache>`` is ``$WCR_CACHE_DIR``, else ``$XDG_CACHE_HOME/wcr``, else
+``<home>/.cache/wcr`` (home: ``$HOME`` if it is an absolute path, else the user's entry in the
+password database); it is created private (0700). A cache folder, or any folder above it, that is
+not owned by the user (or root), or that is writable by group or others (other than a root-owned
+sticky folder such as /tmp above it) is refused: the FMU uses a new private folder instead and
+logs a warning, as it does when the cache cannot be made at all. Deleting the cache is safe.
 
 This module uses the standard library only: the slave script loads it by path, before the
 package itself can be imported.
@@ -16,14 +28,20 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import importlib.abc
+import importlib.machinery
 import importlib.util
 import os
 import shutil
+import stat
 import sys
 import tempfile
 from pathlib import Path
 
 DIGEST_LENGTH = 10
+
+#: Warnings about the cache (the FMU logs them).
+NOTES: list = []
 
 
 def content_digest(package_dir: Path, files=None) -> str:
@@ -31,19 +49,20 @@ def content_digest(package_dir: Path, files=None) -> str:
     them), as in an FMU's private package name."""
     package_dir = Path(package_dir)
     if files is None:
-        files = [p for p in package_dir.rglob("*.py") if "__pycache__" not in p.parts]
+        files = _python_files(package_dir)
+    return _digest({Path(p).relative_to(package_dir).as_posix(): Path(p).read_bytes() for p in files})
+
+
+def _python_files(package_dir: Path) -> list:
+    return [p for p in Path(package_dir).rglob("*.py") if "__pycache__" not in p.parts]
+
+
+def _digest(sources: dict) -> str:
     digest = hashlib.sha256()
-    for name, path in sorted((Path(p).relative_to(package_dir).as_posix(), p) for p in files):
+    for name in sorted(sources):
         digest.update(name.encode())
-        digest.update(Path(path).read_bytes())
+        digest.update(sources[name])
     return digest.hexdigest()[:DIGEST_LENGTH]
-
-
-def cache_dir() -> Path:
-    if os.environ.get("WCR_CACHE_DIR"):
-        return Path(os.environ["WCR_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "wcr"
 
 
 def private_name(version: str, digest: str, model_name: str) -> str:
@@ -55,16 +74,208 @@ def _digest_in_name(package: str) -> str:
     return package.split("_")[-2]
 
 
-def _stable_copy(package: str, source: Path) -> Path | None:
-    """The folder of the persistent copy of ``source`` (made if missing), or None if impossible."""
+# --- the cache folder -----------------------------------------------------------------------
+
+def _home() -> str | None:
+    """$HOME if it is an absolute path, else the password database's home (if absolute, not /)."""
+    home = os.environ.get("HOME", "")
+    if os.path.isabs(home):
+        return home
     try:
-        root = cache_dir() / "fmu-code"
+        import pwd
+        home = pwd.getpwuid(os.getuid()).pw_dir
+    except (ImportError, KeyError, AttributeError):
+        return None
+    return home if os.path.isabs(home) and home != "/" else None
+
+
+def cache_dir() -> Path | None:
+    """Where this user's cache is configured to be (None if nowhere: no absolute location)."""
+    for variable, below in (("WCR_CACHE_DIR", ()), ("XDG_CACHE_HOME", ("wcr",))):
+        value = os.environ.get(variable, "")
+        if value:
+            if os.path.isabs(value):
+                return Path(value, *below)
+            NOTES.append(f"{variable}={value!r} is not an absolute path: ignored")
+    home = _home()
+    return Path(home, ".cache", "wcr") if home else None
+
+
+def unsafe_reason(folder: Path) -> str | None:
+    """Why the existing ``folder`` cannot hold code this process runs, or None: a folder on its
+    path that is not a folder, not owned by this user or root, or writable by others (a
+    root-owned sticky folder above it, such as /tmp, is fine)."""
+    uid = os.getuid() if hasattr(os, "getuid") else None
+    real = Path(os.path.realpath(folder))
+    for i, path in enumerate([real, *real.parents]):
+        try:
+            st = os.stat(path)
+        except OSError as error:
+            return f"{path}: {error.strerror}"
+        if not stat.S_ISDIR(st.st_mode):
+            return f"{path} is not a folder"
+        if uid is None:
+            continue
+        if st.st_uid not in (uid, 0):
+            return f"{path} belongs to another user (uid {st.st_uid})"
+        if st.st_mode & 0o022:
+            sticky_above = i > 0 and st.st_uid == 0 and st.st_mode & stat.S_ISVTX
+            if not sticky_above:
+                return f"{path} is writable by {'group and others' if st.st_mode & 0o022 == 0o022 else 'group' if st.st_mode & 0o020 else 'others'} (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+def _make_private(folder: Path) -> None:
+    """Create ``folder`` and any missing folder above it with mode 0700 (whatever the umask)."""
+    missing = []
+    path = Path(folder)
+    while not path.exists():
+        missing.append(path)
+        path = path.parent
+    for path in reversed(missing):
+        try:
+            os.mkdir(path, 0o700)
+        except FileExistsError:
+            pass
+
+
+def private_cache() -> Path:
+    """This user's cache folder, verified private (see the module's docstring); a new private
+    temporary folder, with a note, where that cannot be had."""
+    global _private
+    if _private is not None:
+        return _private
+    configured = cache_dir()
+    reason = "no absolute cache location (HOME is empty or relative)" if configured is None else None
+    if configured is not None:
+        try:
+            _make_private(configured)
+            reason = unsafe_reason(configured)
+            if reason is None:
+                st = os.stat(configured)
+                if stat.S_IMODE(st.st_mode) & 0o077 and st.st_uid == os.getuid():
+                    os.chmod(configured, 0o700)         # ours and not writable by others: tighten
+                probe = tempfile.mkstemp(dir=configured, prefix=".probe-")
+                os.close(probe[0])
+                os.unlink(probe[1])
+        except OSError as error:
+            reason = f"{error.strerror}: {error.filename}"
+    if reason is None:
+        _private = configured
+    else:
+        _private = Path(tempfile.mkdtemp(prefix="wcr-cache-"))
+        NOTES.append(f"the code cache {configured} cannot be used ({reason}); this process uses "
+                     f"the private folder {_private} instead, so a model compiled by Numba is not "
+                     f"kept for the next process")
+    return _private
+
+
+_private = None
+
+
+# --- importing from verified bytes ----------------------------------------------------------
+
+class _VerifiedPackage(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Finder and loader of one package whose sources were read and verified once, and of the
+    extension modules listed with their SHA-256 (read, checked and loaded when imported)."""
+
+    def __init__(self, package: str, sources: dict, origin: Path, resources: Path, compiled: dict):
+        self.package = package
+        self.sources = sources                   # relative path -> verified bytes
+        self.origin = origin                     # the folder named in the modules' __file__
+        self.resources = resources               # the FMU's copy (extensions are read there)
+        self.compiled = compiled                 # relative path -> sha256 of an extension
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname != self.package and not fullname.startswith(self.package + "."):
+            return None
+        parts = fullname.split(".")[1:]
+        for relative, is_package in (("/".join(parts + ["__init__.py"]), True),
+                                     ("/".join(parts) + ".py", False)):
+            if relative in self.sources:
+                spec = importlib.machinery.ModuleSpec(fullname, self, origin=str(self.origin / relative),
+                                                      is_package=is_package)
+                spec.has_location = True
+                if is_package:
+                    spec.submodule_search_locations = [str(self.origin.joinpath(*parts))]
+                return spec
+        stem = "/".join(parts)
+        shipped = [name for name in self.compiled if name.startswith(stem + ".")]
+        if shipped:
+            return self._extension_spec(fullname, stem, shipped)
+        raise ModuleNotFoundError(f"{fullname} is not part of the FMU's verified code", name=fullname)
+
+    def _extension_spec(self, fullname, stem, shipped):
+        fitting = [n for n in shipped if n[len(stem):] in importlib.machinery.EXTENSION_SUFFIXES]
+        if not fitting:
+            raise ImportError(f"{shipped[0].rpartition('/')[2]} was built for another Python or "
+                              f"platform (this one loads {importlib.machinery.EXTENSION_SUFFIXES[0]})")
+        relative = fitting[0]
+        try:
+            data = (self.resources / relative).read_bytes()
+        except OSError as error:
+            raise ImportError(f"{relative}: {error.strerror}") from None
+        if hashlib.sha256(data).hexdigest() != self.compiled[relative]:
+            raise ImportError(f"{relative} does not match the digest its build recorded")
+        path = _anonymous_file(data, relative)
+        return importlib.util.spec_from_file_location(
+            fullname, path, loader=importlib.machinery.ExtensionFileLoader(fullname, path))
+
+    def create_module(self, spec):
+        return None
+
+    def exec_module(self, module):
+        relative = Path(module.__spec__.origin).relative_to(self.origin).as_posix()
+        code = compile(self.sources[relative], module.__spec__.origin, "exec", dont_inherit=True)
+        exec(code, module.__dict__)
+
+    def get_source(self, fullname):
+        parts = fullname.split(".")[1:]
+        for relative in ("/".join(parts + ["__init__.py"]), "/".join(parts) + ".py"):
+            if relative in self.sources:
+                return self.sources[relative].decode("utf-8")
+        return None
+
+
+def _anonymous_file(data: bytes, relative: str) -> str:
+    """A path to a file holding ``data`` that nobody else can change: an in-memory file where the
+    platform has them (Linux), else a file in a new private folder."""
+    if hasattr(os, "memfd_create"):
+        fd = os.memfd_create(Path(relative).name, getattr(os, "MFD_CLOEXEC", 0))
+        os.write(fd, data)
+        _open_files.append(fd)                 # kept open: the path names the descriptor
+        return f"/proc/self/fd/{fd}"
+    folder = tempfile.mkdtemp(prefix="wcr-ext-")
+    path = os.path.join(folder, Path(relative).name)
+    with open(path, "wb") as f:
+        f.write(data)
+    return path
+
+
+_open_files: list = []
+
+
+def _read_verified(package: str, folder: Path) -> dict:
+    sources = {p.relative_to(folder).as_posix(): p.read_bytes() for p in _python_files(folder)}
+    if _digest(sources) != _digest_in_name(package):
+        raise ImportError(f"the code in {folder} does not match its digest: the FMU is damaged")
+    return sources
+
+
+def _stable_copy(package: str, sources: dict) -> Path | None:
+    """<cache>/fmu-code/<package> holding exactly ``sources`` (written where it differs), or None
+    if it cannot be had. Only Numba reads it (the source's path and time stamp key its cache)."""
+    try:
+        root = private_cache() / "fmu-code"
         target = root / package
-        if target.is_dir() and content_digest(target) == _digest_in_name(package):
+        if target.is_dir() and _same(target, sources):
             return target
-        root.mkdir(parents=True, exist_ok=True)
+        _make_private(root)
         staging = Path(tempfile.mkdtemp(prefix=".incoming-", dir=root))
-        shutil.copytree(source, staging / package, ignore=shutil.ignore_patterns("__pycache__"))
+        for relative, data in sources.items():
+            path = staging / package / relative
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(data)
         if target.exists():                       # an incomplete or altered copy: replace it
             shutil.rmtree(target, ignore_errors=True)
         try:
@@ -72,23 +283,37 @@ def _stable_copy(package: str, source: Path) -> Path | None:
         except OSError:
             pass                                  # another process was quicker: use its copy
         shutil.rmtree(staging, ignore_errors=True)
-        return target if content_digest(target) == _digest_in_name(package) else None
-    except OSError:
+        return target if _same(target, sources) else None
+    except OSError as error:
+        NOTES.append(f"the code cache cannot hold the FMU's code ({error}): a model compiled by "
+                     "Numba is not kept for the next process")
         return None
 
 
-def import_core(package: str, resources: Path, module: str):
-    """Import ``package.module`` of the FMU whose resources folder is ``resources``."""
+def _same(folder: Path, sources: dict) -> bool:
+    try:
+        present = {p.relative_to(folder).as_posix() for p in _python_files(folder)}
+        return present == set(sources) and all((folder / r).read_bytes() == d for r, d in sources.items())
+    except OSError:
+        return False
+
+
+def import_core(package: str, resources: Path, module: str, compiled: dict | None = None):
+    """Import ``package.module`` of the FMU whose resources folder is ``resources``; ``compiled``
+    maps the extension modules the FMU carries (paths below the package) to their SHA-256."""
     if package not in sys.modules:
-        home = _stable_copy(package, Path(resources) / package)
-        if home is not None:
-            spec = importlib.util.spec_from_file_location(
-                package, home / "__init__.py", submodule_search_locations=[str(home)])
-            loaded = importlib.util.module_from_spec(spec)
-            sys.modules[package] = loaded
-            try:
-                spec.loader.exec_module(loaded)
-            except BaseException:
-                del sys.modules[package]
-                raise
+        folder = Path(resources) / package
+        sources = _read_verified(package, folder)
+        home = _stable_copy(package, sources)
+        finder = _VerifiedPackage(package, sources, home or folder, folder, dict(compiled or {}))
+        sys.meta_path.insert(0, finder)
+        try:
+            jit = importlib.import_module(f"{package}.physics.jit")
+            jit.CACHE_DIR = str(private_cache() / "numba")
+            jit.NOTES.extend(NOTES)              # the FMU logs them
+        except BaseException:
+            for name in [n for n in sys.modules if n == package or n.startswith(package + ".")]:
+                del sys.modules[name]
+            sys.meta_path.remove(finder)
+            raise
     return importlib.import_module(f"{package}.{module}")

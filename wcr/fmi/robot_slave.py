@@ -6,9 +6,11 @@ import math
 import operator
 
 import numpy as np
+from pythonfmu.enums import Fmi2Status
 
 from .._version import __version__
 from ..solver.integrator import Integrator
+from ..physics import jit
 from ..physics.model import OUTPUT_NAMES, Model
 from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES, WHEELS
 from ..solver import state_fields
@@ -22,6 +24,7 @@ _PUBLISHED = STATE_NAMES + OUTPUT_NAMES
 _STARTS = tuple(f"{name}_start" for name in STATE_NAMES)
 _read_inputs = operator.attrgetter(*INPUT_NAMES)          # slave -> tuple of the input values
 _PUBLISHED_INDEX = {name: i for i, name in enumerate(_PUBLISHED)}
+_notes_logged = 0                   # how many of jit.NOTES were logged in this process
 
 
 def fmu_description() -> str:
@@ -49,6 +52,15 @@ class RobotSlave(TableSlave):
         assert [self._names[vr] for vr in self._published_vrs] == list(_PUBLISHED)
         self._inputs_held = None
         self.initial_outputs()          # outputs of the start values from the start
+        self._log_notes()
+
+    def _log_notes(self):
+        """Log, once per process, what loading the code and the compiled model had to say (an
+        unusable cache, a compiled model that does not fit this machine; see jit.NOTES)."""
+        global _notes_logged
+        for note in jit.NOTES[_notes_logged:]:
+            self.log(f"{self.instance_name}: {note}", Fmi2Status.warning)
+        _notes_logged = len(jit.NOTES)
 
     def _adopt_published(self):
         """Move published outputs that were set as attributes (at construction, by a restored FMU
@@ -111,6 +123,7 @@ class RobotSlave(TableSlave):
                     f"{held[4]:g} N): the model assumes all four wheels touch the wall")
         self.integrator, self._inputs_held, self._values = integrator, held, values
         self.rtol = integrator.rtol
+        self._log_notes()
 
     def step(self, t, h):
         integrator = self.integrator

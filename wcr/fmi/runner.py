@@ -140,13 +140,13 @@ def simulate_fmu_case(case: Case, output_interval: float = 0.01, fmu: Path | Non
 
 
 def compile_notice(fmu: Path) -> str | None:
-    """The line to print before the robot FMU ``fmu`` first runs on this machine, if its compiled
-    model is not in the per-user code cache yet (code_cache.py); None otherwise. The one place
-    that says so: drop it when the model ships compiled."""
+    """The line to print before the robot FMU ``fmu`` first runs on this machine, if it does not
+    carry its model compiled ahead of time (build.compile_model: then nothing is compiled) and
+    Numba's compiled model is not in the per-user code cache yet (code_cache.py); None otherwise."""
     import importlib.util
     import os
 
-    from .build import _spec_named, private_package_name
+    from .build import _spec_named, carries_compiled_model, private_package_name
     from .code_cache import cache_dir
     if os.environ.get("WCR_NO_NUMBA") or importlib.util.find_spec("numba") is None:
         return None
@@ -154,8 +154,14 @@ def compile_notice(fmu: Path) -> str | None:
         package = private_package_name(_spec_named(Path(fmu).stem))
     except KeyError:                      # not one of this project's FMUs
         return None
-    if any((cache_dir() / "fmu-code" / package).rglob("*.nbi")):
+    if carries_compiled_model(fmu):
         return None
+    cache = cache_dir()
+    if cache is not None:
+        import hashlib                    # Numba's layout: <folder's name>_<sha1 of its path>
+        solver = str(cache / "fmu-code" / package / "solver")
+        if any((cache / "numba" / f"solver_{hashlib.sha1(solver.encode()).hexdigest()}").glob("*.nbi")):
+            return None
     return "compiling the model for this machine, once: about 15 s"
 
 

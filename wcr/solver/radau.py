@@ -17,7 +17,8 @@ import math
 
 import numpy as np
 
-from ..physics.jit import kernel
+from ..physics import jit
+from ..physics.jit import helper, kernel
 from ..physics.modal import from_modal, modal_atol, to_modal
 from ..physics.model import CONSTANT_NAMES, forces, published_outputs, state_derivative
 from ..physics.parameters import INPUT_NAMES
@@ -80,7 +81,7 @@ assert _K == 0                   # observe() passes w itself as the constants
 OK, STEP_TOO_SMALL, NOT_FINITE = 0, 1, 2
 
 
-@kernel
+@helper
 def rhs(k, u, z, out):
     """The robot's equations in modal coordinates: out = dz/dt at z."""
     d = to_modal(state_derivative(k, from_modal(z), u))
@@ -88,7 +89,7 @@ def rhs(k, u, z, out):
         out[j] = d[j]
 
 
-@kernel
+@helper
 def jacobian(k, u, z, f0, J, s):
     """Forward-difference Jacobian at z (f0 = f(z)) into J."""
     zp = z.copy()
@@ -105,7 +106,7 @@ def jacobian(k, u, z, f0, J, s):
     s[S_NJEV] += 1
 
 
-@kernel
+@helper
 def lu_factor(A, piv):
     """LU decomposition with partial pivoting, in place (real or complex). Rows whose entry in a
     column is exactly zero are left untouched, so exact zeros of a block-triangular matrix stay
@@ -133,7 +134,7 @@ def lu_factor(A, piv):
                     A[i, c] -= m * A[j, c]
 
 
-@kernel
+@helper
 def lu_solve(A, piv, b):
     """Solve with the factors of :func:`lu_factor`, overwriting b."""
     n = A.shape[0]
@@ -153,7 +154,7 @@ def lu_solve(A, piv, b):
         b[i] = acc / A[i, i]
 
 
-@kernel
+@helper
 def _rms(v, scale):
     total = 0.0
     for j in range(v.shape[0]):
@@ -162,7 +163,7 @@ def _rms(v, scale):
     return math.sqrt(total / v.shape[0])
 
 
-@kernel
+@helper
 def _predict_factor(h_abs, h_abs_old, error_norm, error_norm_old):
     if math.isnan(error_norm_old) or math.isnan(h_abs_old) or error_norm == 0:
         multiplier = 1.0
@@ -171,7 +172,7 @@ def _predict_factor(h_abs, h_abs_old, error_norm, error_norm_old):
     return min(1.0, multiplier) * error_norm ** -0.25
 
 
-@kernel
+@helper
 def _newton(k, u, y, h, Z0, scale, tol, LU, LUc, piv, Z, s):
     """Simplified Newton iteration for the collocation system; Z holds the result.
     Returns (converged, iterations, convergence rate (nan if unknown))."""
@@ -236,14 +237,14 @@ def _newton(k, u, y, h, Z0, scale, tol, LU, LUc, piv, Z, s):
     return converged, iteration + 1, rate
 
 
-@kernel
+@helper
 def _views(w):
     """(k, u, s, z, f, z_old, Q, J, LU): the sections of the state array w, as views."""
     return (w[_K:_U], w[_U:_S], w[_S:_Z], w[_Z:_F], w[_F:_ZOLD], w[_ZOLD:_Q],
             w[_Q:_J].reshape((N, 3)), w[_J:_LU].reshape((N, N)), w[_LU:_END].reshape((N, N)))
 
 
-@kernel
+@kernel("void(f8[::1], f8, f8[::1], f8)")
 def start(w, t0, z0, rtol):
     """A new solver at (t0, z0) (w holds the constants and inputs): first step size by Hairer's
     rule (order 3, as SciPy), the Jacobian at z0."""
@@ -276,7 +277,7 @@ def start(w, t0, z0, rtol):
     s[S_CURRENT_JAC] = 1.0
 
 
-@kernel
+@kernel("void(f8[::1], f8, f8[::1])")
 def restart(w, t0, z0):
     """Go on from (t0, z0) with the inputs now in w: the step size and the Jacobian are kept as
     first guesses (Radau is a one-step method; nothing else carries over)."""
@@ -291,7 +292,7 @@ def restart(w, t0, z0):
     s[S_CURRENT_JAC] = 0.0
 
 
-@kernel
+@kernel("i8(f8[::1], c16[:, ::1], i8[:, ::1])")
 def step(w, LUc, piv):
     """One accepted step of Radau IIA (or a status code saying why there is none)."""
     k, u, s, y, f, y_old, Q, J, LU = _views(w)
@@ -415,7 +416,7 @@ def step(w, LUc, piv):
     return OK
 
 
-@kernel
+@helper
 def _interpolate(w, t, out):
     """out = the modal state at t (indexing w directly: making its section views costs more than
     the interpolation, and this runs at every communication step)."""
@@ -433,13 +434,13 @@ def _interpolate(w, t, out):
         out[j] = w[_ZOLD + j] + w[q] * x + w[q + 1] * x2 + w[q + 2] * x3
 
 
-@kernel
+@kernel("void(f8[::1], f8, f8[::1])")
 def interpolate(w, t, out):
     """The modal state at t within the last step (the step's end point exactly at its end)."""
     _interpolate(w, t, out)
 
 
-@kernel
+@kernel("void(f8[::1], f8, f8[::1])")
 def observe(w, t, out):
     """The state and every published output at t within the last step: out[:10] is the state
     (X, Y, psi, ...), out[10:] the values of model.OUTPUT_NAMES."""
@@ -453,7 +454,7 @@ def observe(w, t, out):
         out[N + j] = values[j]
 
 
-@kernel
+@kernel("b1(f8[::1], f8)")
 def valid_at_end(w, sliding_limit):
     """False if at the last step's end a normal force is not positive or a contact slides sideways
     faster than ``sliding_limit`` (m/s): the cheap test the integrator makes at every step before
@@ -465,3 +466,14 @@ def valid_at_end(w, sliding_limit):
         if not F_N[i] > 0 or abs(s_y[i]) > sliding_limit:
             return False
     return True
+
+
+#: The entry points, compiled together with everything they call.
+ENTRY_POINTS = ("start", "restart", "step", "interpolate", "observe", "valid_at_end")
+#: The extension module the FMU's build compiles them into (jit.compile_ahead_of_time).
+EXTENSION = "_radau_aot"
+
+
+def compiled():
+    """The entry points compiled (see jit.compiled: ahead of time, else by Numba), or None."""
+    return jit.compiled(__name__, {name: globals()[name] for name in ENTRY_POINTS}, EXTENSION)

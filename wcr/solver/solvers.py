@@ -1,7 +1,8 @@
 """The stiff solvers the integrator can use, behind one small interface.
 
-* ``CompiledRadauSolver`` (``radau``, the default where Numba is installed): Radau IIA (order 5)
-  compiled together with the model (radau.py); a change of inputs is a warm restart.
+* ``CompiledRadauSolver`` (``radau``, the default where compiled code is available: the FMU's
+  extension compiled ahead of time, or Numba): Radau IIA (order 5) compiled together with the
+  model (radau.py); a change of inputs is a warm restart.
 * ``ScipyRadauSolver`` (``scipy-radau``, the default without Numba): SciPy's Radau, the same
   method step for step, in Python and NumPy with the Python right-hand side; kept as the
   independent reference the compiled solver is tested against.
@@ -27,7 +28,6 @@ import types
 
 import numpy as np
 
-from ..physics import jit
 from ..physics.modal import from_modal, modal_atol, to_modal
 from ..physics.model import OUTPUT_NAMES, state_derivative
 from ..stack_defects import lsoda_single_step, scipy_radau_warm_restart
@@ -53,13 +53,19 @@ def lsoda_is_reentrant() -> bool:
 
 def default_solver() -> str:
     """``WCR_SOLVER`` if set (a name that is not a solver is refused, naming those that are),
-    else the compiled Radau (SciPy's without Numba)."""
+    else the compiled Radau (SciPy's without compiled code)."""
     choice = os.environ.get("WCR_SOLVER", "").lower()
     if choice and choice not in SOLVERS:
         raise ValueError(f"WCR_SOLVER={choice!r} is not a solver: choose one of {', '.join(SOLVERS)}")
-    if choice in SOLVERS and (choice != "radau" or jit.available()):
+    if choice in SOLVERS and choice != "radau":
         return choice
-    return "radau" if jit.available() else "scipy-radau"
+    return "radau" if compiled_radau() is not None else "scipy-radau"
+
+
+def compiled_radau():
+    """radau.py's entry points compiled (ahead of time or by Numba; see jit.compiled), or None."""
+    from . import radau         # cheap: compiles (or loads) nothing until asked
+    return radau.compiled()
 
 
 def _atol_array(z, rtol):
@@ -81,9 +87,12 @@ class CompiledRadauSolver:
     name = "radau"
 
     def __init__(self, model, u, t0, z0, rtol):
-        from . import radau         # compiles (or loads) the kernels: only when first needed
+        from . import radau
+        self._k = kernels = compiled_radau()      # loads (or compiles) them when first needed
+        if kernels is None:
+            raise SolverFailure("the compiled Radau needs Numba or the FMU's compiled model")
         self._radau = radau
-        self._observe = radau.observe
+        self._observe = kernels.observe
         n = radau.N
         self.w = np.zeros(radau.W_SIZE)
         self.LUc = np.zeros((n, n), dtype=complex)
@@ -94,18 +103,18 @@ class CompiledRadauSolver:
         self._z = self.w[radau._Z:radau._F]
         self._buffer = np.zeros(n)
         self._out = np.zeros(n + len(OUTPUT_NAMES))
-        radau.start(self.w, float(t0), np.array(z0, dtype=float), float(rtol))
+        kernels.start(self.w, float(t0), np.array(z0, dtype=float), float(rtol))
         self.t = float(t0)
         self.y = list(z0)
 
     def restart(self, t0, z0, u):
         self.w[self._radau._U:self._radau._S] = u
-        self._radau.restart(self.w, float(t0), np.array(z0, dtype=float))
+        self._k.restart(self.w, float(t0), np.array(z0, dtype=float))
         self.t = float(t0)
         self.y = list(z0)
 
     def step(self):
-        status = self._radau.step(self.w, self.LUc, self.piv)
+        status = self._k.step(self.w, self.LUc, self.piv)
         if status == self._radau.STEP_TOO_SMALL:
             raise SolverFailure("the step size fell below the resolution of time")
         if status == self._radau.NOT_FINITE:
@@ -116,7 +125,7 @@ class CompiledRadauSolver:
     def interpolate(self, t):
         if t == self.t:
             return list(self.y)
-        self._radau.interpolate(self.w, t, self._buffer)
+        self._k.interpolate(self.w, t, self._buffer)
         return self._buffer.tolist()
 
     def observe(self, t):
@@ -126,7 +135,7 @@ class CompiledRadauSolver:
 
     def valid_at_end(self, sliding_limit):
         """See radau.valid_at_end."""
-        return self._radau.valid_at_end(self.w, sliding_limit)
+        return self._k.valid_at_end(self.w, sliding_limit)
 
     def get_state(self):
         """The solver's whole state as fields (see state_fields.py): exact copies of its arrays."""
