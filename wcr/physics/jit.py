@@ -127,13 +127,27 @@ def _compile(module, functions, extension):
         return None
     from numba.core import config
     previous = config.CACHE_DIR
-    if CACHE_DIR:
-        config.CACHE_DIR = str(CACHE_DIR)
+    config.CACHE_DIR = str(CACHE_DIR or _cache_for_sources(module))
     try:
         kernels = {n: numba.njit(cache=True, **OPTIONS)(f) for n, f in functions.items()}
     finally:
         config.CACHE_DIR = previous
     return types.SimpleNamespace(origin="compiled by Numba", **kernels)
+
+
+def _cache_for_sources(module: str) -> str:
+    """A cache folder for the package of ``module`` named by a digest of all its sources: Numba
+    checks only the time stamp of the file that defines a compiled entry point, not of the
+    functions it calls in other files (an edit of model.py would load stale machine code)."""
+    import hashlib
+    import sys
+    from pathlib import Path
+    root = Path(sys.modules[module.split(".")[0]].__file__).parent
+    digest = hashlib.sha256()
+    for path in sorted(p for p in root.rglob("*.py") if "__pycache__" not in p.parts):
+        digest.update(path.relative_to(root).as_posix().encode())
+        digest.update(path.read_bytes())
+    return str(root / "__pycache__" / f"numba-{digest.hexdigest()[:12]}")
 
 
 def compile_ahead_of_time(functions: dict, module_name: str, out_dir) -> str:
