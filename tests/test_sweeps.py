@@ -49,16 +49,22 @@ def dask_cluster(tmp_path_factory):
         scheduler_file = folder / "scheduler.json"
         start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
               "--scheduler-file", str(scheduler_file))
-        deadline = time.monotonic() + 60
-        while not scheduler_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        address = json.loads(scheduler_file.read_text())["address"]
+        deadline, address = time.monotonic() + 60, None
+        while address is None and time.monotonic() < deadline:
+            try:     # the file may exist before its content is complete
+                address = json.loads(scheduler_file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                time.sleep(0.1)
+        assert address is not None, (folder / "scheduler.log").read_text()
         assert address.startswith("tcp://127.0.0.1:")
         start("worker", address, "--host", "127.0.0.1", "--nthreads", "1", "--nworkers", "2",
               "--no-dashboard", "--death-timeout", "60")
         from dask.distributed import Client
         with Client(address, timeout=60) as client:
-            client.wait_for_workers(2, timeout=60)
+            try:
+                client.wait_for_workers(2, timeout=90)
+            except TimeoutError:
+                pytest.fail("the workers did not start:\n" + (folder / "worker.log").read_text())
         yield address
     finally:
         for process in reversed(started):
