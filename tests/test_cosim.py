@@ -5,7 +5,7 @@ import zipfile
 import pytest
 
 from wcr import Integrator, Model
-from wcr.control.controllers import AdhesionController, MotionController, parse_waypoints
+from wcr.control.controllers import AdhesionController, MotionController, leg_heading, parse_waypoints, plan
 from wcr.cosim.master import CosimError, load
 
 
@@ -37,22 +37,48 @@ def test_motion_controller_turns_to_a_commanded_heading_and_settles():
     assert abs(psis[-1] - 0.5) < 0.02
 
 
-def test_adhesion_controller_keeps_the_smallest_normal_force_above_its_margin_while_turning():
+def test_adhesion_controller_brings_the_largest_friction_use_to_its_reference_while_holding():
+    # Holding still facing up, the wheels carry m g by longitudinal friction: with S_f = S_ref
+    # on every wheel, F_a = m g / (mu_r S_ref) = 17.17 / (0.5 * 0.45) = 76.3 N (hand-derived;
+    # the load transfer makes the front and rear wheels differ by a few per cent).
     it = Integrator(Model(), [0.0] * 10)
-    ad = AdhesionController(margin=10.0)
-    mc = MotionController()
-    smallest = math.inf
+    ad, mc = AdhesionController(), MotionController()
     e = it.model.evaluate(it.x, (0, 0, 0, 0, ad.F_a))
-    for k in range(1000):
+    for k in range(1500):
         x = it.x
-        u = mc.step(0.01, 0.05, 0.3 * math.sin(0.01 * k), x[3], x[2], x[5])
-        F_a = ad.step(0.01, e.F_N)
+        u = mc.step(0.01, 0.0, 0.0, x[3], x[2], x[5])
+        F_a = ad.step(0.01, e.F_N, e.S_f)
         it.advance((k + 1) * 0.01, (*u, F_a))
         e = it.evaluate()
-        if k > 100:
-            smallest = min(smallest, min(e.F_N))
-    assert smallest > 10.0 - 0.5
-    assert ad.F_a < 51.5                           # and spends less than the paper's thrust
+    assert max(e.S_f) == pytest.approx(ad.S_ref, abs=0.01)
+    assert F_a == pytest.approx(1.75 * 9.81 / (0.5 * ad.S_ref), rel=0.05)
+
+
+def test_adhesion_controller_raises_the_thrust_for_a_manoeuvre_within_its_rate_and_limits():
+    ad = AdhesionController()
+    values = [ad.step(0.01, (20.0,) * 4, (0.3,) * 4, manoeuvre=1.0) for _ in range(300)]
+    steps = [b - a for a, b in zip([51.5] + values, values)]
+    assert max(steps) <= ad.rate * 0.01 + 1e-12            # N per 10 ms
+    assert values[-1] == pytest.approx(ad.F_a_max, abs=0.01)
+    assert max(values) <= ad.F_a_max
+    low = [ad.step(0.01, (20.0,) * 4, (0.0,) * 4, manoeuvre=0.0) for _ in range(3000)]
+    assert low[-1] == pytest.approx(ad.F_a_min, abs=0.1)  # nothing demands friction: the least thrust
+    assert min(low) >= ad.F_a_min
+
+
+def test_the_guide_drives_backwards_instead_of_turning_round():
+    tasks = plan([(-0.5, 0.0, 0.0)], (0.0, 0.0), 0.0)      # facing up, the leg goes down
+    assert tasks[0].kind == "drive" and tasks[0].direction == -1.0 and tasks[0].heading == 0.0
+
+
+def test_the_guide_turns_a_corner_the_way_its_creep_runs_along_the_new_leg():
+    # Facing down, the next leg goes right (-Y): either quarter turn is as short; turning
+    # clockwise to face left (3 pi/2) and driving backwards, the downhill creep of the turn
+    # runs along the leg (-Y); turning to face right it would run back (+Y).
+    heading, direction = leg_heading((0.0, 0.0), (0.0, -0.3), math.pi)
+    assert heading == pytest.approx(1.5 * math.pi) and direction == -1.0
+    heading, direction = leg_heading((1.0, 0.0), (1.0, -1.0), 0.0)   # facing up, leg to the right
+    assert heading == pytest.approx(0.5 * math.pi) and direction == 1.0
 
 
 def test_waypoints_are_validated_in_the_users_terms():

@@ -1,17 +1,112 @@
-"""The waypoint mission passes through the project's master and through OSP libcosim."""
-import subprocess
-import sys
+"""The missions in closed loop meet every number of issue 15 through the project's master, with
+both algorithms, at 10 ms and 50 ms, and OSP libcosim ends where the project's master ends.
+
+The 1 ms runs (ten times the cost) are left to ``python examples/closed_loop.py --all``."""
+import importlib.util
+import math
 from pathlib import Path
+
+import pytest
+
+from wcr.cosim import master, mission
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def test_the_mission_passes_in_both_masters_and_they_agree_within_1_cm(tmp_path):
-    done = subprocess.run([sys.executable, str(ROOT / "examples" / "closed_loop.py"), "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=900)
-    assert done.returncode == 0, done.stdout + done.stderr[-2000:]
-    assert "mission passed" in done.stdout
-    line = next(l for l in done.stdout.splitlines() if l.startswith("libcosim:"))
-    assert float(line.split("difference")[1].split("mm")[0]) < 10.0
-    assert (tmp_path / "mission.png").stat().st_size > 20_000
-    assert (tmp_path / "mission.csv").exists()
+@pytest.fixture(scope="module")
+def ssp():
+    return mission.write()
+
+
+@pytest.fixture(scope="module")
+def runs(ssp):
+    """The mission's numbers, per (step, algorithm), each run once."""
+    cache = {}
+
+    def get(step, algorithm):
+        if (step, algorithm) not in cache:
+            result = master.simulate(ssp, mission.STOP_TIME, step, algorithm, record=list(mission.RECORD))
+            cache[step, algorithm] = (result, mission.measure(result))
+        return cache[step, algorithm]
+    return get
+
+
+def _assert_every_number(n, holds=(2, 3), stop_time=mission.STOP_TIME):
+    assert n["path"] <= 0.03, n                              # m from the waypoint polyline, always
+    assert set(n["holds"]) == set(holds), n                  # each holding waypoint was held ...
+    assert max(n["holds"].values()) <= 0.005, n              # ... within 5 mm
+    assert n["end"] <= 0.005, n                              # m from the last waypoint
+    assert max(n["torque_variation"]) <= 30.0, n             # N m per wheel over the mission
+    assert n["F_N_min"] > 0, n                               # no wheel lifts off
+    assert 30.0 - 1e-9 <= n["F_a"][0] and n["F_a"][1] <= 120.0 + 1e-9, n
+    assert n["S_f_max"] < 1.0 and n["done"] is not None and n["done"] <= stop_time, n
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+@pytest.mark.parametrize("step", [0.01, 0.05])
+def test_the_mission_meets_every_number(runs, step, algorithm):
+    _, n = runs(step, algorithm)
+    _assert_every_number(n)
+    assert mission.check(n) == []
+
+
+def test_the_robot_receives_the_controllers_commands_as_recorded(runs):
+    # The CSV records the robot's inputs as it receives them: with Jacobi each is the
+    # controller's output of the step before, and the torque pairs of a side are equal.
+    result, _ = runs(0.01, "jacobi")
+    assert (result["robot.u_r1"] == result["robot.u_r3"]).all()
+    assert (result["robot.u_r2"] == result["robot.u_r4"]).all()
+    assert result["robot.F_a"][0] == 51.5                  # the adhesion controller's F_a_start
+
+
+def test_holding_facing_down_the_torques_carry_gravity_and_the_damping_of_the_wheels_slip(runs):
+    # At rest facing down, Eq. 9 summed over the wheels: sum u = r sum F_x + c_r sum omega_r,
+    # with sum F_x = m g cos(psi) and omega_r = s_x / r, where the slip follows from the wheel's
+    # friction use, s = tan(pi S_f / 2) / k_s (Eq. 7 inverted; no lateral slip when facing down).
+    result, _ = runs(0.01, "jacobi")
+    r, m, g, c_r, k_s = 0.035, 1.75, 9.81, 0.1, 90.0
+    assert math.cos(result["robot.psi"][-1]) < -0.9999
+    slips = [math.tan(math.pi * result[f"robot.S_f{i}"][-1] / 2) / k_s for i in range(1, 5)]
+    total = sum(result[f"robot.u_r{i}"][-1] for i in range(1, 5))
+    assert -total == pytest.approx(r * m * g + c_r * sum(slips) / r, rel=0.01)
+
+
+def test_the_inspection_sweep_meets_every_number():
+    ssp = mission.write(sweep=True)
+    result = master.simulate(ssp, mission.SWEEP_STOP_TIME, 0.01, "jacobi", record=list(mission.RECORD))
+    n = mission.measure(result, mission.SWEEP_WAYPOINTS)
+    _assert_every_number(n, holds=(7,), stop_time=mission.SWEEP_STOP_TIME)
+    assert mission.check(n, mission.SWEEP_WAYPOINTS) == []
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location("closed_loop_example", ROOT / "examples" / "closed_loop.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_libcosim_ends_within_5_mm_of_the_projects_master(ssp, runs):
+    _, n = runs(0.01, "jacobi")
+    X, Y = _example().run_libcosim(ssp, mission.STOP_TIME, 0.01)
+    assert math.hypot(X - n["end_position"][0], Y - n["end_position"][1]) <= 0.005
+
+
+def test_the_documented_numbers_are_those_the_example_measures(runs):
+    # docs/cosimulation.md's table is written by examples/closed_loop.py --all --write-docs;
+    # its 10 ms Jacobi row of the mission is recomputed here.
+    example = _example()
+    _, n = runs(0.01, "jacobi")
+    text = example.DOC.read_text()
+    table = text[text.index(example.BEGIN):text.index(example.END)]
+    assert example.table_row("closed_loop", "wcr", "jacobi", 0.01, n) in table.splitlines()
+
+
+def test_the_example_exits_non_zero_when_a_number_is_missed(tmp_path, monkeypatch):
+    example = _example()
+    monkeypatch.setattr(example.mission, "PATH_BAND", 1e-4)
+    monkeypatch.setattr(example, "MISSIONS", {"closed_loop": example.MISSIONS["closed_loop"]})
+    assert example.main(["--out", str(tmp_path), "--step", "0.05", "--no-libcosim"]) == 1
+    assert (tmp_path / "closed_loop.png").stat().st_size > 20_000
+    header = (tmp_path / "closed_loop.csv").read_text().splitlines()[0].split(",")
+    assert {"time", "robot.X", "robot.Y", "robot.psi", "robot.F_a", "robot.F_N1", "robot.u_r4"} <= set(header)

@@ -10,8 +10,9 @@ Two facts of the plant shape every law here (docs/cosimulation.md derives them):
   gain per step stays far below 1 at 50 ms, and the commands change smoothly (rate limits), so
   nothing switches on and off;
 * turning scrubs the wheels sideways at l omega whatever the thrust, so the friction a turn uses
-  is set by its yaw rate: turns are slow, made in place, with the thrust raised beforehand, and
-  a heading reversal is avoided by driving backwards.
+  is set by its yaw rate, and while it turns the robot creeps downhill across its heading: turns
+  are slow, with the thrust raised beforehand, made while the speed command holds the robot on
+  the next leg against that creep, and a heading reversal is avoided by driving backwards.
 """
 from __future__ import annotations
 
@@ -186,7 +187,8 @@ class WaypointGuide:
       sideways to gravity the robot creeps downhill (7.3 mm/s at psi = pi/2, F_a = 51.5 N), and
       heading that much uphill cancels it;
     * speed: the wanted velocity on the wall is the speed along the line (ramped at ``accel`` up
-      to ``v_max`` and down to stop at the leg's end, or ``k_station`` times the distance to a
+      to ``v_max`` and down to stop at the leg's end (v = min(v_max, sqrt(accel d), k_station d)
+      at a distance d from it: half the ramp's deceleration, so that it keeps up), or ``k_station`` times the distance to a
       holding point) plus ``k_cross`` times the distance back to the line; the robot moves only
       along its heading and creeps across it, so the speed command is the least-squares fit of
       its heading's velocity plus the measured creep to that wanted velocity, the cross-line
@@ -214,6 +216,7 @@ class WaypointGuide:
     anticipation: float = 0.15  # m
     crab_tau: float = 0.5       # s
     tasks: list = None          # the plan, made at the first step from the measured pose
+    pose0: tuple = None         # (X, Y, psi) the plan was made from
     task: int = 0               # index of the current task
     held: float = 0.0           # s held at the current point
     done: bool = False
@@ -236,6 +239,8 @@ class WaypointGuide:
         return self.current.kind == HOLD and self.held > 0
 
     def start(self, X: float, Y: float, psi: float):
+        """Plan from the pose (m, m, rad) the robot has at the first step."""
+        self.pose0 = (X, Y, psi)
         self.tasks = plan(self.waypoints, (X, Y), psi, self.tolerance)
         self.task, self.held, self.done = 0, 0.0, False
         self.psi_ref, self.v_ref, self.crab = psi, 0.0, 0.0
@@ -256,7 +261,8 @@ class WaypointGuide:
             self.crab += (measured - self.crab) * (1 - math.exp(-h / self.crab_tau))
         if t.kind == DRIVE:
             d = max(remaining, 0.0)
-            along = min(self.v_max, math.sqrt(2 * self.accel * d), self.k_station * d)
+            # planned with half the ramp's deceleration, so that the ramp keeps up with it
+            along = min(self.v_max, math.sqrt(self.accel * d), self.k_station * d)
             heading = t.heading + self.crab
         else:
             along = clamp(self.k_station * remaining, -self.v_station, self.v_station)
@@ -296,6 +302,18 @@ class WaypointGuide:
         self.task += 1
         self.held = 0.0
 
+    def get_state(self):
+        """Everything that determines the continuation, as plain numbers."""
+        return (self.pose0, self.task, self.held, self.done, self.psi_ref, self.v_ref, self.crab)
+
+    def set_state(self, state):
+        pose0, task, held, done, psi_ref, v_ref, crab = state
+        self.tasks = None
+        if pose0 is not None:
+            self.start(*pose0)
+        self.task, self.held, self.done = task, held, done
+        self.psi_ref, self.v_ref, self.crab = psi_ref, v_ref, crab
+
     def _speed(self, psi, v_y, tangent, v_along, v_cross):
         """The speed along the heading whose velocity on the wall, plus the measured creep v_y
         across the heading, comes closest to v_along t + v_cross n (least squares, the cross
@@ -325,13 +343,14 @@ class AdhesionController:
       plus the load transfer);
     * manoeuvre: a turn ahead raises the thrust towards ``F_a_max`` before it starts;
     the largest of these, within [F_a_min, F_a_max], through a first-order lag ``tau`` and a
-    rate limit ``rate`` (N/s) of the thrust actuator.
+    rate limit ``rate`` (N/s) of the thrust actuator; lowered with the slower ``tau_down``.
     """
     S_ref: float = 0.45        # friction use to aim at while driving and holding
     margin: float = 10.0       # N
     F_a_min: float = 30.0      # N
     F_a_max: float = 120.0     # N
-    tau: float = 0.3           # s, thrust time constant
+    tau: float = 0.3           # s, thrust time constant when raising it
+    tau_down: float = 2.0      # s, when lowering it (raise quickly, lower slowly: no wobble)
     rate: float = 100.0        # N/s, thrust rate limit
     F_a: float = 51.5          # N, current thrust
 
@@ -344,6 +363,7 @@ class AdhesionController:
 
     def step(self, h: float, F_N, S_f=(0.0, 0.0, 0.0, 0.0), manoeuvre: float = 0.0) -> float:
         target = self.command(F_N, S_f, manoeuvre)
-        change = (target - self.F_a) * (1 - math.exp(-h / self.tau))
+        tau = self.tau if target > self.F_a else self.tau_down
+        change = (target - self.F_a) * (1 - math.exp(-h / tau))
         self.F_a = clamp(self.F_a + clamp(change, -self.rate * h, self.rate * h), self.F_a_min, self.F_a_max)
         return self.F_a

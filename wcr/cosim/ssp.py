@@ -29,14 +29,17 @@ class ComponentSpec:
 
 
 def _connectors(fmu: Path):
-    """(name, kind, type, unit) of an FMU's inputs, outputs and parameters."""
+    """(name, kind, type, unit) of an FMU's inputs and outputs, but its String ones.
+
+    SSP 1.0 lets a component declare only some of its FMU's variables as connectors; the
+    String outputs (``message``) are left out because fmpy's simulate_ssp reads every declared
+    output at every step and supports no String ("Unsupported type: String"), and OMSimulator
+    rejects String connectors. Parameters need no connectors: the parameter bindings name the
+    FMU's variables."""
     from fmpy import read_model_description
     md = read_model_description(str(fmu))
-    out = []
-    for v in md.modelVariables:
-        if v.causality in ("input", "output", "parameter"):
-            out.append((v.name, v.causality, v.type, getattr(v, "unit", None)))
-    return out
+    return [(v.name, v.causality, v.type, getattr(v, "unit", None)) for v in md.modelVariables
+            if v.causality in ("input", "output") and v.type != "String"]
 
 
 def write_ssp(path: Path, name: str, components: list, connections: list, stop_time: float) -> Path:

@@ -30,6 +30,8 @@ UNITS = {
     "N.m.s/m": {"kg": 1, "m": 1, "s": -1},
     "N.m/m": {"kg": 1, "m": 1, "s": -2},
     "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "1/s": {"s": -1},
+    "N/s": {"kg": 1, "m": 1, "s": -3},
 }
 
 
@@ -149,8 +151,10 @@ def motion_variables() -> tuple:
     rows.append(_message())
     rows += _params(c, [("k_v", "N.m.s/m", "Speed proportional gain, per wheel"),
                         ("k_i", "N.m/m", "Speed integral gain, per wheel"),
-                        ("k_psi", "N.m/rad", "Heading proportional gain"),
-                        ("k_omega", "N.m.s/rad", "Heading damping gain"),
+                        ("T_psi", "s", "Heading time constant: the yaw rate asked for is the heading error over T_psi"),
+                        ("rate_max", "rad/s", "Largest yaw rate the heading loop asks for"),
+                        ("k_r", "N.m.s/rad", "Yaw-rate proportional gain (differential torque)"),
+                        ("k_ri", "N.m/rad", "Yaw-rate integral gain (differential torque)"),
                         ("u_max", "N.m", "Torque limit per wheel"),
                         ("turn_max", "N.m", "Limit of the differential (turning) torque"),
                         ("mass", "kg", "Robot mass used by the gravity feed-forward")])
@@ -162,16 +166,22 @@ def guide_variables() -> tuple:
     g = WaypointGuide(waypoints=[(0.0, 0.0, 0.0)])
     inputs = [("X", "m", "Measured position up the wall (robot output X)"),
               ("Y", "m", "Measured position across the wall (robot output Y)"),
-              ("psi", "rad", "Measured heading (robot output psi)")]
+              ("psi", "rad", "Measured heading (robot output psi)"),
+              ("v_x", "m/s", "Measured forward velocity (robot output v_x)"),
+              ("v_y", "m/s", "Measured leftward velocity, the creep across the heading (robot output v_y)")]
     rows = [Variable(n, "Real", "input", "continuous", d, u, 0.0) for n, u, d in inputs]
     deps = tuple(n for n, *_ in inputs) + ("waypoints",)
-    rows += [Variable("v_cmd", "Real", "output", "continuous", "Commanded forward speed", "m/s",
+    rows += [Variable("v_cmd", "Real", "output", "continuous", "Commanded forward speed (< 0: backwards)", "m/s",
                       initial="calculated", depends_on=deps),
              Variable("psi_cmd", "Real", "output", "continuous", "Commanded heading", "rad",
                       initial="calculated", depends_on=deps),
+             Variable("manoeuvre", "Real", "output", "continuous",
+                      "A turn ahead or under way, 0..1: the adhesion controller raises the thrust", "1",
+                      initial="calculated", depends_on=deps),
              Variable("waypoint", "Integer", "output", "discrete", "Waypoint being approached or held (1-based)",
                       initial="calculated", depends_on=deps),
-             Variable("holding", "Boolean", "output", "discrete", "Holding station at the waypoint",
+             Variable("holding", "Boolean", "output", "discrete",
+                      "Holding station at the waypoint (facing up or down, after its turn)",
                       initial="calculated", depends_on=deps),
              Variable("done", "Boolean", "output", "discrete", "The mission is complete (last hold finished)",
                       initial="calculated", depends_on=deps),
@@ -180,9 +190,17 @@ def guide_variables() -> tuple:
                       "Waypoints 'X,Y,hold; X,Y,hold; ...' in m, m, s (FMI 2 has no arrays)",
                       start="1.0,0.0,0; 1.0,-1.0,5; 0.2,-1.0,1")]
     rows += _params(g, [("v_max", "m/s", "Largest commanded speed"),
-                        ("slow_radius", "m", "Distance within which the speed is reduced"),
-                        ("tolerance", "m", "Distance at which a waypoint counts as reached"),
-                        ("turn_first", "rad", "Heading error above which the robot turns before driving")])
+                        ("accel", "m/s2", "Ramp of the speed command"),
+                        ("turn_rate", "rad/s", "Ramp of the heading command (the yaw rate of a turn)"),
+                        ("lookahead", "m", "Cross-track correction atan(e / lookahead)"),
+                        ("k_station", "1/s", "Speed along the line per metre to a stop point"),
+                        ("v_station", "m/s", "Largest speed towards a holding point"),
+                        ("k_cross", "1/s", "Speed back to the line per metre off it"),
+                        ("w_cross", "1", "Weight of the cross-line velocity in the speed command's fit"),
+                        ("tolerance", "m", "Distance from a leg's end at which it counts as driven"),
+                        ("heading_tolerance", "rad", "Heading error at which a hold may start"),
+                        ("anticipation", "m", "Distance before a corner at which manoeuvre rises to 1"),
+                        ("crab_tau", "s", "Time constant of the crab-angle filter")])
     return tuple(rows)
 
 
@@ -191,12 +209,20 @@ def adhesion_variables() -> tuple:
     a = AdhesionController()
     rows = [Variable(f"F_N{i}", "Real", "input", "continuous", f"Measured normal force on wheel {i} ({w})", "N", 12.875)
             for i, w in enumerate(WHEELS, start=1)]
+    rows += [Variable(f"S_f{i}", "Real", "input", "continuous",
+                      f"Measured friction use of wheel {i} ({w}), 0..1 (robot output S_f{i})", "1", 0.0)
+             for i, w in enumerate(WHEELS, start=1)]
+    rows.append(Variable("manoeuvre", "Real", "input", "continuous",
+                         "A turn ahead or under way, 0..1 (guide output manoeuvre)", "1", 0.0))
     rows.append(Variable("F_a", "Real", "output", "continuous", "Thrust (adhesion force) command after the lag", "N",
                          initial="calculated", depends_on=("F_a_start",)))
     rows.append(_message())
-    rows += _params(a, [("margin", "N", "Smallest normal force to keep"),
+    rows += _params(a, [("S_ref", "1", "Friction use to aim at (the largest wheel's)"),
+                        ("margin", "N", "Smallest normal force to keep"),
                         ("F_a_min", "N", "Lower thrust limit"), ("F_a_max", "N", "Upper thrust limit"),
-                        ("tau", "s", "Time constant of the thrust lag")])
+                        ("tau", "s", "Time constant of the thrust lag when raising the thrust"),
+                        ("tau_down", "s", "Time constant of the thrust lag when lowering the thrust"),
+                        ("rate", "N/s", "Rate limit of the thrust")])
     rows.append(Variable("F_a_start", "Real", "parameter", "fixed", "Thrust at the start", "N", a.F_a))
     return tuple(rows)
 
