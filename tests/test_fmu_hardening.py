@@ -196,3 +196,12 @@ def test_d18_the_solvers_work_per_step_is_bounded_and_the_refusal_says_why():
     it.max_steps = 10_000
     it.advance(0.001, (2.0, 2.0, 2.0, 2.0, 51.5))        # and it goes on once the bound allows
     assert it.t == 0.001
+
+
+def test_c17_a_state_got_into_an_existing_one_costs_at_most_its_serialized_size():
+    # pythonfmu 0.7.0 overwrites the state pointer a master passes in for re-use without releasing
+    # the old state, and the slave cannot see that pointer (docs/reliability.md): what the FMU can
+    # do is keep each state small. Measured: 14 KB per call with the states as Python fields,
+    # 6.4 KB as one serialized bytes object (8.6 KB with the former pickled dictionaries).
+    r = run("state_reuse_memory", "20000")
+    assert r["growth_mb"] * 2 ** 20 / r["calls"] < 7.5 * 1024

@@ -110,11 +110,12 @@ class Refusal(Exception):
 class FmuState:
     """What fmi2GetFMUstate hands out and fmi2DeSerializeFMUstate makes: plain fields (see
     state_format.py) of one FMU, or the reason bytes were refused (``refusal``)."""
-    __slots__ = ("identity", "fields", "refusal", "encoded", "owner", "__weakref__")
+    __slots__ = ("identity", "fields", "refusal", "encoded", "owner", "trusted", "__weakref__")
 
     def __init__(self, identity, fields=None, refusal=None, owner=None):
         self.identity, self.fields, self.refusal, self.encoded = identity, fields, refusal, None
         self.owner = owner
+        self.trusted = False            # made by getFMUstate in this process (not read from bytes)
 
 
 class TableSlave(Fmi2Slave):
@@ -430,15 +431,19 @@ class TableSlave(Fmi2Slave):
         fields.update({f"core.{k}": v for k, v in self.get_core_state().items()})
         return fields
 
+    def _check_owner(self, fields) -> None:
+        """Raise StateError unless ``fields`` are a state of this FMU (model, code and GUID)."""
+        identity = state_fields.require(fields, "fmu.identity", str, "text")
+        if identity != self._identity():
+            raise StateError(f"it is a state of {identity}, not of {self._identity()}")
+        guid = state_fields.require(fields, "fmu.guid", str, "text")
+        if guid != self._guid:
+            raise StateError(f"it was saved by an FMU with GUID {guid!r}, this one's is {self._guid!r}")
+
     def _check_fields(self, fields) -> None:
         """Raise StateError unless ``fields`` are a state of this FMU that can be applied."""
         f = state_fields
-        identity = f.require(fields, "fmu.identity", str, "text")
-        if identity != self._identity():
-            raise StateError(f"it is a state of {identity}, not of {self._identity()}")
-        guid = f.require(fields, "fmu.guid", str, "text")
-        if guid != self._guid:
-            raise StateError(f"it was saved by an FMU with GUID {guid!r}, this one's is {self._guid!r}")
+        self._check_owner(fields)
         phase = f.require(fields, "fmu.phase", str, "text")
         if phase not in PHASES:
             raise StateError(f"field fmu.phase = {phase!r}: not an FMI state")
@@ -492,8 +497,17 @@ class TableSlave(Fmi2Slave):
                 setattr(self, v.name, fields[f"var.{v.name}"])
 
     def _get_fmu_state(self):
+        # Kept serialized: one bytes object of about 6 KB. pythonfmu 0.7.0 drops (never frees) the
+        # state a master passes in for re-use (docs/reliability.md), so its size is what leaks.
         try:
-            return FmuState(self._identity(), self._fields(), owner=weakref.ref(self))
+            state = FmuState(self._identity(), owner=weakref.ref(self))
+            state.trusted = True
+            fields = self._fields()
+            try:
+                state.encoded = state_format.encode(fields)
+            except StateError:          # SciPy's solvers: Python objects, kept in this process only
+                state.fields = fields
+            return state
         except BaseException as exc:
             self._failed("getFMUstate", exc)
             return FmuState(self._identity(), refusal=f"getFMUstate had failed: {_reason(exc)}")
@@ -505,10 +519,14 @@ class TableSlave(Fmi2Slave):
                 raise Refusal("not an FMU state of this FMU" + (f" (it is one of {other})" if isinstance(other, str) else ""))
             if state.refusal is not None:
                 raise Refusal(state.refusal)
-            self._check_fields(state.fields)
+            fields = state.fields if state.fields is not None else state_format.decode(state.encoded)
+            if state.trusted:           # this process's own snapshot: only whose it is matters
+                self._check_owner(fields)
+            else:
+                self._check_fields(fields)
             before = self._fields()
             try:
-                self._apply(state.fields)
+                self._apply(fields)
             except BaseException:
                 self._apply(before)
                 raise
@@ -518,8 +536,8 @@ class TableSlave(Fmi2Slave):
     @classmethod
     def _fmu_state_to_bytes(cls, state):
         try:
-            if not isinstance(state, FmuState) or state.fields is None:
-                raise Refusal("not an FMU state of this FMU")
+            if not isinstance(state, FmuState) or state.refusal is not None:
+                raise Refusal("not an FMU state of this FMU" if not isinstance(state, FmuState) else state.refusal)
             if state.encoded is None:
                 state.encoded = state_format.encode(state.fields)
             return state.encoded

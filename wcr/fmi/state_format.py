@@ -65,6 +65,9 @@ def encode(fields: dict) -> bytes:
     return data
 
 
+_STRUCTS: dict = {}
+
+
 class _Reader:
     def __init__(self, data: bytes):
         self.data = data
@@ -79,8 +82,14 @@ class _Reader:
         return piece
 
     def unpack(self, fmt: str, what: str):
-        s = struct.Struct(fmt)
-        return s.unpack(self.take(s.size, what))
+        s = _STRUCTS.get(fmt)
+        if s is None:
+            s = _STRUCTS[fmt] = struct.Struct(fmt)
+        if self.at + s.size > len(self.data):
+            self.take(s.size, what)             # raises: truncated
+        values = s.unpack_from(self.data, self.at)
+        self.at += s.size
+        return values
 
 
 def decode(data) -> dict:
