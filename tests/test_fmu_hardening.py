@@ -205,3 +205,17 @@ def test_c17_a_state_got_into_an_existing_one_costs_at_most_its_serialized_size(
     # 6.4 KB as one serialized bytes object (8.6 KB with the former pickled dictionaries).
     r = run("state_reuse_memory", "20000")
     assert r["growth_mb"] * 2 ** 20 / r["calls"] < 7.5 * 1024
+
+
+def test_random_fmi_call_sequences_never_kill_the_host_and_every_ok_step_matches_a_replay():
+    """The rule-based state machine of fmi_state_machine.py, in a child process: 200 sequences of up
+    to 60 calls in CI (about 20 s), derandomized; WCR_FMI_MACHINE_EXAMPLES sets more (WCR_SLOW=1:
+    2,000)."""
+    import os
+    examples = os.environ.get("WCR_FMI_MACHINE_EXAMPLES", "2000" if os.environ.get("WCR_SLOW") == "1" else "200")
+    robot_fmu()
+    out = subprocess.run([sys.executable, str(SCENARIOS.parent / "fmi_state_machine.py"), examples],
+                         capture_output=True, text=True, timeout=1800, cwd=SCENARIOS.parent.parent)
+    assert out.returncode == 0, f"exit status {out.returncode}: {out.stdout[-3000:]} {out.stderr[-3000:]}"
+    totals = json.loads(out.stdout.strip().splitlines()[-1])
+    assert totals["sequences"] >= int(examples) and totals["ok_steps"] > 100 and totals["refusals"] > 1000

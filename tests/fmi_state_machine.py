@@ -1,0 +1,271 @@
+"""A stateful property test of the robot FMU (hypothesis rule-based state machine), run in a child
+process by test_fmu_hardening.py so that a crash of the host shows as its exit status.
+
+Random FMI call sequences: calls out of order, reset, terminate, values of every type (NaN, inf,
+huge, odd and '%' strings) set on inputs, parameters, outputs and unknown value references,
+wrong-type reads, random step sizes and communication points, FMU states got, set, serialized,
+deserialized, truncated and replaced by random bytes. Properties: the host never dies, no call
+raises (pythonfmu returns OK or, for doStep, OK/Discard; never fmi2Fatal), ``message`` stays short,
+and every OK doStep gives the outputs of a fresh instance that replays only the calls the FMU
+accepted (a refused call changes nothing).
+
+    python tests/fmi_state_machine.py [EXAMPLES]    # default WCR_FMI_MACHINE_EXAMPLES or 200
+"""
+import json
+import math
+import os
+import random
+import sys
+from ctypes import byref, c_uint
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
+                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+from fmpy.logging import addLoggerProxy  # noqa: E402
+from hypothesis import HealthCheck, settings, strategies as st  # noqa: E402
+from hypothesis.stateful import (RuleBasedStateMachine, initialize, invariant, rule,  # noqa: E402
+                                 run_state_machine_as_test)
+
+from fmu_helpers import robot_fmu  # noqa: E402
+
+FMU = str(robot_fmu())
+MD = read_model_description(FMU)
+VR = {v.name: v.valueReference for v in MD.modelVariables}
+UNZIPPED = extract(FMU)
+PUBLISHED = [v.valueReference for v in MD.modelVariables if v.causality == "output" and v.type == "Real"]
+REALS = [v.name for v in MD.modelVariables if v.type == "Real"]
+
+ERRORS = []                                    # log messages with status Error or worse
+
+
+def _log(env, name, status, category, message):
+    if status >= 3:
+        ERRORS.append(message.decode("utf-8", "replace"))
+
+
+CALLBACKS = fmi2CallbackFunctions()            # made once, kept for the life of the process
+CALLBACKS.logger = fmi2CallbackLoggerTYPE(_log)
+CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+addLoggerProxy(byref(CALLBACKS))
+
+
+def instance(name="fuzzed"):
+    fmu = FMU2Slave(guid=MD.guid, unzipDirectory=UNZIPPED, modelIdentifier=MD.coSimulation.modelIdentifier,
+                    instanceName=name)
+    fmu.instantiate(callbacks=CALLBACKS, loggingOn=True)
+    return fmu
+
+
+def accepted(call) -> bool:
+    """Run ``call``; True if the FMU accepted it (OK and nothing logged as an error)."""
+    before = len(ERRORS)
+    try:
+        call()
+    except FMICallException as exc:
+        assert exc.status in (2,), f"status {exc.status} from {call}"      # Discard only, never Fatal
+        return False
+    return len(ERRORS) == before
+
+
+def replay(calls):
+    """A fresh instance after the accepted ``calls``; its published outputs."""
+    fresh = instance("replay")
+    try:
+        for name, args in calls:
+            getattr(fresh, name)(*args)
+        return fresh.getReal(PUBLISHED)
+    finally:
+        fresh.terminate()
+        fresh.freeInstance()
+
+
+floats = st.sampled_from([0.0, 1.0, -1.0, 0.5, 2.0, 51.5, 1e-300, 1e300, -1e300, 5e-324, math.nan,
+                          math.inf, -math.inf, 1e9, 90.0, 0.03338, 1.5707963])
+texts = st.sampled_from(["", "%s%s%s%n%d", "1.0,0.0,0", "ü—✓", "x" * 300, "%%", "\n"])
+steps = st.sampled_from([0.0, 1e-6, 1e-3, 0.01, 0.1, 1.0, -0.1, math.nan, math.inf, 1e-320])
+offsets = st.sampled_from([0.0, 0.0, 0.0, 0.5, -1e-3, 1e-18])
+
+
+class RobotCalls(RuleBasedStateMachine):
+    def __init__(self):
+        super().__init__()
+        self.fmu = instance()
+        self.calls = []                        # the accepted calls, to replay
+        self.time = 0.0
+        self.saved = []                        # serialized states, with the FMU time they hold
+        self.ok_steps = 0
+        self.refusals = 0
+
+    def teardown(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+    def _do(self, name, *args):
+        ok = accepted(lambda: getattr(self.fmu, name)(*args))
+        if ok:
+            self.calls.append((name, args))
+        else:
+            self.refusals += 1
+        return ok
+
+    @rule(start=st.sampled_from([0.0, 1.0, math.nan, math.inf]), tolerance=st.sampled_from([None, 1e-6, 1e-8]))
+    def setup_experiment(self, start, tolerance):
+        if self._do("setupExperiment", tolerance, start):
+            self.time = start
+
+    @initialize(ready=st.sampled_from([True, True, True, False]))
+    def begin(self, ready):
+        """Most sequences start initialised, so that they get far into stepping."""
+        if ready:
+            self.initialize_in_order(0.0)
+
+    @rule(start=st.sampled_from([0.0, 0.0, 2.5]))
+    def initialize_in_order(self, start):
+        """setupExperiment, enterInitializationMode, exitInitializationMode (so that most sequences
+        get to stepping)."""
+        if self._do("setupExperiment", None, start):
+            self.time = start
+        self._do("enterInitializationMode")
+        self._do("exitInitializationMode")
+
+    @rule(really=st.integers(0, 3))
+    def enter_initialization_mode(self, really):
+        if really == 0:
+            self._do("enterInitializationMode")
+
+    @rule(really=st.integers(0, 3))
+    def exit_initialization_mode(self, really):
+        if really == 0:
+            self._do("exitInitializationMode")
+
+    # The calls that end or restart a run are drawn rarely (one time in four), so that sequences
+    # get far into stepping.
+    @rule(really=st.integers(0, 3))
+    def terminate(self, really):
+        if really == 0:
+            self._do("terminate")
+
+    @rule(really=st.integers(0, 3))
+    def reset(self, really):
+        if really == 0 and accepted(self.fmu.reset):
+            self.calls, self.time = [], 0.0
+
+    @rule(name=st.sampled_from(REALS + ["paper_signs", "message"]), value=floats)
+    def set_real(self, name, value):
+        self._do("setReal", [VR[name]], [value])
+
+    @rule(vr=st.sampled_from([VR["paper_signs"], VR["X"], 99999]), value=st.booleans())
+    def set_boolean(self, vr, value):
+        self._do("setBoolean", [vr], [value])
+
+    @rule(vr=st.sampled_from([VR["message"], VR["F_a"], 0xFFFFFFFF]), value=texts)
+    def set_string(self, vr, value):
+        self._do("setString", [vr], [value])
+
+    @rule(vr=st.sampled_from([VR["F_a"], VR["message"], 4242]), value=st.sampled_from([0, -1, 2 ** 31 - 1]))
+    def set_integer(self, vr, value):
+        self._do("setInteger", [vr], [value])
+
+    @rule(which=st.integers(0, 4))
+    def read_with_the_wrong_type(self, which):
+        f = self.fmu
+        call = [lambda: f.getInteger([VR["message"]]), lambda: f.getReal([VR["message"], 99999]),
+                lambda: f.getString([VR["X"]]), lambda: f.getBoolean([VR["F_a"]]),
+                lambda: f.getInteger([VR["F_a"]])][which]
+        accepted(call)          # never raises; a refusal comes back with the next doStep
+
+    @rule(h=steps, offset=offsets)
+    def do_step(self, h, offset):
+        t = self.time + offset
+        if self._do("doStep", t, h):
+            self.time = t + h
+            self.ok_steps += 1
+            got = self.fmu.getReal(PUBLISHED)
+            expected = replay(self.calls)
+            for a, b in zip(got, expected):
+                assert a == b or abs(a - b) <= 1e-5 * (1 + abs(b)), (got, expected, self.calls)
+
+    @rule(h=st.sampled_from([1e-3, 0.01, 0.1, 0.5]), u=st.sampled_from([0.0, 0.5, 1.0, -0.5]))
+    def drive_and_step(self, h, u):
+        """A valid input and step (the common case, so that sequences get far)."""
+        self._do("setReal", [VR[f"u_r{i}"] for i in range(1, 5)], [u] * 4)
+        self.do_step(h, 0.0)
+        self.do_step(h, 0.0)       # the first may return a refusal made outside doStep
+
+    @rule()
+    def save_state(self):
+        try:
+            state = self.fmu.getFMUstate()
+            data = self.fmu.serializeFMUstate(state)
+            self.fmu.freeFMUstate(state)
+        except FMICallException as exc:
+            raise AssertionError(f"getFMUstate/serialize returned status {exc.status}")
+        if data:
+            self.saved.append((bytes(data), self.time, list(self.calls)))
+
+    @rule(data=st.data())
+    def restore_state(self, data):
+        if not self.saved:
+            return
+        blob, t, calls = data.draw(st.sampled_from(self.saved))
+        kind = data.draw(st.sampled_from(["whole", "whole", "truncated", "random", "flipped"]))
+        rng = random.Random(len(blob) + len(self.calls))
+        if kind == "truncated":
+            blob = blob[:rng.randrange(len(blob))]
+        elif kind == "random":
+            blob = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 600)))
+        elif kind == "flipped":
+            i = rng.randrange(len(blob))
+            blob = blob[:i] + bytes([blob[i] ^ (1 << rng.randrange(8))]) + blob[i + 1:]
+        state = self.fmu.deSerializeFMUstate(blob)
+        ok = accepted(lambda: self.fmu.setFMUstate(state))
+        self.fmu.freeFMUstate(state)
+        if ok:
+            # the FMU is now what it was when the state was saved: replay the calls made up to then
+            self.calls, self.time = list(calls), t
+        elif kind == "whole":
+            raise AssertionError(f"an intact state was refused: {ERRORS[-1:]}")
+
+    @rule()
+    def in_memory_round_trip(self):
+        state = self.fmu.getFMUstate()
+        ok = accepted(lambda: self.fmu.setFMUstate(state))
+        self.fmu.freeFMUstate(state)
+        assert ok, ERRORS[-1:]
+
+    @invariant()
+    def message_stays_short(self):
+        if hasattr(self, "fmu"):
+            message = self.fmu.getString([VR["message"]])[0]
+            assert len(message) < 2000, len(message)
+
+
+def main():
+    examples = int(sys.argv[1]) if len(sys.argv) > 1 else int(os.environ.get("WCR_FMI_MACHINE_EXAMPLES", 200))
+    totals = {"ok_steps": 0, "refusals": 0, "sequences": 0}
+
+    class Counted(RobotCalls):
+        def teardown(self):
+            totals["ok_steps"] += self.ok_steps
+            totals["refusals"] += self.refusals
+            totals["sequences"] += 1
+            super().teardown()
+
+    run_state_machine_as_test(Counted, settings=settings(
+        max_examples=examples, stateful_step_count=60, deadline=None, derandomize=True,
+        suppress_health_check=list(HealthCheck), print_blob=False, database=None))
+    import collections
+    import re
+    kinds = collections.Counter(re.sub(r"[0-9][-+0-9.e]*|'.*'", "#", m.split(": ", 1)[-1])[:80] for m in ERRORS)
+    totals["refusal_kinds"] = dict(kinds.most_common(12))
+    print(json.dumps(totals))
+
+
+if __name__ == "__main__":
+    main()
