@@ -91,7 +91,8 @@ def test_description_names_the_version_and_variant_and_declares_a_default_experi
 def test_the_fmu_carries_its_own_privately_named_copy_of_wcr():
     with zipfile.ZipFile(robot_fmu()) as z:
         names = z.namelist()
-        script = z.read("resources/wcr_robot_slave.py").decode()
+        module = z.read("resources/slavemodule.txt").decode().strip()
+        script = z.read(f"resources/{module}.py").decode()
     private = [n.split("/")[1] for n in names if n.startswith("resources/wcr_") and n.endswith("/model.py")]
     assert len(private) == 1 and private[0] != "wcr"
     assert f'CORE = "{private[0]}"' in script

@@ -14,6 +14,7 @@ default solver is the compiled Radau, whose warm restarts keep memory flat. Not 
 from __future__ import annotations
 
 import ctypes
+import os
 import sys
 from pathlib import Path
 
@@ -37,65 +38,101 @@ def balance_loader_namespace_reference(module_name: str) -> None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
 
 
-_pinned_binaries: dict = {}
+def _loaded_binary(resources, model_identifier: str):
+    """A ctypes handle of this FMU's binary as the host loaded it, or None (never loads it:
+    RTLD_NOLOAD). The handle holds one more reference to the library, as dlopen does."""
+    if not resources or not sys.platform.startswith("linux"):
+        return None
+    binary = Path(resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
+    try:
+        return ctypes.CDLL(str(binary), mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+    except OSError:
+        return None
 
 
-def pin_own_binary(resources, model_identifier: str) -> None:
-    """Keep an FMU's binary loaded for the life of the process.
+def _python_host() -> bool:
+    """True if the process is a Python program (its interpreter was not started by an FMU):
+    an interpreter started with Py_Initialize has no command line."""
+    return bool(getattr(sys, "orig_argv", ()))
+
+
+_kept_binaries: dict = {}      # dlopen handle -> [ctypes library, sys.modules size at the last
+                               # exit-handler registration]
+
+
+def release_static_interpreter_reference(resources, model_identifier: str) -> bool:
+    """In a Python host, drop the reference that pythonfmu's library keeps in a static variable.
 
     Symptom: after a master unloads the FMU (fmpy's freeLibrary at the end of simulate_fmu,
-    libcosim), the host segfaults at some later point, typically at the next instances.
-    Cause: pythonfmu 0.7.0's binary starts a worker thread (its PyState) that outlives the
-    library's unloading and then runs unmapped code.
-    Reproduction: ``fmpy.simulate_fmu`` of a pythonfmu FMU, then instantiate another FMU in the
-    same process and step it for a while.
-    Upstream: not reported yet. Holding one more reference to the library prevents the unload;
-    the cost is one mapping per distinct unpacked copy of the FMU. Called by ``TableSlave``.
+    libcosim) the host segfaults at some later point, typically at the next instances; at exit
+    a Python host (the fmpy command line) aborts after all work is done ("corrupted
+    double-linked list", exit status 134, in a few runs of ten).
+    Cause: pythonfmu 0.7.0's library holds its interpreter guard (PyState) in a static
+    ``std::shared_ptr``. Its unload hook (``__attribute__((destructor))``) assigns nullptr to that
+    shared_ptr after the C++ runtime has already destroyed it (static destructors run first, at
+    dlclose and at exit), so the control block is released twice.
+    Reproduction: ``fmpy.simulate_fmu`` of any pythonfmu 0.7.0 FMU, then another instance of a
+    pythonfmu FMU stepped for a while; or ``fmpy simulate`` repeated until the heap layout makes it
+    abort.
+    Upstream: not reported yet. The library exports ``finalizePythonInterpreter`` (the unload
+    hook's body, ``pyState = nullptr``): called here, right after fmi2Instantiate made the guard,
+    the static is empty, so both destructors later find nothing to release; the instance keeps the
+    guard alive while it lives. In a Python host the guard owns nothing (the host's interpreter was
+    running already; its worker thread has ended), so releasing it early changes nothing else. The
+    binary can then be unloaded: repeated runs no longer keep one copy each mapped (issue 13,
+    C15). Returns False outside a Python host, where the guard owns the interpreter (see
+    end_interpreter_before_extensions). Called by ``TableSlave.__init__``.
     """
-    if not resources or not sys.platform.startswith("linux"):
-        return
-    binary = Path(resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
-    key = str(binary.resolve())
-    if key not in _pinned_binaries and binary.exists():
+    if not _python_host():
+        return False
+    library = _loaded_binary(resources, model_identifier)
+    if library is not None:
         try:
-            _pinned_binaries[key] = ctypes.CDLL(key)
-        except OSError:
-            pass
+            library.finalizePythonInterpreter()
+        finally:
+            import _ctypes
+            _ctypes.dlclose(library._handle)
+    return True
 
 
-_exit_guard_installed = False
+def end_interpreter_before_extensions(resources, model_identifier: str) -> None:
+    """In a host that is not Python, end the interpreter at exit before extension modules'
+    C++ static destructors have run; keep the binary loaded for the life of the process.
 
-
-def install_exit_guard() -> None:
-    """End a Python host with its real exit status before pythonfmu's C++ teardown runs.
-
-    Symptom: a Python host (the fmpy command line) aborts after all work is done ("corrupted
-    double-linked list", exit status 134).
-    Cause: pythonfmu 0.7.0's library keeps a static shared_ptr (pyState) that the C++ runtime
-    destroys among the exit handlers; its unload hook then assigns to it again and writes to the
-    freed control block.
-    Reproduction: ``fmpy simulate`` of any pythonfmu 0.7.0 FMU, repeated until the heap layout
-    makes it abort (seen in a few runs of ten).
-    Upstream: not reported yet. Once Python has finalised (the atexit callback registered here runs
-    during that), C stdio is flushed and an on_exit handler ends the process with its status.
-    C hosts never run Python's atexit, so they are not affected. Called once by ``TableSlave``.
+    Symptom: a C host segfaults after all its work is done (exit status 139; 6 runs of 10 on
+    the SciPy solver path, 3 of 3 in the FMU Compliance Checker), or, after it unloaded the FMU,
+    at the next load. The earlier workaround (end the process with ``_exit`` from an
+    ``on_exit`` handler) skipped every other exit handler and C++ static destructor of the host.
+    Cause: pythonfmu 0.7.0 starts the interpreter in a worker thread and finalises it when its
+    static guard is destroyed: at dlclose, or among the C++ static destructors at exit. Those run
+    in the reverse order of their registration, so SciPy's ``_uarray`` (loaded later) has already
+    destroyed its static objects when Py_Finalize tears its module down.
+    Reproduction: a C host that runs the robot FMU with ``WCR_SOLVER=scipy-radau`` (or any FMU
+    that imports scipy.integrate) and returns from main; about one run in two.
+    Upstream: not reported yet. Here the library's own ``finalizePythonInterpreter`` is registered
+    with ``__cxa_atexit`` after the extension modules were loaded (again whenever more modules
+    were imported since), so at exit it runs before their destructors: if no instance is left,
+    the guard is destroyed and Py_Finalize runs while every extension is intact; then the host's
+    own handlers (registered earlier) and every static destructor run as usual. One more
+    reference to the binary keeps a host's dlclose from finalising the interpreter mid-process
+    (it cannot be started again). Called by ``TableSlave`` at instantiation and at the end of
+    initialisation.
     """
-    global _exit_guard_installed
-    if _exit_guard_installed or not sys.platform.startswith("linux"):
+    if _python_host():
         return
-    _exit_guard_installed = True
-    import atexit
-
-    def register_exit():
-        try:
-            libc = ctypes.CDLL(None)
-            libc.fflush(None)
-            handler = ctypes.cast(libc._exit, ctypes.c_void_p)
-            libc.on_exit(handler, None)
-        except (AttributeError, OSError):
-            pass
-
-    atexit.register(register_exit)
+    library = _loaded_binary(resources, model_identifier)
+    if library is None:
+        return
+    kept = _kept_binaries.get(library._handle)
+    if kept is None:
+        kept = _kept_binaries[library._handle] = [library, -1]
+    else:
+        import _ctypes
+        _ctypes.dlclose(library._handle)          # the reference just taken: one is kept already
+    if kept[1] != len(sys.modules):
+        kept[1] = len(sys.modules)
+        libc = ctypes.CDLL(None)
+        libc.__cxa_atexit(ctypes.cast(kept[0].finalizePythonInterpreter, ctypes.c_void_p), None, None)
 
 
 def build_in_child_process(script: Path, dest: Path, project_dir: Path) -> None:
@@ -133,31 +170,69 @@ _callbacks = None
 
 
 def process_wide_callbacks(log):
-    """fmi2CallbackFunctions whose logger is ``log``, made once per process and never freed.
+    """fmi2CallbackFunctions whose logger is ``log``, made once per process and never freed,
+    called directly (not through fmpy's logging proxy).
 
     Symptom: ``fmpy.simulate_fmu(..., logger=f)`` followed by a later run of a pythonfmu FMU in the
-    same process crashes the host.
-    Cause: fmpy keeps one global logger pointer in its logging proxy, and pythonfmu 0.7.0's binary
-    goes on calling the callbacks of an earlier instance after it was freed; callbacks made per run
-    (as simulate_fmu makes them for a custom logger) are called after Python freed them.
+    same process that logs anything crashes the host.
+    Cause: two defects meet. fmpy's logging proxy (``fmpy.logging.addLoggerProxy``, which formats
+    the variadic message) keeps a single global pointer to the last logger registered, so every
+    instance's messages go to the most recent callbacks, whatever the instance was given; and
+    pythonfmu 0.7.0's binary goes on calling the callbacks of an earlier instance after it was
+    freed. Callbacks made per run (as simulate_fmu makes them for a custom logger) are then called
+    after Python freed them.
     Reproduction: ``fmpy.simulate_fmu(fmu, logger=print)`` then ``fmpy.simulate_fmu(fmu)`` with a
-    refused step (something logs).
-    Upstream: not reported yet. Called by ``wcr.fmi.runner`` (its first ``log`` wins).
+    refused step (something logs): segmentation fault.
+    Upstream: not reported yet (fmpy: one proxy logger per callbacks structure would do;
+    pythonfmu: the logger outlives its instance). Called by ``wcr.fmi.runner`` (its first ``log``
+    wins). The callbacks are registered without the proxy, so later ``simulate_fmu(logger=...)``
+    calls cannot redirect them; ``log`` receives the message as the FMU passed it (the
+    project's FMUs log their text verbatim, with every ``%`` doubled, and pass no arguments).
     """
     global _callbacks
     if _callbacks is None:
-        from ctypes import byref
-
         from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
-        from fmpy.logging import addLoggerProxy
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(log)
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(callbacks))
         _callbacks = callbacks
     return _callbacks
+
+
+# --- pythonfmu 0.7.0 and fmpy: resource locations ------------------------------------------
+
+def _uri_safe(folder: str) -> bool:
+    """True if pythonfmu 0.7.0 reads ``folder``'s file URI (as fmpy writes it) back as ``folder``:
+    it undoes only ``%20``."""
+    uri = Path(folder, "resources").absolute().as_uri()
+    return uri.replace("%20", " ")[len("file://"):] == str(Path(folder, "resources").absolute())
+
+
+def uri_safe_temporary_folder(prefix: str) -> str:
+    """A new temporary folder whose path pythonfmu reads correctly from its file URI.
+
+    Symptom: fmi2Instantiate segfaults when the FMU is unpacked under a path with characters
+    that a file URI percent-encodes (``ü + # % = , @``, e.g. ``TMPDIR=/tmp/Düsseldorf``).
+    Cause: fmpy passes ``Path(...).as_uri()`` as fmuResourceLocation (correctly percent-encoded);
+    pythonfmu 0.7.0's fmi2Instantiate undoes only ``%20`` and cuts ``file://``, so it looks for
+    the slave script in a folder that does not exist, and its error path crashes.
+    Reproduction: ``TMPDIR=$(mktemp -d)/ü python -c "import fmpy; fmpy.simulate_fmu('X.fmu')"``
+    for any pythonfmu 0.7.0 FMU.
+    Upstream: not reported yet (a full percent-decoding of the URI fixes it). The project's runners
+    (``wcr.fmi.runner.unpack``: wcr simulate, the co-simulation master, sweeps) unpack into a folder
+    from here: under the system's temporary folder if its path is safe, else under the first safe
+    one of /tmp, /var/tmp and the working directory.
+    """
+    import tempfile
+    for base in (tempfile.gettempdir(), "/tmp", "/var/tmp", "."):
+        if os.path.isdir(base) and os.access(base, os.W_OK) and _uri_safe(os.path.abspath(base)):
+            folder = tempfile.mkdtemp(prefix=prefix, dir=os.path.abspath(base))
+            if _uri_safe(folder):
+                return folder
+    raise OSError("no writable temporary folder whose path pythonfmu can read from a file URI "
+                  "(it decodes only %20): set TMPDIR to a plain ASCII path")
 
 
 # --- SciPy ---------------------------------------------------------------------------------

@@ -57,13 +57,13 @@ class FmuSpec:
 
 FMUS = (
     FmuSpec("WallClimbingRobot", "wcr_robot_slave.py", variables_module.ROBOT_VARIABLES,
-            ("fmi.robot_slave", "fmi.code_cache")),
+            ("fmi.robot_slave", "fmi.code_cache", "fmi.host_env")),
     FmuSpec("MotionController", "wcr_motion_slave.py", variables_module.MOTION_VARIABLES,
-            ("fmi.controller_slaves",), 90.0),
+            ("fmi.controller_slaves", "fmi.host_env"), 90.0),
     FmuSpec("WaypointGuide", "wcr_guide_slave.py", variables_module.GUIDE_VARIABLES,
-            ("fmi.controller_slaves",), 90.0),
+            ("fmi.controller_slaves", "fmi.host_env"), 90.0),
     FmuSpec("AdhesionController", "wcr_adhesion_slave.py", variables_module.ADHESION_VARIABLES,
-            ("fmi.controller_slaves",), 90.0),
+            ("fmi.controller_slaves", "fmi.host_env"), 90.0),
 )
 #: Built by the benchmarks, not shipped: the robot's interface with no physics.
 NULL_FMU = FmuSpec("WallClimbingRobotNull", "wcr_null_slave.py", variables_module.ROBOT_VARIABLES,
@@ -138,13 +138,33 @@ def private_package_name(spec: FmuSpec = FMUS[0]) -> str:
                         spec.model_name)
 
 
+def script_module_name(spec: FmuSpec, script_text: str) -> str:
+    """The module name of an FMU's slave script: its private package's name, ``_slave`` and a
+    digest of the script, so two different builds of one FMU (other wcr code, or only another
+    script) never share a script module in one process: pythonfmu imports the script by this
+    name, and Python keeps the first module of a name (issue 13, C14)."""
+    import hashlib
+    return f"{private_package_name(spec)}_slave_{hashlib.sha256(script_text.encode()).hexdigest()[:8]}"
+
+
+def staged_script_text(spec: FmuSpec, source_dir: Path = PROJECT_DIR / "fmu_src") -> str:
+    """The slave script as the FMU carries it: CORE names the private package."""
+    script = (Path(source_dir) / spec.script).read_text()
+    if 'CORE = "wcr"' not in script:
+        raise RuntimeError(f"{spec.script} must contain the line CORE = \"wcr\"")
+    return script.replace('CORE = "wcr"', f'CORE = "{private_package_name(spec)}"')
+
+
 def is_current(fmu: Path) -> bool:
     """True if ``fmu`` exists and carries the wcr code of this source tree."""
     if not Path(fmu).exists():
         return False
     try:
         with zipfile.ZipFile(fmu) as z:
-            return f"resources/{private_package_name(_spec_named(Path(fmu).stem))}/__init__.py" in z.namelist()
+            spec = _spec_named(Path(fmu).stem)
+            names = z.namelist()
+            return (f"resources/{private_package_name(spec)}/__init__.py" in names and
+                    f"resources/{script_module_name(spec, staged_script_text(spec))}.py" in names)
     except (zipfile.BadZipFile, KeyError):
         return False
 
@@ -156,10 +176,9 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path
     private = private_package_name(spec)
     with tempfile.TemporaryDirectory(prefix="wcr_fmu_") as tmp:
         staging = Path(tmp)
-        script = (source_dir / spec.script).read_text()
-        if 'CORE = "wcr"' not in script:
-            raise RuntimeError(f"{spec.script} must contain the line CORE = \"wcr\"")
-        (staging / spec.script).write_text(script.replace('CORE = "wcr"', f'CORE = "{private}"'))
+        script = staged_script_text(spec, source_dir)
+        staged_script = staging / f"{script_module_name(spec, script)}.py"
+        staged_script.write_text(script)
         (staging / private).mkdir()
         for path in module_closure(spec.modules):
             target = staging / private / path.relative_to(PACKAGE_DIR)
@@ -167,13 +186,13 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path
             shutil.copy2(path, target)
         compiled = compile_model(staging / private)
         if compiled:
-            script = (staging / spec.script).read_text()
             if "\nCOMPILED = {}\n" not in script:
                 raise RuntimeError(f"{spec.script} must contain the line COMPILED = {{}}")
-            (staging / spec.script).write_text(script.replace("\nCOMPILED = {}\n", f"\nCOMPILED = {compiled!r}\n"))
+            staged_script.write_text(script.replace("\nCOMPILED = {}\n", f"\nCOMPILED = {compiled!r}\n"))
         fmu = dest_dir / f"{spec.model_name}.fmu"
-        stack_defects.build_in_child_process(staging / spec.script, fmu, staging / private)
+        stack_defects.build_in_child_process(staged_script, fmu, staging / private)
     complete_model_description(fmu, spec)
+    make_self_loading(fmu, spec, source_dir)
     return fmu
 
 
@@ -302,6 +321,58 @@ def carries_compiled_model(fmu: Path) -> bool:
     from ..solver import radau
     with zipfile.ZipFile(fmu) as z:
         return any(f"/solver/{radau.EXTENSION}." in name for name in z.namelist())
+
+
+HOME_LIBRARY = "libwcr_python_home.so"
+
+
+def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path = PROJECT_DIR / "fmu_src") -> None:
+    """Let ``fmu`` bring up the Python that built it in a host that is not Python (issue 14):
+
+    * resources/wcr_python.json records that Python (version, home, libpython, site-packages) and
+      resources/requirements.txt the versions of the packages the model was built and tested
+      with (``pythonfmu deploy -f <fmu>`` installs them);
+    * the binary declares libpython as a dependency, found through an rpath to its folder;
+    * a tiny library (fmu_src/python_home.c, compiled here, next to the binary) sets the
+      interpreter's home before pythonfmu starts it (only where Python is not running yet).
+
+    The slave script does the rest (host_env.adopt_building_python). patchelf comes from PyPI;
+    without it, a C compiler or a shared libpython the FMU is left as pythonfmu made it (hosts
+    then need the settings of ``wcr host-env``), with a warning."""
+    import json
+    import subprocess
+    import sys
+    import warnings
+    from . import host_env
+
+    with zipfile.ZipFile(fmu) as z:
+        members = {name: z.read(name) for name in z.namelist()}
+    members[f"resources/{host_env.REQUIREMENTS}"] = ("\n".join(host_env.requirement_lines()) + "\n").encode()
+    binary_name = f"binaries/linux64/{spec.model_name}.so"
+    try:
+        record = host_env.building_python()
+        patchelf = shutil.which("patchelf") or shutil.which("patchelf", path=str(Path(sys.executable).parent))
+        compiler = shutil.which("cc") or shutil.which("gcc")
+        if binary_name not in members or not patchelf or not compiler:
+            raise RuntimeError("patchelf or a C compiler is missing")
+        members[f"resources/{host_env.RECORD}"] = (json.dumps(record, indent=2) + "\n").encode()
+        with tempfile.TemporaryDirectory(prefix="wcr_elf_") as tmp:
+            binary, home_library = Path(tmp) / "model.so", Path(tmp) / HOME_LIBRARY
+            binary.write_bytes(members[binary_name])
+            subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-o", str(home_library),
+                            f"-DWCR_BUILT_HOME={json.dumps(record['home'])}",
+                            str(Path(source_dir) / "python_home.c")], check=True, capture_output=True)
+            libdir = str(Path(record["libpython"]).parent)
+            subprocess.run([patchelf, "--add-needed", Path(record["libpython"]).name,
+                            "--add-needed", HOME_LIBRARY, "--set-rpath", f"$ORIGIN:{libdir}",
+                            str(binary)], check=True, capture_output=True)
+            members[binary_name] = binary.read_bytes()
+            members[f"binaries/linux64/{HOME_LIBRARY}"] = home_library.read_bytes()
+    except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
+        warnings.warn(f"{fmu.name} will need `wcr host-env` settings in hosts that are not Python: {exc}")
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
+        for name, data in members.items():
+            z.writestr(name, data)
 
 
 def compile_ahead(fmu: Path) -> float:

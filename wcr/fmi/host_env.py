@@ -1,36 +1,177 @@
-"""What a non-Python FMI host (a C or C++ master) needs so the FMU's embedded interpreter starts.
+"""The Python an FMU runs on: recorded when it is built, brought up by itself in a host that is
+not Python, and checked before the model is imported.
 
-pythonfmu's binary does not link libpython: a Python host has it loaded already, a C host must
-preload it, and the interpreter must find the standard library and numpy/scipy.
+pythonfmu 0.7.0's binary does not link libpython: a Python host has it loaded already, a C or C++
+host does not. The build (build.py, make_self_loading) therefore records the building Python in
+the FMU (``resources/wcr_python.json``), makes the binary declare libpython with an rpath, and
+adds a tiny library whose constructor sets the interpreter's home before pythonfmu starts it
+(fmu_src/python_home.c). The slave script then calls :func:`adopt_building_python` and
+:func:`require` before it imports anything else. A Python host is left exactly as it is.
+
+This module uses the standard library only (and imports nothing but os and sys at import time):
+the slave script loads it by path, before any extension module can be loaded.
 """
 from __future__ import annotations
 
 import os
 import sys
-import sysconfig
-from pathlib import Path
+
+RECORD = "wcr_python.json"          # in the FMU's resources
+REQUIREMENTS = "requirements.txt"   # in the FMU's resources, for `pythonfmu deploy`
+#: Set to the home (sys.prefix) of another interpreter of the same version to run the FMU on it
+#: in a host that is not Python (another machine); PYTHONHOME, if set, is honoured as well.
+HOME_VARIABLE = "WCR_PYTHONHOME"
+
+#: Imported at instantiation: what the model needs (module -> the package that provides it).
+NEEDED = {"numpy": "numpy", "scipy.integrate": "scipy"}
+#: Optional: without it the model runs on SciPy's Radau (slower), and says so.
+OPTIONAL = {"numba": "numba"}
 
 
-def libpython() -> Path:
-    libdir = Path(sysconfig.get_config_var("LIBDIR") or "")
-    names = [sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")]
-    for name in names:
-        if name and (libdir / name).exists() and not name.endswith(".a"):
-            return libdir / name
+# --- at build time -----------------------------------------------------------------------------
+
+def libpython() -> str:
+    """The shared libpython of this interpreter."""
+    import sysconfig
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    for name in (sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")):
+        if name and not name.endswith(".a") and os.path.exists(os.path.join(libdir, name)):
+            return os.path.join(libdir, name)
     raise FileNotFoundError(
         f"no shared libpython next to {sys.executable}: this interpreter was built without "
-        "--enable-shared, so a C host cannot load it; use a Python built with a shared library")
+        "--enable-shared, so a C host cannot load it; use a Python built with a shared library "
+        "(Debian: apt-get install libpython3.X; pyenv: PYTHON_CONFIGURE_OPTS=--enable-shared)")
 
 
-def host_environment() -> dict:
+def site_packages() -> list:
+    """The folders of installed packages of this environment (a venv's included)."""
+    import sysconfig
     paths = []
     for key in ("purelib", "platlib"):
         p = sysconfig.get_paths()[key]
         if p not in paths:
             paths.append(p)
-    return {"LD_PRELOAD": str(libpython()), "PYTHONHOME": sys.base_prefix,
-            "PYTHONPATH": os.pathsep.join(paths)}
+    return paths
+
+
+def building_python() -> dict:
+    """What an FMU records about the Python that built it (resources/wcr_python.json)."""
+    return {"version": "%d.%d.%d" % sys.version_info[:3], "executable": sys.executable,
+            "home": sys.base_prefix, "libpython": libpython(), "site_packages": site_packages()}
+
+
+def requirement_lines() -> list:
+    """``name==version`` of every package the model needs (and of the optional ones installed),
+    as installed in this environment: the versions an FMU is built and tested with."""
+    from importlib import metadata
+    lines = []
+    for package in (*NEEDED.values(), *OPTIONAL.values()):
+        try:
+            lines.append(f"{package}=={metadata.version(package)}")
+        except metadata.PackageNotFoundError:
+            if package not in OPTIONAL.values():
+                raise
+    return lines
+
+
+def host_environment() -> dict:
+    """The settings that make any C host run this interpreter without the FMU's own bring-up."""
+    return {"LD_PRELOAD": libpython(), "PYTHONHOME": sys.base_prefix,
+            "PYTHONPATH": os.pathsep.join(site_packages())}
 
 
 def shell_lines() -> str:
     return "\n".join(f"export {k}={v}" for k, v in host_environment().items())
+
+
+# --- in the FMU, before the model is imported --------------------------------------------------
+
+def python_host() -> bool:
+    """True if the process is a Python program. An interpreter that pythonfmu's binary started
+    (Py_Initialize in a C host) has no command line."""
+    return bool(getattr(sys, "orig_argv", ()))
+
+
+def _loaded_libpython() -> str | None:
+    with open("/proc/self/maps") as maps:
+        for line in maps:
+            path = line.rstrip("\n").split(" ")[-1]
+            if os.path.basename(path).startswith("libpython"):
+                return path
+    return None
+
+
+def promote_libpython() -> None:
+    """Make the loaded libpython's symbols global, so that extension modules (which do not link
+    libpython) can be loaded: in a C host it came in as a dependency of the FMU's binary, which
+    the host loaded with RTLD_LOCAL. ctypes is an extension module itself, so the import
+    system's own loader opens libpython once more with RTLD_GLOBAL (it then finds no module
+    init function in it, which is expected)."""
+    path = _loaded_libpython()
+    if path is None:
+        return
+    from importlib.machinery import ExtensionFileLoader
+    from importlib.util import spec_from_file_location
+    flags = sys.getdlopenflags()
+    sys.setdlopenflags(os.RTLD_GLOBAL | os.RTLD_NOW)
+    try:
+        loader = ExtensionFileLoader("_wcr_libpython", path)
+        loader.create_module(spec_from_file_location("_wcr_libpython", path, loader=loader))
+    except ImportError:
+        pass                               # "does not define module export function": expected
+    finally:
+        sys.setdlopenflags(flags)
+
+
+def adopt_building_python(resources) -> None:
+    """In a host that is not Python: libpython's symbols made global, and the building
+    environment's site-packages put on sys.path if this is the interpreter that built the FMU.
+    Nothing in a Python host."""
+    if python_host() or not sys.platform.startswith("linux"):
+        return
+    promote_libpython()
+    import json
+    try:
+        with open(os.path.join(resources, RECORD)) as f:
+            record = json.load(f)
+    except (OSError, ValueError):
+        return
+    if os.path.realpath(sys.base_prefix) == os.path.realpath(record.get("home", "")):
+        for path in record.get("site_packages", []):
+            if path not in sys.path and os.path.isdir(path):
+                sys.path.append(path)
+
+
+def require(model_name: str, resources) -> list:
+    """Import what the model needs; raise ImportError naming what is missing and how to install
+    it (fmi2Instantiate then returns NULL). Returns the notes about missing optional packages."""
+    import importlib
+    import importlib.util
+    missing, notes = [], []
+    for module, package in NEEDED.items():
+        try:
+            # numpy is imported with the model anyway; SciPy only where its solvers run, so
+            # in a Python host it is only looked for. In a host that is not Python it is
+            # imported now, so that its extensions are loaded before the FMU registers its exit
+            # handler (stack_defects.end_interpreter_before_extensions).
+            if module == "numpy" or not python_host():
+                importlib.import_module(module)
+            elif importlib.util.find_spec(module.split(".")[0]) is None:
+                raise ModuleNotFoundError(f"No module named {module.split('.')[0]!r}")
+        except Exception as exc:               # ImportError, or a broken install
+            missing.append(f"{package} is missing ({exc})")
+    for module, package in OPTIONAL.items():  # only looked for: imported when first used
+        if importlib.util.find_spec(module) is None:
+            notes.append(f"{package} is not installed: the model runs on SciPy's Radau, several "
+                         f"times slower (python -m pip install {package} to compile it)")
+    if missing:
+        requirements = os.path.join(resources, REQUIREMENTS)
+        text = (f"{model_name} cannot start: {'; '.join(missing)} in the Python at "
+                f"{sys.prefix} (Python {sys.version.split()[0]}). Install what the FMU was built "
+                f"with: pythonfmu deploy -f {model_name}.fmu, or python -m pip install -r "
+                f"{requirements}")
+        # pythonfmu forwards this message only when the master turned logging on: say it on
+        # stderr too, the one channel left.
+        print(text, file=sys.stderr, flush=True)
+        raise ImportError(text)
+    return notes

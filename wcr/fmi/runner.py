@@ -64,8 +64,11 @@ _unpacked: dict = {}          # FMU file -> (modification time, unpacked folder,
 
 
 def _log(component, instance_name, status, category, message):
+    # called directly, not through fmpy's proxy: the text is the format string the FMU passed,
+    # with each % doubled (stack_defects.process_wide_callbacks)
     if status >= 3:  # fmi2Error, fmi2Fatal
-        _messages.append(message.decode(errors="replace") if isinstance(message, bytes) else str(message))
+        text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
+        _messages.append(text.replace("%%", "%"))
 
 
 def logging_callbacks():
@@ -76,7 +79,8 @@ def logging_callbacks():
 
 def unpack(fmu: Path):
     """(folder, model description) of an FMU, unpacked once per file version and reused, so
-    repeated runs load one copy of its binary."""
+    repeated runs load one copy of its binary; the folder's path is one pythonfmu can read from
+    its file URI (stack_defects.uri_safe_temporary_folder)."""
     import atexit
     import shutil
 
@@ -86,7 +90,7 @@ def unpack(fmu: Path):
     mtime = Path(fmu).stat().st_mtime_ns
     cached = _unpacked.get(key)
     if cached is None or cached[0] != mtime:
-        folder = extract(key)
+        folder = extract(key, stack_defects.uri_safe_temporary_folder("wcr_fmu_"))
         atexit.register(shutil.rmtree, folder, True)
         cached = _unpacked[key] = (mtime, folder, read_model_description(key))
     return cached[1], cached[2]

@@ -130,10 +130,10 @@ class TableSlave(Fmi2Slave):
         stack_defects.balance_loader_namespace_reference(cls.__module__)
 
     def __init__(self, **kwargs):
-        stack_defects.install_exit_guard()
         super().__init__(**kwargs)
         self.instance_name = _utf8(str(self.instance_name))
-        stack_defects.pin_own_binary(self.resources, self.modelName)
+        if not stack_defects.release_static_interpreter_reference(self.resources, self.modelName):
+            stack_defects.end_interpreter_before_extensions(self.resources, self.modelName)
         self._names = {}
         self._kinds = {}
         self._fixed = set()
@@ -232,6 +232,7 @@ class TableSlave(Fmi2Slave):
                 self._refuse(self._error)
                 return
             self._phase = STEPPING
+            stack_defects.end_interpreter_before_extensions(self.resources, self.modelName)
         except BaseException as exc:
             self._failed("exitInitializationMode", exc)
 

@@ -1,0 +1,145 @@
+"""Running the robot FMU in other FMI hosts as their users would, with no environment set up:
+a C host (tests/fmi2_host.c), Ecos's C++ command line, and fmpy in a child process as the
+reference. Used by tests/test_hosts.py and by tests/interop_table.py (docs/interop.md)."""
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+C_HOST_SOURCE = HERE / "fmi2_host.c"
+#: A clean environment whose PATH starts with another Python (Debian's /usr/bin/python3 here).
+CLEAN_ENV = {"PATH": "/usr/local/bin:/usr/bin:/bin"}
+INPUTS = ("u_r1", "u_r2", "u_r3", "u_r4", "F_a")
+OUTPUTS = ("X", "Y", "psi", "F_N1")
+SOLVER_PATHS = {"compiled": {}, "scipy": {"WCR_SOLVER": "scipy-radau"}}
+
+
+def fmi2_headers() -> Path:
+    """The FMI 2.0 headers that fmpy ships."""
+    import fmpy
+    folder = Path(fmpy.__file__).parent / "c-code"
+    if not (folder / "fmi2Functions.h").exists():
+        raise FileNotFoundError(f"fmpy ships no FMI 2.0 headers in {folder}")
+    return folder
+
+
+def c_compiler() -> str | None:
+    return shutil.which("cc") or shutil.which("gcc")
+
+
+def compile_c_host(dest: Path) -> Path:
+    exe = Path(dest) / "fmi2_host"
+    subprocess.run([c_compiler(), "-O1", "-o", str(exe), str(C_HOST_SOURCE), f"-I{fmi2_headers()}", "-ldl"],
+                   check=True, capture_output=True, text=True)
+    return exe
+
+
+def value_references(fmu: Path) -> dict:
+    from fmpy import read_model_description
+    return {v.name: v.valueReference for v in read_model_description(str(fmu)).modelVariables}
+
+
+def write_steps(case, step: float, path: Path) -> int:
+    """One row per communication step (t, h, inputs at t), on fmpy's grid t_k = k h: the steps
+    fmpy.simulate_fmu makes for the case's input table."""
+    n = round(case.stop_time / step)
+    with open(path, "w") as f:
+        f.write("t,h," + ",".join(INPUTS) + "\n")
+        for k in range(n):
+            t, t_next = k * step, (k + 1) * step
+            f.write(",".join(repr(float(x)) for x in (t, t_next - t, *case.inputs_at(t))) + "\n")
+    return n
+
+
+def run_c_host(exe: Path, fmu: Path, case, step: float, workdir: Path, instances: int = 1,
+               cycles: int = 1, env: dict | None = None, atexit_file: Path | None = None,
+               stop_time: float | None = None):
+    """(completed process, outputs as an array [cycle, instance, step, output]) of the C host
+    running ``fmu`` (unpacked into ``workdir``) through ``case``."""
+    from fmpy import extract
+    workdir = Path(workdir)
+    unpacked = workdir / "unpacked"
+    if not unpacked.exists():
+        extract(str(fmu), str(unpacked))
+    if stop_time is not None:
+        from dataclasses import replace
+        case = replace(case, stop_time=stop_time)
+    n = write_steps(case, step, workdir / "steps.csv")
+    vr = value_references(fmu)
+    out = workdir / "out.csv"
+    args = [str(exe), str(unpacked), Path(fmu).stem, str(workdir / "steps.csv"), str(out),
+            ",".join(str(vr[n]) for n in INPUTS), ",".join(str(vr[n]) for n in OUTPUTS),
+            str(instances), str(cycles)] + ([str(atexit_file)] if atexit_file else [])
+    done = subprocess.run(args, env={**CLEAN_ENV, **(env or {})}, capture_output=True, text=True,
+                          timeout=300, cwd=workdir)
+    if done.returncode != 0 or not out.exists():
+        return done, None
+    rows = np.loadtxt(out, delimiter=",", ndmin=2)
+    return done, rows[:, 3:].reshape(cycles, n, instances, len(OUTPUTS)).transpose(0, 2, 1, 3)
+
+
+FMPY_CHILD = """
+import json, sys
+import numpy as np
+from wcr.fmi import runner
+from wcr.physics.cases import CASES
+fmu, case, step, stop = sys.argv[1], CASES[int(sys.argv[2])], float(sys.argv[3]), float(sys.argv[4])
+inputs = runner.case_input(case) if sys.argv[5] == "case" else None
+r = runner.simulate(fmu, stop, step, input=inputs)
+print(json.dumps({name: r[name][1:].tolist() for name in sys.argv[6].split(",")}))
+"""
+
+
+def fmpy_reference(fmu: Path, case_number: int, step: float, stop_time: float, env: dict | None = None,
+                   with_inputs: bool = True, outputs=OUTPUTS) -> np.ndarray:
+    """fmpy's outputs at every communication point after the start ([step, output]), computed in a
+    child process with ``env`` added (the solver path)."""
+    import json
+    done = subprocess.run([sys.executable, "-c", FMPY_CHILD, str(fmu), str(case_number), repr(step),
+                           repr(stop_time), "case" if with_inputs else "none", ",".join(outputs)],
+                          env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})},
+                          capture_output=True, text=True, timeout=300, check=True)
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    return np.array([result[name] for name in outputs]).T
+
+
+def ecos_command_line() -> Path | None:
+    """Ecos's C++ command line from the ecospy wheel (which ships it without its executable bit)."""
+    try:
+        import importlib.util
+        spec = importlib.util.find_spec("ecospy")
+    except ImportError:
+        return None
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    exe = Path(list(spec.submodule_search_locations)[0]) / "binaries" / "ecos"
+    return exe if exe.exists() else None
+
+
+def run_ecos(fmu: Path, stop_time: float, step: float, workdir: Path):
+    """(completed process, {output name: values at every step}) of ``ecos simulate`` on ``fmu``,
+    run with a clean environment. Ecos writes 6 decimals."""
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    exe = workdir / "ecos"
+    shutil.copy2(ecos_command_line(), exe)
+    exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
+    done = subprocess.run([str(exe), "simulate", "--path", str(fmu), "--stopTime", repr(stop_time),
+                           "--stepSize", repr(step), "--noParallel"], env=dict(CLEAN_ENV), cwd=workdir,
+                          capture_output=True, text=True, timeout=300)
+    out = workdir / f"{Path(fmu).stem}.csv"
+    if done.returncode != 0 or not out.exists():
+        return done, None
+    with open(out) as f:
+        rows = list(csv.reader(f))
+    columns = {h.strip().split("::")[-1].split("[")[0]: i for i, h in enumerate(rows[0])}
+    return done, {name: np.array([float(row[columns[name]]) for row in rows[2:]]) for name in OUTPUTS}

@@ -1,0 +1,79 @@
+"""The robot FMU in hosts that are not Python, with no environment set up (issue 14): a C host
+compiled here against fmpy's FMI 2.0 headers, and Ecos's C++ command line. Results are compared
+with fmpy's; every host runs in a child process whose exit status is checked."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from wcr.physics.cases import CASES
+
+import host_runs
+from fmu_helpers import robot_fmu
+
+needs_cc = pytest.mark.skipif(host_runs.c_compiler() is None, reason="no C compiler (cc or gcc) on PATH")
+
+
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory):
+    if host_runs.c_compiler() is None:
+        pytest.skip("no C compiler (cc or gcc) on PATH")
+    return host_runs.compile_c_host(tmp_path_factory.mktemp("c_host"))
+
+
+@needs_cc
+@pytest.mark.parametrize("path", sorted(host_runs.SOLVER_PATHS))
+def test_a_c_host_with_no_environment_runs_case1_as_fmpy_does(c_host, tmp_path, path):
+    env = host_runs.SOLVER_PATHS[path]
+    atexit_file = tmp_path / "host_atexit.txt"
+    done, outputs = host_runs.run_c_host(c_host, robot_fmu(), CASES[1], 0.01, tmp_path, instances=2,
+                                         cycles=3, env=env, atexit_file=atexit_file)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert atexit_file.exists()                       # the host's own exit handler ran
+    reference = host_runs.fmpy_reference(robot_fmu(), 1, 0.01, 20.0, env=env)
+    # two instances side by side, three load/unload cycles: all equal to fmpy's run
+    assert outputs.shape == (3, 2, 2000, len(host_runs.OUTPUTS))
+    assert np.max(np.abs(outputs - reference)) < 1e-9
+    assert outputs[0, 0, -1, 0] == pytest.approx(-1.443111914, abs=1e-9)     # X(20 s), Case 1
+
+
+@needs_cc
+def test_a_c_host_ends_cleanly_and_runs_its_own_exit_handlers_on_the_scipy_path(c_host, tmp_path):
+    # Was: exit status 139 in about half the runs (Python finalised after SciPy's _uarray was
+    # torn down), and the on_exit -> _exit workaround skipped the host's atexit handlers.
+    for run in range(10):
+        atexit_file = tmp_path / f"atexit{run}.txt"
+        done, outputs = host_runs.run_c_host(c_host, robot_fmu(), CASES[1], 0.01, tmp_path / f"run{run}",
+                                             env={"WCR_SOLVER": "scipy-radau"}, atexit_file=atexit_file,
+                                             stop_time=0.05)
+        assert done.returncode == 0 and atexit_file.exists(), (run, done.returncode, done.stderr[-2000:])
+
+
+PYTHON_HOST = """
+import atexit, sys
+atexit_file = sys.argv[2]
+atexit.register(lambda: open(atexit_file, "w").write("the host's atexit handler ran"))
+from fmpy.cli import main
+sys.argv = ["fmpy", "simulate", sys.argv[1], "--stop-time", "0.05", "--output-file", sys.argv[3]]
+main()
+"""
+
+
+def test_the_fmpy_command_line_exits_with_status_0_and_runs_its_atexit_handlers(tmp_path):
+    for run in range(10):
+        atexit_file = tmp_path / f"atexit{run}.txt"
+        done = subprocess.run([sys.executable, "-c", PYTHON_HOST, str(robot_fmu()), str(atexit_file),
+                               str(tmp_path / "out.csv")], capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0 and atexit_file.exists(), (run, done.returncode, done.stderr[-2000:])
+
+
+@pytest.mark.skipif(host_runs.ecos_command_line() is None, reason="ecospy is not installed")
+def test_ecos_command_line_with_no_environment_gives_fmpys_result(tmp_path):
+    done, ecos = host_runs.run_ecos(robot_fmu(), 5.0, 0.01, tmp_path)
+    assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+    reference = host_runs.fmpy_reference(robot_fmu(), 1, 0.01, 5.0, with_inputs=False)
+    for j, name in enumerate(host_runs.OUTPUTS):
+        # Ecos writes its CSV with 6 decimals
+        assert np.max(np.abs(ecos[name] - reference[:, j])) <= 5.1e-7, name
+    assert abs(ecos["X"][-1]) > 0.01                  # it moved (slides down with no torque)
