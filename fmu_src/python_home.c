@@ -8,9 +8,11 @@
 
    The home is, in this order: PYTHONHOME if set (Python reads it itself: nothing is done here),
    WCR_PYTHONHOME (another interpreter of the same version, e.g. on another machine), the home of
-   the Python that built the FMU (WCR_BUILT_HOME, compiled in). In a Python host (the interpreter
-   is running already) nothing is done. */
+   the Python that built the FMU (WCR_BUILT_HOME, compiled in) if its standard library is still
+   there (WCR_BUILT_STDLIB_OS, its os.py). In a Python host (the interpreter is running already)
+   nothing is done. */
 #include <stdlib.h>
+#include <unistd.h>
 #include <wchar.h>
 
 extern int Py_IsInitialized(void);
@@ -20,7 +22,10 @@ extern wchar_t *Py_DecodeLocale(const char *arg, size_t *size);
 __attribute__((constructor)) static void wcr_set_python_home(void) {
     if (Py_IsInitialized() || getenv("PYTHONHOME")) return;
     const char *home = getenv("WCR_PYTHONHOME");
-    if (!home || !*home) home = WCR_BUILT_HOME;
+    if (!home || !*home) {
+        if (access(WCR_BUILT_STDLIB_OS, R_OK) != 0) return;   /* another machine: Python's own search */
+        home = WCR_BUILT_HOME;
+    }
     wchar_t *wide = Py_DecodeLocale(home, NULL);   /* kept: Python reads it at Py_Initialize */
     if (wide) Py_SetPythonHome(wide);
 }

@@ -94,7 +94,7 @@ from wcr.fmi import runner
 from wcr.physics.cases import CASES
 fmu, case, step, stop = sys.argv[1], CASES[int(sys.argv[2])], float(sys.argv[3]), float(sys.argv[4])
 inputs = runner.case_input(case) if sys.argv[5] == "case" else None
-r = runner.simulate(fmu, stop, step, input=inputs)
+r = runner.simulate_fmu(fmu, stop, step, input=inputs)
 print(json.dumps({name: r[name][1:].tolist() for name in sys.argv[6].split(",")}))
 """
 
@@ -143,3 +143,37 @@ def run_ecos(fmu: Path, stop_time: float, step: float, workdir: Path):
         rows = list(csv.reader(f))
     columns = {h.strip().split("::")[-1].split("[")[0]: i for i, h in enumerate(rows[0])}
     return done, {name: np.array([float(row[columns[name]]) for row in rows[2:]]) for name in OUTPUTS}
+
+
+ECOS_IN_PROCESS_CHILD = """
+import json, sys
+from ecospy import EcosSimulation, EcosSimulationStructure
+from wcr.physics.cases import CASES
+fmu, case, step, stop = sys.argv[1], CASES[int(sys.argv[2])], float(sys.argv[3]), float(sys.argv[4])
+inputs, outputs = sys.argv[5].split(","), sys.argv[6].split(",")
+rows = []
+with EcosSimulationStructure() as structure:
+    structure.add_model("robot", fmu)
+    with EcosSimulation(structure=structure, step_size=step) as sim:
+        sim.init()
+        for k in range(round(stop / step)):
+            for name, value in zip(inputs, case.inputs_at(k * step)):
+                sim.set_real(f"robot::{name}", value)
+            sim.step()
+            rows.append([sim.get_real(f"robot::{name}") for name in outputs])
+        sim.terminate()
+print(json.dumps(rows))
+"""
+
+
+def run_ecos_in_process(fmu: Path, case_number: int, step: float, stop_time: float):
+    """(completed process, outputs [step, output]) of the FMU run by Ecos's library (ecospy) in a
+    Python child process, the inputs set before every step as fmpy sets them."""
+    import json
+    done = subprocess.run([sys.executable, "-c", ECOS_IN_PROCESS_CHILD, str(fmu), str(case_number), repr(step),
+                           repr(stop_time), ",".join(INPUTS), ",".join(OUTPUTS)],
+                          env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True,
+                          timeout=300)
+    if done.returncode != 0:
+        return done, None
+    return done, np.array(json.loads(done.stdout.strip().splitlines()[-1]))

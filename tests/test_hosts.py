@@ -3,6 +3,7 @@ compiled here against fmpy's FMI 2.0 headers, and Ecos's C++ command line. Resul
 with fmpy's; every host runs in a child process whose exit status is checked."""
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -77,3 +78,22 @@ def test_ecos_command_line_with_no_environment_gives_fmpys_result(tmp_path):
         # Ecos writes its CSV with 6 decimals
         assert np.max(np.abs(ecos[name] - reference[:, j])) <= 5.1e-7, name
     assert abs(ecos["X"][-1]) > 0.01                  # it moved (slides down with no torque)
+
+
+DEBIAN_PYTHON = "/usr/lib/python%d.%d" % sys.version_info[:2]
+
+
+@needs_cc
+@pytest.mark.skipif(not (Path(DEBIAN_PYTHON) / "os.py").exists() or
+                    not Path("/usr/lib/x86_64-linux-gnu/libpython%d.%d.so.1.0" % sys.version_info[:2]).exists(),
+                    reason="no Debian Python of this version (python3.X and libpython3.X) to point the FMU at")
+def test_wcr_pythonhome_points_a_c_host_at_another_interpreter(c_host, tmp_path):
+    # Another machine's interpreter, as docs/interop.md tells users to set it up: Debian's Python
+    # of the same minor version, with this environment's packages on PYTHONPATH.
+    import sysconfig
+    env = {"WCR_PYTHONHOME": "/usr", "LD_LIBRARY_PATH": "/usr/lib/x86_64-linux-gnu",
+           "PYTHONPATH": sysconfig.get_paths()["purelib"]}
+    done, outputs = host_runs.run_c_host(c_host, robot_fmu(), CASES[1], 0.01, tmp_path, env=env, stop_time=0.1)
+    assert done.returncode == 0, done.stderr[-3000:]
+    reference = host_runs.fmpy_reference(robot_fmu(), 1, 0.01, 0.1)
+    assert np.max(np.abs(outputs[0, 0] - reference)) < 1e-9

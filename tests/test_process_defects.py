@@ -48,7 +48,7 @@ def test_two_different_builds_of_the_robot_fmu_run_in_one_process(other_build):
         assert read_model_description(builds[1]).description == "the other build"
         for attempt in range(2):
             for fmu in builds:
-                a = runner.simulate(fmu, 0.5, 0.1)["X"][-1]
+                a = runner.simulate_fmu(fmu, 0.5, 0.1)["X"][-1]
                 b = fmpy.simulate_fmu(fmu, stop_time=0.5, output_interval=0.1)["X"][-1]
                 print(repr(float(a)), repr(float(b)))
         """)
@@ -88,7 +88,7 @@ def test_an_fmu_unpacked_by_the_project_runner_under_a_percent_encoded_temp_path
         from wcr.fmi import runner
         folder, md = runner.unpack({str(robot_fmu())!r})
         assert not str(folder).startswith(tempfile.gettempdir()), folder
-        print(runner.simulate({str(robot_fmu())!r}, 0.2, 0.1)["X"][-1])
+        print(runner.simulate_fmu({str(robot_fmu())!r}, 0.2, 0.1)["X"][-1])
         """, env={"TMPDIR": str(odd)})
     assert done.returncode == 0, done.stderr[-3000:]
     assert float(done.stdout.split()[-1]) != 0.0
@@ -110,7 +110,7 @@ def test_the_runner_keeps_its_logger_after_fmpy_runs_with_a_logger_of_its_own():
                               logger=lambda *args: None, debug_logging=True)
             gc.collect()
             try:
-                runner.simulate(fmu, 0.1, 0.05, input=bad)
+                runner.simulate_fmu(fmu, 0.1, 0.05, input=bad)
             except runner.EarlyEnd as exc:
                 assert "F_a = -3 N" in str(exc), exc
             else:

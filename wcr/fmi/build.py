@@ -147,9 +147,9 @@ def script_module_name(spec: FmuSpec, script_text: str) -> str:
     return f"{private_package_name(spec)}_slave_{hashlib.sha256(script_text.encode()).hexdigest()[:8]}"
 
 
-def staged_script_text(spec: FmuSpec, source_dir: Path = PROJECT_DIR / "fmu_src") -> str:
+def staged_script_text(spec: FmuSpec, source_dir: Path | None = None) -> str:
     """The slave script as the FMU carries it: CORE names the private package."""
-    script = (Path(source_dir) / spec.script).read_text()
+    script = (Path(source_dir or slave_scripts_dir()) / spec.script).read_text()
     if 'CORE = "wcr"' not in script:
         raise RuntimeError(f"{spec.script} must contain the line CORE = \"wcr\"")
     return script.replace('CORE = "wcr"', f'CORE = "{private_package_name(spec)}"')
@@ -326,7 +326,7 @@ def carries_compiled_model(fmu: Path) -> bool:
 HOME_LIBRARY = "libwcr_python_home.so"
 
 
-def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path = PROJECT_DIR / "fmu_src") -> None:
+def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) -> None:
     """Let ``fmu`` bring up the Python that built it in a host that is not Python (issue 14):
 
     * resources/wcr_python.json records that Python (version, home, libpython, site-packages) and
@@ -361,7 +361,9 @@ def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path = PROJECT_DIR /
             binary.write_bytes(members[binary_name])
             subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-o", str(home_library),
                             f"-DWCR_BUILT_HOME={json.dumps(record['home'])}",
-                            str(Path(source_dir) / "python_home.c")], check=True, capture_output=True)
+                            f"-DWCR_BUILT_STDLIB_OS={json.dumps(record['stdlib'] + '/os.py')}",
+                            str(Path(source_dir or slave_scripts_dir()) / "python_home.c")],
+                           check=True, capture_output=True)
             libdir = str(Path(record["libpython"]).parent)
             subprocess.run([patchelf, "--add-needed", Path(record["libpython"]).name,
                             "--add-needed", HOME_LIBRARY, "--set-rpath", f"$ORIGIN:{libdir}",

@@ -56,8 +56,10 @@ def site_packages() -> list:
 
 def building_python() -> dict:
     """What an FMU records about the Python that built it (resources/wcr_python.json)."""
+    import sysconfig
     return {"version": "%d.%d.%d" % sys.version_info[:3], "executable": sys.executable,
-            "home": sys.base_prefix, "libpython": libpython(), "site_packages": site_packages()}
+            "home": sys.base_prefix, "stdlib": sysconfig.get_paths()["stdlib"],
+            "libpython": libpython(), "site_packages": site_packages()}
 
 
 def requirement_lines() -> list:

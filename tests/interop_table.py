@@ -1,0 +1,98 @@
+"""Runs the robot FMU in every FMI host installed here and writes the table of docs/interop.md
+(between its interop markers): what was run, the exit status and the largest difference from
+fmpy's result. Run: python tests/interop_table.py (about a minute)."""
+from __future__ import annotations
+
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import host_runs  # noqa: E402
+
+from wcr.fmi.runner import ensure_robot_fmu  # noqa: E402
+from wcr.physics.cases import CASES  # noqa: E402
+
+DOC = host_runs.ROOT / "docs" / "interop.md"
+
+
+def libcosim_vs_fmpy(fmu, stop=5.0, step=0.01):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    log_output_level(CosimLogLevel.WARNING)
+    execution = CosimExecution.from_step_size(step_size=int(step * 1e9))
+    index = execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmu), instance_name="robot"))
+    vr = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
+    for name, value in zip(host_runs.INPUTS, CASES[3].inputs_at(0.0)):
+        execution.real_initial_value(index, vr[name], value)
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    ok = execution.simulate_until(target_time=int(stop * 1e9))
+    last = observer.last_real_values(index, [vr[n] for n in host_runs.OUTPUTS])
+    reference = host_runs.fmpy_reference(fmu, 3, step, stop)[-1]
+    return ok, float(np.max(np.abs(np.array(last) - reference)))
+
+
+def rows(fmu, work: Path):
+    out = []
+    case1 = "Case 1 (20 s, 10 ms steps, inputs from wcr.physics.cases), X, Y, psi, F_N1 at every step"
+    references = {path: host_runs.fmpy_reference(fmu, 1, 0.01, 20.0, env=env)
+                  for path, env in host_runs.SOLVER_PATHS.items()}
+    x20 = references["compiled"][-1, 0]
+    out.append(("fmpy 0.3 (Python, `wcr.fmi.runner`)", "in-process", case1, "0", f"reference: X(20 s) = {x20:.12f} m"))
+    if host_runs.c_compiler():
+        exe = host_runs.compile_c_host(work)
+        for path, env in host_runs.SOLVER_PATHS.items():
+            done, outputs = host_runs.run_c_host(exe, fmu, CASES[1], 0.01, work / f"c_{path}", instances=2,
+                                                 cycles=3, env=env, atexit_file=work / f"atexit_{path}")
+            result = ("failed: " + done.stderr.strip().splitlines()[-1]) if outputs is None else \
+                f"max difference {np.max(np.abs(outputs - references[path])):.1e}"
+            solver = "SciPy's Radau (`WCR_SOLVER=scipy-radau`)" if path == "scipy" else "compiled Radau"
+            out.append((f"C host (tests/fmi2_host.c, gcc, fmpy's FMI 2.0 headers), {solver}",
+                        "`env -i PATH=/usr/local/bin:/usr/bin:/bin`: no Python variables",
+                        case1 + "; 2 instances side by side, 3 load/unload cycles, an atexit handler",
+                        f"{done.returncode}" + ("" if (work / f"atexit_{path}").exists() else " (host's atexit handler did not run)"),
+                        result))
+    if host_runs.ecos_command_line():
+        done, ecos = host_runs.run_ecos(fmu, 5.0, 0.01, work / "ecos")
+        reference = host_runs.fmpy_reference(fmu, 1, 0.01, 5.0, with_inputs=False)
+        result = "failed" if ecos is None else \
+            f"max difference {max(np.max(np.abs(ecos[n] - reference[:, j])) for j, n in enumerate(host_runs.OUTPUTS)):.1e} (its CSV has 6 decimals)"
+        out.append(("Ecos 0.7 command line (C++, `ecos simulate`, from the ecospy wheel)",
+                    "clean environment (`PATH` only)", "5 s at 10 ms with the default inputs (no torque: the robot slides)",
+                    str(done.returncode), result))
+        done, ecos = host_runs.run_ecos_in_process(fmu, 1, 0.01, 20.0)
+        result = "failed: " + done.stderr.strip()[-200:] if ecos is None else \
+            f"max difference {np.max(np.abs(ecos - references['compiled'])):.1e}"
+        out.append(("Ecos 0.7 in-process (ecospy: Ecos's C++ library in a Python process)", "in-process",
+                    case1, str(done.returncode), result))
+    try:
+        ok, diff = libcosim_vs_fmpy(fmu)
+        out.append(("OSP libcosim (libcosimpy 0.0.6: libcosim's C++ library in a Python process)", "in-process",
+                    "Case 3's inputs as initial values, 5 s at 10 ms, last values", "0" if ok else "simulate_until failed",
+                    f"max difference {diff:.1e}"))
+    except ImportError:
+        pass
+    return out
+
+
+def main():
+    fmu = ensure_robot_fmu()
+    with tempfile.TemporaryDirectory(prefix="wcr_interop_") as tmp:
+        table = rows(fmu, Path(tmp))
+    lines = ["| host | environment | what was run | exit status | result against fmpy |", "|---|---|---|---|---|"]
+    lines += ["| " + " | ".join(row) + " |" for row in table]
+    text = DOC.read_text()
+    new = re.sub(r"(<!-- interop:begin -->\n).*?(<!-- interop:end -->)", lambda m: m.group(1) + "\n".join(lines) + "\n" + m.group(2),
+                 text, flags=re.S)
+    DOC.write_text(new)
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
