@@ -12,9 +12,9 @@ CORE = "wcr"
 COMPILED = {}
 
 
-def _load_by_path(name):
+def _load_by_path(name, folder="fmi"):
     """A standard-library-only module of the FMU's copy of wcr, loaded from its file."""
-    spec = importlib.util.spec_from_file_location(f"{CORE}_{name}", os.path.join(_resources, CORE, "fmi", f"{name}.py"))
+    spec = importlib.util.spec_from_file_location(f"{CORE}_{name}", os.path.join(_resources, CORE, folder, f"{name}.py"))
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -30,6 +30,8 @@ else:
     # the model needs, so that a missing package fails fmi2Instantiate with its name (host_env.py).
     _host_env = _load_by_path("host_env")
     _host_env.adopt_building_python(_resources)
+    # ... and end it cleanly at exit even if this instantiation fails below (wcr/stack_defects.py)
+    _load_by_path("stack_defects", "").end_interpreter_before_extensions(_resources, "WallClimbingRobot")
     _notes = _host_env.require("WallClimbingRobot", _resources)
     # The copy is imported through its code_cache module (it decides where the package is
     # imported from), so that compiled code is cached across runs (see there).

@@ -154,7 +154,7 @@ def _other_python(members):
     name = _extension_member(members)
     this, other = importlib.machinery.EXTENSION_SUFFIXES[0], ".cpython-399-x86_64-linux-gnu.so"
     members[name.replace(this, other)] = members.pop(name)
-    script = "resources/wcr_robot_slave.py"
+    script = f"resources/{members['resources/slavemodule.txt'].decode().strip()}.py"   # the script module
     members[script] = members[script].replace(this.encode(), other.encode())
 
 
