@@ -252,21 +252,24 @@ class Integrator:
         s = self._solver
         if s.t == self.t:
             self._check_validity(self.t, list(self.x))
-        limit = self.steps + self.max_steps + int(min(self.max_step_rate * (t_end - self.t), 2.0 ** 62))
+        first = self.steps
         while s.t < t_end:
-            if self.steps >= limit:
-                self._too_stiff(t_end, limit)
+            if self.steps - first >= self.max_steps:     # the work bound (cheap test first)
+                self._check_work(t_end, self.steps - first)
             t_lo, x_lo = s.t, from_modal(s.y)
             self._step()
             self._check_validity(t_lo, x_lo)
         return self._read(s, t_end)
 
-    def _too_stiff(self, t_end: float, limit: int) -> None:
+    def _check_work(self, t_end: float, taken: int) -> None:
+        """Raise TooStiff if ``taken`` solver steps exceed the bound for advancing to t_end."""
+        bound = self.max_steps + min(self.max_step_rate * (t_end - self.t), 2.0 ** 62)
+        if taken < bound:
+            return
         s = self._solver
         self._solver = None
-        n = self.max_steps + int(min(self.max_step_rate * (t_end - self.t), 2.0 ** 62))
         raise TooStiff(
-            f"the model became too stiff to follow: the solver took {n} internal steps from "
+            f"the model became too stiff to follow: the solver took {taken} internal steps from "
             f"t = {self.t:.9g} s and reached only t = {s.t:.9g} s of {t_end:.9g} s (the bound is "
             f"{self.max_steps} steps plus {self.max_step_rate:g} per simulated second); check the "
             "parameters (k_s, J_r, c_r), the start values and the inputs", self.t, self.x)
