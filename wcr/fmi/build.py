@@ -317,8 +317,11 @@ def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
 
 
 def carries_compiled_model(fmu: Path) -> bool:
-    """True if ``fmu`` carries its model compiled ahead of time (compile_model)."""
+    """True if ``fmu`` carries its model compiled ahead of time (compile_model); False if there is
+    no such file yet (``wcr build`` asks before building)."""
     from ..solver import radau
+    if not Path(fmu).is_file():
+        return False
     with zipfile.ZipFile(fmu) as z:
         return any(f"/solver/{radau.EXTENSION}." in name for name in z.namelist())
 
