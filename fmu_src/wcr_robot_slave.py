@@ -32,7 +32,7 @@ else:
     _host_env.adopt_building_python(_resources)
     # ... and end it cleanly at exit even if this instantiation fails below (wcr/stack_defects.py)
     _load_by_path("stack_defects", "").end_interpreter_before_extensions(_resources, "WallClimbingRobot")
-    _notes = _host_env.require("WallClimbingRobot", _resources)
+    _notes = _host_env.require("WallClimbingRobot", _resources, f"{CORE}/solver/_radau_aot")
     # The copy is imported through its code_cache module (it decides where the package is
     # imported from), so that compiled code is cached across runs (see there).
     _robot = _load_by_path("code_cache").import_core(CORE, _resources, "fmi.robot_slave", COMPILED)

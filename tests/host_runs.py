@@ -125,9 +125,9 @@ def ecos_command_line() -> Path | None:
     return exe if exe.exists() else None
 
 
-def run_ecos(fmu: Path, stop_time: float, step: float, workdir: Path):
-    """(completed process, {output name: values at every step}) of ``ecos simulate`` on ``fmu``,
-    run with a clean environment. Ecos writes 6 decimals."""
+def run_ecos(fmu: Path, stop_time: float, step: float, workdir: Path, outputs=OUTPUTS):
+    """(completed process, {output name: values at every step}) of ``ecos simulate`` on ``fmu`` (an
+    FMU or an SSP), run with a clean environment. Ecos writes 6 decimals."""
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     exe = workdir / "ecos"
@@ -142,7 +142,7 @@ def run_ecos(fmu: Path, stop_time: float, step: float, workdir: Path):
     with open(out) as f:
         rows = list(csv.reader(f))
     columns = {h.strip().split("::")[-1].split("[")[0]: i for i, h in enumerate(rows[0])}
-    return done, {name: np.array([float(row[columns[name]]) for row in rows[2:]]) for name in OUTPUTS}
+    return done, {name: np.array([float(row[columns[name]]) for row in rows[2:]]) for name in outputs}
 
 
 ECOS_IN_PROCESS_CHILD = """

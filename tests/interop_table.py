@@ -66,6 +66,14 @@ def rows(fmu, work: Path):
         out.append(("Ecos 0.7 command line (C++, `ecos simulate`, from the ecospy wheel)",
                     "clean environment (`PATH` only)", "5 s at 10 ms with the default inputs (no torque: the robot slides)",
                     str(done.returncode), result))
+        from wcr.cosim import mission
+        from wcr.fmi.build import ensure_all
+        ensure_all(fmu.parent)
+        ssp = mission.write(build_dir=fmu.parent)
+        done, ecos = host_runs.run_ecos(ssp, 10.0, 0.01, work / "ecos_ssp", outputs=())
+        out.append(("Ecos 0.7 command line, the closed-loop SSP (robot and the three controller FMUs)",
+                    "clean environment (`PATH` only)", f"`{ssp.name}`, 10 s at 10 ms", str(done.returncode),
+                    "runs; not compared (Ecos's own master algorithm; the SSP in other masters: docs/cosimulation.md)"))
         done, ecos = host_runs.run_ecos_in_process(fmu, 1, 0.01, 20.0)
         result = "failed: " + done.stderr.strip()[-200:] if ecos is None else \
             f"max difference {np.max(np.abs(ecos - references['compiled'])):.1e}"

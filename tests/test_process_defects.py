@@ -17,8 +17,8 @@ from fmu_helpers import robot_fmu
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def child(code, env=None, timeout=300):
-    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+def child(code, env=None, timeout=300, python=sys.executable):
+    return subprocess.run([python, "-c", textwrap.dedent(code)], capture_output=True, text=True,
                           timeout=timeout, env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})})
 
 
@@ -173,3 +173,43 @@ def test_a_c_host_whose_python_lacks_a_package_gets_null_from_instantiate_with_t
     assert outputs is None and done.returncode == 2, (done.returncode, done.stderr[-3000:])
     assert "fmi2Instantiate returned NULL" in done.stderr
     assert f"{package} is missing (No module named '{package}')" in done.stderr
+
+
+def python_without(tmp_path, *packages) -> str:
+    """A venv's python (made here, --without-pip) that sees this environment's packages except
+    ``packages``: each other entry of site-packages is linked into the venv's."""
+    import sysconfig
+    import venv
+    folder = tmp_path / ("venv_without_" + "_".join(packages))
+    venv.EnvBuilder(with_pip=False, symlinks=True).create(folder)
+    target = Path(next(folder.glob("lib/python*/site-packages")))
+    for entry in Path(sysconfig.get_paths()["purelib"]).iterdir():
+        if not entry.name.lower().startswith(tuple(packages)) and not (target / entry.name).exists():
+            (target / entry.name).symlink_to(entry)
+    return str(folder / "bin" / "python")
+
+
+def test_without_numba_or_a_fitting_compiled_model_the_fmu_runs_and_logs_a_note(tmp_path):
+    from fmpy import read_model_description  # noqa: F401  (fmpy is what runs it below)
+    stripped = tmp_path / "WallClimbingRobot.fmu"
+    with zipfile.ZipFile(robot_fmu()) as source, zipfile.ZipFile(stripped, "w") as target:
+        for name in source.namelist():
+            if "/solver/_radau_aot." not in name:
+                target.writestr(name, source.read(name))
+    code = """
+        import sys
+        sys.path.insert(0, {root!r})
+        import fmpy
+        notes = []
+        def logger(component, instance, status, category, message):
+            notes.append(message.decode())
+        r = fmpy.simulate_fmu({fmu!r}, stop_time=0.1, output_interval=0.05, logger=logger, debug_logging=True)
+        print(r["time"][-1], any("numba is not installed" in n for n in notes))
+        """
+    python = python_without(tmp_path, "numba")
+    without = child(code.format(root=str(ROOT), fmu=str(stripped)), python=python)
+    assert without.returncode == 0, without.stderr[-3000:]
+    assert without.stdout.split() == ["0.1", "True"]
+    # the shipped FMU carries its compiled model: no Numba needed, no note
+    shipped = child(code.format(root=str(ROOT), fmu=str(robot_fmu())), python=python)
+    assert shipped.returncode == 0 and shipped.stdout.split() == ["0.1", "False"], shipped.stderr[-3000:]

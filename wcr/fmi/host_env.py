@@ -24,7 +24,8 @@ HOME_VARIABLE = "WCR_PYTHONHOME"
 
 #: Imported at instantiation: what the model needs (module -> the package that provides it).
 NEEDED = {"numpy": "numpy", "scipy.integrate": "scipy"}
-#: Optional: without it the model runs on SciPy's Radau (slower), and says so.
+#: Optional: without it (and without a compiled model that fits this Python) the model runs on
+#: SciPy's Radau (slower), and says so.
 OPTIONAL = {"numba": "numba"}
 
 
@@ -144,9 +145,11 @@ def adopt_building_python(resources) -> None:
                 sys.path.append(path)
 
 
-def require(model_name: str, resources) -> list:
+def require(model_name: str, resources, compiled_model: str | None = None) -> list:
     """Import what the model needs; raise ImportError naming what is missing and how to install
-    it (fmi2Instantiate then returns NULL). Returns the notes about missing optional packages."""
+    it (fmi2Instantiate then returns NULL). Returns the notes about missing optional packages.
+    ``compiled_model``: the path (below ``resources``, no suffix) of the model compiled ahead of
+    time that the FMU may carry; one that fits this Python makes Numba unnecessary."""
     import importlib
     import importlib.util
     missing, notes = [], []
@@ -162,6 +165,10 @@ def require(model_name: str, resources) -> list:
                 raise ModuleNotFoundError(f"No module named {module.split('.')[0]!r}")
         except Exception as exc:               # ImportError, or a broken install
             missing.append(f"{package} is missing ({exc})")
+    if compiled_model:
+        from importlib.machinery import EXTENSION_SUFFIXES
+        if any(os.path.isfile(os.path.join(resources, compiled_model + suffix)) for suffix in EXTENSION_SUFFIXES):
+            return notes
     for module, package in OPTIONAL.items():  # only looked for: imported when first used
         if importlib.util.find_spec(module) is None:
             notes.append(f"{package} is not installed: the model runs on SciPy's Radau, several "
