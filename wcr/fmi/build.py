@@ -240,6 +240,8 @@ def compile_model(package: Path) -> dict:
                 warnings.warn(f"the model could not be compiled ahead of time (the FMU will compile "
                               f"it at its first run on each machine):\n{done.stderr[-2000:]}")
                 return {}
+            if shutil.which("strip"):       # its debugging symbols: half of its 0.9 MB, which
+                subprocess.run(["strip", "--strip-unneeded", str(out / name)])  # masters unpack at every run
             kept.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(out / name, kept.with_suffix(".incoming"))
             os.replace(kept.with_suffix(".incoming"), kept)
