@@ -495,6 +495,8 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
             return client.submit(run_batch, study, b, shared, iterations, overrides, key=key,
                                  retries=2, pure=False)
 
+        # at most TASKS_PER_WORKER tasks per worker thread in flight; the window follows the
+        # cluster's size (checked every second), so workers that join during a study get work
         window = TASKS_PER_WORKER * max(1, stats.threads)
         queue = iter(batches)
         batch_of, rows_of = {}, {}
@@ -506,11 +508,14 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
                 f = submit(b)
                 batch_of[f.key] = b
                 running.add(f)
+            return b is not None
 
-        for _ in range(window):
-            launch()
-        last_rss, done = -math.inf, 0
+        in_flight = 0
+        while in_flight < window and launch():
+            in_flight += 1
+        last_rss, last_size, done = -math.inf, time.perf_counter(), 0
         for future in running:
+            in_flight -= 1
             b = batch_of[future.key]
             try:
                 result = future.result()
@@ -521,7 +526,11 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
                 rows_of[future.key] = [{"index": s.index, **s.values,
                                         "outcome": f"error: {type(exc).__name__}: {exc}"} for s in b]
             done += len(b)
-            launch()
+            if time.perf_counter() - last_size >= 1.0:
+                window = TASKS_PER_WORKER * max(1, sum(client.nthreads().values()))
+                last_size = time.perf_counter()
+            while in_flight < window and launch():
+                in_flight += 1
             now = time.perf_counter()
             if memory_every is not None and now - last_rss >= memory_every:
                 stats.worker_rss.append((now - started, dict(client.run(_rss).values())))
