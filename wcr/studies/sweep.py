@@ -553,7 +553,9 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
 
 
 def write_results(rows: list, out: Path) -> Path:
+    """``out``/results.csv: one row per sample, every float as repr (exact)."""
     import csv
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     keys = []
     for r in rows:
