@@ -115,8 +115,10 @@ def end_interpreter_before_extensions(resources, model_identifier: str) -> None:
     the guard is destroyed and Py_Finalize runs while every extension is intact; then the host's
     own handlers (registered earlier) and every static destructor run as usual. One more
     reference to the binary keeps a host's dlclose from finalising the interpreter mid-process
-    (it cannot be started again). Called by ``TableSlave`` at instantiation and at the end of
-    initialisation.
+    (it cannot be started again). Called by the robot's slave script before it imports the model
+    (so that an instantiation that fails, e.g. for a missing package, still ends cleanly: it
+    aborted at exit with "free(): corrupted unsorted chunks"), and by ``TableSlave`` at
+    instantiation and at the end of initialisation.
     """
     if _python_host():
         return

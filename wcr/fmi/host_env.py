@@ -165,14 +165,6 @@ def require(model_name: str, resources, compiled_model: str | None = None) -> li
                 raise ModuleNotFoundError(f"No module named {module.split('.')[0]!r}")
         except Exception as exc:               # ImportError, or a broken install
             missing.append(f"{package} is missing ({exc})")
-    if compiled_model:
-        from importlib.machinery import EXTENSION_SUFFIXES
-        if any(os.path.isfile(os.path.join(resources, compiled_model + suffix)) for suffix in EXTENSION_SUFFIXES):
-            return notes
-    for module, package in OPTIONAL.items():  # only looked for: imported when first used
-        if importlib.util.find_spec(module) is None:
-            notes.append(f"{package} is not installed: the model runs on SciPy's Radau, several "
-                         f"times slower (python -m pip install {package} to compile it)")
     if missing:
         requirements = os.path.join(resources, REQUIREMENTS)
         text = (f"{model_name} cannot start: {'; '.join(missing)} in the Python at "
@@ -183,4 +175,12 @@ def require(model_name: str, resources, compiled_model: str | None = None) -> li
         # stderr too, the one channel left.
         print(text, file=sys.stderr, flush=True)
         raise ImportError(text)
+    if compiled_model:
+        from importlib.machinery import EXTENSION_SUFFIXES
+        if any(os.path.isfile(os.path.join(resources, compiled_model + suffix)) for suffix in EXTENSION_SUFFIXES):
+            return notes
+    for module, package in OPTIONAL.items():  # only looked for: imported when first used
+        if importlib.util.find_spec(module) is None:
+            notes.append(f"{package} is not installed: the model runs on SciPy's Radau, several "
+                         f"times slower (python -m pip install {package} to compile it)")
     return notes
