@@ -219,8 +219,10 @@ def controllers_restore_outputs():
     """MotionController and WaypointGuide give back their outputs with setFMUstate."""
     out = {}
     m = OpenSlave(fmu_path("MotionController"), instance_name="motion")
-    m.set("v_cmd", 0.1)
-    m.step(0.1)
+    for v_cmd, psi_cmd, v_x, psi in ((0.1, 0.0, 0.0, 0.0), (0.1, 0.5, 0.02, 0.1), (0.05, 0.5, 0.04, 0.2)):
+        for name, value in (("v_cmd", v_cmd), ("psi_cmd", psi_cmd), ("v_x", v_x), ("psi", psi)):
+            m.set(name, value)
+        m.step(0.1)
     saved, before = m.fmu.getFMUstate(), m.get("u_r1", "u_r2")
     m.set("v_cmd", 0.0)
     m.set("psi_cmd", 1.0)
