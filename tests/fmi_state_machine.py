@@ -6,8 +6,8 @@ huge, odd and '%' strings) set on inputs, parameters, outputs and unknown value 
 wrong-type reads, random step sizes and communication points, FMU states got, set, serialized,
 deserialized, truncated and replaced by random bytes. Properties: the host never dies, no call
 raises (pythonfmu returns OK or, for doStep, OK/Discard; never fmi2Fatal), ``message`` stays short,
-and every OK doStep gives the outputs of a fresh instance that replays only the calls the FMU
-accepted (a refused call changes nothing).
+and every OK doStep gives, bit for bit, the outputs of a fresh instance that replays only the
+calls the FMU accepted (a refused call changes nothing).
 
     python tests/fmi_state_machine.py [EXAMPLES]    # default WCR_FMI_MACHINE_EXAMPLES or 200
 """
@@ -189,7 +189,7 @@ class RobotCalls(RuleBasedStateMachine):
             got = self.fmu.getReal(PUBLISHED)
             expected = replay(self.calls)
             for a, b in zip(got, expected):
-                assert a == b or abs(a - b) <= 1e-5 * (1 + abs(b)), (got, expected, self.calls)
+                assert a == b or (a != a and b != b), (got, expected, self.calls)     # bit for bit
 
     @rule(h=st.sampled_from([1e-3, 0.01, 0.1, 0.5]), u=st.sampled_from([0.0, 0.5, 1.0, -0.5]))
     def drive_and_step(self, h, u):

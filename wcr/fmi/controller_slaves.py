@@ -167,7 +167,8 @@ def _check_core(core, fields, kinds):
     initialised, or all None before."""
     state_fields.require_names(core, kinds)
     initialised = core[next(iter(kinds))] is not None
-    if initialised != (fields["fmu.phase"] in (STEPPING, TERMINATED)) and fields["fmu.phase"] != ERROR:
+    phase = fields["fmu.phase"]
+    if initialised != (phase == STEPPING) and phase not in (TERMINATED, ERROR):
         raise StateError("the controller's fields do not match the FMU's phase "
                          f"{fields['fmu.phase']!r}")
     for name, kind in kinds.items():

@@ -127,8 +127,11 @@ class RobotSlave(TableSlave):
 
     def step(self, t, h):
         integrator = self.integrator
-        integrator.advance(t + h, _read_inputs(self))
-        self._inputs_held, self.time, self._values = integrator.u, t + h, integrator.published()
+        t_end = t + h
+        if t_end < integrator.t:        # the master's time a few ulps behind the FMU's, h = 0
+            t_end = integrator.t
+        integrator.advance(t_end, _read_inputs(self))
+        self._inputs_held, self.time, self._values = integrator.u, t_end, integrator.published()
 
     def abandon_step(self):
         if self.integrator is not None:
