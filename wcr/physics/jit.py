@@ -21,10 +21,13 @@ numbers bit for bit (a test checks it on the paper's cases).
 """
 from __future__ import annotations
 
+import hashlib
 import importlib
 import os
+import sys
 import types
 import warnings
+from pathlib import Path
 
 #: Options of every compiled function of the solver: division by zero gives inf or nan, as in
 #: NumPy, instead of raising (the solver checks finiteness itself).
@@ -139,9 +142,6 @@ def _cache_for_sources(module: str) -> str:
     """A cache folder for the package of ``module`` named by a digest of all its sources: Numba
     checks only the time stamp of the file that defines a compiled entry point, not of the
     functions it calls in other files (an edit of model.py would load stale machine code)."""
-    import hashlib
-    import sys
-    from pathlib import Path
     root = Path(sys.modules[module.split(".")[0]].__file__).parent
     digest = hashlib.sha256()
     for path in sorted(p for p in root.rglob("*.py") if "__pycache__" not in p.parts):
@@ -154,7 +154,6 @@ def compile_ahead_of_time(functions: dict, module_name: str, out_dir) -> str:
     """Compile ``functions`` (marked by :func:`kernel`) into the extension module ``module_name``
     in ``out_dir`` with numba.pycc, for a generic CPU of this architecture and this Python's ABI;
     returns the file's path. Needs Numba and a C compiler."""
-    from pathlib import Path
     if _load() is None:
         raise RuntimeError("compiling ahead of time needs Numba")
     with warnings.catch_warnings():
