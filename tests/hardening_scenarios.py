@@ -427,5 +427,66 @@ def state_reuse_memory():
     return {"growth_mb": samples[1] - samples[0], "calls": n - 1 - n // 10}
 
 
+# --- what held before the hardening and must still hold -----------------------------------------
+
+def kept_behaviour():
+    """fmi2Reset gives a fresh instance; 200 instances in 8 threads give the sequential results
+    bit for bit; a 1e5 s step."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmu_helpers import robot_fmu
+    md = read_model_description(str(robot_fmu()))
+    folder = extract(str(robot_fmu()))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    outputs = [vr[n] for n in OUTPUTS]
+
+    def start(fmu, k):
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([vr["psi_start"]], [0.01 * k])
+        fmu.exitInitializationMode()
+
+    def drive(fmu, k):
+        for n in range(10):
+            u = 0.3 + 0.01 * (k % 7) + 0.1 * math.sin(n)
+            fmu.setReal([vr["u_r1"], vr["u_r2"], vr["u_r3"], vr["u_r4"]], [u, 0.9 * u, u, 0.9 * u])
+            fmu.doStep(n * 0.05, 0.05)
+        return fmu.getReal(outputs)
+
+    def job(k):
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName=f"robot{k}")
+        fmu.instantiate()
+        start(fmu, k)
+        result = drive(fmu, k)
+        fmu.terminate()
+        fmu.freeInstance()
+        return result
+
+    out = {}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="reset")
+    fmu.instantiate()
+    start(fmu, 3)
+    first = drive(fmu, 3)
+    fmu.reset()
+    start(fmu, 3)
+    out["reset_equals_fresh"] = drive(fmu, 3) == first == job(3)
+    fmu.terminate()
+    fmu.freeInstance()
+    sequential = [job(k) for k in range(200)]
+    with ThreadPoolExecutor(8) as pool:
+        threaded = list(pool.map(job, range(200)))
+    out["threads_equal_sequential"] = threaded == sequential
+    out["distinct"] = len({tuple(r) for r in sequential})
+    s = OpenSlave(start_values=CLIMB, instance_name="long")
+    out["long_step"] = status(lambda: s.fmu.doStep(0.0, 1e5))
+    out["long_X"] = s.get("X")
+    s.close()
+    return out
+
+
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]]()))

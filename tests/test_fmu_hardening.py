@@ -219,3 +219,11 @@ def test_random_fmi_call_sequences_never_kill_the_host_and_every_ok_step_matches
     assert out.returncode == 0, f"exit status {out.returncode}: {out.stdout[-3000:]} {out.stderr[-3000:]}"
     totals = json.loads(out.stdout.strip().splitlines()[-1])
     assert totals["sequences"] >= int(examples) and totals["ok_steps"] > 100 and totals["refusals"] > 1000
+
+
+def test_kept_reset_is_a_fresh_instance_threads_equal_sequential_runs_and_1e5_s_steps_work():
+    r = run("kept_behaviour")
+    assert r["reset_equals_fresh"]
+    assert r["threads_equal_sequential"] and r["distinct"] > 100     # 200 runs, 8 threads, bit for bit
+    assert r["long_step"] == OK
+    assert r["long_X"] == pytest.approx(0.10298 * 1e5, rel=1e-3)     # climbing at 0.103 m/s
