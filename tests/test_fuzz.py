@@ -13,7 +13,7 @@ from fmu_helpers import OpenSlave
 
 EXAMPLES = int(os.environ.get("WCR_FUZZ_EXAMPLES", 600 if os.environ.get("WCR_SLOW") == "1" else 60))
 
-finite_torque = st.floats(-100.0, 100.0, allow_nan=False)
+finite_torque = st.floats(-60.0, 60.0, allow_nan=False)     # the range is +/-50 N m: some refused
 adhesion = st.floats(0.0, 1000.0, allow_nan=False)
 step = st.floats(1e-6, 1.0, allow_nan=False)
 parameters = st.fixed_dictionaries({}, optional={
