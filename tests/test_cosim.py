@@ -110,3 +110,18 @@ def test_a_connection_to_a_missing_component_is_named(tmp_path):
     path = _broken_copy(tmp_path, 'startElement="guide"', 'startElement="guidance"')
     with pytest.raises(CosimError, match="there is no component 'guidance'"):
         load(path)
+
+
+def test_the_guide_turns_onto_a_leg_that_goes_up_on_the_end_of_the_leg_before():
+    # Across to the right, then up: turning at the foot of the up leg would creep below it, so
+    # the drive up is marked to be turned onto early, and the quarter turn is the one whose creep
+    # runs along the across leg (counter-clockwise to face up, forwards).
+    tasks = plan([(0.0, -0.3, 0.0), (1.0, -0.3, 0.0)], (0.0, 0.0), 0.5 * math.pi)
+    assert [t.kind for t in tasks] == ["drive", "drive", "hold"]
+    assert not tasks[0].pre_turn and tasks[1].pre_turn
+    assert tasks[1].heading == pytest.approx(0.0) and tasks[1].direction == 1.0
+    # Facing left and driving backwards to the right: the clockwise quarter turn (to face up)
+    # would creep back along the across leg, so the guide turns to face down and drives up
+    # backwards.
+    tasks = plan([(0.0, -0.3, 0.0), (1.0, -0.3, 0.0)], (0.0, 0.0), 1.5 * math.pi)
+    assert tasks[1].heading == pytest.approx(math.pi) and tasks[1].direction == -1.0

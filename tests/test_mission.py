@@ -75,7 +75,7 @@ def test_the_inspection_sweep_meets_every_number():
     ssp = mission.write(sweep=True)
     result = master.simulate(ssp, mission.SWEEP_STOP_TIME, 0.01, "jacobi", record=list(mission.RECORD))
     n = mission.measure(result, mission.SWEEP_WAYPOINTS)
-    _assert_every_number(n, holds=(7,), stop_time=mission.SWEEP_STOP_TIME)
+    _assert_every_number(n, holds=(5,), stop_time=mission.SWEEP_STOP_TIME)
     assert mission.check(n, mission.SWEEP_WAYPOINTS) == []
 
 
@@ -110,3 +110,36 @@ def test_the_example_exits_non_zero_when_a_number_is_missed(tmp_path, monkeypatc
     assert (tmp_path / "closed_loop.png").stat().st_size > 20_000
     header = (tmp_path / "closed_loop.csv").read_text().splitlines()[0].split(",")
     assert {"time", "robot.X", "robot.Y", "robot.psi", "robot.F_a", "robot.F_N1", "robot.u_r4"} <= set(header)
+
+
+FMPY_SSP = """
+import fmpy.ssp.simulation as fs
+from wcr.cosim import mission
+stepped, original = [], fs.do_step
+def do_step(component, time, step_size):
+    stepped.append(component.name)
+    try:
+        original(component, time, step_size)
+    except Exception:
+        v = component.variables["message"]
+        print("refused:", component.name, component.fmu.getString([v.valueReference])[0].decode())
+        raise
+fs.do_step = do_step
+try:
+    fs.simulate_ssp(str(mission.write()), stop_time=0.02, step_size=0.01)
+except Exception as exc:
+    print("stepped:", ",".join(stepped))
+"""
+
+
+def test_fmpy_simulate_ssp_reads_the_mission_and_stops_only_at_the_zero_thrust_it_feeds_first():
+    # The SSD declares no String connectors, so fmpy's simulate_ssp (which reads every declared
+    # output and knows no String) instantiates and steps all four FMUs. It feeds every input 0
+    # before the first exchange (SSP 1.0 connectors carry no start value), and the robot refuses
+    # F_a = 0 N: that first step is what keeps fmpy from running the mission (docs/cosimulation.md).
+    import subprocess
+    import sys
+    done = subprocess.run([sys.executable, "-c", FMPY_SSP], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert "Unsupported type" not in done.stdout + done.stderr
+    assert "stepped: guide,motion,adhesion,robot" in done.stdout, done.stdout + done.stderr[-2000:]
+    assert "refused: robot doStep at t = 0 s refused: F_a = 0 N: the adhesion force must be positive" in done.stdout

@@ -118,9 +118,10 @@ class Task:
     origin: tuple = None      # (X, Y) where a leg starts, m
     direction: float = 1.0    # +1 forwards, -1 backwards (DRIVE)
     hold: float = 0.0         # s (HOLD)
+    pre_turn: bool = False    # DRIVE: its turn is made on the end of the leg before
 
 
-def leg_heading(a, b, psi: float):
+def leg_heading(a, b, psi: float, creep=None):
     """(heading, direction) for driving from a to b: the leg's bearing forwards or the opposite
     heading backwards, whichever is nearer to psi, unwrapped near psi (the robot never turns
     round). On a tie (a quarter turn either way) the one whose turn creeps forwards along the
@@ -128,11 +129,12 @@ def leg_heading(a, b, psi: float):
     on the wall, and a creep along the leg is one the drive takes up; then forwards."""
     tX, tY = b[0] - a[0], b[1] - a[1]
     forward = psi + wrap(bearing(tX, tY) - psi)
+    cX, cY = (tX, tY) if creep is None else creep
     backward = psi + wrap(forward + math.pi - psi)
 
     def creep_along(heading):
         middle = 0.5 * (psi + heading)
-        return -math.sin(middle) * (math.sin(middle) * tX + math.cos(middle) * tY)
+        return -math.sin(middle) * (math.sin(middle) * cX + math.cos(middle) * cY)
 
     gap = abs(backward - psi) - abs(forward - psi)
     if gap < -1e-6 or (abs(gap) <= 1e-6 and creep_along(backward) > creep_along(forward) + 1e-9):
@@ -155,9 +157,15 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002):
     points = [tuple(start)] + [(X, Y) for X, Y, _ in waypoints]
     for i, (X, Y, hold) in enumerate(waypoints):
         b = (X, Y)
-        if math.hypot(X - a[0], Y - a[1]) > tolerance:
-            heading, direction = leg_heading(a, b, psi)
-            tasks.append(Task(DRIVE, b, heading, i, a, direction))
+        length = math.hypot(X - a[0], Y - a[1])
+        if length > tolerance:
+            before = tasks[-1] if tasks and tasks[-1].kind == DRIVE else None
+            # a leg that goes up is turned onto on the end of the leg before: turning at its
+            # foot, the downhill creep would take the robot below the leg's start
+            pre_turn = before is not None and X - a[0] > 0.7 * length
+            creep = (a[0] - before.origin[0], a[1] - before.origin[1]) if pre_turn else None
+            heading, direction = leg_heading(a, b, psi, creep)
+            tasks.append(Task(DRIVE, b, heading, i, a, direction, pre_turn=pre_turn))
             psi = heading
         if hold > 0 or i + 1 == len(waypoints):
             # the line to keep to while turning and holding: the next leg, else the last one
@@ -215,6 +223,7 @@ class WaypointGuide:
     heading_tolerance: float = 0.02  # rad, heading error at which a hold may start
     anticipation: float = 0.15  # m
     crab_tau: float = 0.5       # s
+    pre_turn_distance: float = 0.15  # m before a corner at which a turn onto a leg up begins
     tasks: list = None          # the plan, made at the first step from the measured pose
     pose0: tuple = None         # (X, Y, psi) the plan was made from
     task: int = 0               # index of the current task
@@ -259,6 +268,7 @@ class WaypointGuide:
         if math.hypot(v_x, v_y) > 0.02:
             measured = clamp(math.atan2(v_y, abs(v_x)) * (1.0 if v_x >= 0 else -1.0), -0.3, 0.3)
             self.crab += (measured - self.crab) * (1 - math.exp(-h / self.crab_tau))
+        target = None
         if t.kind == DRIVE:
             d = max(remaining, 0.0)
             # planned with half the ramp's deceleration, so that the ramp keeps up with it
@@ -271,7 +281,10 @@ class WaypointGuide:
         # forwards or backwards; it corrects only while it moves along the line
         moving = clamp(along / 0.02, -1.0, 1.0)
         heading += moving * math.atan(cross / self.lookahead)
-        self.psi_ref = toward(self.psi_ref, heading, self.turn_rate * h)
+        nxt = self.tasks[self.task + 1] if self.task + 1 < len(self.tasks) else None
+        pre_turning = (t.kind == DRIVE and nxt is not None and nxt.pre_turn
+                       and remaining < self.pre_turn_distance)
+        self.psi_ref = toward(self.psi_ref, nxt.heading if pre_turning else heading, self.turn_rate * h)
         aligned = max(0.0, math.cos(psi - heading)) ** 8      # drive on only once turned
         v = self._speed(psi, v_y, (tX, tY), along * aligned, -self.k_cross * cross)
         self.v_ref = toward(self.v_ref, v, self.accel * h)
@@ -285,7 +298,7 @@ class WaypointGuide:
                 manoeuvre = 1.0 - clamp((remaining - 0.02) / self.anticipation, 0.0, 1.0)
             if turning:
                 manoeuvre = 1.0
-            if remaining <= self.tolerance:
+            if remaining <= self.tolerance or (pre_turning and self.psi_ref == nxt.heading):
                 self._next()
             return self.v_ref, self.psi_ref, manoeuvre
         if self.held > 0 or (self.psi_ref == heading and abs(wrap(heading - psi)) < self.heading_tolerance

@@ -24,10 +24,10 @@ STOP_TIME = 90.0
 STEP = 0.01
 
 SWEEP_NAME = "inspection_sweep.ssp"
-#: The second mission: three horizontal lanes of 0.9 m, 0.3 m apart (right, down, left, down,
-#: right), then down to the end point, with the same controller FMUs.
-SWEEP_WAYPOINTS = "1.0,0.0,0; 1.0,-0.9,0; 0.7,-0.9,0; 0.7,0.0,0; 0.4,0.0,0; 0.4,-0.9,0; 0.1,-0.9,1"
-SWEEP_STOP_TIME = 180.0
+#: The second mission, with the same controller FMUs: an inspection sweep of three vertical
+#: lanes of 1 m, 0.3 m apart (up, across, down, across, up), holding at the end.
+SWEEP_WAYPOINTS = "1.0,0.0,0; 1.0,-0.3,0; 0.0,-0.3,0; 0.0,-0.6,0; 1.0,-0.6,1"
+SWEEP_STOP_TIME = 150.0
 
 CONNECTIONS = (
     [("robot", n, "motion", n) for n in ("v_x", "psi", "omega")]

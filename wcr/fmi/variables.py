@@ -200,7 +200,8 @@ def guide_variables() -> tuple:
                         ("tolerance", "m", "Distance from a leg's end at which it counts as driven"),
                         ("heading_tolerance", "rad", "Heading error at which a hold may start"),
                         ("anticipation", "m", "Distance before a corner at which manoeuvre rises to 1"),
-                        ("crab_tau", "s", "Time constant of the crab-angle filter")])
+                        ("crab_tau", "s", "Time constant of the crab-angle filter"),
+                        ("pre_turn_distance", "m", "Distance before a corner at which the turn onto a leg that goes up begins")])
     return tuple(rows)
 
 
