@@ -116,14 +116,14 @@ def figure(result, n, waypoints, title, path):
     a.set_ylabel("friction use S_f [1]")
     a.set_title("Friction use per wheel")
     a.legend(ncol=5, fontsize=8)
-    for row, (measured, command, unit, title) in enumerate(
+    for row, (measured, command, unit, name) in enumerate(
             [("v_x", "v_cmd", "speed [m/s]", "Forward speed and its command"),
              ("psi", "psi_cmd", "heading [rad]", "Heading (clockwise, 0 = up) and its command")]):
         a = fig.add_subplot(grid[row, 2])
         a.plot(t, result[f"robot.{measured}"], color="tab:blue", label=measured)
         a.plot(t, result[f"guide.{command}"], color="tab:orange", ls="--", label=command)
         a.set_ylabel(unit)
-        a.set_title(title)
+        a.set_title(name)
         a.legend(fontsize=8)
     a = fig.add_subplot(grid[2, 2])
     distance = np.min([mission._segment_distance(result["robot.X"], result["robot.Y"], points[i], points[i + 1])

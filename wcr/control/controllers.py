@@ -214,7 +214,8 @@ class WaypointGuide:
     v_max: float = 0.15         # m/s
     accel: float = 0.1          # m/s2, speed command ramp
     turn_rate: float = 0.08     # rad/s, heading command ramp
-    lookahead: float = 0.15     # m, of the cross-track correction
+    lookahead: float = 0.1      # m, least look-ahead of the cross-track correction
+    lookahead_time: float = 2.5  # s, look-ahead per m/s of speed
     k_station: float = 0.7      # 1/s, along-line speed per metre to a stop
     v_station: float = 0.03     # m/s, largest speed towards a holding point
     k_cross: float = 1.0        # 1/s, cross-line speed per metre off the line
@@ -280,7 +281,9 @@ class WaypointGuide:
         # psi grows clockwise: a robot left of the line and moving along it turns right (+),
         # forwards or backwards; it corrects only while it moves along the line
         moving = clamp(along / 0.02, -1.0, 1.0)
-        heading += moving * math.atan(cross / self.lookahead)
+        # the look-ahead grows with the speed (damping ratio about 0.8 with the heading loop)
+        lookahead = max(self.lookahead, abs(self.v_ref) * self.lookahead_time)
+        heading += moving * math.atan(cross / lookahead)
         nxt = self.tasks[self.task + 1] if self.task + 1 < len(self.tasks) else None
         pre_turning = (t.kind == DRIVE and nxt is not None and nxt.pre_turn
                        and remaining < self.pre_turn_distance)

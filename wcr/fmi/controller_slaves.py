@@ -66,7 +66,7 @@ class MotionSlave(TableSlave):
 class GuideSlave(TableSlave):
     variables = GUIDE_VARIABLES
     description = "Waypoint guide for WallClimbingRobot (wcr): waypoints to speed and heading commands"
-    _SETTINGS = ("v_max", "accel", "turn_rate", "lookahead", "k_station", "v_station", "k_cross", "w_cross",
+    _SETTINGS = ("v_max", "accel", "turn_rate", "lookahead", "lookahead_time", "k_station", "v_station", "k_cross", "w_cross",
                  "tolerance", "heading_tolerance", "anticipation", "crab_tau", "pre_turn_distance")
 
     def initialize(self):
