@@ -283,8 +283,8 @@ def readme_sentence(start, repeat):
     """The README's numbers about a first run (between its benchmark-start markers)."""
     return (f"the first run on empty caches (a new user's `fmpy simulate` of Case 1 at 10 ms, new "
             f"process) takes {start['first_s']:.2f} s ({start['first_min']:.2f}-{start['first_max']:.2f} s "
-            f"over {repeat} rounds), {start['ratios']['new_process_vs_floor']:.2f} times the "
-            "do-nothing FMU's new process with warm caches")
+            f"over {repeat} rounds); with warm caches a new process takes "
+            f"{start['ratios']['new_process_vs_floor']:.2f} times the do-nothing FMU's")
 
 
 def write_between(path: Path, name: str, text: str) -> None:

@@ -295,6 +295,7 @@ folder = extract(fmu)
 slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
                   instanceName="robot")
 slave.instantiate()
+early = [n for n in sys.modules if n.endswith(".solver.radau")]
 edited = [pathlib.Path(folder, "resources", package, "solver", "radau.py"),
           pathlib.Path(cache, "fmu-code", package, "solver", "radau.py")]
 for path in edited:
@@ -304,7 +305,7 @@ slave.enterInitializationMode()
 slave.exitInitializationMode()
 status = slave.doStep(0.0, 0.01)
 imported = [n for n in sys.modules if n.endswith(".solver.radau")]
-print(json.dumps({"status": int(status or 0), "imported": imported}))
+print(json.dumps({"status": int(status or 0), "imported": imported, "early": early}))
 sys.stdout.flush()
 """
 
@@ -317,7 +318,7 @@ def test_an_edit_of_the_code_between_instantiation_and_the_first_step_is_not_run
                           env=_env(tmp_path, WCR_CACHE_DIR=str(cache)), timeout=600, cwd=str(ROOT))
     assert done.returncode == 0, done.stderr[-3000:]
     out = json.loads(done.stdout.splitlines()[-1])
-    assert out["imported"] == [f"{PACKAGE}.solver.radau"]        # imported after the edit
+    assert out["early"] == [] and out["imported"] == [f"{PACKAGE}.solver.radau"]   # imported after the edit
     assert not marker.exists()
 
 
