@@ -1,6 +1,6 @@
 """The closed loop: robot + motion controller + waypoint guide + adhesion controller, in two
 missions described once in wcr/cosim/mission.py and written as SSP archives next to the FMUs
-(build/closed_loop.ssp: the waypoint mission; build/inspection_sweep.ssp: the inspection sweep).
+(examples/closed_loop.ssp: the waypoint mission; examples/inspection_sweep.ssp: the inspection sweep).
 
     python examples/closed_loop.py --out DIR [--step H] [--algorithm jacobi|gauss-seidel]
                                    [--no-libcosim] [--all] [--write-docs]

@@ -121,6 +121,16 @@ def test_cosim_without_a_file_builds_and_runs_the_mission(tmp_path):
     assert mission.SSP_PATH.is_file() and (tmp_path / "mission.csv").stat().st_size > 1000
 
 
+def test_cosim_of_a_missing_mission_ssp_in_examples_writes_it_first(tmp_path):
+    from wcr.cosim import mission
+    sweep = mission.default_path(sweep=True)
+    assert sweep.parent.name == "examples"          # issue 15's interface, in a source tree
+    sweep.unlink(missing_ok=True)
+    done = wcr("cosim", str(sweep), "--stop-time", "0.2", "--output", str(tmp_path / "sweep.csv"))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert sweep.is_file() and done.stdout.startswith("t = 0.2 s; robot.X = ")
+
+
 def test_simulate_with_a_missing_input_file_is_a_one_line_error():
     done = wcr("simulate", "--input", "nothing.csv")
     assert done.returncode == 2

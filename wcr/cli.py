@@ -46,6 +46,7 @@ def _build(args):
         print(notice, flush=True)
     build_all(out)
     print(f"wrote {mission.write(build_dir=out)} (the closed-loop mission as SSP 1.0)")
+    print(f"wrote {mission.write(build_dir=out, sweep=True)} (the inspection sweep as SSP 1.0)")
 
 
 def _paper(args):
@@ -147,6 +148,17 @@ def _sweep(args):
     return 1 if failed else 0
 
 
+def _default_mission() -> str:
+    from .cosim import mission
+    return str(mission.default_path())
+
+
+def _mission_paths() -> dict:
+    """The project's missions' default SSP paths (resolved) -> whether it is the sweep."""
+    from .cosim import mission
+    return {mission.default_path(sweep).resolve(): sweep for sweep in (False, True)}
+
+
 def _cosim(args):
     import numpy as np
 
@@ -156,6 +168,9 @@ def _cosim(args):
     if args.ssp is None:                  # the mission: written (and its FMUs built) on demand
         from .cosim import mission
         ssp = mission.write()
+    elif not Path(args.ssp).is_file() and Path(args.ssp).resolve() in _mission_paths():
+        from .cosim import mission    # one of the project's missions: written on demand
+        ssp = mission.write(sweep=_mission_paths()[Path(args.ssp).resolve()])
     else:
         ssp = _existing(args.ssp, "SSP file")
     try:
@@ -196,10 +211,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("build", formatter_class=fmt,
-                       help="build the four FMUs and the closed-loop mission's SSP",
+                       help="build the four FMUs and the two missions' SSPs",
                        description="Build WallClimbingRobot.fmu, MotionController.fmu, WaypointGuide.fmu "
-                                   "and AdhesionController.fmu and the mission's closed_loop.ssp into a "
-                                   "folder, and cache the robot's compiled model for this machine.")
+                                   "and AdhesionController.fmu into a folder, and the missions' closed_loop.ssp "
+                                   "and inspection_sweep.ssp (into examples/ of a source tree, else the "
+                                   "same folder).")
     p.add_argument("--out", default=str(BUILD_DIR),
                    help=f"destination folder (default: {BUILD_DIR}: build/ of a source tree, else a "
                         "per-user folder; wcr simulate and wcr cosim look there)")
@@ -256,7 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run an SSP system of FMUs with the project's fmpy-driven master "
                                    "(default: the closed-loop mission, built first where missing or stale).")
     p.add_argument("ssp", nargs="?",
-                   help="SSP file (default: the mission's closed_loop.ssp in wcr build's default folder)")
+                   help="SSP file (default: the mission, %s; it and the inspection sweep's "
+                        "inspection_sweep.ssp beside it are written when missing)" % _default_mission())
     p.add_argument("--stop-time", type=float, default=90.0, help="stop time, s")
     p.add_argument("--step", type=float, default=0.01, help="communication step, s")
     p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="jacobi",

@@ -1,9 +1,9 @@
 """The closed-loop mission: robot, motion controller, waypoint guide and adhesion controller.
 
-This module is the one description of the loop: ``wcr build`` (and build_fmu.py) writes it as an
-SSP archive next to the FMUs (build/closed_loop.ssp, or DIR/closed_loop.ssp with ``--out DIR``),
-which both the project's master (wcr.cosim) and OSP libcosim run; ``wcr cosim`` with no SSP file
-writes it first.
+This module is the one description of the loops: ``wcr build`` (and build_fmu.py) writes them as
+SSP archives, examples/closed_loop.ssp and examples/inspection_sweep.ssp in a source tree (next
+to the FMUs, DIR/closed_loop.ssp, with ``--out DIR`` or for an installed wcr), which both the
+project's master (wcr.cosim.master) and OSP libcosim run; ``wcr cosim`` writes a missing one first.
 """
 from __future__ import annotations
 
@@ -14,11 +14,10 @@ import numpy as np
 
 from ..control.controllers import parse_waypoints
 
-from ..fmi.build import BUILD_DIR
+from ..fmi.build import BUILD_DIR, PROJECT_DIR, in_source_tree
 from .ssp import ComponentSpec, write_ssp
 
 SSP_NAME = "closed_loop.ssp"
-SSP_PATH = BUILD_DIR / SSP_NAME
 WAYPOINTS = "1.0,0.0,0; 1.0,-1.0,5; 0.2,-1.0,1"
 STOP_TIME = 90.0
 STEP = 0.01
@@ -28,6 +27,18 @@ SWEEP_NAME = "inspection_sweep.ssp"
 #: lanes of 1 m, 0.3 m apart (up, across, down, across, up), holding at the end.
 SWEEP_WAYPOINTS = "1.0,0.0,0; 1.0,-0.3,0; 0.0,-0.3,0; 0.0,-0.6,0; 1.0,-0.6,1"
 SWEEP_STOP_TIME = 150.0
+
+#: Where the missions' SSP archives go unless told otherwise: examples/ of a source tree, else
+#: next to the FMUs.
+SSP_DIR = PROJECT_DIR / "examples" if in_source_tree() else BUILD_DIR
+
+
+def default_path(sweep: bool = False) -> Path:
+    """The mission's (or with ``sweep`` the inspection sweep's) SSP archive in SSP_DIR."""
+    return SSP_DIR / (SWEEP_NAME if sweep else SSP_NAME)
+
+
+SSP_PATH = default_path()
 
 CONNECTIONS = (
     [("robot", n, "motion", n) for n in ("v_x", "psi", "omega")]
@@ -62,13 +73,14 @@ def components(build_dir: Path = BUILD_DIR, waypoints: str = WAYPOINTS):
 
 
 def write(path: Path | None = None, build_dir: Path = BUILD_DIR, sweep: bool = False) -> Path:
-    """Write the mission's SSP archive (default: ``build_dir/closed_loop.ssp``; with ``sweep``
-    the inspection sweep's, ``build_dir/inspection_sweep.ssp``), building the FMUs in
-    ``build_dir`` first where they are missing or stale."""
+    """Write the mission's SSP archive (with ``sweep`` the inspection sweep's) to ``path``,
+    by default :func:`default_path` for the default ``build_dir`` and ``build_dir/<name>.ssp``
+    for another one, building the FMUs in ``build_dir`` first where they are missing or stale."""
     from ..fmi.build import ensure_all
     build_dir = Path(build_dir)
     name, waypoints, stop = (SWEEP_NAME, SWEEP_WAYPOINTS, SWEEP_STOP_TIME) if sweep else (SSP_NAME, WAYPOINTS, STOP_TIME)
-    path = build_dir / name if path is None else Path(path)
+    if path is None:
+        path = default_path(sweep) if build_dir == Path(BUILD_DIR) else build_dir / name
     ensure_all(build_dir)
     return write_ssp(path, name[:-4], components(build_dir, waypoints), CONNECTIONS, stop)
 
