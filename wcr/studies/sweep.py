@@ -60,8 +60,8 @@ LIFT_OFF_TIME = 3.0              # s
 #: and each worker should get at least TASKS_PER_WORKER tasks, so that the last tasks balance.
 TASK_SECONDS = 0.5
 TASKS_PER_WORKER = 4
-#: Seconds per sample with the compiled model (measured on one core; the SciPy fallback is about
-#: ten times slower, which only makes the batches' tasks longer). Holding envelope: per FMU run.
+#: Seconds per FMU run of each study with the compiled model, measured on one quiet core: the
+#: estimate batch_size works from (the SciPy fallback is slower, which only makes tasks longer).
 RUN_SECONDS = {"holding-envelope": 0.0018, "monte-carlo": 0.0042, "lift-off": 0.0025}
 
 #: Dask settings of the LocalCluster's workers: no statistical profiler (it samples the running
