@@ -13,6 +13,7 @@ and a large Monte-Carlo study's time and worker memory.
 3. A Monte-Carlo study of --mc-samples samples on 2 workers, the workers' resident memory
    sampled every second.
 
+The runs of 1. and 2. are made in --rounds rounds (default 2), and each keeps its fastest.
 Prints the ratios against their targets (exit status 1 if one is missed) and the machine's load
 average before and after (the cores may be shared). With --write-docs it writes the numbers into
 docs/sweeps.md (between markers) and the studies' figures into docs/figures/.
@@ -125,6 +126,7 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=12)
     ap.add_argument("--mc-samples", type=int, default=10000, help="Monte-Carlo samples")
     ap.add_argument("--lift-off-samples", type=int, default=400)
+    ap.add_argument("--rounds", type=int, default=2, help="rounds of the speed-up runs (fastest of each kept)")
     ap.add_argument("--write-docs", action="store_true", help="write the numbers into docs/sweeps.md")
     ap.add_argument("--plain-run", nargs=2, metavar=("FMU", "OUT"), help=argparse.SUPPRESS)
     ap.add_argument("--part", default="0/1", help=argparse.SUPPRESS)
@@ -142,18 +144,26 @@ def main(argv=None):
         return subprocess.Popen([sys.executable, __file__, "--samples", str(n), "--iterations", str(it),
                                  "--plain-run", fmu, str(out), "--part", part], stdout=subprocess.PIPE, text=True)
 
-    one = json.loads(plain(work / "plain").communicate()[0])
+    # rounds of (plain, two plain at once, 1 worker, 2 workers); each time is the fastest of its
+    # rounds, the usual filter for interference from other work on shared cores
+    runs = {"plain": [], "halves": [], "one": [], "two": []}
+    for r in range(args.rounds):
+        one = json.loads(plain(work / "plain").communicate()[0])
+        runs["plain"].append(one)
+        print(f"round {r + 1}: plain process: load {one['load']:.2f} s, {n} samples {one['run']:.1f} s", flush=True)
+        # the machine's own ceiling: two plain processes at once, half of the samples each
+        halves = [plain(work / f"half{k}", f"{k}/2") for k in range(2)]
+        runs["halves"].append(max(h["load"] + h["run"] for h in (json.loads(proc.communicate()[0]) for proc in halves)))
+        print(f"two plain processes at once: {runs['halves'][-1]:.1f} s", flush=True)
+        runs["one"].append(timed_study("holding-envelope", n, 1, it, fmu))
+        print(f"\n1 worker: {runs['one'][-1][0]:.1f} s", flush=True)
+        runs["two"].append(timed_study("holding-envelope", n, 2, it, fmu))
+        print(f"\n2 workers: {runs['two'][-1][0]:.1f} s", flush=True)
+    one = min(runs["plain"], key=lambda o: o["load"] + o["run"])
     plain_work = one["load"] + one["run"]
-    print(f"plain process: load {one['load']:.2f} s, {n} samples {one['run']:.1f} s", flush=True)
-    # the machine's own ceiling: two plain processes at once, half of the samples each
-    halves = [plain(work / f"half{k}", f"{k}/2") for k in range(2)]
-    halves = [json.loads(h.communicate()[0]) for h in halves]
-    ceiling = plain_work / max(h["load"] + h["run"] for h in halves)
-    print(f"two plain processes at once: {ceiling:.2f} times as fast as one", flush=True)
-    t1, rows1, s1 = timed_study("holding-envelope", n, 1, it, fmu)
-    print(f"\n1 worker: {t1:.1f} s (start {s1.start_seconds:.1f} s, batch {s1.batch}, {s1.tasks} tasks)", flush=True)
-    t2, rows2, s2 = timed_study("holding-envelope", n, 2, it, fmu)
-    print(f"\n2 workers: {t2:.1f} s (start {s2.start_seconds:.1f} s, batch {s2.batch}, {s2.tasks} tasks)", flush=True)
+    ceiling = plain_work / min(runs["halves"])
+    t1, rows1, s1 = min(runs["one"], key=lambda x: x[0])
+    t2, rows2, s2 = min(runs["two"], key=lambda x: x[0])
     sweep.write_results(without_reruns(rows1), work / "one")
     sweep.write_results(without_reruns(rows2), work / "two")
     identical = ((work / "one" / "results.csv").read_bytes() == (work / "two" / "results.csv").read_bytes()
@@ -185,7 +195,7 @@ def main(argv=None):
         doc = ROOT / "docs" / "sweeps.md"
         text = doc.read_text()
         speed = "\n".join([
-            f"Measured by `python benchmarks/sweeps.py --write-docs` (2 cores; load average "
+            f"Measured by `python benchmarks/sweeps.py --write-docs` (fastest of {args.rounds} rounds; 2 cores; load average "
             f"{load_before} before, {load_after} after: the cores were shared with other work):",
             "",
             "| | time | per sample |",
