@@ -152,3 +152,30 @@ def test_no_compile_notice_for_an_fmu_that_carries_its_compiled_model(tmp_path, 
     assert compile_notice(fmu) is None
     done = wcr("simulate", "--case", "1", "--stop-time", "0.1")
     assert done.returncode == 0 and "compiling" not in done.stdout + done.stderr
+
+
+def test_simulate_refuses_a_run_fmpy_would_loop_on_or_ignore_in_one_line(tmp_path):
+    # fmpy.simulate_fmu loops without end (memory growing) on an output interval of 0, returns an
+    # empty run for a negative stop time, and raises a traceback for an output's start value.
+    robot_fmu()                           # built before: a build says so on stderr
+    not_a_table = tmp_path / "notes.csv"
+    not_a_table.write_text("just some text\n\nmore\n")
+    cases = {("--case", "1", "--output-interval", "0"): "output interval 0 s: the communication step must be finite and positive",
+             ("--case", "1", "--output-interval", "nan"): "output interval nan s",
+             ("--case", "1", "--stop-time", "-5"): "stop time -5 s: it must be finite and after the start time (0 s)",
+             ("--start-values", "psi", "1.57"): "psi is an output of WallClimbingRobot: only parameters and inputs take start values (did you mean psi_start?)",
+             ("--start-values", "psi_strat", "1"): "WallClimbingRobot has no variable 'psi_strat' (did you mean psi_start?)",
+             ("--input", str(not_a_table)): "not an input table"}
+    for args, text in cases.items():
+        done = subprocess.run([sys.executable, "-m", "wcr.cli", "simulate", *args], capture_output=True,
+                              text=True, timeout=60)
+        assert done.returncode == 2, (args, done.stderr[-1000:])
+        assert text in done.stderr and "Traceback" not in done.stderr, (args, done.stderr[-1000:])
+        assert len(done.stderr.strip().splitlines()) == 1, (args, done.stderr)
+
+
+def test_paper_says_where_it_wrote(tmp_path):
+    done = wcr("paper", "--out", str(tmp_path / "paper"), "--cases", "1")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines()[-1] == f"figures and CSVs in {(tmp_path / 'paper').resolve()}"
+    assert (tmp_path / "paper" / "case1.csv").is_file()

@@ -52,6 +52,7 @@ def _build(args):
 def _paper(args):
     from .studies.reproduction import run_paper_cases
     run_paper_cases(Path(args.out), args.interval, args.variant == "paper", args.cases)
+    print(f"figures and CSVs in {Path(args.out).resolve()}")
 
 
 def _start_values(pairs) -> dict:
@@ -71,10 +72,22 @@ def _start_values(pairs) -> dict:
     return values
 
 
+def _input_table(path):
+    """The fmpy input table in the CSV file ``path``, or a one-line UsageError."""
+    from fmpy.util import read_csv
+    file = _existing(path, "input file")
+    try:
+        table = read_csv(str(file))
+    except Exception as exc:
+        raise UsageError(f"{path}: not an input table (a CSV with a time column and a column per "
+                         f"input): {exc}") from None
+    if table.dtype.names is None or "time" not in table.dtype.names:
+        raise UsageError(f"{path}: not an input table (it has no time column)")
+    return table
+
+
 def _simulate(args):
     import dataclasses
-
-    from fmpy.util import read_csv
 
     from .physics.cases import CASES
     from .physics.parameters import INPUT_NAMES
@@ -89,9 +102,9 @@ def _simulate(args):
             case = dataclasses.replace(case, F_a=args.F_a)
         table, source = case_input(case), f"case {args.case}'s input table"
         start_values.setdefault("psi_start", case.psi0)
-        stop = args.stop_time or case.stop_time
+        stop = case.stop_time if args.stop_time is None else args.stop_time
     else:
-        table = read_csv(str(_existing(args.input, "input file"))) if args.input else None
+        table = _input_table(args.input) if args.input else None
         source = f"the input file {args.input}"
         if table is not None and args.F_a is not None:
             if "F_a" not in table.dtype.names:
@@ -99,7 +112,7 @@ def _simulate(args):
             table["F_a"] = args.F_a
         elif args.F_a is not None:
             start_values["F_a"] = args.F_a
-        stop = args.stop_time or 20.0
+        stop = 20.0 if args.stop_time is None else args.stop_time
     for name in start_values:
         if name in INPUT_NAMES and table is not None and name in table.dtype.names:
             hint = "use --F-a VALUE to set F_a in the table" if name == "F_a" else \
@@ -113,6 +126,8 @@ def _simulate(args):
     try:
         result = simulate_fmu(fmu, stop, args.output_interval, input=table, start_values=start_values)
         code = 0
+    except ValueError as exc:             # a request fmpy cannot do as asked (runner.check_request)
+        raise UsageError(str(exc)) from None
     except EarlyEnd as exc:
         result, code = exc.result, 2
         print(f"error: {exc}", file=sys.stderr)

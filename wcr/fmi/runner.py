@@ -7,6 +7,8 @@ run and returns the results so far without a word; :func:`simulate_fmu` turns th
 from __future__ import annotations
 
 import csv
+import difflib
+import math
 from pathlib import Path
 
 import numpy as np
@@ -52,9 +54,14 @@ def write_input_csv(case: Case, path: Path) -> None:
 
 
 def ensure_robot_fmu(path: Path = ROBOT_FMU) -> Path:
-    """The robot FMU, built first if it is missing or was built from other wcr code."""
+    """The robot FMU, built first if it is missing or was built from other wcr code (saying so on
+    stderr: a build that compiles the model ahead of time takes about 20 s)."""
+    import sys
+
     from .build import FMUS, build, is_current
     if not is_current(Path(path)):
+        print(f"building {path} (with its model compiled ahead of time: about 20 s when the code "
+              "changed, a few seconds otherwise)", file=sys.stderr, flush=True)
         build(FMUS[0], Path(path).parent)
     return Path(path)
 
@@ -110,9 +117,12 @@ def instantiate(fmu: Path, instance_name: str = "instance", logging: bool = True
 
 def simulate_fmu(fmu: Path, stop_time: float, output_interval: float, input: np.ndarray | None = None,
              start_values: dict | None = None, start_time: float = 0.0, **options) -> np.ndarray:
-    """fmpy.simulate_fmu, but an early end raises EarlyEnd with the FMU's message."""
+    """fmpy.simulate_fmu, but an early end raises EarlyEnd with the FMU's message, and a request
+    fmpy would loop on or ignore (a step that is not positive, a stop time not after the start, a
+    start value for no variable) raises ValueError saying which, before anything runs."""
     import fmpy
 
+    check_request(unpack(fmu)[1], stop_time, output_interval, start_values or {}, start_time)
     slave, folder, md = instantiate(fmu, Path(fmu).stem)
     del _messages[:]
     try:
@@ -128,6 +138,33 @@ def simulate_fmu(fmu: Path, stop_time: float, output_interval: float, input: np.
         raise EarlyEnd(f"{Path(fmu).name} ended at t = {result['time'][-1]:.9g} s "
                        f"instead of {stop_time:g} s: {text}", result)
     return result
+
+
+def check_request(md, stop_time: float, output_interval: float, start_values: dict,
+                  start_time: float = 0.0) -> None:
+    """ValueError, in the user's terms, for a run fmpy.simulate_fmu cannot do as asked: with an
+    output interval of 0 it loops without end, a stop time not after the start gives an empty run,
+    and an unknown start value ends in a traceback."""
+    if not math.isfinite(start_time):
+        raise ValueError(f"start time {start_time} s: it must be finite")
+    if not (math.isfinite(stop_time) and stop_time > start_time):
+        raise ValueError(f"stop time {stop_time:g} s: it must be finite and after the start time "
+                         f"({start_time:g} s)")
+    if not (math.isfinite(output_interval) and output_interval > 0):
+        raise ValueError(f"output interval {output_interval:g} s: the communication step must be "
+                         "finite and positive")
+    variables = {v.name: v for v in md.modelVariables}
+    settable = [n for n, v in variables.items() if v.causality in ("parameter", "input")]
+    for name in start_values:
+        if name in settable:
+            continue
+        close = [f"{name}_start"] if f"{name}_start" in settable else \
+            difflib.get_close_matches(name, settable, 1)
+        hint = f" (did you mean {close[0]}?)" if close else ""
+        if name in variables:
+            raise ValueError(f"{name} is an {variables[name].causality} of {md.modelName}: only "
+                             f"parameters and inputs take start values{hint}")
+        raise ValueError(f"{md.modelName} has no variable {name!r}{hint}")
 
 
 def simulate_fmu_case(case: Case, output_interval: float = 0.01, fmu: Path | None = None,
