@@ -16,7 +16,7 @@ import math
 import os
 import random
 import sys
-from ctypes import byref, c_uint
+from ctypes import byref
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

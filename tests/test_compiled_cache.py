@@ -9,7 +9,6 @@ cache folder that others can write is refused. Every FMU run here is in a child 
 import importlib._bootstrap_external as bootstrap
 import importlib.machinery
 import json
-import marshal
 import os
 import pickle
 import shutil

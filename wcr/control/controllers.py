@@ -269,7 +269,6 @@ class WaypointGuide:
         if math.hypot(v_x, v_y) > 0.02:
             measured = clamp(math.atan2(v_y, abs(v_x)) * (1.0 if v_x >= 0 else -1.0), -0.3, 0.3)
             self.crab += (measured - self.crab) * (1 - math.exp(-h / self.crab_tau))
-        target = None
         if t.kind == DRIVE:
             d = max(remaining, 0.0)
             # planned with half the ramp's deceleration, so that the ramp keeps up with it

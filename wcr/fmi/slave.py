@@ -329,8 +329,10 @@ class TableSlave(Fmi2Slave):
             if changed and self._phase is not STEPPING:
                 try:
                     self.initial_outputs()
-                except Exception:
-                    pass              # judged at exitInitializationMode, not here
+                except BaseException:
+                    # Judged at exitInitializationMode, not here; an interrupt in this refresh of
+                    # derived outputs must not make the applied values look refused.
+                    pass
         except BaseException as exc:
             self._failed(call, exc)
 
