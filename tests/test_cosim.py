@@ -83,7 +83,7 @@ def test_the_guide_turns_a_corner_the_way_its_creep_runs_along_the_new_leg():
 
 def test_waypoints_are_validated_in_the_users_terms():
     assert parse_waypoints("1,0,0; 1,-1,5") == [(1.0, 0.0, 0.0), (1.0, -1.0, 5.0)]
-    with pytest.raises(ValueError, match="waypoint 2 = '1,-1': expected 'X,Y,hold'"):
+    with pytest.raises(ValueError, match=r"waypoint 2 \('1,-1'\): expected X,Y,hold \(three numbers"):
         parse_waypoints("1,0,0; 1,-1")
 
 

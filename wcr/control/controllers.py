@@ -17,9 +17,10 @@ Two facts of the plant shape every law here (docs/cosimulation.md derives them):
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 
-from ..physics.parameters import Parameters
+from ..physics.parameters import STATE_RANGES, Parameters
 
 
 def wrap(angle: float) -> float:
@@ -88,20 +89,68 @@ class MotionController:
         return left, right, left, right
 
 
+#: What a waypoint may hold: X and Y anywhere the robot may start (physics/parameters.py's
+#: STATE_RANGES), hold times up to about four months; at most MAX_WAYPOINTS of them (the guide's
+#: plan, made at its first step, costs a few microseconds per waypoint).
+WAYPOINT_RANGES = {"X": (STATE_RANGES["X"], "m", "position up the wall"),
+                   "Y": (STATE_RANGES["Y"], "m", "position across the wall"),
+                   "hold": ((0.0, 1e7), "s", "hold time")}
+MAX_WAYPOINTS = 1000
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_NOT_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+_UNEXPECTED = re.compile(r"[^\x20-\x7e\t\r\n]")
+_FORMAT = "X,Y,hold (three numbers separated by commas, in m, m and s)"
+
+
+def _quoted(item: str) -> str:
+    """``item`` quoted for a message, cut to 40 characters."""
+    return repr(item if len(item) <= 40 else item[:37] + "...")
+
+
 def parse_waypoints(text: str):
-    """'X,Y,hold; X,Y,hold; ...' (m, m, s) into a list of (X, Y, hold) tuples."""
+    """'X,Y,hold; X,Y,hold; ...' (m, m, s) into a list of (X, Y, hold) tuples.
+
+    Only ASCII decimal numbers are read (no 'nan', 'inf', '1_000' or other digits that Python's
+    float() takes); a ValueError says what is wrong and where, in the words of the format."""
+    if not isinstance(text, str):
+        raise ValueError(f"waypoints = {text!r}: expected text 'X,Y,hold; X,Y,hold; ...'")
+    bad = _UNEXPECTED.search(text)
+    if bad is not None:
+        at, char = bad.start(), bad.group()
+        raise ValueError(f"waypoints: character {at + 1} (in waypoint {text.count(';', 0, at) + 1}) is "
+                         f"{char!r} (U+{ord(char):04X}): write 'X,Y,hold; X,Y,hold; ...' with ASCII "
+                         "digits, signs, '.', 'e', ',' and ';' only")
+    items = text.split(";")
+    if items and not items[-1].strip():
+        items.pop()                     # one ';' after the last waypoint is fine
+    if not items:
+        raise ValueError("waypoints is empty: give at least one waypoint 'X,Y,hold' (m, m, s), "
+                         "e.g. '1.0,0.0,0; 1.0,-1.0,5'")
+    if len(items) > MAX_WAYPOINTS:
+        raise ValueError(f"waypoints: {len(items)} waypoints, at most {MAX_WAYPOINTS}")
     points = []
-    for i, item in enumerate(p for p in text.split(";") if p.strip()):
-        try:
-            parts = [float(v) for v in item.split(",")]
-        except ValueError:
-            parts = []
-        if len(parts) != 3 or not all(math.isfinite(v) for v in parts) or parts[2] < 0:
-            raise ValueError(f"waypoint {i + 1} = {item.strip()!r}: expected 'X,Y,hold' with a "
-                             "finite position in m and a hold time >= 0 s")
-        points.append(tuple(parts))
-    if not points:
-        raise ValueError("waypoints is empty: give at least one 'X,Y,hold'")
+    for i, item in enumerate(items, start=1):
+        where = f"waypoint {i} ({_quoted(item.strip())})"
+        parts = item.split(",")
+        if not item.strip():
+            raise ValueError(f"waypoint {i} is empty (two ';' with nothing between): expected {_FORMAT}")
+        if len(parts) != 3:
+            raise ValueError(f"{where}: expected {_FORMAT}, found {len(parts)} "
+                             f"{'value' if len(parts) == 1 else 'values'}")
+        values = []
+        for (name, ((low, high), unit, what)), part in zip(WAYPOINT_RANGES.items(), parts):
+            word = part.strip()
+            if _NOT_FINITE.fullmatch(word):
+                raise ValueError(f"{where}: {name} = {word}: the {what} must be a finite number of {unit}")
+            if not _NUMBER.fullmatch(word):
+                raise ValueError(f"{where}: {name} = {_quoted(word)} is not a number: expected {_FORMAT}")
+            value = float(word)
+            if not low <= value <= high:
+                rule = ("must not be negative" if value < 0 and low == 0 else
+                        f"must lie within [{low:g}, {high:g}] {unit}")
+                raise ValueError(f"{where}: {name} = {word} {unit}: the {what} {rule}")
+            values.append(value)
+        points.append(tuple(values))
     return points
 
 

@@ -1,5 +1,5 @@
 """Building the project's FMUs: pythonfmu packs the slave, then modelDescription.xml is completed
-with what pythonfmu does not write (units, ModelStructure with InitialUnknowns, DefaultExperiment)."""
+with what pythonfmu does not write (units and ranges, ModelStructure with InitialUnknowns, DefaultExperiment)."""
 from __future__ import annotations
 
 import ast
@@ -272,6 +272,9 @@ def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
         real = sv.find("Real")
         if real is not None:
             real.set("unit", v.unit)
+            if v.range is not None:         # the range the FMU accepts (it refuses a value outside)
+                real.set("min", repr(float(v.range[0])))
+                real.set("max", repr(float(v.range[1])))
             if v.unit not in used_units:
                 used_units.append(v.unit)
 

@@ -9,42 +9,68 @@ from ..physics.parameters import Parameters
 from ..solver import state_fields
 from ..solver.state_fields import StateError
 from .slave import ERROR, STEPPING, TERMINATED, Refusal, TableSlave
-from .variables import ADHESION_VARIABLES, GUIDE_VARIABLES, MOTION_VARIABLES
+from .variables import ADHESION_VARIABLES, GUIDE_VARIABLES, MOTION_VARIABLES, range_refusal
 
 
-def _finite(slave, names):
-    for name in names:
-        value = getattr(slave, name)
-        if not math.isfinite(value):
-            raise Refusal(f"{name} = {value}: inputs must be finite")
+def _reals(variables, causality):
+    return tuple(v for v in variables if v.type == "Real" and v.causality == causality)
 
 
-def _positive(slave, names):
-    for name in names:
-        value = getattr(slave, name)
-        if not (math.isfinite(value) and value > 0):
-            raise Refusal(f"{name} = {value}: must be positive and finite")
+def _check_ranges(slave, variables):
+    """Refuse the first of ``variables`` whose value lies outside its range (variables.py)."""
+    for v in variables:
+        reason = range_refusal(v, getattr(slave, v.name))
+        if reason is not None:
+            raise Refusal(reason)
+
+
+def _finite_after_step(h, values, rollback):
+    """Refuse a step whose results (name -> value) are not all finite, after ``rollback()``: the
+    controllers' laws are bounded for values within the ranges, so only a communication step of
+    astronomical length can overflow them."""
+    bad = next((name for name, value in values.items() if not math.isfinite(value)), None)
+    if bad is not None:
+        rollback()
+        raise Refusal(f"a step of {h:g} s makes the controller's {bad} overflow to {values[bad]}: "
+                      "nothing of it was applied; use shorter communication steps")
 
 
 class MotionSlave(TableSlave):
     variables = MOTION_VARIABLES
     description = "Speed and heading controller for WallClimbingRobot (wcr)"
     _GAINS = ("k_v", "k_i", "T_psi", "rate_max", "k_r", "k_ri", "u_max", "turn_max", "mass")
+    _PARAMETERS, _INPUTS = _reals(MOTION_VARIABLES, "parameter"), _reals(MOTION_VARIABLES, "input")
 
     def initialize(self):
-        _positive(self, ("T_psi", "rate_max", "u_max", "turn_max", "mass"))
-        for name in ("k_v", "k_i", "k_r", "k_ri"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
-                raise Refusal(f"{name} = {getattr(self, name)}: gains must be finite and not negative")
-        self.controller = MotionController(*(getattr(self, n) for n in self._GAINS), p=Parameters())
+        _check_ranges(self, self._PARAMETERS)
+        if not self.turn_max < self.u_max:
+            raise Refusal(f"turn_max = {self.turn_max:g} N.m, u_max = {self.u_max:g} N.m: the limit of the "
+                          "turning torque must be below the torque limit per wheel (a wheel's torque is the "
+                          "common part plus the turning part)")
+        p = Parameters()
+        hold = p.r * self.mass * p.g / 4
+        if not self.u_max - self.turn_max > hold:
+            raise Refusal(f"u_max - turn_max = {self.u_max - self.turn_max:g} N.m: what a wheel has left for "
+                          f"climbing while turning at the limit must exceed r mass g / 4 = {hold:.3g} N.m, the "
+                          f"torque per wheel that holds the robot (mass = {self.mass:g} kg) against gravity")
+        self.controller = MotionController(*(getattr(self, n) for n in self._GAINS), p=p)
         self._output(self.controller.step(0.0, self.v_cmd, self.psi_cmd, self.v_x, self.psi, self.omega))
 
     def _output(self, u):
         self.u_r1, self.u_r2, self.u_r3, self.u_r4 = u
 
     def step(self, t, h):
-        _finite(self, ("v_cmd", "psi_cmd", "v_x", "psi", "omega"))
-        self._output(self.controller.step(h, self.v_cmd, self.psi_cmd, self.v_x, self.psi, self.omega))
+        _check_ranges(self, self._INPUTS)
+        c = self.controller
+        before = c.integral, c.turn_integral
+
+        def rollback():
+            c.integral, c.turn_integral = before
+
+        u = c.step(h, self.v_cmd, self.psi_cmd, self.v_x, self.psi, self.omega)
+        _finite_after_step(h, {"speed integral": c.integral, "turn integral": c.turn_integral,
+                               **{f"u_r{i}": v for i, v in enumerate(u, start=1)}}, rollback)
+        self._output(u)
         self.time = t + h
 
     _CORE = {"integral": float, "turn_integral": float}
@@ -69,21 +95,31 @@ class GuideSlave(TableSlave):
     _SETTINGS = ("v_max", "accel", "turn_rate", "lookahead", "lookahead_time", "k_station", "v_station", "k_cross", "w_cross",
                  "tolerance", "heading_tolerance", "anticipation", "crab_tau", "pre_turn_distance")
 
+    _PARAMETERS, _INPUTS = _reals(GUIDE_VARIABLES, "parameter"), _reals(GUIDE_VARIABLES, "input")
+
     def initialize(self):
         try:
             points = parse_waypoints(self.waypoints)
         except ValueError as exc:
             raise Refusal(str(exc))
-        _positive(self, self._SETTINGS)
+        _check_ranges(self, self._PARAMETERS)
+        if not self.v_station <= self.v_max:
+            raise Refusal(f"v_station = {self.v_station:g} m/s, v_max = {self.v_max:g} m/s: the speed towards "
+                          "a holding point must not exceed the largest commanded speed")
         self.guide = WaypointGuide(points, **{n: getattr(self, n) for n in self._SETTINGS})
         # the plan is made at the first step, from the pose the robot then reports
         self.v_cmd, self.psi_cmd, self.manoeuvre = 0.0, self.psi, 0.0
         self.waypoint, self.holding, self.done = 1, False, False
 
     def step(self, t, h):
-        _finite(self, ("X", "Y", "psi", "v_x", "v_y"))
+        _check_ranges(self, self._INPUTS)
         g = self.guide
-        self.v_cmd, self.psi_cmd, self.manoeuvre = g.step(h, self.X, self.Y, self.psi, self.v_x, self.v_y)
+        before = g.get_state()
+        out = g.step(h, self.X, self.Y, self.psi, self.v_x, self.v_y)
+        _finite_after_step(h, {"v_cmd": out[0], "psi_cmd": out[1], "manoeuvre": out[2], "hold time": g.held,
+                               "heading command": g.psi_ref, "speed command": g.v_ref, "crab angle": g.crab},
+                           lambda: g.set_state(before))
+        self.v_cmd, self.psi_cmd, self.manoeuvre = out
         self.waypoint, self.holding, self.done = g.index + 1, g.holding, g.done
         self.time = t + h
 
@@ -132,21 +168,30 @@ class AdhesionSlave(TableSlave):
     def initial_outputs(self):
         self.F_a = self.F_a_start
 
+    _PARAMETERS, _INPUTS = _reals(ADHESION_VARIABLES, "parameter"), _reals(ADHESION_VARIABLES, "input")
+
     def initialize(self):
-        _positive(self, self._SETTINGS)
-        if not self.S_ref < 1:
-            raise Refusal(f"S_ref = {self.S_ref}: the friction use to aim at must lie in (0, 1)")
+        _check_ranges(self, self._PARAMETERS)
+        if not self.F_a_min < self.F_a_max:
+            raise Refusal(f"F_a_min = {self.F_a_min:g} N, F_a_max = {self.F_a_max:g} N: the lower thrust limit "
+                          "must be below the upper one")
         if not self.F_a_min <= self.F_a_start <= self.F_a_max:
-            raise Refusal(f"F_a_start = {self.F_a_start} N must lie within [F_a_min, F_a_max] = "
-                          f"[{self.F_a_min}, {self.F_a_max}] N")
+            raise Refusal(f"F_a_start = {self.F_a_start:g} N: the thrust at the start must lie within "
+                          f"[F_a_min, F_a_max] = [{self.F_a_min:g}, {self.F_a_max:g}] N")
+        if not 4 * self.margin < self.F_a_max:
+            raise Refusal(f"margin = {self.margin:g} N: the four normal forces share the thrust, so the smallest "
+                          f"is at most F_a_max / 4 = {self.F_a_max / 4:g} N; the margin must be below that")
         self.controller = AdhesionController(*(getattr(self, n) for n in self._SETTINGS))
         self.F_a = self.controller.F_a
 
     def step(self, t, h):
-        names = ("F_N1", "F_N2", "F_N3", "F_N4", "S_f1", "S_f2", "S_f3", "S_f4", "manoeuvre")
-        _finite(self, names)
-        values = [getattr(self, n) for n in names]
-        self.F_a = self.controller.step(h, values[:4], values[4:8], values[8])
+        _check_ranges(self, self._INPUTS)
+        values = [getattr(self, v.name) for v in self._INPUTS]
+        c = self.controller
+        before = c.F_a
+        F_a = c.step(h, values[:4], values[4:8], values[8])
+        _finite_after_step(h, {"F_a": F_a}, lambda: setattr(c, "F_a", before))
+        self.F_a = F_a
         self.time = t + h
 
     def get_core_state(self):

@@ -6,6 +6,7 @@ writes it to ModelStructure/InitialUnknowns). Units are spelled as in UNITS belo
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from ..physics.model import OUTPUT_NAMES
@@ -124,53 +125,98 @@ def markdown_table(variables=ROBOT_VARIABLES) -> str:
 
 
 # --- controller FMUs ------------------------------------------------------------------------
+#
+# Every Real parameter and input of the controllers has a range (the FMU refuses a value outside
+# it, the modelDescription gives it as min/max, the docs' tables show it). Gains start at 0 (off);
+# time constants, limits and tolerances are positive with generous bounds for a robot of metres
+# and seconds; what the controllers measure of the robot is bounded well beyond what the robot
+# can reach (a value outside is a wrong connection or a broken plant, not a state to act on); the
+# torque and thrust limits are those the robot accepts (physics/parameters.py). How parameters
+# must agree with each other (F_a_min < F_a_max, ...) is checked by the slaves
+# (controller_slaves.py).
+
+POSITION = (-1e6, 1e6)            # m: where the robot may be (its start-value range)
+HEADING = (-1e6, 1e6)             # rad: headings are unwrapped; a million radians of turning
+SPEED = (-100.0, 100.0)           # m/s: measured speeds, beyond anything the robot reaches
+YAW_RATE = (-1000.0, 1000.0)      # rad/s
+TIME_CONSTANT = (1e-3, 1e3)       # s
+GAIN = (0.0, 1e3)                 # any gain of the loops, 0 = off
+FORCE = (-1e4, 1e4)               # N: measured normal forces (the thrust is at most 5000 N)
+TORQUE_LIMIT = (1e-3, INPUT_RANGES["u_r1"][1])     # N.m: what the robot accepts per wheel
+THRUST = (1e-2, INPUT_RANGES["F_a"][1])            # N: what the robot accepts as F_a
+FRACTION = (0.0, 1.0)
+
 
 def _message():
     return Variable("message", "String", "output", "discrete",
                     "Why the last call was refused (empty while all is well)", start="", initial="exact")
 
 
+def _inputs(rows):
+    """Input rows (name, unit, description, range), starting at 0."""
+    return [Variable(n, "Real", "input", "continuous", d, u, 0.0, range=r) for n, u, d, r in rows]
+
+
 def _params(obj, rows):
-    """Parameter rows whose defaults come from a controller dataclass instance."""
-    return [Variable(name, "Real", "parameter", "fixed", description, unit, float(getattr(obj, name)))
-            for name, unit, description in rows]
+    """Parameter rows (name, unit, description, range) whose defaults come from a controller
+    dataclass instance."""
+    return [Variable(name, "Real", "parameter", "fixed", description, unit, float(getattr(obj, name)), range=accepted)
+            for name, unit, description, accepted in rows]
+
+
+def range_refusal(v: Variable, value) -> str | None:
+    """Why ``value`` is refused for variable ``v`` (its range, in the user's terms), or None."""
+    unit = "" if v.unit in (None, "1") else f" {v.unit}"
+    what = v.description[0].lower() + v.description[1:]
+    if not math.isfinite(value):
+        return f"{v.name} = {value}{unit}: {what} must be finite"
+    low, high = v.range
+    if not low <= value <= high:
+        return f"{v.name} = {value:g}{unit}: {what} must lie within [{low:g}, {high:g}]{unit}"
+    return None
 
 
 def motion_variables() -> tuple:
     from ..control.controllers import MotionController
     c = MotionController()
-    inputs = [("v_cmd", "m/s", "Commanded forward speed"), ("psi_cmd", "rad", "Commanded heading (clockwise, 0 = up)"),
-              ("v_x", "m/s", "Measured forward speed (robot output v_x)"),
-              ("psi", "rad", "Measured heading (robot output psi)"),
-              ("omega", "rad/s", "Measured yaw rate, counter-clockwise (robot output omega)")]
-    rows = [Variable(n, "Real", "input", "continuous", d, u, 0.0) for n, u, d in inputs]
+    inputs = [("v_cmd", "m/s", "Commanded forward speed", (-10.0, 10.0)),
+              ("psi_cmd", "rad", "Commanded heading (clockwise, 0 = up)", HEADING),
+              ("v_x", "m/s", "Measured forward speed (robot output v_x)", SPEED),
+              ("psi", "rad", "Measured heading (robot output psi)", HEADING),
+              ("omega", "rad/s", "Measured yaw rate, counter-clockwise (robot output omega)", YAW_RATE)]
+    rows = _inputs(inputs)
     names = [n for n, *_ in inputs]
     rows += [Variable(f"u_r{i}", "Real", "output", "continuous", f"Torque for wheel {i} ({w})", "N.m",
                       initial="calculated", depends_on=tuple(names) + ("mass",))
              for i, w in enumerate(WHEELS, start=1)]
     rows.append(_message())
-    rows += _params(c, [("k_v", "N.m.s/m", "Speed proportional gain, per wheel"),
-                        ("k_i", "N.m/m", "Speed integral gain, per wheel"),
-                        ("T_psi", "s", "Heading time constant: the yaw rate asked for is the heading error over T_psi"),
-                        ("rate_max", "rad/s", "Largest yaw rate the heading loop asks for"),
-                        ("k_r", "N.m.s/rad", "Yaw-rate proportional gain (differential torque)"),
-                        ("k_ri", "N.m/rad", "Yaw-rate integral gain (differential torque)"),
-                        ("u_max", "N.m", "Torque limit per wheel"),
-                        ("turn_max", "N.m", "Limit of the differential (turning) torque"),
-                        ("mass", "kg", "Robot mass used by the gravity feed-forward")])
+    mass = next(p for p in PARAMETERS if p.name == "m").range
+    rows += _params(c, [("k_v", "N.m.s/m", "Speed proportional gain, per wheel", GAIN),
+                        ("k_i", "N.m/m", "Speed integral gain, per wheel", GAIN),
+                        ("T_psi", "s", "Heading time constant (the yaw rate asked for is the heading error over T_psi)",
+                         TIME_CONSTANT),
+                        ("rate_max", "rad/s", "Largest yaw rate the heading loop asks for", (1e-3, 100.0)),
+                        ("k_r", "N.m.s/rad", "Yaw-rate proportional gain (differential torque)", GAIN),
+                        ("k_ri", "N.m/rad", "Yaw-rate integral gain (differential torque)", GAIN),
+                        ("u_max", "N.m", "Torque limit per wheel",
+                         TORQUE_LIMIT),
+                        ("turn_max", "N.m", "Limit of the differential (turning) torque", TORQUE_LIMIT),
+                        ("mass", "kg", "Robot mass used by the gravity feed-forward", mass)])
     return tuple(rows)
 
 
 def guide_variables() -> tuple:
-    from ..control.controllers import WaypointGuide
+    from ..control.controllers import MAX_WAYPOINTS, WAYPOINT_RANGES, WaypointGuide
     g = WaypointGuide(waypoints=[(0.0, 0.0, 0.0)])
-    inputs = [("X", "m", "Measured position up the wall (robot output X)"),
-              ("Y", "m", "Measured position across the wall (robot output Y)"),
-              ("psi", "rad", "Measured heading (robot output psi)"),
-              ("v_x", "m/s", "Measured forward velocity (robot output v_x)"),
-              ("v_y", "m/s", "Measured leftward velocity, the creep across the heading (robot output v_y)")]
-    rows = [Variable(n, "Real", "input", "continuous", d, u, 0.0) for n, u, d in inputs]
+    inputs = [("X", "m", "Measured position up the wall (robot output X)", POSITION),
+              ("Y", "m", "Measured position across the wall (robot output Y)", POSITION),
+              ("psi", "rad", "Measured heading (robot output psi)", HEADING),
+              ("v_x", "m/s", "Measured forward velocity (robot output v_x)", SPEED),
+              ("v_y", "m/s", "Measured leftward velocity, the creep across the heading (robot output v_y)", SPEED)]
+    rows = _inputs(inputs)
     deps = tuple(n for n, *_ in inputs) + ("waypoints",)
+    (x_low, x_high), _, _ = WAYPOINT_RANGES["X"]
+    _, hold_high = WAYPOINT_RANGES["hold"][0]
     rows += [Variable("v_cmd", "Real", "output", "continuous", "Commanded forward speed (< 0: backwards)", "m/s",
                       initial="calculated", depends_on=deps),
              Variable("psi_cmd", "Real", "output", "continuous", "Commanded heading", "rad",
@@ -187,48 +233,78 @@ def guide_variables() -> tuple:
                       initial="calculated", depends_on=deps),
              _message(),
              Variable("waypoints", "String", "parameter", "fixed",
-                      "Waypoints 'X,Y,hold; X,Y,hold; ...' in m, m, s (FMI 2 has no arrays)",
+                      "Waypoints 'X,Y,hold; X,Y,hold; ...' in m, m, s (FMI 2 has no arrays): 1 to "
+                      f"{MAX_WAYPOINTS} waypoints, X and Y within [{x_low:g}, {x_high:g}] m, hold 0 to {hold_high:g} s",
                       start="1.0,0.0,0; 1.0,-1.0,5; 0.2,-1.0,1")]
-    rows += _params(g, [("v_max", "m/s", "Largest commanded speed"),
-                        ("accel", "m/s2", "Ramp of the speed command"),
-                        ("turn_rate", "rad/s", "Ramp of the heading command (the yaw rate of a turn)"),
-                        ("lookahead", "m", "Least look-ahead of the cross-track correction atan(e / look-ahead)"),
-                        ("lookahead_time", "s", "Look-ahead per m/s of speed (at least lookahead)"),
-                        ("k_station", "1/s", "Speed along the line per metre to a stop point"),
-                        ("v_station", "m/s", "Largest speed towards a holding point"),
-                        ("k_cross", "1/s", "Speed back to the line per metre off it"),
-                        ("w_cross", "1", "Weight of the cross-line velocity in the speed command's fit"),
-                        ("tolerance", "m", "Distance from a leg's end at which it counts as driven"),
-                        ("heading_tolerance", "rad", "Heading error at which a hold may start"),
-                        ("anticipation", "m", "Distance before a corner at which manoeuvre rises to 1"),
-                        ("crab_tau", "s", "Time constant of the crab-angle filter"),
-                        ("pre_turn_distance", "m", "Distance before a corner at which the turn onto a leg that goes up begins")])
+    rows += _params(g, [("v_max", "m/s", "Largest commanded speed", (1e-3, 10.0)),
+                        ("accel", "m/s2", "Ramp of the speed command", (1e-3, 100.0)),
+                        ("turn_rate", "rad/s", "Ramp of the heading command (the yaw rate of a turn)", (1e-3, 100.0)),
+                        ("lookahead", "m", "Least look-ahead of the cross-track correction atan(e / look-ahead)",
+                         (1e-3, 1e3)),
+                        ("lookahead_time", "s", "Look-ahead per m/s of speed (at least lookahead)", TIME_CONSTANT),
+                        ("k_station", "1/s", "Speed along the line per metre to a stop point", (1e-3, 1e3)),
+                        ("v_station", "m/s", "Largest speed towards a holding point", (1e-3, 10.0)),
+                        ("k_cross", "1/s", "Speed back to the line per metre off it", (1e-3, 1e3)),
+                        ("w_cross", "1", "Weight of the cross-line velocity in the speed command's fit", (1e-3, 1e6)),
+                        ("tolerance", "m", "Distance from a leg's end at which it counts as driven", (1e-5, 10.0)),
+                        ("heading_tolerance", "rad", "Heading error at which a hold may start", (1e-5, 3.14)),
+                        ("anticipation", "m", "Distance before a corner at which manoeuvre rises to 1", (1e-3, 1e3)),
+                        ("crab_tau", "s", "Time constant of the crab-angle filter", TIME_CONSTANT),
+                        ("pre_turn_distance", "m", "Distance before a corner at which the turn onto a leg that goes up begins",
+                         (1e-3, 1e3))])
     return tuple(rows)
 
 
 def adhesion_variables() -> tuple:
     from ..control.controllers import AdhesionController
     a = AdhesionController()
-    rows = [Variable(f"F_N{i}", "Real", "input", "continuous", f"Measured normal force on wheel {i} ({w})", "N", 12.875)
+    rows = [Variable(f"F_N{i}", "Real", "input", "continuous", f"Measured normal force on wheel {i} ({w})", "N", 12.875,
+                     range=FORCE)
             for i, w in enumerate(WHEELS, start=1)]
-    rows += [Variable(f"S_f{i}", "Real", "input", "continuous",
-                      f"Measured friction use of wheel {i} ({w}), 0..1 (robot output S_f{i})", "1", 0.0)
-             for i, w in enumerate(WHEELS, start=1)]
-    rows.append(Variable("manoeuvre", "Real", "input", "continuous",
-                         "A turn ahead or under way, 0..1 (guide output manoeuvre)", "1", 0.0))
+    rows += _inputs([(f"S_f{i}", "1", f"Measured friction use of wheel {i} ({w}), 0..1 (robot output S_f{i})", FRACTION)
+                     for i, w in enumerate(WHEELS, start=1)])
+    rows += _inputs([("manoeuvre", "1", "A turn ahead or under way, 0..1 (guide output manoeuvre)", FRACTION)])
     rows.append(Variable("F_a", "Real", "output", "continuous", "Thrust (adhesion force) command after the lag", "N",
                          initial="calculated", depends_on=("F_a_start",)))
     rows.append(_message())
-    rows += _params(a, [("S_ref", "1", "Friction use to aim at (the largest wheel's)"),
-                        ("margin", "N", "Smallest normal force to keep"),
-                        ("F_a_min", "N", "Lower thrust limit"), ("F_a_max", "N", "Upper thrust limit"),
-                        ("tau", "s", "Time constant of the thrust lag when raising the thrust"),
-                        ("tau_down", "s", "Time constant of the thrust lag when lowering the thrust"),
-                        ("rate", "N/s", "Rate limit of the thrust")])
-    rows.append(Variable("F_a_start", "Real", "parameter", "fixed", "Thrust at the start", "N", a.F_a))
+    rows += _params(a, [("S_ref", "1", "Friction use to aim at (the largest wheel's)", (0.01, 0.99)),
+                        ("margin", "N", "Smallest normal force to keep",
+                         (0.0, THRUST[1] / 4)),
+                        ("F_a_min", "N", "Lower thrust limit", THRUST),
+                        ("F_a_max", "N", "Upper thrust limit", THRUST),
+                        ("tau", "s", "Time constant of the thrust lag when raising the thrust", TIME_CONSTANT),
+                        ("tau_down", "s", "Time constant of the thrust lag when lowering the thrust", TIME_CONSTANT),
+                        ("rate", "N/s", "Rate limit of the thrust", (1e-3, 1e6))])
+    rows.append(Variable("F_a_start", "Real", "parameter", "fixed",
+                         "Thrust at the start", "N", a.F_a, range=THRUST))
     return tuple(rows)
 
 
 MOTION_VARIABLES = motion_variables()
 GUIDE_VARIABLES = guide_variables()
 ADHESION_VARIABLES = adhesion_variables()
+
+
+#: The Markdown tables the docs embed, between <!-- NAME:begin --> and <!-- NAME:end -->
+#: (tests/test_docs.py keeps them equal; ``python -m wcr.fmi.variables`` rewrites them).
+DOC_TABLES = {"README.md": {"variables": ROBOT_VARIABLES},
+              "docs/cosimulation.md": {"motion-variables": MOTION_VARIABLES, "guide-variables": GUIDE_VARIABLES,
+                                       "adhesion-variables": ADHESION_VARIABLES}}
+
+
+def embedded_tables(text: str, tables: dict) -> str:
+    """``text`` with each marked table replaced by the table of its variables."""
+    for name, variables in tables.items():
+        begin, end = f"<!-- {name}:begin -->\n", f"<!-- {name}:end -->"
+        head, rest = text.split(begin, 1)
+        text = head + begin + markdown_table(variables) + "\n" + end + rest.split(end, 1)[1]
+    return text
+
+
+if __name__ == "__main__":          # rewrite the docs' tables in a source tree
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent.parent
+    for doc, tables in DOC_TABLES.items():
+        path = root / doc
+        path.write_text(embedded_tables(path.read_text(), tables))
+        print(f"wrote the tables {', '.join(tables)} of {path}")
