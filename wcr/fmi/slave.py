@@ -508,7 +508,7 @@ class TableSlave(Fmi2Slave):
             fields = self._fields()
             try:
                 state.encoded = state_format.encode(fields)
-            except StateError:          # SciPy's solvers: Python objects, kept in this process only
+            except StateError:          # LSODA's state: kept in this process only (solvers.InMemoryState)
                 state.fields = fields
             return state
         except BaseException as exc:

@@ -58,7 +58,9 @@ def encode(fields: dict) -> bytes:
             out.append(struct.pack(f"<BB{value.ndim}I", kind, value.ndim, *value.shape))
             out.append(np.ascontiguousarray(value, dtype=_ARRAY_DTYPES[kind]).tobytes())
         else:
-            raise StateError(f"field {name}: a {type(value).__name__} cannot be serialized")
+            reason = getattr(value, "not_serializable", None)      # a state kept in memory on purpose
+            raise StateError(reason if isinstance(reason, str) else
+                             f"field {name}: a {type(value).__name__} cannot be serialized")
     data = b"".join(out)
     if len(data) > MAX_BYTES:
         raise StateError(f"the state takes {len(data)} bytes, more than the format's {MAX_BYTES}")

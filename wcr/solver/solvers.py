@@ -17,14 +17,15 @@ cases (20 s, 0.1 s output, against rtol 1e-10; see docs/performance.md).
 All work on the modal coordinates of modal.py, are built as ``Solver(model, u, t0, z0, rtol)``
 and expose: ``t`` and ``y`` (the last step point, y a list), ``step()`` (one step; SolverFailure
 if it cannot), ``interpolate(t)`` within the last step, ``restart(t0, z0, u)`` (new inputs;
-LSODA has none: it starts anew) and ``get_state()``/``set_state()`` (exact).
+LSODA has none: it starts anew) and ``get_state()``/``set_state()`` (exact), with
+``check_state()`` for a state read back from bytes: the two Radau solvers' states are plain
+numbers and arrays (serializable, checked in full); LSODA's is kept in memory only
+(:class:`InMemoryState` says why).
 """
 from __future__ import annotations
 
-import copy
 import math
 import os
-import types
 
 import numpy as np
 
@@ -252,21 +253,113 @@ class ScipyRadauSolver:
         a3 = a2 * a
         return [y0 + q0 * a + q1 * a2 + q2 * a3 for y0, (q0, q1, q2) in zip(y_old, Q)]
 
-    def get_state(self):
-        # Everything but the bound functions (which close over this solver); the dense output
-        # is data: Radau starts each Newton iteration from it.
-        inner = {k: copy.deepcopy(v) for k, v in vars(self._s).items()
-                 if not isinstance(v, types.FunctionType)}
-        return {"opaque": {"inner": inner, "interpolant": copy.deepcopy(self._interpolant),
-                           "t": self.t, "y": list(self.y)}}
+    # --- saving and restoring: SciPy's Radau keeps its whole state in plain numbers and arrays
+    # (beside the functions bound to this solver): the last step's time, state, derivative and
+    # step sizes, the Jacobian and its LU factors, the Newton iterates Z, the previous error norm
+    # and the dense output's coefficients Q. Saved all (as copies), a restore continues
+    # bit-identically; nothing of it is an object, so it serializes as data (state_format.py).
 
-    check_state = staticmethod(lambda fields, prefix, *_: _check_in_memory(fields, prefix, "scipy-radau"))
+    _FLOATS = ("t", "h_abs", "newton_tol")
+    _OPTIONAL_FLOATS = ("t_old", "h_abs_old", "error_norm_old")
+    _COUNTS = ("nfev", "njev", "nlu")
+
+    def get_state(self):
+        s = self._s
+        n = s.n
+        copy_of = (lambda a: None if a is None else np.array(a, copy=True))
+        fields = {name: float(getattr(s, name)) for name in self._FLOATS}
+        fields.update({name: None if getattr(s, name) is None else float(getattr(s, name))
+                       for name in self._OPTIONAL_FLOATS})
+        fields.update({name: int(getattr(s, name)) for name in self._COUNTS})
+        fields.update({"y": copy_of(s.y), "y_old": copy_of(s.y_old), "f": copy_of(s.f),
+                       "atol": np.array(np.broadcast_to(s.atol, (n,)), dtype=float),
+                       "J": copy_of(s.J), "current_jac": bool(s.current_jac), "Z": copy_of(s.Z),
+                       "Q": None if s.sol is None else copy_of(s.sol.Q)})
+        for name in ("LU_real", "LU_complex"):
+            lu = getattr(s, name)
+            fields[f"{name}.lu"] = None if lu is None else np.array(lu[0], copy=True)
+            fields[f"{name}.piv"] = None if lu is None else np.array(lu[1], dtype=np.int64)
+        return fields
+
+    @classmethod
+    def check_state(cls, fields, prefix, constants, u, rtol, t):
+        """Raise StateError unless ``fields`` (names under ``prefix``) are a state of SciPy's
+        Radau on this model's N states at tolerance ``rtol`` that the integrator at time ``t``
+        may continue from: every field of the right type and shape, finite, the counters counts,
+        the LU pivots within [j, n) (LAPACK indexes with them), the step sizes positive, and the
+        last step holding t."""
+        from . import radau
+        f, n = state_fields, radau.N
+        names = (cls._FLOATS + cls._OPTIONAL_FLOATS + cls._COUNTS
+                 + ("y", "y_old", "f", "atol", "J", "current_jac", "Z", "Q")
+                 + tuple(f"{lu}.{part}" for lu in ("LU_real", "LU_complex") for part in ("lu", "piv")))
+        f.require_names(fields, (prefix + name for name in names))
+        g = {name: fields[prefix + name] for name in names}
+        for name in cls._FLOATS:
+            f.require_float(fields, prefix + name)
+        for name in cls._OPTIONAL_FLOATS:
+            if f.require(fields, prefix + name, (float, type(None)), "a float or none") is not None:
+                f.require_float(fields, prefix + name)
+        for name in cls._COUNTS:
+            f.require_int(fields, prefix + name, 0, 2 ** 62)
+        for name in ("y", "f", "atol"):
+            f.require_array(fields, prefix + name, np.float64, (n,))
+        f.require_array(fields, prefix + "J", np.float64, (n, n))
+        f.require(fields, prefix + "current_jac", bool, "a boolean")
+        # a step since the solver's (re)start leaves t_old and the dense output Q (a warm restart
+        # clears both; y_old and Z, from before it, are then kept but not used)
+        stepped = g["t_old"] is not None
+        for name, shape in (("y_old", (n,)), ("Z", (3, n)), ("Q", (n, 3))):
+            if f.require(fields, prefix + name, (np.ndarray, type(None)), "an array or none") is None:
+                if stepped:
+                    raise StateError(f"field {prefix}{name} is none although the solver has taken a step")
+            else:
+                if name == "Q" and not stepped:
+                    raise StateError(f"field {prefix}Q is set although the solver has taken no step")
+                f.require_array(fields, prefix + name, np.float64, shape)
+        if (g["h_abs_old"] is None) != (g["error_norm_old"] is None):
+            raise StateError(f"fields {prefix}h_abs_old and {prefix}error_norm_old: both set or both none")
+        for name, dtype in (("LU_real", np.float64), ("LU_complex", np.complex128)):
+            lu, piv = g[f"{name}.lu"], g[f"{name}.piv"]
+            if (lu is None) != (piv is None):
+                raise StateError(f"fields {prefix}{name}.lu and .piv: both set or both none")
+            if lu is not None:
+                f.require_array(fields, f"{prefix}{name}.lu", dtype, (n, n))
+                f.require_array(fields, f"{prefix}{name}.piv", np.int64, (n,))
+                if not np.all((piv >= np.arange(n)) & (piv < n)):
+                    raise StateError(f"field {prefix}{name}.piv: the LU pivots must lie in [j, {n}) for row j")
+        if not (g["h_abs"] > 0 and (g["h_abs_old"] is None or g["h_abs_old"] > 0)):
+            raise StateError(f"field {prefix}h_abs: the solver's step sizes must be positive")
+        if not (np.all(g["atol"] > 0) and (g["error_norm_old"] is None or g["error_norm_old"] >= 0)):
+            raise StateError(f"field {prefix}atol: the absolute tolerances must be positive, the error norm "
+                             "not negative")
+        if g["newton_tol"] != max(10 * np.finfo(float).eps / rtol, min(0.03, rtol ** 0.5)):
+            raise StateError(f"field {prefix}newton_tol = {g['newton_tol']!r}: not the Newton tolerance of "
+                             f"rtol = {rtol}")
+        t_solver, t_old = g["t"], g["t_old"]
+        if not (t <= t_solver and (t_old <= t if stepped else t == t_solver)):
+            raise StateError(f"field {prefix}t: the solver's last step [{t_old!r}, {t_solver!r}] does not "
+                             f"hold the state's time t = {t!r}")
 
     def set_state(self, state):
-        state = state["opaque"]
-        vars(self._s).update(copy.deepcopy(state["inner"]))
-        self._interpolant = copy.deepcopy(state["interpolant"])
-        self.t, self.y = state["t"], list(state["y"])
+        from scipy.integrate._ivp.radau import RadauDenseOutput
+
+        s = self._s
+        copy_of = (lambda a: None if a is None else np.array(a, copy=True))
+        for name in self._FLOATS + self._OPTIONAL_FLOATS:
+            setattr(s, name, None if state[name] is None else np.float64(state[name]))
+        for name in self._COUNTS:
+            setattr(s, name, int(state[name]))
+        s.y, s.y_old, s.f, s.atol = (copy_of(state[k]) for k in ("y", "y_old", "f", "atol"))
+        s.J, s.current_jac, s.Z = copy_of(state["J"]), bool(state["current_jac"]), copy_of(state["Z"])
+        for name in ("LU_real", "LU_complex"):
+            lu = state[f"{name}.lu"]
+            setattr(s, name, None if lu is None else (copy_of(lu), np.array(state[f"{name}.piv"], dtype=np.int32)))
+        s.status = "running"
+        s.sol = None if state["Q"] is None else RadauDenseOutput(s.t_old, s.t, s.y_old, copy_of(state["Q"]))
+        sol = s.sol
+        self._interpolant = None if sol is None else (float(sol.t_old), float(sol.h), sol.y_old.tolist(), sol.Q.tolist())
+        self.t, self.y = float(s.t), s.y.tolist()
 
 
 class LsodaSolver:
@@ -335,9 +428,10 @@ class LsodaSolver:
 
     def get_state(self):
         integ = self._ode._integrator
-        return {"opaque": {"arrays": {k: getattr(integ, k).copy() for k in self._ARRAYS},
-                           "istate": integ.call_args[3], "atol": np.array(integ.call_args[1], copy=True),
-                           "t": self.t, "y": list(self.y), "t_prev": self._t_prev}}
+        return {"opaque": InMemoryState(
+            {"arrays": {k: getattr(integ, k).copy() for k in self._ARRAYS},
+             "istate": integ.call_args[3], "atol": np.array(integ.call_args[1], copy=True),
+             "t": self.t, "y": list(self.y), "t_prev": self._t_prev})}
 
     check_state = staticmethod(lambda fields, prefix, *_: _check_in_memory(fields, prefix, "lsoda"))
 
@@ -356,13 +450,25 @@ class LsodaSolver:
         self._ode.t = self.t
 
 
+class InMemoryState(dict):
+    """LSODA's saved state: exact, but only for this process (fmi2GetFMUstate/fmi2SetFMUstate),
+    never serialized. SciPy's C LSODA keeps, beside its numbers, integer offsets into its work
+    arrays, the Nordsieck history's order and counters and the LU pivots of its Jacobian, in
+    arrays whose meaning is private to its C code; a state read back from bytes could set them to
+    anything, and the FMU cannot check every one of them, so that such bytes could make the C
+    code read and write out of bounds (as pivots of 5e7 did in the compiled Radau before its
+    check). The compiled Radau and SciPy's Radau keep states that can be checked in full."""
+    not_serializable = ("the FMU state of solver 'lsoda' cannot be serialized: SciPy's C LSODA keeps integer "
+                        "offsets and pivots into its work arrays that the FMU cannot check when they come back "
+                        "as bytes (fmi2GetFMUstate and fmi2SetFMUstate work); to serialize states, use the "
+                        "default solver (radau) or WCR_SOLVER=scipy-radau")
+
+
 def _check_in_memory(fields, prefix, name):
-    """SciPy's solvers keep Python objects in their state: such a state is this process's own
-    (saved by getFMUstate), never read back from bytes."""
+    """LSODA's state is this process's own (saved by getFMUstate), never read back from bytes."""
     state_fields.require_names(fields, [prefix + "opaque"])
-    if not isinstance(fields[prefix + "opaque"], dict):
-        raise StateError(f"a serialized state of solver {name!r}: only the compiled Radau's state "
-                         "can be serialized")
+    if not isinstance(fields[prefix + "opaque"], InMemoryState):
+        raise StateError(f"a serialized state of solver {name!r}: {InMemoryState.not_serializable}")
 
 
 SOLVERS = {"radau": CompiledRadauSolver, "scipy-radau": ScipyRadauSolver, "lsoda": LsodaSolver}
