@@ -4,6 +4,7 @@ missions described once in wcr/cosim/mission.py and written as SSP archives next
 
     python examples/closed_loop.py --out DIR [--step H] [--algorithm jacobi|gauss-seidel]
                                    [--no-libcosim] [--all] [--write-docs]
+    python examples/closed_loop.py --fmpy [--write-docs]
 
 Runs each mission with the project's fmpy-driven master and with OSP libcosim, writes
 DIR/<mission>.csv and DIR/<mission>.png, prints the numbers (distance from the waypoint
@@ -11,7 +12,9 @@ polyline, distance from each holding waypoint during its hold, end distance, tot
 of each wheel torque, normal forces, thrust range, friction use) and the difference between
 the masters' end positions, and exits 0 only if every number meets its limit. ``--all`` runs
 every communication step (1, 10, 50 ms) with both algorithms; ``--write-docs`` writes the
-table of numbers into docs/cosimulation.md.
+table of numbers into docs/cosimulation.md. ``--fmpy`` runs each mission at 10 ms with fmpy's
+own simulate_ssp (wcr.cosim.fmpy_ssp) and with the project's master (both algorithms), and
+prints (with ``--write-docs`` writes) the table of their differences.
 """
 import argparse
 import math
@@ -25,6 +28,7 @@ from wcr.cosim import master as cosim, mission  # noqa: E402
 
 DOC = ROOT / "docs" / "cosimulation.md"
 BEGIN, END = "<!-- numbers:begin -->\n", "\n<!-- numbers:end -->"
+FMPY_BEGIN, FMPY_END = "<!-- fmpy:begin -->\n", "\n<!-- fmpy:end -->"
 MISSIONS = {"closed_loop": (mission.WAYPOINTS, mission.STOP_TIME, False),
             "inspection_sweep": (mission.SWEEP_WAYPOINTS, mission.SWEEP_STOP_TIME, True)}
 LIBCOSIM_AGREEMENT = 0.005   # m, end positions of the two masters
@@ -186,6 +190,48 @@ HEADER = ("| mission | master | algorithm | step [ms] | polyline max [cm] | hold
           "|---|---|---|---|---|---|---|---|---|---|---|")
 
 
+FMPY_HEADER = ("| mission | step [ms] | fmpy vs wcr jacobi, max [m] | fmpy vs wcr gauss-seidel, max [m] | "
+               "fmpy's end position (X, Y) [m] | acceptance numbers |\n|---|---|---|---|---|---|")
+
+
+def fmpy_distance(fmpy_result, master_result):
+    """Largest distance [m] between the robot's positions of an fmpy run and a master run at the
+    same times (fmpy's rows start one step after the start)."""
+    import numpy as np
+    if not (fmpy_result["time"] == master_result["time"][1:]).all():
+        raise ValueError("the runs are not on the same time grid")
+    return float(np.hypot(fmpy_result["robot.X"] - master_result["robot.X"][1:],
+                          fmpy_result["robot.Y"] - master_result["robot.Y"][1:]).max())
+
+
+def fmpy_row(name, step, fmpy_result, jacobi, gauss_seidel):
+    waypoints = MISSIONS[name][0]
+    n = mission.measure(fmpy_result, waypoints)
+    problems = mission.check(n, waypoints)
+    X, Y = n["end_position"]
+    return (f"| {name} | {1000 * step:g} | {fmpy_distance(fmpy_result, jacobi):.1e} | "
+            f"{fmpy_distance(fmpy_result, gauss_seidel):.1e} | ({X:.6f}, {Y:.6f}) | "
+            f"{'all met' if not problems else '; '.join(problems)} |")
+
+
+def fmpy_table(step=mission.STEP):
+    from wcr.cosim import fmpy_ssp
+    rows = []
+    for name, (waypoints, stop_time, sweep) in MISSIONS.items():
+        ssp = mission.write(sweep=sweep)
+        result = fmpy_ssp.simulate(ssp, stop_time, step, record=list(mission.RECORD))
+        masters = [cosim.simulate(ssp, stop_time, step, a, record=list(mission.RECORD))
+                   for a in ("jacobi", "gauss-seidel")]
+        rows.append(fmpy_row(name, step, result, *masters))
+    return FMPY_HEADER + "\n" + "\n".join(rows)
+
+
+def write_block(begin, end, table):
+    text = DOC.read_text()
+    i, j = text.index(begin) + len(begin), text.index(end)
+    DOC.write_text(text[:i] + table + text[j:])
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="results")
@@ -195,7 +241,14 @@ def main(argv=None):
     parser.add_argument("--no-libcosim", action="store_true")
     parser.add_argument("--all", action="store_true", help="every step (1, 10, 50 ms) and both algorithms")
     parser.add_argument("--write-docs", action="store_true", help="write the table into docs/cosimulation.md")
+    parser.add_argument("--fmpy", action="store_true", help="fmpy's simulate_ssp against the project's master")
     args = parser.parse_args(argv)
+    if args.fmpy:
+        table = fmpy_table()
+        print(table)
+        if args.write_docs:
+            write_block(FMPY_BEGIN, FMPY_END, table)
+        return 0 if all(row.endswith("| all met |") for row in table.splitlines()[2:]) else 1
     out = Path(args.out)
     runs = ([(s, a) for s in (0.001, 0.01, 0.05) for a in ("jacobi", "gauss-seidel")] if args.all
             else [(args.step, args.algorithm)])
@@ -223,9 +276,7 @@ def main(argv=None):
     table = HEADER + "\n" + "\n".join(rows)
     print(table)
     if args.write_docs:
-        text = DOC.read_text()
-        i, j = text.index(BEGIN) + len(BEGIN), text.index(END)
-        DOC.write_text(text[:i] + table + text[j:])
+        write_block(BEGIN, END, table)
     print("all numbers met" if not failed else "some numbers missed")
     return 1 if failed else 0
 

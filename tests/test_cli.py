@@ -121,6 +121,21 @@ def test_cosim_without_a_file_builds_and_runs_the_mission(tmp_path):
     assert mission.SSP_PATH.is_file() and (tmp_path / "mission.csv").stat().st_size > 1000
 
 
+def test_cosim_with_fmpys_simulate_ssp_runs_the_mission_and_refuses_gauss_seidel(tmp_path):
+    import numpy as np
+    done = wcr("cosim", "--master", "fmpy", "--stop-time", "0.5", "--output", str(tmp_path / "fmpy.csv"))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.startswith("t = 0.5 s; robot.X = ")
+    result = np.genfromtxt(tmp_path / "fmpy.csv", delimiter=",", names=True)
+    assert len(result) == 50 and result["time"][0] == 0.01            # fmpy records no row at t = 0
+    assert (result["robotF_a"] > 50).all()                            # the first step got the thrust
+    done = wcr("cosim", "--master", "fmpy", "--algorithm", "gauss-seidel")
+    assert done.returncode == 2
+    assert done.stderr.strip() == ("wcr cosim: error: --master fmpy: fmpy's simulate_ssp has one algorithm, Jacobi "
+                                   "(each component gets the outputs of the step before); --algorithm gauss-seidel "
+                                   "needs --master wcr")
+
+
 def test_cosim_of_a_missing_mission_ssp_in_examples_writes_it_first(tmp_path):
     from wcr.cosim import mission
     sweep = mission.default_path(sweep=True)

@@ -71,9 +71,15 @@ def test_holding_facing_down_the_torques_carry_gravity_and_the_damping_of_the_wh
     assert -total == pytest.approx(r * m * g + c_r * sum(slips) / r, rel=0.01)
 
 
-def test_the_inspection_sweep_meets_every_number():
+@pytest.fixture(scope="module")
+def sweep():
+    """The inspection sweep's SSP and the project's master's 10 ms Jacobi run of it."""
     ssp = mission.write(sweep=True)
-    result = master.simulate(ssp, mission.SWEEP_STOP_TIME, 0.01, "jacobi", record=list(mission.RECORD))
+    return ssp, master.simulate(ssp, mission.SWEEP_STOP_TIME, 0.01, "jacobi", record=list(mission.RECORD))
+
+
+def test_the_inspection_sweep_meets_every_number(sweep):
+    _, result = sweep
     n = mission.measure(result, mission.SWEEP_WAYPOINTS)
     _assert_every_number(n, holds=(5,), stop_time=mission.SWEEP_STOP_TIME)
     assert mission.check(n, mission.SWEEP_WAYPOINTS) == []
@@ -143,3 +149,61 @@ def test_fmpy_simulate_ssp_reads_the_mission_and_stops_only_at_the_zero_thrust_i
     assert "Unsupported type" not in done.stdout + done.stderr
     assert "stepped: guide,motion,adhesion,robot" in done.stdout, done.stdout + done.stderr[-2000:]
     assert "refused: robot doStep at t = 0 s refused: F_a = 0 N: the adhesion force must be positive" in done.stdout
+
+
+@pytest.fixture(scope="module")
+def fmpy_mission(ssp):
+    from wcr.cosim import fmpy_ssp
+    return fmpy_ssp.simulate(ssp, mission.STOP_TIME, 0.01, record=list(mission.RECORD))
+
+
+def test_fmpy_simulate_ssp_with_the_workarounds_runs_the_mission_as_the_projects_jacobi_master(fmpy_mission, runs):
+    # fmpy's own simulate_ssp, given the SSP's system parameter set, with the first exchange after
+    # initialisation (wcr.stack_defects): the same algorithm as the master's Jacobi, so the
+    # same path up to rounding (fmpy sums its communication times); 2 cm was the issue's bound.
+    result = fmpy_mission
+    assert len(result) == 9000 and result["time"][0] == 0.01 and result["time"][-1] == pytest.approx(90.0, abs=1e-9)
+    reference, _ = runs(0.01, "jacobi")
+    assert _example().fmpy_distance(result, reference) < 1e-9          # measured 1.4e-12 m
+    assert mission.check(mission.measure(result)) == []
+
+
+def test_the_documented_fmpy_numbers_are_those_the_example_measures(fmpy_mission, runs):
+    example = _example()
+    row = example.fmpy_row("closed_loop", 0.01, fmpy_mission, runs(0.01, "jacobi")[0], runs(0.01, "gauss-seidel")[0])
+    text = example.DOC.read_text()
+    assert row in text[text.index(example.FMPY_BEGIN):text.index(example.FMPY_END)].splitlines()
+
+
+def test_fmpy_simulate_ssp_applies_the_system_parameter_set_the_sweeps_waypoints(sweep):
+    # The sweep's waypoints (a String parameter: not the guide's default) reach the guide only
+    # through the parameter set; the robot then ends at the sweep's last waypoint (1.0, -0.6).
+    from wcr.cosim import fmpy_ssp
+    ssp, reference = sweep
+    result = fmpy_ssp.simulate(ssp, mission.SWEEP_STOP_TIME, 0.01, record=list(mission.RECORD))
+    assert _example().fmpy_distance(result, reference) < 1e-5          # measured 1.8e-6 m over 150 s
+    n = mission.measure(result, mission.SWEEP_WAYPOINTS)
+    assert mission.check(n, mission.SWEEP_WAYPOINTS) == []
+    assert math.hypot(n["end_position"][0] - 1.0, n["end_position"][1] + 0.6) <= 0.005
+
+
+FMPY_SSP_WITH_PARAMETERS = """
+import sys
+from fmpy.ssp.simulation import simulate_ssp
+from fmpy.ssp.ssd import read_ssv
+try:
+    simulate_ssp(sys.argv[1], stop_time=0.02, step_size=0.01,
+                 parameter_set=read_ssv(sys.argv[1], resource="resources/closed_loop.ssv"))
+except Exception as exc:
+    print("failed:", exc)
+"""
+
+
+def test_plain_fmpy_cannot_apply_the_parameter_sets_string_value(ssp):
+    # fmpy's own parameter_set argument takes the SSP's .ssv, but its set_value knows no String
+    # (the guide's waypoints): the defect wcr.stack_defects.fmpy_ssp_parameter_text works around.
+    import subprocess
+    import sys
+    done = subprocess.run([sys.executable, "-c", FMPY_SSP_WITH_PARAMETERS, str(ssp)], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT)
+    assert "failed: Unsupported type: String" in done.stdout, done.stdout + done.stderr[-2000:]

@@ -188,8 +188,21 @@ def _cosim(args):
         ssp = mission.write(sweep=_mission_paths()[Path(args.ssp).resolve()])
     else:
         ssp = _existing(args.ssp, "SSP file")
+    if args.master == "fmpy" and args.algorithm != "jacobi":
+        raise UsageError("--master fmpy: fmpy's simulate_ssp has one algorithm, Jacobi (each component gets the "
+                         f"outputs of the step before); --algorithm {args.algorithm} needs --master wcr")
     try:
-        result = simulate(ssp, args.stop_time, args.step, args.algorithm, record)
+        if args.master == "fmpy":
+            from .cosim import fmpy_ssp
+            try:
+                result = fmpy_ssp.simulate(ssp, args.stop_time, args.step, record)
+            except CosimError:
+                raise
+            except Exception as exc:          # fmpy names no component: say what it said
+                print(f"error: fmpy's simulate_ssp stopped: {exc}", file=sys.stderr)
+                return 2
+        else:
+            result = simulate(ssp, args.stop_time, args.step, args.algorithm, record)
         code = 0
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -283,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_sweep)
 
     p = sub.add_parser("cosim", formatter_class=fmt,
-                       help="run an SSP system of FMUs with the project's master",
+                       help="run an SSP system of FMUs with the project's master (or fmpy's)",
                        description="Run an SSP system of FMUs with the project's fmpy-driven master "
                                    "(default: the closed-loop mission, built first where missing or stale).")
     p.add_argument("ssp", nargs="?",
@@ -293,6 +306,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step", type=float, default=0.01, help="communication step, s")
     p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="jacobi",
                    help="jacobi (as libcosim) or gauss-seidel (in the order of the SSD)")
+    p.add_argument("--master", choices=["wcr", "fmpy"], default="wcr",
+                   help="wcr: the project's master; fmpy: fmpy's own simulate_ssp (Jacobi only) with the "
+                        "system's parameter set and the workarounds of wcr.stack_defects (docs/cosimulation.md); "
+                        "its result has no row at the start time")
     p.add_argument("--record", help="comma-separated component.variable names (default: the mission's)")
     p.add_argument("--output", help="result CSV (default: none)")
     p.set_defaults(run=_cosim)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 # --- pythonfmu 0.7.0 -----------------------------------------------------------------------
@@ -201,6 +202,127 @@ def process_wide_callbacks(log):
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         _callbacks = callbacks
     return _callbacks
+
+
+# --- fmpy 0.3.32: simulate_ssp ----------------------------------------------------------
+# The three below are used together by ``wcr.cosim.fmpy_ssp.simulate``. The two context managers
+# replace a function of fmpy.ssp.simulation (which simulate_ssp looks up at each call) while they
+# are open, so they are not for two threads running simulate_ssp at once.
+
+
+def _fmpy_connections(component):
+    """fmpy's (start connector, end connector) pairs of the whole system ``component`` is in."""
+    from fmpy.ssp.ssd import get_connections
+    root = component
+    while getattr(root, "parent", None) is not None:
+        root = root.parent
+    return get_connections(root)
+
+
+@contextmanager
+def fmpy_ssp_exchange_after_initialisation():
+    """While open, fmpy's simulate_ssp feeds the first step with the outputs after initialisation.
+
+    Symptom: ``fmpy.ssp.simulation.simulate_ssp`` gives every input 0 in the first step: the robot
+    refuses it ("F_a = 0 N: the adhesion force must be positive") and the controllers start from
+    zero measurements (issue 14).
+    Cause: simulate_ssp sets every connector's value to 0.0, instantiates and initialises the
+    FMUs, and applies the connections only after every component has stepped; it never reads the
+    outputs after initialisation. SSP 1.0 connectors carry no start value, so nothing an SSP can
+    say changes that first step.
+    Reproduction: ``simulate_ssp`` of an SSP whose FMU refuses an input of 0 at t = 0 (the
+    mission, tests/test_mission.py), or of one whose outputs are not 0 after initialisation:
+    their first step gets 0 instead.
+    Upstream: not reported yet; fix: after instantiating all components, read their outputs and
+    apply the connections once before the loop (as libcosim and the project's master do). Here
+    fmpy's ``instantiate_fmu`` is wrapped: when a component is initialised, its output
+    connectors take its outputs and each connector they are connected to (through systems too)
+    takes the value, where the first step reads it.
+    """
+    import fmpy.ssp.simulation as simulation
+    original = simulation.instantiate_fmu
+
+    def instantiate_fmu(component, *args, **kwargs):
+        original(component, *args, **kwargs)
+        pairs = _fmpy_connections(component)
+
+        def feed(start, value):
+            for a, b in pairs:
+                if a is start:
+                    b.value = value
+                    feed(b, value)
+        for connector in component.connectors:
+            if connector.kind == "output":
+                connector.value = simulation.get_value(component, connector.name)
+                feed(connector, connector.value)
+
+    simulation.instantiate_fmu = instantiate_fmu
+    try:
+        yield
+    finally:
+        simulation.instantiate_fmu = original
+
+
+@contextmanager
+def fmpy_ssp_parameter_text():
+    """While open, fmpy's simulate_ssp applies a parameter set's String and Boolean values.
+
+    Symptom: ``simulate_ssp(ssp, parameter_set=read_ssv(...))`` fails at a String parameter
+    ("Unsupported type: String": the guide's ``waypoints``), and applies a Boolean "false" as
+    true.
+    Cause: ``set_parameters`` hands each value as read from the .ssv (text) to ``set_value``,
+    which is written for connector values (numbers): it has no String case and sets a Boolean to
+    ``value != 0.0``, true for the text "false".
+    Reproduction: ``simulate_ssp`` with a ParameterSet holding a String or a Boolean "false".
+    Upstream: not reported yet; fix: convert by ``parameter.type`` in set_parameters. Here
+    ``set_value`` is wrapped: a String variable is set with setString, a Boolean given as text
+    from "true"/"1" or "false"/"0" (anything else is refused with its name); all else goes to
+    fmpy's own.
+    """
+    import fmpy.ssp.simulation as simulation
+    original = simulation.set_value
+
+    def set_value(component, name, value):
+        variable = component.variables[name]
+        if variable.type == "String":
+            component.fmu.setString([variable.valueReference], [str(value)])
+        elif variable.type == "Boolean" and isinstance(value, str):
+            if value.strip().lower() not in ("true", "1", "false", "0"):
+                raise ValueError(f"{component.name}.{name} = {value!r}: a Boolean is true, false, 1 or 0")
+            component.fmu.setBoolean([variable.valueReference], [value.strip().lower() in ("true", "1")])
+        else:
+            original(component, name, value)
+
+    simulation.set_value = set_value
+    try:
+        yield
+    finally:
+        simulation.set_value = original
+
+
+def fmpy_ssp_on_the_step_grid(simulate_ssp, ssp: str, start_time: float, stop_time: float, step: float, **kwargs):
+    """fmpy's simulate_ssp over exactly round((stop - start) / step) steps, each row labelled with
+    the time its values belong to.
+
+    Symptom: simulate_ssp's result labels each row with the time at the start of the step whose
+    end values it holds (its first row, "t = 0", holds the values at t = h; the values at the
+    start are in no row), and it can take one step past the stop time (0 to 10 s at 10 ms:
+    1,001 steps, the last to 10.01 s).
+    Cause: its loop records ``time`` after the step and before ``time += step_size``, and
+    compares that accumulated sum with the stop time.
+    Reproduction: ``simulate_ssp(ssp, stop_time=10, step_size=0.01)``: 1,001 rows, the first at
+    0.0, the last at 9.99999999999983.
+    Upstream: not reported yet; fix: record ``time + step_size``, count the steps. Here the stop
+    time given to fmpy is half a step short of the wanted one (fmpy then takes exactly the steps
+    wanted) and the time column is replaced by start + k h, k = 1, 2, ...
+    """
+    import numpy as np
+    n = int(round((stop_time - start_time) / step))
+    result = simulate_ssp(ssp, start_time=start_time, stop_time=start_time + (n - 0.5) * step,
+                          step_size=step, **kwargs)
+    result = result.copy()
+    result["time"] = start_time + step * np.arange(1, len(result) + 1)
+    return result
 
 
 # --- pythonfmu 0.7.0 and fmpy: resource locations ------------------------------------------

@@ -5,7 +5,8 @@ Its simulate_ssp is not: it applies no ParameterBindings from the SSD, has one f
 records no chosen signals and reports no component by name when an FMU fails. This master:
 
 * instantiates every component with fmpy's FMU2Slave, applies the SSD's parameter values before
-  initialisation, and initialises all components;
+  initialisation (each component's bindings, then the system's, whose hierarchical names such as
+  ``robot.rtol`` take precedence as SSP 1.0 says), and initialises all components;
 * steps with a fixed communication step, either **Jacobi** (the default: all components take
   their inputs from the outputs at the start of the macro step, as libcosim's fixed-step
   algorithm does) or **Gauss-Seidel** (components stepped in the order of the SSD's Elements;
@@ -62,6 +63,15 @@ def _get(fmu, vr_type):
     return fmu.getString([vr])[0].decode()
 
 
+def _bound(element):
+    """(name, (type, value)) of an SSD element's parameter bindings, in their order, with each
+    binding's prefix (SSP 1.0) prepended."""
+    for binding in element.parameterBindings:
+        for pset in binding.parameterValues:
+            for p in pset.parameters:
+                yield (binding.prefix or "") + p.name, (p.type, p.value)
+
+
 def load(ssp: Path):
     """Read and check the system; return (components as (name, fmu file in the archive,
     parameters), connections) or raise CosimError naming what does not exist."""
@@ -74,17 +84,19 @@ def load(ssp: Path):
     variables = {}
     with zipfile.ZipFile(ssp) as z:
         for element in system.elements:
-            params = {}
-            for binding in element.parameterBindings:
-                for pset in binding.parameterValues:
-                    for p in pset.parameters:
-                        params[p.name] = (p.type, p.value)
-            specs.append((element.name, element.source, params))
+            specs.append((element.name, element.source, dict(_bound(element))))
             with z.open(element.source) as f:
                 import io
                 md = read_model_description(io.BytesIO(f.read()))
             variables[element.name] = {v.name: v for v in md.modelVariables}
     names = {name for name, *_ in specs}
+    by_element = {name: params for name, _, params in specs}
+    for name, value in _bound(system):       # SSP 1.0: a system's bindings take precedence
+        element, _, variable = name.partition(".")
+        if element not in names or not variable:
+            raise CosimError(f"parameter binding of system {system.name!r}: {name!r} is not 'component.variable' "
+                             f"of a component (components: {sorted(names)})")
+        by_element[element][variable] = value
     connections = []
     for c in system.connections:
         for element, connector, kind in ((c.startElement, c.startConnector, "output"),

@@ -1,6 +1,14 @@
 """Writing SSP 1.0 archives (SystemStructure.ssd plus the FMUs) for a system of FMUs.
 
 Reading uses fmpy.ssp.ssd.read_ssd, which also validates the SSD against the SSP schema.
+
+The parameter values are written twice from the one list of components, in the two forms SSP 1.0
+defines, because the masters read different ones (measured with libcosimpy 0.0.6, Ecos 0.7.2 and
+fmpy 0.3.32): each component's own inline ParameterBinding (bare names, e.g. ``rtol``), which
+libcosim applies (only a component's first binding; none of a system's), and one binding of the
+system to ``resources/<name>.ssv``, a parameter set with the hierarchical names of SSP 1.0
+(``robot.rtol``), which is what fmpy's ``simulate_ssp(..., parameter_set=...)`` takes
+(wcr.cosim.fmpy_ssp). By SSP 1.0 the system's binding takes precedence; the values are equal.
 """
 from __future__ import annotations
 
@@ -42,10 +50,41 @@ def _connectors(fmu: Path):
             if v.causality in ("input", "output") and v.type != "String"]
 
 
+def _parameter_set(parent, name: str, parameters: dict):
+    """An ssv:ParameterSet of ``parameters`` (name -> float, bool or str) under ``parent`` (or the
+    root element of an .ssv file if ``parent`` is None)."""
+    attrs = {"version": "1.0", "name": name}
+    pset = ET.Element(_q("ssv", "ParameterSet"), attrs) if parent is None else \
+        ET.SubElement(parent, _q("ssv", "ParameterSet"), attrs)
+    params = ET.SubElement(pset, _q("ssv", "Parameters"))
+    for pname, value in parameters.items():
+        p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": pname})
+        if isinstance(value, bool):
+            ET.SubElement(p, _q("ssv", "Boolean"), {"value": str(value).lower()})
+        elif isinstance(value, str):
+            ET.SubElement(p, _q("ssv", "String"), {"value": value})
+        else:
+            ET.SubElement(p, _q("ssv", "Real"), {"value": repr(float(value))})
+    return pset
+
+
+def _pretty(element) -> bytes:
+    return minidom.parseString(ET.tostring(element, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
+
+
+def parameter_file(name: str) -> str:
+    """The archive path of the system's parameter set (hierarchical names)."""
+    return f"resources/{name}.ssv"
+
+
 def write_ssp(path: Path, name: str, components: list, connections: list, stop_time: float) -> Path:
     """``connections``: (start element, start connector, end element, end connector) tuples."""
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": name})
     system = ET.SubElement(root, _q("ssd", "System"), {"name": name})
+    hierarchical = {f"{c.name}.{p}": v for c in components for p, v in c.parameters.items()}
+    if hierarchical:      # SSP 1.0: a system's ParameterBindings come before its Elements
+        bindings = ET.SubElement(system, _q("ssd", "ParameterBindings"))
+        ET.SubElement(bindings, _q("ssd", "ParameterBinding"), {"source": parameter_file(name)})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     for c in components:
         comp = ET.SubElement(elements, _q("ssd", "Component"),
@@ -59,27 +98,18 @@ def write_ssp(path: Path, name: str, components: list, connections: list, stop_t
         if c.parameters:
             bindings = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
             binding = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
-            values = ET.SubElement(binding, _q("ssd", "ParameterValues"))
-            pset = ET.SubElement(values, _q("ssv", "ParameterSet"), {"version": "1.0", "name": c.name})
-            params = ET.SubElement(pset, _q("ssv", "Parameters"))
-            for pname, value in c.parameters.items():
-                p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": pname})
-                if isinstance(value, bool):
-                    ET.SubElement(p, _q("ssv", "Boolean"), {"value": str(value).lower()})
-                elif isinstance(value, str):
-                    ET.SubElement(p, _q("ssv", "String"), {"value": value})
-                else:
-                    ET.SubElement(p, _q("ssv", "Real"), {"value": repr(float(value))})
+            _parameter_set(ET.SubElement(binding, _q("ssd", "ParameterValues")), c.name, c.parameters)
     links = ET.SubElement(system, _q("ssd", "Connections"))
     for a, ac, b, bc in connections:
         ET.SubElement(links, _q("ssd", "Connection"),
                       {"startElement": a, "startConnector": ac, "endElement": b, "endConnector": bc})
     ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": "0", "stopTime": f"{stop_time:g}"})
-    xml = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", xml)
+        z.writestr("SystemStructure.ssd", _pretty(root))
+        if hierarchical:
+            z.writestr(parameter_file(name), _pretty(_parameter_set(None, name, hierarchical)))
         for c in components:
             z.write(c.fmu, f"resources/{Path(c.fmu).name}")
     return path
