@@ -146,6 +146,46 @@ def waypoint_refusals():
     return out
 
 
+def inputs_at_the_edges_of_their_ranges(steps=2000, h=0.01):
+    """Each controller with its gains at the top of their ranges and its inputs jumping between
+    the ends of their ranges at every step (the guide with 1,000 waypoints a million metres
+    apart): the statuses, the outputs' extremes and the wall time per step."""
+    edges = {"MotionController": ({"k_v": 1000.0, "k_i": 1000.0, "k_r": 1000.0, "k_ri": 1000.0, "T_psi": 1e-3,
+                                   "rate_max": 100.0, "u_max": 50.0, "turn_max": 49.0},
+                                  {"v_cmd": 10.0, "psi_cmd": 1e6, "v_x": -100.0, "psi": -1e6, "omega": 1000.0},
+                                  ("u_r1", "u_r2", "u_r3", "u_r4")),
+             "WaypointGuide": ({"v_max": 10.0, "accel": 100.0, "turn_rate": 100.0, "k_station": 1000.0,
+                                "v_station": 10.0, "k_cross": 1000.0, "w_cross": 1e6},
+                               {"X": 1e6, "Y": -1e6, "psi": 1e6, "v_x": 100.0, "v_y": -100.0},
+                               ("v_cmd", "psi_cmd", "manoeuvre")),
+             "AdhesionController": ({"tau": 1e-3, "tau_down": 1e-3, "rate": 1e6, "F_a_min": 0.01, "F_a_max": 5000.0,
+                                     "margin": 1000.0},
+                                    {"F_N1": 1e4, "F_N2": -1e4, "F_N3": 1e4, "F_N4": -1e4, "S_f1": 1.0, "S_f2": 0.0,
+                                     "S_f3": 1.0, "S_f4": 0.0, "manoeuvre": 1.0},
+                                    ("F_a",))}
+    waypoints = "; ".join(f"{1e6 * (-1) ** k:g},{-1e6 * (-1) ** (k // 2):g},{k % 3}" for k in range(1000))
+    out = {}
+    for model, (parameters, inputs, outputs) in edges.items():
+        s, message, _, _ = _initialised(model, parameters, waypoints if model == "WaypointGuide" else None)
+        s.time = 0.1
+        statuses, low, high = set(), {n: math.inf for n in outputs}, {n: -math.inf for n in outputs}
+        t0 = time.perf_counter()
+        for k in range(steps):
+            sign = 1.0 if k % 2 else -1.0
+            for name, value in inputs.items():
+                s.set(name, value if name.startswith(("S_f", "manoeuvre")) and sign > 0 else
+                      (1.0 - value if name.startswith(("S_f", "manoeuvre")) else sign * value))
+            statuses.add(status(lambda: s.fmu.doStep(s.time, h)))
+            s.time += h
+            values = s.get(*outputs)
+            for name, v in zip(outputs, values if len(outputs) > 1 else [values]):
+                low[name], high[name] = min(low[name], v), max(high[name], v)
+        out[model] = {"message": message, "statuses": sorted(statuses), "low": low, "high": high,
+                      "seconds_per_step": (time.perf_counter() - t0) / steps}
+        s.close()
+    return out
+
+
 def ranges_in_the_model_description():
     """The min/max of every Real variable of the four FMUs' modelDescription (None if absent)."""
     from fmpy import read_model_description

@@ -114,6 +114,22 @@ def test_a_step_long_enough_to_overflow_a_controller_is_refused_and_nothing_appl
     assert r["after"] == r["expected"] and r["after"][0] == OK
 
 
+def test_at_the_edges_of_their_ranges_the_controllers_stay_within_their_limits_and_their_work_is_bounded():
+    r = run("inputs_at_the_edges_of_their_ranges")     # 2,000 steps each, inputs flipping end to end
+    for model, case in r.items():
+        assert case["message"] == "" and case["statuses"] == [OK], (model, case)
+        assert case["seconds_per_step"] < 0.01, (model, case)     # a hang guard, not a benchmark (about 1e-4 s)
+    motion = r["MotionController"]              # u_max = 50 N.m, turn_max = 49 N.m
+    assert all(-50.0 <= motion["low"][n] and motion["high"][n] <= 50.0 for n in motion["low"])
+    assert motion["high"]["u_r1"] == 50.0 and motion["low"]["u_r1"] == -50.0      # the limits are reached
+    guide = r["WaypointGuide"]                  # v_max = 10 m/s, accel = 100 m/s2: 1 m/s per 10 ms step
+    assert -10.0 <= guide["low"]["v_cmd"] and guide["high"]["v_cmd"] <= 10.0
+    assert 0.0 <= guide["low"]["manoeuvre"] and guide["high"]["manoeuvre"] <= 1.0
+    assert all(abs(v) < 1e7 for v in (guide["low"]["psi_cmd"], guide["high"]["psi_cmd"]))
+    adhesion = r["AdhesionController"]          # F_a within [F_a_min, F_a_max] = [0.01, 5000] N
+    assert 0.01 <= adhesion["low"]["F_a"] and adhesion["high"]["F_a"] == 5000.0
+
+
 # --- waypoints ----------------------------------------------------------------------------------
 
 FORMAT = "expected X,Y,hold (three numbers separated by commas, in m, m and s)"
