@@ -9,14 +9,69 @@ from wcr.fmi.runner import ensure_robot_fmu
 
 
 def robot_fmu() -> Path:
-    return ensure_robot_fmu()
+    """The robot FMU of this tree (``WCR_TEST_ROBOT_FMU`` names another, e.g. main's build or a
+    copy without the guard, to check that a test fails or holds there)."""
+    import os
+    other = os.environ.get("WCR_TEST_ROBOT_FMU")
+    return Path(other) if other else ensure_robot_fmu()
+
+
+def guarded(fmu) -> bool:
+    """True if the FMU's binary is the FMI 2.0 guard (fmu_src/fmi2_guard.c) in front of
+    pythonfmu's binary (wcr.fmi.build.add_fmi2_guard)."""
+    import zipfile
+    with zipfile.ZipFile(fmu) as z:
+        return any(n.endswith("_pythonfmu.so") for n in z.namelist())
+
+
+def unguarded_copy(fmu, dest) -> Path:
+    """A copy of ``fmu`` as a build without a C compiler makes it: pythonfmu's binary alone
+    (the guard deleted, pythonfmu's binary back under the FMU's name)."""
+    import zipfile
+    dest = Path(dest)
+    with zipfile.ZipFile(fmu) as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    out = {}
+    for name, data in members.items():
+        if name.endswith("_pythonfmu.so"):
+            out[name.replace("_pythonfmu.so", ".so")] = data
+        elif not (name.startswith("binaries/linux64/") and f"{name[:-3]}_pythonfmu.so" in members) \
+                and not name.endswith("fmi2_guard.sha256"):
+            out[name] = data
+    with zipfile.ZipFile(dest, "w", zipfile.ZIP_STORED) as z:
+        for name, data in out.items():
+            z.writestr(name, data)
+    return dest
+
+
+_kept_callbacks = []      # pythonfmu may call an instance's logger after it was freed
+
+
+def recording_callbacks(lines: list):
+    """fmi2CallbackFunctions whose logger appends each message (its %% undone) to ``lines`` and
+    prints it as fmpy's default logger does; kept for the life of the process."""
+    from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+
+    def log(env, name, status, category, message):
+        text = message.decode("utf-8", "replace").replace("%%", "%")
+        lines.append((int(status), text))
+        label = {0: "OK", 1: "WARNING", 2: "DISCARD", 3: "ERROR", 4: "FATAL"}.get(status, status)
+        print(f"[{label}] {text}", flush=True)
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(log)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    _kept_callbacks.append(callbacks)
+    return callbacks
 
 
 class OpenSlave:
     """An instantiated, initialised robot FMU with name-based access (fmpy FMU2Slave)."""
 
     def __init__(self, fmu=None, start_values=None, instance_name="robot", tolerance=None,
-                 initialize=True):
+                 initialize=True, logging_on=True, record=False):
         fmu = str(fmu or robot_fmu())
         self.md = read_model_description(fmu)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
@@ -24,7 +79,11 @@ class OpenSlave:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=instance_name)
-        self.fmu.instantiate(loggingOn=True)
+        self.logged = []          # with ``record``: (status, text) of every message logged
+        if record:                # else fmpy's own (printf-style) logger
+            self.fmu.instantiate(loggingOn=logging_on, callbacks=recording_callbacks(self.logged))
+        else:
+            self.fmu.instantiate(loggingOn=logging_on)
         self.fmu.setupExperiment(tolerance=tolerance, startTime=0.0)
         self.fmu.enterInitializationMode()
         for name, value in (start_values or {}).items():

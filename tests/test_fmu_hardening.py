@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from fmu_helpers import robot_fmu
+from fmu_helpers import guarded, robot_fmu
 
 SCENARIOS = Path(__file__).resolve().parent / "hardening_scenarios.py"
-OK, DISCARD, FATAL = 0, 2, 4
+OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
 
 
 @functools.lru_cache(maxsize=None)
@@ -67,7 +67,10 @@ def test_b4_a_zero_length_step_applies_the_new_inputs_to_the_running_solver():
 
 def test_b5_another_fmus_state_is_refused_and_nothing_applied():
     r = run("state_bytes_refused")
-    assert "it is one of wcr_" in r["foreign_in_memory_message"] and r["foreign_step"] == DISCARD
+    if guarded(robot_fmu()):       # the guard knows the pointer is none of this instance's states
+        assert r["foreign_in_memory"] == ERROR and r["foreign_step"] == OK
+    else:
+        assert "it is one of wcr_" in r["foreign_in_memory_message"] and r["foreign_step"] == DISCARD
     assert r["continuation"] == r["reference"]
 
 
@@ -131,7 +134,8 @@ def test_b11_after_a_refused_step_a_corrected_one_continues_exactly():
     r = run("recovery_after_a_refused_step")
     assert r["refused"] == DISCARD
     assert r["continuation"] == r["reference"]
-    assert r["terminated_flag"] == 1             # pythonfmu's C flag, documented in reliability.md
+    # pythonfmu's C flag stayed true for good (H3); the guard answers from the FMU's state
+    assert r["terminated_flag"] == (0 if guarded(robot_fmu()) else 1)
 
 
 # --- C. host crashes ----------------------------------------------------------------------------

@@ -39,12 +39,17 @@ def balance_loader_namespace_reference(module_name: str) -> None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
 
 
-def _loaded_binary(resources, model_identifier: str):
+def _loaded_binary(resources, model_identifier: str, pythonfmus: bool = True):
     """A ctypes handle of this FMU's binary as the host loaded it, or None (never loads it:
-    RTLD_NOLOAD). The handle holds one more reference to the library, as dlopen does."""
+    RTLD_NOLOAD). The handle holds one more reference to the library, as dlopen does. With
+    ``pythonfmus``, pythonfmu's own binary: behind the guard (fmi2_guard below) it is
+    ``<model>_pythonfmu.so``; without the guard it is the FMU's binary itself."""
     if not resources or not sys.platform.startswith("linux"):
         return None
-    binary = Path(resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
+    folder = Path(resources).parent / "binaries" / "linux64"
+    binary = folder / f"{model_identifier}.so"
+    if pythonfmus and (folder / f"{model_identifier}{GUARDED_SUFFIX}").is_file():
+        binary = folder / f"{model_identifier}{GUARDED_SUFFIX}"
     try:
         return ctypes.CDLL(str(binary), mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
     except OSError:
@@ -165,6 +170,136 @@ def build_in_child_process(script: Path, dest: Path, project_dir: Path) -> None:
 # the FMU's package can be imported, so it is the `if CORE in sys.modules` branch at the top of
 # fmu_src/wcr_robot_slave.py, which touches its folder only on the first import. Reproduction:
 # two fmpy.simulate_fmu runs of the robot FMU in one process. Upstream: not reported yet.
+
+
+# --- pythonfmu 0.7.0: what only C can fix -------------------------------------------------
+
+#: The name the build gives pythonfmu's binary behind the guard: ``<modelIdentifier>_pythonfmu.so``.
+GUARDED_SUFFIX = "_pythonfmu.so"
+#: The C source of the guard (in the slave scripts' folder, fmu_src/).
+GUARD_SOURCE = "fmi2_guard.c"
+
+_guard_paths: dict = {}        # the guards that instances of this process were made through
+
+
+class Guard:
+    """The FMU's own binary in front of pythonfmu's (fmu_src/fmi2_guard.c), as the slave sees it:
+    ``refuse(status, text)`` makes the current FMI call return ``status`` and logs ``text``;
+    ``phase(cannot_go_on)`` tells it whether the FMU can go on (for fmi2Terminated). Both return
+    False if the call did not come through the guard (the slave then keeps its own way)."""
+
+    def __init__(self, path: str, library):
+        self.path = path
+        self._refuse = library.wcr_guard_refuse
+        self._refuse.argtypes, self._refuse.restype = (ctypes.c_int, ctypes.c_char_p), ctypes.c_int
+        self._phase = library.wcr_guard_phase
+        self._phase.argtypes, self._phase.restype = (ctypes.c_int,), ctypes.c_int
+
+    # Called only from inside an FMI call of this instance: the guard is loaded then.
+    def refuse(self, status: int, text: str) -> bool:
+        return bool(self._refuse(int(status), text.encode("utf-8", "replace")))
+
+    def phase(self, cannot_go_on: bool) -> bool:
+        return bool(self._phase(1 if cannot_go_on else 0))
+
+
+def fmi2_guard(resources, model_identifier: str):
+    r"""The guard the FMU's binary is (a :class:`Guard`), or None if the binary is pythonfmu's own
+    (a build without a C compiler): the FMI 2.0 layer that fixes what no Python code can reach.
+
+    The build (``wcr.fmi.build.add_fmi2_guard``) compiles fmu_src/fmi2_guard.c into
+    ``binaries/linux64/<modelIdentifier>.so`` and renames pythonfmu's binary to
+    ``<modelIdentifier>_pythonfmu.so``, which the guard loads from its own folder and forwards
+    every FMI 2.0 function to. Found with RTLD_NOLOAD at each instantiation (``TableSlave``),
+    which runs inside the guard's fmi2Instantiate; the guard's ``wcr_guard_refuse`` acts on the
+    call in progress on the calling thread (pythonfmu runs the slave's Python on the caller's
+    thread, under PyGILState_Ensure). Deleting the guard (when pythonfmu is fixed) leaves a
+    working FMU: the slave then keeps a refusal for the next doStep, as before.
+
+    Each defect of pythonfmu 0.7.0 it works around (none reported upstream yet; the
+    reproductions below are written to be filed as they are; docs/reliability.md):
+
+    * H1. Symptom: ``fmi2GetFMUstate`` into an existing state leaks the old one (6.4 KB per
+      call with the robot's serialized states: about 2.3 GB per simulated hour for a rollback
+      master at 10 ms). Cause: ``PySlaveInstance::GetFMUstate`` assigns the new Python object
+      to ``*state`` without releasing the one there (FMI 2.0 allows a master to pass it for
+      re-use); the slave never sees that pointer. Reproduction: ``s = fmi2FMUstate(); for k in
+      range(20000): fmu.fmi2GetFMUstate(fmu.component, byref(s))`` with fmpy, watching the
+      resident memory. Fix upstream: release the old state before the assignment. Guard: it
+      wraps every state and frees the inner one of a state passed in for re-use.
+    * H2. Symptom: Latin-1 bytes in ``fmi2SetString`` return fmi2Fatal. Cause: ``SetString``
+      builds the value list with ``Py_BuildValue("s", ...)`` unchecked; the pending error makes
+      the lookup of ``set_string`` fail. Reproduction: ``fmu.fmi2SetString(fmu.component,
+      (c_uint * 1)(vr), 1, (c_char_p * 1)(b"caf\xe9"))``. Fix upstream: check the result and
+      return fmi2Error. Guard: NULL and non-UTF-8 values are refused with fmi2Error naming the
+      value reference, all checked before anything is forwarded.
+    * H3. Symptom: ``fmi2GetBooleanStatus(fmi2Terminated)`` is true for good after one
+      fmi2Discard, also after the FMU recovered. Cause: its C layer sets the flag at the first
+      Discard and never clears it. Reproduction: a refused doStep, an accepted one, then
+      ``fmi2GetBooleanStatus(c, fmi2Terminated, byref(flag))``. Guard: answered from the FMU's
+      state: true right after a refused doStep (the same step would be refused again: fmpy
+      0.3.32 repeats a Discarded step for ever if the flag is false) and in the error state or
+      after fmi2Terminate; false once the FMU went on (an accepted step, a restored state,
+      fmi2Reset).
+    * H4. Symptom: a non-UTF-8 instance name segfaults ``fmi2Instantiate``. Cause:
+      ``Py_BuildValue("{ss,...}")`` fails unchecked before the slave exists. Reproduction:
+      ``fmu.fmi2Instantiate(b"rob\xe9t", fmi2CoSimulation, guid, resources, byref(callbacks),
+      0, 1)``. Guard: refused (NULL), logged with the name's bad bytes as ``\xNN``.
+    * E (resource URI). Symptom: fmi2Instantiate segfaults when the FMU is unpacked under a path
+      that a file URI percent-encodes (``ü # % = , @``). Cause: it undoes only ``%20`` and cuts
+      ``file://``. Reproduction: ``TMPDIR=$(mktemp -d)/ü python -c "import fmpy;
+      fmpy.simulate_fmu('X.fmu')"``. Guard: the URI (``file:///p``, ``file:/p``,
+      ``file://localhost/p``) is decoded in full and handed over as ``file://`` + the path,
+      which pythonfmu reads back; a path containing ``%20`` is refused with a message
+      (``uri_safe_temporary_folder`` below keeps the project's runners safe either way).
+    * Statuses. Symptom: a refused setter, fmi2SetupExperiment, fmi2Enter/ExitInitializationMode,
+      fmi2Terminate or FMU-state call returns fmi2OK. Cause: pythonfmu maps only doStep's
+      result to a status (any exception becomes fmi2Fatal). Guard: the slave reports the refusal
+      (``Guard.refuse``), the call returns fmi2Error at once, and nothing is kept for the next
+      doStep.
+    * Logging. Symptom: pythonfmu forwards messages only with logging on, so errors (even
+      fmi2Instantiate's fatal one) are silent by default. Guard: errors and warnings reach the
+      master's logger whether or not logging is on, other messages only with it on; every text
+      verbatim (each ``%`` doubled, no arguments).
+    * Also refused with fmi2Error instead of crashing: a NULL or unknown component, a state
+      pointer that is no live state of the instance (garbage, another instance's, freed), NULL
+      arrays with n > 0.
+    """
+    library = _loaded_binary(resources, model_identifier, pythonfmus=False)
+    if library is None:
+        return None
+    try:
+        guard = Guard(library._name, library)
+    except AttributeError:          # pythonfmu's own binary: no guard
+        return None
+    finally:
+        import _ctypes
+        _ctypes.dlclose(library._handle)
+    _guard_paths.pop(guard.path, None)
+    _guard_paths[guard.path] = None
+    while len(_guard_paths) > 64:
+        _guard_paths.pop(next(iter(_guard_paths)))
+    return guard
+
+
+def guard_refuse_any(status: int, text: str) -> bool:
+    """``Guard.refuse`` through whichever guard of this process is in a call on this thread
+    (for pythonfmu's class-level calls, fmi2DeSerializeFMUstate, which name no instance). Each
+    guard is looked up afresh (RTLD_NOLOAD), so none that a host has unloaded is called."""
+    for path in reversed(list(_guard_paths)):
+        try:
+            library = ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+        except OSError:
+            continue
+        try:
+            if Guard(path, library).refuse(status, text):
+                return True
+        except AttributeError:
+            pass
+        finally:
+            import _ctypes
+            _ctypes.dlclose(library._handle)
+    return False
 
 
 # --- fmpy ----------------------------------------------------------------------------------

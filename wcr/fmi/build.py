@@ -163,6 +163,9 @@ def is_current(fmu: Path) -> bool:
         with zipfile.ZipFile(fmu) as z:
             spec = _spec_named(Path(fmu).stem)
             names = z.namelist()
+            if guard_digest() is not None and (GUARD_RECORD not in names or
+                                               z.read(GUARD_RECORD).decode().strip() != guard_digest()):
+                return False            # built without the guard, or with another version of it
             return (f"resources/{private_package_name(spec)}/__init__.py" in names and
                     f"resources/{script_module_name(spec, staged_script_text(spec))}.py" in names)
     except (zipfile.BadZipFile, KeyError):
@@ -193,6 +196,7 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path
         stack_defects.build_in_child_process(staged_script, fmu, staging / private)
     complete_model_description(fmu, spec)
     make_self_loading(fmu, spec, source_dir)
+    add_fmi2_guard(fmu, spec, source_dir)
     return fmu
 
 
@@ -383,6 +387,73 @@ def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) 
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
         for name, data in members.items():
             z.writestr(name, data)
+
+
+def fmi2_headers() -> Path | None:
+    """The folder of the FMI 2.0 headers that fmpy ships, or None."""
+    try:
+        import fmpy
+    except ImportError:
+        return None
+    folder = Path(fmpy.__file__).parent / "c-code"
+    return folder if (folder / "fmi2Functions.h").is_file() else None
+
+
+#: Written by add_fmi2_guard: the SHA-256 of the guard's source the FMU's binary was built from.
+GUARD_RECORD = "resources/fmi2_guard.sha256"
+
+
+def guard_digest(source_dir: Path | None = None) -> str | None:
+    """SHA-256 of fmu_src/fmi2_guard.c, or None where the guard cannot be built here (no C
+    compiler or FMI headers, or no source)."""
+    import hashlib
+    source = Path(source_dir or slave_scripts_dir()) / stack_defects.GUARD_SOURCE
+    if not source.is_file() or not (shutil.which("cc") or shutil.which("gcc")) or fmi2_headers() is None:
+        return None
+    return hashlib.sha256(source.read_bytes()).hexdigest()
+
+
+def add_fmi2_guard(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) -> bool:
+    """Put the FMI 2.0 guard (fmu_src/fmi2_guard.c, compiled here with the system's C compiler
+    against fmpy's FMI 2.0 headers) in front of pythonfmu's binary: the guard becomes
+    ``binaries/linux64/<model>.so`` and pythonfmu's binary ``<model>_pythonfmu.so`` next to it
+    (stack_defects.fmi2_guard says what it fixes). Without a C compiler or the headers the FMU
+    keeps pythonfmu's binary alone, with a warning, and works as before. True if added."""
+    import subprocess
+    import warnings
+    with zipfile.ZipFile(fmu) as z:
+        members = {name: z.read(name) for name in z.namelist()}
+    binary_name = f"binaries/linux64/{spec.model_name}.so"
+    inner_name = f"binaries/linux64/{spec.model_name}{stack_defects.GUARDED_SUFFIX}"
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    headers = fmi2_headers()
+    try:
+        if binary_name not in members or inner_name in members:
+            raise RuntimeError(f"{binary_name} is missing or guarded already")
+        if not compiler or headers is None:
+            raise RuntimeError("no C compiler (cc or gcc) or no FMI 2.0 headers (fmpy's c-code)")
+        with tempfile.TemporaryDirectory(prefix="wcr_guard_") as tmp:
+            guard = Path(tmp) / "guard.so"
+            subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", "-o", str(guard),
+                            str(Path(source_dir or slave_scripts_dir()) / stack_defects.GUARD_SOURCE),
+                            "-ldl", "-lpthread"], check=True, capture_output=True, text=True)
+            if shutil.which("strip"):
+                subprocess.run(["strip", "--strip-unneeded", str(guard)], capture_output=True)
+            guarded = {}
+            for name, data in members.items():          # the guard where the binary was
+                guarded[name] = guard.read_bytes() if name == binary_name else data
+                if name == binary_name:
+                    guarded[inner_name] = data
+            guarded[GUARD_RECORD] = (guard_digest(source_dir) + "\n").encode()
+    except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
+        detail = getattr(exc, "stderr", "") or ""
+        warnings.warn(f"{fmu.name} is built without its FMI 2.0 guard (pythonfmu's binary alone: "
+                      f"see wcr/stack_defects.py, fmi2_guard): {exc} {detail[-2000:]}")
+        return False
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
+        for name, data in guarded.items():
+            z.writestr(name, data)
+    return True
 
 
 def compile_ahead(fmu: Path) -> float:

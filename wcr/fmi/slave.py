@@ -12,9 +12,13 @@ What pythonfmu 0.7.0 lets a slave do (read from its sources and measured; docs/r
   pythonfmu's clean-up then releases the instance's Python objects a second time at
   fmi2FreeInstance, which corrupts the heap. So no callback here lets anything out.
 * Every other call returns fmi2OK unless an exception escapes: getters, setters, setupExperiment,
-  enter/exitInitializationMode, terminate and the FMU-state calls cannot signal an error. A
-  refusal there is logged with status Error, kept in the String output ``message``, and the next
-  doStep is refused with it (Discard), so no master can miss it.
+  enter/exitInitializationMode, terminate and the FMU-state calls cannot signal an error. The
+  FMU's binary is therefore a guard in front of pythonfmu's (fmu_src/fmi2_guard.c,
+  stack_defects.fmi2_guard): a refusal is reported to it and that call returns fmi2Error (doStep
+  fmi2Discard), the message logged whether or not logging is on, and kept in the String output
+  ``message``. Without the guard (a build without a C compiler) a refusal outside doStep is
+  logged with status Error, kept in ``message``, and the next doStep is refused with it
+  (Discard), so no master can miss it.
 * A getter's returned list is converted by C code that does not check for errors: it must hold
   exactly one value of the right Python type per value reference (a str encodable as UTF-8, an
   int within a C int), or the host gets a Python error set, fmi2Fatal or a crash.
@@ -56,6 +60,9 @@ STEP_FRACTION = 1e-6
 #: Longest text a String variable takes (a hostile master cannot make the FMU hold megabytes).
 MAX_STRING = 1 << 16
 INT32 = (-(1 << 31), (1 << 31) - 1)
+#: Refusals returned at the call through the guard (stack_defects.fmi2_guard), not kept for the
+#: next doStep.
+IMMEDIATE = False
 
 
 def _reader(names, kind):
@@ -132,6 +139,7 @@ class TableSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.instance_name = _utf8(str(self.instance_name))
+        self._guard = stack_defects.fmi2_guard(self.resources, self.modelName)
         if not stack_defects.release_static_interpreter_reference(self.resources, self.modelName):
             stack_defects.end_interpreter_before_extensions(self.resources, self.modelName)
         self._names = {}
@@ -156,7 +164,7 @@ class TableSlave(Fmi2Slave):
                 self._outputs.add(vr)
         self._by_name = {v.name: v for v in self.variables}
         self._readers = {}              # (type, value references) -> function reading their values
-        self._phase = INSTANTIATED
+        self._set_phase(INSTANTIATED)
         self._pending = None            # a refusal outside doStep, reported by the next doStep
         self._error = None              # why the FMU is in the error state
         self._explicit = set()          # names the master set before initialisation
@@ -178,11 +186,22 @@ class TableSlave(Fmi2Slave):
         self._refuse(f"{call} refused: the FMU is in {self._phase}: {hint}", pending=True)
         return True
 
-    def _refuse(self, text, pending=False):
+    def _set_phase(self, phase):
+        self._phase = phase
+        if self._guard is not None:          # for fmi2GetBooleanStatus(fmi2Terminated)
+            self._guard.phase(phase is ERROR or phase is TERMINATED)
+
+    def _refuse(self, text, pending=False, status=Fmi2Status.error):
+        """Refuse the current call with ``text``: through the guard, that call returns ``status``
+        (fmi2Error; fmi2Discard for doStep); without it a ``pending`` refusal is kept for the
+        next doStep."""
         self.message = text
+        line = f"{self.instance_name}: {text}"
+        if IMMEDIATE and self._guard is not None and self._guard.refuse(status, line):
+            return
         if pending:
             self._pending = text
-        self.log(f"{self.instance_name}: {text}", Fmi2Status.error)
+        self.log(line, Fmi2Status.error)
 
     def _failed(self, call, exc):
         """A refusal for exception ``exc`` raised inside ``call`` (never raises)."""
@@ -216,7 +235,7 @@ class TableSlave(Fmi2Slave):
     def enter_initialization_mode(self):
         try:
             if not self._out_of_order("enterInitializationMode", (INSTANTIATED,)):
-                self._phase = INITIALISING
+                self._set_phase(INITIALISING)
         except BaseException as exc:
             self._failed("enterInitializationMode", exc)
 
@@ -228,10 +247,10 @@ class TableSlave(Fmi2Slave):
                 self.initialize()
             except BaseException as exc:
                 self._error = f"initialisation refused: {_reason(exc)}"
-                self._phase = ERROR
+                self._set_phase(ERROR)
                 self._refuse(self._error)
                 return
-            self._phase = STEPPING
+            self._set_phase(STEPPING)
             stack_defects.end_interpreter_before_extensions(self.resources, self.modelName)
         except BaseException as exc:
             self._failed("exitInitializationMode", exc)
@@ -239,7 +258,7 @@ class TableSlave(Fmi2Slave):
     def terminate(self):
         try:
             if not self._out_of_order("terminate", (STEPPING, ERROR)):
-                self._phase = TERMINATED
+                self._set_phase(TERMINATED)
         except BaseException as exc:
             self._failed("terminate", exc)
 
@@ -400,7 +419,7 @@ class TableSlave(Fmi2Slave):
             else:
                 reason = (f"doStep from t = {current_time!r} s, but the FMU is at t = {t!r} s: steps must "
                           "follow each other in time (restore a saved FMU state to go back)")
-            self._refuse(f"doStep at t = {current_time:.9g} s refused: {reason}")
+            self._refuse(f"doStep at t = {current_time:.9g} s refused: {reason}", status=Fmi2Status.discard)
         except BaseException as exc:
             self._failed("doStep", exc)
         return False
@@ -412,7 +431,8 @@ class TableSlave(Fmi2Slave):
             except BaseException:
                 pass
         try:
-            self._refuse(f"doStep at t = {current_time:.9g} s refused: {_reason(exc)}")
+            self._refuse(f"doStep at t = {current_time:.9g} s refused: {_reason(exc)}",
+                         status=Fmi2Status.discard)
         except BaseException:
             pass
 
@@ -486,7 +506,7 @@ class TableSlave(Fmi2Slave):
                 "fmu.pending", "fmu.error"] + [f"var.{v.name}" for v in self.variables]
 
     def _apply(self, fields) -> None:
-        self._phase = PHASES[PHASES.index(fields["fmu.phase"])]     # the constant itself
+        self._set_phase(PHASES[PHASES.index(fields["fmu.phase"])])     # the constant itself
         self.time = fields["fmu.time"]
         self._master_tolerance = fields["fmu.tolerance"]
         self._explicit = {n for n in fields["fmu.explicit"].split("\n") if n}
@@ -561,7 +581,12 @@ class TableSlave(Fmi2Slave):
             return FmuState(cls._identity(), fields)
         except BaseException as exc:
             try:
-                return FmuState(cls._identity(), refusal=f"the serialized state was refused: {_reason(exc)}")
+                refusal = f"the serialized state was refused: {_reason(exc)}"
+                # through the guard, fmi2DeSerializeFMUstate returns fmi2Error at once (this call
+                # names no instance: the guard in a call on this thread takes it)
+                if IMMEDIATE:
+                    stack_defects.guard_refuse_any(Fmi2Status.error, f"deSerializeFMUstate refused: {refusal}")
+                return FmuState(cls._identity(), refusal=refusal)
             except BaseException:
                 return None
 

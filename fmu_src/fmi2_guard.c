@@ -1,0 +1,885 @@
+/* The FMU's binary: a thin FMI 2.0 co-simulation layer in front of pythonfmu 0.7.0's binary
+   (wcr/fmi/build.py: add_fmi2_guard builds it; wcr/stack_defects.py: fmi2_guard explains it).
+
+   The build renames pythonfmu's binary to <modelIdentifier>_pythonfmu.so next to this one,
+   which is <modelIdentifier>.so; it is loaded RTLD_LOCAL from this library's own folder at the
+   first fmi2Instantiate and unloaded with this library. Every FMI 2.0 function is exported here
+   and forwarded, after the checks that pythonfmu 0.7.0 lacks and no Python code can make:
+
+   * H1  fmi2GetFMUstate into an existing state leaked it: states are wrapped here, and a state
+         passed in for re-use has its inner state freed once the new one was made.
+   * H2  Latin-1 bytes in fmi2SetString were fmi2Fatal: NULL and non-UTF-8 values are refused
+         (fmi2Error, naming the value reference), all checked before anything is forwarded.
+   * H3  fmi2GetBooleanStatus(fmi2Terminated) stayed true for good after one Discard: answered
+         here, true only right after a refused doStep (retrying the same step is refused again)
+         and where the FMU cannot go on (error state, terminated).
+   * H4  a non-UTF-8 instance name segfaulted fmi2Instantiate: refused (NULL), with a message.
+   * E   fmi2Instantiate undid only %20 of the resource URI: the URI is decoded here in full
+         (file:///p, file:/p, file://localhost/p) and handed over in the one form pythonfmu
+         reads back; a path it cannot represent (containing "%20") is refused.
+   * Statuses: only fmi2DoStep could return anything but OK. The slave's Python reports a
+         refusal of the current call (wcr_guard_refuse, found by the slave with an RTLD_NOLOAD
+         lookup of this library; the current instance is a thread-local set around each
+         forwarded call: pythonfmu runs the Python code on the caller's thread), so setters,
+         initialisation, FMU-state calls etc. return fmi2Error at that call.
+   * Logging: errors and warnings reach the master's logger whether or not logging is on;
+         other messages only with logging on. Text is passed verbatim (every '%' doubled, the
+         convention of the project's loggers, see docs/reliability.md).
+   * NULL or unknown components and FMU states, NULL arrays: refused with fmi2Error, no crash.
+
+   When pythonfmu is fixed, the build step can be dropped: the FMU works without this file. */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <limits.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#define INSTANCE_MAGIC 0x57435247u   /* live instance */
+#define STATE_MAGIC 0x57435253u      /* live FMU state */
+#define MAX_CATEGORIES 16
+
+/* --- pythonfmu's binary ------------------------------------------------------------------ */
+
+static struct {
+    void *handle;
+    fmi2InstantiateTYPE *Instantiate;
+    fmi2FreeInstanceTYPE *FreeInstance;
+    fmi2SetDebugLoggingTYPE *SetDebugLogging;
+    fmi2SetupExperimentTYPE *SetupExperiment;
+    fmi2EnterInitializationModeTYPE *EnterInitializationMode;
+    fmi2ExitInitializationModeTYPE *ExitInitializationMode;
+    fmi2TerminateTYPE *Terminate;
+    fmi2ResetTYPE *Reset;
+    fmi2GetRealTYPE *GetReal;
+    fmi2GetIntegerTYPE *GetInteger;
+    fmi2GetBooleanTYPE *GetBoolean;
+    fmi2GetStringTYPE *GetString;
+    fmi2SetRealTYPE *SetReal;
+    fmi2SetIntegerTYPE *SetInteger;
+    fmi2SetBooleanTYPE *SetBoolean;
+    fmi2SetStringTYPE *SetString;
+    fmi2GetFMUstateTYPE *GetFMUstate;
+    fmi2SetFMUstateTYPE *SetFMUstate;
+    fmi2FreeFMUstateTYPE *FreeFMUstate;
+    fmi2SerializedFMUstateSizeTYPE *SerializedFMUstateSize;
+    fmi2SerializeFMUstateTYPE *SerializeFMUstate;
+    fmi2DeSerializeFMUstateTYPE *DeSerializeFMUstate;
+    fmi2DoStepTYPE *DoStep;
+    fmi2GetRealStatusTYPE *GetRealStatus;
+} inner;
+
+static pthread_mutex_t lock = PTHREAD_MUTEX_INITIALIZER;
+
+/* Load pythonfmu's binary (<this library's name>_pythonfmu.so in this library's folder); on
+   failure, a message in `why`. Called with `lock` held. */
+static int load_inner(char *why, size_t size) {
+    if (inner.handle) return 1;
+    Dl_info info;
+    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) {
+        snprintf(why, size, "cannot find the FMU's own binary (dladdr failed)");
+        return 0;
+    }
+    char self[PATH_MAX], path[PATH_MAX + 32];
+    if (!realpath(info.dli_fname, self)) snprintf(self, sizeof self, "%s", info.dli_fname);
+    size_t n = strlen(self);
+    if (n < 3 || strcmp(self + n - 3, ".so") != 0) {
+        snprintf(why, size, "the FMU's binary %s does not end in .so", self);
+        return 0;
+    }
+    snprintf(path, sizeof path, "%.*s_pythonfmu.so", (int)(n - 3), self);
+    void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!h) {
+        snprintf(why, size, "cannot load pythonfmu's binary: %s", dlerror());
+        return 0;
+    }
+#define SYM(name)                                                                          \
+    inner.name = (fmi2##name##TYPE *)dlsym(h, "fmi2" #name);                               \
+    if (!inner.name) {                                                                     \
+        snprintf(why, size, "pythonfmu's binary %s has no fmi2" #name, path);              \
+        dlclose(h);                                                                        \
+        return 0;                                                                          \
+    }
+    SYM(Instantiate) SYM(FreeInstance) SYM(SetDebugLogging) SYM(SetupExperiment)
+    SYM(EnterInitializationMode) SYM(ExitInitializationMode) SYM(Terminate) SYM(Reset)
+    SYM(GetReal) SYM(GetInteger) SYM(GetBoolean) SYM(GetString) SYM(SetReal) SYM(SetInteger)
+    SYM(SetBoolean) SYM(SetString) SYM(GetFMUstate) SYM(SetFMUstate) SYM(FreeFMUstate)
+    SYM(SerializedFMUstateSize) SYM(SerializeFMUstate) SYM(DeSerializeFMUstate) SYM(DoStep)
+    SYM(GetRealStatus)
+#undef SYM
+    inner.handle = h;
+    return 1;
+}
+
+/* Unloaded with this library, as the host unloaded pythonfmu's binary before (glibc keeps every
+   object mapped while the finalisers at exit run, so this is safe at exit too). */
+__attribute__((destructor)) static void unload_inner(void) {
+    if (inner.handle) dlclose(inner.handle);
+    inner.handle = NULL;
+}
+
+/* --- instances and states ---------------------------------------------------------------- */
+
+typedef struct guard_instance {
+    unsigned magic;
+    fmi2Component inner;
+    fmi2CallbackFunctions master;         /* the master's callbacks */
+    fmi2CallbackFunctions callbacks;      /* what pythonfmu gets: our logger, env = this */
+    char *name;
+    int logging_on;
+    size_t n_categories;
+    char *categories[MAX_CATEGORIES];
+    fmi2Status call_status;               /* raised by wcr_guard_refuse during a call */
+    int last_step_refused;                /* the last doStep returned Discard */
+    int cannot_go_on;                     /* error state or terminated (the slave reports it) */
+    int errors_logged;                    /* messages of status Error or worse logged so far */
+    struct guard_instance *next_free;
+} guard_instance;
+
+typedef struct guard_state {
+    unsigned magic;
+    guard_instance *owner;
+    fmi2FMUstate inner;
+} guard_state;
+
+/* Instances are never returned to malloc: pythonfmu may call the logger of a freed instance,
+   whose callbacks structure (inside the instance) must stay readable; they are reused. */
+static guard_instance *free_instances = NULL;
+
+/* The pointers handed out and still live (instances and states), as an open-addressing set,
+   so that any pointer a master passes can be checked without reading through it. */
+static void **live = NULL;
+static size_t live_capacity = 0, live_used = 0;   /* used: entries and tombstones */
+#define TOMBSTONE ((void *)1)
+
+static size_t slot_of(const void *p, size_t capacity) {
+    uintptr_t h = (uintptr_t)p;
+    h ^= h >> 33; h *= 0xff51afd7ed558ccdULL; h ^= h >> 33;
+    return (size_t)h & (capacity - 1);
+}
+
+static int live_has(const void *p) {          /* with `lock` held */
+    if (!p || !live) return 0;
+    for (size_t i = slot_of(p, live_capacity);; i = (i + 1) & (live_capacity - 1)) {
+        if (live[i] == p) return 1;
+        if (!live[i]) return 0;
+    }
+}
+
+static int live_add(void *p) {                /* with `lock` held */
+    if ((live_used + 1) * 2 > live_capacity) {
+        size_t capacity = live_capacity ? live_capacity * 2 : 64;
+        void **table = calloc(capacity, sizeof *table);
+        if (!table) return 0;
+        size_t used = 0;
+        for (size_t i = 0; i < live_capacity; i++) {
+            if (live[i] && live[i] != TOMBSTONE) {
+                size_t j = slot_of(live[i], capacity);
+                while (table[j]) j = (j + 1) & (capacity - 1);
+                table[j] = live[i];
+                used++;
+            }
+        }
+        free(live);
+        live = table;
+        live_capacity = capacity;
+        live_used = used;
+    }
+    size_t i = slot_of(p, live_capacity);
+    while (live[i] && live[i] != TOMBSTONE) i = (i + 1) & (live_capacity - 1);
+    if (!live[i]) live_used++;
+    live[i] = p;
+    return 1;
+}
+
+static void live_remove(const void *p) {      /* with `lock` held */
+    if (!p || !live) return;
+    for (size_t i = slot_of(p, live_capacity);; i = (i + 1) & (live_capacity - 1)) {
+        if (live[i] == p) { live[i] = TOMBSTONE; return; }
+        if (!live[i]) return;
+    }
+}
+
+static guard_instance *live_instance(fmi2Component c) {
+    pthread_mutex_lock(&lock);
+    int ok = live_has(c) && ((guard_instance *)c)->magic == INSTANCE_MAGIC;
+    pthread_mutex_unlock(&lock);
+    return ok ? (guard_instance *)c : NULL;
+}
+
+static guard_state *live_state(guard_instance *inst, fmi2FMUstate s) {
+    pthread_mutex_lock(&lock);
+    int ok = live_has(s) && ((guard_state *)s)->magic == STATE_MAGIC && ((guard_state *)s)->owner == inst;
+    pthread_mutex_unlock(&lock);
+    return ok ? (guard_state *)s : NULL;
+}
+
+/* --- text ---------------------------------------------------------------------------------- */
+
+/* Offset of the first byte that breaks UTF-8 (overlong forms, surrogates and code points
+   beyond U+10FFFF included), or -1 if `s` is valid. */
+static long utf8_error(const char *text) {
+    const unsigned char *s = (const unsigned char *)text, *p = s;
+    while (*p) {
+        unsigned c = *p;
+        int n;
+        unsigned cp;
+        if (c < 0x80) { p++; continue; }
+        else if ((c & 0xE0) == 0xC0) { n = 1; cp = c & 0x1F; }
+        else if ((c & 0xF0) == 0xE0) { n = 2; cp = c & 0x0F; }
+        else if ((c & 0xF8) == 0xF0) { n = 3; cp = c & 0x07; }
+        else return (long)(p - s);
+        for (int k = 1; k <= n; k++) {
+            if ((p[k] & 0xC0) != 0x80) return (long)(p - s);
+            cp = (cp << 6) | (p[k] & 0x3F);
+        }
+        if ((n == 1 && cp < 0x80) || (n == 2 && cp < 0x800) || (n == 3 && cp < 0x10000) ||
+            cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF))
+            return (long)(p - s);
+        p += n + 1;
+    }
+    return -1;
+}
+
+/* `text` with every byte that breaks UTF-8 written as \xNN (malloc'd; NULL if out of memory). */
+static char *sanitized(const char *text) {
+    size_t n = strlen(text);
+    char *out = malloc(4 * n + 1), *q = out;
+    if (!out) return NULL;
+    const char *p = text;
+    while (*p) {
+        long bad = utf8_error(p);
+        size_t good = bad < 0 ? strlen(p) : (size_t)bad;
+        memcpy(q, p, good);
+        q += good;
+        p += good;
+        if (bad >= 0) {
+            q += sprintf(q, "\\x%02x", (unsigned char)*p);
+            p++;
+        }
+    }
+    *q = 0;
+    return out;
+}
+
+/* Log `text` verbatim through `cb`'s logger: as a printf format with every '%' doubled and no
+   arguments (loggers that format print it unchanged; the project's own undo the doubling). */
+static void log_with(const fmi2CallbackFunctions *cb, const char *name, fmi2Status status,
+                     const char *category, const char *text) {
+    if (!cb || !cb->logger) return;
+    size_t n = strlen(text), k = 0;
+    char *escaped = malloc(2 * n + 1);
+    if (!escaped) return;
+    for (size_t i = 0; i < n; i++) {
+        escaped[k++] = text[i];
+        if (text[i] == '%') escaped[k++] = '%';
+    }
+    escaped[k] = 0;
+    if (!category) {
+        category = status == fmi2OK ? "logStatusOK" : status == fmi2Warning ? "logStatusWarning"
+                 : status == fmi2Discard ? "logStatusDiscard" : status == fmi2Error ? "logStatusError"
+                 : "logStatusFatal";
+    }
+    cb->logger(cb->componentEnvironment, name ? name : "?", status, category, escaped);
+    free(escaped);
+}
+
+/* Errors and warnings always; other messages only with logging on (and, if the master named
+   categories, of those). */
+static void guard_log(guard_instance *inst, fmi2Status status, const char *category, const char *text) {
+    if (status == fmi2OK || status == fmi2Pending) {
+        if (!inst->logging_on) return;
+        if (inst->n_categories) {
+            size_t i;
+            for (i = 0; i < inst->n_categories; i++)
+                if (category && strcmp(category, inst->categories[i]) == 0) break;
+            if (i == inst->n_categories) return;
+        }
+    }
+    if (status >= fmi2Error && status != fmi2Pending) inst->errors_logged++;
+    log_with(&inst->master, inst->name, status, category, text);
+}
+
+static void guard_logf(guard_instance *inst, fmi2Status status, const char *format, ...) {
+    char text[1024];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(text, sizeof text, format, args);
+    va_end(args);
+    guard_log(inst, status, NULL, text);
+}
+
+/* The logger pythonfmu calls (its component environment is our instance). pythonfmu passes
+   each text as a format without arguments; the slave doubled its '%', pythonfmu's own texts
+   may hold single ones: the doubling is undone and done again for every '%'. */
+static void inner_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
+                         fmi2String category, fmi2String message, ...) {
+    (void)name;
+    guard_instance *inst = (guard_instance *)env;
+    if (!inst || inst->magic != INSTANCE_MAGIC || !message) return;
+    size_t n = strlen(message), k = 0;
+    char *text = malloc(n + 1);
+    if (!text) return;
+    for (size_t i = 0; i < n; i++) {
+        text[k++] = message[i];
+        if (message[i] == '%' && message[i + 1] == '%') i++;
+    }
+    text[k] = 0;
+    guard_log(inst, status, category, text);
+    free(text);
+}
+
+/* --- the current call, and what the slave reports of it --------------------------------- */
+
+static __thread guard_instance *current = NULL;
+
+static fmi2Status worst(fmi2Status a, fmi2Status b) {
+    if (a == fmi2Pending) a = fmi2OK;
+    if (b == fmi2Pending) b = fmi2OK;
+    return a > b ? a : b;
+}
+
+/* Called by the slave's Python (TableSlave) when it refuses the current call: that call then
+   returns `status` (fmi2Warning, fmi2Discard or fmi2Error) or worse, and `message` is logged
+   (status Error for a refusal, whether or not logging is on). Returns 1 if there is a current
+   call on this thread (this library forwarded it), else 0: the slave then keeps its own way. */
+__attribute__((visibility("default"))) int wcr_guard_refuse(int status, const char *message) {
+    guard_instance *inst = current;
+    if (!inst || status < fmi2Warning || status > fmi2Error) return 0;
+    inst->call_status = worst(inst->call_status, (fmi2Status)status);
+    guard_log(inst, status == fmi2Warning ? fmi2Warning : fmi2Error, NULL, message ? message : "");
+    return 1;
+}
+
+/* Called by the slave whenever its FMI state changes: whether it can go on (0: instantiated,
+   initialisation mode, stepping) or not (1: error state, terminated). */
+__attribute__((visibility("default"))) int wcr_guard_phase(int cannot_go_on) {
+    guard_instance *inst = current;
+    if (!inst) return 0;
+    inst->cannot_go_on = cannot_go_on != 0;
+    return 1;
+}
+
+#define BEGIN(call)                                                                       \
+    guard_instance *inst = live_instance(c);                                              \
+    if (!inst) return fmi2Error;                                                          \
+    const char *call_name = call;                                                         \
+    (void)call_name;                                                                      \
+    guard_instance *previous = current;                                                   \
+    current = inst;                                                                       \
+    inst->call_status = fmi2OK;
+
+/* the forwarded call's status, or worse if the slave refused the call (GNU C statement
+   expression: `status` is evaluated, i.e. the call made, before `current` is restored) */
+#define END(status)                                                                       \
+    ({ fmi2Status status_ = (status); current = previous; worst(status_, inst->call_status); })
+
+#define NEED(condition, ...)                                                              \
+    if (!(condition)) {                                                                   \
+        guard_logf(inst, fmi2Error, __VA_ARGS__);                                         \
+        current = previous;                                                               \
+        return fmi2Error;                                                                 \
+    }
+
+/* --- FMI 2.0 ------------------------------------------------------------------------------- */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+/* The path of a file URI (file:///p, file:/p, file://localhost/p), percent-decoded, in `out`;
+   a location that is no URI is taken as a path, as pythonfmu did. 0 and a message if it is
+   not a local file URI or not valid. */
+static int resource_path(const char *uri, char *out, size_t size, char *why, size_t why_size) {
+    const char *p = uri;
+    if (strncmp(p, "file:", 5) == 0) {
+        p += 5;
+        if (strncmp(p, "//", 2) == 0) {
+            p += 2;
+            if (strncmp(p, "localhost/", 10) == 0) p += 9;
+            else if (*p != '/') {
+                snprintf(why, why_size, "the resource location %s names another host: only local "
+                         "file URIs can be read", uri);
+                return 0;
+            }
+        }
+        if (*p != '/') {
+            snprintf(why, why_size, "the resource location %s is not an absolute file URI", uri);
+            return 0;
+        }
+    }
+    size_t k = 0;
+    for (; *p; p++) {
+        unsigned char c = (unsigned char)*p;
+        if (c == '%') {
+            unsigned v;
+            if (sscanf(p + 1, "%2x", &v) != 1 || !p[1] || !p[2] ||
+                !strchr("0123456789abcdefABCDEF", p[1]) || !strchr("0123456789abcdefABCDEF", p[2])) {
+                snprintf(why, why_size, "the resource location %s has a '%%' not followed by two "
+                         "hexadecimal digits", uri);
+                return 0;
+            }
+            c = (unsigned char)v;
+            p += 2;
+            if (c == 0) {
+                snprintf(why, why_size, "the resource location %s encodes a NUL byte", uri);
+                return 0;
+            }
+        }
+        if (k + 1 >= size) {
+            snprintf(why, why_size, "the resource location is longer than %zu bytes", size);
+            return 0;
+        }
+        out[k++] = (char)c;
+    }
+    out[k] = 0;
+    if (utf8_error(out) >= 0) {
+        snprintf(why, why_size, "the resource folder's path (from %s) is not valid UTF-8", uri);
+        return 0;
+    }
+    if (strstr(out, "%20")) {
+        snprintf(why, why_size, "the resource folder %s contains \"%%20\", which pythonfmu 0.7.0 "
+                 "would read as a space: unpack the FMU into another folder", out);
+        return 0;
+    }
+    return 1;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    char why[PATH_MAX + 512];
+    if (!functions || !functions->logger) {
+        fprintf(stderr, "fmi2Instantiate refused: no callback functions with a logger were given "
+                        "(FMI 2.0 requires one)\n");
+        return NULL;
+    }
+    if (!instanceName) {
+        log_with(functions, "?", fmi2Error, NULL, "fmi2Instantiate refused: the instance name is NULL");
+        return NULL;
+    }
+    long bad = utf8_error(instanceName);
+    if (bad >= 0) {
+        char *shown = sanitized(instanceName);
+        snprintf(why, sizeof why, "fmi2Instantiate refused: the instance name \"%s\" is not valid "
+                 "UTF-8 (byte 0x%02x at offset %ld)", shown ? shown : "?",
+                 (unsigned char)instanceName[bad], bad);
+        log_with(functions, shown ? shown : "?", fmi2Error, NULL, why);
+        free(shown);
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        log_with(functions, instanceName, fmi2Error, NULL, "fmi2Instantiate refused: this FMU "
+                 "supports co-simulation only (fmuType must be fmi2CoSimulation)");
+        return NULL;
+    }
+    if (!fmuResourceLocation) {
+        log_with(functions, instanceName, fmi2Error, NULL,
+                 "fmi2Instantiate refused: the resource location is NULL");
+        return NULL;
+    }
+    char path[PATH_MAX], location[PATH_MAX + 8];
+    if (!resource_path(fmuResourceLocation, path, sizeof path, why, sizeof why)) {
+        char text[sizeof why + 64];
+        snprintf(text, sizeof text, "fmi2Instantiate refused: %s", why);
+        log_with(functions, instanceName, fmi2Error, NULL, text);
+        return NULL;
+    }
+    snprintf(location, sizeof location, "file://%s", path);   /* pythonfmu cuts "file://" */
+
+    pthread_mutex_lock(&lock);
+    int loaded = load_inner(why, sizeof why);
+    guard_instance *inst = NULL;
+    if (loaded) {
+        inst = free_instances;
+        if (inst) free_instances = inst->next_free;
+        else inst = malloc(sizeof *inst);
+    }
+    pthread_mutex_unlock(&lock);
+    if (!loaded || !inst) {
+        char text[sizeof why + 64];
+        snprintf(text, sizeof text, "fmi2Instantiate failed: %s", loaded ? "out of memory" : why);
+        log_with(functions, instanceName, fmi2Error, NULL, text);
+        return NULL;
+    }
+    memset(inst, 0, sizeof *inst);
+    inst->name = strdup(instanceName);
+    inst->master = *functions;
+    inst->callbacks.logger = inner_logger;
+    inst->callbacks.allocateMemory = functions->allocateMemory;
+    inst->callbacks.freeMemory = functions->freeMemory;
+    inst->callbacks.componentEnvironment = inst;
+    inst->logging_on = loggingOn != fmi2False;
+    inst->magic = INSTANCE_MAGIC;
+
+    guard_instance *previous = current;
+    current = inst;
+    /* pythonfmu logs only with logging on: it always gets it on, and guard_log filters */
+    inst->inner = inner.Instantiate(inst->name, fmuType, fmuGUID, location, &inst->callbacks,
+                                    visible, fmi2True);
+    current = previous;
+
+    pthread_mutex_lock(&lock);
+    int registered = inst->inner && inst->name && live_add(inst);
+    pthread_mutex_unlock(&lock);
+    if (!registered) {
+        if (inst->inner) {
+            log_with(functions, instanceName, fmi2Error, NULL, "fmi2Instantiate failed: out of memory");
+            inner.FreeInstance(inst->inner);
+        } else if (!inst->errors_logged) {
+            log_with(functions, instanceName, fmi2Error, NULL, "fmi2Instantiate failed: pythonfmu "
+                     "could not make the Python slave (and said nothing)");
+        }
+        inst->magic = 0;
+        free(inst->name);
+        pthread_mutex_lock(&lock);
+        inst->next_free = free_instances;
+        free_instances = inst;
+        pthread_mutex_unlock(&lock);
+        return NULL;
+    }
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    guard_instance *inst = live_instance(c);
+    if (!inst) return;
+    guard_instance *previous = current;
+    current = inst;
+    /* the states the master did not free */
+    for (;;) {
+        guard_state *left = NULL;
+        pthread_mutex_lock(&lock);
+        for (size_t i = 0; i < live_capacity && !left; i++) {
+            guard_state *s = (guard_state *)live[i];
+            if (s && live[i] != TOMBSTONE && s->magic == STATE_MAGIC && s->owner == inst) left = s;
+        }
+        if (left) {
+            live_remove(left);
+            left->magic = 0;
+        }
+        pthread_mutex_unlock(&lock);
+        if (!left) break;
+        inner.FreeFMUstate(inst->inner, &left->inner);
+        free(left);
+    }
+    inner.FreeInstance(inst->inner);
+    current = previous;
+    pthread_mutex_lock(&lock);
+    live_remove(inst);
+    inst->magic = 0;
+    free(inst->name);
+    inst->name = NULL;
+    for (size_t i = 0; i < inst->n_categories; i++) free(inst->categories[i]);
+    inst->n_categories = 0;
+    inst->next_free = free_instances;
+    free_instances = inst;
+    pthread_mutex_unlock(&lock);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    BEGIN("fmi2SetDebugLogging")
+    NEED(nCategories == 0 || categories, "fmi2SetDebugLogging refused: %zu categories but no array",
+         nCategories)
+    for (size_t i = 0; i < nCategories; i++) {
+        NEED(categories[i], "fmi2SetDebugLogging refused: category %zu is NULL", i)
+    }
+    for (size_t i = 0; i < inst->n_categories; i++) free(inst->categories[i]);
+    inst->n_categories = 0;
+    for (size_t i = 0; i < nCategories && i < MAX_CATEGORIES; i++)
+        inst->categories[inst->n_categories++] = strdup(categories[i]);
+    inst->logging_on = loggingOn != fmi2False;
+    return END(inner.SetDebugLogging(inst->inner, fmi2True, 0, NULL));
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    BEGIN("fmi2SetupExperiment")
+    return END(inner.SetupExperiment(inst->inner, toleranceDefined, tolerance, startTime,
+                                     stopTimeDefined, stopTime));
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    BEGIN("fmi2EnterInitializationMode")
+    return END(inner.EnterInitializationMode(inst->inner));
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    BEGIN("fmi2ExitInitializationMode")
+    return END(inner.ExitInitializationMode(inst->inner));
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    BEGIN("fmi2Terminate")
+    fmi2Status s = END(inner.Terminate(inst->inner));
+    if (s == fmi2OK) inst->cannot_go_on = 1;
+    return s;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    BEGIN("fmi2Reset")
+    fmi2Status s = END(inner.Reset(inst->inner));
+    if (s == fmi2OK) inst->cannot_go_on = inst->last_step_refused = 0;
+    return s;
+}
+
+#define ARRAYS(call, values)                                                               \
+    NEED(nvr == 0 || (vr && values), call " refused: %zu value references but a NULL array", nvr)
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    BEGIN("fmi2GetReal")
+    ARRAYS("fmi2GetReal", value)
+    return END(inner.GetReal(inst->inner, vr, nvr, value));
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    BEGIN("fmi2GetInteger")
+    ARRAYS("fmi2GetInteger", value)
+    return END(inner.GetInteger(inst->inner, vr, nvr, value));
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    BEGIN("fmi2GetBoolean")
+    ARRAYS("fmi2GetBoolean", value)
+    return END(inner.GetBoolean(inst->inner, vr, nvr, value));
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    BEGIN("fmi2GetString")
+    ARRAYS("fmi2GetString", value)
+    return END(inner.GetString(inst->inner, vr, nvr, value));
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    BEGIN("fmi2SetReal")
+    ARRAYS("fmi2SetReal", value)
+    return END(inner.SetReal(inst->inner, vr, nvr, value));
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    BEGIN("fmi2SetInteger")
+    ARRAYS("fmi2SetInteger", value)
+    return END(inner.SetInteger(inst->inner, vr, nvr, value));
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    BEGIN("fmi2SetBoolean")
+    ARRAYS("fmi2SetBoolean", value)
+    return END(inner.SetBoolean(inst->inner, vr, nvr, value));
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    BEGIN("fmi2SetString")
+    ARRAYS("fmi2SetString", value)
+    for (size_t i = 0; i < nvr; i++) {
+        NEED(value[i], "setString refused: the value for value reference %u is NULL (nothing was "
+             "applied)", (unsigned)vr[i])
+        long bad = utf8_error(value[i]);
+        NEED(bad < 0, "setString refused: the text for value reference %u is not valid UTF-8 (byte "
+             "0x%02x at offset %ld): nothing was applied", (unsigned)vr[i],
+             bad >= 0 ? (unsigned char)value[i][bad] : 0, bad)
+    }
+    return END(inner.SetString(inst->inner, vr, nvr, value));
+}
+
+/* --- FMU states ---------------------------------------------------------------------------- */
+
+/* Wrap `made` (an inner state) into *state: a new wrapper if *state is NULL, else the live state
+   of this instance that *state is (its inner state freed: FMI 2.0's re-use, H1). */
+static fmi2Status hand_out(guard_instance *inst, fmi2FMUstate *state, fmi2FMUstate made) {
+    guard_state *s = *state ? live_state(inst, *state) : NULL;
+    if (s) {
+        fmi2FMUstate old = s->inner;
+        s->inner = made;
+        inner.FreeFMUstate(inst->inner, &old);
+        return fmi2OK;
+    }
+    s = malloc(sizeof *s);
+    pthread_mutex_lock(&lock);
+    int added = s && live_add(s);
+    pthread_mutex_unlock(&lock);
+    if (!added) {
+        free(s);
+        inner.FreeFMUstate(inst->inner, &made);
+        guard_logf(inst, fmi2Error, "out of memory for an FMU state");
+        return fmi2Error;
+    }
+    s->magic = STATE_MAGIC;
+    s->owner = inst;
+    s->inner = made;
+    *state = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    BEGIN("fmi2GetFMUstate")
+    NEED(state, "fmi2GetFMUstate refused: the address of the state is NULL")
+    NEED(!*state || live_state(inst, *state), "fmi2GetFMUstate refused: the state passed in for "
+         "re-use is not a live FMU state of this instance (pass NULL for a new one)")
+    fmi2FMUstate made = NULL;
+    fmi2Status s = END(inner.GetFMUstate(inst->inner, &made));
+    if (s > fmi2Warning) {
+        if (made) inner.FreeFMUstate(inst->inner, &made);
+        return s;
+    }
+    return worst(s, hand_out(inst, state, made));
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    BEGIN("fmi2SetFMUstate")
+    guard_state *s = live_state(inst, state);
+    NEED(s, "setFMUstate refused: %s", state ? "not a live FMU state of this instance (never got "
+         "from it, or freed)" : "the state is NULL")
+    fmi2Status status = END(inner.SetFMUstate(inst->inner, s->inner));
+    if (status == fmi2OK) inst->last_step_refused = 0;
+    return status;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    BEGIN("fmi2FreeFMUstate")
+    NEED(state, "fmi2FreeFMUstate refused: the address of the state is NULL")
+    if (!*state) return END(fmi2OK);
+    guard_state *s = live_state(inst, *state);
+    NEED(s, "fmi2FreeFMUstate refused: not a live FMU state of this instance (never got from it, "
+         "or freed already)")
+    pthread_mutex_lock(&lock);
+    live_remove(s);
+    s->magic = 0;
+    pthread_mutex_unlock(&lock);
+    fmi2Status status = inner.FreeFMUstate(inst->inner, &s->inner);
+    free(s);
+    *state = NULL;
+    return END(status);
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
+    BEGIN("fmi2SerializedFMUstateSize")
+    guard_state *s = live_state(inst, state);
+    NEED(s, "serializeFMUstate refused: not a live FMU state of this instance")
+    NEED(size, "fmi2SerializedFMUstateSize refused: the address of the size is NULL")
+    return END(inner.SerializedFMUstateSize(inst->inner, s->inner, size));
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
+    BEGIN("fmi2SerializeFMUstate")
+    guard_state *s = live_state(inst, state);
+    NEED(s, "serializeFMUstate refused: not a live FMU state of this instance")
+    NEED(bytes || size == 0, "fmi2SerializeFMUstate refused: %zu bytes but a NULL array", size)
+    size_t needed = 0;
+    fmi2Status status = inner.SerializedFMUstateSize(inst->inner, s->inner, &needed);
+    NEED(status <= fmi2Warning && inst->call_status <= fmi2Warning,
+         "serializeFMUstate refused: its size could not be determined")
+    NEED(size >= needed, "serializeFMUstate refused: the state needs %zu bytes, the array has %zu "
+         "(ask fmi2SerializedFMUstateSize)", needed, size)
+    return END(inner.SerializeFMUstate(inst->inner, s->inner, bytes, needed));
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *state) {
+    BEGIN("fmi2DeSerializeFMUstate")
+    NEED(state, "fmi2DeSerializeFMUstate refused: the address of the state is NULL")
+    NEED(serializedState || size == 0, "fmi2DeSerializeFMUstate refused: %zu bytes but a NULL array",
+         size)
+    NEED(!*state || live_state(inst, *state), "fmi2DeSerializeFMUstate refused: the state passed "
+         "in for re-use is not a live FMU state of this instance (pass NULL for a new one)")
+    static const fmi2Byte nothing[1] = {0};
+    fmi2FMUstate made = NULL;
+    fmi2Status s = END(inner.DeSerializeFMUstate(inst->inner, serializedState ? serializedState : nothing,
+                                                 size, &made));
+    if (s > fmi2Warning || !made) {
+        if (made) inner.FreeFMUstate(inst->inner, &made);
+        return s > fmi2Warning ? s : fmi2Error;
+    }
+    return worst(s, hand_out(inst, state, made));
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
+    BEGIN("fmi2GetDirectionalDerivative")
+    NEED(0, "fmi2GetDirectionalDerivative refused: this FMU provides no directional derivatives "
+         "(providesDirectionalDerivative is false)")
+    return END(fmi2Error);
+}
+
+/* --- co-simulation ------------------------------------------------------------------------- */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    (void)vr, (void)nvr, (void)order, (void)value;
+    BEGIN("fmi2SetRealInputDerivatives")
+    NEED(0, "fmi2SetRealInputDerivatives refused: this FMU does not interpolate inputs "
+         "(canInterpolateInputs is false)")
+    return END(fmi2Error);
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    (void)vr, (void)nvr, (void)order, (void)value;
+    BEGIN("fmi2GetRealOutputDerivatives")
+    NEED(0, "fmi2GetRealOutputDerivatives refused: this FMU provides no output derivatives "
+         "(maxOutputDerivativeOrder is 0)")
+    return END(fmi2Error);
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    BEGIN("fmi2DoStep")
+    fmi2Status s = END(inner.DoStep(inst->inner, currentCommunicationPoint, communicationStepSize,
+                                    noSetFMUStatePriorToCurrentPoint));
+    if (s == fmi2OK) inst->last_step_refused = 0;
+    else if (s == fmi2Discard) inst->last_step_refused = 1;
+    return s;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    BEGIN("fmi2CancelStep")
+    NEED(0, "fmi2CancelStep refused: no doStep is pending (this FMU steps synchronously)")
+    return END(fmi2Error);
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    BEGIN("fmi2GetStatus")
+    (void)s;
+    NEED(value, "fmi2GetStatus refused: the address of the value is NULL")
+    /* fmi2DoStepStatus is defined only after a doStep returned fmi2Pending, which never happens */
+    return END(fmi2Discard);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    BEGIN("fmi2GetRealStatus")
+    NEED(value, "fmi2GetRealStatus refused: the address of the value is NULL")
+    if (s != fmi2LastSuccessfulTime) return END(fmi2Discard);
+    return END(inner.GetRealStatus(inst->inner, s, value));
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    BEGIN("fmi2GetIntegerStatus")
+    (void)s;
+    NEED(value, "fmi2GetIntegerStatus refused: the address of the value is NULL")
+    return END(fmi2Discard);             /* FMI 2.0 defines no integer status */
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    BEGIN("fmi2GetBooleanStatus")
+    NEED(value, "fmi2GetBooleanStatus refused: the address of the value is NULL")
+    if (s != fmi2Terminated) return END(fmi2Discard);
+    /* true where the FMU wants the simulation to end: right after a refused doStep (the same
+       step would be refused again) and where it cannot go on; false once it went on */
+    *value = (inst->last_step_refused || inst->cannot_go_on) ? fmi2True : fmi2False;
+    return END(fmi2OK);
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    BEGIN("fmi2GetStringStatus")
+    (void)s;
+    NEED(value, "fmi2GetStringStatus refused: the address of the value is NULL")
+    return END(fmi2Discard);             /* fmi2PendingStatus: no doStep is ever pending */
+}

@@ -1,0 +1,212 @@
+"""What the FMI 2.0 guard (fmu_src/fmi2_guard.c) fixes of pythonfmu 0.7.0, each attack run in a
+child process so that a crash shows as an exit status: python tests/guard_scenarios.py NAME
+prints one JSON line. ``WCR_TEST_ROBOT_FMU`` runs them on another build (main's, or one without
+the guard) to see them fail there."""
+import ctypes
+import json
+import sys
+from ctypes import byref, c_char_p, c_double, c_int, c_uint, c_void_p
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from fmu_helpers import OpenSlave, recording_callbacks, robot_fmu  # noqa: E402
+
+OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+CLIMB = {"u_r1": 0.5, "u_r2": 0.5, "u_r3": 0.5, "u_r4": 0.5}
+OUTPUTS = ("X", "Y", "psi", "v_x", "omega", "F_N1", "F_N3", "omega_r1")
+
+
+def raw(s, name, *argtypes):
+    """The FMI function ``name`` of an OpenSlave's binary, called without fmpy's status check."""
+    f = getattr(s.fmu.dll, name)
+    f.argtypes, f.restype = list(argtypes), c_int
+    return f
+
+
+def h2_latin1_set_string():
+    """Latin-1 bytes and NULL in fmi2SetString of the guide's String parameter `waypoints`."""
+    from hardening_scenarios import fmu_path
+    g = OpenSlave(fmu_path("WaypointGuide"), instance_name="guide", initialize=False, record=True,
+                  logging_on=False)
+    vr = g.vr["waypoints"]
+    before = g.fmu.getString([vr])[0]
+    set_string = raw(g, "fmi2SetString", c_void_p, ctypes.POINTER(c_uint), ctypes.c_size_t,
+                     ctypes.POINTER(c_char_p))
+    out = {"latin1": set_string(g.fmu.component, (c_uint * 1)(vr), 1, (c_char_p * 1)(b"caf\xe9"))}
+    out["after_latin1"] = g.fmu.getString([vr])[0].decode()
+    # two values, the second bad: nothing of the call applied
+    vr_all = (c_uint * 2)(vr, vr)
+    out["second_bad"] = set_string(g.fmu.component, vr_all, 2, (c_char_p * 2)(b"0,0;1,1", b"\xff"))
+    out["after_second_bad"] = g.fmu.getString([vr])[0].decode()
+    out["null"] = set_string(g.fmu.component, (c_uint * 1)(vr), 1, (c_char_p * 1)(None))
+    out["before"] = before.decode()
+    out["logged"] = [t for st, t in g.logged if st >= ERROR]
+    out["valid"] = set_string(g.fmu.component, (c_uint * 1)(vr), 1, (c_char_p * 1)("0,0;1,1".encode()))
+    out["after_valid"] = g.fmu.getString([vr])[0].decode()
+    g.fmu.freeInstance()
+    return out
+
+
+def terminated(s):
+    from fmpy.fmi2 import fmi2Terminated
+    flag = c_int(-1)
+    st = raw(s, "fmi2GetBooleanStatus", c_void_p, c_int, ctypes.POINTER(c_int))(
+        s.fmu.component, fmi2Terminated, byref(flag))
+    return flag.value if st == OK else f"status {st}"
+
+
+def h3_terminated_flag():
+    """fmi2Terminated after a refused step, a corrected one, a failed initialisation, terminate
+    and reset."""
+    s = OpenSlave(start_values=CLIMB, record=True)
+    do_step = raw(s, "fmi2DoStep", c_void_p, c_double, c_double, c_int)
+    for _ in range(5):
+        s.step(0.1)
+    out = {"fresh": terminated(s)}
+    out["refused"] = do_step(s.fmu.component, s.time, -1.0, 1)
+    out["after_refused"] = terminated(s)
+    out["corrected"] = do_step(s.fmu.component, s.time, 0.1, 1)
+    s.time += 0.1
+    out["after_corrected"] = terminated(s)
+    s.fmu.terminate()
+    out["after_terminate"] = terminated(s)
+    s.fmu.reset()
+    out["after_reset"] = terminated(s)
+    s.fmu.freeInstance()
+    f = OpenSlave(start_values={"m": -1.0}, initialize=False, record=True, instance_name="failing")
+    out["failed_init"] = raw(f, "fmi2ExitInitializationMode", c_void_p)(f.fmu.component)
+    out["after_failed_init"] = terminated(f)
+    f.fmu.freeInstance()
+    return out
+
+
+def h4_non_utf8_instance_name():
+    """fmi2Instantiate with a Latin-1 instance name, then an ordinary instance of the same binary."""
+    from fmpy.fmi2 import fmi2CoSimulation
+    s = OpenSlave(start_values=CLIMB, record=True)
+    lines = []
+    callbacks = recording_callbacks(lines)
+    instantiate = s.fmu.dll.fmi2Instantiate
+    instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, c_void_p, c_int, c_int]
+    instantiate.restype = c_void_p
+    resources = Path(s.unzipdir, "resources").as_uri().encode()
+    c = instantiate(b"rob\xe9t", fmi2CoSimulation, s.md.guid.encode(), resources,
+                    ctypes.addressof(callbacks), 0, 0)
+    out = {"component": c, "logged": [t for st, t in lines if st >= ERROR]}
+    for _ in range(3):
+        s.step(0.1)
+    out["X"] = s.get("X")
+    s.close()
+    return out
+
+
+def uri_forms():
+    """The resource location as file:///p, file:/p and file://localhost/p, under a folder whose
+    path a URI percent-encodes; and one containing a literal %20 (refused)."""
+    from fmpy.fmi2 import fmi2CoSimulation
+    s = OpenSlave(start_values=CLIMB, record=True)
+    instantiate = s.fmu.dll.fmi2Instantiate
+    instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, c_void_p, c_int, c_int]
+    instantiate.restype = c_void_p
+    free = s.fmu.dll.fmi2FreeInstance
+    free.argtypes, free.restype = [c_void_p], None
+    lines = []
+    callbacks = recording_callbacks(lines)
+    path = str(Path(s.unzipdir, "resources"))
+    out = {}
+    for label, uri in (("file:///", Path(path).as_uri()), ("file:/", "file:" + path),
+                       ("localhost", "file://localhost" + path), ("plain", path),
+                       ("literal %20", "file://" + path.replace("resources", "re%2520sources"))):
+        c = instantiate(label.encode(), fmi2CoSimulation, s.md.guid.encode(), uri.encode(),
+                        ctypes.addressof(callbacks), 0, 0)
+        out[label] = bool(c)
+        if c:
+            free(c)
+    out["logged"] = [t for st, t in lines if st >= ERROR]
+    s.close()
+    return out
+
+
+def simulate_under_an_odd_folder():
+    """fmpy.simulate_fmu itself (it unpacks into the temporary folder, set by TMPDIR to a folder
+    named like `Düsseldorf #1 %x =a,b@c`)."""
+    import tempfile
+
+    import fmpy
+    result = fmpy.simulate_fmu(str(robot_fmu()), stop_time=1.0, output_interval=0.1,
+                               start_values=CLIMB)
+    return {"tmp": tempfile.gettempdir(), "time": list(result["time"]), "X": list(result["X"])}
+
+
+def immediate_statuses():
+    """Refusals returned at the call (logging off): setReal of an output and of a bad input,
+    setupExperiment after initialisation, a state of another instance; the next valid doStep."""
+    s = OpenSlave(start_values=CLIMB, record=True, logging_on=False)
+    set_real = raw(s, "fmi2SetReal", c_void_p, ctypes.POINTER(c_uint), ctypes.c_size_t,
+                   ctypes.POINTER(c_double))
+    do_step = raw(s, "fmi2DoStep", c_void_p, c_double, c_double, c_int)
+    for _ in range(10):
+        s.step(0.1)
+    out = {}
+
+    def one(vr, value):
+        return set_real(s.fmu.component, (c_uint * 1)(vr), 1, (c_double * 1)(value))
+
+    out["F_a"] = one(s.vr["F_a"], -3.0)
+    out["F_a_logged"] = [t for st, t in s.logged if st >= ERROR]
+    out["output"] = one(s.vr["X"], -7.0)
+    out["setup"] = raw(s, "fmi2SetupExperiment", c_void_p, c_int, c_double, c_double, c_int, c_double)(
+        s.fmu.component, 0, 0.0, 100.0, 0, 0.0)
+    out["exit_again"] = raw(s, "fmi2ExitInitializationMode", c_void_p)(s.fmu.component)
+    out["logged"] = [t for st, t in s.logged if st >= ERROR]
+    out["next_step"] = do_step(s.fmu.component, s.time, 0.1, 1)
+    s.time += 0.1
+    out["after"] = [s.get(n) for n in OUTPUTS]
+    fresh = OpenSlave(start_values=CLIMB, instance_name="fresh")
+    for _ in range(11):
+        fresh.step(0.1)
+    out["fresh"] = [fresh.get(n) for n in OUTPUTS]
+    fresh.close()
+    s.close()
+    return out
+
+
+def state_pointer_checks():
+    """Garbage, another instance's and freed FMU-state pointers; NULL and unknown components."""
+    from fmpy.fmi2 import fmi2FMUstate
+    s = OpenSlave(start_values=CLIMB, record=True)
+    t = OpenSlave(start_values=CLIMB, instance_name="other")
+    set_state = raw(s, "fmi2SetFMUstate", c_void_p, c_void_p)
+    free_state = raw(s, "fmi2FreeFMUstate", c_void_p, ctypes.POINTER(c_void_p))
+    size = raw(s, "fmi2SerializedFMUstateSize", c_void_p, c_void_p, ctypes.POINTER(ctypes.c_size_t))
+    get_state = raw(s, "fmi2GetFMUstate", c_void_p, ctypes.POINTER(c_void_p))
+    do_step = raw(s, "fmi2DoStep", c_void_p, c_double, c_double, c_int)
+    junk = ctypes.create_string_buffer(b"\x07" * 256)
+    out = {}
+    for label, pointer in (("small integer", 0x1234), ("a buffer of junk", ctypes.addressof(junk))):
+        p = c_void_p(pointer)
+        n = ctypes.c_size_t(0)
+        out[label] = [set_state(s.fmu.component, p), size(s.fmu.component, p, byref(n)),
+                      free_state(s.fmu.component, byref(p)), get_state(s.fmu.component, byref(p))]
+    theirs = t.fmu.getFMUstate()
+    out["another instance's"] = [set_state(s.fmu.component, theirs),
+                                 free_state(s.fmu.component, byref(c_void_p(theirs.value)))]
+    mine = fmi2FMUstate()
+    s.fmu.fmi2GetFMUstate(s.fmu.component, byref(mine))
+    stale = c_void_p(mine.value)
+    s.fmu.fmi2FreeFMUstate(s.fmu.component, byref(mine))
+    out["freed"] = [set_state(s.fmu.component, stale), free_state(s.fmu.component, byref(stale))]
+    out["null component"] = do_step(None, 0.0, 0.1, 1)
+    out["unknown component"] = do_step(c_void_p(ctypes.addressof(junk)), 0.0, 0.1, 1)
+    s.step(0.1)
+    out["still works"] = s.get("X")
+    t.fmu.freeFMUstate(theirs)
+    t.close()
+    s.close()
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(globals()[sys.argv[1]]()))

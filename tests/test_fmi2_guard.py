@@ -1,0 +1,106 @@
+"""The FMI 2.0 guard in front of pythonfmu 0.7.0's binary (fmu_src/fmi2_guard.c; the defects H1-H4
+and E of docs/reliability.md, stack_defects.fmi2_guard). Every attack runs in a child process
+(tests/guard_scenarios.py) whose exit status is checked. On main's FMU before the guard (run with
+WCR_TEST_ROBOT_FMU) H1 grew by 6.4 KB per call, H2 returned fmi2Fatal, H3's flag stayed 1, H4
+and the odd folder segfaulted and the state-pointer checks crashed the host."""
+import functools
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+
+from fmu_helpers import guarded, robot_fmu, unguarded_copy
+
+SCENARIOS = Path(__file__).resolve().parent / "guard_scenarios.py"
+OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+ODD_FOLDER = "Düsseldorf #1 %x =a,b@c"
+
+
+def _run(name, *args, env=None, script=SCENARIOS):
+    robot_fmu()
+    out = subprocess.run([sys.executable, str(script), name, *args], capture_output=True, text=True,
+                         timeout=600, cwd=SCENARIOS.parent.parent, env={**os.environ, **(env or {})})
+    assert out.returncode == 0, f"host process died ({out.returncode}): {out.stderr[-3000:]}"
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+run = functools.lru_cache(maxsize=None)(_run)
+
+
+def test_the_built_fmus_binary_is_the_guard():
+    assert guarded(robot_fmu())
+
+
+def test_h1_state_reuse_memory_is_bounded_over_20000_getfmustate_calls():
+    # Before: 6.4 KB per call (115 MB over these 18,000 calls). Tolerance: 2 MB in all (allocator
+    # noise), i.e. about 110 bytes per call.
+    r = _run("state_reuse_memory", "20000", script=SCENARIOS.parent / "hardening_scenarios.py")
+    assert r["calls"] == 17999
+    assert r["growth_mb"] < 2.0, r
+
+
+def test_h2_latin1_or_null_in_set_string_is_refused_and_nothing_applied():
+    r = run("h2_latin1_set_string")
+    assert r["latin1"] == ERROR and r["second_bad"] == ERROR and r["null"] == ERROR
+    assert r["after_latin1"] == r["after_second_bad"] == r["before"]       # unchanged
+    assert any("value reference" in t and "not valid UTF-8 (byte 0xe9 at offset 3)" in t for t in r["logged"])
+    assert any("is NULL" in t for t in r["logged"])                         # logged with logging off
+    assert r["valid"] == OK and r["after_valid"] == "0,0;1,1"
+
+
+def test_h3_terminated_is_true_only_where_the_fmu_wants_to_stop():
+    r = run("h3_terminated_flag")
+    assert r["fresh"] == 0
+    assert r["refused"] == DISCARD and r["after_refused"] == 1       # the same step would be refused
+    assert r["corrected"] == OK and r["after_corrected"] == 0        # was 1 for good
+    assert r["after_terminate"] == 1 and r["after_reset"] == 0
+    assert r["after_failed_init"] == 1
+
+
+def test_h4_a_non_utf8_instance_name_is_refused_and_the_host_lives():
+    r = run("h4_non_utf8_instance_name")
+    assert r["component"] is None
+    assert r["logged"] == ['fmi2Instantiate refused: the instance name "rob\\xe9t" is not valid UTF-8 '
+                           '(byte 0xe9 at offset 3)']
+    assert r["X"] > 0.02                                             # the other instance climbs on
+
+
+def test_e_every_form_of_a_file_uri_is_read_and_a_literal_percent20_refused():
+    r = run("uri_forms")
+    assert r["file:///"] and r["file:/"] and r["localhost"] and r["plain"]
+    assert not r["literal %20"]
+    assert any('contains "%20"' in t for t in r["logged"])
+
+
+def test_e_fmpy_simulate_fmu_runs_under_a_folder_a_uri_percent_encodes(tmp_path):
+    odd = tmp_path / ODD_FOLDER
+    odd.mkdir()
+    r = _run("simulate_under_an_odd_folder", env={"TMPDIR": str(odd)})
+    assert r["tmp"] == str(odd)
+    plain = run("simulate_under_an_odd_folder")
+    assert r["X"] == plain["X"] and r["time"] == plain["time"]       # bit for bit
+    assert len(r["time"]) == 11
+
+
+def test_fmu_state_and_component_pointers_that_are_not_live_are_refused_without_a_crash():
+    r = run("state_pointer_checks")
+    for label in ("small integer", "a buffer of junk"):
+        assert r[label] == [ERROR] * 4, label        # set, size, free, get-into: all refused
+    assert r["another instance's"] == [ERROR, ERROR]
+    assert r["freed"] == [ERROR, ERROR]
+    assert r["null component"] == ERROR and r["unknown component"] == ERROR
+    assert r["still works"] > 0.005
+
+
+def test_without_the_guard_the_fmu_works_as_pythonfmus_binary_alone(tmp_path):
+    # What a build without a C compiler makes (and what is left when pythonfmu is fixed and the
+    # guard deleted): pythonfmu's binary under the FMU's name.
+    copy = unguarded_copy(robot_fmu(), tmp_path / "WallClimbingRobot.fmu")
+    assert not guarded(copy)
+    r = _run("h3_terminated_flag", env={"WCR_TEST_ROBOT_FMU": str(copy)})
+    assert r["refused"] == DISCARD and r["corrected"] == OK
+    assert r["after_corrected"] == 1                                  # pythonfmu's flag (H3)
+    plain = run("simulate_under_an_odd_folder")
+    assert _run("simulate_under_an_odd_folder", env={"WCR_TEST_ROBOT_FMU": str(copy)})["X"] == plain["X"]
