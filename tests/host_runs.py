@@ -48,23 +48,25 @@ def value_references(fmu: Path) -> dict:
     return {v.name: v.valueReference for v in read_model_description(str(fmu)).modelVariables}
 
 
-def write_steps(case, step: float, path: Path) -> int:
+def write_steps(case, step: float, path: Path, inputs=INPUTS) -> int:
     """One row per communication step (t, h, inputs at t), on fmpy's grid t_k = k h: the steps
-    fmpy.simulate_fmu makes for the case's input table."""
+    fmpy.simulate_fmu makes for the case's input table (with ``inputs=()`` only t and h)."""
     n = round(case.stop_time / step)
     with open(path, "w") as f:
-        f.write("t,h," + ",".join(INPUTS) + "\n")
+        f.write(",".join(("t", "h") + tuple(inputs)) + "\n")
         for k in range(n):
             t, t_next = k * step, (k + 1) * step
-            f.write(",".join(repr(float(x)) for x in (t, t_next - t, *case.inputs_at(t))) + "\n")
+            values = case.inputs_at(t) if inputs else ()
+            f.write(",".join(repr(float(x)) for x in (t, t_next - t, *values)) + "\n")
     return n
 
 
 def run_c_host(exe: Path, fmu: Path, case, step: float, workdir: Path, instances: int = 1,
                cycles: int = 1, env: dict | None = None, atexit_file: Path | None = None,
-               stop_time: float | None = None):
+               stop_time: float | None = None, inputs=INPUTS, outputs=OUTPUTS):
     """(completed process, outputs as an array [cycle, instance, step, output]) of the C host
-    running ``fmu`` (unpacked into ``workdir``) through ``case``."""
+    running ``fmu`` (unpacked into ``workdir``) through ``case`` (the case's ``inputs`` set before
+    every step; none with ``inputs=()``)."""
     from fmpy import extract
     workdir = Path(workdir)
     unpacked = workdir / "unpacked"
@@ -73,18 +75,18 @@ def run_c_host(exe: Path, fmu: Path, case, step: float, workdir: Path, instances
     if stop_time is not None:
         from dataclasses import replace
         case = replace(case, stop_time=stop_time)
-    n = write_steps(case, step, workdir / "steps.csv")
+    n = write_steps(case, step, workdir / "steps.csv", inputs)
     vr = value_references(fmu)
     out = workdir / "out.csv"
     args = [str(exe), str(unpacked), Path(fmu).stem, str(workdir / "steps.csv"), str(out),
-            ",".join(str(vr[n]) for n in INPUTS), ",".join(str(vr[n]) for n in OUTPUTS),
+            ",".join(str(vr[n]) for n in inputs), ",".join(str(vr[n]) for n in outputs),
             str(instances), str(cycles)] + ([str(atexit_file)] if atexit_file else [])
     done = subprocess.run(args, env={**CLEAN_ENV, **(env or {})}, capture_output=True, text=True,
                           timeout=300, cwd=workdir)
     if done.returncode != 0 or not out.exists():
         return done, None
     rows = np.loadtxt(out, delimiter=",", ndmin=2)
-    return done, rows[:, 3:].reshape(cycles, n, instances, len(OUTPUTS)).transpose(0, 2, 1, 3)
+    return done, rows[:, 3:].reshape(cycles, n, instances, len(outputs)).transpose(0, 2, 1, 3)
 
 
 FMPY_CHILD = """
@@ -125,9 +127,10 @@ def ecos_command_line() -> Path | None:
     return exe if exe.exists() else None
 
 
-def run_ecos(fmu: Path, stop_time: float, step: float, workdir: Path, outputs=OUTPUTS):
+def run_ecos(fmu: Path, stop_time: float, step: float, workdir: Path, outputs=OUTPUTS, component: str | None = None):
     """(completed process, {output name: values at every step}) of ``ecos simulate`` on ``fmu`` (an
-    FMU or an SSP), run with a clean environment. Ecos writes 6 decimals."""
+    FMU or an SSP: then the columns of ``component``), run with a clean environment. Ecos writes 6
+    decimals."""
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     exe = workdir / "ecos"
@@ -141,7 +144,8 @@ def run_ecos(fmu: Path, stop_time: float, step: float, workdir: Path, outputs=OU
         return done, None
     with open(out) as f:
         rows = list(csv.reader(f))
-    columns = {h.strip().split("::")[-1].split("[")[0]: i for i, h in enumerate(rows[0])}
+    columns = {h.strip().split("::")[-1].split("[")[0]: i for i, h in enumerate(rows[0])
+               if component is None or h.strip().startswith(f"{component}::")}
     return done, {name: np.array([float(row[columns[name]]) for row in rows[2:]]) for name in outputs}
 
 
@@ -177,3 +181,66 @@ def run_ecos_in_process(fmu: Path, case_number: int, step: float, stop_time: flo
     if done.returncode != 0:
         return done, None
     return done, np.array(json.loads(done.stdout.strip().splitlines()[-1]))
+
+
+# --- FMU Manipulation Toolbox's FMU container (a C runtime that loads and steps embedded FMUs)
+
+CONTAINER_SOURCE = "FMU Manipulation Toolbox 2.0's `fmucontainer` (its C runtime `container.so`)"
+
+
+def container_builder() -> list | None:
+    """The command that runs ``fmucontainer`` (FMU Manipulation Toolbox), or None."""
+    import importlib.util
+    if importlib.util.find_spec("fmu_manipulation_toolbox") is None:
+        return None
+    return [sys.executable, "-m", "fmu_manipulation_toolbox.cli.fmucontainer"]
+
+
+def build_container(name: str, description: dict, fmus, workdir: Path) -> Path:
+    """Build the container FMU ``workdir/<name>.fmu`` from ``description`` (fmucontainer's JSON:
+    "fmu", "link", "input", "output", "start", ...) over ``fmus`` (copied into ``workdir``)."""
+    import json
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    for fmu in fmus:
+        shutil.copy2(fmu, workdir / Path(fmu).name)
+    spec = workdir / f"{name}.json"
+    spec.write_text(json.dumps({"name": f"{name}.fmu", "auto_input": False, "auto_output": False,
+                                "auto_link": False, **description}, indent=1))
+    done = subprocess.run(container_builder() + ["-container", spec.name, "-fmu-directory", "."], cwd=workdir,
+                          capture_output=True, text=True, timeout=300)
+    if done.returncode != 0 or not (workdir / f"{name}.fmu").exists():
+        raise RuntimeError(f"fmucontainer failed ({done.returncode}):\n{(done.stdout + done.stderr)[-3000:]}")
+    return workdir / f"{name}.fmu"
+
+
+def robot_container(fmu: Path, workdir: Path, step: float = 0.01) -> Path:
+    """The robot FMU alone in a container whose inputs and outputs carry the robot's names."""
+    name = Path(fmu).name
+    return build_container("RobotContainer", {
+        "step_size": step, "fmu": [name],
+        "input": [[n, name, n] for n in INPUTS], "output": [[name, n, n] for n in OUTPUTS]}, [fmu], workdir)
+
+
+#: What the closed-loop container exposes: the robot's pose and the guide's "done".
+CLOSED_LOOP_OUTPUTS = ("robot.X", "robot.Y", "robot.psi")
+
+
+def closed_loop_container(workdir: Path, sequential: bool, step: float = 0.01, sweep: bool = False) -> Path:
+    """The mission's four FMUs (wcr.cosim.mission: the same connections and parameter values as
+    its SSP) in one container; ``sequential``: fmucontainer steps them in the order of the list
+    (the SSD's), each seeing the outputs of those before (Gauss-Seidel); otherwise all from the
+    outputs of the step before (Jacobi). fmucontainer splits a String start value at spaces
+    ("Start value missmatch for string which is dimension 1"), so the waypoints go without the
+    spaces after their semicolons (the guide reads both)."""
+    from wcr.cosim import mission
+    components = mission.components(waypoints=mission.SWEEP_WAYPOINTS if sweep else mission.WAYPOINTS)
+    files = {c.name: Path(c.fmu).name for c in components}
+    starts = [[files[c.name], k, v.replace("; ", ";") if isinstance(v, str) else repr(float(v))]
+              for c in components for k, v in c.parameters.items()]
+    return build_container(f"closed_loop_{'sequential' if sequential else 'parallel'}", {
+        "step_size": step, "sequential": sequential, "fmu": list(files.values()),
+        "link": [[files[a], ac, files[b], bc] for a, ac, b, bc in mission.CONNECTIONS],
+        "start": starts,
+        "output": [[files[s.split(".")[0]], s.split(".")[1], s] for s in CLOSED_LOOP_OUTPUTS]},
+        [c.fmu for c in components], workdir)

@@ -38,6 +38,58 @@ def libcosim_vs_fmpy(fmu, stop=5.0, step=0.01):
     return ok, float(np.max(np.abs(np.array(last) - reference)))
 
 
+def _max_against_master(ssp, stop, run, algorithm="jacobi"):
+    """Largest difference of the robot's X, Y (``run``: {name: values after each step}, or an array
+    [step, (X, Y, ...)]) from the project's master's run of ``ssp``."""
+    from wcr.cosim import master
+    reference = master.simulate(ssp, stop, 0.01, algorithm, record=["robot.X", "robot.Y"])
+    columns = [run[n] for n in ("X", "Y")] if isinstance(run, dict) else [run[:, 0], run[:, 1]]
+    return max(float(np.max(np.abs(c - reference[f"robot.{n}"][1:]))) for c, n in zip(columns, "XY"))
+
+
+def container_rows(fmu, work: Path, reference, case1):
+    """FMU Manipulation Toolbox's FMU container: the robot alone (in fmpy and in the C host) and
+    the mission's four FMUs in one container (parallel in the C host, sequential in fmpy)."""
+    from dataclasses import replace
+
+    from wcr.cosim import mission
+    out = []
+    name = "FMU container (FMU Manipulation Toolbox 2.0's `fmucontainer`, its C runtime)"
+    container = host_runs.robot_container(fmu, work / "container")
+    by_fmpy = host_runs.fmpy_reference(container, 1, 0.01, 20.0)
+    out.append((f"{name}, the robot alone, run by fmpy", "in-process", case1, "0",
+                f"max difference {np.max(np.abs(by_fmpy - reference)):.1e}"))
+    ssp = mission.write(build_dir=fmu.parent)
+    if host_runs.c_compiler():
+        exe = host_runs.compile_c_host(work)
+        atexit_file = work / "container_atexit"
+        done, outputs = host_runs.run_c_host(exe, container, CASES[1], 0.01, work / "container_c", instances=2,
+                                             cycles=3, atexit_file=atexit_file)
+        result = ("failed: " + done.stderr.strip().splitlines()[-1]) if outputs is None else \
+            f"max difference {np.max(np.abs(outputs - reference)):.1e}"
+        out.append((f"{name}, the robot alone, run by the C host", "`env -i PATH=/usr/local/bin:/usr/bin:/bin`",
+                    case1 + "; 2 instances side by side, 3 load/unload cycles",
+                    f"{done.returncode}" + ("" if atexit_file.exists() else " (host's atexit handler did not run)"),
+                    result))
+        parallel = host_runs.closed_loop_container(work / "container_parallel", sequential=False)
+        done, outputs = host_runs.run_c_host(exe, parallel, replace(CASES[1], stop_time=mission.STOP_TIME), 0.01,
+                                             work / "container_parallel_c", inputs=(),
+                                             outputs=host_runs.CLOSED_LOOP_OUTPUTS)
+        result = "failed" if outputs is None else \
+            f"against the project's master (Jacobi): max difference of X, Y {_max_against_master(ssp, mission.STOP_TIME, outputs[0, 0]):.1e}"
+        out.append((f"{name}, the mission's four FMUs in one container (parallel mode), run by the C host",
+                    "`env -i PATH=/usr/local/bin:/usr/bin:/bin`", "the waypoint mission, 90 s at 10 ms",
+                    str(done.returncode), result))
+    sequential = host_runs.closed_loop_container(work / "container_sequential", sequential=True)
+    by_fmpy = host_runs.fmpy_reference(sequential, 1, 0.01, mission.STOP_TIME, with_inputs=False,
+                                       outputs=host_runs.CLOSED_LOOP_OUTPUTS)
+    out.append((f"{name}, the mission's four FMUs in one container (sequential mode: the SSD's order), run by fmpy",
+                "in-process", "the waypoint mission, 90 s at 10 ms", "0",
+                "against the project's master (Gauss-Seidel): max difference of X, Y "
+                f"{_max_against_master(ssp, mission.STOP_TIME, by_fmpy, 'gauss-seidel'):.1e}"))
+    return out
+
+
 def rows(fmu, work: Path):
     out = []
     case1 = "Case 1 (20 s, 10 ms steps, inputs from wcr.physics.cases), X, Y, psi, F_N1 at every step"
@@ -70,15 +122,19 @@ def rows(fmu, work: Path):
         from wcr.fmi.build import ensure_all
         ensure_all(fmu.parent)
         ssp = mission.write(build_dir=fmu.parent)
-        done, ecos = host_runs.run_ecos(ssp, 10.0, 0.01, work / "ecos_ssp", outputs=())
+        done, ecos = host_runs.run_ecos(ssp, 10.0, 0.01, work / "ecos_ssp", outputs=("X", "Y"), component="robot")
+        result = "failed" if ecos is None else \
+            f"against the project's master (Jacobi): max difference of X, Y {_max_against_master(ssp, 10.0, ecos):.1e} " \
+            "(its CSV has 6 decimals; Ecos applies no parameter binding: the mission binds only default values)"
         out.append(("Ecos 0.7 command line, the closed-loop SSP (robot and the three controller FMUs)",
-                    "clean environment (`PATH` only)", f"`{ssp.name}`, 10 s at 10 ms", str(done.returncode),
-                    "runs; not compared (Ecos's own master algorithm; the SSP in other masters: docs/cosimulation.md)"))
+                    "clean environment (`PATH` only)", f"`{ssp.name}`, 10 s at 10 ms", str(done.returncode), result))
         done, ecos = host_runs.run_ecos_in_process(fmu, 1, 0.01, 20.0)
         result = "failed: " + done.stderr.strip()[-200:] if ecos is None else \
             f"max difference {np.max(np.abs(ecos - references['compiled'])):.1e}"
         out.append(("Ecos 0.7 in-process (ecospy: Ecos's C++ library in a Python process)", "in-process",
                     case1, str(done.returncode), result))
+    if host_runs.container_builder():
+        out += container_rows(fmu, work, references["compiled"], case1)
     try:
         ok, diff = libcosim_vs_fmpy(fmu)
         out.append(("OSP libcosim (libcosimpy 0.0.6: libcosim's C++ library in a Python process)", "in-process",

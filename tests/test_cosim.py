@@ -87,14 +87,15 @@ def test_waypoints_are_validated_in_the_users_terms():
         parse_waypoints("1,0,0; 1,-1")
 
 
-def _broken_copy(tmp_path, old, new):
+def _broken_copy(tmp_path, old, new, member="SystemStructure.ssd"):
     from wcr.cosim import mission
     src = zipfile.ZipFile(mission.write(tmp_path / "closed_loop.ssp"))
     path = tmp_path / "broken.ssp"
     with zipfile.ZipFile(path, "w") as z:
         for n in src.namelist():
             data = src.read(n)
-            if n == "SystemStructure.ssd":
+            if n == member:
+                assert old.encode() in data, (old, member)
                 data = data.replace(old.encode(), new.encode(), 1)
             z.writestr(n, data)
     return path
@@ -109,6 +110,21 @@ def test_an_unknown_variable_in_a_connection_is_named(tmp_path):
 def test_a_connection_to_a_missing_component_is_named(tmp_path):
     path = _broken_copy(tmp_path, 'startElement="guide"', 'startElement="guidance"')
     with pytest.raises(CosimError, match="there is no component 'guidance'"):
+        load(path)
+
+
+def test_the_systems_parameter_set_takes_precedence_over_a_components_binding(tmp_path):
+    # SSP 1.0: a system's binding (resources/closed_loop.ssv, hierarchical names) wins over the
+    # component's own; both carry the same values as written, so here the .ssv is changed.
+    path = _broken_copy(tmp_path, '<ssv:Parameter name="robot.rtol">\n      <ssv:Real value="1e-06"/>',
+                        '<ssv:Parameter name="robot.rtol">\n      <ssv:Real value="1e-08"/>', "resources/closed_loop.ssv")
+    specs, _ = load(path)
+    assert dict((name, params) for name, _, params in specs)["robot"]["rtol"] == ("Real", "1e-08")
+
+
+def test_a_system_parameter_that_names_no_component_is_named(tmp_path):
+    path = _broken_copy(tmp_path, 'name="robot.rtol"', 'name="robt.rtol"', "resources/closed_loop.ssv")
+    with pytest.raises(CosimError, match="'robt.rtol' is not 'component.variable' of a component"):
         load(path)
 
 

@@ -1,6 +1,9 @@
 """The robot FMU in hosts that are not Python, with no environment set up (issue 14): a C host
-compiled here against fmpy's FMI 2.0 headers, and Ecos's C++ command line. Results are compared
-with fmpy's; every host runs in a child process whose exit status is checked."""
+compiled here against fmpy's FMI 2.0 headers, Ecos's C++ command line, and FMU Manipulation
+Toolbox's FMU container (a C runtime that loads and steps the FMUs it embeds). Results are
+compared with fmpy's (the closed loop's with the project's master); every host runs in a child
+process whose exit status is checked."""
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -97,3 +100,51 @@ def test_wcr_pythonhome_points_a_c_host_at_another_interpreter(c_host, tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
     reference = host_runs.fmpy_reference(robot_fmu(), 1, 0.01, 0.1)
     assert np.max(np.abs(outputs[0, 0] - reference)) < 1e-9
+
+
+needs_container = pytest.mark.skipif(host_runs.container_builder() is None,
+                                     reason="fmu-manipulation-toolbox is not installed")
+
+
+@needs_cc
+@needs_container
+def test_the_robot_in_an_fmu_container_gives_fmpys_result_in_fmpy_and_in_a_c_host(c_host, tmp_path):
+    # The container's C runtime loads the robot's binary and steps it: run by fmpy (a Python
+    # process), and by the C host with no environment (the robot then brings up its Python).
+    container = host_runs.robot_container(robot_fmu(), tmp_path / "build")
+    reference = host_runs.fmpy_reference(robot_fmu(), 1, 0.01, 20.0)
+    by_fmpy = host_runs.fmpy_reference(container, 1, 0.01, 20.0)
+    assert np.max(np.abs(by_fmpy - reference)) < 1e-9                    # measured 3.9e-14
+    atexit_file = tmp_path / "host_atexit.txt"
+    done, outputs = host_runs.run_c_host(c_host, container, CASES[1], 0.01, tmp_path / "c", instances=2,
+                                         cycles=3, atexit_file=atexit_file)
+    assert done.returncode == 0 and atexit_file.exists(), done.stderr[-3000:]
+    assert outputs.shape == (3, 2, 2000, len(host_runs.OUTPUTS))
+    assert np.max(np.abs(outputs - reference)) < 1e-9
+    assert outputs[0, 0, -1, 0] == pytest.approx(-1.443111914, abs=1e-9)     # X(20 s), Case 1
+
+
+@needs_cc
+@needs_container
+def test_the_mission_in_one_fmu_container_runs_as_the_projects_master(c_host, tmp_path):
+    # The four FMUs in one container, with the SSP's connections and parameter values: its
+    # parallel mode is the master's Jacobi (run by the C host, no environment: four pythonfmu
+    # FMUs bring up one Python in a C process), its sequential mode (the SSD's order) the
+    # master's Gauss-Seidel (run by fmpy in a child process). Measured: equal to the last bit.
+    from dataclasses import replace
+
+    from wcr.cosim import master, mission
+    ssp = mission.write()
+    parallel = host_runs.closed_loop_container(tmp_path / "parallel", sequential=False)
+    done, outputs = host_runs.run_c_host(c_host, parallel, replace(CASES[1], stop_time=mission.STOP_TIME), 0.01,
+                                         tmp_path / "c", inputs=(), outputs=host_runs.CLOSED_LOOP_OUTPUTS)
+    assert done.returncode == 0, done.stderr[-3000:]
+    sequential = host_runs.closed_loop_container(tmp_path / "sequential", sequential=True)
+    by_fmpy = host_runs.fmpy_reference(sequential, 1, 0.01, mission.STOP_TIME, with_inputs=False,
+                                       outputs=host_runs.CLOSED_LOOP_OUTPUTS)
+    record = list(host_runs.CLOSED_LOOP_OUTPUTS)
+    for run, algorithm in ((outputs[0, 0], "jacobi"), (by_fmpy, "gauss-seidel")):
+        reference = master.simulate(ssp, mission.STOP_TIME, 0.01, algorithm, record=record)
+        assert run.shape == (9000, len(record))
+        assert np.max(np.abs(run - np.column_stack([reference[s][1:] for s in record]))) < 1e-9, algorithm
+    assert math.hypot(outputs[0, 0, -1, 0] - 0.2, outputs[0, 0, -1, 1] + 1.0) < 0.005   # the last waypoint
