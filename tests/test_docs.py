@@ -10,7 +10,7 @@ def test_readme_variable_table_matches_the_variable_table():
     text = README.read_text()
     begin, end = "<!-- variables:begin -->\n", "\n<!-- variables:end -->"
     embedded = text[text.index(begin) + len(begin):text.index(end)]
-    assert embedded == markdown_table(), "refresh with: python -c 'from wcr.fmi.variables import markdown_table; print(markdown_table())'"
+    assert embedded == markdown_table(), "refresh with: python -m wcr.fmi.variables"
 
 
 def test_model_doc_parameter_table_matches_the_parameters():
