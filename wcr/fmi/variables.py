@@ -135,7 +135,7 @@ def markdown_table(variables=ROBOT_VARIABLES) -> str:
 # must agree with each other (F_a_min < F_a_max, ...) is checked by the slaves
 # (controller_slaves.py).
 
-POSITION = (-1e6, 1e6)            # m: where the robot may be (its start-value range)
+POSITION = STATE_RANGES["X"]      # m: where the robot may be (its start-value range, X and Y alike)
 HEADING = (-1e6, 1e6)             # rad: headings are unwrapped; a million radians of turning
 SPEED = (-100.0, 100.0)           # m/s: measured speeds, beyond anything the robot reaches
 YAW_RATE = (-1000.0, 1000.0)      # rad/s
