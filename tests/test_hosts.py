@@ -83,6 +83,18 @@ def test_ecos_command_line_with_no_environment_gives_fmpys_result(tmp_path):
     assert abs(ecos["X"][-1]) > 0.01                  # it moved (slides down with no torque)
 
 
+@pytest.mark.skipif(host_runs.ecos_command_line() is None, reason="ecospy is not installed")
+def test_ecos_command_line_runs_the_mission_ssp_unchanged_as_the_projects_jacobi_master(tmp_path):
+    from wcr.cosim import master, mission
+    ssp = mission.write()
+    done, ecos = host_runs.run_ecos(ssp.resolve(), 10.0, 0.01, tmp_path, outputs=("X", "Y"), component="robot")
+    assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+    reference = master.simulate(ssp, 10.0, 0.01, "jacobi", record=["robot.X", "robot.Y"])
+    for name in ("X", "Y"):            # Ecos writes 6 decimals; measured 5.0e-7
+        assert np.max(np.abs(ecos[name] - reference[f"robot.{name}"][1:])) <= 5.1e-7, name
+    assert ecos["X"][-1] > 0.9                       # it climbed towards the first waypoint
+
+
 DEBIAN_PYTHON = "/usr/lib/python%d.%d" % sys.version_info[:2]
 
 

@@ -207,3 +207,20 @@ def test_plain_fmpy_cannot_apply_the_parameter_sets_string_value(ssp):
     done = subprocess.run([sys.executable, "-c", FMPY_SSP_WITH_PARAMETERS, str(ssp)], capture_output=True, text=True,
                           timeout=300, cwd=ROOT)
     assert "failed: Unsupported type: String" in done.stdout, done.stdout + done.stderr[-2000:]
+
+
+def test_fmpy_simulate_ssp_applies_a_boolean_false_of_the_parameter_set_as_false(tmp_path):
+    # fmpy's set_value would set the text "false" as true (value != 0.0): the robot would run
+    # with the paper's printed signs. With the workaround fmpy's run is the master's (measured:
+    # 2.4e-14 m apart over 2 s; 2.7e-6 m with fmpy's own Boolean handling).
+    import zipfile
+
+    from wcr.cosim import fmpy_ssp
+    from wcr.cosim.ssp import write_ssp
+    components = mission.components()
+    components[-1].parameters["paper_signs"] = False
+    ssp = write_ssp(tmp_path / "closed_loop.ssp", "closed_loop", components, mission.CONNECTIONS, 2.0)
+    assert b'<ssv:Boolean value="false"/>' in zipfile.ZipFile(ssp).read("resources/closed_loop.ssv")
+    result = fmpy_ssp.simulate(ssp, 2.0, 0.01, record=["robot.X", "robot.Y"])
+    reference = master.simulate(ssp, 2.0, 0.01, "jacobi", record=["robot.X", "robot.Y"])
+    assert _example().fmpy_distance(result, reference) < 1e-9
