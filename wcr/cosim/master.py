@@ -2,7 +2,8 @@
 
 fmpy's own SSP support (fmpy.ssp) reads and validates the SystemStructure.ssd; it is used here.
 Its simulate_ssp is not: it applies no ParameterBindings from the SSD, has one fixed ordering,
-records no chosen signals and reports no component by name when an FMU fails. This master:
+records no chosen signals and reports no component by name when an FMU fails (wcr.cosim.fmpy_ssp
+runs it, with the workarounds it needs, for comparison). This master:
 
 * instantiates every component with fmpy's FMU2Slave, applies the SSD's parameter values before
   initialisation (each component's bindings, then the system's, whose hierarchical names such as
