@@ -127,17 +127,19 @@ def ecos_command_line() -> Path | None:
     return exe if exe.exists() else None
 
 
-def run_ecos(fmu: Path, stop_time: float, step: float, workdir: Path, outputs=OUTPUTS, component: str | None = None):
+def run_ecos(fmu: Path, stop_time: float, step: float, workdir: Path, outputs=OUTPUTS, component: str | None = None,
+             parameter_set: str | None = None):
     """(completed process, {output name: values at every step}) of ``ecos simulate`` on ``fmu`` (an
-    FMU or an SSP: then the columns of ``component``), run with a clean environment. Ecos writes 6
-    decimals."""
+    FMU or an SSP: then the columns of ``component``, with ``parameter_set`` the SSP's parameter
+    set of that name applied), run with a clean environment. Ecos writes 6 decimals."""
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     exe = workdir / "ecos"
     shutil.copy2(ecos_command_line(), exe)
     exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
     done = subprocess.run([str(exe), "simulate", "--path", str(fmu), "--stopTime", repr(stop_time),
-                           "--stepSize", repr(step), "--noParallel"], env=dict(CLEAN_ENV), cwd=workdir,
+                           "--stepSize", repr(step), "--noParallel"]
+                          + (["--parameterSet", parameter_set] if parameter_set else []), env=dict(CLEAN_ENV), cwd=workdir,
                           capture_output=True, text=True, timeout=300)
     out = workdir / f"{Path(fmu).stem}.csv"
     if done.returncode != 0 or not out.exists():

@@ -44,7 +44,7 @@ def _max_against_master(ssp, stop, run, algorithm="jacobi"):
     from wcr.cosim import master
     reference = master.simulate(ssp, stop, 0.01, algorithm, record=["robot.X", "robot.Y"])
     columns = [run[n] for n in ("X", "Y")] if isinstance(run, dict) else [run[:, 0], run[:, 1]]
-    return max(float(np.max(np.abs(c - reference[f"robot.{n}"][1:]))) for c, n in zip(columns, "XY"))
+    return max(float(np.max(np.abs(c - reference[f"robot.{n}"][1:len(c) + 1]))) for c, n in zip(columns, "XY"))
 
 
 def container_rows(fmu, work: Path, reference, case1):
@@ -121,13 +121,17 @@ def rows(fmu, work: Path):
         from wcr.cosim import mission
         from wcr.fmi.build import ensure_all
         ensure_all(fmu.parent)
-        ssp = mission.write(build_dir=fmu.parent)
-        done, ecos = host_runs.run_ecos(ssp, 10.0, 0.01, work / "ecos_ssp", outputs=("X", "Y"), component="robot")
-        result = "failed" if ecos is None else \
-            f"against the project's master (Jacobi): max difference of X, Y {_max_against_master(ssp, 10.0, ecos):.1e} " \
-            "(its CSV has 6 decimals; Ecos applies no parameter binding: the mission binds only default values)"
-        out.append(("Ecos 0.7 command line, the closed-loop SSP (robot and the three controller FMUs)",
-                    "clean environment (`PATH` only)", f"`{ssp.name}`, 10 s at 10 ms", str(done.returncode), result))
+        for sweep, stop in ((False, 10.0), (True, 40.0)):
+            ssp = mission.write(work / mission.default_path(sweep).name, build_dir=fmu.parent, sweep=sweep)
+            done, ecos = host_runs.run_ecos(ssp, stop, 0.01, work / f"ecos_{ssp.stem}", outputs=("X", "Y"),
+                                            component="robot", parameter_set=ssp.stem)
+            result = "failed" if ecos is None else \
+                f"against the project's master (Jacobi): max difference of X, Y {_max_against_master(ssp, stop, ecos):.1e} " \
+                "(its CSV has 6 decimals)"
+            out.append((f"Ecos 0.7 command line, the {'inspection sweep' if sweep else 'closed-loop'} SSP (robot and "
+                        "the three controller FMUs)", "clean environment (`PATH` only)",
+                        f"`ecos simulate {ssp.name} --parameterSet {ssp.stem}`, {stop:g} s at 10 ms",
+                        str(done.returncode), result))
         done, ecos = host_runs.run_ecos_in_process(fmu, 1, 0.01, 20.0)
         result = "failed: " + done.stderr.strip()[-200:] if ecos is None else \
             f"max difference {np.max(np.abs(ecos - references['compiled'])):.1e}"

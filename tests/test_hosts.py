@@ -95,6 +95,23 @@ def test_ecos_command_line_runs_the_mission_ssp_unchanged_as_the_projects_jacobi
     assert ecos["X"][-1] > 0.9                       # it climbed towards the first waypoint
 
 
+@pytest.mark.skipif(host_runs.ecos_command_line() is None, reason="ecospy is not installed")
+def test_ecos_command_line_applies_the_sweeps_parameters_when_asked_by_the_systems_name(tmp_path):
+    # The inspection sweep's waypoints are not the guide's default: without --parameterSet Ecos
+    # would run the mission's path (at 40 s near (1.0, -1.0) instead of (1.0, -0.3)).
+    from wcr.cosim import master, mission
+    ssp = mission.write(tmp_path / "inspection_sweep.ssp", sweep=True)
+    done, ecos = host_runs.run_ecos(ssp.resolve(), 40.0, 0.01, tmp_path / "ecos", outputs=("X", "Y"),
+                                    component="robot", parameter_set="inspection_sweep")
+    assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+    reference = master.simulate(ssp, 40.0, 0.01, "jacobi", record=["robot.X", "robot.Y"])
+    n = len(ecos["X"])                 # Ecos stops one step short of 40 s (3,999 steps)
+    assert n >= 3990
+    for name in ("X", "Y"):            # Ecos writes 6 decimals; measured 5.0e-7
+        assert np.max(np.abs(ecos[name] - reference[f"robot.{name}"][1:n + 1])) <= 5.1e-7, name
+    assert abs(ecos["Y"][-1] - (-0.3)) < 0.01 and abs(ecos["X"][-1] - 1.0) < 0.03
+
+
 DEBIAN_PYTHON = "/usr/lib/python%d.%d" % sys.version_info[:2]
 
 

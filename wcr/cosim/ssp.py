@@ -9,6 +9,8 @@ libcosim applies (only a component's first binding; none of a system's), and one
 system to ``resources/<name>.ssv``, a parameter set with the hierarchical names of SSP 1.0
 (``robot.rtol``), which is what fmpy's ``simulate_ssp(..., parameter_set=...)`` takes
 (wcr.cosim.fmpy_ssp). By SSP 1.0 the system's binding takes precedence; the values are equal.
+Every component's inline parameter set is named after the system, because Ecos groups parameter
+sets by name and applies one only when asked (``ecos simulate ... --parameterSet <system name>``).
 """
 from __future__ import annotations
 
@@ -98,7 +100,7 @@ def write_ssp(path: Path, name: str, components: list, connections: list, stop_t
         if c.parameters:
             bindings = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
             binding = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
-            _parameter_set(ET.SubElement(binding, _q("ssd", "ParameterValues")), c.name, c.parameters)
+            _parameter_set(ET.SubElement(binding, _q("ssd", "ParameterValues")), name, c.parameters)
     links = ET.SubElement(system, _q("ssd", "Connections"))
     for a, ac, b, bc in connections:
         ET.SubElement(links, _q("ssd", "Connection"),
