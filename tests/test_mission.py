@@ -224,3 +224,20 @@ def test_fmpy_simulate_ssp_applies_a_boolean_false_of_the_parameter_set_as_false
     result = fmpy_ssp.simulate(ssp, 2.0, 0.01, record=["robot.X", "robot.Y"])
     reference = master.simulate(ssp, 2.0, 0.01, "jacobi", record=["robot.X", "robot.Y"])
     assert _example().fmpy_distance(result, reference) < 1e-9
+
+
+def test_the_ssd_names_its_fixed_step_master_for_omsimulator_and_stays_valid_ssp_1_0(ssp):
+    # OMSimulator cannot load an SSD whose system says nothing of its master ("[NewSystem]
+    # internal error", issue 14); the annotation it writes itself is an SSP 1.0 Annotation, which
+    # the schema (checked by fmpy's read_ssd) and the other masters (tests above) accept.
+    import zipfile
+    from xml.etree import ElementTree as ET
+    from fmpy.ssp.ssd import read_ssd
+    from wcr.cosim.ssp import NS
+    read_ssd(str(ssp), validate=True)
+    root = ET.fromstring(zipfile.ZipFile(ssp).read("SystemStructure.ssd"))
+    system = root.find("ssd:System", NS)
+    assert list(system)[-1].tag == f"{{{NS['ssd']}}}Annotations"        # the last element of the system
+    master_ = system.find("ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/oms:Annotations/"
+                          "oms:SimulationInformation/oms:FixedStepMaster", NS)
+    assert master_ is not None and float(master_.get("stepSize")) == mission.STEP == 0.01

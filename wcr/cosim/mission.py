@@ -82,7 +82,7 @@ def write(path: Path | None = None, build_dir: Path = BUILD_DIR, sweep: bool = F
     if path is None:
         path = default_path(sweep) if build_dir == Path(BUILD_DIR) else build_dir / name
     ensure_all(build_dir)
-    return write_ssp(path, name[:-4], components(build_dir, waypoints), CONNECTIONS, stop)
+    return write_ssp(path, name[:-4], components(build_dir, waypoints), CONNECTIONS, stop, STEP)
 
 
 def _segment_distance(X, Y, a, b):

@@ -22,7 +22,8 @@ from xml.etree import ElementTree as ET
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+      "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"}
 for prefix, uri in NS.items():
     ET.register_namespace(prefix, uri)
 
@@ -79,8 +80,21 @@ def parameter_file(name: str) -> str:
     return f"resources/{name}.ssv"
 
 
-def write_ssp(path: Path, name: str, components: list, connections: list, stop_time: float) -> Path:
-    """``connections``: (start element, start connector, end element, end connector) tuples."""
+def _omsimulator_annotation(system, step: float) -> None:
+    """The system's co-simulation master for OMSimulator, which cannot tell what kind of system an
+    SSD describes without it ("[NewSystem] internal error", issue 14): a fixed-step master with
+    the mission's communication step, as OMSimulator writes it itself, at the end of the system
+    (an SSP 1.0 ``Annotation`` of type ``org.openmodelica``; other masters skip it)."""
+    annotation = ET.SubElement(ET.SubElement(system, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                               {"type": "org.openmodelica"})
+    info = ET.SubElement(ET.SubElement(annotation, _q("oms", "Annotations")), _q("oms", "SimulationInformation"))
+    ET.SubElement(info, _q("oms", "FixedStepMaster"), {"description": "oms-ma", "stepSize": repr(float(step))})
+
+
+def write_ssp(path: Path, name: str, components: list, connections: list, stop_time: float,
+              step: float = 0.01) -> Path:
+    """``connections``: (start element, start connector, end element, end connector) tuples;
+    ``step``: the communication step the SSD proposes (OMSimulator's annotation)."""
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": name})
     system = ET.SubElement(root, _q("ssd", "System"), {"name": name})
     hierarchical = {f"{c.name}.{p}": v for c in components for p, v in c.parameters.items()}
@@ -105,6 +119,7 @@ def write_ssp(path: Path, name: str, components: list, connections: list, stop_t
     for a, ac, b, bc in connections:
         ET.SubElement(links, _q("ssd", "Connection"),
                       {"startElement": a, "startConnector": ac, "endElement": b, "endConnector": bc})
+    _omsimulator_annotation(system, step)
     ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": "0", "stopTime": f"{stop_time:g}"})
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
