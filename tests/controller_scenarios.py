@@ -25,7 +25,7 @@ def _initialised(model, values=None, waypoints=None):
         s.set(name, value)
     if waypoints is not None:
         s.fmu.setString([s.vr["waypoints"]], [waypoints])
-    s.fmu.exitInitializationMode()
+    status(s.fmu.exitInitializationMode)        # fmi2Error at a refusal through the FMU's guard
     message = s.message()
     st = status(lambda: s.fmu.doStep(0.0, 0.1))
     return s, message, st, s.message()

@@ -5,8 +5,10 @@ Random FMI call sequences: calls out of order, reset, terminate, values of every
 huge, odd and '%' strings) set on inputs, parameters, outputs and unknown value references,
 wrong-type reads, random step sizes and communication points, FMU states got, set, serialized,
 deserialized, truncated and replaced by random bytes. Properties: the host never dies, no call
-raises (pythonfmu returns OK or, for doStep, OK/Discard; never fmi2Fatal), ``message`` stays short,
-and every OK doStep gives, bit for bit, the outputs of a fresh instance that replays only the
+returns fmi2Fatal (through the FMI 2.0 guard a refused call returns fmi2Error, doStep fmi2Discard,
+and no call that logs a refusal returns OK; with pythonfmu's binary alone a refusal outside doStep
+returns OK and comes back with the next doStep), ``message`` stays short, and every OK result
+(every OK doStep's outputs) equals, bit for bit, that of a fresh instance that replays only the
 calls the FMU accepted (a refused call changes nothing).
 
     python tests/fmi_state_machine.py [EXAMPLES]    # default WCR_FMI_MACHINE_EXAMPLES or 200
@@ -31,9 +33,10 @@ from hypothesis import HealthCheck, settings, strategies as st  # noqa: E402
 from hypothesis.stateful import (RuleBasedStateMachine, initialize, invariant, rule,  # noqa: E402
                                  run_state_machine_as_test)
 
-from fmu_helpers import robot_fmu  # noqa: E402
+from fmu_helpers import guarded, robot_fmu  # noqa: E402
 
 FMU = str(robot_fmu())
+GUARDED = guarded(FMU)
 MD = read_model_description(FMU)
 VR = {v.name: v.valueReference for v in MD.modelVariables}
 UNZIPPED = extract(FMU)
@@ -68,9 +71,20 @@ def accepted(call) -> bool:
     try:
         call()
     except FMICallException as exc:
-        assert exc.status in (2,), f"status {exc.status} from {call}"      # Discard only, never Fatal
+        # Discard (doStep) or, through the guard, Error; never Fatal
+        assert exc.status in ((2, 3) if GUARDED else (2,)), f"status {exc.status} from {call}"
         return False
+    if GUARDED:                 # a refusal is never OK: it is returned at the call
+        assert len(ERRORS) == before, f"OK with a refusal logged: {ERRORS[before:]}"
     return len(ERRORS) == before
+
+
+def quietly(call):
+    """``call``, whatever status it returns (the end of a sequence)."""
+    try:
+        call()
+    except FMICallException:
+        pass
 
 
 def replay(calls):
@@ -81,7 +95,7 @@ def replay(calls):
             getattr(fresh, name)(*args)
         return fresh.getReal(PUBLISHED)
     finally:
-        fresh.terminate()
+        quietly(fresh.terminate)
         fresh.freeInstance()
 
 
@@ -103,7 +117,7 @@ class RobotCalls(RuleBasedStateMachine):
         self.refusals = 0
 
     def teardown(self):
-        self.fmu.terminate()
+        quietly(self.fmu.terminate)
         self.fmu.freeInstance()
 
     def _do(self, name, *args):
@@ -178,7 +192,7 @@ class RobotCalls(RuleBasedStateMachine):
         call = [lambda: f.getInteger([VR["message"]]), lambda: f.getReal([VR["message"], 99999]),
                 lambda: f.getString([VR["X"]]), lambda: f.getBoolean([VR["F_a"]]),
                 lambda: f.getInteger([VR["F_a"]])][which]
-        accepted(call)          # never raises; a refusal comes back with the next doStep
+        accepted(call)          # Error through the guard; else OK, the refusal with the next doStep
 
     @rule(h=steps, offset=offsets)
     def do_step(self, h, offset):
@@ -223,9 +237,12 @@ class RobotCalls(RuleBasedStateMachine):
         elif kind == "flipped":
             i = rng.randrange(len(blob))
             blob = blob[:i] + bytes([blob[i] ^ (1 << rng.randrange(8))]) + blob[i + 1:]
-        state = self.fmu.deSerializeFMUstate(blob)
-        ok = accepted(lambda: self.fmu.setFMUstate(state))
-        self.fmu.freeFMUstate(state)
+        states = []
+        ok = accepted(lambda: states.append(self.fmu.deSerializeFMUstate(blob)))   # the guard refuses here
+        if ok:
+            ok = accepted(lambda: self.fmu.setFMUstate(states[0]))
+        for state in states:
+            self.fmu.freeFMUstate(state)
         if ok:
             # the FMU is now what it was when the state was saved: replay the calls made up to then
             self.calls, self.time = list(calls), t

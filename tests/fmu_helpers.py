@@ -89,8 +89,14 @@ class OpenSlave:
         for name, value in (start_values or {}).items():
             self.set(name, value)
         self.time = 0.0
+        self.init_status = None   # of exitInitializationMode: 0, or the status it was refused with
         if initialize:
-            self.fmu.exitInitializationMode()
+            from fmpy.fmi1 import FMICallException
+            try:
+                self.fmu.exitInitializationMode()
+                self.init_status = 0
+            except FMICallException as exc:     # refused start values: the FMU is in its error state
+                self.init_status = int(exc.status)
 
     def set(self, name, value):
         if isinstance(value, bool):
@@ -111,8 +117,11 @@ class OpenSlave:
         return status
 
     def close(self):
+        from fmpy.fmi1 import FMICallException
         try:
             self.fmu.terminate()
+        except FMICallException:      # refused where FMI 2.0 does not allow it (not initialised)
+            pass
         finally:
             self.fmu.freeInstance()
             shutil.rmtree(self.unzipdir, ignore_errors=True)

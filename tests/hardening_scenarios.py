@@ -13,7 +13,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from fmpy.fmi1 import FMICallException  # noqa: E402
 
-from fmu_helpers import OpenSlave  # noqa: E402
+from fmu_helpers import OpenSlave, guarded, robot_fmu  # noqa: E402
+
+#: The FMU's binary is the FMI 2.0 guard: refusals are returned at the call (fmi2Error) and not
+#: kept for the next doStep; without it (pythonfmu's binary alone) the call returns OK and the
+#: next doStep Discard.
+GUARDED = guarded(robot_fmu())
 
 CLIMB = {"u_r1": 0.5, "u_r2": 0.5, "u_r3": 0.5, "u_r4": 0.5}
 OUTPUTS = ("X", "Y", "psi", "v_x", "omega", "F_N1", "F_N3", "omega_r1")
@@ -69,7 +74,7 @@ def state_bytes_refused():
     unchanged (its continuation equals an untouched instance's)."""
     from wcr.fmi import state_format
     MARKER.unlink(missing_ok=True)
-    s = OpenSlave(start_values=CLIMB)
+    s = OpenSlave(start_values=CLIMB, record=True)
     for _ in range(10):
         s.step(0.1)
     good = s.fmu.serializeFMUstate(s.fmu.getFMUstate())
@@ -104,10 +109,15 @@ def state_bytes_refused():
     }
     out = {"cases": {}}
     for name, data in cases.items():
-        restored = s.fmu.deSerializeFMUstate(data)
-        st = status(lambda: s.fmu.setFMUstate(restored))
-        message = s.message()
-        step = status(lambda: s.fmu.doStep(s.time, 0.0))    # returns the pending refusal
+        del s.logged[:]
+        try:                    # the guard refuses bytes at fmi2DeSerializeFMUstate already
+            restored, st = s.fmu.deSerializeFMUstate(data), 0
+        except FMICallException as exc:
+            restored, st = None, int(exc.status)
+        if restored is not None:
+            st = status(lambda: s.fmu.setFMUstate(restored))
+        message = s.logged[-1][1] if GUARDED and s.logged else s.message()
+        step = status(lambda: s.fmu.doStep(s.time, 0.0))    # without the guard: the pending refusal
         out["cases"][name] = {"status": st, "message": message, "step": step}
     out["marker"] = MARKER.exists()
     # in-memory: another FMU's state object
@@ -151,24 +161,24 @@ def call_order():
     s = OpenSlave(start_values=CLIMB)
     for _ in range(10):
         s.step(0.1)
-    s.fmu.exitInitializationMode()
+    out["second_exit_status"] = status(s.fmu.exitInitializationMode)
     out["second_exit"] = s.message()
     out["second_exit_step"] = status(lambda: s.fmu.doStep(s.time, 0.0))
-    s.fmu.setupExperiment(startTime=100.0)
+    out["setup_after_init_status"] = status(lambda: s.fmu.setupExperiment(startTime=100.0))
     out["setup_after_init"] = s.message()
     status(lambda: s.fmu.doStep(s.time, 0.0))
-    s.fmu.enterInitializationMode()
+    out["enter_after_init_status"] = status(s.fmu.enterInitializationMode)
     out["enter_after_init"] = s.message()
     status(lambda: s.fmu.doStep(s.time, 0.0))
     out["continuation"] = continuation(s)
     out["reference"] = reference_after(1.0)
     # outputs are the FMU's: setReal on X and setString on message are refused
     x = s.get("X")
-    s.fmu.setReal([s.vr["X"]], [-7.0])
+    out["set_output_status"] = status(lambda: s.fmu.setReal([s.vr["X"]], [-7.0]))
     out["set_output"] = s.message()
     out["X_alone"], out["X_in_all"] = s.get("X"), s.get(*OUTPUTS)[0]
     out["X_before"] = x
-    s.fmu.setString([s.vr["message"]], ["all is well"])
+    out["set_message_status"] = status(lambda: s.fmu.setString([s.vr["message"]], ["all is well"]))
     out["set_message"] = s.message()
     status(lambda: s.fmu.doStep(s.time, 0.0))
     s.fmu.terminate()
@@ -184,12 +194,13 @@ def call_order():
     for label, start in (("nan", math.nan), ("inf", math.inf)):
         v = OpenSlave(initialize=False, instance_name=label)
         v.fmu.reset()
-        v.fmu.setupExperiment(startTime=start)
+        out[f"start_{label}_status"] = status(lambda: v.fmu.setupExperiment(startTime=start))
         out[f"start_{label}"] = v.message()
         v.fmu.enterInitializationMode()
         v.fmu.exitInitializationMode()
         out[f"start_{label}_step"] = status(lambda: v.fmu.doStep(0.0, 0.1))
-        out[f"start_{label}_then"] = status(lambda: v.fmu.doStep(0.0, 0.1))
+        t = 0.1 if out[f"start_{label}_step"] == 0 else 0.0
+        out[f"start_{label}_then"] = status(lambda: v.fmu.doStep(t, 0.1))
         v.close()
     return out
 
@@ -264,7 +275,7 @@ def wheels_off_the_wall_at_the_start():
     s = OpenSlave(start_values={"H": 0.5, **{f"omega_r{i}_start": 60.0 for i in range(1, 5)}},
                   initialize=False)
     out = {"F_N": list(s.get("F_N1", "F_N2", "F_N3", "F_N4"))}
-    s.fmu.exitInitializationMode()
+    out["init"] = status(s.fmu.exitInitializationMode)
     out["message"] = s.message()
     out["step"] = status(lambda: s.fmu.doStep(0.0, 0.1))
     s.close()
@@ -279,8 +290,9 @@ def recovery_after_a_refused_step():
     s = OpenSlave(start_values=CLIMB)
     for _ in range(10):
         s.step(0.1)
-    s.set("F_a", math.nan)
-    out = {"refused": status(lambda: s.fmu.doStep(s.time, 0.1))}
+    out = {"set": status(lambda: s.set("F_a", math.nan))}     # refused here through the guard
+    # a refused step: at the set's refusal without the guard, an invalid step size with it
+    out["refused"] = status(lambda: s.fmu.doStep(s.time, 0.1 if out["set"] == 0 else -0.1))
     s.set("F_a", 51.5)
     out["continuation"] = continuation(s)
     out["reference"] = reference_after(1.0)
@@ -301,7 +313,7 @@ def percent_in_the_instance_name():
     s.close()
     g = OpenSlave(fmu_path("WaypointGuide"), instance_name="guide%d%n", initialize=False)
     g.fmu.setString([g.vr["waypoints"]], ["%s%s%s%n%d"])
-    g.fmu.exitInitializationMode()
+    status(g.fmu.exitInitializationMode)
     message = g.message()
     g.close()
     sys.stdout.flush()
@@ -349,7 +361,7 @@ def wrong_type_access():
     out["message1"] = s.message()
     out["real_of_message_and_unknown"] = [status(lambda: out.setdefault("v2", f.getReal([vr["message"], 99999])))]
     out["real_of_message"] = [status(lambda: out.setdefault("v3", f.getReal([vr["message"]])))]
-    s.set("F_a", 1e300)
+    out["set_huge"] = status(lambda: s.set("F_a", 1e300))     # out of range: refused through the guard
     out["int_of_huge_real"] = [status(lambda: out.setdefault("v4", f.getInteger([vr["F_a"]])))]
     out["message4"] = s.message()
     out["bool_of_real"] = [status(lambda: out.setdefault("v5", f.getBoolean([vr["X"]])))]
@@ -360,13 +372,15 @@ def wrong_type_access():
     out["message8"] = s.message()
     out["set_string_on_real"] = [status(lambda: f.setString([vr["F_a"]], ["x"]))]
     out["F_a"] = s.get("F_a")
-    out["v1"], out["v2"], out["v3"], out["v4"], out["v5"] = (list(out[k]) for k in ("v1", "v2", "v3", "v4", "v5"))
-    out["v2"] = [repr(x) for x in out["v2"]]
-    out["v3"] = [repr(x) for x in out["v3"]]
+    # the values a refused getter returned (fmpy raises before returning them at fmi2Error)
+    out["v1"], out["v2"], out["v3"], out["v4"], out["v5"] = (list(out[k]) if k in out else None
+                                                              for k in ("v1", "v2", "v3", "v4", "v5"))
+    out["v2"] = out["v2"] and [repr(x) for x in out["v2"]]
+    out["v3"] = out["v3"] and [repr(x) for x in out["v3"]]
     out["vr_message"] = vr["message"]
     s.set("F_a", 51.5)
-    status(lambda: f.doStep(0.0, 0.1))       # the pending refusal
-    out["then"] = status(lambda: f.doStep(0.0, 0.1))
+    out["pending_step"] = status(lambda: f.doStep(0.0, 0.1))       # without the guard: the pending refusal
+    out["then"] = status(lambda: f.doStep(s.time + (0.1 if out["pending_step"] == 0 else 0.0), 0.1))
     s.close()
     return out
 
@@ -387,7 +401,7 @@ def out_of_range_values_are_refused_quickly():
 def messages_do_not_grow():
     import time
     s = OpenSlave(start_values={"m": -1.0}, initialize=False)
-    s.fmu.exitInitializationMode()
+    status(s.fmu.exitInitializationMode)
     sizes, t0 = set(), time.perf_counter()
     for _ in range(20_000):
         try:

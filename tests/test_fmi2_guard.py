@@ -84,6 +84,17 @@ def test_e_fmpy_simulate_fmu_runs_under_a_folder_a_uri_percent_encodes(tmp_path)
     assert len(r["time"]) == 11
 
 
+def test_refusals_are_returned_at_the_call_and_logged_with_logging_off_and_the_next_step_proceeds():
+    r = run("immediate_statuses")
+    assert r["F_a"] == ERROR
+    assert r["F_a_logged"] == ["robot: setReal refused: F_a = -3 N: the adhesion force must be positive (it "
+                               "presses the robot to the wall) (the value was ignored: F_a stays 51.5)"]
+    assert r["output"] == r["setup"] == r["exit_again"] == ERROR
+    assert len(r["logged"]) == 4 and "setupExperiment refused" in r["logged"][2]
+    assert r["next_step"] == OK                 # nothing kept for the next doStep
+    assert r["after"] == r["fresh"]             # bit for bit a fresh instance's 11 steps
+
+
 def test_fmu_state_and_component_pointers_that_are_not_live_are_refused_without_a_crash():
     r = run("state_pointer_checks")
     for label in ("small integer", "a buffer of junk"):

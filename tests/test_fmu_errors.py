@@ -10,9 +10,9 @@ from fmu_helpers import robot_fmu
 
 SCENARIOS = Path(__file__).resolve().parent / "fmu_scenarios.py"
 DISCARD = 2
-# pythonfmu 0.7.0 can return no error status outside doStep without an exception, and an exception
-# (fmi2Fatal) later corrupts the heap at fmi2FreeInstance. Refusals there are logged, kept in
-# `message`, and returned by the next doStep as Discard (see docs/reliability.md).
+# The refusals below are of values set before the end of initialisation: they are judged at the
+# next doStep (Discard). Refusals at other calls are returned at the call through the FMU's guard
+# (tests/test_fmi2_guard.py, docs/reliability.md).
 
 
 def run(name):

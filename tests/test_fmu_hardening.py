@@ -16,6 +16,13 @@ SCENARIOS = Path(__file__).resolve().parent / "hardening_scenarios.py"
 OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
 
 
+def at_the_call():
+    """(status of a refused call other than doStep, status of the next doStep): through the guard
+    the call itself returns fmi2Error and nothing is kept; with pythonfmu's binary alone the call
+    returns OK and the next doStep Discard (docs/reliability.md)."""
+    return (ERROR, OK) if guarded(robot_fmu()) else (OK, DISCARD)
+
+
 @functools.lru_cache(maxsize=None)
 def _run(name, *args):
     robot_fmu()
@@ -34,9 +41,10 @@ def run(name, *args):
 def test_a1_state_bytes_are_data_checked_before_anything_is_applied():
     r = run("state_bytes_refused")
     assert not r["marker"], "the pickled payload ran a command"
+    call, step = at_the_call()
     for name, case in r["cases"].items():
-        assert case["status"] == OK and "setFMUstate refused" in case["message"], (name, case)
-        assert case["step"] == DISCARD, name             # the refusal is returned by the next doStep
+        assert case["status"] == call and "FMUstate refused" in case["message"], (name, case)
+        assert case["step"] == step, name                # without the guard: the next doStep
     words = {"pickle": "not a serialized FMU state", "half": "truncated", "foreign": "it is a state of",
              "pivots out of range": "pivots must lie in [j, 10)", "time nan": "fmu.time = nan: it must be finite",
              "other constants": "model constants differ", "unknown field": "unexpected field fmu.extra"}
@@ -76,8 +84,10 @@ def test_b5_another_fmus_state_is_refused_and_nothing_applied():
 
 def test_b6_b7_calls_out_of_order_are_refused_by_name_and_change_nothing():
     r = run("call_order")
+    call, step = at_the_call()
     assert r["second_exit"].startswith("exitInitializationMode refused: the FMU is in stepping")
-    assert r["second_exit_step"] == DISCARD
+    assert r["second_exit_status"] == r["setup_after_init_status"] == r["enter_after_init_status"] == call
+    assert r["second_exit_step"] == step
     assert r["setup_after_init"].startswith("setupExperiment refused: the FMU is in stepping")
     assert r["enter_after_init"].startswith("enterInitializationMode refused")
     assert r["continuation"] == r["reference"]            # not reset, the clock not moved
@@ -86,6 +96,7 @@ def test_b6_b7_calls_out_of_order_are_refused_by_name_and_change_nothing():
 def test_b8_outputs_cannot_be_set_by_the_master():
     r = run("call_order")
     assert r["set_output"] == "setReal refused: X is an output: only the FMU sets it (the value was ignored)"
+    assert r["set_output_status"] == r["set_message_status"] == at_the_call()[0]
     assert r["X_alone"] == r["X_in_all"] == r["X_before"]
     assert r["set_message"].startswith("setString refused: message is an output")
 
@@ -110,9 +121,11 @@ def test_b11_terminate_and_initialisation_are_enforced():
     assert r["step_after_terminate"] == DISCARD
     assert "the FMU was terminated" in r["step_after_terminate_message"]
     assert r["step_in_init_mode"] == DISCARD and "initialisation mode" in r["step_in_init_mode_message"]
+    call, step = at_the_call()
     for label in ("nan", "inf"):
         assert r[f"start_{label}"] == f"setupExperiment refused: startTime = {label}: it must be finite (it stays 0.0 s)"
-        assert r[f"start_{label}_step"] == DISCARD and r[f"start_{label}_then"] == OK
+        assert r[f"start_{label}_status"] == call
+        assert r[f"start_{label}_step"] == step and r[f"start_{label}_then"] == OK
 
 
 def test_b11_start_values_with_wheels_off_the_wall_are_refused_at_initialisation():
@@ -120,7 +133,8 @@ def test_b11_start_values_with_wheels_off_the_wall_are_refused_at_initialisation
     assert min(r["F_N"]) == pytest.approx(-5.45, abs=0.01)
     assert r["message"].startswith("initialisation refused: at the start values wheel 1 (front left, "
                                    "F_N1 = -5.45 N) and wheel 2")
-    assert r["step"] == DISCARD
+    assert r["init"] == at_the_call()[0]      # fmi2ExitInitializationMode itself, through the guard
+    assert r["step"] == DISCARD               # the error state: every doStep refused
 
 
 def test_b11_steps_that_cannot_move_time_or_miss_the_fmus_time_are_refused():
@@ -150,14 +164,18 @@ def test_c12_an_interrupt_inside_do_step_is_a_refused_step_not_fatal(kind):
 
 def test_c13_wrong_type_access_is_refused_without_a_python_error():
     r = run("wrong_type_access")
+    call, step = at_the_call()
     for key in ("int_of_message", "real_of_message_and_unknown", "real_of_message", "int_of_huge_real",
                 "bool_of_real", "string_of_real", "unknown_vr", "set_int_on_real", "set_string_on_real"):
-        assert r[key] == [OK], key
-    assert r["v1"] == [0] and r["v2"] == ["nan", "nan"] and r["v3"] == ["nan"] and r["v4"] == [0]
+        assert r[key] == [call], key
+    assert r["pending_step"] == step
+    if call == OK:                                # values of the declared kind, as FMI's are undefined
+        assert r["v1"] == [0] and r["v2"] == ["nan", "nan"] and r["v3"] == ["nan"] and r["v4"] == [0]
     assert r["message1"] == (f"getInteger refused: message (value reference {r['vr_message']}) is a String, "
                              "not Integer (returned 0)")
     assert r["message4"].startswith("getInteger refused: F_a (value reference 4) is a Real")
-    assert r["F_a"] == 1e300                      # the mistyped sets changed nothing
+    assert r["F_a"] == (51.5 if call == ERROR else 1e300)      # the mistyped sets changed nothing
+    assert r["set_huge"] == call
     assert r["then"] == OK
 
 

@@ -41,17 +41,16 @@ def check_outputs(s):
 def test_every_outcome_is_a_finite_success_or_a_refusal_with_a_message(params, steps):
     s = OpenSlave(start_values=params, initialize=False)
     try:
-        s.fmu.exitInitializationMode()          # never raises; a refusal comes with doStep
-        for u1, u2, u3, u4, F_a, h in steps:
-            for name, value in zip(("u_r1", "u_r2", "u_r3", "u_r4", "F_a"), (u1, u2, u3, u4, F_a)):
-                s.set(name, value)
-            try:
+        try:        # refused at the call through the FMI 2.0 guard, else at the next doStep
+            s.fmu.exitInitializationMode()
+            for u1, u2, u3, u4, F_a, h in steps:
+                for name, value in zip(("u_r1", "u_r2", "u_r3", "u_r4", "F_a"), (u1, u2, u3, u4, F_a)):
+                    s.set(name, value)
                 s.fmu.doStep(s.time, h)
-            except FMICallException:
-                assert "refused" in s.message() and len(s.message()) > 30, s.message()
-                return
-            s.time += h
-            assert s.message() == ""
-            check_outputs(s)
+                s.time += h
+                assert s.message() == ""
+                check_outputs(s)
+        except FMICallException:
+            assert "refused" in s.message() and len(s.message()) > 30, s.message()
     finally:
         s.close()

@@ -148,7 +148,9 @@ def test_fmpy_simulate_ssp_reads_the_mission_and_stops_only_at_the_zero_thrust_i
     done = subprocess.run([sys.executable, "-c", FMPY_SSP], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert "Unsupported type" not in done.stdout + done.stderr
     assert "stepped: guide,motion,adhesion,robot" in done.stdout, done.stdout + done.stderr[-2000:]
-    assert "refused: robot doStep at t = 0 s refused: F_a = 0 N: the adhesion force must be positive" in done.stdout
+    # through the FMU's guard the setReal itself is refused (fmi2Error), else the doStep after it
+    assert ("refused: robot setReal refused: F_a = 0 N: the adhesion force must be positive" in done.stdout or
+            "refused: robot doStep at t = 0 s refused: F_a = 0 N: the adhesion force must be positive" in done.stdout)
 
 
 @pytest.fixture(scope="module")

@@ -105,9 +105,13 @@ def test_the_runner_keeps_its_logger_after_fmpy_runs_with_a_logger_of_its_own():
         fmu = {str(robot_fmu())!r}
         bad = np.array([(0.0, 0, 0, 0, 0, -3.0), (1.0, 0, 0, 0, 0, -3.0)],
                        dtype=[("time", float)] + [(n, float) for n in ("u_r1", "u_r2", "u_r3", "u_r4", "F_a")])
+        from fmpy.fmi1 import FMICallException
         for attempt in range(3):
-            fmpy.simulate_fmu(fmu, stop_time=0.1, output_interval=0.05, input=bad,
-                              logger=lambda *args: None, debug_logging=True)
+            try:            # the FMU's guard refuses the setReal of F_a = -3 N: fmpy raises
+                fmpy.simulate_fmu(fmu, stop_time=0.1, output_interval=0.05, input=bad,
+                                  logger=lambda *args: None, debug_logging=True)
+            except FMICallException:
+                pass
             gc.collect()
             try:
                 runner.simulate_fmu(fmu, 0.1, 0.05, input=bad)

@@ -131,6 +131,8 @@ def _simulate(args):
     except EarlyEnd as exc:
         result, code = exc.result, 2
         print(f"error: {exc}", file=sys.stderr)
+        if result is None or not len(result):   # refused before the first communication point
+            return code
     warning = not_holding(result)
     if warning:
         print(f"warning: {warning}", file=sys.stderr)

@@ -148,7 +148,12 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
                 _set(fmu, vr[pname], value)
         by_name = {c.name: c for c in components}
         for c in components:
-            c.fmu.exitInitializationMode()
+            try:            # refused start values: fmi2Error here through the FMU's guard
+                c.fmu.exitInitializationMode()
+            except Exception:
+                message = _get(c.fmu, c.vr["message"]) if "message" in c.vr else "no message"
+                raise CosimError(f"component {c.name!r} refused its initialisation: {message}",
+                                 c.name, start_time, None)
         record = list(record or [])
         for signal in record:
             comp, _, var = signal.partition(".")
@@ -167,9 +172,9 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
             frozen = dict(outputs)
             for c in components:
                 source = outputs if algorithm == "gauss-seidel" else frozen
-                for own, a, a_c in c.inputs:
-                    _set(c.fmu, c.vr[own], source[(a, a_c)])
-                try:
+                try:        # a refused input: fmi2Error at the setter through the FMU's guard
+                    for own, a, a_c in c.inputs:
+                        _set(c.fmu, c.vr[own], source[(a, a_c)])
                     c.fmu.doStep(t, step)
                 except Exception:
                     message = _get(c.fmu, c.vr["message"]) if "message" in c.vr else "no message"

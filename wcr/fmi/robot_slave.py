@@ -9,7 +9,7 @@ import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from .._version import __version__
-from ..solver.integrator import Integrator
+from ..solver.integrator import Integrator, check_input
 from ..physics import jit
 from ..physics.model import OUTPUT_NAMES, Model
 from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES, WHEELS
@@ -102,6 +102,9 @@ class RobotSlave(TableSlave):
         x0 = [getattr(self, name) for name in _STARTS]
         u = tuple(v if math.isfinite(v) else 0.0 for v in _read_inputs(self))
         self._values = [*x0, *self._model().evaluate(x0, u).outputs()]
+
+    def check_input(self, name, value):
+        check_input(name, value)
 
     def initialize(self):
         model = self._model()

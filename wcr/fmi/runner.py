@@ -1,8 +1,9 @@
 """Running the built FMUs through fmpy: the paper's cases as fmpy inputs, and early ends reported.
 
 fmpy.simulate_fmu treats an FMU's refusal of doStep (fmi2Discard + terminated) as the end of the
-run and returns the results so far without a word; :func:`simulate_fmu` turns that into
-:class:`EarlyEnd`, carrying the FMU's own message and the partial result.
+run and returns the results so far without a word, and raises FMICallException for a refused
+setter or initialisation (fmi2Error, returned at the call by the FMU's guard); :func:`simulate_fmu`
+turns both into :class:`EarlyEnd`, carrying the FMU's own message and the partial result.
 """
 from __future__ import annotations
 
@@ -122,14 +123,31 @@ def simulate_fmu(fmu: Path, stop_time: float, output_interval: float, input: np.
     start value for no variable) raises ValueError saying which, before anything runs."""
     import fmpy
 
+    from fmpy.fmi1 import FMICallException
+
     check_request(unpack(fmu)[1], stop_time, output_interval, start_values or {}, start_time)
     slave, folder, md = instantiate(fmu, Path(fmu).stem)
     del _messages[:]
+    recorders, step_finished = [], options.pop("step_finished", None)
+
+    def keep_recorder(time, recorder):
+        if not recorders:
+            recorders.append(recorder)
+        return step_finished(time, recorder) if step_finished is not None else True
+
     try:
         result = fmpy.simulate_fmu(folder, start_time=start_time, stop_time=stop_time,
                                    output_interval=output_interval, input=input,
                                    start_values=start_values or {}, model_description=md,
-                                   fmu_instance=slave, **options)
+                                   fmu_instance=slave, step_finished=keep_recorder, **options)
+    except FMICallException as exc:
+        # refused at the call (the FMU's guard returns fmi2Error: a refused setter or
+        # initialisation): the results so far, and the FMU's message
+        text = _messages[-1] if _messages else f"{exc}"
+        partial = recorders[0].result() if recorders else None
+        raise EarlyEnd(f"{Path(fmu).name} refused {exc.function[4:]} at t = "
+                       f"{partial['time'][-1] if partial is not None and len(partial) else start_time:.9g} s: "
+                       f"{text}", partial) from None
     finally:
         slave.freeInstance()
     messages = list(_messages)

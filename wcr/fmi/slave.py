@@ -62,7 +62,7 @@ MAX_STRING = 1 << 16
 INT32 = (-(1 << 31), (1 << 31) - 1)
 #: Refusals returned at the call through the guard (stack_defects.fmi2_guard), not kept for the
 #: next doStep.
-IMMEDIATE = False
+IMMEDIATE = True
 
 
 def _reader(names, kind):
@@ -314,38 +314,25 @@ class TableSlave(Fmi2Slave):
         return out
 
     def _set(self, vrs, values, kind):
+        """Set ``values`` of ``vrs``: all of them, or (if any is refused) none."""
         call = _SETTER[kind]
         try:
             if self._out_of_order(call, (INSTANTIATED, INITIALISING, STEPPING)):
                 return
-            changed = False
+            changes = []
             for vr, value in zip(vrs, values):
-                name = self._names.get(vr)
-                if name is None:
-                    self._refuse(f"{call} refused: no variable has value reference {_vr_text(vr)}: "
-                                 "the value was ignored", pending=True)
-                    continue
-                if self._kinds[vr] is not kind:
-                    self._refuse(f"{call} refused: {name} is a {self._by_name[name].type}, not "
-                                 f"{call[3:]}: the value was ignored", pending=True)
-                    continue
-                if vr in self._outputs:
-                    self._refuse(f"{call} refused: {name} is an output: only the FMU sets it "
-                                 "(the value was ignored)", pending=True)
-                    continue
-                if self._phase is STEPPING and vr in self._fixed:
-                    self._refuse(f"{call} refused: {name} is a fixed parameter: it cannot be changed "
-                                 f"after initialisation (it stays {getattr(self, name)!r})", pending=True)
-                    continue
-                if kind is str and len(value) > MAX_STRING:
-                    self._refuse(f"{call} refused: {name}: a text of {len(value)} characters "
-                                 f"(at most {MAX_STRING}): the value was ignored", pending=True)
-                    continue
-                setattr(self, name, kind(value))
-                changed = True
+                refusal = self._bad_write(call, kind, vr, value)
+                if refusal is not None:
+                    more = len(vrs) - 1
+                    self._refuse(refusal + (f" (nothing of this call of {len(vrs)} values was applied)"
+                                            if more else ""), pending=True)
+                    return
+                changes.append((self._names[vr], kind(value)))
+            for name, value in changes:
+                setattr(self, name, value)
                 if self._phase is not STEPPING:
                     self._explicit.add(name)
-            if changed and self._phase is not STEPPING:
+            if changes and self._phase is not STEPPING:
                 try:
                     self.initial_outputs()
                 except BaseException:
@@ -354,6 +341,27 @@ class TableSlave(Fmi2Slave):
                     pass
         except BaseException as exc:
             self._failed(call, exc)
+
+    def _bad_write(self, call, kind, vr, value):
+        """Why setting ``value`` on value reference ``vr`` is refused, or None."""
+        name = self._names.get(vr)
+        if name is None:
+            return f"{call} refused: no variable has value reference {_vr_text(vr)}: the value was ignored"
+        if self._kinds[vr] is not kind:
+            return f"{call} refused: {name} is a {self._by_name[name].type}, not {call[3:]}: the value was ignored"
+        if vr in self._outputs:
+            return f"{call} refused: {name} is an output: only the FMU sets it (the value was ignored)"
+        if self._phase is STEPPING and vr in self._fixed:
+            return (f"{call} refused: {name} is a fixed parameter: it cannot be changed after "
+                    f"initialisation (it stays {getattr(self, name)!r})")
+        if kind is str and len(value) > MAX_STRING:
+            return f"{call} refused: {name}: a text of {len(value)} characters (at most {MAX_STRING}): the value was ignored"
+        if self._phase is STEPPING and self._by_name[name].causality == "input":
+            try:
+                self.check_input(name, kind(value))
+            except (Refusal, ValueError) as exc:
+                return f"{call} refused: {exc} (the value was ignored: {name} stays {getattr(self, name)!r})"
+        return None
 
     def get_real(self, vrs):
         return self._get(vrs, float)
@@ -594,6 +602,11 @@ class TableSlave(Fmi2Slave):
 
     def initialize(self):
         pass
+
+    def check_input(self, name, value):
+        """Raise Refusal (or ValueError) if ``value`` is no valid value of input ``name``; called
+        when an input is set while stepping (in initialisation mode a master may set inputs that
+        are not ready yet: they are judged at the next doStep). Default: any value."""
 
     def initial_outputs(self):
         """Refresh calculated outputs while the master sets values in initialisation mode

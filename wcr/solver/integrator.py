@@ -85,19 +85,30 @@ def check_inputs(u: Sequence[float]) -> tuple:
     if len(u) != len(INPUT_NAMES):
         raise InputError(f"expected {len(INPUT_NAMES)} inputs {INPUT_NAMES}, got {len(u)}")
     values = tuple(float(v) for v in u)
-    for name, v in zip(INPUT_NAMES, values):
+    for name, v in zip(INPUT_NAMES, values):         # non-finite first, then the adhesion force
         if not math.isfinite(v):
-            raise InputError(f"{name} = {v}: inputs must be finite")
-    F_a = values[4]
-    if not F_a > 0:
-        raise InputError(f"F_a = {F_a:g} N: the adhesion force must be positive "
-                         "(it presses the robot to the wall)")
-    for (name, unit, description, _), v in zip(INPUTS, values):
-        low, high = INPUT_RANGES[name]
-        if not low <= v <= high:
-            raise InputError(f"{name} = {v:g} {unit}: {description[0].lower()}{description[1:]} must lie "
-                             f"within [{low:g}, {high:g}] {unit}")
+            check_input(name, v)
+    check_input("F_a", values[4])
+    for name, v in zip(INPUT_NAMES, values):
+        check_input(name, v)
     return values
+
+
+_INPUT_ROWS = {row[0]: row for row in INPUTS}
+
+
+def check_input(name: str, v: float) -> None:
+    """:class:`InputError` saying why ``v`` is no valid value of input ``name``."""
+    if not math.isfinite(v):
+        raise InputError(f"{name} = {v}: inputs must be finite")
+    if name == "F_a" and not v > 0:
+        raise InputError(f"F_a = {v:g} N: the adhesion force must be positive "
+                         "(it presses the robot to the wall)")
+    _, unit, description, _ = _INPUT_ROWS[name]
+    low, high = INPUT_RANGES[name]
+    if not low <= v <= high:
+        raise InputError(f"{name} = {v:g} {unit}: {description[0].lower()}{description[1:]} must lie "
+                         f"within [{low:g}, {high:g}] {unit}")
 
 
 def check_state(x: Sequence[float]) -> tuple:

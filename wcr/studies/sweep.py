@@ -110,11 +110,14 @@ class _WorkerFmu:
                 fmu.setBoolean([self.vr[name]], [value])
             else:
                 fmu.setReal([self.vr[name]], [float(value)])
-        fmu.exitInitializationMode()
         t, ok, message = 0.0, True, ""
-        smallest = min(fmu.getReal(self.normal_refs)) if smallest_normal else math.nan
+        smallest = math.nan
         n_steps = int(round(stop_time / step))
         try:
+            # refused start values: fmi2Error here through the FMU's guard, else at the first doStep
+            fmu.exitInitializationMode()
+            if smallest_normal:
+                smallest = min(fmu.getReal(self.normal_refs))
             for k in range(n_steps):
                 fmu.doStep(t, step)
                 t = (k + 1) * step
