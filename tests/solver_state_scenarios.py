@@ -9,6 +9,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from fmpy.fmi1 import FMICallException  # noqa: E402
 from hardening_scenarios import status  # noqa: E402
 
 from fmu_helpers import OpenSlave  # noqa: E402
@@ -40,13 +41,18 @@ def round_trip(solver):
     _drive(s, 0.0, 20, 0.02, statuses)
     t_saved = s.time
     state = s.fmu.getFMUstate()
-    data = bytes(s.fmu.serializeFMUstate(state))
-    out = {"size": len(data), "serialize_message": s.message() if not data else ""}
+    try:
+        data, out = bytes(s.fmu.serializeFMUstate(state)), {"serialize_status": 0}
+    except FMICallException as exc:         # refused at the call through the FMU's guard
+        data, out = b"", {"serialize_status": int(exc.status)}
+    out.update({"size": len(data), "serialize_message": s.message() if not data else ""})
     fields = state_format.decode(data) if data else None
     out["solver"] = fields["core.integrator.solver_name"] if fields else (
         "lsoda" if "solver 'lsoda'" in out["serialize_message"] else None)
-    if not data:                    # the refused serialization is reported by the next doStep
+    if not data:                    # without the guard the refusal is reported by the next doStep
         out["step_after_serialize"] = status(lambda: s.fmu.doStep(t_saved, 0.05))
+        if out["step_after_serialize"] == 0:        # nothing was kept: the step went on; back
+            s.fmu.setFMUstate(state)
     out["first"] = _drive(s, t_saved, 15, 0.05, statuses)
     s.fmu.setFMUstate(state)
     out["in_memory"] = _drive(s, t_saved, 15, 0.05, statuses)
@@ -64,9 +70,11 @@ def round_trip(solver):
         import numpy as np
         bad["core.integrator.solver.LU_real.lu"] = np.eye(n)
         bad["core.integrator.solver.LU_real.piv"] = np.full(n, 50_000_000, dtype=np.int64)
-        s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(state_format.encode(bad)))
+        out["bad_pivots_set"] = status(lambda: s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(state_format.encode(bad))))
         out["bad_pivots_message"] = s.message()
-        out["bad_pivots_step"] = status(lambda: s.fmu.doStep(t_saved, 0.05))   # reports the refusal
+        out["bad_pivots_step"] = status(lambda: s.fmu.doStep(t_saved, 0.05))   # without the guard: the refusal
+        if out["bad_pivots_step"] == 0:
+            s.fmu.setFMUstate(state)
         out["after_bad_pivots"] = _drive(s, t_saved, 15, 0.05, statuses)
     out["statuses"] = statuses
     s.close()

@@ -17,6 +17,8 @@ from wcr.physics.cases import CASES
 from wcr.solver.solvers import lsoda_is_reentrant
 from wcr.solver.state_fields import StateError
 
+from fmu_helpers import guarded, robot_fmu
+
 SCENARIOS = Path(__file__).resolve().parent / "solver_state_scenarios.py"
 U3 = CASES[3].inputs_at(0.0)
 TURN = (2.0, 0.6, 2.0, 0.5, 51.5)
@@ -123,7 +125,9 @@ def test_fmu_state_bytes_of_scipys_radau_with_bad_pivots_are_refused_and_nothing
     r = run("round_trip", "scipy-radau")
     assert "setFMUstate refused: the serialized state" not in r["bad_pivots_message"]
     assert "LU_real.piv: the LU pivots must lie in [j, 10)" in r["bad_pivots_message"]
-    assert r["bad_pivots_step"] == 2 and r["after_bad_pivots"] == r["first"]
+    call, step = (3, 0) if guarded(robot_fmu()) else (0, 2)    # at the call through the FMU's guard
+    assert r["bad_pivots_set"] == call
+    assert r["bad_pivots_step"] == step and r["after_bad_pivots"] == r["first"]
 
 
 @pytest.mark.skipif(not lsoda_is_reentrant(), reason="needs SciPy's re-entrant C LSODA")
@@ -131,7 +135,9 @@ def test_fmu_states_on_lsoda_work_in_memory_and_their_serialization_is_refused_w
     r = run("round_trip", "lsoda")
     assert r["solver"] == "lsoda"
     assert r["in_memory"] == r["first"] and r["statuses"] == [0] * len(r["statuses"])
-    assert r["size"] == 0 and r["step_after_serialize"] == 2     # the refusal reaches the master
+    call, step = (3, 0) if guarded(robot_fmu()) else (0, 2)    # at the call through the FMU's guard
+    assert r["size"] == 0 and r["serialize_status"] == call
+    assert r["step_after_serialize"] == step                     # the refusal reaches the master
     assert ("serializeFMUstate refused: the FMU state of solver 'lsoda' cannot be serialized" in r["serialize_message"]
             and "WCR_SOLVER=scipy-radau" in r["serialize_message"])
 
