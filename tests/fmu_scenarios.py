@@ -9,7 +9,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fmpy.fmi1 import FMICallException  # noqa: E402
 
-from fmu_helpers import OpenSlave  # noqa: E402
+from fmu_helpers import OpenSlave, guarded, robot_fmu  # noqa: E402
+
+#: The FMU's binary is the FMI 2.0 guard: a refusal outside doStep is returned at that call
+#: (fmi2Error) and nothing is kept for the next doStep (docs/reliability.md).
+GUARDED = guarded(robot_fmu())
 
 CLIMB = {"u_r1": 0.5, "u_r2": 0.5, "u_r3": 0.5, "u_r4": 0.5}
 
@@ -37,8 +41,10 @@ def _stepping_then(bad):
         s.step(0.1)
     before = s.get("X", "F_N1", "v_x")
     t_before = s.time
-    bad(s)
+    at_set = refused(lambda: bad(s))          # through the guard: refused here, the value ignored
+    at_set["message"] = s.message()
     out = refused(lambda: s.fmu.doStep(s.time, 0.1))
+    out["at_set"] = at_set
     out["message"] = s.message()
     out["outputs_kept"] = s.get("X", "F_N1", "v_x") == before
     out["t_before"] = t_before
@@ -49,7 +55,7 @@ def nan_adhesion():
     s, out = _stepping_then(lambda s: s.set("F_a", math.nan))
     # The master fixes the input and goes on from the same time: the FMU continues.
     s.set("F_a", 51.5)
-    s.fmu.doStep(s.time, 0.1)
+    s.fmu.doStep(s.time + (0.1 if not out["refused"] else 0.0), 0.1)
     out["continues"] = s.get("X") > 0
     return out
 
@@ -95,18 +101,20 @@ def bad_step_sizes():
 
 def unknown_value_reference():
     s = OpenSlave()
-    values = s.fmu.getReal([s.vr["X"], 9999])
-    out = {"values": [repr(v) for v in values], "message": s.message(),
-           "step": refused(lambda: s.fmu.doStep(0.0, 0.1))}
-    out["then"] = refused(lambda: s.fmu.doStep(0.0, 0.1))
+    got = []
+    out = {"get": refused(lambda: got.append(s.fmu.getReal([s.vr["X"], 9999])))}
+    out.update({"values": [repr(v) for v in got[0]] if got else None, "message": s.message(),
+                "step": refused(lambda: s.fmu.doStep(0.0, 0.1))})
+    out["then"] = refused(lambda: s.fmu.doStep(0.1 if not out["step"]["refused"] else 0.0, 0.1))
     s.close()
     return out
 
 
 def fixed_parameter_after_initialisation():
     s = OpenSlave()
-    s.set("m", 3.0)
-    out = {"message": s.message(), "m": s.get("m"), "step": refused(lambda: s.fmu.doStep(0.0, 0.1))}
+    at_set = refused(lambda: s.set("m", 3.0))
+    out = {"at_set": at_set, "message": s.message(), "m": s.get("m"),
+           "step": refused(lambda: s.fmu.doStep(0.0, 0.1))}
     s.close()
     return out
 
@@ -116,9 +124,9 @@ def many_refusals_then_free():
     for k in range(30):
         s = OpenSlave(start_values={"m": -1.0} if k % 3 == 0 else {"H": 0.5, "u_r1": 2.0, "u_r2": 2.0},
                       instance_name=f"robot{k}", initialize=False)
-        s.fmu.exitInitializationMode()
+        refused(s.fmu.exitInitializationMode)
         refused(lambda: s.fmu.doStep(0.0, 0.1))
-        s.fmu.getReal([12345])
+        refused(lambda: s.fmu.getReal([12345]))
         s.close()
     import gc
     gc.collect()
@@ -133,7 +141,7 @@ def restore_after_refusal():
     t_saved = s.time
     s.step(0.1)
     reference = s.get("X")
-    s.set("F_a", math.nan)
+    refused(lambda: s.set("F_a", math.nan))
     refused(lambda: s.fmu.doStep(s.time, 0.1))
     s.fmu.setFMUstate(state)
     s.time = t_saved

@@ -34,6 +34,9 @@ def status(call):
 
 
 def fmu_path(model):
+    other = os.environ.get("WCR_TEST_ROBOT_FMU")     # another build: its folder's FMUs
+    if other and (Path(other).parent / f"{model}.fmu").is_file():
+        return Path(other).parent / f"{model}.fmu"
     from wcr.fmi.build import BUILD_DIR, FMUS, build, is_current
     spec = next(s for s in FMUS if s.model_name == model)
     path = BUILD_DIR / f"{model}.fmu"

@@ -6,10 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from fmu_helpers import robot_fmu
+from fmu_helpers import guarded, robot_fmu
 
 SCENARIOS = Path(__file__).resolve().parent / "fmu_scenarios.py"
-DISCARD = 2
+DISCARD, ERROR = 2, 3
+GUARDED = guarded(robot_fmu())
 # The refusals below are of values set before the end of initialisation: they are judged at the
 # next doStep (Discard). Refusals at other calls are returned at the call through the FMU's guard
 # (tests/test_fmi2_guard.py, docs/reliability.md).
@@ -25,8 +26,9 @@ def run(name):
 def test_an_invalid_parameter_is_reported_at_exit_initialization_and_refused_by_do_step():
     r = run("invalid_parameter")
     words = "initialisation refused: m = -1.0 kg: mass of the robot must be positive"
-    assert not r["exit_init"]["refused"] and r["message_at_init"] == words
-    assert r["step"]["refused"] and r["step"]["status"] == DISCARD
+    assert r["exit_init"] == ({"refused": True, "status": ERROR} if GUARDED else {"refused": False})
+    assert r["message_at_init"] == words
+    assert r["step"]["refused"] and r["step"]["status"] == DISCARD     # the error state
     assert words in r["message"]
 
 
@@ -35,12 +37,19 @@ def test_an_invalid_parameter_is_reported_at_exit_initialization_and_refused_by_
     ("negative_adhesion", "F_a = -3 N: the adhesion force must be positive"),
     ("infinite_torque", "u_r2 = inf: inputs must be finite"),
 ])
-def test_a_bad_input_makes_do_step_discard_and_keeps_the_last_valid_outputs(scenario, words):
+def test_a_bad_input_is_refused_and_the_last_valid_outputs_kept(scenario, words):
+    # through the guard the setReal while stepping is refused (the value ignored) and the step
+    # goes on; without it the doStep after it is refused (Discard)
     r = run(scenario)
-    assert r["refused"] and r["status"] == DISCARD
-    assert words in r["message"]
-    assert f"doStep at t = {r['t_before']:.9g} s refused" in r["message"]
-    assert r["outputs_kept"]
+    if GUARDED:
+        assert r["at_set"]["refused"] and r["at_set"]["status"] == ERROR
+        assert r["at_set"]["message"].startswith("setReal refused: " + words) and "the value was ignored" in r["at_set"]["message"]
+        assert not r["refused"]
+    else:
+        assert r["refused"] and r["status"] == DISCARD
+        assert words in r["message"]
+        assert f"doStep at t = {r['t_before']:.9g} s refused" in r["message"]
+        assert r["outputs_kept"]
     if scenario == "nan_adhesion":
         assert r["continues"]
 
@@ -67,11 +76,14 @@ def test_bad_step_sizes_and_out_of_order_steps_are_refused():
     assert r["out_of_order"]["refused"] and "steps must follow each other in time" in r["out_of_order_message"]
 
 
-def test_an_unknown_value_reference_reads_nan_and_the_next_step_is_refused():
+def test_an_unknown_value_reference_is_refused_at_the_getter_or_the_next_step():
     r = run("unknown_value_reference")
-    assert r["values"] == ["0.0", "nan"]
     assert "no variable has value reference 9999" in r["message"]
-    assert r["step"]["refused"] and r["step"]["status"] == DISCARD
+    if GUARDED:                                     # refused at the getter
+        assert r["get"] == {"refused": True, "status": ERROR} and not r["step"]["refused"]
+    else:
+        assert r["values"] == ["0.0", "nan"]
+        assert r["step"]["refused"] and r["step"]["status"] == DISCARD
     assert not r["then"]["refused"]                 # reported once; the FMU goes on
 
 
@@ -79,7 +91,10 @@ def test_a_fixed_parameter_cannot_be_changed_after_initialisation():
     r = run("fixed_parameter_after_initialisation")
     assert "m is a fixed parameter: it cannot be changed after initialisation (it stays 1.75)" in r["message"]
     assert r["m"] == 1.75
-    assert r["step"]["refused"] and r["step"]["status"] == DISCARD
+    if GUARDED:
+        assert r["at_set"] == {"refused": True, "status": ERROR} and not r["step"]["refused"]
+    else:
+        assert r["step"]["refused"] and r["step"]["status"] == DISCARD
 
 
 def test_the_host_survives_many_refusals_and_frees():

@@ -356,7 +356,9 @@ class TableSlave(Fmi2Slave):
                     f"initialisation (it stays {getattr(self, name)!r})")
         if kind is str and len(value) > MAX_STRING:
             return f"{call} refused: {name}: a text of {len(value)} characters (at most {MAX_STRING}): the value was ignored"
-        if self._phase is STEPPING and self._by_name[name].causality == "input":
+        if self._guard is not None and self._phase is STEPPING and self._by_name[name].causality == "input":
+            # through the guard the setter can refuse it at once; without it the input is judged
+            # at the next doStep, as before (the refusal then names the doStep)
             try:
                 self.check_input(name, kind(value))
             except (Refusal, ValueError) as exc:
@@ -605,8 +607,9 @@ class TableSlave(Fmi2Slave):
 
     def check_input(self, name, value):
         """Raise Refusal (or ValueError) if ``value`` is no valid value of input ``name``; called
-        when an input is set while stepping (in initialisation mode a master may set inputs that
-        are not ready yet: they are judged at the next doStep). Default: any value."""
+        when an input is set while stepping through the guard (in initialisation mode a master
+        may set inputs that are not ready yet: they are judged at the next doStep). Default: any
+        value."""
 
     def initial_outputs(self):
         """Refresh calculated outputs while the master sets values in initialisation mode
