@@ -208,5 +208,54 @@ def state_pointer_checks():
     return out
 
 
+def refusals_in_threads():
+    """8 instances in 8 threads, each alternating a refused setReal (an output) and a valid step:
+    the guard's current call is per thread, so each refusal comes back at its own call."""
+    from concurrent.futures import ThreadPoolExecutor
+    slaves = [OpenSlave(start_values=CLIMB, instance_name=f"thread{k}") for k in range(8)]
+
+    def job(s):
+        set_real = raw(s, "fmi2SetReal", c_void_p, ctypes.POINTER(c_uint), ctypes.c_size_t,
+                       ctypes.POINTER(c_double))
+        do_step = raw(s, "fmi2DoStep", c_void_p, c_double, c_double, c_int)
+        statuses = []
+        for k in range(20):
+            statuses.append(set_real(s.fmu.component, (c_uint * 1)(s.vr["X"]), 1, (c_double * 1)(1.0)))
+            statuses.append(do_step(s.fmu.component, k * 0.05, 0.05, 1))
+        return statuses, s.get("X")
+
+    with ThreadPoolExecutor(8) as pool:
+        results = list(pool.map(job, slaves))
+    for s in slaves:
+        s.close()
+    return {"statuses": [r[0] for r in results], "X": [r[1] for r in results]}
+
+
+def null_arrays_and_small_buffers():
+    """NULL arrays with n > 0, and a buffer smaller than the serialized state."""
+    from fmpy.fmi2 import fmi2FMUstate
+    s = OpenSlave(start_values=CLIMB, record=True, logging_on=False)
+    get_real = raw(s, "fmi2GetReal", c_void_p, c_void_p, ctypes.c_size_t, c_void_p)
+    set_real = raw(s, "fmi2SetReal", c_void_p, c_void_p, ctypes.c_size_t, c_void_p)
+    values = (c_double * 1)()
+    out = {"get_null_vr": get_real(s.fmu.component, None, 1, values),
+           "get_null_values": get_real(s.fmu.component, (c_uint * 1)(s.vr["X"]), 1, None),
+           "set_null_values": set_real(s.fmu.component, (c_uint * 1)(s.vr["u_r1"]), 1, None)}
+    state = fmi2FMUstate()
+    s.fmu.fmi2GetFMUstate(s.fmu.component, byref(state))
+    n = ctypes.c_size_t(0)
+    s.fmu.fmi2SerializedFMUstateSize(s.fmu.component, state, byref(n))
+    serialize = raw(s, "fmi2SerializeFMUstate", c_void_p, c_void_p, c_void_p, ctypes.c_size_t)
+    small = ctypes.create_string_buffer(16)
+    out["size"] = n.value
+    out["small_buffer"] = serialize(s.fmu.component, state, small, 16)
+    out["logged"] = [t for st, t in s.logged if st >= ERROR]
+    s.fmu.fmi2FreeFMUstate(s.fmu.component, byref(state))
+    s.step(0.1)
+    out["still works"] = s.get("X")
+    s.close()
+    return out
+
+
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]]()))

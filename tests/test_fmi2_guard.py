@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 
 from fmu_helpers import guarded, robot_fmu, unguarded_copy
 
@@ -115,3 +117,42 @@ def test_without_the_guard_the_fmu_works_as_pythonfmus_binary_alone(tmp_path):
     assert r["after_corrected"] == 1                                  # pythonfmu's flag (H3)
     plain = run("simulate_under_an_odd_folder")
     assert _run("simulate_under_an_odd_folder", env={"WCR_TEST_ROBOT_FMU": str(copy)})["X"] == plain["X"]
+
+
+def test_each_thread_gets_the_refusals_of_its_own_calls():
+    # pythonfmu runs the slave's Python on the caller's thread, where the guard keeps its current
+    # call: 8 threads, each 20 refused setReal (fmi2Error) and 20 accepted steps
+    r = run("refusals_in_threads")
+    assert r["statuses"] == [[ERROR, OK] * 20] * 8
+    assert len(set(r["X"])) == 1 and r["X"][0] > 0.09
+
+
+def test_null_arrays_and_a_buffer_smaller_than_the_state_are_refused():
+    r = run("null_arrays_and_small_buffers")
+    assert r["get_null_vr"] == r["get_null_values"] == r["set_null_values"] == ERROR
+    assert r["size"] > 1000 and r["small_buffer"] == ERROR
+    assert any(f"the state needs {r['size']} bytes, the array has 16" in t for t in r["logged"])
+    assert r["still works"] > 0.005
+
+
+def test_a_c_host_gets_a_refused_set_real_at_the_call(tmp_path):
+    # the C host of tests/fmi2_host.c, in which pythonfmu started the interpreter in its worker
+    # thread: the refusal still comes back at the host's own call (it exits 2 at the first
+    # call that is not fmi2OK), with the message in its log
+    import host_runs
+    from fmpy import extract
+    if host_runs.c_compiler() is None:
+        pytest.skip("no C compiler")
+    exe = host_runs.compile_c_host(tmp_path)
+    unpacked = extract(str(robot_fmu()), str(tmp_path / "unpacked"))
+    vr = host_runs.value_references(robot_fmu())
+    steps = tmp_path / "steps.csv"
+    steps.write_text("t,h,u_r1,u_r2,u_r3,u_r4,F_a\n" + "".join(
+        f"{k * 0.1!r},0.1,0.5,0.5,0.5,0.5,{-3.0 if k == 2 else 51.5}\n" for k in range(4)))
+    done = subprocess.run([str(exe), unpacked, "WallClimbingRobot", str(steps), str(tmp_path / "out.csv"),
+                           ",".join(str(vr[n]) for n in host_runs.INPUTS), str(vr["X"])],
+                          env={**host_runs.CLEAN_ENV}, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr[-2000:]
+    assert "SetReal(c[i], in_vrs, n_in, row + 2) returned 3" in done.stderr
+    assert "setReal refused: F_a = -3 N: the adhesion force must be positive" in done.stderr
+    assert len((tmp_path / "out.csv").read_text().splitlines()) == 2      # the two steps before
