@@ -1,12 +1,15 @@
 /* A minimal FMI 2.0 co-simulation host in C, as a user of another tool would write one.
 
-   fmi2_host UNZIPDIR MODEL_IDENTIFIER STEPS_CSV OUT_CSV INPUT_VRS OUTPUT_VRS
+   fmi2_host UNZIPDIR[,UNZIPDIR...] MODEL_IDENTIFIER STEPS_CSV OUT_CSV INPUT_VRS OUTPUT_VRS
              [INSTANCES [CYCLES [ATEXIT_FILE]]]
 
    STEPS_CSV: a header line, then one row per communication step: t, h, one value per input.
    INPUT_VRS, OUTPUT_VRS: comma-separated value references.
    Each of CYCLES times the binary is loaded, INSTANCES instances run the steps side by side
-   (interleaved), are freed, and the binary is unloaded. OUT_CSV gets, for every cycle and
+   (interleaved), are freed, and the binary is unloaded; with several UNZIPDIRs (copies of one
+   FMU unpacked in several folders, as a host that unpacks per run has them) cycle k loads the
+   copy k modulo their number, and after each cycle the host writes to stderr how many files
+   of FMU binaries are still mapped ("mapped FMU binaries after cycle K: N"). OUT_CSV gets, for every cycle and
    instance, one row per step: cycle, instance, t + h, then the outputs.
    ATEXIT_FILE, if given, is written by an atexit handler registered first: it proves that the
    host's own exit handlers still run after the FMU's.
@@ -21,6 +24,26 @@
 
 #define MAX_VARS 64
 #define MAX_INSTANCES 8
+#define MAX_DIRS 64
+
+/* How many different files under a binaries/linux64 folder this process has mapped. */
+static int mapped_fmu_binaries(void) {
+    FILE *f = fopen("/proc/self/maps", "r");
+    if (!f) return -1;
+    static char seen[256][1024];
+    int n = 0;
+    char line[2048];
+    while (fgets(line, sizeof line, f)) {
+        char *path = strchr(line, '/');
+        if (!path || !strstr(path, "/binaries/linux64/")) continue;
+        path[strcspn(path, "\n")] = 0;
+        int known = 0;
+        for (int i = 0; i < n && !known; i++) known = strcmp(seen[i], path) == 0;
+        if (!known && n < 256) snprintf(seen[n++], sizeof seen[0], "%s", path);
+    }
+    fclose(f);
+    return n;
+}
 
 static const char *atexit_file = NULL;
 
@@ -69,7 +92,12 @@ int main(int argc, char **argv) {
                         "OUTPUT_VRS [INSTANCES [CYCLES [ATEXIT_FILE]]]\n", argv[0]);
         return 2;
     }
-    const char *dir = argv[1], *model = argv[2];
+    const char *model = argv[2];
+    char dir_list[8192], *dirs[MAX_DIRS];
+    int n_dirs = 0;
+    snprintf(dir_list, sizeof dir_list, "%s", argv[1]);
+    for (char *d = strtok(dir_list, ","); d && n_dirs < MAX_DIRS; d = strtok(NULL, ",")) dirs[n_dirs++] = d;
+    if (n_dirs == 0) return 2;
     int instances = argc > 7 ? atoi(argv[7]) : 1, cycles = argc > 8 ? atoi(argv[8]) : 1;
     if (argc > 9) {
         atexit_file = argv[9];
@@ -100,13 +128,14 @@ int main(int argc, char **argv) {
     }
     fclose(steps);
 
-    char binary[4096], resources[4096];
-    snprintf(binary, sizeof binary, "%s/binaries/linux64/%s.so", dir, model);
-    snprintf(resources, sizeof resources, "file://%s/resources", dir);
     FILE *out = fopen(argv[4], "w");
     if (!out) { perror(argv[4]); return 2; }
 
     for (int cycle = 0; cycle < cycles; cycle++) {
+        char binary[4096], resources[4096];
+        const char *dir = dirs[cycle % n_dirs];
+        snprintf(binary, sizeof binary, "%s/binaries/linux64/%s.so", dir, model);
+        snprintf(resources, sizeof resources, "file://%s/resources", dir);
         void *lib = dlopen(binary, RTLD_NOW | RTLD_LOCAL);
         if (!lib) { fprintf(stderr, "dlopen: %s\n", dlerror()); return 3; }
         LOAD(Instantiate) LOAD(SetupExperiment) LOAD(EnterInitializationMode)
@@ -140,6 +169,7 @@ int main(int argc, char **argv) {
             FreeInstance(c[i]);
         }
         dlclose(lib);
+        if (n_dirs > 1) fprintf(stderr, "mapped FMU binaries after cycle %d: %d\n", cycle, mapped_fmu_binaries());
     }
     fclose(out);
     free(rows);

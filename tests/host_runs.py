@@ -63,22 +63,24 @@ def write_steps(case, step: float, path: Path, inputs=INPUTS) -> int:
 
 def run_c_host(exe: Path, fmu: Path, case, step: float, workdir: Path, instances: int = 1,
                cycles: int = 1, env: dict | None = None, atexit_file: Path | None = None,
-               stop_time: float | None = None, inputs=INPUTS, outputs=OUTPUTS):
+               stop_time: float | None = None, inputs=INPUTS, outputs=OUTPUTS, copies: int = 1):
     """(completed process, outputs as an array [cycle, instance, step, output]) of the C host
     running ``fmu`` (unpacked into ``workdir``) through ``case`` (the case's ``inputs`` set before
-    every step; none with ``inputs=()``)."""
+    every step; none with ``inputs=()``); with ``copies`` > 1 the FMU is unpacked into that many
+    folders and cycle k runs copy k modulo ``copies``."""
     from fmpy import extract
     workdir = Path(workdir)
-    unpacked = workdir / "unpacked"
-    if not unpacked.exists():
-        extract(str(fmu), str(unpacked))
+    folders = [workdir / ("unpacked" if k == 0 else f"unpacked{k}") for k in range(copies)]
+    for unpacked in folders:
+        if not unpacked.exists():
+            extract(str(fmu), str(unpacked))
     if stop_time is not None:
         from dataclasses import replace
         case = replace(case, stop_time=stop_time)
     n = write_steps(case, step, workdir / "steps.csv", inputs)
     vr = value_references(fmu)
     out = workdir / "out.csv"
-    args = [str(exe), str(unpacked), Path(fmu).stem, str(workdir / "steps.csv"), str(out),
+    args = [str(exe), ",".join(str(f) for f in folders), Path(fmu).stem, str(workdir / "steps.csv"), str(out),
             ",".join(str(vr[n]) for n in inputs), ",".join(str(vr[n]) for n in outputs),
             str(instances), str(cycles)] + ([str(atexit_file)] if atexit_file else [])
     done = subprocess.run(args, env={**CLEAN_ENV, **(env or {})}, capture_output=True, text=True,

@@ -43,6 +43,28 @@ def test_a_c_host_with_no_environment_runs_case1_as_fmpy_does(c_host, tmp_path, 
 
 
 @needs_cc
+@pytest.mark.parametrize("path", sorted(host_runs.SOLVER_PATHS))
+def test_a_c_host_that_unpacks_the_fmu_for_every_run_keeps_only_the_first_copy_mapped(c_host, tmp_path, path):
+    # Was: every unpacked copy's binaries stayed mapped for good (each run +0.4 MB and +9
+    # mappings in a C host; in a study of thousands of runs, gigabytes): the copy whose
+    # pythonfmu binary started the interpreter must stay, the others own nothing and unload.
+    runs = 8
+    atexit_file = tmp_path / "host_atexit.txt"
+    done, outputs = host_runs.run_c_host(c_host, robot_fmu(), CASES[1], 0.01, tmp_path, cycles=runs, copies=runs,
+                                         env=host_runs.SOLVER_PATHS[path], atexit_file=atexit_file, stop_time=0.5)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert atexit_file.exists()
+    mapped = [int(line.rsplit(":", 1)[1]) for line in done.stderr.splitlines()
+              if line.startswith("mapped FMU binaries after cycle")]
+    assert len(mapped) == runs
+    # the first copy's pythonfmu binary and the little library it needs stay (2 files); with a
+    # guard in front, the unloaded guard of the first copy goes too. Nothing grows with the runs.
+    assert max(mapped) <= 2 and mapped[-1] == mapped[1], mapped
+    for k in range(1, runs):                          # every run from its own copy: the same numbers
+        assert np.array_equal(outputs[k], outputs[0])
+
+
+@needs_cc
 def test_a_c_host_ends_cleanly_and_runs_its_own_exit_handlers_on_the_scipy_path(c_host, tmp_path):
     # Was: exit status 139 in about half the runs (Python finalised after SciPy's _uarray was
     # torn down), and the on_exit -> _exit workaround skipped the host's atexit handlers.

@@ -62,8 +62,22 @@ def _python_host() -> bool:
     return bool(getattr(sys, "orig_argv", ()))
 
 
-_kept_binaries: dict = {}      # dlopen handle -> [ctypes library, sys.modules size at the last
-                               # exit-handler registration]
+_OWNER = "_wcr_interpreter_owner"
+
+
+def _interpreter_owner():
+    """The one record per process (in sys.modules, so that every copy of this module in every
+    wcr FMU shares it) of the pythonfmu binary that started the interpreter in a host that is
+    not Python: ``library`` (a ctypes handle kept for the life of the process, or None yet) and
+    ``registered`` (the size of sys.modules at the last exit-handler registration)."""
+    import types
+    owner = sys.modules.get(_OWNER)
+    if owner is None:
+        owner = types.ModuleType(_OWNER, "wcr FMUs: the pythonfmu binary that started the interpreter "
+                                         "(wcr/stack_defects.py, end_interpreter_before_extensions)")
+        owner.library, owner.registered = None, -1
+        sys.modules[_OWNER] = owner
+    return owner
 
 
 def release_static_interpreter_reference(resources, model_identifier: str) -> bool:
@@ -121,7 +135,12 @@ def end_interpreter_before_extensions(resources, model_identifier: str) -> None:
     the guard is destroyed and Py_Finalize runs while every extension is intact; then the host's
     own handlers (registered earlier) and every static destructor run as usual. One more
     reference to the binary keeps a host's dlclose from finalising the interpreter mid-process
-    (it cannot be started again). Called by the robot's slave script before it imports the model
+    (it cannot be started again). That is needed for the first pythonfmu binary only, whose guard
+    started the interpreter: a later one (another unpacked copy, another FMU) found it running,
+    so its guard owns nothing and is released as in a Python host
+    (release_static_interpreter_reference), and the host can unload that copy (issue 13's C15
+    in C hosts: a host that unpacks the FMU for every run kept every copy mapped, +0.4 MB and 9
+    mappings per run). Called by the robot's slave script before it imports the model
     (so that an instantiation that fails, e.g. for a missing package, still ends cleanly: it
     aborted at exit with "free(): corrupted unsorted chunks"), and by ``TableSlave`` at
     instantiation and at the end of initialisation.
@@ -131,16 +150,20 @@ def end_interpreter_before_extensions(resources, model_identifier: str) -> None:
     library = _loaded_binary(resources, model_identifier)
     if library is None:
         return
-    kept = _kept_binaries.get(library._handle)
-    if kept is None:
-        kept = _kept_binaries[library._handle] = [library, -1]
+    owner = _interpreter_owner()
+    if owner.library is None:
+        owner.library = library                   # kept: this binary started the interpreter
     else:
         import _ctypes
-        _ctypes.dlclose(library._handle)          # the reference just taken: one is kept already
-    if kept[1] != len(sys.modules):
-        kept[1] = len(sys.modules)
+        try:
+            if library._handle != owner.library._handle:
+                library.finalizePythonInterpreter()   # its guard owns nothing: nothing pinned
+        finally:
+            _ctypes.dlclose(library._handle)      # the reference just taken
+    if owner.registered != len(sys.modules):
+        owner.registered = len(sys.modules)
         libc = ctypes.CDLL(None)
-        libc.__cxa_atexit(ctypes.cast(kept[0].finalizePythonInterpreter, ctypes.c_void_p), None, None)
+        libc.__cxa_atexit(ctypes.cast(owner.library.finalizePythonInterpreter, ctypes.c_void_p), None, None)
 
 
 def build_in_child_process(script: Path, dest: Path, project_dir: Path) -> None:
