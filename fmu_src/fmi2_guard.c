@@ -14,6 +14,7 @@
          here, true only right after a refused doStep (retrying the same step is refused again)
          and where the FMU cannot go on (error state, terminated).
    * H4  a non-UTF-8 instance name segfaulted fmi2Instantiate: refused (NULL), with a message.
+   * GUID fmi2Instantiate took any fmuGUID: one that is not the modelDescription.xml's is refused.
    * E   fmi2Instantiate undid only %20 of the resource URI: the URI is decoded here in full
          (file:///p, file:/p, file://localhost/p) and handed over in the one form pythonfmu
          reads back; a path it cannot represent (containing "%20") is refused.
@@ -392,6 +393,38 @@ const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
+/* The GUID in the modelDescription.xml of the unpacked FMU whose resources folder is
+   `resources` (the root element's guid attribute, within the file's first 64 KB), in `guid`;
+   0 if the file cannot be read or names none. */
+static int model_guid(const char *resources, char *guid, size_t size) {
+    char file[PATH_MAX + 32];
+    size_t n = strlen(resources);
+    while (n > 1 && resources[n - 1] == '/') n--;
+    const char *end = resources + n;
+    while (end > resources && end[-1] != '/') end--;        /* the parent of resources/ */
+    snprintf(file, sizeof file, "%.*smodelDescription.xml", (int)(end - resources), resources);
+    FILE *f = fopen(file, "rb");
+    if (!f) return 0;
+    static const size_t head_size = 65536;
+    char *head = malloc(head_size + 1);
+    size_t got = head ? fread(head, 1, head_size, f) : 0;
+    fclose(f);
+    if (!head) return 0;
+    head[got] = 0;
+    int found = 0;
+    for (char *p = strstr(head, "guid=\""); p && !found; p = strstr(p + 1, "guid=\"")) {
+        if (p > head && (p[-1] == ' ' || p[-1] == '\n' || p[-1] == '\t' || p[-1] == '\r')) {
+            char *value = p + 6, *close = strchr(value, '"');
+            if (close && (size_t)(close - value) < size) {
+                snprintf(guid, size, "%.*s", (int)(close - value), value);
+                found = 1;
+            }
+        }
+    }
+    free(head);
+    return found;
+}
+
 /* The path of a file URI (file:///p, file:/p, file://localhost/p), percent-decoded, in `out`;
    a location that is no URI is taken as a path, as pythonfmu did. 0 and a message if it is
    not a local file URI or not valid. */
@@ -491,6 +524,18 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     snprintf(location, sizeof location, "file://%s", path);   /* pythonfmu cuts "file://" */
+    /* FMI 2.0: fmuGUID is the GUID of the modelDescription.xml the master read; another one
+       means the master would drive this FMU with another FMU's value references. */
+    char guid[256];
+    if (model_guid(path, guid, sizeof guid) && (!fmuGUID || strcmp(fmuGUID, guid) != 0)) {
+        char *shown = fmuGUID ? sanitized(fmuGUID) : NULL;
+        snprintf(why, sizeof why, "fmi2Instantiate refused: fmuGUID %s%s%s is not this FMU's GUID "
+                 "\"%s\" (its modelDescription.xml): the master read another FMU's model description",
+                 fmuGUID ? "\"" : "", fmuGUID ? (shown ? shown : "?") : "NULL", fmuGUID ? "\"" : "", guid);
+        free(shown);
+        log_with(functions, instanceName, fmi2Error, NULL, why);
+        return NULL;
+    }
 
     pthread_mutex_lock(&lock);
     int loaded = load_inner(why, sizeof why);

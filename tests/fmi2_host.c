@@ -142,11 +142,22 @@ int main(int argc, char **argv) {
         LOAD(ExitInitializationMode) LOAD(SetReal) LOAD(GetReal) LOAD(DoStep)
         LOAD(Terminate) LOAD(FreeInstance)
         fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+        char guid[256] = "", md_path[4200];          /* the GUID, from the FMU's modelDescription.xml */
+        snprintf(md_path, sizeof md_path, "%s/modelDescription.xml", dir);
+        FILE *md = fopen(md_path, "r");
+        if (md) {
+            static char text[65536];
+            size_t got = fread(text, 1, sizeof text - 1, md);
+            text[got] = 0;
+            fclose(md);
+            char *g = strstr(text, " guid=\"");
+            if (g) sscanf(g + 7, "%255[^\"]", guid);
+        }
         fmi2Component c[MAX_INSTANCES];
         for (int i = 0; i < instances; i++) {
             char name[32];
             snprintf(name, sizeof name, "robot%d", i);
-            c[i] = Instantiate(name, fmi2CoSimulation, "", resources, &callbacks, fmi2False, fmi2True);
+            c[i] = Instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False, fmi2True);
             if (!c[i]) { fprintf(stderr, "fmi2Instantiate returned NULL\n"); return 2; }
             CHECK(SetupExperiment(c[i], fmi2False, 0.0, rows[0], fmi2False, 0.0));
             CHECK(EnterInitializationMode(c[i]));

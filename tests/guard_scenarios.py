@@ -102,6 +102,34 @@ def h4_non_utf8_instance_name():
     return out
 
 
+def guid_mismatch():
+    """fmi2Instantiate with another FMU's GUID, an empty one and NULL, then with the right one."""
+    from fmpy.fmi2 import fmi2CoSimulation
+    s = OpenSlave(start_values=CLIMB, record=True)
+    lines = []
+    callbacks = recording_callbacks(lines)
+    instantiate = s.fmu.dll.fmi2Instantiate
+    instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, c_void_p, c_int, c_int]
+    instantiate.restype = c_void_p
+    free = s.fmu.dll.fmi2FreeInstance
+    free.argtypes, free.restype = [c_void_p], None
+    resources = Path(s.unzipdir, "resources").as_uri().encode()
+    out = {}
+    for label, guid in (("other", b"{8c4e810f-3df3-4a00-8276-176fa3c9f000}"), ("empty", b""), ("NULL", None),
+                        ("right", s.md.guid.encode())):
+        c = instantiate(label.encode(), fmi2CoSimulation, guid, resources, ctypes.addressof(callbacks), 0, 0)
+        out[label] = bool(c)
+        if c:
+            free(c)
+    out["guid"] = s.md.guid
+    out["logged"] = [t for st, t in lines if st >= ERROR]
+    for _ in range(3):
+        s.step(0.1)
+    out["X"] = s.get("X")
+    s.close()
+    return out
+
+
 def uri_forms():
     """The resource location as file:///p, file:/p and file://localhost/p, under a folder whose
     path a URI percent-encodes; and one containing a literal %20 (refused)."""

@@ -69,6 +69,17 @@ def test_h4_a_non_utf8_instance_name_is_refused_and_the_host_lives():
     assert r["X"] > 0.02                                             # the other instance climbs on
 
 
+def test_an_instantiation_with_another_fmus_guid_is_refused_naming_both():
+    # Before: accepted with any GUID, so a master that read another FMU's modelDescription.xml
+    # drove this one with that one's value references.
+    r = run("guid_mismatch")
+    assert (r["other"], r["empty"], r["NULL"], r["right"]) == (False, False, False, True)
+    tail = f'is not this FMU\'s GUID "{r["guid"]}" (its modelDescription.xml): the master read another FMU\'s model description'
+    assert r["logged"] == [f'fmi2Instantiate refused: fmuGUID "{{8c4e810f-3df3-4a00-8276-176fa3c9f000}}" {tail}',
+                           f'fmi2Instantiate refused: fmuGUID "" {tail}', f"fmi2Instantiate refused: fmuGUID NULL {tail}"]
+    assert r["X"] > 0.02                                             # the master's own instance goes on
+
+
 def test_e_every_form_of_a_file_uri_is_read_and_a_literal_percent20_refused():
     r = run("uri_forms")
     assert r["file:///"] and r["file:/"] and r["localhost"] and r["plain"]

@@ -268,6 +268,12 @@ def fmi2_guard(resources, model_identifier: str):
       ``Py_BuildValue("{ss,...}")`` fails unchecked before the slave exists. Reproduction:
       ``fmu.fmi2Instantiate(b"rob\xe9t", fmi2CoSimulation, guid, resources, byref(callbacks),
       0, 1)``. Guard: refused (NULL), logged with the name's bad bytes as ``\xNN``.
+    * GUID. Symptom: fmi2Instantiate accepts any ``fmuGUID``, so a master that read another
+      FMU's modelDescription.xml drives this one with that one's value references, every call
+      OK. Cause: pythonfmu ignores the argument. Reproduction: ``fmu.fmi2Instantiate(b"r",
+      fmi2CoSimulation, b"not-the-guid", resources, byref(callbacks), 0, 1)`` returns an
+      instance. Guard: compared with the guid of the FMU's modelDescription.xml (next to
+      resources/); another one, an empty one or NULL is refused (NULL) naming both.
     * E (resource URI). Symptom: fmi2Instantiate segfaults when the FMU is unpacked under a path
       that a file URI percent-encodes (``ü # % = , @``). Cause: it undoes only ``%20`` and cuts
       ``file://``. Reproduction: ``TMPDIR=$(mktemp -d)/ü python -c "import fmpy;
