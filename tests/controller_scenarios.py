@@ -71,8 +71,9 @@ def _outputs(s, model):
 
 
 def input_refusals():
-    """An input out of range refuses the step and changes nothing: the corrected step then gives
-    the outputs of an instance that never saw the bad value."""
+    """An input out of range is refused (through the guard at the setter, the value ignored;
+    without it at the next doStep) and changes nothing: the corrected step then gives the
+    outputs of an instance that never saw the bad value."""
     out = {}
     for model, (name, bad_values, good) in INPUT_CASES.items():
         s, message, st, _ = _initialised(model)
@@ -84,8 +85,12 @@ def input_refusals():
                 r.set(n, v)
         cases = []
         for bad in bad_values:
-            s.set(name, bad)
-            cases.append({"value": repr(bad), "status": status(lambda: s.fmu.doStep(s.time, 0.1)), "message": s.message()})
+            set_status = status(lambda: s.set(name, bad))
+            set_message = s.message()
+            case = {"value": repr(bad), "set_status": set_status, "set_message": set_message}
+            if set_status == 0:        # accepted by the setter (no guard): the next doStep judges it
+                case.update(status=status(lambda: s.fmu.doStep(s.time, 0.1)), message=s.message())
+            cases.append(case)
         s.set(name, good.get(name, 0.0))
         after = [status(lambda: s.fmu.doStep(s.time, 0.1)), _outputs(s, model)]
         expected = [status(lambda: reference.fmu.doStep(reference.time, 0.1)), _outputs(reference, model)]

@@ -10,12 +10,13 @@ from pathlib import Path
 
 import pytest
 
+from fmu_helpers import guarded, robot_fmu
 from wcr.control import controllers
 from wcr.control.controllers import MAX_WAYPOINTS, parse_waypoints
 from wcr.fmi.variables import ADHESION_VARIABLES, GUIDE_VARIABLES, MOTION_VARIABLES, ROBOT_VARIABLES, range_refusal
 
 SCENARIOS = Path(__file__).resolve().parent / "controller_scenarios.py"
-OK, DISCARD = 0, 2
+OK, DISCARD, ERROR = 0, 2, 3
 
 
 @functools.lru_cache(maxsize=None)
@@ -99,9 +100,14 @@ def test_controller_inputs_outside_their_ranges_are_refused_and_change_nothing()
                                "X = -inf m", "X = nan m"],
              "AdhesionController": ["S_f1 = 1.5: measured friction use of wheel 1 (front left), 0..1 (robot output S_f1) must lie within [0, 1]",
                                     "S_f1 = -0.1", "S_f1 = nan"]}
+    guarded_build = guarded(robot_fmu())
     for model, expected in words.items():
         for case, text in zip(r[model]["cases"], expected):
-            assert case["status"] == DISCARD and case["message"].startswith("doStep at t = 0.1 s refused: " + text), case
+            if guarded_build:          # refused at the setter, the value ignored: the step goes on
+                assert case["set_status"] == ERROR and case["set_message"].startswith("setReal refused: " + text), case
+                assert "(the value was ignored: " in case["set_message"] and "status" not in case, case
+            else:                      # pythonfmu's binary alone: the next doStep refuses it
+                assert case["status"] == DISCARD and case["message"].startswith("doStep at t = 0.1 s refused: " + text), case
         # the corrected step equals that of an instance that never saw the bad values, bit for bit
         assert r[model]["after"] == r[model]["expected"] and r[model]["after"][0] == OK
 

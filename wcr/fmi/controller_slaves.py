@@ -35,7 +35,25 @@ def _finite_after_step(h, values, rollback):
                       "nothing of it was applied; use shorter communication steps")
 
 
-class MotionSlave(TableSlave):
+class _ControllerSlave(TableSlave):
+    """What the three controller slaves share: an input set while stepping is judged against its
+    range at once (through the FMU's guard the setter then returns fmi2Error, the value ignored);
+    each step judges all inputs again (inputs set in initialisation mode, builds without the
+    guard)."""
+    _INPUTS: tuple = ()
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        cls._INPUT_BY_NAME = {v.name: v for v in cls._INPUTS}
+
+    def check_input(self, name, value):
+        v = self._INPUT_BY_NAME.get(name)
+        reason = None if v is None else range_refusal(v, value)
+        if reason is not None:
+            raise Refusal(reason)
+
+
+class MotionSlave(_ControllerSlave):
     variables = MOTION_VARIABLES
     description = "Speed and heading controller for WallClimbingRobot (wcr)"
     _GAINS = ("k_v", "k_i", "T_psi", "rate_max", "k_r", "k_ri", "u_max", "turn_max", "mass")
@@ -89,7 +107,7 @@ class MotionSlave(TableSlave):
                 setattr(self.controller, name, core[name])
 
 
-class GuideSlave(TableSlave):
+class GuideSlave(_ControllerSlave):
     variables = GUIDE_VARIABLES
     description = "Waypoint guide for WallClimbingRobot (wcr): waypoints to speed and heading commands"
     _SETTINGS = ("v_max", "accel", "turn_rate", "lookahead", "lookahead_time", "k_station", "v_station", "k_cross", "w_cross",
@@ -156,7 +174,7 @@ class GuideSlave(TableSlave):
                                   core["v_ref"], core["crab"]))
 
 
-class AdhesionSlave(TableSlave):
+class AdhesionSlave(_ControllerSlave):
     variables = ADHESION_VARIABLES
     description = "Adhesion (thrust) controller for WallClimbingRobot (wcr): follows the wheels' friction use"
     _SETTINGS = ("S_ref", "margin", "F_a_min", "F_a_max", "tau", "tau_down", "rate", "F_a_start")
