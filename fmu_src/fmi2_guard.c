@@ -17,7 +17,9 @@
    * GUID fmi2Instantiate took any fmuGUID: one that is not the modelDescription.xml's is refused.
    * E   fmi2Instantiate undid only %20 of the resource URI: the URI is decoded here in full
          (file:///p, file:/p, file://localhost/p) and handed over in the one form pythonfmu
-         reads back; a path it cannot represent (containing "%20") is refused.
+         reads back; a path it cannot represent (containing "%20") is refused, and so is a
+         folder without resources/slavemodule.txt (no FMU's: pythonfmu segfaulted on it, e.g.
+         on "", a relative "resources" or file:///tmp).
    * Statuses: only fmi2DoStep could return anything but OK. The slave's Python reports a
          refusal of the current call (wcr_guard_refuse, found by the slave with an RTLD_NOLOAD
          lookup of this library; the current instance is a thread-local set around each
@@ -25,8 +27,11 @@
          initialisation, FMU-state calls etc. return fmi2Error at that call.
    * Logging: errors and warnings reach the master's logger whether or not logging is on;
          other messages only with logging on. Text is passed verbatim (every '%' doubled, the
-         convention of the project's loggers, see docs/reliability.md).
+         convention of the project's loggers, see docs/reliability.md), always valid UTF-8:
+         the master's own bad bytes (in a name, URI, GUID quoted) as \xNN, and a text cut at
+         its buffer's end never inside a character.
    * NULL or unknown components and FMU states, NULL arrays: refused with fmi2Error, no crash.
+     nvr = 0 (NULL arrays allowed) is fmi2OK and not forwarded (pythonfmu's getters failed).
 
    When pythonfmu is fixed, the build step can be dropped: the FMU works without this file. */
 #define _GNU_SOURCE
@@ -273,9 +278,29 @@ static char *sanitized(const char *text) {
 static void log_with(const fmi2CallbackFunctions *cb, const char *name, fmi2Status status,
                      const char *category, const char *text) {
     if (!cb || !cb->logger) return;
+    /* valid UTF-8 only: a text cut at its buffer's end loses the character cut in two, bytes
+       that break UTF-8 (from the master's own strings) are written as \xNN */
+    char *valid = NULL;
+    if (utf8_error(text) >= 0) {
+        size_t n = strlen(text), lead = n;
+        while (lead > 0 && n - lead < 4 && ((unsigned char)text[lead - 1] & 0xC0) == 0x80) lead--;
+        if (lead > 0 && n - lead < 4) {
+            unsigned c = (unsigned char)text[lead - 1];
+            size_t length = (c & 0xE0) == 0xC0 ? 2 : (c & 0xF0) == 0xE0 ? 3 : (c & 0xF8) == 0xF0 ? 4 : 0;
+            if (length > n - lead + 1) n = lead - 1;          /* an incomplete last character */
+        }
+        char *cut = strndup(text, n);
+        valid = cut ? sanitized(cut) : NULL;
+        free(cut);
+        if (!valid) return;
+        text = valid;
+    }
     size_t n = strlen(text), k = 0;
     char *escaped = malloc(2 * n + 1);
-    if (!escaped) return;
+    if (!escaped) {
+        free(valid);
+        return;
+    }
     for (size_t i = 0; i < n; i++) {
         escaped[k++] = text[i];
         if (text[i] == '%') escaped[k++] = '%';
@@ -288,6 +313,7 @@ static void log_with(const fmi2CallbackFunctions *cb, const char *name, fmi2Stat
     }
     cb->logger(cb->componentEnvironment, name ? name : "?", status, category, escaped);
     free(escaped);
+    free(valid);
 }
 
 /* Errors and warnings always; other messages only with logging on (and, if the master named
@@ -523,6 +549,17 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         log_with(functions, instanceName, fmi2Error, NULL, text);
         return NULL;
     }
+    /* pythonfmu 0.7.0 segfaults on a folder without the slave module's name in it */
+    char module_file[PATH_MAX + 32];
+    snprintf(module_file, sizeof module_file, "%s/slavemodule.txt", path);
+    FILE *module = fopen(module_file, "rb");
+    if (!module) {
+        snprintf(why, sizeof why, "fmi2Instantiate refused: the resource location %s is not this "
+                 "FMU's resources folder (%s cannot be read)", fmuResourceLocation, module_file);
+        log_with(functions, instanceName, fmi2Error, NULL, why);
+        return NULL;
+    }
+    fclose(module);
     snprintf(location, sizeof location, "file://%s", path);   /* pythonfmu cuts "file://" */
     /* FMI 2.0: fmuGUID is the GUID of the modelDescription.xml the master read; another one
        means the master would drive this FMU with another FMU's value references. */
@@ -674,8 +711,11 @@ fmi2Status fmi2Reset(fmi2Component c) {
     return s;
 }
 
+/* nvr = 0 (FMI 2.0 allows NULL arrays then) is OK and forwarded to nobody: pythonfmu's getters
+   failed on it */
 #define ARRAYS(call, values)                                                               \
-    NEED(nvr == 0 || (vr && values), call " refused: %zu value references but a NULL array", nvr)
+    NEED(nvr == 0 || (vr && values), call " refused: %zu value references but a NULL array", nvr) \
+    if (nvr == 0) return END(fmi2OK);
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     BEGIN("fmi2GetReal")

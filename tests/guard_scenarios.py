@@ -285,5 +285,72 @@ def null_arrays_and_small_buffers():
     return out
 
 
+def raw_logging_callbacks(lines: list):
+    """fmi2CallbackFunctions whose logger appends each message as the bytes it got (kept for the
+    life of the process)."""
+    from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+    from fmu_helpers import _kept_callbacks
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message:
+                                              lines.append(bytes(message)))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    _kept_callbacks.append(callbacks)
+    return callbacks
+
+
+def _instantiate_with_locations(locations):
+    """fmi2Instantiate with each resource location of ``locations`` (label: bytes): what it
+    returned and the texts logged, each decoded strictly as UTF-8; and X after a step of the
+    instance the attacks ran beside."""
+    from fmpy.fmi2 import fmi2CoSimulation
+    s = OpenSlave(start_values=CLIMB, record=True)
+    instantiate = s.fmu.dll.fmi2Instantiate
+    instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, c_void_p, c_int, c_int]
+    instantiate.restype = c_void_p
+    lines = []
+    callbacks = raw_logging_callbacks(lines)
+    out, texts = {}, {}
+    for label, uri in locations.items():
+        before = len(lines)
+        out[label] = instantiate(label.encode(), fmi2CoSimulation, s.md.guid.encode(), uri,
+                                 ctypes.addressof(callbacks), 0, 0)
+        texts[label] = [t.decode("utf-8") for t in lines[before:]]    # strict: must be UTF-8
+    out["logged"] = texts
+    s.step(0.1)
+    out["still works"] = s.get("X")
+    s.close()
+    return out
+
+
+def hostile_resource_locations():
+    """Resource locations that are no FMU's resources folder (pythonfmu 0.7.0 segfaulted on
+    each)."""
+    return _instantiate_with_locations({"relative": b"resources", "empty": b"", "no FMU there": b"file:///tmp",
+                                        "plain folder": b"/tmp"})
+
+
+def odd_text_in_resource_locations():
+    """A resource location with a Latin-1 byte, and one longer than the guard's message buffer."""
+    return _instantiate_with_locations({"latin1": b"file:///tmp/caf\xe9",
+                                        "long": "file://otherhost/x".encode() + "é".encode() * 3000})
+
+
+def empty_calls():
+    """Every getter and setter with nvr = 0 and NULL arrays (FMI 2.0 allows it)."""
+    s = OpenSlave(start_values=CLIMB, record=True)
+    out = {}
+    for kind in ("Real", "Integer", "Boolean", "String"):
+        for op in ("Get", "Set"):
+            out[f"{op}{kind}"] = raw(s, f"fmi2{op}{kind}", c_void_p, c_void_p, ctypes.c_size_t,
+                                     c_void_p)(s.fmu.component, None, 0, None)
+    out["logged"] = [t for st, t in s.logged if st >= WARNING]
+    s.step(0.1)
+    out["still works"] = s.get("X")
+    s.close()
+    return out
+
+
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]]()))

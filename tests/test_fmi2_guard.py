@@ -167,3 +167,36 @@ def test_a_c_host_gets_a_refused_set_real_at_the_call(tmp_path):
     assert "SetReal(c[i], in_vrs, n_in, row + 2) returned 3" in done.stderr
     assert "setReal refused: F_a = -3 N: the adhesion force must be positive" in done.stderr
     assert len((tmp_path / "out.csv").read_text().splitlines()) == 2      # the two steps before
+
+
+def test_a_resource_location_that_is_no_fmus_resources_folder_is_refused_and_the_host_lives():
+    # Before: pythonfmu 0.7.0 segfaulted the host on each of these (exit status -11)
+    r = run("hostile_resource_locations")
+    for label in ("relative", "empty", "no FMU there", "plain folder"):
+        assert r[label] is None, label
+        assert len(r["logged"][label]) == 1 and "is not this FMU's resources folder" in r["logged"][label][0]
+    assert r["logged"]["no FMU there"] == ["fmi2Instantiate refused: the resource location file:///tmp is not "
+                                           "this FMU's resources folder (/tmp/slavemodule.txt cannot be read)"]
+    assert r["still works"] > 0.005
+
+
+def test_every_logged_text_is_utf8_with_the_masters_bad_bytes_escaped_and_no_character_cut():
+    # Before: the Latin-1 byte of the location was passed on raw, and a long location's message
+    # was cut inside an "é" (neither decoded as UTF-8)
+    r = run("odd_text_in_resource_locations")
+    assert r["latin1"] is None and r["long"] is None
+    assert r["logged"]["latin1"] == ["fmi2Instantiate refused: the resource folder's path (from "
+                                     "file:///tmp/caf\\xe9) is not valid UTF-8"]
+    (long,) = r["logged"]["long"]
+    assert long.startswith("fmi2Instantiate refused: the resource location file://otherhost/xéé")
+    assert 4000 < len(long.encode()) < 4700 and long.endswith("é")     # cut at the buffer, whole characters
+
+
+def test_gets_and_sets_of_no_values_with_null_arrays_are_ok():
+    # FMI 2.0 allows nvr = 0 with NULL arrays. Before: every getter returned fmi2Error
+    # ("attrgetter expected 1 argument, got 0")
+    r = run("empty_calls")
+    assert r == {**r, **{f"{op}{kind}": OK for op in ("Get", "Set")
+                         for kind in ("Real", "Integer", "Boolean", "String")}}
+    assert r["logged"] == []
+    assert r["still works"] > 0.005

@@ -280,7 +280,9 @@ def fmi2_guard(resources, model_identifier: str):
       fmpy.simulate_fmu('X.fmu')"``. Guard: the URI (``file:///p``, ``file:/p``,
       ``file://localhost/p``) is decoded in full and handed over as ``file://`` + the path,
       which pythonfmu reads back; a path containing ``%20`` is refused with a message
-      (``uri_safe_temporary_folder`` below keeps the project's runners safe either way).
+      (``uri_safe_temporary_folder`` below keeps the project's runners safe either way). A
+      location that is no FMU's resources folder (``""``, ``resources``, ``file:///tmp``: no
+      ``slavemodule.txt`` in it) segfaulted too: refused (NULL) naming the file it lacks.
     * Statuses. Symptom: a refused setter, fmi2SetupExperiment, fmi2Enter/ExitInitializationMode,
       fmi2Terminate or FMU-state call returns fmi2OK. Cause: pythonfmu maps only doStep's
       result to a status (any exception becomes fmi2Fatal). Guard: the slave reports the refusal
@@ -289,10 +291,11 @@ def fmi2_guard(resources, model_identifier: str):
     * Logging. Symptom: pythonfmu forwards messages only with logging on, so errors (even
       fmi2Instantiate's fatal one) are silent by default. Guard: errors and warnings reach the
       master's logger whether or not logging is on, other messages only with it on; every text
-      verbatim (each ``%`` doubled, no arguments).
+      verbatim (each ``%`` doubled, no arguments) and valid UTF-8 (the master's bad bytes
+      quoted as ``\xNN``, a text cut at the buffer's end never inside a character).
     * Also refused with fmi2Error instead of crashing: a NULL or unknown component, a state
       pointer that is no live state of the instance (garbage, another instance's, freed), NULL
-      arrays with n > 0.
+      arrays with n > 0. A get or set of nvr = 0 values (NULL arrays allowed) is fmi2OK.
     """
     library = _loaded_binary(resources, model_identifier, pythonfmus=False)
     if library is None:

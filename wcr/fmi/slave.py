@@ -69,6 +69,8 @@ def _reader(names, kind):
     """A function returning the values of attributes ``names`` of a slave as a list of ``kind``.
     Reals are returned as stored (floats already); the other types are converted, as
     pythonfmu's C conversions require."""
+    if not names:                  # nvr = 0: FMI 2.0 allows it (attrgetter takes one name or more)
+        return lambda slave: []
     getter = operator.attrgetter(*names)
     if len(names) == 1:
         return (lambda slave: [getter(slave)]) if kind is float else (lambda slave: [kind(getter(slave))])
