@@ -179,7 +179,11 @@ static int live_has(const void *p) {          /* with `lock` held */
 
 static int live_add(void *p) {                /* with `lock` held */
     if ((live_used + 1) * 2 > live_capacity) {
-        size_t capacity = live_capacity ? live_capacity * 2 : 64;
+        /* sized for the live entries, not the tombstones: pointers added and removed (each
+           state the master gets and frees may have a new address) must not grow it for good */
+        size_t entries = 0, capacity = 64;
+        for (size_t i = 0; i < live_capacity; i++) entries += live[i] && live[i] != TOMBSTONE;
+        while ((entries + 1) * 4 > capacity) capacity *= 2;
         void **table = calloc(capacity, sizeof *table);
         if (!table) return 0;
         size_t used = 0;
