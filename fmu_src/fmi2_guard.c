@@ -18,8 +18,8 @@
    * E   fmi2Instantiate undid only %20 of the resource URI: the URI is decoded here in full
          (file:///p, file:/p, file://localhost/p) and handed over in the one form pythonfmu
          reads back; a path it cannot represent (containing "%20") is refused, and so is a
-         folder without resources/slavemodule.txt (no FMU's: pythonfmu segfaulted on it, e.g.
-         on "", a relative "resources" or file:///tmp).
+         folder without resources/slavemodule.txt or the module it names (no FMU's: pythonfmu
+         segfaulted on it, e.g. on "", a relative "resources" or file:///tmp).
    * Statuses: only fmi2DoStep could return anything but OK. The slave's Python reports a
          refusal of the current call (wcr_guard_refuse, found by the slave with an RTLD_NOLOAD
          lookup of this library; the current instance is a thread-local set around each
@@ -553,8 +553,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         log_with(functions, instanceName, fmi2Error, NULL, text);
         return NULL;
     }
-    /* pythonfmu 0.7.0 segfaults on a folder without the slave module's name in it */
-    char module_file[PATH_MAX + 32];
+    /* pythonfmu 0.7.0 segfaults on a folder without the slave module's name in it, or without
+       that module */
+    char module_file[PATH_MAX + 288];
     snprintf(module_file, sizeof module_file, "%s/slavemodule.txt", path);
     FILE *module = fopen(module_file, "rb");
     if (!module) {
@@ -563,7 +564,22 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         log_with(functions, instanceName, fmi2Error, NULL, why);
         return NULL;
     }
+    char name[256] = "";
+    int named = fgets(name, sizeof name, module) != NULL;
     fclose(module);
+    name[strcspn(name, "\r\n")] = 0;
+    named = named && name[0] && strspn(name, "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
+                                             "0123456789_") == strlen(name);
+    snprintf(module_file, sizeof module_file, "%s/%s.py", path, name);
+    FILE *script = named ? fopen(module_file, "rb") : NULL;
+    if (!script) {
+        snprintf(why, sizeof why, "fmi2Instantiate refused: the resource folder %s is not this FMU's "
+                 "(its slavemodule.txt names %s%s%s, %s)", path, named ? "the slave module \"" : "no module",
+                 named ? name : "", named ? "\"" : "", named ? "whose .py file is not in it" : "by a Python name");
+        log_with(functions, instanceName, fmi2Error, NULL, why);
+        return NULL;
+    }
+    fclose(script);
     snprintf(location, sizeof location, "file://%s", path);   /* pythonfmu cuts "file://" */
     /* FMI 2.0: fmuGUID is the GUID of the modelDescription.xml the master read; another one
        means the master would drive this FMU with another FMU's value references. */

@@ -327,8 +327,12 @@ def _instantiate_with_locations(locations):
 def hostile_resource_locations():
     """Resource locations that are no FMU's resources folder (pythonfmu 0.7.0 segfaulted on
     each)."""
+    import tempfile
+    folder = Path(tempfile.mkdtemp(), "resources")        # a slavemodule.txt naming a module not there
+    folder.mkdir()
+    (folder / "slavemodule.txt").write_text("wcr_no_such_slave_module\n")
     return _instantiate_with_locations({"relative": b"resources", "empty": b"", "no FMU there": b"file:///tmp",
-                                        "plain folder": b"/tmp"})
+                                        "plain folder": b"/tmp", "no module": str(folder).encode()})
 
 
 def odd_text_in_resource_locations():

@@ -177,6 +177,9 @@ def test_a_resource_location_that_is_no_fmus_resources_folder_is_refused_and_the
         assert len(r["logged"][label]) == 1 and "is not this FMU's resources folder" in r["logged"][label][0]
     assert r["logged"]["no FMU there"] == ["fmi2Instantiate refused: the resource location file:///tmp is not "
                                            "this FMU's resources folder (/tmp/slavemodule.txt cannot be read)"]
+    assert r["no module"] is None
+    assert r["logged"]["no module"][0].endswith("is not this FMU's (its slavemodule.txt names the slave module "
+                                                "\"wcr_no_such_slave_module\", whose .py file is not in it)")
     assert r["still works"] > 0.005
 
 

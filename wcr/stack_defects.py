@@ -282,7 +282,8 @@ def fmi2_guard(resources, model_identifier: str):
       which pythonfmu reads back; a path containing ``%20`` is refused with a message
       (``uri_safe_temporary_folder`` below keeps the project's runners safe either way). A
       location that is no FMU's resources folder (``""``, ``resources``, ``file:///tmp``: no
-      ``slavemodule.txt`` in it) segfaulted too: refused (NULL) naming the file it lacks.
+      ``slavemodule.txt`` in it, or not the module it names) segfaulted too: refused (NULL)
+      naming what it lacks.
     * Statuses. Symptom: a refused setter, fmi2SetupExperiment, fmi2Enter/ExitInitializationMode,
       fmi2Terminate or FMU-state call returns fmi2OK. Cause: pythonfmu maps only doStep's
       result to a status (any exception becomes fmi2Fatal). Guard: the slave reports the refusal
