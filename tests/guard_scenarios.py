@@ -82,15 +82,24 @@ def h3_terminated_flag():
     return out
 
 
+def _raw_instantiation(s):
+    """fmpy's own fmi2Instantiate and fmi2FreeInstance of ``s``'s binary, called directly (any
+    bytes, NULL) with ctypes."""
+    instantiate = s.fmu.dll.fmi2Instantiate
+    instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, c_void_p, c_int, c_int]
+    instantiate.restype = c_void_p
+    free = s.fmu.dll.fmi2FreeInstance
+    free.argtypes, free.restype = [c_void_p], None
+    return instantiate, free
+
+
 def h4_non_utf8_instance_name():
     """fmi2Instantiate with a Latin-1 instance name, then an ordinary instance of the same binary."""
     from fmpy.fmi2 import fmi2CoSimulation
     s = OpenSlave(start_values=CLIMB, record=True)
     lines = []
     callbacks = recording_callbacks(lines)
-    instantiate = s.fmu.dll.fmi2Instantiate
-    instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, c_void_p, c_int, c_int]
-    instantiate.restype = c_void_p
+    instantiate, _ = _raw_instantiation(s)
     resources = Path(s.unzipdir, "resources").as_uri().encode()
     c = instantiate(b"rob\xe9t", fmi2CoSimulation, s.md.guid.encode(), resources,
                     ctypes.addressof(callbacks), 0, 0)
@@ -108,11 +117,7 @@ def guid_mismatch():
     s = OpenSlave(start_values=CLIMB, record=True)
     lines = []
     callbacks = recording_callbacks(lines)
-    instantiate = s.fmu.dll.fmi2Instantiate
-    instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, c_void_p, c_int, c_int]
-    instantiate.restype = c_void_p
-    free = s.fmu.dll.fmi2FreeInstance
-    free.argtypes, free.restype = [c_void_p], None
+    instantiate, free = _raw_instantiation(s)
     resources = Path(s.unzipdir, "resources").as_uri().encode()
     out = {}
     for label, guid in (("other", b"{8c4e810f-3df3-4a00-8276-176fa3c9f000}"), ("empty", b""), ("NULL", None),
@@ -135,11 +140,7 @@ def uri_forms():
     path a URI percent-encodes; and one containing a literal %20 (refused)."""
     from fmpy.fmi2 import fmi2CoSimulation
     s = OpenSlave(start_values=CLIMB, record=True)
-    instantiate = s.fmu.dll.fmi2Instantiate
-    instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, c_void_p, c_int, c_int]
-    instantiate.restype = c_void_p
-    free = s.fmu.dll.fmi2FreeInstance
-    free.argtypes, free.restype = [c_void_p], None
+    instantiate, free = _raw_instantiation(s)
     lines = []
     callbacks = recording_callbacks(lines)
     path = str(Path(s.unzipdir, "resources"))
@@ -306,9 +307,7 @@ def _instantiate_with_locations(locations):
     instance the attacks ran beside."""
     from fmpy.fmi2 import fmi2CoSimulation
     s = OpenSlave(start_values=CLIMB, record=True)
-    instantiate = s.fmu.dll.fmi2Instantiate
-    instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, c_void_p, c_int, c_int]
-    instantiate.restype = c_void_p
+    instantiate, _ = _raw_instantiation(s)
     lines = []
     callbacks = raw_logging_callbacks(lines)
     out, texts = {}, {}
