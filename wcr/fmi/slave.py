@@ -60,9 +60,6 @@ STEP_FRACTION = 1e-6
 #: Longest text a String variable takes (a hostile master cannot make the FMU hold megabytes).
 MAX_STRING = 1 << 16
 INT32 = (-(1 << 31), (1 << 31) - 1)
-#: Refusals returned at the call through the guard (stack_defects.fmi2_guard), not kept for the
-#: next doStep.
-IMMEDIATE = True
 
 
 def _reader(names, kind):
@@ -199,7 +196,7 @@ class TableSlave(Fmi2Slave):
         next doStep."""
         self.message = text
         line = f"{self.instance_name}: {text}"
-        if IMMEDIATE and self._guard is not None and self._guard.refuse(status, line):
+        if self._guard is not None and self._guard.refuse(status, line):
             return
         if pending:
             self._pending = text
@@ -596,8 +593,7 @@ class TableSlave(Fmi2Slave):
                 refusal = f"the serialized state was refused: {_reason(exc)}"
                 # through the guard, fmi2DeSerializeFMUstate returns fmi2Error at once (this call
                 # names no instance: the guard in a call on this thread takes it)
-                if IMMEDIATE:
-                    stack_defects.guard_refuse_any(Fmi2Status.error, f"deSerializeFMUstate refused: {refusal}")
+                stack_defects.guard_refuse_any(Fmi2Status.error, f"deSerializeFMUstate refused: {refusal}")
                 return FmuState(cls._identity(), refusal=refusal)
             except BaseException:
                 return None
