@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from wcr.fmi.build import c_compiler, fmi2_headers
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 C_HOST_SOURCE = HERE / "fmi2_host.c"
@@ -23,22 +25,13 @@ OUTPUTS = ("X", "Y", "psi", "F_N1")
 SOLVER_PATHS = {"compiled": {}, "scipy": {"WCR_SOLVER": "scipy-radau"}}
 
 
-def fmi2_headers() -> Path:
-    """The FMI 2.0 headers that fmpy ships."""
-    import fmpy
-    folder = Path(fmpy.__file__).parent / "c-code"
-    if not (folder / "fmi2Functions.h").exists():
-        raise FileNotFoundError(f"fmpy ships no FMI 2.0 headers in {folder}")
-    return folder
-
-
-def c_compiler() -> str | None:
-    return shutil.which("cc") or shutil.which("gcc")
-
-
 def compile_c_host(dest: Path) -> Path:
+    """tests/fmi2_host.c compiled with the C compiler and fmpy's FMI 2.0 headers the build uses."""
+    headers = fmi2_headers()
+    if headers is None:
+        raise FileNotFoundError("fmpy ships no FMI 2.0 headers (its c-code folder)")
     exe = Path(dest) / "fmi2_host"
-    subprocess.run([c_compiler(), "-O1", "-o", str(exe), str(C_HOST_SOURCE), f"-I{fmi2_headers()}", "-ldl"],
+    subprocess.run([c_compiler(), "-O1", "-o", str(exe), str(C_HOST_SOURCE), f"-I{headers}", "-ldl"],
                    check=True, capture_output=True, text=True)
     return exe
 

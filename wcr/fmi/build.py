@@ -163,8 +163,9 @@ def is_current(fmu: Path) -> bool:
         with zipfile.ZipFile(fmu) as z:
             spec = _spec_named(Path(fmu).stem)
             names = z.namelist()
-            if guard_digest() is not None and (GUARD_RECORD not in names or
-                                               z.read(GUARD_RECORD).decode().strip() != guard_digest()):
+            digest = guard_digest()
+            if digest is not None and (GUARD_RECORD not in names or
+                                       z.read(GUARD_RECORD).decode().strip() != digest):
                 return False            # built without the guard, or with another version of it
             return (f"resources/{private_package_name(spec)}/__init__.py" in names and
                     f"resources/{script_module_name(spec, staged_script_text(spec))}.py" in names)
@@ -364,7 +365,7 @@ def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) 
     try:
         record = host_env.building_python()
         patchelf = shutil.which("patchelf") or shutil.which("patchelf", path=str(Path(sys.executable).parent))
-        compiler = shutil.which("cc") or shutil.which("gcc")
+        compiler = c_compiler()
         if binary_name not in members or not patchelf or not compiler:
             raise RuntimeError("patchelf or a C compiler is missing")
         members[f"resources/{host_env.RECORD}"] = (json.dumps(record, indent=2) + "\n").encode()
@@ -389,6 +390,11 @@ def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) 
             z.writestr(name, data)
 
 
+def c_compiler() -> str | None:
+    """The system's C compiler (cc or gcc) the build compiles its small libraries with, or None."""
+    return shutil.which("cc") or shutil.which("gcc")
+
+
 def fmi2_headers() -> Path | None:
     """The folder of the FMI 2.0 headers that fmpy ships, or None."""
     try:
@@ -408,7 +414,7 @@ def guard_digest(source_dir: Path | None = None) -> str | None:
     compiler or FMI headers, or no source)."""
     import hashlib
     source = Path(source_dir or slave_scripts_dir()) / stack_defects.GUARD_SOURCE
-    if not source.is_file() or not (shutil.which("cc") or shutil.which("gcc")) or fmi2_headers() is None:
+    if not source.is_file() or not c_compiler() or fmi2_headers() is None:
         return None
     return hashlib.sha256(source.read_bytes()).hexdigest()
 
@@ -425,7 +431,7 @@ def add_fmi2_guard(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) -> 
         members = {name: z.read(name) for name in z.namelist()}
     binary_name = f"binaries/linux64/{spec.model_name}.so"
     inner_name = f"binaries/linux64/{spec.model_name}{stack_defects.GUARDED_SUFFIX}"
-    compiler = shutil.which("cc") or shutil.which("gcc")
+    compiler = c_compiler()
     headers = fmi2_headers()
     try:
         if binary_name not in members or inner_name in members:
