@@ -16,12 +16,17 @@ def _reals(variables, causality):
     return tuple(v for v in variables if v.type == "Real" and v.causality == causality)
 
 
+def _check_range(v, value):
+    """Refuse ``value`` of variable ``v`` if it lies outside its range (variables.py)."""
+    reason = range_refusal(v, value)
+    if reason is not None:
+        raise Refusal(reason)
+
+
 def _check_ranges(slave, variables):
-    """Refuse the first of ``variables`` whose value lies outside its range (variables.py)."""
+    """Refuse the first of ``variables`` whose value lies outside its range."""
     for v in variables:
-        reason = range_refusal(v, getattr(slave, v.name))
-        if reason is not None:
-            raise Refusal(reason)
+        _check_range(v, getattr(slave, v.name))
 
 
 def _finite_after_step(h, values, rollback):
@@ -48,9 +53,8 @@ class _ControllerSlave(TableSlave):
 
     def check_input(self, name, value):
         v = self._INPUT_BY_NAME.get(name)
-        reason = None if v is None else range_refusal(v, value)
-        if reason is not None:
-            raise Refusal(reason)
+        if v is not None:
+            _check_range(v, value)
 
 
 class MotionSlave(_ControllerSlave):
