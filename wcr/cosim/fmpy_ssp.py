@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import stack_defects
-from .master import CosimError
+from .master import CosimError, bound_parameters
 
 
 def parameter_set(ssp: Path):
@@ -31,17 +31,14 @@ def parameter_set(ssp: Path):
     fmpy's ``simulate_ssp(..., parameter_set=...)`` takes it; None if the system binds none.
     Several bindings are merged in their order (SSP 1.0: a later one takes precedence)."""
     from fmpy.ssp.ssd import ParameterSet, read_ssd
-    bindings = read_ssd(str(ssp)).system.parameterBindings
-    sets = [pset for b in bindings for pset in b.parameterValues]
-    if not sets:
+    system = read_ssd(str(ssp)).system
+    first = next((pset for b in system.parameterBindings for pset in b.parameterValues), None)
+    if first is None:
         return None
-    merged = {}
-    for b in bindings:
-        for pset in b.parameterValues:
-            for p in pset.parameters:
-                p.name = (b.prefix or "") + p.name
-                merged[p.name] = p
-    return ParameterSet(name=sets[0].name, parameters=list(merged.values()))
+    merged = dict(bound_parameters(system))
+    for name, p in merged.items():
+        p.name = name
+    return ParameterSet(name=first.name, parameters=list(merged.values()))
 
 
 def simulate(ssp: Path, stop_time: float, step: float, record: list | None = None,

@@ -64,13 +64,19 @@ def _get(fmu, vr_type):
     return fmu.getString([vr])[0].decode()
 
 
-def _bound(element):
-    """(name, (type, value)) of an SSD element's parameter bindings, in their order, with each
-    binding's prefix (SSP 1.0) prepended."""
+def bound_parameters(element):
+    """(name, fmpy's ssv Parameter) of an SSD element's parameter bindings, in their order (a
+    later one takes precedence), each name with its binding's prefix (SSP 1.0) prepended."""
     for binding in element.parameterBindings:
         for pset in binding.parameterValues:
             for p in pset.parameters:
-                yield (binding.prefix or "") + p.name, (p.type, p.value)
+                yield (binding.prefix or "") + p.name, p
+
+
+def _bound(element):
+    """(name, (type, value)) of an SSD element's parameter bindings (bound_parameters)."""
+    for name, p in bound_parameters(element):
+        yield name, (p.type, p.value)
 
 
 def load(ssp: Path):
