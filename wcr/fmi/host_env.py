@@ -163,7 +163,8 @@ def require(model_name: str, resources, compiled_model: str | None = None) -> li
                 importlib.import_module(module)
             elif importlib.util.find_spec(module.split(".")[0]) is None:
                 raise ModuleNotFoundError(f"No module named {module.split('.')[0]!r}")
-        except Exception as exc:               # ImportError, or a broken install
+        except Exception as exc:               # ImportError, or a broken install (an interrupt is
+            # no missing package: it leaves like the ImportError below, failing fmi2Instantiate)
             missing.append(f"{package} is missing ({exc})")
     if missing:
         requirements = os.path.join(resources, REQUIREMENTS)
