@@ -118,8 +118,7 @@ def test_the_systems_parameter_set_takes_precedence_over_a_components_binding(tm
     # component's own; both carry the same values as written, so here the .ssv is changed.
     path = _broken_copy(tmp_path, '<ssv:Parameter name="robot.rtol">\n      <ssv:Real value="1e-06"/>',
                         '<ssv:Parameter name="robot.rtol">\n      <ssv:Real value="1e-08"/>', "resources/closed_loop.ssv")
-    specs, _ = load(path)
-    assert dict((name, params) for name, _, params in specs)["robot"]["rtol"] == ("Real", "1e-08")
+    assert load(path).parameters["robot"]["rtol"] == 1e-08
 
 
 def test_a_system_parameter_that_names_no_component_is_named(tmp_path):

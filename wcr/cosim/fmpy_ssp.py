@@ -3,7 +3,15 @@ with the project's workarounds of its defects (wcr.stack_defects, "fmpy 0.3.32: 
 
 fmpy's algorithm is Jacobi: it steps the components in the order of the SSD's elements, each
 with the inputs of the exchange after the step before, and exchanges after all have stepped; so
-it computes what the project's master computes with ``algorithm="jacobi"``.
+it computes what the project's master computes with ``algorithm="jacobi"`` on the systems fmpy's
+runner can run. Which those are is checked first, by the project's own reader (wcr.cosim.master.load:
+safe opening, types, units): fmpy's runner applies no transformation and no unit conversion,
+connects only declared connectors, sets every declared input connector that no connection feeds
+to 0 at every step, knows no String connector, and matches parameters to components by name
+prefix; a system that needs any of these is refused in one line saying so (use the project's
+master). fmpy then runs a copy of the archive that holds only the members the system uses (its
+own ``extract`` would unpack every member, and join a component's source to its folder as
+written).
 
     from wcr.cosim import fmpy_ssp
     result = fmpy_ssp.simulate("examples/closed_loop.ssp", stop_time=90, step=0.01)
@@ -18,38 +26,88 @@ is, in fmpy's own terms::
 """
 from __future__ import annotations
 
+import shutil
+import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from .. import stack_defects
-from .master import CosimError, bound_parameters
+from .errors import CosimError
+from .master import Plan, load
 
 
-def parameter_set(ssp: Path):
-    """The system's parameter set (hierarchical names, ``robot.rtol``) that the SSD binds, as
-    fmpy's ``simulate_ssp(..., parameter_set=...)`` takes it; None if the system binds none.
-    Several bindings are merged in their order (SSP 1.0: a later one takes precedence)."""
-    from fmpy.ssp.ssd import ParameterSet, read_ssd
-    system = read_ssd(str(ssp)).system
-    first = next((pset for b in system.parameterBindings for pset in b.parameterValues), None)
-    if first is None:
-        return None
-    merged = dict(bound_parameters(system))
-    for name, p in merged.items():
-        p.name = name
-    return ParameterSet(name=first.name, parameters=list(merged.values()))
+def cannot(plan: Plan) -> str | None:
+    """What of the system fmpy's simulate_ssp cannot run as SSP 1.0 means it (None: nothing)."""
+    for link in plan.links:
+        c = link.connection
+        if link.transformation is not None:
+            return f"connection {c} has a {link.transformation.kind} transformation, which fmpy's simulate_ssp ignores"
+        if link.conversion is not None:
+            return f"connection {c} converts {link.unit_s} into {link.unit_t}, which fmpy's simulate_ssp does not"
+        for element, connector in ((c.start, c.start_connector), (c.end, c.end_connector)):
+            if connector not in plan.component(element).connectors:
+                return (f"connection {c}: {element}.{connector} is no declared connector of {element!r}, and fmpy's "
+                        f"simulate_ssp connects only declared connectors")
+    fed = {(l.connection.end, l.connection.end_connector) for l in plan.links}
+    names = [c.name for c in plan.system.components]
+    for comp in plan.system.components:
+        for name, connector in comp.connectors.items():
+            v = plan.model(comp.name).variables[name]
+            if v.type == "String":
+                return f"{comp.name}.{name} is a String connector, which fmpy's simulate_ssp cannot exchange"
+            if connector.kind == "input" and (comp.name, name) not in fed:
+                return (f"input connector {comp.name}.{name} has no connection, and fmpy's simulate_ssp would set it "
+                        f"to 0 at every step")
+        clash = [n for n in names if n != comp.name and n.startswith(comp.name)]
+        if clash and plan.parameters[comp.name]:
+            return (f"component names {comp.name!r} and {clash[0]!r}: fmpy's simulate_ssp gives a component every "
+                    f"parameter whose name begins with its own")
+    return None
+
+
+def parameter_set(plan: Plan):
+    """Every value the system binds (the components', the system's and the caller's, merged as
+    the project's master merges them), with hierarchical names (``robot.rtol``), as fmpy's
+    ``simulate_ssp(..., parameter_set=...)`` takes them; None if there are none."""
+    from fmpy.ssp.ssd import Parameter, ParameterSet
+    parameters = []
+    for comp, values in plan.parameters.items():
+        for name, value in values.items():
+            v = plan.model(comp).variables[name]
+            parameters.append(Parameter(name=f"{comp}.{name}", type=v.type, value=value))
+    return ParameterSet(name=plan.system.name, parameters=parameters) if parameters else None
+
+
+def _used_copy(ssp: Path, plan: Plan, folder: Path) -> Path:
+    """A copy of the archive with only the SSD and the members the system uses."""
+    copy = folder / "system.ssp"
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(copy, "w", zipfile.ZIP_STORED) as out:
+        out.writestr("SystemStructure.ssd", src.read("SystemStructure.ssd"))
+        for member, model in plan.models.items():
+            out.writestr(member, model.data)
+    return copy
 
 
 def simulate(ssp: Path, stop_time: float, step: float, record: list | None = None,
-             start_time: float = 0.0) -> np.ndarray:
-    """Run the system with fmpy's simulate_ssp and the SSD's system parameter set; return a
-    structured array with 'time' (the end of each step; no row at the start, which fmpy does
-    not record) and the ``record`` signals ("component.connector"; default: all connectors)."""
+             start_time: float = 0.0, parameters: dict | None = None) -> np.ndarray:
+    """Run the system with fmpy's simulate_ssp and every bound parameter; return a structured
+    array with 'time' (the end of each step; no row at the start, which fmpy does not record) and
+    the ``record`` signals ("component.connector"; default: all connectors)."""
     from fmpy.ssp.simulation import simulate_ssp
-    with stack_defects.fmpy_ssp_exchange_after_initialisation(), stack_defects.fmpy_ssp_parameter_text():
-        result = stack_defects.fmpy_ssp_on_the_step_grid(simulate_ssp, str(ssp), start_time, stop_time, step,
-                                                         parameter_set=parameter_set(ssp))
+    plan = load(ssp, parameters)
+    reason = cannot(plan)
+    if reason:
+        raise CosimError(f"--master fmpy: {reason}; the project's master (--master wcr) runs it")
+    folder = Path(tempfile.mkdtemp(prefix="wcr_fmpy_ssp_"))
+    try:
+        copy = _used_copy(Path(ssp), plan, folder)
+        with stack_defects.fmpy_ssp_exchange_after_initialisation(), stack_defects.fmpy_ssp_parameter_text():
+            result = stack_defects.fmpy_ssp_on_the_step_grid(simulate_ssp, str(copy), start_time, stop_time, step,
+                                                             parameter_set=parameter_set(plan))
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
     if record is None:
         return result
     missing = [s for s in record if s not in result.dtype.names]
