@@ -176,12 +176,56 @@ def _mission_paths() -> dict:
     return {mission.default_path(sweep).resolve(): sweep for sweep in (False, True)}
 
 
+def _cosim_parameters(args, plan) -> dict:
+    """--set and --waypoints as master.simulate's ``parameters`` ('component.variable' -> text)."""
+    parameters = {}
+    for item in args.set or []:
+        name, sep, value = item.partition("=")
+        if not sep or "." not in name.strip(".") or not name.strip():
+            raise UsageError(f"--set {item}: expected COMPONENT.VARIABLE=VALUE, e.g. robot.m=2.0")
+        parameters[name.strip()] = value
+    if args.waypoints is not None:
+        from .control.controllers import parse_waypoints
+        try:
+            parse_waypoints(args.waypoints)
+        except ValueError as exc:
+            raise UsageError(f"--waypoints: {exc}") from None
+        guides = [c.name for c in plan.system.components
+                  if (v := plan.model(c.name).variables.get("waypoints")) is not None
+                  and v.causality == "parameter" and v.type == "String"]
+        if not guides:
+            raise UsageError("--waypoints: no component of the system has a String parameter 'waypoints' "
+                             "(set a guide's own parameters with --set COMPONENT.VARIABLE=VALUE)")
+        for name in guides:
+            parameters[f"{name}.waypoints"] = args.waypoints
+    return parameters
+
+
+def _judge(result, ssp, parameters, plan) -> list:
+    """The mission's checks over a run: wcr.cosim.mission.judge where it exists, else (until it is
+    merged) an adapter with its signature over mission.measure and mission.check, which read the
+    signals of mission.RECORD and the waypoints bound to the component that has them."""
+    from .cosim import mission
+    judge = getattr(mission, "judge", None)
+    if judge is not None:
+        return judge(result, ssp, parameters)
+    missing = [s for s in mission.RECORD if s not in result.dtype.names]
+    if missing:
+        raise UsageError(f"--check: the run has no {missing[0]!r}, which the mission's checks read")
+    bound = plan.parameters
+    waypoints = next((values["waypoints"] for values in bound.values() if "waypoints" in values), mission.WAYPOINTS)
+    robot = next((values for values in bound.values() if "X_start" in values or "Y_start" in values), {})
+    numbers = mission.measure(result, waypoints, (float(robot.get("X_start", 0.0)), float(robot.get("Y_start", 0.0))))
+    return mission.check(numbers, waypoints)
+
+
 def _cosim(args):
+    import math
+
     import numpy as np
 
-    from .cosim.master import CosimError, simulate
+    from .cosim.master import CosimError, load, signals, simulate
     from .cosim.mission import RECORD
-    record = args.record.split(",") if args.record else list(RECORD)
     if args.ssp is None:                  # the mission: written (and its FMUs built) on demand
         from .cosim import mission
         ssp = mission.write()
@@ -193,29 +237,65 @@ def _cosim(args):
     if args.master == "fmpy" and args.algorithm != "jacobi":
         raise UsageError("--master fmpy: fmpy's simulate_ssp has one algorithm, Jacobi (each component gets the "
                          f"outputs of the step before); --algorithm {args.algorithm} needs --master wcr")
+    if not (math.isfinite(args.step) and args.step > 0):
+        raise UsageError(f"--step {args.step:g}: the communication step must be finite and positive")
+    result, code = None, 0
     try:
+        plan = load(ssp)
+        parameters = _cosim_parameters(args, plan)
+        if parameters:
+            plan = load(ssp, parameters)
+        system = plan.system
+        stop = args.stop_time if args.stop_time is not None else (system.stop_time or 90.0)
+        start = system.start_time or 0.0
+        if not (math.isfinite(stop) and stop > start):
+            raise UsageError(f"stop time {stop:g} s: it must be finite and after the start time ({start:g} s)")
+        if args.record:
+            record = args.record.split(",")
+        else:                             # every input and output, the mission's signals first
+            every = signals(plan)
+            record = [s for s in RECORD if s in every] if set(RECORD) <= set(every) else []
+            record += [s for s in every if s not in record]
         if args.master == "fmpy":
             from .cosim import fmpy_ssp
             try:
-                result = fmpy_ssp.simulate(ssp, args.stop_time, args.step, record)
+                result = fmpy_ssp.simulate(ssp, stop, args.step, record if args.record else None, start, parameters)
             except CosimError:
                 raise
             except Exception as exc:          # fmpy names no component: say what it said
-                print(f"error: fmpy's simulate_ssp stopped: {exc}", file=sys.stderr)
+                text = " ".join(str(exc).split()) or type(exc).__name__
+                print(f"error: fmpy's simulate_ssp stopped: {text}", file=sys.stderr)
                 return 2
         else:
-            result = simulate(ssp, args.stop_time, args.step, args.algorithm, record)
-        code = 0
+            result = simulate(ssp, stop, args.step, args.algorithm, record, start, parameters,
+                              stop_on_stall=True)
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        if exc.result is None:
+        if exc.result is None or not len(exc.result):
             return 2
         result, code = exc.result, 2
+    except KeyboardInterrupt as exc:      # keep the rows finished so far, then end as main() ends
+        partial = getattr(exc, "result", None)
+        if args.output and partial is not None and len(partial):
+            _write_result(partial, args.output)
+        raise
     if args.output:
-        np.savetxt(args.output, np.column_stack([result[n] for n in result.dtype.names]), delimiter=",",
-                   header=",".join(result.dtype.names), comments="")
-    print(f"t = {result['time'][-1]:g} s; " + ", ".join(f"{n} = {result[n][-1]:.6g}" for n in result.dtype.names[1:4]))
+        _write_result(result, args.output)
+    names = result.dtype.names
+    print(f"t = {result['time'][-1]:g} s; " + ", ".join(f"{n} = {result[n][-1]:.6g}" for n in names[1:4]))
+    if args.check and code == 0:
+        problems = _judge(result, ssp, parameters, plan)
+        for problem in problems:
+            print(f"miss: {problem}", file=sys.stderr)
+        if problems:
+            return 1
     return code
+
+
+def _write_result(result, path):
+    import numpy as np
+    np.savetxt(path, np.column_stack([result[n] for n in result.dtype.names]), delimiter=",",
+               header=",".join(result.dtype.names), comments="")
 
 
 def _host_env(args):
@@ -304,15 +384,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("ssp", nargs="?",
                    help="SSP file (default: the mission, %s; it and the inspection sweep's "
                         "inspection_sweep.ssp beside it are written when missing)" % _default_mission())
-    p.add_argument("--stop-time", type=float, default=90.0, help="stop time, s")
+    p.add_argument("--stop-time", type=float,
+                   help="stop time, s (default: the SSD's DefaultExperiment stopTime, else 90 s)")
     p.add_argument("--step", type=float, default=0.01, help="communication step, s")
     p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="jacobi",
                    help="jacobi (as libcosim) or gauss-seidel (in the order of the SSD)")
     p.add_argument("--master", choices=["wcr", "fmpy"], default="wcr",
                    help="wcr: the project's master; fmpy: fmpy's own simulate_ssp (Jacobi only) with the "
-                        "system's parameter set and the workarounds of wcr.stack_defects (docs/cosimulation.md); "
-                        "its result has no row at the start time")
-    p.add_argument("--record", help="comma-separated component.variable names (default: the mission's)")
+                        "system's parameters and the workarounds of wcr.stack_defects (docs/cosimulation.md); "
+                        "it refuses in one line what fmpy's runner cannot do, and its result has no row at the "
+                        "start time")
+    p.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
+                   help="a parameter (or input start value) of a component, in the variable's unit, taking "
+                        "precedence over the SSD's bindings; repeatable; nothing is written into the SSP "
+                        "(default: none)")
+    p.add_argument("--waypoints", metavar="'X,Y,hold; ...'",
+                   help="the mission's waypoints (m, m, s): set as the 'waypoints' parameter of the "
+                        "component(s) that have one (default: the SSP's)")
+    p.add_argument("--check", action="store_true",
+                   help="judge the run by the mission's checks (path, holds, end, torques, normal forces, "
+                        "thrust) and exit 1 on a miss")
+    p.add_argument("--record", help="comma-separated component.variable names (default: every Real, Integer "
+                                    "and Boolean input and output of every component, the mission's signals first)")
     p.add_argument("--output", help="result CSV (default: none)")
     p.set_defaults(run=_cosim)
 

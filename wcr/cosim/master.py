@@ -159,7 +159,8 @@ def _value(text_or_value, variable: Variable, what: str):
 def _bind(values: dict, component, model: Model, ssd_units: dict, into: dict):
     """Check the bound Values (ssp_read.Value or a caller's value) of one component and add them."""
     for name, value in values.items():
-        what = f"parameter binding {component}.{name}" + (f" ({value.origin})" if isinstance(value, ssp_read.Value) else "")
+        what = (f"parameter binding {component}.{name} ({value.origin})" if isinstance(value, ssp_read.Value)
+                else f"parameter {component}.{name}")
         v = model.variables.get(name)
         if v is None:
             raise CosimError(f"{what}: component {component!r} has no variable {name!r}")
