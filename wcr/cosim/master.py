@@ -405,8 +405,11 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
         vectors = {k: np.zeros(sizes[k], dtype=_KINDS[k][0]) for k in _KINDS}
         for c in system.components:
             model = plan.model(c.name)
-            fmu = FMU2Slave(guid=model.md.guid, unzipDirectory=str(unpacked[model.member]),
-                            modelIdentifier=model.md.coSimulation.modelIdentifier, instanceName=c.name)
+            try:       # a missing or foreign binary: fmpy's OSError or Exception, in one line
+                fmu = FMU2Slave(guid=model.md.guid, unzipDirectory=str(unpacked[model.member]),
+                                modelIdentifier=model.md.coSimulation.modelIdentifier, instanceName=c.name)
+            except Exception as exc:
+                raise CosimError(f"component {c.name!r} ({model.member}) cannot be loaded: {exc}", c.name) from None
             try:
                 fmu.instantiate(callbacks=logging_callbacks(), loggingOn=True)
             except Exception as exc:

@@ -221,7 +221,10 @@ def validate(root, schema: str, what: str) -> None:
         xsd = _SCHEMAS[schema] = etree.XMLSchema(etree.parse(str(path)))
     if not xsd.validate(root):
         e = xsd.error_log.last_error
-        raise CosimError(f"{what} is not valid SSP 1.0: line {e.line}: {e.message}")
+        message = e.message
+        for prefix, uri in NS.items():
+            message = message.replace(f"{{{uri}}}", f"{prefix}:")
+        raise CosimError(f"{what} is not valid SSP 1.0: line {e.line}: {message}")
 
 
 _SCHEMAS = {}

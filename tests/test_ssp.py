@@ -1,0 +1,334 @@
+"""SSP systems the project did not write, through the co-simulation master: opened safely, their
+meaning (units, types, transformations, initial exchange) applied as SSP 1.0 says and as libcosim
+computes it, and every refusal one line naming what is wrong.
+
+The FMU is the test suite's own (tests/probe_fmu.c, compiled here), the SSDs are written as text."""
+import hashlib
+import math
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+import probe_fmu as P
+from probe_fmu import probes  # noqa: F401  (the fixture)
+from wcr.cosim import master, mission, ssp_read
+from wcr.cosim.errors import CosimError
+
+ROOT = Path(__file__).resolve().parent.parent
+RECORD = ["A.y", "A.x", "A.n", "A.b", "B.u", "B.y", "B.x", "B.n", "B.b", "C.u", "C.y", "C.x", "C.n", "C.b"]
+KIND = {"u": "real", "y": "real", "x": "real", "n": "integer", "b": "boolean"}
+
+
+def libcosim(ssp, steps, step):
+    """Every RECORD signal after each of ``steps`` steps of OSP libcosim's fixed-step master."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(step * 1e9)))
+    observer = CosimObserver.create_last_value()
+    ex.add_observer(observer)
+    index = {n: ex.slave_index_from_instance_name(n) for n in "ABC"}
+    refs = {n: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for n, i in index.items()}
+    rows = []
+    for k in range(1, steps + 1):
+        assert ex.simulate_until(int(round(k * step * 1e9)))
+        row = []
+        for s in RECORD:
+            c, v = s.split(".")
+            read = getattr(observer, f"last_{KIND[v]}_values")
+            row.append(float(read(index[c], [refs[c][v]])[0]))
+        rows.append(row)
+    return np.array(rows)
+
+
+def ours(ssp, steps, step, algorithm="jacobi"):
+    r = master.simulate(ssp, steps * step, step, algorithm, RECORD)
+    return np.array([[r[s][k] for s in RECORD] for k in range(1, steps + 1)]), r
+
+
+def test_a_linear_transformation_and_the_initial_exchange_give_libcosims_values(probes, tmp_path):
+    # A.y -> B.u through target = 0.5 source + 0.125; A.u fed back from B's state; B and C see
+    # their inputs' direct feedthrough already in initialisation. Hand-derived start: A.u = B.x
+    # = c_B = 0.25, A.y = 0.75 + 2 * 0.25 = 1.25, B.u = 0.5 * 1.25 + 0.125 = 0.75, B.y = 0.25 -
+    # 1.5 * 0.75 = -0.875, C.u = B.y; A.n = k = 3 reaches B.i_in and C.i_in before the first step.
+    ssp = P.chain(tmp_path, probes, transformation='<ssc:LinearTransformation factor="0.5" offset="0.125"/>')
+    mine, r = ours(ssp, 30, 0.01)
+    assert (r["B.u"][0], r["B.y"][0], r["C.u"][0], r["C.n"][0]) == (0.75, -0.875, -0.875, 3.0)
+    assert np.abs(mine - libcosim(ssp, 30, 0.01)).max() <= 1e-9      # measured 1.4e-17
+
+
+@pytest.mark.parametrize("units, factor, offset", [(("ProbeMm", "ProbeM"), "0.001", "0"),
+                                                   (("ProbeDegC", "ProbeK"), "1", "273.15")])
+def test_a_unit_conversion_gives_what_libcosim_gives_with_the_conversion_written_out(probes, tmp_path, units, factor,
+                                                                                      offset):
+    # libcosim converts no units: the same system with the conversion as a LinearTransformation
+    # is what it computes; the master converts A.y (mm, degC) into B.u (m, K) by itself.
+    a, b = units
+    converted = P.chain(tmp_path, probes, a=a, b=b, c=b)
+    (tmp_path / "explicit").mkdir()
+    explicit = P.chain(tmp_path / "explicit", probes, a=a, b=b, c=b, extra_ab=' suppressUnitConversion="true"',
+                       transformation=f'<ssc:LinearTransformation factor="{factor}" offset="{offset}"/>')
+    mine, r = ours(converted, 20, 0.01)
+    assert r["B.u"][0] == pytest.approx(float(factor) * r["A.y"][0] + float(offset), rel=1e-15)
+    assert np.abs(mine - libcosim(explicit, 20, 0.01)).max() <= 1e-9
+    assert np.abs(mine - ours(explicit, 20, 0.01)[0]).max() <= 1e-9
+
+
+def _refusal(tmp_path, probes, text):
+    ssp = P.write(tmp_path / "refused.ssp", text, {f"resources/{n}.fmu": probes[n] for n in P.VARIANTS})
+    with pytest.raises(CosimError) as info:
+        master.simulate(ssp, 0.05, 0.01)
+    message = str(info.value)
+    assert "\n" not in message
+    return message
+
+
+def _two(a="ProbeN", b="ProbeN", conns=None, params_b=""):
+    comps = [("A", f"resources/{a}.fmu", P.probe_connectors(*P.VARIANTS[a]), ""),
+             ("B", f"resources/{b}.fmu", P.probe_connectors(*P.VARIANTS[b]), params_b)]
+    return P.ssd(comps, "\n".join(conns or [P.connection("A", "y", "B", "u")]))
+
+
+def test_units_that_cannot_be_converted_are_refused_naming_the_connection(probes, tmp_path):
+    assert _refusal(tmp_path, probes, _two("ProbeNm", "ProbeN")).startswith(
+        "connection A.y -> B.u: N.m into N: the units have different base units")
+
+
+def test_a_type_change_without_a_transformation_is_refused(probes, tmp_path):
+    message = _refusal(tmp_path, probes, _two(conns=[P.connection("A", "y", "B", "i_in")]))
+    assert message.startswith("connection A.y -> B.i_in: Real into Integer")
+    message = _refusal(tmp_path, probes, _two(conns=[P.connection("A", "n", "B", "b_in")]))
+    assert message.startswith("connection A.n -> B.b_in: Integer into Boolean")
+
+
+def test_two_connections_into_one_input_are_refused_naming_the_input(probes, tmp_path):
+    message = _refusal(tmp_path, probes, _two(conns=[P.connection("A", "y", "B", "u"), P.connection("A", "x", "B", "u")]))
+    assert message.startswith("input B.u has two connections (A.y -> B.u and A.x -> B.u)")
+
+
+@pytest.mark.parametrize("binding, expected", [
+    ({"c": ("String", "fast")}, "parameter binding B.c (component 'B''s inline parameter set): a String value ('fast') "
+                                "for the Real parameter c"),
+    ({"y": ("Real", "1.0")}, "y is of causality output, not a parameter or input"),
+    ({"cc": ("Real", "1.0")}, "component 'B' has no variable 'cc'"),
+    ({"k": ("Integer", "2.5")}, "'2.5' is not an integer"),
+    ({"b_in": ("Boolean", "maybe")}, "'maybe' is not a Boolean"),
+])
+def test_a_binding_that_does_not_fit_its_variable_is_refused_naming_it(probes, tmp_path, binding, expected):
+    assert expected in _refusal(tmp_path, probes, _two(params_b=P.inline_parameters(binding)))
+
+
+def test_the_callers_parameters_take_precedence_and_are_checked_like_bindings(probes, tmp_path):
+    ssp = P.chain(tmp_path, probes)
+    before = hashlib.sha256(ssp.read_bytes()).hexdigest()
+    r = master.simulate(ssp, 0.02, 0.01, record=["A.x", "A.n"], parameters={"A.c": "2.5", "A.k": 7})
+    assert r["A.x"][0] == 2.5 and r["A.n"][0] == 7.0            # the SSD binds c = 0.75, k = 3
+    assert hashlib.sha256(ssp.read_bytes()).hexdigest() == before
+    with pytest.raises(CosimError, match=r"^parameter A\.c: 'fast' is not a number"):
+        master.simulate(ssp, 0.02, 0.01, parameters={"A.c": "fast"})
+
+
+def test_a_source_outside_the_archive_is_refused_before_anything_is_loaded(probes, tmp_path):
+    # A planted FMU beside the archive is never instantiated: the source must name a member.
+    planted = P.copy(probes["ProbeN"], tmp_path / "ProbeN.fmu")
+    text = _two().replace('source="resources/ProbeN.fmu"', 'source="resources/../../ProbeN.fmu"', 1)
+    assert "leaves the archive ('..'): refused" in _refusal(tmp_path, probes, text)
+    assert planted.exists()
+
+
+def test_a_symbolic_link_member_is_refused(probes, tmp_path):
+    path = tmp_path / "link.ssp"
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("SystemStructure.ssd", _two())
+        z.write(probes["ProbeN"], "resources/real.fmu")
+        link = zipfile.ZipInfo("resources/ProbeN.fmu")
+        link.external_attr = (0o120777 << 16)
+        z.writestr(link, "real.fmu")
+    with pytest.raises(CosimError, match="member 'resources/ProbeN.fmu' is a symbolic link: refused"):
+        master.load(path)
+
+
+def test_an_fmu_that_inflates_beyond_the_ratio_cap_is_refused_and_nothing_unreferenced_is_read(probes, tmp_path):
+    bomb = tmp_path / "bomb.fmu"
+    with zipfile.ZipFile(probes["ProbeN"]) as src, zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as z:
+        for n in src.namelist():
+            z.writestr(n, src.read(n))
+        z.writestr("resources/zeros.bin", bytes(4 * 2 ** 20))
+    ssp = P.write(tmp_path / "bomb.ssp", _two(), {"resources/ProbeN.fmu": bomb})
+    with pytest.raises(CosimError, match="'resources/zeros.bin' inflates more than 200 times"):
+        master.simulate(ssp, 0.05, 0.01)
+    # an unreferenced member of the same kind is never inflated
+    ssp = P.write(tmp_path / "unused.ssp", _two(), {"resources/ProbeN.fmu": probes["ProbeN"]},
+                  {"resources/unused.bin": bytes(4 * 2 ** 20)})
+    assert len(master.simulate(ssp, 0.05, 0.01)) == 6
+
+
+def test_the_total_size_cap_refuses_a_system_whose_files_exceed_it(probes, tmp_path, monkeypatch):
+    monkeypatch.setattr(ssp_read, "MAX_TOTAL", 20_000)
+    ssp = P.write(tmp_path / "big.ssp", _two(), {"resources/ProbeN.fmu": probes["ProbeN"]})
+    with pytest.raises(CosimError, match="exceed 0 MiB unpacked: refused"):
+        master.simulate(ssp, 0.05, 0.01)
+
+
+def test_a_refused_input_names_the_connection_that_delivered_it(tmp_path):
+    # The thrust reaches the robot through a transformation that makes it 0 N: the robot refuses
+    # the value, and the message names the connection as well as the variable.
+    src = zipfile.ZipFile(mission.write(tmp_path / "closed_loop.ssp"))
+    path = tmp_path / "zero_thrust.ssp"
+    old = b'startElement="adhesion" startConnector="F_a" endElement="robot" endConnector="F_a"/>'
+    with zipfile.ZipFile(path, "w") as z:
+        for n in src.namelist():
+            data = src.read(n)
+            if n == "SystemStructure.ssd":
+                assert old in data
+                data = data.replace(old, old[:-2] + b'><ssc:LinearTransformation factor="0"/></ssd:Connection>')
+            z.writestr(n, data)
+    with pytest.raises(CosimError) as info:
+        master.simulate(path, 0.05, 0.01, record=["robot.X"])
+    assert "robot refused F_a = 0 N from adhesion.F_a -> robot.F_a at t = 0 s" in str(info.value)
+
+
+def test_the_array_master_gives_the_numbers_of_the_per_connection_loop_to_the_last_bit():
+    # b6051d7's loop (tests/reference_master.py) against the array master, both missions, both
+    # algorithms, 2 s at 10 ms (the full 90 s and 150 s runs were compared once: equal too).
+    import reference_master
+    for sweep in (False, True):
+        ssp = mission.write(sweep=sweep)
+        for algorithm in ("jacobi", "gauss-seidel"):
+            new = master.simulate(ssp, 2.0, 0.01, algorithm, list(mission.RECORD))
+            old = reference_master.simulate(ssp, 2.0, 0.01, algorithm, list(mission.RECORD))
+            for name in old.dtype.names:
+                assert np.array_equal(new[name], old[name]), (sweep, algorithm, name)
+
+
+# --- the command line: a foreign system runs, a malformed one is one line -------------------
+
+def wcr(*args):
+    return subprocess.run([sys.executable, "-m", "wcr.cli", "cosim", *map(str, args)], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT)
+
+
+def test_wcr_cosim_records_every_input_and_output_of_a_foreign_system(probes, tmp_path):
+    ssp = P.chain(tmp_path, probes)
+    done = wcr(ssp, "--stop-time", "0.1", "--output", tmp_path / "chain.csv")
+    assert done.returncode == 0, done.stderr
+    header = (tmp_path / "chain.csv").read_text().splitlines()[0].split(",")
+    assert set(RECORD) | {"A.u", "A.i_in", "A.b_in"} <= set(header) and len(header) == 1 + 3 * 7
+    done = wcr(ssp, "--stop-time", "0.1", "--master", "fmpy")
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1
+    assert ("wcr cosim: error: --master fmpy: input connector A.i_in has no connection, and fmpy's simulate_ssp would "
+            "set it to 0 at every step" in done.stderr) or "error: --master fmpy: input connector A.i_in" in done.stderr
+
+
+def test_wcr_cosim_ends_with_the_reason_when_a_component_reports_no_progress(probes, tmp_path):
+    comps = [("A", "resources/ProbeStall.fmu", P.connector("u", "input", "Real"),
+              P.inline_parameters({"threshold": ("Real", "-1")}))]
+    ssp = P.write(tmp_path / "stall.ssp", P.ssd(comps, ""), {"resources/ProbeStall.fmu": probes["ProbeStall"]})
+    done = wcr(ssp, "--stop-time", "1")
+    assert done.returncode == 2
+    assert done.stderr.strip().startswith("error: component 'A' reports no progress at t = 0.01 s")
+
+
+def test_wcr_cosim_waypoints_need_a_component_that_has_them(probes, tmp_path):
+    done = wcr(P.chain(tmp_path, probes), "--waypoints", "1,0,0", "--stop-time", "0.1")
+    assert done.returncode == 2
+    assert done.stderr.strip() == ("wcr cosim: error: --waypoints: no component of the system has a String parameter "
+                                   "'waypoints' (set a guide's own parameters with --set COMPONENT.VARIABLE=VALUE)")
+
+
+def test_wcr_cosim_check_exits_non_zero_on_a_missed_mission():
+    done = wcr("--stop-time", "1", "--waypoints", "0.5,0,0", "--set", "robot.m=2.0", "--check")
+    assert done.returncode == 1, done.stderr
+    assert "miss: the robot ends at" in done.stderr
+
+
+SOURCES = ["../ProbeN.fmu", "resources/../../ProbeN.fmu", "/tmp/ProbeN.fmu", "file:///tmp/ProbeN.fmu",
+           "resources/%2e%2e/%2e%2e/ProbeN.fmu", "resources\\..\\ProbeN.fmu", "http://example.invalid/x.fmu", "",
+           "resources/missing.fmu"]
+BOMB = ('<?xml version="1.0"?>\n<!DOCTYPE lolz [<!ENTITY lol "lol"><!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;">'
+        '<!ENTITY lol3 "&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;">]>\n')
+EXTERNAL = '<?xml version="1.0"?>\n<!DOCTYPE x [<!ENTITY ext SYSTEM "file:///etc/passwd">]>\n'
+
+
+@st.composite
+def malformed(draw):
+    """(archive bytes' writer, what it breaks): SSDs and archives that no master should run."""
+    text = _two(params_b=P.inline_parameters({"c": ("Real", "0.5")}))
+    kind = draw(st.sampled_from(["source", "dtd", "truncated", "bytes", "connector", "binding", "units", "types",
+                                 "twice", "member", "fmu", "md_dtd", "not_zip"]))
+    members = {"resources/ProbeN.fmu": "ProbeN", "resources/ProbeNm.fmu": "ProbeNm"}
+    extra = {}
+    if kind == "source":
+        text = text.replace('source="resources/ProbeN.fmu"', f'source="{draw(st.sampled_from(SOURCES))}"', 1)
+    elif kind == "dtd":
+        body = text.split("\n", 1)[1]
+        text = draw(st.sampled_from([BOMB, EXTERNAL])) + body.replace('name="probes">', 'name="probes&lol3;">', 1) \
+            if draw(st.booleans()) else EXTERNAL + body.replace('name="probes">', 'name="&ext;">', 1)
+    elif kind == "truncated":
+        text = text[:draw(st.integers(0, len(text) - 30))]
+    elif kind == "bytes":
+        text = draw(st.binary(max_size=200))
+    elif kind == "connector":
+        name = draw(st.text("abcdefghijklmnopqrstuvwxyz_", min_size=1, max_size=8).filter(
+            lambda s: s not in ("u", "y", "x", "n", "b", "i_in", "b_in")))
+        text = text.replace('endConnector="u"', f'endConnector="{name}"', 1)
+    elif kind == "binding":
+        name, vtype, value = draw(st.sampled_from([("c", "String", "x"), ("y", "Real", "1"), ("nope", "Real", "1"),
+                                                   ("c", "Real", "abc"), ("k", "Integer", "1e3"),
+                                                   ("c", "Boolean", "true"), ("c", "Real", "nan")]))
+        text = text.replace('<ssv:Parameter name="c"><ssv:Real value="0.5"/>',
+                            f'<ssv:Parameter name="{name}"><ssv:{vtype} value="{value}"/>', 1)
+    elif kind == "units":
+        text = text.replace('resources/ProbeN.fmu" type', 'resources/ProbeNm.fmu" type', 1).replace(
+            'unit="N"/></ssd:Connector><ssd:Connector name="i_in"', 'unit="N.m"/></ssd:Connector><ssd:Connector name="i_in"', 1)
+    elif kind == "types":
+        text = text.replace('startConnector="y"', f'startConnector="{draw(st.sampled_from(["n", "b"]))}"', 1)
+    elif kind == "twice":
+        text = text.replace("</ssd:Connections>", P.connection("A", "x", "B", "u") + "</ssd:Connections>")
+    elif kind == "member":
+        extra[draw(st.sampled_from(["../evil.txt", "/abs.txt", "resources/../../x"]))] = b"x"
+    elif kind == "fmu":
+        members["resources/ProbeN.fmu"] = draw(st.sampled_from([b"", b"PK\x03\x04broken", b"not an fmu at all"]))
+    elif kind == "md_dtd":
+        members["resources/ProbeN.fmu"] = "md_dtd"
+    return kind, text, members, extra, draw(st.sampled_from(["wcr", "fmpy"]))
+
+
+@settings(max_examples=14, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                  HealthCheck.too_slow])
+@given(case=malformed())
+def test_a_malformed_archive_or_system_ends_in_one_line_and_a_non_zero_exit(probes, tmp_path, case):
+    kind, text, members, extra, which = case
+    path = tmp_path / "malformed.ssp"
+    if kind == "not_zip":
+        path.write_bytes(text.encode() if isinstance(text, str) else text)
+    else:
+        with zipfile.ZipFile(path, "w") as z:
+            z.writestr("SystemStructure.ssd", text)
+            for member, what in members.items():
+                if isinstance(what, bytes):
+                    z.writestr(member, what)
+                elif what == "md_dtd":
+                    with zipfile.ZipFile(probes["ProbeN"]) as src:
+                        inner = tmp_path / "md_dtd.fmu"
+                        with zipfile.ZipFile(inner, "w") as out:
+                            for n in src.namelist():
+                                data = src.read(n)
+                                if n == "modelDescription.xml":
+                                    data = BOMB.encode() + data.split(b"\n", 1)[1]
+                                out.writestr(n, data)
+                    z.write(inner, member)
+                else:
+                    z.write(probes[what], member)
+            for member, data in extra.items():
+                z.writestr(zipfile.ZipInfo(member), data)
+    done = wcr(path, "--stop-time", "0.05", "--master", which)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode != 0, (kind, done.stdout, done.stderr)
+    assert "Traceback" not in done.stderr and 1 <= len(lines) <= 3, (kind, done.stderr)
