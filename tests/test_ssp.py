@@ -226,6 +226,24 @@ def test_wcr_cosim_records_every_input_and_output_of_a_foreign_system(probes, tm
             "set it to 0 at every step" in done.stderr) or "error: --master fmpy: input connector A.i_in" in done.stderr
 
 
+def test_fmpy_runs_a_foreign_system_and_says_where_its_initial_exchange_differs(probes, tmp_path):
+    # fmpy exchanges once after initialisation; B.u depends on A.y, which depends on A.u (fed by
+    # B's state) during initialisation: its first step differs from the fixed point, and says so.
+    outputs = "".join(P.connector(n, "output", t, u) for n, t, u in (("y", "Real", "N"), ("x", "Real", None),
+                                                                     ("n", "Integer", None), ("b", "Boolean", None)))
+    comps = [("A", "resources/ProbeN.fmu", P.connector("u", "input", "Real", "N") + outputs,
+              P.inline_parameters({"c": ("Real", "0.75"), "gain": ("Real", "2.0")})),
+             ("B", "resources/ProbeN.fmu", P.probe_connectors("N", "N"), P.inline_parameters({"c": ("Real", "0.25")}))]
+    conns = [P.connection("A", "y", "B", "u"), P.connection("A", "n", "B", "i_in"), P.connection("A", "b", "B", "b_in"),
+             P.connection("B", "x", "A", "u")]
+    ssp = P.write(tmp_path / "two.ssp", P.ssd(comps, "\n".join(conns)), {"resources/ProbeN.fmu": probes["ProbeN"]})
+    done = wcr(ssp, "--stop-time", "0.1", "--master", "fmpy", "--output", tmp_path / "fmpy.csv")
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.strip().startswith("warning: fmpy's first step differs from SSP's initial exchange (B.y = 1 after "
+                                          "it, 1.5 with the project's master)")
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
 def test_wcr_cosim_ends_with_the_reason_when_a_component_reports_no_progress(probes, tmp_path):
     comps = [("A", "resources/ProbeStall.fmu", P.connector("u", "input", "Real"),
               P.inline_parameters({"threshold": ("Real", "-1")}))]

@@ -260,6 +260,13 @@ def _cosim(args):
             from .cosim import fmpy_ssp
             try:
                 result = fmpy_ssp.simulate(ssp, stop, args.step, record if args.record else None, start, parameters)
+                if not args.record:       # fmpy records the connectors: in the order of ``record``
+                    names = result.dtype.names[1:]
+                    result = result[["time", *[n for n in record if n in names],
+                                     *[n for n in names if n not in record]]]
+                caveat = fmpy_ssp.initial_exchange_caveat(ssp, result, args.step, start, parameters)
+                if caveat:
+                    print(f"warning: {caveat}", file=sys.stderr)
             except CosimError:
                 raise
             except Exception as exc:          # fmpy names no component: say what it said

@@ -67,6 +67,29 @@ def cannot(plan: Plan) -> str | None:
     return None
 
 
+def initial_exchange_caveat(ssp: Path, result: np.ndarray, step: float, start_time: float = 0.0,
+                            parameters: dict | None = None) -> str | None:
+    """Where fmpy's first step differs from the project's master's: fmpy exchanges values once,
+    each component's outputs as soon as it is initialised, in the order of the elements
+    (stack_defects.fmpy_ssp_exchange_after_initialisation), while SSP's initial exchange (the
+    master's, libcosim's) repeats it to a fixed point. The outputs in fmpy's first row against the
+    master's after one step; None where they agree (within 1e-12)."""
+    from .master import simulate as master_simulate
+    outputs = [n for n in result.dtype.names[1:]]
+    plan = load(ssp, parameters)
+    outputs = [n for n in outputs if plan.model(n.split(".")[0]).variables[n.split(".", 1)[1]].causality == "output"]
+    if not outputs or not len(result):
+        return None
+    mine = master_simulate(ssp, start_time + step, step, "jacobi", outputs, start_time, parameters)
+    for name in outputs:
+        a, b = float(result[name][0]), float(mine[name][1])
+        if not abs(a - b) <= 1e-12 * max(1.0, abs(b)):
+            return (f"fmpy's first step differs from SSP's initial exchange ({name} = {a:.9g} after it, {b:.9g} with "
+                    f"the project's master): fmpy exchanges values once after initialisation, in the order of the "
+                    f"elements, where an output depends on an input during initialisation")
+    return None
+
+
 def parameter_set(plan: Plan):
     """Every value the system binds (the components', the system's and the caller's, merged as
     the project's master merges them), with hierarchical names (``robot.rtol``), as fmpy's
@@ -81,12 +104,11 @@ def parameter_set(plan: Plan):
 
 
 def _used_copy(ssp: Path, plan: Plan, folder: Path) -> Path:
-    """A copy of the archive with only the SSD and the members the system uses."""
+    """A copy of the archive with only the members the system uses (the SSD, .ssv files, FMUs)."""
     copy = folder / "system.ssp"
     with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(copy, "w", zipfile.ZIP_STORED) as out:
-        out.writestr("SystemStructure.ssd", src.read("SystemStructure.ssd"))
-        for member, model in plan.models.items():
-            out.writestr(member, model.data)
+        for member in plan.members:      # each read (and checked) by master.load
+            out.writestr(member, plan.models[member].data if member in plan.models else src.read(member))
     return copy
 
 

@@ -87,7 +87,7 @@ class Plan:
     models: dict                        # member -> Model
     parameters: dict                    # component -> {variable: python value}
     links: list                         # Link
-    archive: object = None
+    members: tuple = ()                 # every archive member read (SSD, .ssv files, FMUs)
 
     def model(self, component):
         return self.models[self.component(component).source]
@@ -253,7 +253,7 @@ def load(ssp: Path, parameters: dict | None = None, archive=None) -> Plan:
             if vs.type == "Real" and conn.transformation is None and not conn.suppress_unit_conversion:
                 conversion = transforms.unit_conversion(f"connection {conn}", unit_s, unit_t, system.units, ms.units, mt.units)
             links.append(Link(conn, vs.type, conn.transformation, conversion, unit_s, unit_t))
-        return Plan(system, models, bound, links)
+        return Plan(system, models, bound, links, tuple(sorted(archive.used)))
     finally:
         if own:
             archive.close()

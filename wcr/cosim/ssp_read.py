@@ -137,7 +137,7 @@ class Archive:
             raise CosimError(f"{where}: not a zip archive ({exc})") from None
         if len(infos) > MAX_MEMBERS:
             raise CosimError(f"{where}: {len(infos)} members (more than {MAX_MEMBERS}): refused")
-        self.members = {}
+        self.members, self.used = {}, set()
         for info in infos:
             check_member_info(info, where)
             name = "/".join(p for p in info.filename.split("/") if p not in ("", "."))
@@ -152,6 +152,7 @@ class Archive:
         return info
 
     def read(self, name: str, what: str, limit: int = MAX_TOTAL) -> bytes:
+        self.used.add(name)
         try:
             return _read_member(self.zip, self.info(name, what), f"{self.where}", limit, self.budget)
         except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as exc:
@@ -190,6 +191,10 @@ def unpack_fmu(data: bytes, where: str, folder: Path, budget: _Budget) -> bytes:
 
 # --- XML ---------------------------------------------------------------------------------
 
+_DTD = ("has a document type declaration (<!DOCTYPE ...>, which entity bombs and external entities need and "
+        "SSP and FMI files do not use): refused")
+
+
 def parse_xml(data: bytes, what: str):
     """The root element of ``data``, parsed without entities, network or DTD; a CosimError of one
     line for a DTD (entity bomb, external entity) or malformed XML."""
@@ -201,13 +206,14 @@ def parse_xml(data: bytes, what: str):
     try:
         root = etree.fromstring(data, parser)
     except etree.XMLSyntaxError as exc:
+        if b"<!DOCTYPE" in data:
+            raise CosimError(f"{what}: {_DTD}") from None
         raise CosimError(f"{what}: not well-formed XML ({exc})") from None
     except ValueError as exc:
         raise CosimError(f"{what}: not XML ({exc})") from None
     tree = root.getroottree()
     if tree.docinfo.doctype or tree.docinfo.internalDTD is not None or tree.docinfo.externalDTD is not None:
-        raise CosimError(f"{what}: has a document type declaration (<!DOCTYPE ...>, which entity bombs and "
-                         f"external entities need and SSP and FMI files do not use): refused")
+        raise CosimError(f"{what}: {_DTD}")
     return root
 
 
