@@ -444,30 +444,34 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
                      np.array([u.factor_t for _, u in conv])) if conv else None,
                     maps or None)
 
+        for c in components:           # what one step does per component, bound once
+            handle = c.fmu.component
+            c.setters = [(kind, side, idx, len(side.vrs), getattr(c.fmu, _SET[kind]), handle) + c.apply[kind]
+                         for kind, (side, idx, links) in c.writes.items() if len(idx)]
+            c.getters = [(getattr(c.fmu, _GET[kind]), handle, side.c_vr, len(side.vrs), side.c_val)
+                         for kind, (side, _) in c.reads.items() if side.vrs]
+            c.step = c.fmu.fmi2DoStep          # what fmpy's doStep calls, without its wrapper
+
         def deliver(c, source, t):
             """Set c's inputs from the exchange vectors ``source``: one call per type."""
-            for kind, (side, idx, links) in c.writes.items():
-                if not len(idx):
-                    continue
-                np.take(source[kind], idx, out=side.view)
-                linear, conv, maps = c.apply[kind]
+            for kind, side, idx, n, setter, handle, linear, conv, maps in c.setters:
+                view = side.view
+                np.take(source[kind], idx, out=view)
                 if linear is not None:
                     i, f, o = linear
-                    side.view[i] = side.view[i] * f + o
+                    view[i] = view[i] * f + o
                 if conv is not None:
                     i, fs, os_, ot, ft = conv
-                    side.view[i] = ((side.view[i] * fs + os_) - ot) / ft
+                    view[i] = ((view[i] * fs + os_) - ot) / ft
                 if maps is not None:
                     for i, link in maps:
-                        key = bool(side.view[i]) if kind == "Boolean" else int(side.view[i])
+                        key = bool(view[i]) if kind == "Boolean" else int(view[i])
                         if key not in link.transformation.map:
                             raise CosimError(f"connection {link.connection} at t = {t:.9g} s: the value {key} has no "
                                              f"entry in its {kind} mapping", c.name, t)
-                        side.view[i] = link.transformation.map[key]
+                        view[i] = link.transformation.map[key]
                 try:
-                    getattr(c.fmu, _SET[kind])(c.fmu.component, side.c_vr, len(side.vrs), side.c_val)
-                except CosimError:
-                    raise
+                    setter(handle, side.c_vr, n, side.c_val)
                 except Exception as exc:
                     text = _message(c, exc)
                     found = _refused_input(c, text, t)
@@ -475,9 +479,8 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
                     raise CosimError(f"{c.name} refused {said} at t = {t:.9g} s: {text}", c.name, t) from None
 
         def gather(c):
-            for kind, (side, _) in c.reads.items():
-                if side.vrs:
-                    getattr(c.fmu, _GET[kind])(c.fmu.component, side.c_vr, len(side.vrs), side.c_val)
+            for getter, handle, c_vr, n, c_val in c.getters:
+                getter(handle, c_vr, n, c_val)
 
         for c in components:           # parameters, then initialisation mode
             values = plan.parameters[c.name]
@@ -550,7 +553,7 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
             for c in components:
                 try:
                     deliver(c, source, t)
-                    c.fmu.doStep(t, step)
+                    c.step(c.fmu.component, t, step, 1)       # noSetFMUStatePriorToCurrentPoint: fmi2True
                 except CosimError as exc:
                     exc.result = partial()
                     raise
