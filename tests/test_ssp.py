@@ -95,6 +95,23 @@ def _two(a="ProbeN", b="ProbeN", conns=None, params_b=""):
     return P.ssd(comps, "\n".join(conns or [P.connection("A", "y", "B", "u")]))
 
 
+def test_boolean_and_integer_mappings_are_applied_and_an_unmapped_value_is_refused(probes, tmp_path):
+    # A.b = (u > 0.5) xor b_in = false at A.u = 0, mapped to true; A.n = k + steps: 3 at the
+    # start, mapped to 30; after one step A.n = 4, which the map does not hold.
+    boolean = ('<ssc:BooleanMappingTransformation><ssc:MapEntry source="true" target="false"/>'
+               '<ssc:MapEntry source="false" target="true"/></ssc:BooleanMappingTransformation>')
+    integer = '<ssc:IntegerMappingTransformation><ssc:MapEntry source="3" target="30"/></ssc:IntegerMappingTransformation>'
+    text = _two(conns=[P.connection("A", "b", "B", "b_in", boolean), P.connection("A", "n", "B", "i_in", integer)])
+    text = text.replace('<ssd:Connectors>', '<ssd:Connectors>', 1)
+    ssp = P.write(tmp_path / "maps.ssp", text.replace(
+        '</ssd:Connectors></ssd:Component>', '</ssd:Connectors>' + P.inline_parameters({"k": ("Integer", "3")})
+        + '</ssd:Component>', 1), {"resources/ProbeN.fmu": probes["ProbeN"]})
+    r = master.simulate(ssp, 0.01, 0.01, record=["A.b", "A.n", "B.b_in", "B.i_in"])
+    assert (r["A.b"][0], r["B.b_in"][0], r["A.n"][0], r["B.i_in"][0]) == (0.0, 1.0, 3.0, 30.0)
+    with pytest.raises(CosimError, match=r"connection A\.n -> B\.i_in at t = 0\.01 s: the value 4 has no entry"):
+        master.simulate(ssp, 0.05, 0.01)
+
+
 def test_units_that_cannot_be_converted_are_refused_naming_the_connection(probes, tmp_path):
     assert _refusal(tmp_path, probes, _two("ProbeNm", "ProbeN")).startswith(
         "connection A.y -> B.u: N.m into N: the units have different base units")
@@ -258,6 +275,12 @@ def test_wcr_cosim_waypoints_need_a_component_that_has_them(probes, tmp_path):
     assert done.returncode == 2
     assert done.stderr.strip() == ("wcr cosim: error: --waypoints: no component of the system has a String parameter "
                                    "'waypoints' (set a guide's own parameters with --set COMPONENT.VARIABLE=VALUE)")
+
+
+def test_wcr_cosim_refuses_a_stop_time_not_after_the_start(probes, tmp_path):
+    done = wcr(P.chain(tmp_path, probes), "--stop-time", "-1")
+    assert done.returncode == 2
+    assert done.stderr.strip() == "wcr cosim: error: stop time -1 s: it must be finite and after the start time (0 s)"
 
 
 def test_wcr_cosim_check_exits_non_zero_on_a_missed_mission():

@@ -203,6 +203,10 @@ def load(ssp: Path, parameters: dict | None = None, archive=None) -> Plan:
                 v = model.variables.get(cname)
                 if v is None:
                     raise CosimError(f"component {c.name!r}: connector {cname!r} names no variable of {c.source}")
+                if connector.kind in ("input", "output") and v.causality in ("input", "output") \
+                        and connector.kind != v.causality:
+                    raise CosimError(f"component {c.name!r}: connector {cname!r} is declared an {connector.kind}, "
+                                     f"the FMU's variable is an {v.causality}")
                 if connector.type and connector.type != v.type:
                     raise CosimError(f"component {c.name!r}: connector {cname!r} is declared {connector.type}, "
                                      f"the FMU's variable is {v.type}")
