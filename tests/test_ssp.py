@@ -231,16 +231,19 @@ def wcr(*args):
                           timeout=300, cwd=ROOT)
 
 
-def test_wcr_cosim_records_every_input_and_output_of_a_foreign_system(probes, tmp_path):
-    ssp = P.chain(tmp_path, probes)
+def test_wcr_cosim_records_every_input_and_output_of_a_foreign_system_as_libcosim_computes_them(probes, tmp_path):
+    ssp = P.chain(tmp_path, probes, transformation='<ssc:LinearTransformation factor="0.5" offset="0.125"/>')
     done = wcr(ssp, "--stop-time", "0.1", "--output", tmp_path / "chain.csv")
     assert done.returncode == 0, done.stderr
     header = (tmp_path / "chain.csv").read_text().splitlines()[0].split(",")
     assert set(RECORD) | {"A.u", "A.i_in", "A.b_in"} <= set(header) and len(header) == 1 + 3 * 7
+    table = np.loadtxt(tmp_path / "chain.csv", delimiter=",", skiprows=1)
+    mine = table[1:, [header.index(s) for s in RECORD]]
+    assert np.abs(mine - libcosim(ssp, 10, 0.01)).max() <= 1e-9
     done = wcr(ssp, "--stop-time", "0.1", "--master", "fmpy")
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1
-    assert ("wcr cosim: error: --master fmpy: input connector A.i_in has no connection, and fmpy's simulate_ssp would "
-            "set it to 0 at every step" in done.stderr) or "error: --master fmpy: input connector A.i_in" in done.stderr
+    assert done.stderr.strip() == ("error: --master fmpy: connection A.y -> B.u has a linear transformation, which "
+                                   "fmpy's simulate_ssp ignores; the project's master (--master wcr) runs it")
 
 
 def test_fmpy_runs_a_foreign_system_and_says_where_its_initial_exchange_differs(probes, tmp_path):
@@ -302,7 +305,7 @@ def malformed(draw):
     """(archive bytes' writer, what it breaks): SSDs and archives that no master should run."""
     text = _two(params_b=P.inline_parameters({"c": ("Real", "0.5")}))
     kind = draw(st.sampled_from(["source", "dtd", "truncated", "bytes", "connector", "binding", "units", "types",
-                                 "twice", "member", "fmu", "md_dtd", "not_zip"]))
+                                 "twice", "member", "fmu", "md_dtd", "not_zip", "unsupported"]))
     members = {"resources/ProbeN.fmu": "ProbeN", "resources/ProbeNm.fmu": "ProbeNm"}
     extra = {}
     if kind == "source":
@@ -330,6 +333,14 @@ def malformed(draw):
             'unit="N"/></ssd:Connector><ssd:Connector name="i_in"', 'unit="N.m"/></ssd:Connector><ssd:Connector name="i_in"', 1)
     elif kind == "types":
         text = text.replace('startConnector="y"', f'startConnector="{draw(st.sampled_from(["n", "b"]))}"', 1)
+    elif kind == "unsupported":       # SSP 1.0 constructs the master refuses rather than ignores
+        text = draw(st.sampled_from([
+            text.replace("</ssd:Elements>", '<ssd:System name="inner"/></ssd:Elements>'),
+            text.replace('<ssd:ParameterBinding>', '<ssd:ParameterBinding><ssd:ParameterMapping/>', 1),
+            text.replace('endConnector="u"/>', 'endConnector="u"><ssc:EnumerationMappingTransformation name="e">'
+                         '<ssc:MapEntry source="a" target="b"/></ssc:EnumerationMappingTransformation></ssd:Connection>', 1),
+            text.replace('startElement="A"', '', 1),
+            text.replace('type="application/x-fmu-sharedlibrary"', 'type="application/x-ssp-package"', 1)]))
     elif kind == "twice":
         text = text.replace("</ssd:Connections>", P.connection("A", "x", "B", "u") + "</ssd:Connections>")
     elif kind == "member":
