@@ -264,6 +264,15 @@ def test_fmpy_runs_a_foreign_system_and_says_where_its_initial_exchange_differs(
     assert len(done.stderr.strip().splitlines()) == 1
 
 
+def test_fmpy_is_refused_what_its_runner_would_do_otherwise_than_ssp_means(probes, tmp_path):
+    from wcr.cosim import fmpy_ssp
+    assert fmpy_ssp.cannot(master.load(P.chain(tmp_path, probes))) == (
+        "input connector A.i_in has no connection, and fmpy's simulate_ssp would set it to 0 at every step")
+    (tmp_path / "units").mkdir()
+    assert fmpy_ssp.cannot(master.load(P.chain(tmp_path / "units", probes, a="ProbeMm", b="ProbeM", c="ProbeM"))) == (
+        "connection A.y -> B.u converts mm into m, which fmpy's simulate_ssp does not")
+
+
 def test_wcr_cosim_ends_with_the_reason_when_a_component_reports_no_progress(probes, tmp_path):
     comps = [("A", "resources/ProbeStall.fmu", P.connector("u", "input", "Real"),
               P.inline_parameters({"threshold": ("Real", "-1")}))]
