@@ -4,7 +4,6 @@ computes it, and every refusal one line naming what is wrong.
 
 The FMU is the test suite's own (tests/probe_fmu.c, compiled here), the SSDs are written as text."""
 import hashlib
-import math
 import subprocess
 import sys
 import zipfile

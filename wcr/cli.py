@@ -222,8 +222,6 @@ def _judge(result, ssp, parameters, plan) -> list:
 def _cosim(args):
     import math
 
-    import numpy as np
-
     from .cosim.master import CosimError, load, signals, simulate
     from .cosim.mission import RECORD
     if args.ssp is None:                  # the mission: written (and its FMUs built) on demand
