@@ -59,7 +59,8 @@ def model_description(name: str, unit_u: str, unit_y: str, b: str = "b") -> str:
 
 
 VARIANTS = {"ProbeN": ("N", "N"), "ProbeNm": ("N.m", "N.m"), "ProbeMm": ("mm", "mm"), "ProbeM": ("m", "m"),
-            "ProbeDegC": ("degC", "degC"), "ProbeK": ("K", "K"), "ProbeStall": ("1", "1")}
+            "ProbeDegC": ("degC", "degC"), "ProbeK": ("K", "K"), "ProbeStall": ("1", "1"),
+            "ProbeLbf": ("lbf", "lbf")}            # a unit the FMU does not define
 
 
 def build(folder: Path) -> dict:

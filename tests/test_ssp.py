@@ -111,6 +111,20 @@ def test_boolean_and_integer_mappings_are_applied_and_an_unmapped_value_is_refus
         master.simulate(ssp, 0.05, 0.01)
 
 
+def test_a_unit_only_the_ssd_defines_is_converted_by_that_definition(probes, tmp_path):
+    # lbf has no definition in its FMU: refused as it stands, converted (1 lbf = 4.4482216152605 N)
+    # once the SSD's ssd:Units defines it.
+    assert "unit 'lbf' has no definition" in _refusal(tmp_path, probes, _two("ProbeLbf", "ProbeN"))
+    units = ('<ssd:Units><ssc:Unit name="lbf"><ssc:BaseUnit kg="1" m="1" s="-2" factor="4.4482216152605"/>'
+             '</ssc:Unit></ssd:Units>')
+    comps = [("A", "resources/ProbeLbf.fmu", P.probe_connectors("lbf", "lbf"), P.inline_parameters({"c": ("Real", "2")})),
+             ("B", "resources/ProbeN.fmu", P.probe_connectors("N", "N"), "")]
+    ssp = P.write(tmp_path / "lbf.ssp", P.ssd(comps, P.connection("A", "y", "B", "u"), units=units),
+                  {"resources/ProbeLbf.fmu": probes["ProbeLbf"], "resources/ProbeN.fmu": probes["ProbeN"]})
+    r = master.simulate(ssp, 0.01, 0.01, record=["A.y", "B.u"])
+    assert r["A.y"][0] == 2.0 and r["B.u"][0] == 2.0 * 4.4482216152605
+
+
 def test_units_that_cannot_be_converted_are_refused_naming_the_connection(probes, tmp_path):
     assert _refusal(tmp_path, probes, _two("ProbeNm", "ProbeN")).startswith(
         "connection A.y -> B.u: N.m into N: the units have different base units")
