@@ -193,9 +193,15 @@ def test_an_fmu_that_inflates_beyond_the_ratio_cap_is_refused_and_nothing_unrefe
     ssp = P.write(tmp_path / "bomb.ssp", _two(), {"resources/ProbeN.fmu": bomb})
     with pytest.raises(CosimError, match="'resources/zeros.bin' inflates more than 200 times"):
         master.simulate(ssp, 0.05, 0.01)
-    # an unreferenced member of the same kind is never inflated
+    # an unreferenced member of the same kind is never inflated, nor an FMU's sources
     ssp = P.write(tmp_path / "unused.ssp", _two(), {"resources/ProbeN.fmu": probes["ProbeN"]},
                   {"resources/unused.bin": bytes(4 * 2 ** 20)})
+    assert len(master.simulate(ssp, 0.05, 0.01)) == 6
+    with zipfile.ZipFile(probes["ProbeN"]) as src, zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as z:
+        for n in src.namelist():
+            z.writestr(n, src.read(n))
+        z.writestr("sources/zeros.c", bytes(4 * 2 ** 20))
+    ssp = P.write(tmp_path / "sources.ssp", _two(), {"resources/ProbeN.fmu": bomb})
     assert len(master.simulate(ssp, 0.05, 0.01)) == 6
 
 

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import stack_defects
+from . import ssp_read
 from .errors import CosimError
 from .master import Plan, load
 
@@ -103,12 +104,31 @@ def parameter_set(plan: Plan):
     return ParameterSet(name=plan.system.name, parameters=parameters) if parameters else None
 
 
+def _needed_fmu(model, budget) -> bytes:
+    """The FMU with only the members needed to run it here (ssp_read: its modelDescription.xml,
+    binaries for this platform, resources), each inflated under the caps: fmpy's extract unpacks
+    every member of an FMU."""
+    import io
+    fmu = ssp_read.Archive(model.data, model.member, budget)
+    out = io.BytesIO()
+    try:
+        with zipfile.ZipFile(out, "w", zipfile.ZIP_STORED) as z:
+            for name, info in fmu.members.items():
+                if not info.is_dir() and ssp_read.needed(name):
+                    z.writestr(name, fmu.read(name, model.member))
+    finally:
+        fmu.close()
+    return out.getvalue()
+
+
 def _used_copy(ssp: Path, plan: Plan, folder: Path) -> Path:
-    """A copy of the archive with only the members the system uses (the SSD, .ssv files, FMUs)."""
+    """A copy of the archive with only the members the system uses (the SSD, .ssv files, FMUs,
+    each read and checked by master.load) and of each FMU only what it needs to run."""
     copy = folder / "system.ssp"
+    budget = ssp_read._Budget(ssp_read.MAX_TOTAL)
     with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(copy, "w", zipfile.ZIP_STORED) as out:
-        for member in plan.members:      # each read (and checked) by master.load
-            out.writestr(member, plan.models[member].data if member in plan.models else src.read(member))
+        for member in plan.members:
+            out.writestr(member, _needed_fmu(plan.models[member], budget) if member in plan.models else src.read(member))
     return copy
 
 

@@ -8,7 +8,8 @@ Nothing here trusts the archive:
   the member must be a regular file (a symlink member is refused). Each FMU is checked the same
   way member by member before anything of it is written.
 * **Sizes.** Only what the system uses is read or written: the SSD, the referenced .ssv files and
-  the components' FMUs (one copy per FMU file), each FMU unpacked member by member into a private
+  the components' FMUs (one copy per FMU file), of each FMU only its modelDescription.xml, its
+  binaries for this platform and its resources, unpacked member by member into a private
   temporary folder. Every member is read with a cap on its size (MAX_XML for XML,
   MAX_TOTAL for everything written together) and a cap on its compression ratio (MAX_RATIO for
   members above RATIO_FLOOR bytes), counted on the bytes actually inflated, not on what the zip
@@ -162,14 +163,23 @@ class Archive:
         self.zip.close()
 
 
+def needed(name: str) -> bool:
+    """Whether an FMU member is needed to run it here: its modelDescription.xml, its binaries for
+    this platform and its resources (not its sources, documentation or other platforms' binaries)."""
+    import fmpy
+    return name == "modelDescription.xml" or name.startswith(("resources/", f"binaries/{fmpy.platform}/"))
+
+
 def unpack_fmu(data: bytes, where: str, folder: Path, budget: _Budget) -> bytes:
-    """Write the FMU ``data`` member by member into ``folder`` (new, private); return its
-    modelDescription.xml, checked by :func:`parse_xml`."""
+    """Write what the FMU ``data`` needs to run here (:func:`needed`) member by member into
+    ``folder`` (new, private); return its modelDescription.xml."""
     fmu = Archive(data, where, budget)
     try:
         if "modelDescription.xml" not in fmu.members:
             raise CosimError(f"{where}: not an FMU (no modelDescription.xml)")
         for name, info in fmu.members.items():
+            if not needed(name):
+                continue
             target = folder.joinpath(*name.split("/"))
             if info.is_dir():
                 target.mkdir(parents=True, exist_ok=True)
