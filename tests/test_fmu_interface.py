@@ -14,7 +14,7 @@ from fmu_helpers import robot_fmu
 
 # The names of the specification's Section 9, written out here on purpose: the test compares the
 # variable table against the specification, not against itself.
-SPEC_INPUTS = {"u_r1": "N.m", "u_r2": "N.m", "u_r3": "N.m", "u_r4": "N.m", "F_a": "N"}
+SPEC_INPUTS = {"u_r1": "N.m", "u_r2": "N.m", "u_r3": "N.m", "u_r4": "N.m", "F_a": "N", "F_dX": "N", "F_dY": "N"}
 SPEC_OUTPUTS = {"X": "m", "Y": "m", "psi": "rad", "v_x": "m/s", "v_y": "m/s", "omega": "rad/s",
                 **{f"omega_r{i}": "rad/s" for i in range(1, 5)},
                 **{f"s_{a}{i}": "m/s" for a in "xy" for i in range(1, 5)},

@@ -1,7 +1,7 @@
 """The paper's three simulation cases (Chokshi & Mehta, Section 3) as data.
 
 Each case is a schedule of wheel torques, piecewise constant, plus the initial heading; all start
-at rest at X = Y = 0 with F_a = 51.5 N and run for 20 s. Examples, tests, the CLI and the docs read
+at rest at X = Y = 0 with F_a = 51.5 N, no external force, and run for 20 s. Examples, tests, the CLI and the docs read
 them from here.
 """
 from __future__ import annotations
@@ -27,6 +27,8 @@ class Case:
     segments: tuple
     stop_time: float = 20.0
     F_a: float = F_A_PAPER
+    F_dX: float = 0.0           # external force on the centre of mass, world frame, N (constant)
+    F_dY: float = 0.0
 
     @property
     def name(self) -> str:
@@ -38,13 +40,13 @@ class Case:
         return tuple(x)
 
     def inputs_at(self, t: float) -> tuple:
-        """(u_r1..u_r4, F_a) at time t. At a switching time the later segment applies, which
+        """(u_r1..u_r4, F_a, F_dX, F_dY) at time t. At a switching time the later segment applies, which
         matches the paper's intervals (0 <= t <= 7.5, 7.5 < t <= 15) up to a set of measure zero."""
         torques = self.segments[0].torques
         for seg in self.segments:
             if t >= seg.start:
                 torques = seg.torques
-        return (*torques, self.F_a)
+        return (*torques, self.F_a, self.F_dX, self.F_dY)
 
     def switch_times(self) -> tuple:
         return tuple(seg.start for seg in self.segments[1:])

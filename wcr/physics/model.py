@@ -16,7 +16,7 @@ from math import atan, cos, sin, sqrt
 from typing import NamedTuple, Sequence
 
 from .jit import jitable
-from .parameters import Parameters
+from .parameters import PAPER_INPUT_COUNT, Parameters
 
 _TWO_OVER_PI = 2.0 / math.pi
 
@@ -136,10 +136,19 @@ def normal_forces(F0, alpha, beta, k_x, k_y):
 # --- Eq. 6: body dynamics; Eq. 9: wheel dynamics; Eq. 5: kinematics -----------------------------
 
 @jitable
-def body_dynamics(m, I_z, g, psi, v_x, v_y, omega, S_x, S_y, M_z):
-    """(v_x_dot, v_y_dot, omega_dot) in m/s2, m/s2, rad/s2 (Eq. 6); gravity is (-g cos psi, -g sin psi)."""
-    return (S_x / m + v_y * omega - g * cos(psi),
-            S_y / m - v_x * omega - g * sin(psi),
+def external_force(c, s, F_dX, F_dY):
+    """(F_dx, F_dy), N: the external force on the centre of mass, given in the world frame
+    (F_dX up the wall, F_dY across it), in the body frame at heading psi, with c = cos psi and
+    s = sin psi (E1; projected as gravity is: body x is (cos psi, -sin psi) in (X, Y))."""
+    return F_dX * c - F_dY * s, F_dX * s + F_dY * c
+
+
+@jitable
+def body_dynamics(m, I_z, g, psi, v_x, v_y, omega, S_x, S_y, M_z, F_dx, F_dy):
+    """(v_x_dot, v_y_dot, omega_dot) in m/s2, m/s2, rad/s2 (Eq. 6 with E2); gravity is
+    (-g cos psi, -g sin psi), the external force (F_dx, F_dy) in N acts at the centre of mass."""
+    return (S_x / m + v_y * omega - g * cos(psi) + F_dx / m,
+            S_y / m - v_x * omega - g * sin(psi) + F_dy / m,
             M_z / I_z)
 
 
@@ -167,7 +176,8 @@ CONSTANT_NAMES = ("r", "b", "l_f", "l_r", "k_s", "mu_r", "mu_s", "m", "I_z", "g"
                   "lateral_sign", "yaw_sign",
                   *(f"share_{i}" for i in range(1, 5)), *(f"alpha_{i}" for i in range(1, 5)),
                   *(f"beta_{i}" for i in range(1, 5)), *(f"gravity_x{i}" for i in range(1, 5)),
-                  *(f"gravity_y{i}" for i in range(1, 5)))
+                  *(f"gravity_y{i}" for i in range(1, 5)), *(f"external_x{i}" for i in range(1, 5)),
+                  *(f"external_y{i}" for i in range(1, 5)))
 
 
 @jitable
@@ -186,18 +196,22 @@ def forces(k, x, u):
     F_a = u[4]
     s_x, s_y = wheel_slips(r, b, l_f, l_r, v_x, v_y, omega, omega_r)                  # Eq. 8
     k_x, k_y = friction_coefficients(k_s, mu_r, mu_s, s_x, s_y, lateral_sign)         # Eq. 7
-    # Eqs. 1-4: F_N = F0 + alpha S_x + beta S_y. F0 is the adhesion force's share per wheel plus,
-    # with the printed signs only, a gravity term (its coefficients are exactly 0 otherwise).
     c, s = cos(psi), sin(psi)
-    F0 = (F_a * k[14] + k[26] * c + k[30] * s, F_a * k[15] + k[27] * c + k[31] * s,
-          F_a * k[16] + k[28] * c + k[32] * s, F_a * k[17] + k[29] * c + k[33] * s)
+    F_dx, F_dy = external_force(c, s, u[5], u[6])                                     # E1
+    # Eqs. 1-4: F_N = F0 + alpha S_x + beta S_y. F0 is the adhesion force's share per wheel plus,
+    # with the printed signs only, a gravity term and the external force's like term (E4; their
+    # coefficients are exactly 0 otherwise).
+    F0 = (F_a * k[14] + k[26] * c + k[30] * s + k[34] * F_dx + k[38] * F_dy,
+          F_a * k[15] + k[27] * c + k[31] * s + k[35] * F_dx + k[39] * F_dy,
+          F_a * k[16] + k[28] * c + k[32] * s + k[36] * F_dx + k[40] * F_dy,
+          F_a * k[17] + k[29] * c + k[33] * s + k[37] * F_dx + k[41] * F_dy)
     alpha = (k[18], k[19], k[20], k[21])
     beta = (k[22], k[23], k[24], k[25])
     F_N, S_x, S_y = normal_forces(F0, alpha, beta, k_x, k_y)
     F_x = (k_x[0] * F_N[0], k_x[1] * F_N[1], k_x[2] * F_N[2], k_x[3] * F_N[3])
     F_y = (k_y[0] * F_N[0], k_y[1] * F_N[1], k_y[2] * F_N[2], k_y[3] * F_N[3])
     M_z = yaw_moment(b, l_f, l_r, F_x, F_y)                                             # Eq. 7
-    body = body_dynamics(m, I_z, g, psi, v_x, v_y, omega, S_x, S_y, M_z)                # Eq. 6
+    body = body_dynamics(m, I_z, g, psi, v_x, v_y, omega, S_x, S_y, M_z, F_dx, F_dy)    # Eq. 6, E2
     wheels = wheel_dynamics(J_r, c_r, r, omega_r, u_r, F_x)                            # Eq. 9
     pose = kinematics(psi, v_x, v_y, omega, yaw_sign)                                  # Eq. 5
     return s_x, s_y, F_N, F_x, F_y, body, wheels, pose
@@ -229,6 +243,14 @@ def published_outputs(k, x, u):
             F_y[0], F_y[1], F_y[2], F_y[3], a_x, a_y, S_f[0], S_f[1], S_f[2], S_f[3])
 
 
+def full_inputs(u: Sequence[float]) -> Sequence[float]:
+    """All inputs (u_r1..u_r4, F_a, F_dX, F_dY): ``u`` itself, or, for the paper's five inputs
+    (u_r1..u_r4, F_a) alone, those with no external force (F_dX = F_dY = 0 N)."""
+    if len(u) == PAPER_INPUT_COUNT:
+        return (*u, 0.0, 0.0)
+    return u
+
+
 class Evaluation(NamedTuple):
     """Everything the model computes at one state and input."""
     derivatives: list
@@ -250,7 +272,8 @@ class Model:
     """The robot's equations for one parameter set and variant.
 
     ``x`` is the state (X, Y, psi, v_x, v_y, omega, omega_r1..4) and ``u`` the inputs
-    (u_r1..u_r4 in N m, F_a in N), both sequences of floats.
+    (u_r1..u_r4 in N m, F_a, F_dX, F_dY in N), both sequences of floats; the paper's five
+    inputs alone (u_r1..u_r4, F_a) mean no external force (see :func:`full_inputs`).
     """
 
     def __init__(self, parameters: Parameters | None = None, paper_signs: bool = False):
@@ -271,18 +294,22 @@ class Model:
         # With a_xc = -a_x the gravity terms no longer cancel into S_x: they stay as a load term.
         gravity_x = tuple((1 - sigma) * p.m * p.g * p.H / (2 * L) * e for e in longitudinal)
         gravity_y = tuple(lam * (1 - sigma) * p.m * p.g * p.H / (p.b * L) * e for e in lateral)
+        # The external force acts at the centre of mass as gravity does: the load term's
+        # m g_x becomes m g_x - F_dx (E4), so it stays with gravity's coefficients over m g.
+        external_x = tuple(-(1 - sigma) * p.H / (2 * L) * e for e in longitudinal)
+        external_y = tuple(-lam * (1 - sigma) * p.H / (p.b * L) * e for e in lateral)
         self.constants = (p.r, p.b, p.l_f, p.l_r, p.k_s, p.mu_r, p.mu_s, p.m, p.I_z, p.g, p.J_r,
                           p.c_r, lateral_sign, yaw_sign, *share, *alpha, *beta, *gravity_x,
-                          *gravity_y)
+                          *gravity_y, *external_x, *external_y)
         assert len(self.constants) == len(CONSTANT_NAMES)
 
     def derivatives(self, t: float, x: Sequence[float], u: Sequence[float]) -> list:
         """dx/dt at state ``x`` and input ``u`` (``t`` is unused: the model is autonomous)."""
-        return list(state_derivative(self.constants, x, u))
+        return list(state_derivative(self.constants, x, full_inputs(u)))
 
     def evaluate(self, x: Sequence[float], u: Sequence[float]) -> Evaluation:
         """State derivative and every published output at state ``x`` and input ``u``."""
-        s_x, s_y, F_N, F_x, F_y, body, wheels, pose = forces(self.constants, x, u)
+        s_x, s_y, F_N, F_x, F_y, body, wheels, pose = forces(self.constants, x, full_inputs(u))
         a_x, a_y = body_acceleration(x, body)
         return Evaluation([*pose, *body, *wheels], s_x, s_y, F_N, F_x, F_y, a_x, a_y,
                           friction_use(self.parameters.k_s, s_x, s_y))

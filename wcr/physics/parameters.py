@@ -121,10 +121,16 @@ INPUTS = (
     ("u_r3", "N.m", "Drive torque on wheel 3 (rear left)", 0.0),
     ("u_r4", "N.m", "Drive torque on wheel 4 (rear right)", 0.0),
     ("F_a", "N", "Adhesion (thrust) force pressing the robot to the wall", F_A_PAPER),
+    ("F_dX", "N", "External force on the centre of mass along world X (up the wall): a tether, a gust", 0.0),
+    ("F_dY", "N", "External force on the centre of mass along world Y (across the wall, the robot's left at psi = 0)", 0.0),
 )
 INPUT_NAMES = tuple(name for name, *_ in INPUTS)
-#: Range of each input: a wheel motor of a robot of this kind, a thrust unit's force.
-INPUT_RANGES = {**{f"u_r{i}": (-50.0, 50.0) for i in range(1, 5)}, "F_a": (0.0, 5000.0)}
+#: The paper's inputs (u_r1..u_r4, F_a): a sequence of only these has no external force.
+PAPER_INPUT_COUNT = 5
+#: Range of each input: a wheel motor of a robot of this kind, a thrust unit's force, and an
+#: external force (each component) at most as large as the largest thrust.
+INPUT_RANGES = {**{f"u_r{i}": (-50.0, 50.0) for i in range(1, 5)}, "F_a": (0.0, 5000.0),
+                "F_dX": (-5000.0, 5000.0), "F_dY": (-5000.0, 5000.0)}
 
 #: Relative tolerances the solver accepts (rtol).
 RTOL_RANGE = (1e-13, 1e-2)

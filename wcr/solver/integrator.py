@@ -18,8 +18,8 @@ from typing import Sequence
 import numpy as np
 
 from ..physics.modal import from_modal, to_modal
-from ..physics.model import Model
-from ..physics.parameters import INPUT_NAMES, INPUT_RANGES, INPUTS, RTOL_RANGE, STATE, STATE_NAMES, STATE_RANGES, WHEELS
+from ..physics.model import Model, full_inputs
+from ..physics.parameters import INPUT_NAMES, INPUT_RANGES, INPUTS, PAPER_INPUT_COUNT, RTOL_RANGE, STATE, STATE_NAMES, STATE_RANGES, WHEELS
 from . import state_fields
 from .base import SolverFailure
 from .state_fields import StateError
@@ -81,10 +81,12 @@ class InputError(ValueError):
 
 
 def check_inputs(u: Sequence[float]) -> tuple:
-    """The inputs as a tuple of floats, or :class:`InputError` saying which one is wrong."""
-    if len(u) != len(INPUT_NAMES):
-        raise InputError(f"expected {len(INPUT_NAMES)} inputs {INPUT_NAMES}, got {len(u)}")
-    values = tuple(float(v) for v in u)
+    """All inputs (INPUT_NAMES) as a tuple of floats, or :class:`InputError` saying which one is
+    wrong. The paper's five inputs alone (u_r1..u_r4, F_a) mean no external force (0 N)."""
+    if len(u) not in (PAPER_INPUT_COUNT, len(INPUT_NAMES)):
+        raise InputError(f"expected {len(INPUT_NAMES)} inputs {INPUT_NAMES} (or the first "
+                         f"{PAPER_INPUT_COUNT}, without an external force), got {len(u)}")
+    values = tuple(float(v) for v in full_inputs(u))
     for name, v in zip(INPUT_NAMES, values):         # non-finite first, then the adhesion force
         if not math.isfinite(v):
             check_input(name, v)

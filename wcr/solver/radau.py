@@ -76,6 +76,7 @@ OFFSETS = tuple(int(v) for v in np.cumsum((0,) + SECTIONS))
 W_SIZE = OFFSETS[-1]
 _K, _U, _S, _Z, _F, _ZOLD, _Q, _J, _LU, _END = OFFSETS
 assert _K == 0                   # observe() passes w itself as the constants
+assert len(INPUT_NAMES) == 7     # observe() and valid_at_end() read the inputs as a 7-tuple
 
 #: Status codes of :func:`step`.
 OK, STEP_TOO_SMALL, NOT_FINITE = 0, 1, 2
@@ -446,7 +447,7 @@ def observe(w, t, out):
     (X, Y, psi, ...), out[10:] the values of model.OUTPUT_NAMES."""
     _interpolate(w, t, out)
     x = from_modal(out)
-    u = (w[_U], w[_U + 1], w[_U + 2], w[_U + 3], w[_U + 4])
+    u = (w[_U], w[_U + 1], w[_U + 2], w[_U + 3], w[_U + 4], w[_U + 5], w[_U + 6])
     values = published_outputs(w, x, u)         # the constants are w's first section
     for j in range(N):
         out[j] = x[j]
@@ -460,7 +461,7 @@ def valid_at_end(w, sliding_limit):
     faster than ``sliding_limit`` (m/s): the cheap test the integrator makes at every step before
     it locates a violation with the Python model."""
     x = from_modal(w[_Z:_F])
-    u = (w[_U], w[_U + 1], w[_U + 2], w[_U + 3], w[_U + 4])
+    u = (w[_U], w[_U + 1], w[_U + 2], w[_U + 3], w[_U + 4], w[_U + 5], w[_U + 6])
     _, s_y, F_N, _, _, _, _, _ = forces(w, x, u)
     for i in range(4):
         if not F_N[i] > 0 or abs(s_y[i]) > sliding_limit:

@@ -7,7 +7,7 @@ import numpy as np
 
 from ..physics.cases import Case
 from .integrator import Integrator
-from ..physics.model import OUTPUT_NAMES, Model
+from ..physics.model import OUTPUT_NAMES, Model, full_inputs
 from ..physics.parameters import INPUT_NAMES, Parameters, STATE_NAMES
 
 #: Column names of a result: time, state, the model's outputs, inputs.
@@ -24,6 +24,7 @@ def simulate(inputs: Callable[[float], Sequence[float]], x0: Sequence[float], ti
              parameters: Parameters | None = None, paper_signs: bool = False,
              rtol: float = 1e-6, solver: str | None = None) -> np.ndarray:
     """Simulate with inputs(t_k) held over each [t_k, t_k+1); one row per time (RESULT_COLUMNS).
+    ``inputs(t)`` gives (u_r1..u_r4, F_a, F_dX, F_dY), or the first five (no external force).
 
     Raises the integrator's exceptions (LiftOff, Divergence); the partial result is attached to
     the exception as ``exc.result``. ``solver`` names one of solvers.SOLVERS (default: the
@@ -39,17 +40,20 @@ def simulate(inputs: Callable[[float], Sequence[float]], x0: Sequence[float], ti
             values = (*integrator.x, *integrator.model.evaluate(integrator.x, u).outputs())
         rows.append((t, *values, *u))
 
-    u = tuple(inputs(times[0]))
+    def inputs_at(t):
+        return tuple(full_inputs(tuple(inputs(t))))
+
+    u = inputs_at(times[0])
     integrator.advance(times[0], u)
     record(times[0], u)
     for t_prev, t in zip(times[:-1], times[1:]):
-        u = tuple(inputs(t_prev))
+        u = inputs_at(t_prev)
         try:
             integrator.advance(t, u)
         except Exception as exc:
             exc.result = np.array(rows)
             raise
-        record(t, tuple(inputs(t)) if t == times[-1] else u)
+        record(t, inputs_at(t) if t == times[-1] else u)
     return np.array(rows)
 
 
