@@ -49,7 +49,7 @@ def write_steps(case, step: float, path: Path, inputs=INPUTS) -> int:
         f.write(",".join(("t", "h") + tuple(inputs)) + "\n")
         for k in range(n):
             t, t_next = k * step, (k + 1) * step
-            values = case.inputs_at(t) if inputs else ()
+            values = case.inputs_at(t)[:len(inputs)] if inputs else ()
             f.write(",".join(repr(float(x)) for x in (t, t_next - t, *values)) + "\n")
     return n
 
