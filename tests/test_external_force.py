@@ -286,3 +286,21 @@ def test_a_restored_fmu_state_keeps_the_external_force_it_ran_with():
         assert first[-1][3] == 15.0
     finally:
         s.close()
+
+
+def test_fmpy_s_simulate_ssp_leaves_the_unconnected_external_force_at_0():
+    # The mission connects every robot input but F_dX, F_dY. fmpy's own get_connections wires
+    # them to the adhesion controller's F_a (stack_defects.fmpy_ssp_unconnected_inputs); through
+    # the workaround they stay at their start value, 0 N, and the robot moves as with the
+    # project's master (the same Jacobi algorithm; 1.4e-12 m apart over the 90 s mission).
+    from fmpy.ssp.ssd import get_connections, read_ssd
+    import wcr
+    from wcr.cosim import fmpy_ssp, mission
+    ssp = mission.write()
+    sinks = {(b.parent.name, b.name): (a.parent.name, a.name) for a, b in get_connections(read_ssd(str(ssp)).system)}
+    assert sinks[("robot", "F_dX")] == ("adhesion", "F_a")          # fmpy 0.3's defect, still there
+    result = fmpy_ssp.simulate(ssp, 1.0, mission.STEP, record=["robot.F_dX", "robot.F_dY", "robot.X", "robot.Y"])
+    assert np.all(result["robot.F_dX"] == 0.0) and np.all(result["robot.F_dY"] == 0.0)
+    master = wcr.simulate_ssp(ssp, 1.0, mission.STEP, "jacobi", record=["robot.X", "robot.Y"])
+    for name in ("robot.X", "robot.Y"):
+        assert abs(result[name][-1] - master[name][-1]) < 1e-9, name

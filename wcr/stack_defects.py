@@ -373,18 +373,76 @@ def process_wide_callbacks(log):
 
 
 # --- fmpy 0.3.32: simulate_ssp ----------------------------------------------------------
-# The three below are used together by ``wcr.cosim.fmpy_ssp.simulate``. The two context managers
-# replace a function of fmpy.ssp.simulation (which simulate_ssp looks up at each call) while they
-# are open, so they are not for two threads running simulate_ssp at once.
+# The four below are used together by ``wcr.cosim.fmpy_ssp.simulate``. The three context
+# managers replace a function of fmpy.ssp.simulation (which simulate_ssp looks up at each call)
+# while they are open, so they are not for two threads running simulate_ssp at once.
 
 
 def _fmpy_connections(component):
-    """fmpy's (start connector, end connector) pairs of the whole system ``component`` is in."""
-    from fmpy.ssp.ssd import get_connections
+    """The (start connector, end connector) pairs of the whole system ``component`` is in."""
     root = component
     while getattr(root, "parent", None) is not None:
         root = root.parent
-    return get_connections(root)
+    return _ssd_connections(root)
+
+
+def _ssd_connections(system, connectors=None):
+    """(source, sink) connector pairs of the connections ``system`` and its subsystems declare,
+    in the order of fmpy's ``get_connections`` (the system's output connectors, then each
+    element's input connectors, then the subsystems'), but only for connectors that a connection
+    names (see :func:`fmpy_ssp_unconnected_inputs`)."""
+    from fmpy.ssp.ssd import System, build_path, find_connectors
+    if connectors is None:
+        connectors = {build_path(c): c for c in find_connectors(system)}
+    base = build_path(system)
+
+    def source(element, name):
+        for c in system.connections:
+            if (c.endElement, c.endConnector) == (element, name):
+                other = (c.startElement, c.startConnector)
+            elif (c.startElement, c.startConnector) == (element, name):
+                other = (c.endElement, c.endConnector)
+            else:
+                continue
+            return connectors.get(base + ("" if other[0] is None else "." + other[0]) + "." + other[1])
+        return None
+
+    pairs = [(source(None, c.name), c) for c in system.connectors if c.kind == "output"]
+    pairs += [(source(e.name, c.name), c) for e in system.elements for c in e.connectors if c.kind == "input"]
+    pairs = [(a, b) for a, b in pairs if a is not None]
+    for element in system.elements:
+        if isinstance(element, System):
+            pairs += _ssd_connections(element, connectors)
+    return pairs
+
+
+@contextmanager
+def fmpy_ssp_unconnected_inputs():
+    """While open, fmpy's simulate_ssp leaves an input that no connection reaches unconnected.
+
+    Symptom: ``simulate_ssp`` feeds an input connector that no connection names with the source
+    of the input connector declared before it: the robot's external force F_dX, F_dY followed
+    the adhesion controller's F_a (51-80 N), and the mission's robot, meant to climb to
+    X = 0.183 m in 2 s, slid off to X = 48.6 m. An unconnected first input raises
+    UnboundLocalError instead.
+    Cause: ``fmpy.ssp.ssd.get_connections`` looks for each input's connection in a loop and, when
+    none matches, uses the start path the loop left from the input before (it never checks that
+    it found one).
+    Reproduction: ``get_connections(read_ssd(ssp).system)`` of the mission's SSP
+    (``wcr.cosim.mission.write()``) pairs ``adhesion.F_a`` with ``robot.F_dX`` and ``robot.F_dY``.
+    Upstream: not reported yet; fix: skip an input connector that has no connection. Here
+    simulate_ssp's ``get_connections`` is :func:`_ssd_connections`, which pairs only the
+    connectors a connection names; with :func:`fmpy_ssp_exchange_after_initialisation` an
+    unconnected input then keeps its value after initialisation (its start value) instead of
+    simulate_ssp's 0.
+    """
+    import fmpy.ssp.simulation as simulation
+    original = simulation.get_connections
+    simulation.get_connections = _ssd_connections
+    try:
+        yield
+    finally:
+        simulation.get_connections = original
 
 
 @contextmanager
@@ -419,10 +477,14 @@ def fmpy_ssp_exchange_after_initialisation():
                 if a is start:
                     b.value = value
                     feed(b, value)
+        fed = {id(b) for _, b in pairs}
         for connector in component.connectors:
             if connector.kind == "output":
                 connector.value = simulation.get_value(component, connector.name)
                 feed(connector, connector.value)
+            elif connector.kind == "input" and id(connector) not in fed:
+                # unconnected: keep the value it has after initialisation, not simulate_ssp's 0
+                connector.value = simulation.get_value(component, connector.name)
 
     simulation.instantiate_fmu = instantiate_fmu
     try:

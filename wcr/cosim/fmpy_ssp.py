@@ -13,7 +13,8 @@ is, in fmpy's own terms::
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import read_ssv
     parameters = read_ssv("examples/closed_loop.ssp", resource="resources/closed_loop.ssv")
-    with stack_defects.fmpy_ssp_exchange_after_initialisation(), stack_defects.fmpy_ssp_parameter_text():
+    with stack_defects.fmpy_ssp_exchange_after_initialisation(), stack_defects.fmpy_ssp_parameter_text(), \
+            stack_defects.fmpy_ssp_unconnected_inputs():
         simulate_ssp("examples/closed_loop.ssp", stop_time=90, step_size=0.01, parameter_set=parameters)
 """
 from __future__ import annotations
@@ -47,7 +48,8 @@ def simulate(ssp: Path, stop_time: float, step: float, record: list | None = Non
     structured array with 'time' (the end of each step; no row at the start, which fmpy does
     not record) and the ``record`` signals ("component.connector"; default: all connectors)."""
     from fmpy.ssp.simulation import simulate_ssp
-    with stack_defects.fmpy_ssp_exchange_after_initialisation(), stack_defects.fmpy_ssp_parameter_text():
+    with stack_defects.fmpy_ssp_exchange_after_initialisation(), stack_defects.fmpy_ssp_parameter_text(), \
+            stack_defects.fmpy_ssp_unconnected_inputs():
         result = stack_defects.fmpy_ssp_on_the_step_grid(simulate_ssp, str(ssp), start_time, stop_time, step,
                                                          parameter_set=parameter_set(ssp))
     if record is None:
