@@ -271,8 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
                                  "folder, built if missing or stale)")
     p.add_argument("--case", type=int, choices=[1, 2, 3],
                    help="one of the paper's cases (its input table; default: none)")
-    p.add_argument("--input", help="input CSV: time [s], u_r1..u_r4 [N m], F_a [N] (default: none: "
-                                   "the inputs' start values, all torques 0)")
+    p.add_argument("--input", help="input CSV: time [s], u_r1..u_r4 [N m], F_a [N], and optionally the "
+                                   "external force F_dX, F_dY [N, world frame] (default: none: the "
+                                   "inputs' start values, all torques and the external force 0)")
     p.add_argument("--F-a", dest="F_a", type=float,
                    help="adhesion force F_a, N, for the whole run: replaces the F_a of the case's or "
                         "the input file's table (default: the table's; 51.5 N without one)")
