@@ -8,6 +8,9 @@ Everything is in SI units and plain floats and tuples, so that the same function
 Two variants share this code (``../docs/model.md`` explains them):
 * the consistent model (default), with the sign corrections of the project's specification;
 * ``paper_signs=True``: the printed Eqs. 1-7, kept to show why they diverge.
+
+Beyond the paper, both take an external force at the centre of mass (inputs F_dX, F_dY, world
+frame; the equations E1-E4 of ``../docs/model.md``).
 """
 from __future__ import annotations
 
@@ -295,7 +298,7 @@ class Model:
         gravity_x = tuple((1 - sigma) * p.m * p.g * p.H / (2 * L) * e for e in longitudinal)
         gravity_y = tuple(lam * (1 - sigma) * p.m * p.g * p.H / (p.b * L) * e for e in lateral)
         # The external force acts at the centre of mass as gravity does: the load term's
-        # m g_x becomes m g_x - F_dx (E4), so it stays with gravity's coefficients over m g.
+        # m g_x becomes m g_x - F_dx (E4), so its coefficients are gravity's over -m g.
         external_x = tuple(-(1 - sigma) * p.H / (2 * L) * e for e in longitudinal)
         external_y = tuple(-lam * (1 - sigma) * p.H / (p.b * L) * e for e in lateral)
         self.constants = (p.r, p.b, p.l_f, p.l_r, p.k_s, p.mu_r, p.mu_s, p.m, p.I_z, p.g, p.J_r,
