@@ -21,7 +21,8 @@ is, in fmpy's own terms::
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import read_ssv
     parameters = read_ssv("examples/closed_loop.ssp", resource="resources/closed_loop.ssv")
-    with stack_defects.fmpy_ssp_exchange_after_initialisation(), stack_defects.fmpy_ssp_parameter_text():
+    with stack_defects.fmpy_ssp_exchange_after_initialisation(), stack_defects.fmpy_ssp_parameter_text(), \
+            stack_defects.fmpy_ssp_unconnected_inputs():
         simulate_ssp("examples/closed_loop.ssp", stop_time=90, step_size=0.01, parameter_set=parameters)
 """
 from __future__ import annotations
@@ -51,16 +52,14 @@ def cannot(plan: Plan) -> str | None:
             if connector not in plan.component(element).connectors:
                 return (f"connection {c}: {element}.{connector} is no declared connector of {element!r}, and fmpy's "
                         f"simulate_ssp connects only declared connectors")
-    fed = {(l.connection.end, l.connection.end_connector) for l in plan.links}
     names = [c.name for c in plan.system.components]
     for comp in plan.system.components:
         for name, connector in comp.connectors.items():
             v = plan.model(comp.name).variables[name]
             if v.type == "String":
                 return f"{comp.name}.{name} is a String connector, which fmpy's simulate_ssp cannot exchange"
-            if connector.kind == "input" and (comp.name, name) not in fed:
-                return (f"input connector {comp.name}.{name} has no connection, and fmpy's simulate_ssp would set it "
-                        f"to 0 at every step")
+            # an input no connection reaches keeps its start value, as in the project's master
+            # (stack_defects.fmpy_ssp_unconnected_inputs)
         clash = [n for n in names if n != comp.name and n.startswith(comp.name)]
         if clash and plan.parameters[comp.name]:
             return (f"component names {comp.name!r} and {clash[0]!r}: fmpy's simulate_ssp gives a component every "
@@ -145,7 +144,8 @@ def simulate(ssp: Path, stop_time: float, step: float, record: list | None = Non
     folder = Path(tempfile.mkdtemp(prefix="wcr_fmpy_ssp_"))
     try:
         copy = _used_copy(Path(ssp), plan, folder)
-        with stack_defects.fmpy_ssp_exchange_after_initialisation(), stack_defects.fmpy_ssp_parameter_text():
+        with stack_defects.fmpy_ssp_exchange_after_initialisation(), stack_defects.fmpy_ssp_parameter_text(), \
+                stack_defects.fmpy_ssp_unconnected_inputs():
             result = stack_defects.fmpy_ssp_on_the_step_grid(simulate_ssp, str(copy), start_time, stop_time, step,
                                                              parameter_set=parameter_set(plan))
     finally:
