@@ -285,8 +285,16 @@ def test_fmpy_runs_a_foreign_system_and_says_where_its_initial_exchange_differs(
 
 def test_fmpy_is_refused_what_its_runner_would_do_otherwise_than_ssp_means(probes, tmp_path):
     from wcr.cosim import fmpy_ssp
-    assert fmpy_ssp.cannot(master.load(P.chain(tmp_path, probes))) == (
-        "input connector A.i_in has no connection, and fmpy's simulate_ssp would set it to 0 at every step")
+    # A.i_in and A.b_in have no connection: through stack_defects.fmpy_ssp_unconnected_inputs
+    # they keep their start values, as in the project's master, so fmpy may run the chain
+    plain = P.chain(tmp_path, probes)
+    assert fmpy_ssp.cannot(master.load(plain)) is None
+    signals = ["A.i_in", "A.b_in"]
+    mine = master.simulate(plain, 0.1, 0.01, record=signals)
+    theirs = fmpy_ssp.simulate(plain, 0.1, 0.01, record=signals)
+    assert len(theirs) == 10
+    for s in signals:   # the start values all along (fmpy's own pairing fed them another input's source)
+        assert np.all(theirs[s] == mine[s][0]) and np.all(mine[s] == mine[s][0]), s
     (tmp_path / "units").mkdir()
     assert fmpy_ssp.cannot(master.load(P.chain(tmp_path / "units", probes, a="ProbeMm", b="ProbeM", c="ProbeM"))) == (
         "connection A.y -> B.u converts mm into m, which fmpy's simulate_ssp does not")
