@@ -31,6 +31,12 @@
          the master's own bad bytes (in a name, URI, GUID quoted) as \xNN, and a text cut at
          its buffer's end never inside a character.
    * NULL or unknown components and FMU states, NULL arrays: refused with fmi2Error, no crash.
+   * Handles: a component or FMU state handed to the master is a number, not an address: each
+     one is new (a 64-bit counter, never re-used), so a handle of a freed instance or state
+     finds nothing (fmi2Error, nothing touched) even where its memory went to a new one.
+   * Threads: the status a call returns is kept in that call's own frame (on its thread's
+     stack), never in the instance, so a call of another thread on the same instance cannot
+     turn a refusal into fmi2OK.
      nvr = 0 (NULL arrays allowed) is fmi2OK and not forwarded (pythonfmu's getters failed).
 
    When pythonfmu is fixed, the build step can be dropped: the FMU works without this file. */
@@ -140,7 +146,7 @@ typedef struct guard_instance {
     int logging_on;
     size_t n_categories;
     char *categories[MAX_CATEGORIES];
-    fmi2Status call_status;               /* raised by wcr_guard_refuse during a call */
+    uintptr_t handle;                     /* the master's handle of it (0 while not live) */
     int last_step_refused;                /* the last doStep returned Discard */
     int cannot_go_on;                     /* error state or terminated (the slave reports it) */
     int errors_logged;                    /* messages of status Error or worse logged so far */
@@ -149,7 +155,8 @@ typedef struct guard_instance {
 
 typedef struct guard_state {
     unsigned magic;
-    guard_instance *owner;
+    uintptr_t handle;                     /* the master's handle of it */
+    uintptr_t owner;                      /* its instance's handle */
     fmi2FMUstate inner;
 } guard_state;
 
@@ -157,40 +164,46 @@ typedef struct guard_state {
    whose callbacks structure (inside the instance) must stay readable; they are reused. */
 static guard_instance *free_instances = NULL;
 
-/* The pointers handed out and still live (instances and states), as an open-addressing set,
-   so that any pointer a master passes can be checked without reading through it. */
-static void **live = NULL;
+/* The handles handed out and still live (instances and states): a number -> object table,
+   open addressing. A handle is a new number each time (next_handle grows by 16 and is never
+   re-used), so that a master's stale or made-up handle is found in no entry and nothing is
+   read through it. */
+typedef struct { uintptr_t handle; void *object; } live_entry;
+static live_entry *live = NULL;
 static size_t live_capacity = 0, live_used = 0;   /* used: entries and tombstones */
-#define TOMBSTONE ((void *)1)
+static uintptr_t next_handle = 0x57430000u;
+#define TOMBSTONE ((uintptr_t)1)
 
-static size_t slot_of(const void *p, size_t capacity) {
-    uintptr_t h = (uintptr_t)p;
-    h ^= h >> 33; h *= 0xff51afd7ed558ccdULL; h ^= h >> 33;
-    return (size_t)h & (capacity - 1);
+static size_t slot_of(uintptr_t h, size_t capacity) {
+    uint64_t x = h;
+    x ^= x >> 33; x *= 0xff51afd7ed558ccdULL; x ^= x >> 33;
+    return (size_t)x & (capacity - 1);
 }
 
-static int live_has(const void *p) {          /* with `lock` held */
-    if (!p || !live) return 0;
-    for (size_t i = slot_of(p, live_capacity);; i = (i + 1) & (live_capacity - 1)) {
-        if (live[i] == p) return 1;
-        if (!live[i]) return 0;
+static void *live_find(const void *p) {       /* with `lock` held */
+    uintptr_t h = (uintptr_t)p;
+    if (h <= TOMBSTONE || !live) return NULL;
+    for (size_t i = slot_of(h, live_capacity);; i = (i + 1) & (live_capacity - 1)) {
+        if (live[i].handle == h) return live[i].object;
+        if (!live[i].handle) return NULL;
     }
 }
 
-static int live_add(void *p) {                /* with `lock` held */
+/* A new handle for `object`, entered in the table; 0 if out of memory. With `lock` held. */
+static uintptr_t live_add(void *object) {
     if ((live_used + 1) * 2 > live_capacity) {
-        /* sized for the live entries, not the tombstones: pointers added and removed (each
-           state the master gets and frees may have a new address) must not grow it for good */
+        /* sized for the live entries, not the tombstones: handles added and removed (each state
+           the master gets and frees) must not grow it for good */
         size_t entries = 0, capacity = 64;
-        for (size_t i = 0; i < live_capacity; i++) entries += live[i] && live[i] != TOMBSTONE;
+        for (size_t i = 0; i < live_capacity; i++) entries += live[i].handle > TOMBSTONE;
         while ((entries + 1) * 4 > capacity) capacity *= 2;
-        void **table = calloc(capacity, sizeof *table);
+        live_entry *table = calloc(capacity, sizeof *table);
         if (!table) return 0;
         size_t used = 0;
         for (size_t i = 0; i < live_capacity; i++) {
-            if (live[i] && live[i] != TOMBSTONE) {
-                size_t j = slot_of(live[i], capacity);
-                while (table[j]) j = (j + 1) & (capacity - 1);
+            if (live[i].handle > TOMBSTONE) {
+                size_t j = slot_of(live[i].handle, capacity);
+                while (table[j].handle) j = (j + 1) & (capacity - 1);
                 table[j] = live[i];
                 used++;
             }
@@ -200,33 +213,39 @@ static int live_add(void *p) {                /* with `lock` held */
         live_capacity = capacity;
         live_used = used;
     }
-    size_t i = slot_of(p, live_capacity);
-    while (live[i] && live[i] != TOMBSTONE) i = (i + 1) & (live_capacity - 1);
-    if (!live[i]) live_used++;
-    live[i] = p;
-    return 1;
+    next_handle += 16;
+    if (next_handle <= TOMBSTONE) next_handle = 0x57430000u;   /* 32-bit: after 2^28 handles */
+    uintptr_t h = next_handle;
+    size_t i = slot_of(h, live_capacity);
+    while (live[i].handle > TOMBSTONE) i = (i + 1) & (live_capacity - 1);
+    if (!live[i].handle) live_used++;
+    live[i].handle = h;
+    live[i].object = object;
+    return h;
 }
 
-static void live_remove(const void *p) {      /* with `lock` held */
-    if (!p || !live) return;
-    for (size_t i = slot_of(p, live_capacity);; i = (i + 1) & (live_capacity - 1)) {
-        if (live[i] == p) { live[i] = TOMBSTONE; return; }
-        if (!live[i]) return;
+static void live_remove(uintptr_t h) {        /* with `lock` held */
+    if (h <= TOMBSTONE || !live) return;
+    for (size_t i = slot_of(h, live_capacity);; i = (i + 1) & (live_capacity - 1)) {
+        if (live[i].handle == h) { live[i].handle = TOMBSTONE; live[i].object = NULL; return; }
+        if (!live[i].handle) return;
     }
 }
 
 static guard_instance *live_instance(fmi2Component c) {
     pthread_mutex_lock(&lock);
-    int ok = live_has(c) && ((guard_instance *)c)->magic == INSTANCE_MAGIC;
+    guard_instance *inst = live_find(c);
+    if (inst && inst->magic != INSTANCE_MAGIC) inst = NULL;
     pthread_mutex_unlock(&lock);
-    return ok ? (guard_instance *)c : NULL;
+    return inst;
 }
 
-static guard_state *live_state(guard_instance *inst, fmi2FMUstate s) {
+static guard_state *live_state(guard_instance *inst, fmi2FMUstate state) {
     pthread_mutex_lock(&lock);
-    int ok = live_has(s) && ((guard_state *)s)->magic == STATE_MAGIC && ((guard_state *)s)->owner == inst;
+    guard_state *s = live_find(state);
+    if (s && (s->magic != STATE_MAGIC || s->owner != inst->handle)) s = NULL;
     pthread_mutex_unlock(&lock);
-    return ok ? (guard_state *)s : NULL;
+    return s;
 }
 
 /* --- text ---------------------------------------------------------------------------------- */
@@ -367,7 +386,15 @@ static void inner_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Stat
 
 /* --- the current call, and what the slave reports of it --------------------------------- */
 
-static __thread guard_instance *current = NULL;
+/* The call in progress on this thread: its instance and the status the slave raised in it.
+   A frame lives on the stack of the FMI function that made it (BEGIN), so each call has its own
+   status, whatever other threads do with the same instance. */
+typedef struct call_frame {
+    guard_instance *inst;
+    fmi2Status status;                    /* raised by wcr_guard_refuse during the call */
+} call_frame;
+
+static __thread call_frame *current = NULL;
 
 static fmi2Status worst(fmi2Status a, fmi2Status b) {
     if (a == fmi2Pending) a = fmi2OK;
@@ -380,19 +407,19 @@ static fmi2Status worst(fmi2Status a, fmi2Status b) {
    (status Error for a refusal, whether or not logging is on). Returns 1 if there is a current
    call on this thread (this library forwarded it), else 0: the slave then keeps its own way. */
 __attribute__((visibility("default"))) int wcr_guard_refuse(int status, const char *message) {
-    guard_instance *inst = current;
-    if (!inst || status < fmi2Warning || status > fmi2Error) return 0;
-    inst->call_status = worst(inst->call_status, (fmi2Status)status);
-    guard_log(inst, status == fmi2Warning ? fmi2Warning : fmi2Error, NULL, message ? message : "");
+    call_frame *call = current;
+    if (!call || status < fmi2Warning || status > fmi2Error) return 0;
+    call->status = worst(call->status, (fmi2Status)status);
+    guard_log(call->inst, status == fmi2Warning ? fmi2Warning : fmi2Error, NULL, message ? message : "");
     return 1;
 }
 
 /* Called by the slave whenever its FMI state changes: whether it can go on (0: instantiated,
    initialisation mode, stepping) or not (1: error state, terminated). */
 __attribute__((visibility("default"))) int wcr_guard_phase(int cannot_go_on) {
-    guard_instance *inst = current;
-    if (!inst) return 0;
-    inst->cannot_go_on = cannot_go_on != 0;
+    call_frame *call = current;
+    if (!call) return 0;
+    call->inst->cannot_go_on = cannot_go_on != 0;
     return 1;
 }
 
@@ -401,14 +428,14 @@ __attribute__((visibility("default"))) int wcr_guard_phase(int cannot_go_on) {
     if (!inst) return fmi2Error;                                                          \
     const char *call_name = call;                                                         \
     (void)call_name;                                                                      \
-    guard_instance *previous = current;                                                   \
-    current = inst;                                                                       \
-    inst->call_status = fmi2OK;
+    call_frame frame = {inst, fmi2OK};                                                    \
+    call_frame *previous = current;                                                       \
+    current = &frame;
 
 /* the forwarded call's status, or worse if the slave refused the call (GNU C statement
    expression: `status` is evaluated, i.e. the call made, before `current` is restored) */
-#define END(status)                                                                       \
-    ({ fmi2Status status_ = (status); current = previous; worst(status_, inst->call_status); })
+#define END(forwarded)                                                                    \
+    ({ fmi2Status status_ = (forwarded); current = previous; worst(status_, frame.status); })
 
 #define NEED(condition, ...)                                                              \
     if (!(condition)) {                                                                   \
@@ -619,15 +646,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->logging_on = loggingOn != fmi2False;
     inst->magic = INSTANCE_MAGIC;
 
-    guard_instance *previous = current;
-    current = inst;
+    call_frame frame = {inst, fmi2OK}, *previous = current;
+    current = &frame;
     /* pythonfmu logs only with logging on: it always gets it on, and guard_log filters */
     inst->inner = inner.Instantiate(inst->name, fmuType, fmuGUID, location, &inst->callbacks,
                                     visible, fmi2True);
     current = previous;
 
     pthread_mutex_lock(&lock);
-    int registered = inst->inner && inst->name && live_add(inst);
+    int registered = inst->inner && inst->name && (inst->handle = live_add(inst)) != 0;
     pthread_mutex_unlock(&lock);
     if (!registered) {
         if (inst->inner) {
@@ -645,24 +672,30 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         pthread_mutex_unlock(&lock);
         return NULL;
     }
-    return inst;
+    return (fmi2Component)inst->handle;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
-    guard_instance *inst = live_instance(c);
+    /* the handle is gone at once: a second fmi2FreeInstance of it, or any call through it,
+       finds nothing (even once this memory serves a new instance, which gets a new handle) */
+    pthread_mutex_lock(&lock);
+    guard_instance *inst = live_find(c);
+    if (inst && inst->magic == INSTANCE_MAGIC) live_remove(inst->handle);
+    else inst = NULL;
+    pthread_mutex_unlock(&lock);
     if (!inst) return;
-    guard_instance *previous = current;
-    current = inst;
+    call_frame frame = {inst, fmi2OK}, *previous = current;
+    current = &frame;
     /* the states the master did not free */
     for (;;) {
         guard_state *left = NULL;
         pthread_mutex_lock(&lock);
         for (size_t i = 0; i < live_capacity && !left; i++) {
-            guard_state *s = (guard_state *)live[i];
-            if (s && live[i] != TOMBSTONE && s->magic == STATE_MAGIC && s->owner == inst) left = s;
+            guard_state *s = live[i].handle > TOMBSTONE ? (guard_state *)live[i].object : NULL;
+            if (s && s->magic == STATE_MAGIC && s->owner == inst->handle) left = s;
         }
         if (left) {
-            live_remove(left);
+            live_remove(left->handle);
             left->magic = 0;
         }
         pthread_mutex_unlock(&lock);
@@ -673,8 +706,8 @@ void fmi2FreeInstance(fmi2Component c) {
     inner.FreeInstance(inst->inner);
     current = previous;
     pthread_mutex_lock(&lock);
-    live_remove(inst);
     inst->magic = 0;
+    inst->handle = 0;
     free(inst->name);
     inst->name = NULL;
     for (size_t i = 0; i < inst->n_categories; i++) free(inst->categories[i]);
@@ -807,8 +840,9 @@ static fmi2Status hand_out(guard_instance *inst, fmi2FMUstate *state, fmi2FMUsta
     }
     s = malloc(sizeof *s);
     pthread_mutex_lock(&lock);
-    int added = s && live_add(s);
+    uintptr_t handle = s ? live_add(s) : 0;
     pthread_mutex_unlock(&lock);
+    int added = handle != 0;
     if (!added) {
         free(s);
         inner.FreeFMUstate(inst->inner, &made);
@@ -816,9 +850,10 @@ static fmi2Status hand_out(guard_instance *inst, fmi2FMUstate *state, fmi2FMUsta
         return fmi2Error;
     }
     s->magic = STATE_MAGIC;
-    s->owner = inst;
+    s->handle = handle;
+    s->owner = inst->handle;
     s->inner = made;
-    *state = s;
+    *state = (fmi2FMUstate)handle;
     return fmi2OK;
 }
 
@@ -854,7 +889,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     NEED(s, "fmi2FreeFMUstate refused: not a live FMU state of this instance (never got from it, "
          "or freed already)")
     pthread_mutex_lock(&lock);
-    live_remove(s);
+    live_remove(s->handle);
     s->magic = 0;
     pthread_mutex_unlock(&lock);
     fmi2Status status = inner.FreeFMUstate(inst->inner, &s->inner);
@@ -878,7 +913,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte b
     NEED(bytes || size == 0, "fmi2SerializeFMUstate refused: %zu bytes but a NULL array", size)
     size_t needed = 0;
     fmi2Status status = inner.SerializedFMUstateSize(inst->inner, s->inner, &needed);
-    NEED(status <= fmi2Warning && inst->call_status <= fmi2Warning,
+    NEED(status <= fmi2Warning && frame.status <= fmi2Warning,
          "serializeFMUstate refused: its size could not be determined")
     NEED(size >= needed, "serializeFMUstate refused: the state needs %zu bytes, the array has %zu "
          "(ask fmi2SerializedFMUstateSize)", needed, size)

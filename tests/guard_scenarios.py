@@ -355,5 +355,136 @@ def empty_calls():
     return out
 
 
+def _raw_calls(s):
+    """The FMI functions the stale-handle and thread scenarios call, without fmpy's checks."""
+    real = (c_void_p, ctypes.POINTER(c_uint), ctypes.c_size_t, ctypes.POINTER(c_double))
+    return {"get_real": raw(s, "fmi2GetReal", *real), "set_real": raw(s, "fmi2SetReal", *real),
+            "setup": raw(s, "fmi2SetupExperiment", c_void_p, c_int, c_double, c_double, c_int, c_double),
+            "enter": raw(s, "fmi2EnterInitializationMode", c_void_p),
+            "exit": raw(s, "fmi2ExitInitializationMode", c_void_p),
+            "do_step": raw(s, "fmi2DoStep", c_void_p, c_double, c_double, c_int),
+            "get_state": raw(s, "fmi2GetFMUstate", c_void_p, ctypes.POINTER(c_void_p)),
+            "set_state": raw(s, "fmi2SetFMUstate", c_void_p, c_void_p),
+            "free_state": raw(s, "fmi2FreeFMUstate", c_void_p, ctypes.POINTER(c_void_p))}
+
+
+def _raw_instance(s, name, callbacks, f, initialise=True):
+    """A new instance of ``s``'s binary made and initialised through raw calls ``f``."""
+    from fmpy.fmi2 import fmi2CoSimulation
+    instantiate, _ = _raw_instantiation(s)
+    c = instantiate(name, fmi2CoSimulation, s.md.guid.encode(),
+                    Path(s.unzipdir, "resources").as_uri().encode(), ctypes.addressof(callbacks), 0, 0)
+    if initialise:
+        assert f["setup"](c, 0, 0.0, 0.0, 0, 0.0) == OK and f["enter"](c) == OK
+        for name_, value in CLIMB.items():
+            f["set_real"](c, (c_uint * 1)(s.vr[name_]), 1, (c_double * 1)(value))
+        assert f["exit"](c) == OK
+    return c
+
+
+def stale_handles():
+    """Issue 22 item 7: calls through the handle of a freed instance once a new instance was made
+    (the guard re-used the freed one's memory, last freed first), and through a freed FMU state
+    once a new one was got (malloc re-uses its address)."""
+    s = OpenSlave(start_values=CLIMB, record=True)        # keeps the binary loaded
+    f = _raw_calls(s)
+    _, free = _raw_instantiation(s)
+    lines = []
+    callbacks = raw_logging_callbacks(lines)
+    a = _raw_instance(s, b"a", callbacks, f)
+    free(c_void_p(a))
+    b = _raw_instance(s, b"b", callbacks, f)
+    vr, value = (c_uint * 1)(s.vr["u_r1"]), (c_double * 1)()
+    out = {"through a: setReal": f["set_real"](a, vr, 1, (c_double * 1)(0.25)),
+           "through a: doStep": f["do_step"](a, 0.0, 0.1, 1)}
+    f["get_real"](b, vr, 1, value)
+    out["b's u_r1"] = value[0]
+    free(c_void_p(a))                                     # a second fmi2FreeInstance of a
+    out["b after a's second free: doStep"] = f["do_step"](b, 0.0, 0.1, 1)
+    out["logged"] = [t.decode() for t in lines]
+    free(c_void_p(b))
+    s.close()
+    return out
+
+
+def stale_states():
+    """Issue 22 item 7: fmi2SetFMUstate and fmi2FreeFMUstate of a freed FMU state once a new one
+    was got (malloc re-uses the freed one's address)."""
+    s = OpenSlave(start_values=CLIMB, record=True)
+    f = _raw_calls(s)
+    c = s.fmu.component
+    first = c_void_p()
+    f["get_state"](c, byref(first))
+    stale = c_void_p(first.value)
+    f["free_state"](c, byref(first))
+    out = {"steps": [f["do_step"](c, 0.0, 0.1, 1)]}
+    kept = []
+    for _ in range(50):                     # new states until one has the freed one's address
+        second = c_void_p()
+        f["get_state"](c, byref(second))
+        if second.value == stale.value:
+            break
+        kept.append(second)
+    out["same address"] = second.value == stale.value
+    out["steps"].append(f["do_step"](c, 0.1, 0.1, 1))
+    out["stale: setFMUstate"] = f["set_state"](c, stale)
+    out["doStep from 0.2 (the stale call changed nothing)"] = f["do_step"](c, 0.2, 0.1, 1)
+    out["stale: freeFMUstate"] = f["free_state"](c, byref(c_void_p(stale.value)))
+    out["second: setFMUstate"] = f["set_state"](c, second)
+    out["doStep from 0.1 (the second state's time)"] = f["do_step"](c, 0.1, 0.1, 1)
+    for state in [second, *kept]:
+        f["free_state"](c, byref(state))
+    s.close()
+    return out
+
+
+def refusal_while_another_thread_calls():
+    """Issue 22 item 8: a refused fmi2SetReal (F_a = -3 N) on one thread while another thread's
+    fmi2GetReal on the same instance runs in between (made deterministic: the master's logger,
+    called with the refusal's message, lets the other call run and waits for it)."""
+    import threading
+    from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+    from fmu_helpers import _kept_callbacks
+    s = OpenSlave(start_values=CLIMB, record=True)
+    f = _raw_calls(s)
+    go, done, lines = threading.Event(), threading.Event(), []
+
+    def logger(env, name, status, category, message):
+        lines.append(bytes(message).decode())
+        if status == ERROR and not go.is_set():
+            go.set()
+            done.wait(20)
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    _kept_callbacks.append(callbacks)
+    c = _raw_instance(s, b"shared", callbacks, f)
+    assert f["do_step"](c, 0.0, 0.1, 1) == OK
+    out = {}
+
+    def other():
+        go.wait(20)
+        value = (c_double * 1)()
+        out["other thread: getReal"] = f["get_real"](c, (c_uint * 1)(s.vr["X"]), 1, value)
+        done.set()
+
+    thread = threading.Thread(target=other)
+    thread.start()
+    out["refused setReal"] = f["set_real"](c, (c_uint * 1)(s.vr["F_a"]), 1, (c_double * 1)(-3.0))
+    thread.join(30)
+    out["interleaved"] = go.is_set() and done.is_set()
+    value = (c_double * 1)()
+    f["get_real"](c, (c_uint * 1)(s.vr["F_a"]), 1, value)
+    out["F_a after"] = value[0]
+    out["logged"] = lines
+    _, free_instance = _raw_instantiation(s)
+    free_instance(c_void_p(c))
+    s.close()
+    return out
+
+
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]]()))

@@ -203,3 +203,33 @@ def test_gets_and_sets_of_no_values_with_null_arrays_are_ok():
                          for kind in ("Real", "Integer", "Boolean", "String")}}
     assert r["logged"] == []
     assert r["still works"] > 0.005
+
+
+def test_calls_through_a_freed_instances_handle_are_refused_and_never_reach_the_next_instance():
+    # Issue 22 item 7. Before: the guard re-used the freed slot for the next instance, so
+    # setReal and doStep through the stale handle returned OK and acted on it (u_r1 became
+    # 0.25), and a second fmi2FreeInstance of it freed the new instance (its doStep: Error).
+    r = run("stale_handles")
+    assert (r["through a: setReal"], r["through a: doStep"]) == (ERROR, ERROR)
+    assert r["b's u_r1"] == 0.5                                      # untouched (CLIMB's value)
+    assert r["b after a's second free: doStep"] == OK                # b still alive
+
+
+def test_a_freed_fmu_states_handle_is_refused_after_new_states_were_got():
+    # Issue 22 item 7 for states: handles are never re-used, so a freed state's handle names
+    # nothing, whatever address malloc gives the next one.
+    r = run("stale_states")
+    assert r["steps"] == [OK, OK]
+    assert (r["stale: setFMUstate"], r["stale: freeFMUstate"]) == (ERROR, ERROR)
+    assert r["doStep from 0.2 (the stale call changed nothing)"] == OK
+    assert r["second: setFMUstate"] == OK and r["doStep from 0.1 (the second state's time)"] == OK
+
+
+def test_a_refusal_stays_a_refusal_while_another_thread_calls_the_same_instance():
+    # Issue 22 item 8. Before: the status was kept per instance, and the other thread's getReal
+    # (run while the refusal was being logged) reset it: the refused setReal returned OK.
+    r = run("refusal_while_another_thread_calls")
+    assert r["interleaved"]
+    assert r["refused setReal"] == ERROR and r["other thread: getReal"] == OK
+    assert r["F_a after"] == 51.5                                    # the value was ignored
+    assert any("setReal refused: F_a = -3 N" in t for t in r["logged"])

@@ -297,6 +297,17 @@ def fmi2_guard(resources, model_identifier: str):
     * Also refused with fmi2Error instead of crashing: a NULL or unknown component, a state
       pointer that is no live state of the instance (garbage, another instance's, freed), NULL
       arrays with n > 0. A get or set of nvr = 0 values (NULL arrays allowed) is fmi2OK.
+    * Stale handles (the guard's own, issue 22). Symptom: after fmi2FreeInstance(a) a call
+      through ``a`` returned OK and acted on the next instance (a second fmi2FreeInstance(a)
+      freed it); a freed state's pointer could name a new one. Cause: handles were addresses,
+      and freed instance slots (and malloc's state blocks) are re-used. Guard: a handle is a
+      new number (a 64-bit counter, never re-used) looked up in its table at every call; one
+      that names nothing gets fmi2Error and touches nothing.
+    * Per-call status (the guard's own, issue 22). Symptom: with two threads on one instance a
+      refused call could return OK. Cause: the status the slave raises was kept per instance,
+      and the other thread's call reset it. Guard: it is kept in each call's frame on its
+      thread's stack (FMI 2.0 promises no thread safety for one instance, but a refusal never
+      reads as OK).
     """
     library = _loaded_binary(resources, model_identifier, pythonfmus=False)
     if library is None:

@@ -88,6 +88,24 @@ class MotionController:
         left, right = common + turn, common - turn
         return left, right, left, right
 
+    def unreachable(self, u, duration: float, speed_error: float, rate_error: float) -> str | None:
+        """Why torques ``u`` and the integrators cannot come from this law within ``duration`` s
+        of speed errors up to ``speed_error`` m/s and yaw-rate errors up to ``rate_error`` rad/s
+        (each step adds k_i e h and k_ri e h; the torques are clamped), or None. For restored
+        states."""
+        slack = 1 + 1e-9                               # round-off of the clamps
+        steps = 1 + 1e-5            # a master's times may differ from t + h by 1e-6 h (slave.py)
+        left, right = u[0], u[1]
+        if not (u[2] == left and u[3] == right):
+            return "the left wheels' torques (u_r1, u_r3) or the right wheels' (u_r2, u_r4) differ"
+        if max(abs(left), abs(right)) > self.u_max * slack or abs(left - right) > 2 * self.turn_max * slack:
+            return f"torques {left:g}, {right:g} N.m beyond u_max = {self.u_max:g} or turn_max = {self.turn_max:g} N.m"
+        if abs(self.integral) > self.k_i * speed_error * duration * steps:
+            return f"speed integral {self.integral:g} N.m beyond k_i e t = {self.k_i * speed_error * duration:g} N.m"
+        if abs(self.turn_integral) > self.k_ri * rate_error * duration * steps:
+            return f"turn integral {self.turn_integral:g} N.m beyond k_ri e t = {self.k_ri * rate_error * duration:g} N.m"
+        return None
+
 
 #: What a waypoint may hold: X and Y anywhere the robot may start (physics/parameters.py's
 #: STATE_RANGES), hold times up to about four months; at most MAX_WAYPOINTS of them (the guide's
@@ -395,6 +413,13 @@ class WaypointGuide:
         v = (a_t * (v_along - c_t) + w * a_n * (v_cross - c_n)) / den
         return clamp(v, -self.v_max, self.v_max)
 
+    def unreachable(self) -> str | None:
+        """Why the guide's state cannot come from this law (speed command beyond v_max, a crab
+        angle beyond 0.3 rad, a negative hold time), or None. For restored states."""
+        if not (abs(self.v_ref) <= self.v_max and abs(self.crab) <= 0.3 and self.held >= 0):
+            return f"v_ref = {self.v_ref:g} m/s (|v_ref| <= v_max = {self.v_max:g}), crab = {self.crab:g} rad (<= 0.3), held = {self.held:g} s (>= 0)"
+        return None
+
 
 @dataclass
 class AdhesionController:
@@ -431,3 +456,9 @@ class AdhesionController:
         change = (target - self.F_a) * (1 - math.exp(-h / tau))
         self.F_a = clamp(self.F_a + clamp(change, -self.rate * h, self.rate * h), self.F_a_min, self.F_a_max)
         return self.F_a
+
+    def unreachable(self) -> str | None:
+        """Why the thrust cannot come from this law (outside [F_a_min, F_a_max]), or None."""
+        if not self.F_a_min <= self.F_a <= self.F_a_max:
+            return f"F_a = {self.F_a:g} N outside [F_a_min, F_a_max] = [{self.F_a_min:g}, {self.F_a_max:g}] N"
+        return None

@@ -8,7 +8,7 @@ from ..control.controllers import AdhesionController, MotionController, Waypoint
 from ..physics.parameters import Parameters
 from ..solver import state_fields
 from ..solver.state_fields import StateError
-from .slave import ERROR, STEPPING, TERMINATED, Refusal, TableSlave
+from .slave import ERROR, STEPPING, TERMINATED, Refusal, TableSlave, require_derived
 from .variables import ADHESION_VARIABLES, GUIDE_VARIABLES, MOTION_VARIABLES, range_refusal
 
 
@@ -56,6 +56,24 @@ class _ControllerSlave(TableSlave):
         if v is not None:
             _check_range(v, value)
 
+    def _construction_outputs(self, saved):
+        """Before initialisation the outputs are those the instance was made with (initial_outputs
+        where a slave has them): a saved one that differs is refused."""
+        self.initial_outputs()
+        for name, value in saved.items():
+            if name != "message":
+                start = self._by_name[name].start
+                require_derived(name, value, getattr(self, name) if name in self._DERIVED_EARLY
+                                else type(value)(start if start is not None else 0.0))
+            setattr(self, name, value)
+
+    _DERIVED_EARLY: tuple = ()
+
+    @staticmethod
+    def _unreachable(reason):
+        if reason is not None:
+            raise StateError(f"its controller's state cannot come from the controller's law: {reason}")
+
 
 class MotionSlave(_ControllerSlave):
     variables = MOTION_VARIABLES
@@ -76,6 +94,7 @@ class MotionSlave(_ControllerSlave):
                           f"climbing while turning at the limit must exceed r mass g / 4 = {hold:.3g} N.m, the "
                           f"torque per wheel that holds the robot (mass = {self.mass:g} kg) against gravity")
         self.controller = MotionController(*(getattr(self, n) for n in self._GAINS), p=p)
+        self._started = self.time
         self._output(self.controller.step(0.0, self.v_cmd, self.psi_cmd, self.v_x, self.psi, self.omega))
 
     def _output(self, u):
@@ -95,20 +114,40 @@ class MotionSlave(_ControllerSlave):
         self._output(u)
         self.time = t + h
 
-    _CORE = {"integral": float, "turn_integral": float}
+    _CORE = {"integral": float, "turn_integral": float, "started": float}
 
     def get_core_state(self):
         c = getattr(self, "controller", None)
-        return {name: None if c is None else getattr(c, name) for name in self._CORE}
+        return {"integral": None if c is None else c.integral,
+                "turn_integral": None if c is None else c.turn_integral,
+                "started": None if c is None else self._started}
 
     def check_core_state(self, core, values, fields):
         _check_core(core, fields, self._CORE)
+        if core["started"] is not None and not core["started"] <= fields["fmu.time"]:
+            raise StateError(f"field core.started = {core['started']!r} s: after the FMU's time")
 
     def set_core_state(self, core):
+        self.controller = None
         if core["integral"] is not None:
             self.initialize()
-            for name in self._CORE:
-                setattr(self.controller, name, core[name])
+            self.controller.integral, self.controller.turn_integral = core["integral"], core["turn_integral"]
+            self._started = core["started"]
+
+    def restore_outputs(self, saved):
+        """Before initialisation: the outputs the instance was made with. After: torques and
+        integrators within the law's reach over the time since the start (errors bounded by the
+        inputs' ranges)."""
+        c = self.controller
+        if c is None:
+            return self._construction_outputs(saved)
+        ranges = {v.name: v.range for v in self._INPUTS}
+        speed_error = max(abs(ranges["v_cmd"][1] - ranges["v_x"][0]), abs(ranges["v_x"][1] - ranges["v_cmd"][0]))
+        rate_error = c.rate_max + max(abs(b) for b in ranges["omega"])
+        self._unreachable(c.unreachable([saved[f"u_r{i}"] for i in range(1, 5)], self.time - self._started,
+                                        speed_error, rate_error))
+        for name, value in saved.items():
+            setattr(self, name, value)
 
 
 class GuideSlave(_ControllerSlave):
@@ -171,11 +210,32 @@ class GuideSlave(_ControllerSlave):
                 raise StateError(f"field core.task = {core['task']}: the guide's plan has {count} tasks")
 
     def set_core_state(self, core):
+        self.guide = None
         if core["task"] is not None:
             self.initialize()
             pose0 = (core["X0"], core["Y0"], core["psi0"]) if core["planned"] else None
             self.guide.set_state((pose0, core["task"], core["held"], core["done"], core["psi_ref"],
                                   core["v_ref"], core["crab"]))
+
+    def restore_outputs(self, saved):
+        """Commands, waypoint and flags from the restored guide (before its first step: those of
+        initialisation); the manoeuvre within 0..1; before initialisation, the outputs the
+        instance was made with."""
+        g = self.guide
+        if g is None:
+            return self._construction_outputs(saved)
+        self._unreachable(g.unreachable())
+        if g.tasks is None:                      # initialised, not stepped (psi_cmd: psi then)
+            derived = {"v_cmd": 0.0, "manoeuvre": 0.0, "waypoint": 1, "holding": False, "done": False}
+        else:
+            derived = {"v_cmd": g.v_ref, "psi_cmd": g.psi_ref, "waypoint": g.index + 1,
+                       "holding": g.holding, "done": g.done}
+        for name, value in derived.items():
+            require_derived(name, saved[name], value)
+        if not 0.0 <= saved["manoeuvre"] <= 1.0:
+            self._unreachable(f"manoeuvre = {saved['manoeuvre']!r} (0..1)")
+        for name, value in saved.items():
+            setattr(self, name, value)
 
 
 class AdhesionSlave(_ControllerSlave):
@@ -224,9 +284,23 @@ class AdhesionSlave(_ControllerSlave):
         _check_core(core, fields, {"F_a": float})
 
     def set_core_state(self, core):
+        self.controller = None
         if core["F_a"] is not None:
             self.initialize()
-            self.controller.F_a = self.F_a = core["F_a"]
+            self.controller.F_a = core["F_a"]
+
+    _DERIVED_EARLY = ("F_a",)
+
+    def restore_outputs(self, saved):
+        """F_a is the controller's thrust (within [F_a_min, F_a_max]); before initialisation
+        F_a_start, as the instance was made."""
+        c = self.controller
+        if c is None:
+            return self._construction_outputs(saved)
+        self._unreachable(c.unreachable())
+        require_derived("F_a", saved["F_a"], c.F_a)
+        self.message = saved["message"]
+        self.F_a = c.F_a
 
 
 def _check_core(core, fields, kinds):

@@ -15,7 +15,7 @@ from ..physics.model import OUTPUT_NAMES, Model
 from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES, WHEELS
 from ..solver import state_fields
 from ..solver.state_fields import StateError
-from .slave import STEPPING, Refusal, TableSlave
+from .slave import STEPPING, Refusal, TableSlave, require_derived
 from .variables import ROBOT_VARIABLES
 
 _STATES = STATE_NAMES
@@ -163,6 +163,9 @@ class RobotSlave(TableSlave):
         state_fields.require_names({k: v for k, v in core.items() if not k.startswith("integrator.")},
                                    ["running", "held"])
         Integrator.check_state(integrator, model)
+        if values["rtol"] != integrator["rtol"]:
+            raise StateError(f"field var.rtol = {values['rtol']!r}, but the integrator runs with rtol = "
+                             f"{integrator['rtol']!r}: an initialised FMU's rtol is the integrator's")
         if integrator["t"] != fields["fmu.time"]:
             raise StateError(f"the integrator is at t = {integrator['t']!r} s, the FMU at "
                              f"t = {fields['fmu.time']!r} s")
@@ -177,3 +180,28 @@ class RobotSlave(TableSlave):
                                      integrator["rtol"], integrator["solver_name"])
         self.integrator.set_state(integrator)
         self._inputs_held = tuple(core["held"].tolist())
+
+    def restore_outputs(self, saved):
+        """Every published output is computed from the restored core, as a live instance has it:
+        the start values' outputs before initialisation, the integrator's state and outputs at
+        its time after (the solver's own, see Integrator._agree); a saved one that differs is
+        refused."""
+        integrator = self.integrator
+        try:
+            if integrator is None:
+                self.initial_outputs()
+                values = self._values
+            elif integrator.u is None:          # initialised, not stepped: initialize's outputs
+                x = integrator.x
+                values = [*x, *integrator.model.evaluate(x, self._inputs_held).outputs()]
+            else:
+                values = list(integrator.published())
+        except (ValueError, ArithmeticError) as exc:
+            raise StateError(f"its outputs cannot be computed from its parameters and state: {exc}") from None
+        for name, i in _PUBLISHED_INDEX.items():
+            require_derived(name, saved[name], values[i])
+        self._values = values
+        for name, value in saved.items():
+            if name not in _PUBLISHED_INDEX:
+                setattr(self, name, value)
+

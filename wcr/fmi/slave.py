@@ -39,6 +39,7 @@ from .._version import __version__
 from ..solver import state_fields
 from ..solver.state_fields import StateError
 from . import state_format
+from .variables import range_refusal
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
@@ -505,6 +506,14 @@ class TableSlave(Fmi2Slave):
                 text = f.require(fields, name, str, "text")
                 if len(text) > MAX_STRING:
                     raise StateError(f"field {name}: a text of {len(text)} characters")
+        if phase in (STEPPING, TERMINATED):
+            # past initialisation every parameter passed the checks of exitInitializationMode:
+            # the same range checks (the subclass's set_core_state repeats its own rules)
+            for v in self.variables:
+                if v.causality == "parameter" and v.range is not None:
+                    reason = range_refusal(v, fields[f"var.{v.name}"])
+                    if reason is not None:
+                        raise StateError(f"field var.{v.name}: {reason} (an initialised FMU cannot hold it)")
         core = {k[5:]: v for k, v in fields.items() if k.startswith("core.")}
         f.require_names({k: v for k, v in fields.items() if not k.startswith("core.")},
                         [k for k in self._fields_template()])
@@ -522,11 +531,11 @@ class TableSlave(Fmi2Slave):
         self._pending = fields["fmu.pending"]
         self._error = fields["fmu.error"]
         for v in self.variables:
-            setattr(self, v.name, fields[f"var.{v.name}"])
-        self.set_core_state({k[5:]: v for k, v in fields.items() if k.startswith("core.")})
-        for v in self.variables:           # the saved outputs, whatever set_core_state computed
-            if v.causality == "output":
+            if v.causality != "output":
                 setattr(self, v.name, fields[f"var.{v.name}"])
+        self.set_core_state({k[5:]: v for k, v in fields.items() if k.startswith("core.")})
+        self.restore_outputs({v.name: fields[f"var.{v.name}"] for v in self.variables
+                              if v.causality == "output"})
 
     def _get_fmu_state(self):
         # Kept serialized: one bytes object of about 6 KB. pythonfmu 0.7.0 drops (never frees) the
@@ -630,6 +639,28 @@ class TableSlave(Fmi2Slave):
 
     def set_core_state(self, core: dict) -> None:
         pass
+
+    def restore_outputs(self, saved: dict) -> None:
+        """Set the outputs after set_core_state restored the core: those the core determines are
+        computed from it, and a saved value (``saved``: name -> value from the state) that
+        differs from it is refused (StateError: the state was edited); the others must lie
+        within what the FMU's laws can produce. Default (no output derived): the saved values."""
+        for name, value in saved.items():
+            setattr(self, name, value)
+
+
+def same_value(a, b) -> bool:
+    """``a`` and ``b`` are the same value, bit for bit where they are floats (NaN equals NaN)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b and math.copysign(1.0, a) == math.copysign(1.0, b) or (a != a and b != b)
+    return type(a) is type(b) and a == b
+
+
+def require_derived(name: str, saved, computed) -> None:
+    """Refuse a restored output ``name`` whose saved value is not the one its core gives."""
+    if not same_value(saved, computed):
+        raise StateError(f"field var.{name} = {saved!r}, but the state's own core gives {computed!r}: "
+                         "an output is computed by the FMU, not restored (the state was edited)")
 
 
 def _length(vrs) -> int:

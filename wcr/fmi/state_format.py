@@ -2,8 +2,14 @@
 
 Layout (little-endian)::
 
-    magic b"WCR-FMU-STATE\\0" | u16 format version | u32 number of fields | fields...
+    magic b"WCR-FMU-STATE\\0" | u16 format version | u8 length | checksum algorithm (ASCII,
+    "sha256") | its digest (32 bytes) | u32 number of fields | fields...
     field: u16 name length | name (ASCII) | u8 kind | u8 ndim | ndim x u32 dims | data
+
+The checksum is the SHA-256 of all bytes but the digest's own: a state damaged in storage or
+transfer (a flipped bit anywhere) is refused before anything is decoded. It is no signature:
+a state edited on purpose and checksummed again passes it, and is then judged by what the
+fields must contain (the slave and the solver refuse what no instance can reach).
 
 Kinds: none, bool (u8 0/1), int (i64), float (f64), str (u32 length + UTF-8), and arrays of f64,
 c128 and i64 (dims give the shape). Names are unique; nothing may follow the last field; the sizes
@@ -15,6 +21,7 @@ before anything is applied.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import struct
 
@@ -23,7 +30,9 @@ import numpy as np
 from ..solver.state_fields import StateError
 
 MAGIC = b"WCR-FMU-STATE\0"
-VERSION = 1
+VERSION = 2
+#: The checksum the header names, and the length of its digest.
+CHECKSUM, DIGEST_SIZE = "sha256", 32
 MAX_BYTES = 4 << 20
 MAX_FIELDS = 4096
 MAX_ELEMENTS = 1 << 16
@@ -32,13 +41,21 @@ MAX_NAME = 128
 NONE, BOOL, INT, FLOAT, STR, FLOATS, COMPLEXES, INTS = range(8)
 _ARRAY_DTYPES = {FLOATS: np.dtype("<f8"), COMPLEXES: np.dtype("<c16"), INTS: np.dtype("<i8")}
 _KIND_OF_DTYPE = {np.dtype(np.float64): FLOATS, np.dtype(np.complex128): COMPLEXES, np.dtype(np.int64): INTS}
-_HEADER = struct.Struct("<14sHI")
+_HEADER = struct.Struct("<14sH")
+_ALGORITHM = struct.pack("<B", len(CHECKSUM)) + CHECKSUM.encode("ascii")
+_DIGEST_AT = _HEADER.size + len(_ALGORITHM)         # where the digest starts
+
+
+def _checksum(head: bytes, body: bytes) -> bytes:
+    digest = hashlib.sha256(head)
+    digest.update(body)
+    return digest.digest()
 
 
 def encode(fields: dict) -> bytes:
     """The bytes of ``fields`` (name -> None, bool, int, float, str or a NumPy array of float64,
     complex128 or int64)."""
-    out = [_HEADER.pack(MAGIC, VERSION, len(fields))]
+    out = [struct.pack("<I", len(fields))]
     for name, value in fields.items():
         raw = name.encode("ascii")
         out.append(struct.pack("<H", len(raw)) + raw)
@@ -61,7 +78,9 @@ def encode(fields: dict) -> bytes:
             reason = getattr(value, "not_serializable", None)      # a state kept in memory on purpose
             raise StateError(reason if isinstance(reason, str) else
                              f"field {name}: a {type(value).__name__} cannot be serialized")
-    data = b"".join(out)
+    head = _HEADER.pack(MAGIC, VERSION) + _ALGORITHM
+    body = b"".join(out)
+    data = head + _checksum(head, body) + body
     if len(data) > MAX_BYTES:
         raise StateError(f"the state takes {len(data)} bytes, more than the format's {MAX_BYTES}")
     return data
@@ -102,9 +121,19 @@ def decode(data) -> dict:
     if not data or not data[:len(MAGIC)] == MAGIC[:len(data)]:
         raise StateError("these bytes are not a serialized FMU state of wcr (no WCR-FMU-STATE header)")
     r = _Reader(data)
-    _, version, count = r.unpack(_HEADER.format, "the header")
+    _, version = r.unpack(_HEADER.format, "the header")
     if version != VERSION:
         raise StateError(f"state format version {version}: this FMU reads version {VERSION}")
+    (length,) = r.unpack("<B", "the checksum's name")
+    algorithm = r.take(length, "the checksum's name")
+    if algorithm != CHECKSUM.encode("ascii"):
+        raise StateError(f"the header names the checksum {algorithm.decode('ascii', 'replace')!r}: "
+                         f"this FMU checks {CHECKSUM}")
+    digest = r.take(DIGEST_SIZE, "the checksum")
+    if _checksum(data[:_DIGEST_AT], data[_DIGEST_AT + DIGEST_SIZE:]) != digest:
+        raise StateError(f"its {CHECKSUM} checksum does not match its bytes: the state was damaged "
+                         "(or changed) after it was saved")
+    (count,) = r.unpack("<I", "the number of fields")
     if count > MAX_FIELDS:
         raise StateError(f"{count} fields: more than the format allows ({MAX_FIELDS})")
     fields = {}

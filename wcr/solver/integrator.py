@@ -373,6 +373,23 @@ class Integrator:
             self._start(self.u)
             self.restarts = state["restarts"]
             self._solver.set_state({k[len("solver."):]: v for k, v in state.items() if k.startswith("solver.")})
+            self._agree()
+
+    def _agree(self) -> None:
+        """With a running solver, ``x`` is the solver's state at ``t`` (advance reads it there, and
+        the next input change restarts the solver from ``x``): a restored ``x`` that is not exactly
+        what the restored solver gives at ``t`` is refused (StateError), so the two can never
+        tell different stories. The published outputs are then the solver's at ``t`` as well."""
+        s = self._solver
+        observe = getattr(s, "observe", None)
+        published = observe(self.t) if observe is not None else None
+        x = tuple(published[:len(STATE_NAMES)]) if published is not None else tuple(self._interpolate(self.t))
+        if x != self.x:
+            i = next(i for i, (a, b) in enumerate(zip(x, self.x)) if not a == b)
+            raise StateError(f"field x: {STATE_NAMES[i]} = {self.x[i]!r} {STATE[i][1]}, but the solver's "
+                             f"own state gives {x[i]!r} {STATE[i][1]} at t = {self.t!r} s: the two "
+                             "parts of the state disagree (it was not saved by this FMU as it is)")
+        self._published = published
 
 
 def _describe_state(x: Sequence[float]) -> str:
