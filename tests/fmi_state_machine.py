@@ -4,15 +4,19 @@ process by test_fmu_hardening.py so that a crash of the host shows as its exit s
 Random FMI call sequences: calls out of order, reset, terminate, values of every type (NaN, inf,
 huge, odd and '%' strings) set on inputs, parameters, outputs and unknown value references,
 wrong-type reads, random step sizes and communication points, FMU states got, set, serialized,
-deserialized, truncated and replaced by random bytes. Properties: the host never dies, no call
+deserialized, truncated, bit-flipped, replaced by random bytes and edited (an output, a normal
+force, the integrator's state against its running solver's; re-encoded with a valid checksum),
+and stale handles (a freed FMU state, a freed instance's handle). Properties: the host never dies, no call
 returns fmi2Fatal (through the FMI 2.0 guard a refused call returns fmi2Error, doStep fmi2Discard,
 and no call that logs a refusal returns OK; with pythonfmu's binary alone a refusal outside doStep
 returns OK and comes back with the next doStep), ``message`` stays short, and every OK result
 (every OK doStep's outputs) equals, bit for bit, that of a fresh instance that replays only the
-calls the FMU accepted (a refused call changes nothing).
+calls the FMU accepted (a refused call changes nothing); an edited state and every call through
+a stale handle are refused (issue 22).
 
     python tests/fmi_state_machine.py [EXAMPLES]    # default WCR_FMI_MACHINE_EXAMPLES or 200
 """
+import ctypes
 import json
 import math
 import os
@@ -56,6 +60,25 @@ CALLBACKS.logger = fmi2CallbackLoggerTYPE(_log)
 CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
 CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
 addLoggerProxy(byref(CALLBACKS))
+
+
+def edited(blob: bytes, what: str) -> bytes:
+    """``blob`` with an output, a normal force or the running integrator's X changed and the
+    checksum made anew: bytes only an attacker or a broken tool writes; and whether the FMU
+    must refuse them (always once initialised; before, with a parameter no model accepts, the
+    outputs shown are the last valid ones, which nothing in the state determines)."""
+    from wcr.fmi import state_format
+    fields = state_format.decode(blob)
+    must_refuse = fields["fmu.phase"] == "stepping"
+    if what == "x" and fields.get("core.integrator.solver"):
+        x = fields["core.integrator.x"].copy()
+        x[0] += 1.0
+        fields["core.integrator.x"] = x
+    elif what == "F_N1":
+        fields["var.F_N1"] = -5.0
+    else:
+        fields["var.X"] = fields["var.X"] + 1.0
+    return state_format.encode(fields), must_refuse
 
 
 def instance(name="fuzzed"):
@@ -228,7 +251,7 @@ class RobotCalls(RuleBasedStateMachine):
         if not self.saved:
             return
         blob, t, calls = data.draw(st.sampled_from(self.saved))
-        kind = data.draw(st.sampled_from(["whole", "whole", "truncated", "random", "flipped"]))
+        kind = data.draw(st.sampled_from(["whole", "whole", "truncated", "random", "flipped", "edited"]))
         rng = random.Random(len(blob) + len(self.calls))
         if kind == "truncated":
             blob = blob[:rng.randrange(len(blob))]
@@ -237,6 +260,8 @@ class RobotCalls(RuleBasedStateMachine):
         elif kind == "flipped":
             i = rng.randrange(len(blob))
             blob = blob[:i] + bytes([blob[i] ^ (1 << rng.randrange(8))]) + blob[i + 1:]
+        elif kind == "edited":
+            blob, must_refuse = edited(blob, data.draw(st.sampled_from(["X", "F_N1", "x"])))
         states = []
         ok = accepted(lambda: states.append(self.fmu.deSerializeFMUstate(blob)))   # the guard refuses here
         if ok:
@@ -248,6 +273,39 @@ class RobotCalls(RuleBasedStateMachine):
             self.calls, self.time = list(calls), t
         elif kind == "whole":
             raise AssertionError(f"an intact state was refused: {ERRORS[-1:]}")
+        if kind == "flipped" or kind == "edited" and must_refuse:
+            assert not ok, f"a {kind} state was accepted"
+
+    @rule(which=st.sampled_from(["set", "free", "serialize"]))
+    def stale_state(self, which):
+        """A freed FMU state's handle: refused (through the guard), the instance unchanged."""
+        if not GUARDED:
+            return
+        state = self.fmu.getFMUstate()
+        stale = ctypes.c_void_p(state.value)         # freeFMUstate sets the master's copy to NULL
+        self.fmu.freeFMUstate(state)
+        call = {"set": lambda: self.fmu.setFMUstate(stale),
+                "free": lambda: self.fmu.fmi2FreeFMUstate(self.fmu.component, byref(stale)),
+                "serialize": lambda: self.fmu.serializeFMUstate(stale)}[which]
+        assert not accepted(call), f"{which} of a freed state accepted"
+
+    @rule(which=st.sampled_from(["doStep", "setReal", "free"]))
+    def stale_instance(self, which):
+        """Calls through the handle of an instance freed while this one lives (its memory is
+        re-used by the next instance): refused, nothing reaches this instance."""
+        if not GUARDED:
+            return
+        other = instance("stale")
+        stale = other.component
+        other.fmi2FreeInstance(stale)
+        f = self.fmu
+        if which == "free":
+            f.fmi2FreeInstance(stale)                       # returns nothing: must touch nothing
+            return
+        call = {"doStep": lambda: f.fmi2DoStep(stale, self.time, 0.1, 1),
+                "setReal": lambda: f.fmi2SetReal(stale, (ctypes.c_uint * 1)(VR["u_r1"]), 1,
+                                                 (ctypes.c_double * 1)(0.25))}[which]
+        assert not accepted(call), f"{which} through a freed instance's handle accepted"
 
     @rule()
     def in_memory_round_trip(self):

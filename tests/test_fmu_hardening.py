@@ -45,7 +45,7 @@ def test_a1_state_bytes_are_data_checked_before_anything_is_applied():
     for name, case in r["cases"].items():
         assert case["status"] == call and "FMUstate refused" in case["message"], (name, case)
         assert case["step"] == step, name                # without the guard: the next doStep
-    words = {"pickle": "not a serialized FMU state", "half": "truncated", "foreign": "it is a state of",
+    words = {"pickle": "not a serialized FMU state", "half": "checksum does not match", "foreign": "it is a state of",
              "pivots out of range": "pivots must lie in [j, 10)", "time nan": "fmu.time = nan: it must be finite",
              "other constants": "model constants differ", "unknown field": "unexpected field fmu.extra"}
     for name, text in words.items():

@@ -139,6 +139,7 @@ class RobotSlave(TableSlave):
     def abandon_step(self):
         if self.integrator is not None:
             self.integrator.abandon(self.time, self._values[:len(_STATES)])
+            self.integrator.u = self._inputs_held    # the inputs the outputs shown were made with
 
     def get_core_state(self):
         if self.integrator is None:
@@ -197,7 +198,12 @@ class RobotSlave(TableSlave):
             else:
                 values = list(integrator.published())
         except (ValueError, ArithmeticError) as exc:
-            raise StateError(f"its outputs cannot be computed from its parameters and state: {exc}") from None
+            if integrator is not None:
+                raise StateError(f"its outputs cannot be computed from its state: {exc}") from None
+            # before initialisation with a parameter no model accepts (refused at
+            # exitInitializationMode), a live instance shows the outputs of the last valid ones:
+            # nothing to compute them from; they are recomputed at the next setter or step
+            values = [float(saved[name]) for name in _PUBLISHED]
         for name, i in _PUBLISHED_INDEX.items():
             require_derived(name, saved[name], values[i])
         self._values = values

@@ -258,18 +258,24 @@ class Integrator:
                              "time must be finite and must not go backwards")
         if u != self.u:                 # the same inputs as the last step were checked then
             u = check_inputs(u)
-        if self._solver is None or not _same_inputs(u, self.u):
-            self._start(u)              # also for a zero-length advance: the new inputs hold from now
-        s = self._solver
-        if s.t == self.t:
-            self._check_validity(self.t, list(self.x))
-        first = self.steps
-        while s.t < t_end:
-            if self.steps - first >= self.max_steps:     # the work bound (cheap test first)
-                self._check_work(t_end, self.steps - first)
-            t_lo, x_lo = s.t, from_modal(s.y)
-            self._step()
-            self._check_validity(t_lo, x_lo)
+        held = self.u
+        try:
+            if self._solver is None or not _same_inputs(u, self.u):
+                self._start(u)          # also for a zero-length advance: the new inputs hold from now
+            s = self._solver
+            if s.t == self.t:
+                self._check_validity(self.t, list(self.x))
+            first = self.steps
+            while s.t < t_end:
+                if self.steps - first >= self.max_steps:     # the work bound (cheap test first)
+                    self._check_work(t_end, self.steps - first)
+                t_lo, x_lo = s.t, from_modal(s.y)
+                self._step()
+                self._check_validity(t_lo, x_lo)
+        except BaseException:
+            if self._solver is None:    # refused: (t, x, u) as before, so that a saved state's
+                self.u = held           # outputs are those shown (the next call starts afresh)
+            raise
         return self._read(s, t_end)
 
     def _check_work(self, t_end: float, taken: int) -> None:
