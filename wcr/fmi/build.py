@@ -35,9 +35,61 @@ def slave_scripts_dir() -> Path:
 
 def default_build_dir() -> Path:
     """Where the FMUs go unless told otherwise: build/ of the source tree; for an installed wcr
-    ``<cache>/build`` (``$WCR_CACHE_DIR``, else ``$XDG_CACHE_HOME/wcr``, else ``~/.cache/wcr``)."""
-    from .code_cache import cache_dir
-    return PROJECT_DIR / "build" if in_source_tree() else cache_dir() / "build"
+    ``<cache>/build`` of the verified private code cache (code_cache.private_cache: ``$WCR_CACHE_DIR``,
+    else ``$XDG_CACHE_HOME/wcr``, else ``~/.cache/wcr``, refused where another user could write it)."""
+    from .code_cache import private_cache
+    return PROJECT_DIR / "build" if in_source_tree() else private_cache() / "build"
+
+
+# --- what was built here: FMUs and extensions are used only if this wcr built them ------------
+
+#: In a build folder: the SHA-256 of each FMU and compiled extension this wcr built there. The
+#: folder itself must pass host_env.trusted_folder, so only this user (or root) can write it.
+MANIFEST = ".wcr-built.json"
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def trusted_build_dir(folder: Path) -> tuple:
+    """(the resolved ``folder``, None) if FMUs may be taken from it, else (None, reason)."""
+    from .host_env import trusted_folder
+    real, reason = trusted_folder(folder)
+    return (Path(real) if real else None), reason
+
+
+def _manifest(folder: Path) -> dict:
+    import json
+    try:
+        data = json.loads((Path(folder) / MANIFEST).read_text())
+        return data if isinstance(data, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _record_built(folder: Path, name: str, path: Path) -> None:
+    """Note in the folder's manifest that this wcr built ``path`` (``name`` below ``folder``)."""
+    import json
+    entries = _manifest(folder)
+    entries[name] = _sha256(path)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".manifest-")
+    with os.fdopen(fd, "w") as f:
+        json.dump(entries, f, indent=1, sort_keys=True)
+    os.replace(tmp, Path(folder) / MANIFEST)
+
+
+def built_here(folder: Path, name: str, path: Path) -> bool:
+    """True if ``folder`` is trusted and ``path`` holds exactly the bytes this wcr built as
+    ``name`` there (its manifest's SHA-256)."""
+    real, reason = trusted_build_dir(folder)
+    if reason is not None:
+        return False
+    try:
+        return _manifest(real).get(name) == _sha256(path)
+    except OSError:
+        return False
 
 
 BUILD_DIR = default_build_dir()
@@ -156,27 +208,44 @@ def staged_script_text(spec: FmuSpec, source_dir: Path | None = None) -> str:
 
 
 def is_current(fmu: Path) -> bool:
-    """True if ``fmu`` exists and carries the wcr code of this source tree."""
-    if not Path(fmu).exists():
+    """True if ``fmu`` exists, was built by this wcr in its (trusted) folder, byte for byte as its
+    manifest says (built_here), and carries exactly the wcr code of this source tree (every
+    source compared by content, the slave script too)."""
+    fmu = Path(fmu)
+    if not fmu.is_file() or not built_here(fmu.parent, fmu.name, fmu):
         return False
     try:
         with zipfile.ZipFile(fmu) as z:
-            spec = _spec_named(Path(fmu).stem)
-            names = z.namelist()
+            spec = _spec_named(fmu.stem)
+            names = set(z.namelist())
             digest = guard_digest()
             if digest is not None and (GUARD_RECORD not in names or
                                        z.read(GUARD_RECORD).decode().strip() != digest):
                 return False            # built without the guard, or with another version of it
-            return (f"resources/{private_package_name(spec)}/__init__.py" in names and
-                    f"resources/{script_module_name(spec, staged_script_text(spec))}.py" in names)
-    except (zipfile.BadZipFile, KeyError):
+            private = private_package_name(spec)
+            sources = {f"resources/{private}/{p.relative_to(PACKAGE_DIR).as_posix()}": p
+                       for p in module_closure(spec.modules)}
+            carried = {n for n in names if n.startswith(f"resources/{private}/") and n.endswith(".py")}
+            if carried != set(sources) or any(z.read(n) != p.read_bytes() for n, p in sources.items()):
+                return False
+            script = staged_script_text(spec)
+            member = f"resources/{script_module_name(spec, script)}.py"
+            if member not in names:
+                return False
+            import re
+            return re.sub(r"\nCOMPILED = \{[^\n]*\}\n", "\nCOMPILED = {}\n", z.read(member).decode()) == script
+    except (zipfile.BadZipFile, KeyError, OSError, UnicodeDecodeError):
         return False
 
 
 def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path:
-    dest_dir = Path(dest_dir)
     source_dir = slave_scripts_dir() if source_dir is None else Path(source_dir)
-    dest_dir.mkdir(parents=True, exist_ok=True)
+    Path(dest_dir).mkdir(parents=True, exist_ok=True)
+    trusted, reason = trusted_build_dir(dest_dir)
+    if reason is not None:
+        raise RuntimeError(f"the build folder {dest_dir} cannot hold FMUs that wcr runs: {reason}; "
+                           "build into a folder that is yours and not writable by group or others")
+    dest_dir = trusted
     private = private_package_name(spec)
     with tempfile.TemporaryDirectory(prefix="wcr_fmu_") as tmp:
         staging = Path(tmp)
@@ -198,6 +267,7 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path
     complete_model_description(fmu, spec)
     make_self_loading(fmu, spec, source_dir)
     add_fmi2_guard(fmu, spec, source_dir)
+    _record_built(dest_dir, fmu.name, fmu)
     return fmu
 
 
@@ -230,8 +300,10 @@ def compile_model(package: Path) -> dict:
     from ..solver import radau
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
     name = radau.EXTENSION + suffix
-    kept = BUILD_DIR / "compiled" / f"{package.name}-numba{numba.__version__}" / name
-    if not kept.is_file():
+    relative = f"compiled/{package.name}-numba{numba.__version__}/{name}"
+    kept = BUILD_DIR / relative
+    # only an extension this wcr compiled into the (trusted) build folder is shipped
+    if not (kept.is_file() and built_here(BUILD_DIR, relative, kept)):
         code = ("import importlib, sys; sys.path.insert(0, sys.argv[1]); "
                 "jit = importlib.import_module(sys.argv[2] + '.physics.jit'); "
                 "radau = importlib.import_module(sys.argv[2] + '.solver.radau'); "
@@ -250,11 +322,18 @@ def compile_model(package: Path) -> dict:
             kept.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(out / name, kept.with_suffix(".incoming"))
             os.replace(kept.with_suffix(".incoming"), kept)
+            trusted, reason = trusted_build_dir(BUILD_DIR)
+            if reason is not None:
+                raise RuntimeError(f"the build folder {BUILD_DIR} cannot hold compiled models: {reason}")
+            _record_built(trusted, relative, kept)
         finally:
             shutil.rmtree(out, ignore_errors=True)
     target = package / "solver" / name
     shutil.copyfile(kept, target)
-    return {f"solver/{name}": hashlib.sha256(target.read_bytes()).hexdigest()}
+    digest = hashlib.sha256(target.read_bytes()).hexdigest()
+    if not built_here(BUILD_DIR, relative, target):     # changed between the check and the copy
+        raise RuntimeError(f"{kept} changed while it was copied into the FMU: build again")
+    return {f"solver/{name}": digest}
 
 
 def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
@@ -368,6 +447,12 @@ def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) 
         compiler = c_compiler()
         if binary_name not in members or not patchelf or not compiler:
             raise RuntimeError("patchelf or a C compiler is missing")
+        for what, folder in (("the folder of libpython", str(Path(record["libpython"]).parent)),
+                             ("the Python home", record["home"])):
+            # the loader follows the rpath before any code of the FMU runs: only a trusted one
+            if host_env.trusted_folder(folder)[1] is not None:
+                raise RuntimeError(f"{what} {folder} is not trusted ({host_env.trusted_folder(folder)[1]}): "
+                                   "no rpath or home is recorded to it")
         members[f"resources/{host_env.RECORD}"] = (json.dumps(record, indent=2) + "\n").encode()
         with tempfile.TemporaryDirectory(prefix="wcr_elf_") as tmp:
             binary, home_library = Path(tmp) / "model.so", Path(tmp) / HOME_LIBRARY

@@ -101,28 +101,25 @@ def cache_dir() -> Path | None:
     return Path(home, ".cache", "wcr") if home else None
 
 
+def _host_env():
+    """host_env.py, whose trusted_folder is the one trust check: imported as a sibling, or loaded
+    by path where this module was (the slave script loads both from the FMU's resources)."""
+    if __package__:
+        return importlib.import_module(f"{__package__}.host_env")
+    spec = importlib.util.spec_from_file_location(f"{__name__}_host_env", Path(__file__).with_name("host_env.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def trusted_folder(folder):
+    """host_env.trusted_folder: (the resolved folder, None), or (None, why it is refused)."""
+    return _host_env().trusted_folder(folder)
+
+
 def unsafe_reason(folder: Path) -> str | None:
-    """Why the existing ``folder`` cannot hold code this process runs, or None: a folder on its
-    path that is not a folder, not owned by this user or root, or writable by others (a
-    root-owned sticky folder above it, such as /tmp, is fine)."""
-    uid = os.getuid() if hasattr(os, "getuid") else None
-    real = Path(os.path.realpath(folder))
-    for i, path in enumerate([real, *real.parents]):
-        try:
-            st = os.stat(path)
-        except OSError as error:
-            return f"{path}: {error.strerror}"
-        if not stat.S_ISDIR(st.st_mode):
-            return f"{path} is not a folder"
-        if uid is None:
-            continue
-        if st.st_uid not in (uid, 0):
-            return f"{path} belongs to another user (uid {st.st_uid})"
-        if st.st_mode & 0o022:
-            sticky_above = i > 0 and st.st_uid == 0 and st.st_mode & stat.S_ISVTX
-            if not sticky_above:
-                return f"{path} is writable by {'group and others' if st.st_mode & 0o022 == 0o022 else 'group' if st.st_mode & 0o020 else 'others'} (mode {stat.S_IMODE(st.st_mode):o})"
-    return None
+    """Why the existing ``folder`` cannot hold code this process runs, or None (trusted_folder)."""
+    return trusted_folder(folder)[1]
 
 
 def _make_private(folder: Path) -> None:
@@ -150,8 +147,9 @@ def private_cache() -> Path:
     if configured is not None:
         try:
             _make_private(configured)
-            reason = unsafe_reason(configured)
+            real, reason = trusted_folder(configured)
             if reason is None:
+                configured = Path(real)         # checked once, used from now on (not re-resolved)
                 st = os.stat(configured)
                 if stat.S_IMODE(st.st_mode) & 0o077 and st.st_uid == os.getuid():
                     os.chmod(configured, 0o700)         # ours and not writable by others: tighten

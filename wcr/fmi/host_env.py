@@ -29,6 +29,40 @@ NEEDED = {"numpy": "numpy", "scipy.integrate": "scipy"}
 OPTIONAL = {"numba": "numba"}
 
 
+# --- which folders may hold code this process runs ---------------------------------------------
+
+def trusted_folder(folder):
+    """``(resolved folder, None)`` if the existing ``folder`` may hold code or data this process
+    runs or reads back, else ``(None, reason)``: the one trust check of the FMUs and the build
+    (the code cache, the build folder, the recorded site-packages; fmu_src/python_home.c does
+    the same in C). The folder is resolved once (symlinks followed) and every folder of the
+    resolved chain must be a folder owned by this user or root and not writable by group or
+    others (a root-owned sticky folder above it, such as /tmp, is fine). Callers use the
+    resolved path: nobody else can re-point any part of it afterwards."""
+    import stat
+    uid = os.getuid() if hasattr(os, "getuid") else None
+    real = os.path.realpath(folder)
+    path, first = real, True
+    while True:
+        try:
+            st = os.stat(path)
+        except OSError as error:
+            return None, f"{path}: {error.strerror}"
+        if not stat.S_ISDIR(st.st_mode):
+            return None, f"{path} is not a folder"
+        if uid is not None:
+            if st.st_uid not in (uid, 0):
+                return None, f"{path} belongs to another user (uid {st.st_uid})"
+            writable = st.st_mode & 0o022
+            if writable and not (not first and st.st_uid == 0 and st.st_mode & stat.S_ISVTX):
+                who = "group and others" if writable == 0o022 else "group" if writable & 0o020 else "others"
+                return None, f"{path} is writable by {who} (mode {stat.S_IMODE(st.st_mode):o})"
+        parent = os.path.dirname(path)
+        if parent == path:
+            return real, None
+        path, first = parent, False
+
+
 # --- at build time -----------------------------------------------------------------------------
 
 def libpython() -> str:
@@ -126,10 +160,30 @@ def promote_libpython() -> None:
         sys.setdlopenflags(flags)
 
 
+#: Why recorded folders were not used (require() names them where something is then missing).
+SKIPPED: list = []
+
+
+def usable_site_packages(paths) -> list:
+    """The resolved folders of ``paths`` that pass :func:`trusted_folder`; each one skipped is
+    noted in SKIPPED with its reason (a missing one quietly: nothing can be planted there)."""
+    usable = []
+    for path in paths:
+        if not isinstance(path, str) or not os.path.isdir(path):
+            continue
+        real, reason = trusted_folder(path)
+        if reason is not None:
+            SKIPPED.append(f"the recorded site-packages {path} is not used: {reason}")
+        elif real not in sys.path and real not in usable:
+            usable.append(real)
+    return usable
+
+
 def adopt_building_python(resources) -> None:
     """In a host that is not Python: libpython's symbols made global, and the building
-    environment's site-packages put on sys.path if this is the interpreter that built the FMU.
-    Nothing in a Python host."""
+    environment's site-packages put on sys.path if this is the interpreter that built the FMU
+    and they pass :func:`trusted_folder` (else skipped, with the reason in SKIPPED). Nothing in
+    a Python host."""
     if python_host() or not sys.platform.startswith("linux"):
         return
     promote_libpython()
@@ -140,9 +194,7 @@ def adopt_building_python(resources) -> None:
     except (OSError, ValueError):
         return
     if os.path.realpath(sys.base_prefix) == os.path.realpath(record.get("home", "")):
-        for path in record.get("site_packages", []):
-            if path not in sys.path and os.path.isdir(path):
-                sys.path.append(path)
+        sys.path.extend(usable_site_packages(record.get("site_packages", [])))
 
 
 def require(model_name: str, resources, compiled_model: str | None = None) -> list:
@@ -172,6 +224,9 @@ def require(model_name: str, resources, compiled_model: str | None = None) -> li
                 f"{sys.prefix} (Python {sys.version.split()[0]}). Install what the FMU was built "
                 f"with: pythonfmu deploy -f {model_name}.fmu, or python -m pip install -r "
                 f"{requirements}")
+        if SKIPPED:
+            text += (f". Skipped: {'; '.join(SKIPPED)}: make those folders yours (or root's) and "
+                     "not writable by group or others (chmod go-w), or name trusted ones in PYTHONPATH")
         # pythonfmu forwards this message only when the master turned logging on: say it on
         # stderr too, the one channel left.
         print(text, file=sys.stderr, flush=True)
