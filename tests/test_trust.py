@@ -180,3 +180,18 @@ def test_the_compiled_in_python_home_is_used_only_where_the_trust_check_passes(t
         assert done.stderr == (f"wcr: the FMU's recorded Python home {home} is not used: {home} is "
                                "writable by group or others (mode 777) (set WCR_PYTHONHOME or PYTHONHOME "
                                "to a trusted Python, or make it yours and not writable by others)\n")
+
+
+def test_where_skipped_folders_leave_a_package_missing_instantiation_fails_naming_them_and_the_fix(tmp_path, monkeypatch):
+    # host_env.require is what fails fmi2Instantiate (its ImportError) in a host that is not Python
+    monkeypatch.setattr(host_env, "SKIPPED", ["the recorded site-packages /x is not used: /x is writable by others (mode 757)"],
+                        raising=False)
+    monkeypatch.setattr(host_env, "NEEDED", {"wcr_no_such_module": "wcr-no-such-package"})
+    monkeypatch.setattr(host_env, "python_host", lambda: False)
+    with pytest.raises(ImportError) as failed:
+        host_env.require("WallClimbingRobot", str(tmp_path))
+    text = str(failed.value)
+    assert "wcr-no-such-package is missing" in text
+    assert ("Skipped: the recorded site-packages /x is not used: /x is writable by others (mode 757): make those "
+            "folders yours (or root's) and not writable by group or others (chmod go-w), or name trusted ones "
+            "in PYTHONPATH") in text
