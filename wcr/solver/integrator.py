@@ -260,18 +260,24 @@ class Integrator:
                              "time must be finite and must not go backwards")
         if u != self.u:                 # the same inputs as the last step were checked then
             u = check_inputs(u)
-        if self._solver is None or not _same_inputs(u, self.u):
-            self._start(u)              # also for a zero-length advance: the new inputs hold from now
-        s = self._solver
-        if s.t == self.t:
-            self._check_validity(self.t, list(self.x))
-        first = self.steps
-        while s.t < t_end:
-            if self.steps - first >= self.max_steps:     # the work bound (cheap test first)
-                self._check_work(t_end, self.steps - first)
-            t_lo, x_lo = s.t, from_modal(s.y)
-            self._step()
-            self._check_validity(t_lo, x_lo)
+        held = self.u
+        try:
+            if self._solver is None or not _same_inputs(u, self.u):
+                self._start(u)          # also for a zero-length advance: the new inputs hold from now
+            s = self._solver
+            if s.t == self.t:
+                self._check_validity(self.t, list(self.x))
+            first = self.steps
+            while s.t < t_end:
+                if self.steps - first >= self.max_steps:     # the work bound (cheap test first)
+                    self._check_work(t_end, self.steps - first)
+                t_lo, x_lo = s.t, from_modal(s.y)
+                self._step()
+                self._check_validity(t_lo, x_lo)
+        except BaseException:
+            if self._solver is None:    # refused: (t, x, u) as before, so that a saved state's
+                self.u = held           # outputs are those shown (the next call starts afresh)
+            raise
         return self._read(s, t_end)
 
     def _check_work(self, t_end: float, taken: int) -> None:
@@ -375,6 +381,23 @@ class Integrator:
             self._start(self.u)
             self.restarts = state["restarts"]
             self._solver.set_state({k[len("solver."):]: v for k, v in state.items() if k.startswith("solver.")})
+            self._agree()
+
+    def _agree(self) -> None:
+        """With a running solver, ``x`` is the solver's state at ``t`` (advance reads it there, and
+        the next input change restarts the solver from ``x``): a restored ``x`` that is not exactly
+        what the restored solver gives at ``t`` is refused (StateError), so the two can never
+        tell different stories. The published outputs are then the solver's at ``t`` as well."""
+        s = self._solver
+        observe = getattr(s, "observe", None)
+        published = observe(self.t) if observe is not None else None
+        x = tuple(published[:len(STATE_NAMES)]) if published is not None else tuple(self._interpolate(self.t))
+        if x != self.x:
+            i = next(i for i, (a, b) in enumerate(zip(x, self.x)) if not a == b)
+            raise StateError(f"field x: {STATE_NAMES[i]} = {self.x[i]!r} {STATE[i][1]}, but the solver's "
+                             f"own state gives {x[i]!r} {STATE[i][1]} at t = {self.t!r} s: the two "
+                             "parts of the state disagree (it was not saved by this FMU as it is)")
+        self._published = published
 
 
 def _describe_state(x: Sequence[float]) -> str:
