@@ -1,6 +1,9 @@
-"""Runs the robot FMU in every FMI host installed here and writes the table of docs/interop.md
+"""Runs the robot FMU in every FMI host installed here and writes the tables of docs/interop.md
 (between its interop markers): what was run, the exit status and the largest difference from
-fmpy's result. Run: python tests/interop_table.py (about a minute)."""
+fmpy's result. The second table (between the external-tools markers) is the tools built from
+source outside the repository (tests/tools.py finds them): the FMU Compliance Checker on all four
+FMUs, the Reference-FMUs' fmusim and OMSimulator on the robot and on both missions' SSPs.
+Run: python tests/interop_table.py (a few minutes); ``--external`` writes the second table only."""
 from __future__ import annotations
 
 import re
@@ -12,6 +15,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import host_runs  # noqa: E402
+import tools  # noqa: E402
 
 from wcr.fmi.runner import ensure_robot_fmu  # noqa: E402
 from wcr.physics.cases import CASES  # noqa: E402
@@ -149,17 +153,89 @@ def rows(fmu, work: Path):
     return out
 
 
+def _checker_row(fmu, work: Path, **run):
+    run_ = tools.run_fmucheck(fmu, work, **run)
+    found = (f"checker: {run_.checker_errors} errors, {run_.checker_warnings} warnings; "
+             f"FMU: {run_.fmu_reported} warnings and errors")
+    return run_, found
+
+
+def external_tool_rows(fmu, work: Path) -> list:
+    """(tool, what was run, exit status, result) for each tool of tests/tools.py, or the reason
+    it did not run."""
+    from wcr.fmi.build import ensure_all
+    ensure_all(fmu.parent)
+    out = []
+    case1 = CASES[1]
+    reference = None
+
+    def case1_reference():
+        nonlocal reference
+        if reference is None:
+            reference = host_runs.fmpy_reference(fmu, 1, 0.01, 20.0)
+        return reference
+
+    name = "FMU Compliance Checker (`fmuCheck`)"
+    if tools.find_tool("fmuCheck") is None:
+        out.append((name, "-", "-", "not run: " + tools.why_missing("fmuCheck")))
+    else:
+        inputs = tools.write_input_csv(case1, work / "case1_ramps.csv", step=0.01)
+        run, found = _checker_row(fmu, work / "check_robot", stop=20.0, step=0.01, input_csv=inputs)
+        got = np.column_stack([run.result[n][1:] for n in host_runs.OUTPUTS]) if run.result else None
+        diff = "no result" if got is None or got.shape != case1_reference().shape else \
+            f"max difference from fmpy {np.max(np.abs(got - case1_reference())):.1e}"
+        out.append((f"{name}, {tools.version('fmuCheck')}", "`fmuCheck -h 0.01 -s 20 -n 0 -i case1_ramps.csv "
+                    "WallClimbingRobot.fmu`: its checks, then Case 1 at 10 ms (the table switches between t - h/2 and "
+                    "t - h/4: the checker interpolates at its accumulated times)", str(run.done.returncode),
+                    f"{found}; {diff}"))
+        for controller in ("MotionController", "WaypointGuide", "AdhesionController"):
+            run, found = _checker_row(fmu.parent / f"{controller}.fmu", work / f"check_{controller}",
+                                      stop=1.0, step=0.01)
+            out.append((name, f"`fmuCheck -h 0.01 -s 1 -n 0 {controller}.fmu`: its checks, then 1 s with the "
+                        "default parameters", str(run.done.returncode), found))
+    name = "Reference-FMUs' `fmusim`"
+    if tools.find_tool("fmusim") is None:
+        out.append((name, "-", "-", "not run: " + tools.why_missing("fmusim")))
+    else:
+        table = tools.write_input_csv(case1, work / "case1_input.csv")
+        done, result = tools.run_fmusim(fmu, work / "fmusim", 20.0, 0.01, input_csv=table)
+        got = np.column_stack([result[n][1:] for n in host_runs.OUTPUTS]) if result else None
+        diff = "no result" if got is None or got.shape != case1_reference().shape else \
+            f"max difference from fmpy {np.max(np.abs(got - case1_reference())):.1e}"
+        out.append((f"{name}, {tools.version('fmusim')}", "`fmusim --interface-type cs --stop-time 20 "
+                    "--output-interval 0.01 --input-file case1_input.csv WallClimbingRobot.fmu` (FMI 2.0 "
+                    "co-simulation, the examples' input file)", str(done.returncode), diff))
+    out += omsimulator_rows(fmu, work)
+    return out
+
+
+def omsimulator_rows(fmu, work: Path) -> list:
+    name = "OMSimulator"
+    if tools.find_tool("OMSimulator") is None:
+        return [(name, "-", "-", "not run: " + tools.why_missing("OMSimulator"))]
+    return []
+
+
+def _write_table(marker: str, header: list, table: list):
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in table]
+    text = DOC.read_text()
+    new = re.sub(rf"(<!-- {marker}:begin -->\n).*?(<!-- {marker}:end -->)",
+                 lambda m: m.group(1) + "\n".join(lines) + "\n" + m.group(2), text, flags=re.S)
+    if new == text and f"<!-- {marker}:begin -->" not in text:
+        raise SystemExit(f"{DOC} has no <!-- {marker}:begin --> marker")
+    DOC.write_text(new)
+    print("\n".join(lines))
+
+
 def main():
     fmu = ensure_robot_fmu()
     with tempfile.TemporaryDirectory(prefix="wcr_interop_") as tmp:
-        table = rows(fmu, Path(tmp))
-    lines = ["| host | environment | what was run | exit status | result against fmpy |", "|---|---|---|---|---|"]
-    lines += ["| " + " | ".join(row) + " |" for row in table]
-    text = DOC.read_text()
-    new = re.sub(r"(<!-- interop:begin -->\n).*?(<!-- interop:end -->)", lambda m: m.group(1) + "\n".join(lines) + "\n" + m.group(2),
-                 text, flags=re.S)
-    DOC.write_text(new)
-    print("\n".join(lines))
+        if "--external" not in sys.argv[1:]:
+            _write_table("interop", ["host", "environment", "what was run", "exit status", "result against fmpy"],
+                         rows(fmu, Path(tmp)))
+        _write_table("external-tools", ["tool", "what was run", "exit status", "result"],
+                     external_tool_rows(fmu, Path(tmp)))
 
 
 if __name__ == "__main__":

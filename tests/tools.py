@@ -66,7 +66,7 @@ def version(name: str) -> str:
     args = {"fmuCheck": [], "fmusim": ["--version"], "OMSimulator": ["--version"]}[name]
     done = subprocess.run([str(exe), *args], capture_output=True, text=True, env=dict(CLEAN_ENV), timeout=60)
     lines = (done.stdout + done.stderr).strip().splitlines()
-    return lines[0].strip() if lines else "?"
+    return re.sub(r"\s*build date:.*", "", lines[0].strip()) if lines else "?"
 
 
 def _run(args, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
@@ -194,3 +194,16 @@ def signal(result: dict, component: str, name: str) -> np.ndarray:
     if len(matches) != 1:
         raise KeyError(f"{component}.{name}: {len(matches)} columns match in {sorted(result)[:12]}...")
     return result[matches[0]]
+
+
+def at_steps(result: dict, columns, step: float, n: int) -> np.ndarray:
+    """[k - 1, column] of ``result`` at the communication points t_k = k ``step``, k = 1..n (the
+    last row of a time written twice, as OMSimulator writes an event's time); NaN where a point
+    is missing."""
+    time = result["time"]
+    out = np.full((n, len(columns)), np.nan)
+    k = np.rint(time / step).astype(int)
+    on_grid = np.abs(time - k * step) < 1e-9 * max(1.0, step)
+    for row in np.flatnonzero(on_grid & (k >= 1) & (k <= n)):
+        out[k[row] - 1] = [result[c][row] for c in columns]
+    return out
