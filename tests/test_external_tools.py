@@ -84,3 +84,56 @@ def test_fmusim_runs_the_robot_through_case1s_input_file_as_fmpy(tmp_path, case1
     got = np.column_stack([result[n][1:] for n in host_runs.OUTPUTS])
     assert np.max(np.abs(got - reference)) < 1e-9
     assert got[-1, 0] == pytest.approx(-1.443111914, abs=1e-9)             # X(20 s), Case 1
+
+
+# --- OMSimulator ---------------------------------------------------------------------------------
+
+def _master(ssp, stop: float, record):
+    from wcr.cosim import master
+    reference = master.simulate(ssp, stop, 0.01, "jacobi", record=list(record))
+    return np.column_stack([reference[s][1:] for s in record])
+
+
+@needs("OMSimulator")
+def test_omsimulator_runs_the_robot_alone_as_fmpy(tmp_path):
+    # 5 s at 10 ms with the default inputs (no torque: the robot slides down), co-simulation.
+    # OMSimulator hands its --tolerance (default 1e-4) to fmi2SetupExperiment, which the robot
+    # takes for its solver's rtol unless rtol is set (then 1.7e-5 m from fmpy, which gives none):
+    # 1e-6 is the robot's default. OMSimulator writes 12 significant digits.
+    done, result = tools.run_omsimulator(robot_fmu(), tmp_path, 5.0, 0.01, extra=["--intervals=500", "--tolerance=1e-6"])
+    assert done.returncode == 0 and result is not None, (done.stdout + done.stderr)[-3000:]
+    got = tools.at_steps(result, [tools.column(result, "WallClimbingRobot", n) for n in host_runs.OUTPUTS], 0.01, 500)
+    reference = host_runs.fmpy_reference(robot_fmu(), 1, 0.01, 5.0, with_inputs=False)
+    assert not np.any(np.isnan(got))
+    assert np.max(np.abs(got - reference)) < 1e-9
+    assert got[-1, 0] < -0.01                          # it slid down
+
+
+@needs("OMSimulator")
+def test_omsimulator_runs_the_closed_loop_ssp_as_the_projects_jacobi_master(tmp_path):
+    from wcr.cosim import mission
+    ssp = mission.write(tmp_path / mission.SSP_NAME, build_dir=robot_fmu().parent)
+    done, result = tools.run_omsimulator(ssp, tmp_path / "oms", 10.0, 0.01, extra=["--intervals=1000"])
+    assert done.returncode == 0 and result is not None, (done.stdout + done.stderr)[-3000:]
+    got = tools.at_steps(result, [tools.column(result, "robot", n) for n in ("X", "Y")], 0.01, 1000)
+    reference = _master(ssp, 10.0, ["robot.X", "robot.Y"])
+    assert not np.any(np.isnan(got))
+    assert np.max(np.abs(got - reference)) < 1e-9
+    assert got[-1, 0] > 0.9                            # it climbed towards the first waypoint
+
+
+@needs("OMSimulator")
+@pytest.mark.xfail(strict=False, reason="OMSimulator drops ssv:String parameters (the guide's waypoints) without a "
+                   "word, so the sweep runs the guide's default path; passes once the SSP also gives the "
+                   "waypoints as Real parameters wp_X[1].. (issue 24)")
+def test_omsimulator_runs_the_inspection_sweep_ssp_as_the_projects_jacobi_master(tmp_path):
+    # The sweep's second waypoint (1.0, -0.3) is not the default path's (1.0, -1.0): by 30 s the
+    # two paths are 4.6 mm apart (the project's master), and they part for good after.
+    from wcr.cosim import mission
+    ssp = mission.write(tmp_path / mission.SWEEP_NAME, build_dir=robot_fmu().parent, sweep=True)
+    done, result = tools.run_omsimulator(ssp, tmp_path / "oms", 30.0, 0.01, extra=["--intervals=3000"])
+    assert done.returncode == 0 and result is not None, (done.stdout + done.stderr)[-3000:]
+    got = tools.at_steps(result, [tools.column(result, "robot", n) for n in ("X", "Y")], 0.01, 3000)
+    reference = _master(ssp, 30.0, ["robot.X", "robot.Y"])
+    assert not np.any(np.isnan(got))
+    assert np.max(np.abs(got - reference)) < 1e-9

@@ -187,13 +187,15 @@ def run_omsimulator(path: Path, workdir: Path, stop: float, step: float, extra=(
     return done, (read_csv(out) if done.returncode == 0 and out.exists() else None)
 
 
-def signal(result: dict, component: str, name: str) -> np.ndarray:
-    """The values of ``component.name`` in an OMSimulator result, whatever the model's and root
-    system's names before it."""
+def column(result: dict, component: str, name: str) -> str:
+    """The column of ``component.name`` in an OMSimulator result, whatever the model's and root
+    system's names before it (``model.root.robot.X``); a lone FMU's columns are its bare names."""
     matches = [k for k in result if k.endswith(f".{component}.{name}") or k == f"{component}.{name}"]
+    if not matches and name in result:
+        matches = [name]
     if len(matches) != 1:
         raise KeyError(f"{component}.{name}: {len(matches)} columns match in {sorted(result)[:12]}...")
-    return result[matches[0]]
+    return matches[0]
 
 
 def at_steps(result: dict, columns, step: float, n: int) -> np.ndarray:
