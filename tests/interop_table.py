@@ -209,11 +209,67 @@ def external_tool_rows(fmu, work: Path) -> list:
     return out
 
 
+def _first_difference(got, reference, tol=1e-6):
+    """The time of the first communication point where ``got`` and ``reference`` ([step, signal]
+    at t_k = k 10 ms) differ by more than ``tol``, or None."""
+    bad = np.flatnonzero(np.any(np.abs(got - reference) > tol, axis=1))
+    return None if len(bad) == 0 else (bad[0] + 1) * 0.01
+
+
 def omsimulator_rows(fmu, work: Path) -> list:
+    """OMSimulator on the robot alone (against fmpy) and on both missions' SSPs, all of their time
+    (against the project's Jacobi master: the robot's X, Y and the guide's waypoint and holding)."""
+    from wcr.control.controllers import parse_waypoints
+    from wcr.cosim import master, mission
     name = "OMSimulator"
     if tools.find_tool("OMSimulator") is None:
         return [(name, "-", "-", "not run: " + tools.why_missing("OMSimulator"))]
-    return []
+    name = f"OMSimulator, {tools.version('OMSimulator')}"
+    out = []
+    done, result = tools.run_omsimulator(fmu, work / "oms_robot", 5.0, 0.01,
+                                         extra=["--intervals=500", "--tolerance=1e-6"])
+    if result is None:
+        text = "failed: " + (done.stdout + done.stderr).strip()[-200:]
+    else:
+        got = tools.at_steps(result, [tools.column(result, "WallClimbingRobot", n) for n in host_runs.OUTPUTS],
+                             0.01, 500)
+        text = f"max difference from fmpy {np.max(np.abs(got - host_runs.fmpy_reference(fmu, 1, 0.01, 5.0, with_inputs=False))):.1e} " \
+            "(its CSV has 12 significant digits)"
+    out.append((name, "`OMSimulator WallClimbingRobot.fmu --stopTime=5 --stepSize=0.01 --intervals=500 --tolerance=1e-6`: "
+                "the robot alone, default inputs (no torque: it slides); OMSimulator's tolerance reaches the robot's "
+                "solver through fmi2SetupExperiment", str(done.returncode), text))
+    signals = [("robot", "X"), ("robot", "Y"), ("guide", "waypoint"), ("guide", "holding")]
+    for sweep, stop in ((False, mission.STOP_TIME), (True, mission.SWEEP_STOP_TIME)):
+        ssp = mission.write(work / mission.default_path(sweep).name, build_dir=fmu.parent, sweep=sweep)
+        n = round(stop / 0.01)
+        # the whole missions: about 2 s of OMSimulator a simulated second on a loaded machine
+        done, result = tools.run_omsimulator(ssp, work / f"oms_{ssp.stem}", stop, 0.01, extra=[f"--intervals={n}"],
+                                             timeout=3000)
+        what = (f"`OMSimulator {ssp.name} --stopTime={stop:g} --stepSize=0.01 --intervals={n}`: the "
+                f"{'inspection sweep' if sweep else 'closed-loop mission'} (robot and the three controller FMUs), "
+                "all of it")
+        if result is None:
+            out.append((name, what, str(done.returncode), "failed: " + (done.stdout + done.stderr).strip()[-200:]))
+            continue
+        try:
+            got = tools.at_steps(result, [tools.column(result, c, s) for c, s in signals], 0.01, n)
+        except KeyError as e:
+            out.append((name, what, str(done.returncode), f"failed: {e}"))
+            continue
+        ref = master.simulate(ssp, stop, 0.01, "jacobi", record=[f"{c}.{s}" for c, s in signals])
+        reference = np.column_stack([ref[f"{c}.{s}"][1:] for c, s in signals])
+        xy = np.max(np.abs(got[:, :2] - reference[:, :2]))
+        first = _first_difference(got[:, :2], reference[:, :2])
+        guide = _first_difference(got[:, 2:], reference[:, 2:], tol=0.5)
+        last = parse_waypoints(mission.SWEEP_WAYPOINTS if sweep else mission.WAYPOINTS)[-1]
+        end = float(np.hypot(got[-1, 0] - last[0], got[-1, 1] - last[1]))
+        text = (f"against the project's master (Jacobi): max difference of X, Y {xy:.1e}"
+                + (f", first above 1e-6 at t = {first:.2f} s" if first is not None else "")
+                + (f"; the guide's waypoint/holding first differ at t = {guide:.2f} s" if guide is not None else
+                   "; the guide's waypoint and holding equal at every step")
+                + f"; {end:.3f} m from the last waypoint at {stop:g} s")
+        out.append((name, what, str(done.returncode), text))
+    return out
 
 
 def _write_table(marker: str, header: list, table: list):

@@ -69,9 +69,9 @@ def version(name: str) -> str:
     return re.sub(r"\s*build date:.*", "", lines[0].strip()) if lines else "?"
 
 
-def _run(args, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
+def _run(args, cwd: Path, env: dict | None = None, timeout: float = TIMEOUT) -> subprocess.CompletedProcess:
     return subprocess.run([str(a) for a in args], cwd=cwd, capture_output=True, text=True,
-                          env={**CLEAN_ENV, **(env or {})}, timeout=TIMEOUT)
+                          env={**CLEAN_ENV, **(env or {})}, timeout=timeout)
 
 
 def read_csv(path: Path) -> dict:
@@ -175,7 +175,7 @@ def run_fmusim(fmu: Path, workdir: Path, stop: float, step: float, input_csv: Pa
 
 # --- OMSimulator ---------------------------------------------------------------------------------
 
-def run_omsimulator(path: Path, workdir: Path, stop: float, step: float, extra=()):
+def run_omsimulator(path: Path, workdir: Path, stop: float, step: float, extra=(), timeout: float = TIMEOUT):
     """(completed process, {signal: values}) of ``OMSimulator`` on ``path`` (an FMU or an SSP),
     with a CSV result file; signal names as OMSimulator writes them (``model.root.robot.X``)."""
     workdir = Path(workdir)
@@ -183,7 +183,7 @@ def run_omsimulator(path: Path, workdir: Path, stop: float, step: float, extra=(
     out = workdir / "oms_result.csv"
     args = [find_tool("OMSimulator"), path, f"--stopTime={stop!r}", f"--stepSize={step!r}",
             f"--resultFile={out}", f"--tempDir={workdir / 'oms_temp'}", *extra]
-    done = _run(args, workdir)
+    done = _run(args, workdir, timeout=timeout)
     return done, (read_csv(out) if done.returncode == 0 and out.exists() else None)
 
 
