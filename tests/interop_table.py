@@ -1,6 +1,9 @@
-"""Runs the robot FMU in every FMI host installed here and writes the table of docs/interop.md
+"""Runs the robot FMU in every FMI host installed here and writes the tables of docs/interop.md
 (between its interop markers): what was run, the exit status and the largest difference from
-fmpy's result. Run: python tests/interop_table.py (about a minute)."""
+fmpy's result. The second table (between the external-tools markers) is the tools built from
+source outside the repository (tests/tools.py finds them): the FMU Compliance Checker on all four
+FMUs, the Reference-FMUs' fmusim and OMSimulator on the robot and on both missions' SSPs.
+Run: python tests/interop_table.py (a few minutes); ``--external`` writes the second table only."""
 from __future__ import annotations
 
 import re
@@ -12,6 +15,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import host_runs  # noqa: E402
+import tools  # noqa: E402
 
 from wcr.fmi.runner import ensure_robot_fmu  # noqa: E402
 from wcr.physics.cases import CASES  # noqa: E402
@@ -149,17 +153,145 @@ def rows(fmu, work: Path):
     return out
 
 
+def _checker_row(fmu, work: Path, **run):
+    run_ = tools.run_fmucheck(fmu, work, **run)
+    found = (f"checker: {run_.checker_errors} errors, {run_.checker_warnings} warnings; "
+             f"FMU: {run_.fmu_reported} warnings and errors")
+    return run_, found
+
+
+def external_tool_rows(fmu, work: Path) -> list:
+    """(tool, what was run, exit status, result) for each tool of tests/tools.py, or the reason
+    it did not run."""
+    from wcr.fmi.build import ensure_all
+    ensure_all(fmu.parent)
+    out = []
+    case1 = CASES[1]
+    reference = None
+
+    def case1_reference():
+        nonlocal reference
+        if reference is None:
+            reference = host_runs.fmpy_reference(fmu, 1, 0.01, 20.0)
+        return reference
+
+    name = "FMU Compliance Checker (`fmuCheck`)"
+    if tools.find_tool("fmuCheck") is None:
+        out.append((name, "-", "-", "not run: " + tools.why_missing("fmuCheck")))
+    else:
+        inputs = tools.write_input_csv(case1, work / "case1_ramps.csv", step=0.01)
+        run, found = _checker_row(fmu, work / "check_robot", stop=20.0, step=0.01, input_csv=inputs)
+        got = np.column_stack([run.result[n][1:] for n in host_runs.OUTPUTS]) if run.result else None
+        diff = "no result" if got is None or got.shape != case1_reference().shape else \
+            f"max difference from fmpy {np.max(np.abs(got - case1_reference())):.1e}"
+        out.append((f"{name}, {tools.version('fmuCheck')}", "`fmuCheck -h 0.01 -s 20 -n 0 -i case1_ramps.csv "
+                    "WallClimbingRobot.fmu`: its checks, then Case 1 at 10 ms (the table switches between t - h/2 and "
+                    "t - h/4: the checker interpolates at its accumulated times)", str(run.done.returncode),
+                    f"{found}; {diff}"))
+        for controller in ("MotionController", "WaypointGuide", "AdhesionController"):
+            run, found = _checker_row(fmu.parent / f"{controller}.fmu", work / f"check_{controller}",
+                                      stop=1.0, step=0.01)
+            out.append((name, f"`fmuCheck -h 0.01 -s 1 -n 0 {controller}.fmu`: its checks, then 1 s with the "
+                        "default parameters", str(run.done.returncode), found))
+    name = "Reference-FMUs' `fmusim`"
+    if tools.find_tool("fmusim") is None:
+        out.append((name, "-", "-", "not run: " + tools.why_missing("fmusim")))
+    else:
+        table = tools.write_input_csv(case1, work / "case1_input.csv")
+        done, result = tools.run_fmusim(fmu, work / "fmusim", 20.0, 0.01, input_csv=table)
+        got = np.column_stack([result[n][1:] for n in host_runs.OUTPUTS]) if result else None
+        diff = "no result" if got is None or got.shape != case1_reference().shape else \
+            f"max difference from fmpy {np.max(np.abs(got - case1_reference())):.1e}"
+        out.append((f"{name}, {tools.version('fmusim')}", "`fmusim --interface-type cs --stop-time 20 "
+                    "--output-interval 0.01 --input-file case1_input.csv WallClimbingRobot.fmu` (FMI 2.0 "
+                    "co-simulation, the examples' input file)", str(done.returncode), diff))
+    out += omsimulator_rows(fmu, work)
+    return out
+
+
+def _first_difference(got, reference, tol=1e-6):
+    """The time of the first communication point where ``got`` and ``reference`` ([step, signal]
+    at t_k = k 10 ms) differ by more than ``tol``, or None."""
+    bad = np.flatnonzero(np.any(np.abs(got - reference) > tol, axis=1))
+    return None if len(bad) == 0 else (bad[0] + 1) * 0.01
+
+
+def omsimulator_rows(fmu, work: Path) -> list:
+    """OMSimulator on the robot alone (against fmpy) and on both missions' SSPs, all of their time
+    (against the project's Jacobi master: the robot's X, Y and the guide's waypoint and holding)."""
+    from wcr.control.controllers import parse_waypoints
+    from wcr.cosim import master, mission
+    name = "OMSimulator"
+    if tools.find_tool("OMSimulator") is None:
+        return [(name, "-", "-", "not run: " + tools.why_missing("OMSimulator"))]
+    name = f"OMSimulator, {tools.version('OMSimulator')}"
+    out = []
+    done, result = tools.run_omsimulator(fmu, work / "oms_robot", 5.0, 0.01,
+                                         extra=["--intervals=500", "--tolerance=1e-6"])
+    if result is None:
+        text = "failed: " + (done.stdout + done.stderr).strip()[-200:]
+    else:
+        got = tools.at_steps(result, [tools.column(result, "WallClimbingRobot", n) for n in host_runs.OUTPUTS],
+                             0.01, 500)
+        text = f"max difference from fmpy {np.max(np.abs(got - host_runs.fmpy_reference(fmu, 1, 0.01, 5.0, with_inputs=False))):.1e} " \
+            "(its CSV has 12 significant digits)"
+    out.append((name, "`OMSimulator WallClimbingRobot.fmu --stopTime=5 --stepSize=0.01 --intervals=500 --tolerance=1e-6`: "
+                "the robot alone, default inputs (no torque: it slides); OMSimulator's tolerance reaches the robot's "
+                "solver through fmi2SetupExperiment", str(done.returncode), text))
+    signals = [("robot", "X"), ("robot", "Y"), ("guide", "waypoint"), ("guide", "holding")]
+    for sweep, stop in ((False, mission.STOP_TIME), (True, mission.SWEEP_STOP_TIME)):
+        ssp = mission.write(work / mission.default_path(sweep).name, build_dir=fmu.parent, sweep=sweep)
+        n = round(stop / 0.01)
+        # the whole missions: about 2 s of OMSimulator a simulated second on a loaded machine
+        done, result = tools.run_omsimulator(ssp, work / f"oms_{ssp.stem}", stop, 0.01, extra=[f"--intervals={n}"],
+                                             timeout=3000)
+        what = (f"`OMSimulator {ssp.name} --stopTime={stop:g} --stepSize=0.01 --intervals={n}`: the "
+                f"{'inspection sweep' if sweep else 'closed-loop mission'} (robot and the three controller FMUs), "
+                "all of it")
+        if result is None:
+            out.append((name, what, str(done.returncode), "failed: " + (done.stdout + done.stderr).strip()[-200:]))
+            continue
+        try:
+            got = tools.at_steps(result, [tools.column(result, c, s) for c, s in signals], 0.01, n)
+        except KeyError as e:
+            out.append((name, what, str(done.returncode), f"failed: {e}"))
+            continue
+        ref = master.simulate(ssp, stop, 0.01, "jacobi", record=[f"{c}.{s}" for c, s in signals])
+        reference = np.column_stack([ref[f"{c}.{s}"][1:] for c, s in signals])
+        xy = np.max(np.abs(got[:, :2] - reference[:, :2]))
+        first = _first_difference(got[:, :2], reference[:, :2])
+        guide = _first_difference(got[:, 2:], reference[:, 2:], tol=0.5)
+        last = parse_waypoints(mission.SWEEP_WAYPOINTS if sweep else mission.WAYPOINTS)[-1]
+        end = float(np.hypot(got[-1, 0] - last[0], got[-1, 1] - last[1]))
+        text = (f"against the project's master (Jacobi): max difference of X, Y {xy:.1e}"
+                + (f", first above 1e-6 at t = {first:.2f} s" if first is not None else "")
+                + (f"; the guide's waypoint/holding first differ at t = {guide:.2f} s" if guide is not None else
+                   "; the guide's waypoint and holding equal at every step")
+                + f"; {end:.3f} m from the last waypoint at {stop:g} s")
+        out.append((name, what, str(done.returncode), text))
+    return out
+
+
+def _write_table(marker: str, header: list, table: list):
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in table]
+    text = DOC.read_text()
+    new = re.sub(rf"(<!-- {marker}:begin -->\n).*?(<!-- {marker}:end -->)",
+                 lambda m: m.group(1) + "\n".join(lines) + "\n" + m.group(2), text, flags=re.S)
+    if new == text and f"<!-- {marker}:begin -->" not in text:
+        raise SystemExit(f"{DOC} has no <!-- {marker}:begin --> marker")
+    DOC.write_text(new)
+    print("\n".join(lines))
+
+
 def main():
     fmu = ensure_robot_fmu()
     with tempfile.TemporaryDirectory(prefix="wcr_interop_") as tmp:
-        table = rows(fmu, Path(tmp))
-    lines = ["| host | environment | what was run | exit status | result against fmpy |", "|---|---|---|---|---|"]
-    lines += ["| " + " | ".join(row) + " |" for row in table]
-    text = DOC.read_text()
-    new = re.sub(r"(<!-- interop:begin -->\n).*?(<!-- interop:end -->)", lambda m: m.group(1) + "\n".join(lines) + "\n" + m.group(2),
-                 text, flags=re.S)
-    DOC.write_text(new)
-    print("\n".join(lines))
+        if "--external" not in sys.argv[1:]:
+            _write_table("interop", ["host", "environment", "what was run", "exit status", "result against fmpy"],
+                         rows(fmu, Path(tmp)))
+        _write_table("external-tools", ["tool", "what was run", "exit status", "result"],
+                     external_tool_rows(fmu, Path(tmp)))
 
 
 if __name__ == "__main__":
