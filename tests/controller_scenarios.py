@@ -40,9 +40,9 @@ PARAMETER_CASES = {
                       "heading_tolerance above pi": {"heading_tolerance": 4.0},
                       "v_station above v_max": {"v_station": 0.2}},
     "AdhesionController": {"defaults": {}, "S_ref 1": {"S_ref": 1.0}, "F_a_max above the robot's range": {"F_a_max": 6000.0},
-                           "rate zero": {"rate": 0.0}, "F_a_min not below F_a_max": {"F_a_min": 120.0},
+                           "rate zero": {"rate": 0.0}, "F_a_min not below F_a_max": {"F_a_min": 120.0, "F_a_max": 120.0},
                            "F_a_start outside the limits": {"F_a_start": 20.0},
-                           "margin above F_a_max / 4": {"margin": 31.0}},
+                           "margin above F_a_max / 4": {"margin": 31.0, "F_a_max": 120.0}},
 }
 
 

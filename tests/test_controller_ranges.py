@@ -76,7 +76,7 @@ def test_the_model_descriptions_give_every_range_as_min_and_max():
     ("AdhesionController: F_a_max above the robot's range", "F_a_max = 6000 N: upper thrust limit must lie within [0.01, 5000] N"),
     ("AdhesionController: rate zero", "rate = 0 N/s: rate limit of the thrust must lie within [0.001, 1e+06] N/s"),
     ("AdhesionController: F_a_min not below F_a_max", "F_a_min = 120 N, F_a_max = 120 N: the lower thrust limit must be below the upper one"),
-    ("AdhesionController: F_a_start outside the limits", "F_a_start = 20 N: the thrust at the start must lie within [F_a_min, F_a_max] = [30, 120] N"),
+    ("AdhesionController: F_a_start outside the limits", "F_a_start = 20 N: the thrust at the start must lie within [F_a_min, F_a_max] = [39.49, 137.34] N"),
     ("AdhesionController: margin above F_a_max / 4", "margin = 31 N: the four normal forces share the thrust, so the smallest is at most F_a_max / 4 = 30 N"),
 ])
 def test_controller_parameters_outside_their_ranges_or_disagreeing_are_refused_at_initialisation(case, words):
@@ -187,7 +187,10 @@ def test_digits_python_would_accept_but_the_format_does_not_are_refused(text):
 def test_the_missions_read_their_waypoints_with_the_guides_parser():
     from wcr.cosim import mission
     from wcr.fmi import controller_slaves
-    assert mission.parse_waypoints is controllers.parse_waypoints is controller_slaves.parse_waypoints
+    from wcr.control import waypoint_arrays
+    # the guide reads its String (or its arrays, by the one rule) through waypoint_arrays
+    assert mission.parse_waypoints is controllers.parse_waypoints is waypoint_arrays.parse_waypoints
+    assert controller_slaves.waypoints_of is waypoint_arrays.waypoints_of
 
 
 def test_a_range_refusal_names_the_variable_value_unit_and_range():

@@ -56,8 +56,9 @@ def test_adhesion_controller_brings_the_largest_friction_use_to_its_reference_wh
 
 def test_adhesion_controller_raises_the_thrust_for_a_manoeuvre_within_its_rate_and_limits():
     ad = AdhesionController()
+    before = ad.F_a
     values = [ad.step(0.01, (20.0,) * 4, (0.3,) * 4, manoeuvre=1.0) for _ in range(300)]
-    steps = [b - a for a, b in zip([51.5] + values, values)]
+    steps = [b - a for a, b in zip([before] + values, values)]
     assert max(steps) <= ad.rate * 0.01 + 1e-12            # N per 10 ms
     assert values[-1] == pytest.approx(ad.F_a_max, abs=0.01)
     assert max(values) <= ad.F_a_max

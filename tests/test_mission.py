@@ -38,7 +38,8 @@ def _assert_every_number(n, holds=(2, 3), stop_time=mission.STOP_TIME):
     assert n["end"] <= 0.005, n                              # m from the last waypoint
     assert max(n["torque_variation"]) <= 30.0, n             # N m per wheel over the mission
     assert n["F_N_min"] > 0, n                               # no wheel lifts off
-    assert 30.0 - 1e-9 <= n["F_a"][0] and n["F_a"][1] <= 120.0 + 1e-9, n
+    low, high = mission.ADHESION["F_a_min"], mission.ADHESION["F_a_max"]   # the holding criterion's
+    assert low - 1e-9 <= n["F_a"][0] and n["F_a"][1] <= high + 1e-9, n
     assert n["S_f_max"] < 1.0 and n["done"] is not None and n["done"] <= stop_time, n
 
 
@@ -56,7 +57,9 @@ def test_the_robot_receives_the_controllers_commands_as_recorded(runs):
     result, _ = runs(0.01, "jacobi")
     assert (result["robot.u_r1"] == result["robot.u_r3"]).all()
     assert (result["robot.u_r2"] == result["robot.u_r4"]).all()
-    assert result["robot.F_a"][0] == 51.5                  # the adhesion controller's F_a_start
+    # the first step's thrust (row 1: row 0 is before the master's first exchange) is the
+    # adhesion controller's F_a_start, the holding criterion's m g / (min(mu_r, mu_s) S_ref)
+    assert result["robot.F_a"][1] == mission.ADHESION["F_a_start"] == pytest.approx(1.75 * 9.81 / (0.5 * 0.45), abs=0.01)
 
 
 def test_holding_facing_down_the_torques_carry_gravity_and_the_damping_of_the_wheels_slip(runs):

@@ -21,6 +21,7 @@ import re
 from dataclasses import dataclass, field
 
 from ..physics.parameters import STATE_RANGES, Parameters
+from .holding import adhesion_settings
 
 
 def wrap(angle: float) -> float:
@@ -62,14 +63,23 @@ class MotionController:
     k_ri: float = 4.0         # N m per rad, yaw-rate integral gain
     u_max: float = 2.0        # N m, torque limit per wheel
     turn_max: float = 1.0     # N m, limit of the differential (turning) torque
-    mass: float = Parameters().m
-    p: Parameters = field(default_factory=Parameters)
+    # the plant constants of the feed-forward: the robot's own values, bound from the same SSP
+    # value as the robot's parameters (wcr.cosim.mission.PLANT_CONSTANTS); the paper robot's here
+    mass: float = Parameters().m  # kg, the robot's m
+    r: float = Parameters().r     # m, wheel radius
+    c_r: float = Parameters().c_r  # N m s/rad, rotational damping of one wheel
+    g: float = Parameters().g     # m/s2, gravitational acceleration
     integral: float = 0.0     # N m, integral part of the common torque
     turn_integral: float = 0.0  # N m, integral part of the differential torque
 
     def feed_forward(self, v_cmd: float, psi: float) -> float:
-        """Torque per wheel holding m g cos(psi) against gravity plus the damping at v_cmd."""
-        return self.p.r * self.mass * self.p.g * math.cos(psi) / 4 + self.p.c_r * v_cmd / self.p.r
+        """Torque per wheel (N m) holding m g cos(psi) against gravity plus the wheel damping at
+        v_cmd (m/s): r m g cos(psi) / 4 + c_r v_cmd / r."""
+        return self.r * self.mass * self.g * math.cos(psi) / 4 + self.c_r * v_cmd / self.r
+
+    def holding_torque(self) -> float:
+        """Torque per wheel (N m) that holds the robot facing straight up or down: r m g / 4."""
+        return self.r * self.mass * self.g / 4
 
     def step(self, h: float, v_cmd: float, psi_cmd: float, v_x: float, psi: float, omega: float):
         """Advance the integrators by h (s) and return (u_r1, u_r2, u_r3, u_r4) in N m."""
@@ -396,6 +406,10 @@ class WaypointGuide:
         return clamp(v, -self.v_max, self.v_max)
 
 
+#: The adhesion controller's thrust settings for the paper robot (the FMU's defaults).
+_PAPER_LIMITS = adhesion_settings(Parameters())
+
+
 @dataclass
 class AdhesionController:
     """Sets the thrust F_a from the wheels' friction use S_f1..4, the normal forces and the
@@ -409,14 +423,16 @@ class AdhesionController:
     the largest of these, within [F_a_min, F_a_max], through a first-order lag ``tau`` and a
     rate limit ``rate`` (N/s) of the thrust actuator; lowered with the slower ``tau_down``.
     """
-    S_ref: float = 0.45        # friction use to aim at while driving and holding
-    margin: float = 10.0       # N
-    F_a_min: float = 30.0      # N
-    F_a_max: float = 120.0     # N
+    # the defaults are the holding criterion's (wcr.control.holding) for the paper robot; a
+    # mission writes those of its robot (wcr.cosim.mission)
+    S_ref: float = _PAPER_LIMITS["S_ref"]        # friction use to aim at while driving and holding
+    margin: float = _PAPER_LIMITS["margin"]      # N
+    F_a_min: float = _PAPER_LIMITS["F_a_min"]    # N
+    F_a_max: float = _PAPER_LIMITS["F_a_max"]    # N
     tau: float = 0.3           # s, thrust time constant when raising it
     tau_down: float = 2.0      # s, when lowering it (raise quickly, lower slowly: no wobble)
-    rate: float = 100.0        # N/s, thrust rate limit
-    F_a: float = 51.5          # N, current thrust
+    rate: float = _PAPER_LIMITS["rate"]          # N/s, thrust rate limit
+    F_a: float = _PAPER_LIMITS["F_a_start"]      # N, current thrust
 
     def command(self, F_N, S_f, manoeuvre: float = 0.0) -> float:
         friction = self.F_a * max(S_f) / self.S_ref

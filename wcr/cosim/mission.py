@@ -13,6 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from ..control.controllers import parse_waypoints
+from ..control.holding import adhesion_settings
+from ..control.waypoint_arrays import COUNT, WP_ARRAY_MAX, as_arrays
+from ..physics.parameters import PARAMETERS, Parameters
 
 from ..fmi.build import BUILD_DIR, PROJECT_DIR, in_source_tree
 from .ssp import ComponentSpec, write_ssp
@@ -50,8 +53,15 @@ CONNECTIONS = (
     + [("guide", "manoeuvre", "adhesion", "manoeuvre")]
     + [("adhesion", "F_a", "robot", "F_a")]
 )
-ADHESION = {"S_ref": 0.45, "margin": 10.0, "F_a_min": 30.0, "F_a_max": 120.0, "tau": 0.3, "tau_down": 2.0, "rate": 100.0,
-            "F_a_start": 51.5}
+#: The plant constants the controllers use, each written from the robot's value of the same
+#: parameter (one value, written to both: controller variable -> robot parameter).
+PLANT_CONSTANTS = {"motion.mass": "robot.m", "motion.r": "robot.r", "motion.c_r": "robot.c_r", "motion.g": "robot.g"}
+#: The robot's parameters the SSP binds explicitly: those a controller value follows from (the
+#: plant constants above and the holding criterion's, wcr.control.holding).
+ROBOT_PLANT = ("m", "r", "c_r", "g", "mu_r", "mu_s", "H", "l_f", "l_r", "b")
+#: The adhesion controller's settings for the paper robot: the holding criterion's thrust
+#: settings (F_a_start, F_a_min, F_a_max, rate, S_ref, margin) and its lags.
+ADHESION = {**adhesion_settings(Parameters()), "tau": 0.3, "tau_down": 2.0}
 #: What ``wcr cosim`` records by default: the pose, the robot's inputs as it receives them, its
 #: normal forces and friction use, and the guide's commands.
 RECORD = (["robot.X", "robot.Y", "robot.psi", "robot.v_x", "robot.v_y", "robot.omega"]
@@ -65,24 +75,89 @@ HOLD_RADIUS = 0.005       # m, at a holding waypoint during its hold, and at the
 TORQUE_VARIATION = 30.0   # N m, largest total variation of a wheel torque
 
 
-def components(build_dir: Path = BUILD_DIR, waypoints: str = WAYPOINTS):
-    return [ComponentSpec("guide", build_dir / "WaypointGuide.fmu", {"waypoints": waypoints}),
-            ComponentSpec("motion", build_dir / "MotionController.fmu", {"u_max": 2.0}),
-            ComponentSpec("adhesion", build_dir / "AdhesionController.fmu", dict(ADHESION)),
-            ComponentSpec("robot", build_dir / "WallClimbingRobot.fmu", {"rtol": 1e-6})]
+def robot_of(parameters: dict | None = None) -> Parameters:
+    """The robot's parameters: the paper's, with the ``robot.<name>`` values of ``parameters``
+    (hierarchical names -> values) applied (ParameterError names a value the robot refuses)."""
+    names = {p.name for p in PARAMETERS}
+    changes = {k.split(".", 1)[1]: float(v) for k, v in (parameters or {}).items()
+               if k.startswith("robot.") and k.split(".", 1)[1] in names}
+    return Parameters().replace(**changes)
 
 
-def write(path: Path | None = None, build_dir: Path = BUILD_DIR, sweep: bool = False) -> Path:
+def follow_robot(parameters: dict | None = None) -> dict:
+    """``parameters`` (hierarchical names -> values, e.g. {'robot.m': 2.5}) completed with what
+    follows from the robot's values and is not given itself: the controllers' copies of the plant
+    constants (PLANT_CONSTANTS) and the adhesion controller's thrust settings (the holding
+    criterion, wcr.control.holding). What is given explicitly is kept as given."""
+    given = dict(parameters or {})
+    p = robot_of(given)
+    follows = {copy: getattr(p, source.split(".", 1)[1]) for copy, source in PLANT_CONSTANTS.items()}
+    follows.update({f"adhesion.{k}": v for k, v in adhesion_settings(p).items()})
+    return {**follows, **given}
+
+
+def _waypoint_arrays(values: dict, given: dict) -> dict:
+    """The guide's waypoints also in the array form (wp_count, wp_X[k], ...) for masters that cannot
+    set Strings, from the String the mission writes, unless ``given`` sets the array form itself;
+    more waypoints than the arrays hold: wp_count = 0 (the String alone)."""
+    if any(k == f"guide.{COUNT}" or k.startswith("guide.wp_") for k in given):
+        return {}
+    points = parse_waypoints(values["guide.waypoints"])
+    if len(points) > WP_ARRAY_MAX:
+        return {f"guide.{COUNT}": 0}
+    return {f"guide.{k}": v for k, v in as_arrays(points).items()}
+
+
+def components(build_dir: Path = BUILD_DIR, waypoints: str = WAYPOINTS, parameters: dict | None = None):
+    """The mission's four components with their parameter values: the defaults, ``parameters``
+    (hierarchical names -> values) over them, and the values that follow from the robot's
+    (:func:`follow_robot`): each plant constant is written once from the robot's value to the
+    robot and to the controller that uses it."""
+    p = robot_of(parameters)
+    values = {"guide.waypoints": waypoints, "motion.u_max": 2.0, "robot.rtol": 1e-6,
+              "adhesion.tau": ADHESION["tau"], "adhesion.tau_down": ADHESION["tau_down"],
+              **{f"robot.{name}": getattr(p, name) for name in ROBOT_PLANT}}
+    values.update(follow_robot(parameters))
+    values.update(_waypoint_arrays(values, parameters or {}))
+    fmus = {"guide": "WaypointGuide.fmu", "motion": "MotionController.fmu", "adhesion": "AdhesionController.fmu",
+            "robot": "WallClimbingRobot.fmu"}
+    unknown = sorted(k for k in values if k.split(".", 1)[0] not in fmus or "." not in k)
+    if unknown:
+        raise ValueError(f"parameter {unknown[0]!r}: expected 'component.variable' of a component of the mission "
+                         f"({', '.join(fmus)})")
+    return [ComponentSpec(name, build_dir / fmu, {k.split(".", 1)[1]: v for k, v in values.items()
+                                                  if k.split(".", 1)[0] == name})
+            for name, fmu in fmus.items()]
+
+
+def write(path: Path | None = None, build_dir: Path = BUILD_DIR, sweep: bool = False,
+          parameters: dict | None = None) -> Path:
     """Write the mission's SSP archive (with ``sweep`` the inspection sweep's) to ``path``,
     by default :func:`default_path` for the default ``build_dir`` and ``build_dir/<name>.ssp``
-    for another one, building the FMUs in ``build_dir`` first where they are missing or stale."""
+    for another one, building the FMUs in ``build_dir` first where they are missing or stale.
+    ``parameters`` ('component.variable' -> value) change the mission's values; what follows
+    from a changed robot parameter follows it (:func:`follow_robot`)."""
     from ..fmi.build import ensure_all
     build_dir = Path(build_dir)
     name, waypoints, stop = (SWEEP_NAME, SWEEP_WAYPOINTS, SWEEP_STOP_TIME) if sweep else (SSP_NAME, WAYPOINTS, STOP_TIME)
     if path is None:
         path = default_path(sweep) if build_dir == Path(BUILD_DIR) else build_dir / name
     ensure_all(build_dir)
-    return write_ssp(path, name[:-4], components(build_dir, waypoints), CONNECTIONS, stop, STEP)
+    return write_ssp(path, name[:-4], components(build_dir, waypoints, parameters), CONNECTIONS, stop, STEP)
+
+
+
+
+# --- judging a run ------------------------------------------------------------------------
+#
+# The checks read the robot alone: its pose, its inputs as it receives them and its normal
+# forces, so that they judge any controller FMUs (docs/controllers.md). The mission they judge
+# (waypoints, start pose, thrust bounds) is read from the SSP's parameter bindings.
+
+#: The signals the mission's checks need, all of the robot: its pose, its inputs as it receives
+#: them (wheel torques and thrust) and its normal forces.
+REQUIRED_SIGNALS = (("robot.X", "robot.Y", "robot.psi") + tuple(f"robot.u_r{i}" for i in range(1, 5))
+                    + ("robot.F_a",) + tuple(f"robot.F_N{i}" for i in range(1, 5)))
 
 
 def _segment_distance(X, Y, a, b):
@@ -91,55 +166,265 @@ def _segment_distance(X, Y, a, b):
     return np.hypot(X - (a[0] + t * dX), Y - (a[1] + t * dY))
 
 
-def measure(result, waypoints: str = WAYPOINTS, start=(0.0, 0.0)) -> dict:
-    """The mission's numbers from a recorded run (columns of RECORD): distance from the
-    waypoint polyline, distance from each holding waypoint during its hold, end distance, total
-    variation of each wheel torque, smallest normal force, thrust range, largest friction use,
-    the time the mission completed (None: it did not)."""
-    points = [tuple(start)] + [(X, Y) for X, Y, _ in parse_waypoints(waypoints)]
-    X, Y = np.asarray(result["robot.X"]), np.asarray(result["robot.Y"])
-    path = np.min([_segment_distance(X, Y, points[i], points[i + 1]) for i in range(len(points) - 1)], axis=0)
-    holds = {}
-    holding, index = np.asarray(result["guide.holding"]) > 0.5, np.asarray(result["guide.waypoint"])
-    for i, (wX, wY, hold) in enumerate(parse_waypoints(waypoints), start=1):
-        mask = holding & (np.round(index) == i)
-        if hold > 0 and mask.any():
-            holds[i] = float(np.hypot(X[mask] - wX, Y[mask] - wY).max())
-    done = np.asarray(result["guide.done"]) > 0.5
-    return {"path": float(path.max()), "path_time": float(result["time"][path.argmax()]),
-            "holds": holds, "end": float(math.hypot(X[-1] - points[-1][0], Y[-1] - points[-1][1])),
-            "end_position": (float(X[-1]), float(Y[-1])),
+def _polyline_distance(X, Y, points):
+    """Distance (m) of each (X, Y) from the polyline through ``points`` (a single point: from it)."""
+    legs = [(a, b) for a, b in zip(points, points[1:]) if a != b]
+    if not legs:
+        return np.hypot(X - points[0][0], Y - points[0][1])
+    return np.min([_segment_distance(X, Y, a, b) for a, b in legs], axis=0)
+
+
+def _window_max(values, first, last):
+    """max(values[first[j] : last[j] + 1]) for each j (index arrays, first <= last): a sparse
+    table, O(n log n)."""
+    levels = [np.asarray(values, dtype=float)]
+    while (1 << len(levels)) <= len(values):
+        half = 1 << (len(levels) - 1)
+        previous = levels[-1]
+        levels.append(np.maximum(previous[:-half], previous[half:]))
+    length = last - first + 1
+    level = np.floor(np.log2(length)).astype(int)
+    out = np.empty(len(first))
+    for k in np.unique(level):
+        sel = level == k
+        table = levels[k]
+        out[sel] = np.maximum(table[first[sel]], table[last[sel] - (1 << k) + 1])
+    return out
+
+
+def _tightest_hold(t, distance, hold, after):
+    """(d, start) of the tightest hold of ``hold`` seconds beginning at or after ``after`` (s):
+    the least d within which the robot stays for ``hold`` seconds, and when that begins;
+    (inf, None) if the run after ``after`` is shorter than ``hold``."""
+    first = np.arange(np.searchsorted(t, after - 1e-12), len(t))
+    last = np.searchsorted(t, t[first] + hold - 1e-9 * max(1.0, hold))
+    fits = last < len(t)
+    first, last = first[fits], last[fits]
+    if not len(first):
+        return math.inf, None
+    widest = _window_max(distance, first, last)
+    j = int(np.argmin(widest))
+    return float(widest[j]), float(t[first[j]])
+
+
+def _points(waypoints):
+    return parse_waypoints(waypoints) if isinstance(waypoints, str) else [tuple(map(float, w)) for w in waypoints]
+
+
+def measure(result, waypoints=WAYPOINTS, start=(0.0, 0.0)) -> dict:
+    """The mission's numbers from a recorded run, from the robot's signals alone (columns of
+    REQUIRED_SIGNALS): largest distance from the waypoint polyline from ``start`` (X, Y) through
+    ``waypoints`` (text or (X, Y, hold) tuples) and when; per waypoint with a hold time the
+    tightest hold (the least distance within which the robot stayed that long, after reaching
+    the waypoints before it, in order); when each waypoint without one was first within
+    PATH_BAND; end distance; total variation of each wheel torque; smallest normal force; range
+    of the thrust the robot received over its steps; largest friction use (if recorded); the
+    time the mission completed (the last hold ended, or the robot stayed within HOLD_RADIUS of
+    the last waypoint to the end), None if it did not."""
+    points = _points(waypoints)
+    start = (float(start[0]), float(start[1]))
+    t = np.asarray(result["time"], dtype=float)
+    X, Y = np.asarray(result["robot.X"], dtype=float), np.asarray(result["robot.Y"], dtype=float)
+    path = _polyline_distance(X, Y, [start] + [(wX, wY) for wX, wY, _ in points])
+    holds, hold_starts, reached, after = {}, {}, {}, float(t[0])
+    for i, (wX, wY, hold) in enumerate(points, start=1):
+        distance = np.hypot(X - wX, Y - wY)
+        if hold > 0:
+            d, begin = _tightest_hold(t, distance, hold, after)
+            holds[i], hold_starts[i] = d, begin
+            if begin is not None:
+                after = begin + hold
+        else:
+            near = np.nonzero((t >= after - 1e-12) & (distance <= PATH_BAND))[0]
+            reached[i] = float(t[near[0]]) if len(near) else None
+            if len(near):
+                after = float(t[near[0]])
+    wX, wY, last_hold = points[-1]
+    end = float(math.hypot(X[-1] - wX, Y[-1] - wY))
+    if last_hold > 0:
+        n = len(points)
+        done = hold_starts[n] + last_hold if holds[n] <= HOLD_RADIUS and hold_starts[n] is not None else None
+    else:
+        outside = np.nonzero(np.hypot(X - wX, Y - wY) > HOLD_RADIUS)[0]
+        done = None if end > HOLD_RADIUS else float(t[outside[-1] + 1] if len(outside) else t[0])
+    steps = slice(1, None) if len(t) > 1 else slice(None)   # row 0: before the first step
+    F_a = np.asarray(result["robot.F_a"], dtype=float)[steps]
+    names = result.dtype.names
+    return {"path": float(path.max()), "path_time": float(t[int(path.argmax())]),
+            "holds": holds, "hold_starts": hold_starts, "reached": reached,
+            "end": end, "end_position": (float(X[-1]), float(Y[-1])),
+            "end_heading": float(result["robot.psi"][-1]) if "robot.psi" in names else None,
             "torque_variation": [float(np.abs(np.diff(result[f"robot.u_r{i}"])).sum()) for i in range(1, 5)],
             "F_N_min": float(min(np.min(result[f"robot.F_N{i}"]) for i in range(1, 5))),
-            "F_a": (float(np.min(result["robot.F_a"])), float(np.max(result["robot.F_a"]))),
-            "S_f_max": float(max(np.max(result[f"robot.S_f{i}"]) for i in range(1, 5))),
-            "done": float(result["time"][done.argmax()]) if done.any() else None}
+            "F_a": (float(F_a.min()), float(F_a.max())),
+            "S_f_max": (float(max(np.max(result[f"robot.S_f{i}"]) for i in range(1, 5)))
+                        if all(f"robot.S_f{i}" in names for i in range(1, 5)) else None),
+            "stop_time": float(t[-1]), "done": done}
 
 
-def check(numbers: dict, waypoints: str = WAYPOINTS) -> list:
-    """The acceptance rules over :func:`measure`'s numbers; the list of what failed."""
+def check(numbers: dict, waypoints=WAYPOINTS, F_a_bounds=None) -> list:
+    """The acceptance rules over :func:`measure`'s numbers, with the thrust bounds ``F_a_bounds``
+    (low, high) in N (default the mission's adhesion controller's); the list of what failed, one
+    line each in the user's terms (empty: the mission was met)."""
+    low, high = F_a_bounds if F_a_bounds is not None else (ADHESION["F_a_min"], ADHESION["F_a_max"])
     problems = []
     if numbers["path"] > PATH_BAND:
         problems.append(f"the robot is {100 * numbers['path']:.1f} cm from the waypoint polyline at "
                         f"t = {numbers['path_time']:.2f} s (limit {100 * PATH_BAND:.0f} cm)")
-    for i, (wX, wY, hold) in enumerate(parse_waypoints(waypoints), start=1):
-        if hold > 0 and i not in numbers["holds"]:
-            problems.append(f"waypoint {i} ({wX}, {wY}) was never held")
+    for i, (wX, wY, hold) in enumerate(_points(waypoints), start=1):
+        where = f"waypoint {i} ({wX:g}, {wY:g})"
+        if hold > 0 and numbers["hold_starts"].get(i) is None:
+            problems.append(f"{where} was never held {hold:g} s: the run ended {numbers['stop_time']:g} s "
+                            "before such a hold after the waypoints before it")
         elif hold > 0 and numbers["holds"][i] > HOLD_RADIUS:
-            problems.append(f"holding waypoint {i} ({wX}, {wY}) the robot is up to {1000 * numbers['holds'][i]:.1f} mm "
-                            f"from it (limit {1000 * HOLD_RADIUS:.0f} mm)")
+            problems.append(f"{where} was not held {hold:g} s within {1000 * HOLD_RADIUS:.0f} mm: the tightest "
+                            f"{hold:g} s the robot stayed within {1000 * numbers['holds'][i]:.1f} mm of it "
+                            f"(from t = {numbers['hold_starts'][i]:.2f} s)")
+        elif hold == 0 and i in numbers["reached"] and numbers["reached"][i] is None:
+            problems.append(f"{where} was never reached in order: the robot did not come within "
+                            f"{100 * PATH_BAND:.0f} cm of it after the waypoints before it")
     if numbers["end"] > HOLD_RADIUS:
         X, Y = numbers["end_position"]
         problems.append(f"the robot ends at ({X:.4f}, {Y:.4f}) m, {1000 * numbers['end']:.1f} mm from the last "
                         f"waypoint (limit {1000 * HOLD_RADIUS:.0f} mm)")
     worst = max(numbers["torque_variation"])
     if worst > TORQUE_VARIATION:
-        problems.append(f"a wheel torque's total variation is {worst:.1f} N m (limit {TORQUE_VARIATION:.0f} N m)")
+        wheel = numbers["torque_variation"].index(worst) + 1
+        problems.append(f"the torque of wheel {wheel} varies by {worst:.1f} N m in total (limit "
+                        f"{TORQUE_VARIATION:.0f} N m)")
     if not numbers["F_N_min"] > 0:
         problems.append(f"a wheel lifted off (smallest normal force {numbers['F_N_min']:.2f} N)")
-    low, high = numbers["F_a"]
-    if low < ADHESION["F_a_min"] - 1e-9 or high > ADHESION["F_a_max"] + 1e-9:
-        problems.append(f"F_a left [{ADHESION['F_a_min']}, {ADHESION['F_a_max']}] N: {low:.2f}..{high:.2f} N")
-    if numbers["done"] is None:
-        problems.append("the mission did not complete within the stop time")
+    F_low, F_high = numbers["F_a"]
+    if F_low < low - 1e-9 or F_high > high + 1e-9 or not F_low > 0:
+        problems.append(f"the thrust F_a the robot received left [{low:g}, {high:g}] N: {F_low:.2f}..{F_high:.2f} N")
     return problems
+
+
+def _typed(kind, value):
+    """A parameter value (a number, bool or text as an SSV or ``--set`` gives it) as its FMI type."""
+    if kind == "Real":
+        return float(value)
+    if kind == "Integer":
+        number = float(value)
+        if number != int(number):
+            raise ValueError(f"{value!r} is not a whole number")
+        return int(number)
+    if kind == "Boolean":
+        if isinstance(value, str):
+            if value.strip().lower() not in ("true", "false", "1", "0"):
+                raise ValueError(f"{value!r} is not true or false")
+            return value.strip().lower() in ("true", "1")
+        return bool(value)
+    return str(value)
+
+
+def parameter_values(ssp_path, parameters: dict | None = None) -> dict:
+    """Every component parameter's value in the SSP (hierarchical names 'component.variable'):
+    the FMU's start value, under the component's bindings, under the system's (SSP 1.0), under
+    ``parameters`` (the same names; text or numbers, as ``wcr cosim --set`` gives them).
+    Also returns the SSP's connections, as ``values['<connections>']``: (start element, start
+    connector, end element, end connector) tuples. ValueError names what cannot be read."""
+    import io
+    import zipfile
+
+    from fmpy import read_model_description
+    from fmpy.ssp.ssd import read_ssd
+
+    from .master import bound_parameters
+
+    ssd = read_ssd(str(ssp_path))
+    system = ssd.system
+    types, values = {}, {}
+    with zipfile.ZipFile(ssp_path) as archive:
+        members = set(archive.namelist())
+        for element in system.elements:
+            if element.source not in members:
+                raise ValueError(f"component {element.name!r}: its source {element.source!r} is not a member "
+                                 "of the archive")
+            md = read_model_description(io.BytesIO(archive.read(element.source)))
+            for v in md.modelVariables:
+                if v.causality == "parameter":
+                    name = f"{element.name}.{v.name}"
+                    types[name] = v.type
+                    if v.start is not None:
+                        values[name] = _typed(v.type, v.start)
+            for name, p in bound_parameters(element):
+                values[f"{element.name}.{name}"] = (p.type, p.value)
+    for name, p in bound_parameters(system):
+        values[name] = (p.type, p.value)
+    for name, value in (parameters or {}).items():
+        values[name] = (None, value)
+    for name, value in list(values.items()):
+        if isinstance(value, tuple):
+            kind = types.get(name, value[0] or "String")
+            try:
+                values[name] = _typed(kind, value[1])
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"parameter {name} = {value[1]!r}: not a value of its type {kind} ({exc})") from None
+    values["<connections>"] = [(c.startElement, c.startConnector, c.endElement, c.endConnector)
+                               for c in system.connections]
+    return values
+
+
+def mission_of(ssp_path, parameters: dict | None = None) -> dict:
+    """The mission an SSP gives (with ``parameters`` over its bindings): 'waypoints' ((X, Y, hold)
+    tuples), 'start' (X, Y, psi) of the robot, 'F_a_bounds' (low, high) in N and 'guide' (the
+    component whose waypoints they are). The waypoints are a component's ``waypoints`` String or
+    its arrays ``wp_count``, ``wp_X[k]``, ... (the one rule of wcr.control.waypoint_arrays); the
+    thrust bounds are ``F_a_min``, ``F_a_max`` of the component that feeds robot.F_a, else the
+    robot's accepted range. ValueError says what the SSP lacks, in one line."""
+    from ..control.waypoint_arrays import waypoints_of
+    values = parameter_values(ssp_path, parameters)
+    components = list(dict.fromkeys(k.split(".", 1)[0] for k in values if "." in k))
+    if "robot" not in components:
+        raise ValueError(f"the SSP has no component 'robot' (components: {', '.join(components)}): the mission's "
+                         "checks judge the robot's signals robot.X, robot.Y, ...")
+    guides = [c for c in components if f"{c}.waypoints" in values or f"{c}.{COUNT}" in values]
+    if not guides:
+        raise ValueError("no component of the SSP has the parameter 'waypoints' (or wp_count, wp_X[k], wp_Y[k], "
+                         "wp_hold[k]): the checks need the mission's waypoints")
+    guide = "guide" if "guide" in guides else guides[0]
+
+    def value(name):
+        return values.get(f"{guide}.{name}", 0.0)
+    try:
+        points = waypoints_of(values.get(f"{guide}.waypoints", ""), int(values.get(f"{guide}.{COUNT}", 0)), value)
+    except ValueError as exc:
+        raise ValueError(f"{guide}'s waypoints: {exc}") from None
+    start = tuple(float(values.get(f"robot.{n}_start", 0.0)) for n in ("X", "Y", "psi"))
+    feeds = [a for a, a_c, b, b_c in values["<connections>"] if (b, b_c) == ("robot", "F_a")]
+    source = feeds[0] if feeds else None
+    if source is not None and f"{source}.F_a_min" in values and f"{source}.F_a_max" in values:
+        bounds = (float(values[f"{source}.F_a_min"]), float(values[f"{source}.F_a_max"]))
+    else:
+        from ..physics.parameters import INPUT_RANGES
+        bounds = INPUT_RANGES["F_a"]
+    return {"waypoints": points, "start": start, "F_a_bounds": bounds, "guide": guide}
+
+
+def judge(result, ssp_path, parameters: dict | None = None) -> list:
+    """What a run of the SSP ``ssp_path`` (with ``parameters``, 'component.variable' -> value,
+    over its bindings) missed of its mission, one line each in the user's terms; empty: the
+    mission was met. ``result`` is the recorded run (a structured array or a mapping of
+    columns with 'time' and REQUIRED_SIGNALS); the mission (waypoints, start pose, thrust
+    bounds) is :func:`mission_of` the SSP. The checks read the robot's signals alone, so they
+    judge any controller FMUs: within PATH_BAND of the polyline from the start through the
+    waypoints, each hold within HOLD_RADIUS for its time (in order), the end within HOLD_RADIUS
+    of the last waypoint, each wheel torque's total variation within TORQUE_VARIATION, every
+    normal force > 0, the thrust the robot received within the bounds."""
+    try:
+        names = set(result.dtype.names) if hasattr(result, "dtype") else set(result)
+    except TypeError:
+        return ["the run's result is not a table of recorded signals"]
+    missing = [s for s in ("time",) + REQUIRED_SIGNALS if s not in names]
+    if missing:
+        return [f"the run did not record {', '.join(missing)}: the mission's checks need "
+                f"{', '.join(REQUIRED_SIGNALS)}"]
+    if len(result["time"]) < 2:
+        return ["the run recorded fewer than two communication points: nothing to judge"]
+    try:
+        m = mission_of(ssp_path, parameters)
+    except ValueError as exc:
+        return [f"cannot judge the mission: {exc}"]
+    numbers = measure(result, m["waypoints"], m["start"][:2])
+    return check(numbers, m["waypoints"], m["F_a_bounds"])

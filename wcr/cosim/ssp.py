@@ -53,19 +53,33 @@ def _connectors(fmu: Path):
             if v.causality in ("input", "output") and v.type != "String"]
 
 
-def _parameter_set(parent, name: str, parameters: dict):
-    """An ssv:ParameterSet of ``parameters`` (name -> float, bool or str) under ``parent`` (or the
-    root element of an .ssv file if ``parent`` is None)."""
+def _variable_types(fmu: Path) -> dict:
+    """name -> type ('Real', 'Integer', 'Boolean', 'String') of an FMU's variables."""
+    from fmpy import read_model_description
+    return {v.name: v.type for v in read_model_description(str(fmu)).modelVariables}
+
+
+def _parameter_set(parent, name: str, parameters: dict, types: dict | None = None):
+    """An ssv:ParameterSet of ``parameters`` (name -> float, int, bool or str) under ``parent`` (or
+    the root element of an .ssv file if ``parent`` is None), each value in the type of the
+    variable it binds (``types``: name -> FMI type; else by the value's Python type, a number as
+    Real), so that an Integer parameter gets an ssv:Integer."""
     attrs = {"version": "1.0", "name": name}
     pset = ET.Element(_q("ssv", "ParameterSet"), attrs) if parent is None else \
         ET.SubElement(parent, _q("ssv", "ParameterSet"), attrs)
     params = ET.SubElement(pset, _q("ssv", "Parameters"))
     for pname, value in parameters.items():
         p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": pname})
-        if isinstance(value, bool):
-            ET.SubElement(p, _q("ssv", "Boolean"), {"value": str(value).lower()})
-        elif isinstance(value, str):
-            ET.SubElement(p, _q("ssv", "String"), {"value": value})
+        kind = (types or {}).get(pname) or ("Boolean" if isinstance(value, bool) else
+                                            "String" if isinstance(value, str) else "Real")
+        if kind == "Boolean":
+            ET.SubElement(p, _q("ssv", "Boolean"), {"value": str(bool(value)).lower()})
+        elif kind == "String":
+            ET.SubElement(p, _q("ssv", "String"), {"value": str(value)})
+        elif kind == "Integer":
+            if isinstance(value, bool) or int(value) != value:
+                raise ValueError(f"parameter {pname} = {value!r}: an Integer parameter takes a whole number")
+            ET.SubElement(p, _q("ssv", "Integer"), {"value": str(int(value))})
         else:
             ET.SubElement(p, _q("ssv", "Real"), {"value": repr(float(value))})
     return pset
@@ -98,6 +112,8 @@ def write_ssp(path: Path, name: str, components: list, connections: list, stop_t
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": name})
     system = ET.SubElement(root, _q("ssd", "System"), {"name": name})
     hierarchical = {f"{c.name}.{p}": v for c in components for p, v in c.parameters.items()}
+    types = {c.name: _variable_types(c.fmu) if c.parameters else {} for c in components}
+    hierarchical_types = {f"{c.name}.{p}": t for c in components for p, t in types[c.name].items()}
     if hierarchical:      # SSP 1.0: a system's ParameterBindings come before its Elements
         bindings = ET.SubElement(system, _q("ssd", "ParameterBindings"))
         ET.SubElement(bindings, _q("ssd", "ParameterBinding"), {"source": parameter_file(name)})
@@ -114,7 +130,7 @@ def write_ssp(path: Path, name: str, components: list, connections: list, stop_t
         if c.parameters:
             bindings = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
             binding = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
-            _parameter_set(ET.SubElement(binding, _q("ssd", "ParameterValues")), name, c.parameters)
+            _parameter_set(ET.SubElement(binding, _q("ssd", "ParameterValues")), name, c.parameters, types[c.name])
     links = ET.SubElement(system, _q("ssd", "Connections"))
     for a, ac, b, bc in connections:
         ET.SubElement(links, _q("ssd", "Connection"),
@@ -126,7 +142,7 @@ def write_ssp(path: Path, name: str, components: list, connections: list, stop_t
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", _pretty(root))
         if hierarchical:
-            z.writestr(parameter_file(name), _pretty(_parameter_set(None, name, hierarchical)))
+            z.writestr(parameter_file(name), _pretty(_parameter_set(None, name, hierarchical, hierarchical_types)))
         for c in components:
             z.write(c.fmu, f"resources/{Path(c.fmu).name}")
     return path

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from ..control.controllers import AdhesionController, MotionController, WaypointGuide, parse_waypoints, plan
-from ..physics.parameters import Parameters
+from ..control.controllers import AdhesionController, MotionController, WaypointGuide, plan
+from ..control.waypoint_arrays import COUNT, waypoints_of
 from ..solver import state_fields
 from ..solver.state_fields import StateError
 from .slave import ERROR, STEPPING, TERMINATED, Refusal, TableSlave
@@ -60,7 +60,7 @@ class _ControllerSlave(TableSlave):
 class MotionSlave(_ControllerSlave):
     variables = MOTION_VARIABLES
     description = "Speed and heading controller for WallClimbingRobot (wcr)"
-    _GAINS = ("k_v", "k_i", "T_psi", "rate_max", "k_r", "k_ri", "u_max", "turn_max", "mass")
+    _GAINS = ("k_v", "k_i", "T_psi", "rate_max", "k_r", "k_ri", "u_max", "turn_max", "mass", "r", "c_r", "g")
     _PARAMETERS, _INPUTS = _reals(MOTION_VARIABLES, "parameter"), _reals(MOTION_VARIABLES, "input")
 
     def initialize(self):
@@ -69,13 +69,14 @@ class MotionSlave(_ControllerSlave):
             raise Refusal(f"turn_max = {self.turn_max:g} N.m, u_max = {self.u_max:g} N.m: the limit of the "
                           "turning torque must be below the torque limit per wheel (a wheel's torque is the "
                           "common part plus the turning part)")
-        p = Parameters()
-        hold = p.r * self.mass * p.g / 4
+        controller = MotionController(**{n: getattr(self, n) for n in self._GAINS})
+        hold = controller.holding_torque()
         if not self.u_max - self.turn_max > hold:
             raise Refusal(f"u_max - turn_max = {self.u_max - self.turn_max:g} N.m: what a wheel has left for "
                           f"climbing while turning at the limit must exceed r mass g / 4 = {hold:.3g} N.m, the "
-                          f"torque per wheel that holds the robot (mass = {self.mass:g} kg) against gravity")
-        self.controller = MotionController(*(getattr(self, n) for n in self._GAINS), p=p)
+                          f"torque per wheel that holds the robot (mass = {self.mass:g} kg, r = {self.r:g} m, "
+                          f"g = {self.g:g} m/s2) against gravity")
+        self.controller = controller
         self._output(self.controller.step(0.0, self.v_cmd, self.psi_cmd, self.v_x, self.psi, self.omega))
 
     def _output(self, u):
@@ -111,6 +112,12 @@ class MotionSlave(_ControllerSlave):
                 setattr(self.controller, name, core[name])
 
 
+def _guide_waypoints(value):
+    """The guide's waypoints from its parameters (``value(name)``): the String ``waypoints`` or,
+    if ``wp_count`` >= 1, the arrays (the one rule of wcr.control.waypoint_arrays)."""
+    return waypoints_of(value("waypoints"), value(COUNT), value)
+
+
 class GuideSlave(_ControllerSlave):
     variables = GUIDE_VARIABLES
     description = "Waypoint guide for WallClimbingRobot (wcr): waypoints to speed and heading commands"
@@ -121,7 +128,7 @@ class GuideSlave(_ControllerSlave):
 
     def initialize(self):
         try:
-            points = parse_waypoints(self.waypoints)
+            points = _guide_waypoints(lambda name: getattr(self, name))
         except ValueError as exc:
             raise Refusal(str(exc))
         _check_ranges(self, self._PARAMETERS)
@@ -163,7 +170,7 @@ class GuideSlave(_ControllerSlave):
         _check_core(core, fields, self._CORE)
         if core["task"] is not None:
             try:
-                points = parse_waypoints(values["waypoints"])
+                points = _guide_waypoints(values.__getitem__)
             except ValueError as exc:
                 raise StateError(f"its waypoints are invalid: {exc}") from None
             count = len(plan(points, (core["X0"], core["Y0"]), core["psi0"])) if core["planned"] else 1

@@ -116,7 +116,7 @@ def by_name(variables) -> dict:
 def markdown_table(variables=ROBOT_VARIABLES) -> str:
     """The variable table as Markdown (the README embeds it; a test keeps them equal)."""
     lines = ["| name | causality | type | unit | start | range | description |", "|---|---|---|---|---|---|---|"]
-    for v in variables:
+    for v in _array_rows(variables):
         start = "" if v.start is None else (str(v.start).lower() if isinstance(v.start, bool) else f"{v.start:g}"
                                             if isinstance(v.start, float) else repr(v.start))
         accepted = "" if v.range is None else f"{v.range[0]:g} to {v.range[1]:g}"
@@ -164,6 +164,27 @@ def _params(obj, rows):
             for name, unit, description, accepted in rows]
 
 
+def _array_rows(variables):
+    """``variables`` with each FMI 2 array (``name[1]``, ``name[2]``, ...) shown as one row
+    ``name[1..n]`` for the docs' tables."""
+    import re
+    element = re.compile(r"(.+)\[(\d+)\]$")
+    arrays = {}
+    for v in variables:
+        m = element.match(v.name)
+        if m:
+            arrays.setdefault(m.group(1), []).append(int(m.group(2)))
+    for v in variables:
+        m = element.match(v.name)
+        if not m:
+            yield v
+        elif m.group(2) == "1":
+            n = max(arrays[m.group(1)])
+            yield Variable(f"{m.group(1)}[1..{n}]", v.type, v.causality, v.variability,
+                           v.description.replace("waypoint 1 ", "waypoint k ").replace(">= 1)", ">= k)"), v.unit,
+                           v.start, v.initial, v.depends_on, v.range)
+
+
 def range_refusal(v: Variable, value) -> str | None:
     """Why ``value`` is refused for variable ``v`` (its range, in the user's terms), or None."""
     unit = "" if v.unit in (None, "1") else f" {v.unit}"
@@ -187,7 +208,7 @@ def motion_variables() -> tuple:
     rows = _inputs(inputs)
     names = [n for n, *_ in inputs]
     rows += [Variable(f"u_r{i}", "Real", "output", "continuous", f"Torque for wheel {i} ({w})", "N.m",
-                      initial="calculated", depends_on=tuple(names) + ("mass",))
+                      initial="calculated", depends_on=tuple(names) + ("mass", "r", "c_r", "g"))
              for i, w in enumerate(WHEELS, start=1)]
     rows.append(_message())
     mass = next(p for p in PARAMETERS if p.name == "m").range
@@ -202,6 +223,9 @@ def motion_variables() -> tuple:
                          TORQUE_LIMIT),
                         ("turn_max", "N.m", "Limit of the differential (turning) torque", TORQUE_LIMIT),
                         ("mass", "kg", "Robot mass used by the gravity feed-forward", mass)])
+    # the other plant constants of the feed-forward, bound from the robot's values (one SSP value)
+    rows += _params(c, [(name, p.unit, f"{p.description} used by the feed-forward (the robot's {name})", p.range)
+                        for name in ("r", "c_r", "g") for p in PARAMETERS if p.name == name])
     return tuple(rows)
 
 
@@ -252,7 +276,25 @@ def guide_variables() -> tuple:
                         ("crab_tau", "s", "Time constant of the crab-angle filter", TIME_CONSTANT),
                         ("pre_turn_distance", "m", "Distance before a corner at which the turn onto a leg that goes up begins",
                          (1e-3, 1e3))])
+    rows += waypoint_array_variables()
     return tuple(rows)
+
+
+def waypoint_array_variables() -> list:
+    """The guide's waypoints in FMI 2's array style (wcr.control.waypoint_arrays), for masters
+    that cannot set the String ``waypoints``: ``wp_count`` >= 1 selects the arrays."""
+    from ..control.controllers import WAYPOINT_RANGES
+    from ..control.waypoint_arrays import COUNT, FIELDS, WP_ARRAY_MAX, array_name
+    rows = [Variable(COUNT, "Integer", "parameter", "fixed",
+                     f"Number of waypoints in the arrays wp_X, wp_Y, wp_hold, 0 to {WP_ARRAY_MAX}: at least 1 selects "
+                     "the arrays (the String waypoints is then ignored), 0 the String", start=0)]
+    for k in range(1, WP_ARRAY_MAX + 1):
+        for f in FIELDS:
+            accepted, unit, what = WAYPOINT_RANGES[f]
+            rows.append(Variable(array_name(f, k), "Real", "parameter", "fixed",
+                                 f"{what[0].upper()}{what[1:]} of waypoint {k} (array form, read if wp_count >= {k})",
+                                 unit, 0.0, range=accepted))
+    return rows
 
 
 def adhesion_variables() -> tuple:
