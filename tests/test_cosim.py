@@ -42,7 +42,7 @@ def test_adhesion_controller_brings_the_largest_friction_use_to_its_reference_wh
     # on every wheel, F_a = m g / (mu_r S_ref) = 17.17 / (0.5 * 0.45) = 76.3 N (hand-derived;
     # the load transfer makes the front and rear wheels differ by a few per cent).
     it = Integrator(Model(), [0.0] * 10)
-    ad, mc = AdhesionController(), MotionController()
+    ad, mc = AdhesionController(reserve=0.0), MotionController()     # the friction law alone
     e = it.model.evaluate(it.x, (0, 0, 0, 0, ad.F_a))
     for k in range(1500):
         x = it.x
@@ -63,7 +63,8 @@ def test_adhesion_controller_raises_the_thrust_for_a_manoeuvre_within_its_rate_a
     assert values[-1] == pytest.approx(ad.F_a_max, abs=0.01)
     assert max(values) <= ad.F_a_max
     low = [ad.step(0.01, (20.0,) * 4, (0.0,) * 4, manoeuvre=0.0) for _ in range(3000)]
-    assert low[-1] == pytest.approx(ad.F_a_min, abs=0.1)  # nothing demands friction: the least thrust
+    # nothing demands friction: the least thrust that keeps the reserve (50 N above F_a_min)
+    assert low[-1] == pytest.approx(max(ad.F_a_min, ad.reserve), abs=0.1)
     assert min(low) >= ad.F_a_min
 
 

@@ -420,6 +420,11 @@ class AdhesionController:
     * normal forces: the smallest one stays above ``margin`` (the thrust is four times margin
       plus the load transfer);
     * manoeuvre: a turn ahead raises the thrust towards ``F_a_max`` before it starts;
+    * reserve: a loss of ``reserve`` N of thrust (a dip of the thrust unit, a gust pulling the
+      robot off the wall) leaves the largest use at most ``S_after``: the friction the wheels use
+      is F_a max(S_f) in thrust's worth, so the thrust is at least F_a max(S_f) / S_after +
+      reserve. A dip acts faster than any lag can follow (at S_f = 1 the robot slides 5 mm in
+      about 0.1 s), so a hold survives it only on thrust it already has;
     the largest of these, within [F_a_min, F_a_max], through a first-order lag ``tau`` and a
     rate limit ``rate`` (N/s) of the thrust actuator; lowered with the slower ``tau_down``.
     """
@@ -433,13 +438,17 @@ class AdhesionController:
     tau_down: float = 2.0      # s, when lowering it (raise quickly, lower slowly: no wobble)
     rate: float = _PAPER_LIMITS["rate"]          # N/s, thrust rate limit
     F_a: float = _PAPER_LIMITS["F_a_start"]      # N, current thrust
+    reserve: float = _PAPER_LIMITS["reserve"]    # N, loss of thrust a hold must survive
+    S_after: float = _PAPER_LIMITS["S_after"]    # friction use to keep after losing the reserve
 
     def command(self, F_N, S_f, manoeuvre: float = 0.0) -> float:
-        friction = self.F_a * max(S_f) / self.S_ref
+        used = self.F_a * max(S_f)                   # N of thrust's worth of friction in use
+        friction = used / self.S_ref
+        reserve = used / self.S_after + self.reserve
         transfer = self.F_a / 4 - min(F_N)
         normal = 4 * (self.margin + transfer)
         anticipated = self.F_a_min + clamp(manoeuvre, 0.0, 1.0) * (self.F_a_max - self.F_a_min)
-        return clamp(max(friction, normal, anticipated), self.F_a_min, self.F_a_max)
+        return clamp(max(friction, reserve, normal, anticipated), self.F_a_min, self.F_a_max)
 
     def step(self, h: float, F_N, S_f=(0.0, 0.0, 0.0, 0.0), manoeuvre: float = 0.0) -> float:
         target = self.command(F_N, S_f, manoeuvre)

@@ -36,6 +36,11 @@ S_REF = 0.45
 MARGIN_SHARE = 0.5
 #: s, the time in which the thrust may cross its whole range [F_a_min, F_a_max] (its rate limit).
 SPAN_TIME = 0.9
+#: N, the loss of thrust a hold must survive (issue 23: a 1 s dip of 50 N), and the friction use
+#: the wheels may reach after it: a dip acts faster than the thrust's lag, so the thrust must
+#: already hold the weight at S_AFTER with RESERVE less.
+RESERVE = 50.0
+S_AFTER = 0.8
 
 
 def friction_thrust(m: float, g: float, mu_r: float, mu_s: float, S: float, psi: float | None = None) -> float:
@@ -74,26 +79,27 @@ def normal_thrust(m: float, g: float, H: float, l_f: float, l_r: float, b: float
 
 def thrust_limits(m: float, g: float, mu_r: float, mu_s: float, H: float, l_f: float, l_r: float, b: float,
                   S_ref: float = S_REF, S_manoeuvre: float = S_MANOEUVRE, margin: float | None = None,
-                  span_time: float = SPAN_TIME) -> dict:
+                  span_time: float = SPAN_TIME, reserve: float = RESERVE, S_after: float = S_AFTER) -> dict:
     """The adhesion controller's thrust settings (N, N/s) for a robot with these parameters (SI
     units, as :class:`wcr.physics.parameters.Parameters` names them): ``F_a_min`` (friction just
     holds the weight, S = 1), ``F_a_start`` (it holds it at S_ref), ``F_a_max`` (at S_manoeuvre),
     each in the least favourable heading and at least :func:`normal_thrust` for ``margin`` (N; by
     default MARGIN_SHARE m g), ``rate``, the rate limit that crosses [F_a_min, F_a_max] in
     ``span_time`` (s), and the ``S_ref`` and ``margin`` used."""
-    if not 0 < S_manoeuvre < S_ref < 1:
-        raise ValueError(f"S_manoeuvre = {S_manoeuvre!r}, S_ref = {S_ref!r}: the friction uses must satisfy "
-                         "0 < S_manoeuvre < S_ref < 1")
+    if not 0 < S_manoeuvre < S_ref < S_after < 1:
+        raise ValueError(f"S_manoeuvre = {S_manoeuvre!r}, S_ref = {S_ref!r}, S_after = {S_after!r}: the friction "
+                         "uses must satisfy 0 < S_manoeuvre < S_ref < S_after < 1")
     if margin is None:
         margin = MARGIN_SHARE * m * g
     floor = normal_thrust(m, g, H, l_f, l_r, b, margin)
     low = max(friction_thrust(m, g, mu_r, mu_s, 1.0), floor)
-    start = max(friction_thrust(m, g, mu_r, mu_s, S_ref), floor)
-    high = max(friction_thrust(m, g, mu_r, mu_s, S_manoeuvre), floor)
+    held = friction_thrust(m, g, mu_r, mu_s, S_after) + reserve        # survives a loss of the reserve
+    start = max(friction_thrust(m, g, mu_r, mu_s, S_ref), held, floor)
+    high = max(friction_thrust(m, g, mu_r, mu_s, S_manoeuvre), held, floor)
     if high <= low:          # no weight to hold: the margin decides; keep a range to regulate in
         high = 2 * low
     return {"F_a_min": low, "F_a_start": start, "F_a_max": high, "rate": (high - low) / span_time,
-            "S_ref": S_ref, "margin": margin}
+            "S_ref": S_ref, "margin": margin, "reserve": reserve, "S_after": S_after}
 
 
 def thrust_limits_of(p, **settings) -> dict:
@@ -107,5 +113,5 @@ def adhesion_settings(p, **settings) -> dict:
     (N/s), ``S_ref`` (1) and ``margin`` (N) for the robot ``p`` (:func:`thrust_limits_of`), the
     forces rounded up to 0.01 N, as missions write them and the FMU takes them as defaults."""
     limits = thrust_limits_of(p, **settings)
-    return {name: (math.ceil(value * 100 - 1e-6) / 100 if name != "S_ref" else value)
+    return {name: (math.ceil(value * 100 - 1e-6) / 100 if name not in ("S_ref", "S_after") else value)
             for name, value in limits.items()}

@@ -188,7 +188,7 @@ class GuideSlave(_ControllerSlave):
 class AdhesionSlave(_ControllerSlave):
     variables = ADHESION_VARIABLES
     description = "Adhesion (thrust) controller for WallClimbingRobot (wcr): follows the wheels' friction use"
-    _SETTINGS = ("S_ref", "margin", "F_a_min", "F_a_max", "tau", "tau_down", "rate", "F_a_start")
+    _SETTINGS = ("S_ref", "margin", "F_a_min", "F_a_max", "tau", "tau_down", "rate", "F_a_start", "reserve", "S_after")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -210,7 +210,8 @@ class AdhesionSlave(_ControllerSlave):
         if not 4 * self.margin < self.F_a_max:
             raise Refusal(f"margin = {self.margin:g} N: the four normal forces share the thrust, so the smallest "
                           f"is at most F_a_max / 4 = {self.F_a_max / 4:g} N; the margin must be below that")
-        self.controller = AdhesionController(*(getattr(self, n) for n in self._SETTINGS))
+        self.controller = AdhesionController(**{"F_a" if n == "F_a_start" else n: getattr(self, n)
+                                                for n in self._SETTINGS})
         self.F_a = self.controller.F_a
 
     def step(self, t, h):

@@ -319,6 +319,9 @@ def adhesion_variables() -> tuple:
                         ("rate", "N/s", "Rate limit of the thrust", (1e-3, 1e6))])
     rows.append(Variable("F_a_start", "Real", "parameter", "fixed",
                          "Thrust at the start", "N", a.F_a, range=THRUST))
+    rows += _params(a, [("reserve", "N", "Loss of thrust (a dip) after which the friction use stays at most S_after",
+                         (0.0, THRUST[1])),
+                        ("S_after", "1", "Largest friction use after a loss of the reserve", (0.01, 0.99))])
     return tuple(rows)
 
 

@@ -1,0 +1,196 @@
+"""The controller contract (docs/controllers.md, issue 23 items 1 and 5): the mission's checks
+judge the robot's signals alone, read the mission from the SSP, and so judge a replacement
+controller FMU the project did not write; the guide takes its waypoints also as FMI 2 arrays,
+by one rule (issue 24, for masters that cannot set Strings)."""
+import math
+
+import numpy as np
+import pytest
+
+from wcr.control.waypoint_arrays import WP_ARRAY_MAX, as_arrays, waypoints_of
+from wcr.cosim import master, mission
+from wcr.cosim.ssp import ComponentSpec, write_ssp
+
+from test_plant_range import build_pythonfmu
+
+
+# --- the judge on runs generated here ----------------------------------------------------
+
+def _run_along(points, start=(0.0, 0.0), speed=0.1, h=0.05, linger=0.5, offset=0.0):
+    """A recorded 'run' (structured array of REQUIRED_SIGNALS) that drives along the polyline at
+    ``speed``, stays ``hold + linger`` s at each waypoint with a hold, ``offset`` m to the side."""
+    track, t = [(0.0, *start)], 0.0
+    here = start
+    for X, Y, hold in points:
+        length = math.hypot(X - here[0], Y - here[1])
+        n = max(1, int(math.ceil(length / (speed * h))))
+        for k in range(1, n + 1):
+            t += h
+            track.append((t, here[0] + (X - here[0]) * k / n, here[1] + (Y - here[1]) * k / n + offset))
+        for _ in range(int(math.ceil((hold + linger) / h)) if hold > 0 else 0):
+            t += h
+            track.append((t, X, Y + offset))
+        here = (X, Y)
+    names = ["time"] + list(mission.REQUIRED_SIGNALS)
+    result = np.zeros(len(track), dtype=[(n, float) for n in names])
+    result["time"], result["robot.X"], result["robot.Y"] = np.array(track).T
+    for i in range(1, 5):
+        result[f"robot.u_r{i}"] = 0.15
+        result[f"robot.F_N{i}"] = 20.0
+    result["robot.F_a"] = 80.0
+    return result
+
+
+@pytest.fixture(scope="module")
+def ssp(tmp_path_factory):
+    return mission.write(tmp_path_factory.mktemp("judge") / "closed_loop.ssp")
+
+
+def test_the_judge_passes_a_run_that_keeps_to_every_number_and_reads_the_mission_from_the_ssp(ssp):
+    points = mission.parse_waypoints(mission.WAYPOINTS)
+    assert mission.mission_of(ssp)["waypoints"] == points
+    assert mission.judge(_run_along(points), ssp) == []
+
+
+def test_the_judge_names_each_miss_in_the_users_terms(ssp):
+    points = mission.parse_waypoints(mission.WAYPOINTS)
+    short = [(X, Y, hold - 2.0 if hold == 5 else hold) for X, Y, hold in points]     # a 3 s hold of 5
+    misses = mission.judge(_run_along(short, linger=0.0), ssp)
+    assert misses == [m for m in misses if "\n" not in m] and len(misses) == 1, misses
+    assert misses[0].startswith("waypoint 2 (1, -1) was not held 5 s within 5 mm"), misses
+    off = mission.judge(_run_along(points, offset=0.04), ssp)        # 4 cm beside the whole way
+    assert any(m.startswith("the robot is 4.0 cm from the waypoint polyline") for m in off), off
+    assert any("ends at" in m and "40.0 mm from the last waypoint" in m for m in off), off
+    run = _run_along(points)
+    run["robot.F_a"][10] = 200.0                                     # above F_a_max = 137.34 N
+    run["robot.u_r3"][20:] = 0.15 + 20.0                             # one jump of 20 N m: within 30
+    run["robot.F_N2"][30] = -1.0
+    misses = mission.judge(run, ssp)
+    assert "the thrust F_a the robot received left [39.49, 137.34] N: 80.00..200.00 N" in misses, misses
+    assert not any(m.startswith("the torque of wheel") for m in misses), misses
+    assert "a wheel lifted off (smallest normal force -1.00 N)" in misses, misses
+    run["robot.u_r3"][40:] = 0.15                                    # and back: 40 N m in total
+    assert "the torque of wheel 3 varies by 40.0 N m in total (limit 30 N m)" in mission.judge(run, ssp)
+
+
+def test_the_judge_says_in_one_line_which_robot_signals_it_lacks(ssp):
+    run = _run_along(mission.parse_waypoints(mission.WAYPOINTS))
+    names = [n for n in run.dtype.names if n != "robot.F_N3"]
+    misses = mission.judge(run[names], ssp)
+    assert len(misses) == 1 and misses[0].startswith("the run did not record robot.F_N3: "), misses
+
+
+def test_the_judge_takes_parameter_overrides_by_the_guides_one_rule(ssp):
+    # The SSP gives the waypoints twice (String and arrays, wp_count = 3): the arrays win, so a
+    # String override alone changes nothing; with wp_count = 0 the String is the mission.
+    points = mission.parse_waypoints(mission.WAYPOINTS)
+    run = _run_along(points)
+    assert mission.judge(run, ssp, {"guide.waypoints": "0.5,0.5,0"}) == []
+    misses = mission.judge(run, ssp, {"guide.waypoints": "0.5,0.5,0", "guide.wp_count": "0"})
+    assert any("from the last waypoint" in m for m in misses), misses
+    # the start pose and the thrust bounds come from the bindings too
+    moved = mission.judge(_run_along(points, start=(0.1, 0.0)), ssp, {"robot.X_start": "0.1"})
+    assert moved == []
+    assert mission.judge(run, ssp, {"adhesion.F_a_max": 70.0})[0].startswith(
+        "the thrust F_a the robot received left [39.49, 70] N"), mission.judge(run, ssp, {"adhesion.F_a_max": 70.0})
+
+
+def test_the_waypoint_arrays_win_when_wp_count_is_set_and_hold_what_the_string_holds():
+    points = [(0.5, -0.25, 0.0), (1e6, -1e6, 1e7)]
+    values = as_arrays(points)
+    assert values["wp_count"] == 2 and values["wp_X[2]"] == 1e6 and values["wp_hold[2]"] == 1e7
+    assert waypoints_of("0,0,0", 2, values.__getitem__) == points
+    assert waypoints_of("0,0,0", 0, values.__getitem__) == [(0.0, 0.0, 0.0)]
+    with pytest.raises(ValueError, match=r"wp_hold\[1\] = -1\.0 s: the hold time of waypoint 1"):
+        waypoints_of("", 1, {"wp_X[1]": 0.0, "wp_Y[1]": 0.0, "wp_hold[1]": -1.0}.__getitem__)
+    with pytest.raises(ValueError, match=f"from 1 to {WP_ARRAY_MAX}"):
+        waypoints_of("", WP_ARRAY_MAX + 1, values.get)
+    with pytest.raises(ValueError, match=f"at most {WP_ARRAY_MAX}"):
+        as_arrays([(0.0, 0.0, 0.0)] * (WP_ARRAY_MAX + 1))
+
+
+def test_the_guide_fmu_drives_to_the_arrays_waypoints_not_the_strings(tmp_path):
+    # A master that drops the String (OMSimulator) still gives the mission through the arrays;
+    # given both, the arrays win (wp_count >= 1): the robot climbs to 0.15 m, not 0.4 m.
+    arrays = {f"guide.{k}": v for k, v in as_arrays([(0.15, 0.0, 1.0)]).items()}
+    ssp = mission.write(tmp_path / "arrays.ssp", parameters={"guide.waypoints": "0.4,0,1", **arrays})
+    result = master.simulate(ssp, 8.0, 0.05, "jacobi", record=list(mission.REQUIRED_SIGNALS))
+    assert abs(result["robot.X"][-1] - 0.15) <= 0.005 and abs(result["robot.Y"][-1]) <= 0.005
+    assert mission.judge(result, ssp) == []
+
+
+# --- a replacement controller of the test's own ------------------------------------------
+
+MINIMAL_MOTION = '''
+import math
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class MinimalMotion(Fmi2Slave):
+    """A motion controller written to docs/controllers.md's contract and nothing else: a
+    proportional-integral speed law with the gravity feed-forward, a proportional-derivative
+    heading law."""
+    author = "wcr tests"
+    description = "a minimal motion controller"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.v_cmd = self.psi_cmd = self.v_x = self.psi = self.omega = 0.0
+        self.u_r1 = self.u_r2 = self.u_r3 = self.u_r4 = 0.0
+        self.mass, self.r, self.c_r, self.g = 1.75, 0.035, 0.1, 9.81
+        self.k_v, self.k_i, self.k_psi, self.k_omega, self.feed_forward = 1.0, 5.0, 0.5, 0.5, 1.0
+        self.integral = 0.0
+        for name in ("v_cmd", "psi_cmd", "v_x", "psi", "omega"):
+            self.register_variable(Real(name, causality=Fmi2Causality.input))
+        for i in range(1, 5):
+            self.register_variable(Real(f"u_r{i}", causality=Fmi2Causality.output))
+        for name in ("mass", "r", "c_r", "g", "k_v", "k_i", "k_psi", "k_omega", "feed_forward"):
+            self.register_variable(Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))
+
+    def _law(self):
+        common = (self.feed_forward * self.r * self.mass * self.g * math.cos(self.psi) / 4
+                  + self.c_r * self.v_cmd / self.r + self.k_v * (self.v_cmd - self.v_x) + self.integral)
+        error = math.atan2(math.sin(self.psi_cmd - self.psi), math.cos(self.psi_cmd - self.psi))
+        turn = max(-0.5, min(0.5, self.k_psi * error - self.k_omega * -self.omega))   # psi_dot = -omega
+        left, right = common + turn, common - turn
+        self.u_r1, self.u_r2, self.u_r3, self.u_r4 = left, right, left, right
+
+    def exit_initialization_mode(self):
+        self._law()                 # the first step's torques, from the inputs' start values
+
+    def do_step(self, current_time, step_size):
+        self.integral += self.k_i * (self.v_cmd - self.v_x) * step_size
+        self._law()                 # from the inputs held over the step; published at its end
+        return True
+'''
+
+
+@pytest.fixture(scope="module")
+def minimal_motion(tmp_path_factory):
+    return build_pythonfmu(tmp_path_factory.mktemp("minimal"), "minimal_motion", MINIMAL_MOTION)
+
+
+def _with_motion(tmp_path, fmu, parameters, waypoints="0.4,0,2"):
+    components = mission.components(mission.BUILD_DIR, waypoints)
+    values = mission.follow_robot({})
+    plant = {k.split(".", 1)[1]: v for k, v in values.items() if k in mission.PLANT_CONSTANTS}
+    components[1] = ComponentSpec("motion", fmu, {**plant, **parameters})
+    return write_ssp(tmp_path / "minimal.ssp", "minimal", components, mission.CONNECTIONS, 12.0, 0.05)
+
+
+def test_a_minimal_motion_controller_of_the_users_own_meets_the_mission_judged_from_the_robot(tmp_path, minimal_motion):
+    ssp = _with_motion(tmp_path, minimal_motion, {})
+    result = master.simulate(ssp, 12.0, 0.05, "jacobi", record=list(mission.REQUIRED_SIGNALS))
+    assert mission.judge(result, ssp) == []
+    assert abs(result["robot.X"][-1] - 0.4) <= 0.005
+
+
+def test_the_judge_reports_what_a_broken_replacement_misses(tmp_path, minimal_motion):
+    # without the gravity feed-forward and with a weak speed gain the robot does not climb to
+    # the waypoint in time: the judge says so from the robot's pose alone
+    ssp = _with_motion(tmp_path, minimal_motion, {"feed_forward": 0.0, "k_v": 0.05, "k_i": 0.0})
+    result = master.simulate(ssp, 12.0, 0.05, "jacobi", record=list(mission.REQUIRED_SIGNALS))
+    misses = mission.judge(result, ssp)
+    assert any(m.startswith("the robot ends at") for m in misses), misses
+    assert any(m.startswith("waypoint 1 (0.4, 0) was") for m in misses), misses
