@@ -189,3 +189,15 @@ def test_a_hold_rejects_a_1_s_50_N_dip_of_the_thrust_within_5_mm(tmp_path, thrus
     moved = np.hypot(result["robot.X"][window] - result["robot.X"][i0], result["robot.Y"][window] - result["robot.Y"][i0])
     assert moved.max() <= 0.005                                             # m
     assert np.hypot(result["robot.X"][window] - 0.3, result["robot.Y"][window]).max() <= mission.HOLD_RADIUS
+
+
+def test_the_documented_thrust_settings_are_the_criterions():
+    # docs/controllers.md's table of the holding criterion's settings for three robots
+    text = (Path(__file__).resolve().parent.parent / "docs" / "controllers.md").read_text()
+    rows = {name: line for line in text.splitlines() for name in ("F_a_min", "F_a_start", "F_a_max", "rate")
+            if line.startswith(f"| `{name}` |")}
+    for m, mu_r in ((1.75, 0.5), (2.5, 0.35), (3.0, 0.3)):
+        settings = adhesion_settings(Parameters(m=m, mu_r=mu_r))
+        for name, line in rows.items():
+            unit = "N/s" if name == "rate" else "N"
+            assert f"{settings[name]:g} {unit}" in line, (m, mu_r, name, settings[name], line)
