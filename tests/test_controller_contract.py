@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from wcr.control.waypoint_arrays import WP_ARRAY_MAX, as_arrays, waypoints_of
 from wcr.cosim import master, mission
@@ -93,6 +94,33 @@ def test_the_judge_takes_parameter_overrides_by_the_guides_one_rule(ssp):
     assert moved == []
     assert mission.judge(run, ssp, {"adhesion.F_a_max": 70.0})[0].startswith(
         "the thrust F_a the robot received left [39.49, 70] N"), mission.judge(run, ssp, {"adhesion.F_a_max": 70.0})
+
+
+coordinate = st.floats(-3.0, 3.0, allow_nan=False).map(lambda v: round(v, 3))
+missions = st.lists(st.tuples(coordinate, coordinate, st.sampled_from([0.0, 0.0, 0.5, 2.0])), min_size=1, max_size=6)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(points=missions, start=st.tuples(coordinate, coordinate), side=st.floats(-1.0, 1.0))
+def test_for_generated_missions_the_judge_passes_a_run_on_the_polyline_and_names_one_beside_it(ssp, points, start, side):
+    # Runs generated along any polyline (legs of any direction and length, holds anywhere, any
+    # start): on it the checks pass; 4-6 cm beside it they name the polyline and the end.
+    # The mission is given as overrides of the SSP's bindings, as `wcr cosim --set` does.
+    text = "; ".join(f"{X!r},{Y!r},{hold!r}" for X, Y, hold in points)
+    overrides = {"guide.waypoints": text, "guide.wp_count": 0, "robot.X_start": start[0], "robot.Y_start": start[1]}
+    assert mission.judge(_run_along(points, start), ssp, overrides) == []
+    offset = math.copysign(0.04 + 0.02 * abs(side), side)
+    misses = mission.judge(_run_along(points, start, offset=offset), ssp, overrides)
+    assert any(m.startswith("the robot is ") and "from the waypoint polyline" in m for m in misses) or \
+        all(math.hypot(X - start[0], Y - start[1]) < 1e-9 for X, Y, _ in points), misses
+    assert any("from the last waypoint" in m for m in misses), misses
+
+
+@given(points=st.lists(st.tuples(coordinate, coordinate, st.floats(0.0, 1e7)), min_size=1, max_size=WP_ARRAY_MAX))
+def test_the_array_form_gives_back_any_mission_the_string_gives(points):
+    values = as_arrays(points)
+    text = "; ".join(f"{X!r},{Y!r},{hold!r}" for X, Y, hold in points)
+    assert waypoints_of("0,0,0", values["wp_count"], values.__getitem__) == waypoints_of(text, 0, values.get)
 
 
 def test_the_waypoint_arrays_win_when_wp_count_is_set_and_hold_what_the_string_holds():

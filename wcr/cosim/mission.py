@@ -7,6 +7,7 @@ project's master (wcr.cosim.master) and OSP libcosim run; ``wcr cosim`` writes a
 """
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
@@ -327,6 +328,27 @@ def parameter_values(ssp_path, parameters: dict | None = None) -> dict:
     ``parameters`` (the same names; text or numbers, as ``wcr cosim --set`` gives them).
     Also returns the SSP's connections, as ``values['<connections>']``: (start element, start
     connector, end element, end connector) tuples. ValueError names what cannot be read."""
+    import os
+    st = os.stat(ssp_path)
+    types, bound, connections = _read_bindings(str(ssp_path), st.st_mtime_ns, st.st_size)
+    values = dict(bound)
+    for name, value in (parameters or {}).items():
+        values[name] = (None, value)
+    for name, value in list(values.items()):
+        if isinstance(value, tuple):
+            kind = types.get(name, value[0] or "String")
+            try:
+                values[name] = _typed(kind, value[1])
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"parameter {name} = {value[1]!r}: not a value of its type {kind} ({exc})") from None
+    values["<connections>"] = list(connections)
+    return values
+
+
+@functools.lru_cache(maxsize=16)
+def _read_bindings(ssp_path: str, mtime_ns: int, size: int):
+    """(types, values, connections) of an SSP archive: each parameter's FMI type and its start
+    value or (type, text) of its last binding; kept per file version (the judge reads it once)."""
     import io
     import zipfile
 
@@ -335,7 +357,7 @@ def parameter_values(ssp_path, parameters: dict | None = None) -> dict:
 
     from .master import bound_parameters
 
-    ssd = read_ssd(str(ssp_path))
+    ssd = read_ssd(ssp_path)
     system = ssd.system
     types, values = {}, {}
     with zipfile.ZipFile(ssp_path) as archive:
@@ -350,23 +372,13 @@ def parameter_values(ssp_path, parameters: dict | None = None) -> dict:
                     name = f"{element.name}.{v.name}"
                     types[name] = v.type
                     if v.start is not None:
-                        values[name] = _typed(v.type, v.start)
+                        values[name] = (v.type, v.start)
             for name, p in bound_parameters(element):
                 values[f"{element.name}.{name}"] = (p.type, p.value)
     for name, p in bound_parameters(system):
         values[name] = (p.type, p.value)
-    for name, value in (parameters or {}).items():
-        values[name] = (None, value)
-    for name, value in list(values.items()):
-        if isinstance(value, tuple):
-            kind = types.get(name, value[0] or "String")
-            try:
-                values[name] = _typed(kind, value[1])
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"parameter {name} = {value[1]!r}: not a value of its type {kind} ({exc})") from None
-    values["<connections>"] = [(c.startElement, c.startConnector, c.endElement, c.endConnector)
-                               for c in system.connections]
-    return values
+    connections = tuple((c.startElement, c.startConnector, c.endElement, c.endConnector) for c in system.connections)
+    return types, values, connections
 
 
 def mission_of(ssp_path, parameters: dict | None = None) -> dict:
