@@ -98,6 +98,19 @@ def test_the_controllers_plant_constants_are_written_from_the_robots_one_value(t
     assert kept["adhesion.F_a_max"] == 300.0 and kept["motion.mass"] == 2.5
 
 
+def test_overrides_of_the_robot_carry_the_controller_values_that_follow_it_in_an_ssp(tmp_path):
+    # What `wcr cosim --set robot.m=2.5` needs: in a mission written here the controllers'
+    # copies and the thrust settings follow; a value the SSP sets otherwise is kept.
+    ssp = mission.write(tmp_path / "paper.ssp")
+    follows = mission.follow_robot_in(ssp, {"robot.m": "2.5"})
+    assert follows["robot.m"] == "2.5" and follows["motion.mass"] == 2.5
+    assert follows["adhesion.F_a_start"] == adhesion_settings(Parameters(m=2.5))["F_a_start"]
+    assert "motion.r" not in follows                                   # unchanged: r was not set
+    custom = mission.write(tmp_path / "custom.ssp", parameters={"adhesion.F_a_max": 300.0})
+    follows = mission.follow_robot_in(custom, {"robot.m": 2.5})
+    assert "adhesion.F_a_max" not in follows and follows["adhesion.F_a_min"] == adhesion_settings(Parameters(m=2.5))["F_a_min"]
+
+
 def test_the_motion_controller_follows_the_robots_mass_and_wheel_radius_in_a_run(tmp_path):
     # The first torque the robot receives (Jacobi: the motion controller's initial output, at
     # rest facing up with v_cmd = 0) is the gravity feed-forward r m g / 4 with the ROBOT's r, m.

@@ -97,6 +97,34 @@ def follow_robot(parameters: dict | None = None) -> dict:
     return {**follows, **given}
 
 
+def follow_robot_in(ssp_path, parameters: dict) -> dict:
+    """``parameters`` (overrides 'component.variable' -> value for the SSP ``ssp_path``, as
+    ``wcr cosim --set`` gives them) completed with what follows from a changed robot value in
+    that SSP: every controller value of :func:`follow_robot` that the SSP has and that follows
+    the SSP's own robot values (it equals what follows from them) follows the new ones; a value
+    the SSP sets otherwise, or the overrides set, is kept. So ``--set robot.m=2.5`` on a mission
+    written here changes the motion controller's mass and the thrust settings with it."""
+    values = parameter_values(ssp_path)
+    names = {p.name for p in PARAMETERS}
+    robot_now = {k: v for k, v in values.items() if k.startswith("robot.") and k.split(".", 1)[1] in names}
+    given = {k: v for k, v in parameters.items()}
+    try:
+        before = follow_robot(robot_now)
+        after = follow_robot({**robot_now, **{k: v for k, v in given.items() if k in robot_now or
+                                              (k.startswith("robot.") and k.split(".", 1)[1] in names)}})
+    except (TypeError, ValueError):
+        return given        # a robot value the robot refuses: the run says so, in its words
+    out = dict(given)
+    for name, value in after.items():
+        if name in given or name not in values or name not in before:
+            continue
+        current = values[name]
+        if isinstance(current, (int, float)) and math.isclose(current, before[name], rel_tol=1e-12, abs_tol=1e-12):
+            if not math.isclose(value, current, rel_tol=1e-12, abs_tol=1e-12):
+                out[name] = value
+    return out
+
+
 def _waypoint_arrays(values: dict, given: dict) -> dict:
     """The guide's waypoints also in the array form (wp_count, wp_X[k], ...) for masters that cannot
     set Strings, from the String the mission writes, unless ``given`` sets the array form itself;
