@@ -233,7 +233,8 @@ def closed_loop_container(workdir: Path, sequential: bool, step: float = 0.01, s
     from wcr.cosim import mission
     components = mission.components(waypoints=mission.SWEEP_WAYPOINTS if sweep else mission.WAYPOINTS)
     files = {c.name: Path(c.fmu).name for c in components}
-    starts = [[files[c.name], k, v.replace("; ", ";") if isinstance(v, str) else repr(float(v))]
+    starts = [[files[c.name], k, v.replace("; ", ";") if isinstance(v, str) else
+               str(v) if isinstance(v, int) and not isinstance(v, bool) else repr(float(v))]
               for c in components for k, v in c.parameters.items()]
     return build_container(f"closed_loop_{'sequential' if sequential else 'parallel'}", {
         "step_size": step, "sequential": sequential, "fmu": list(files.values()),

@@ -222,10 +222,10 @@ def _window_max(values, first, last):
 
 
 def _tightest_hold(t, distance, hold, after):
-    """(d, start) of a hold of ``hold`` seconds beginning at or after ``after`` (s): the first
-    one within HOLD_RADIUS if there is one, else the tightest (the least d within which the
-    robot stays for ``hold`` seconds); d is the largest distance during it, start when it
-    begins; (inf, None) if the run after ``after`` is shorter than ``hold``."""
+    """(d, start) of the holds of ``hold`` seconds beginning at or after ``after`` (s): d of the
+    tightest (the least distance within which the robot stays for ``hold`` seconds), start of the
+    first within HOLD_RADIUS if there is one, else of the tightest; (inf, None) if the run after
+    ``after`` is shorter than ``hold``."""
     first = np.arange(np.searchsorted(t, after - 1e-12), len(t))
     last = np.searchsorted(t, t[first] + hold - 1e-9 * max(1.0, hold))
     fits = last < len(t)
@@ -234,8 +234,8 @@ def _tightest_hold(t, distance, hold, after):
         return math.inf, None
     widest = _window_max(distance, first, last)
     within = np.nonzero(widest <= HOLD_RADIUS)[0]
-    j = int(within[0]) if len(within) else int(np.argmin(widest))
-    return float(widest[j]), float(t[first[j]])
+    tightest = int(np.argmin(widest))
+    return float(widest[tightest]), float(t[first[int(within[0]) if len(within) else tightest]])
 
 
 def _points(waypoints):
@@ -245,10 +245,10 @@ def _points(waypoints):
 def measure(result, waypoints=WAYPOINTS, start=(0.0, 0.0)) -> dict:
     """The mission's numbers from a recorded run, from the robot's signals alone (columns of
     REQUIRED_SIGNALS): largest distance from the waypoint polyline from ``start`` (X, Y) through
-    ``waypoints`` (text or (X, Y, hold) tuples) and when; per waypoint with a hold time the
-    largest distance from it during its hold (the first hold of that length within HOLD_RADIUS
-    after the waypoints before it, in order, else the tightest: the least distance within
-    which the robot stayed that long) and when the hold began; when each waypoint without one was first within
+    ``waypoints`` (text or (X, Y, hold) tuples) and when; per waypoint with a hold time its
+    tightest hold (the least distance within which the robot stayed that long, after the
+    waypoints before it, in order) and when the first hold within HOLD_RADIUS began (else the
+    tightest); when each waypoint without one was first within
     PATH_BAND; end distance; total variation of each wheel torque; smallest normal force; range
     of the thrust the robot received over its steps; largest friction use (if recorded); the
     time the mission completed (the last hold ended, or the robot stayed within HOLD_RADIUS of
