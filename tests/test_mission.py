@@ -58,8 +58,9 @@ def test_the_robot_receives_the_controllers_commands_as_recorded(runs):
     assert (result["robot.u_r1"] == result["robot.u_r3"]).all()
     assert (result["robot.u_r2"] == result["robot.u_r4"]).all()
     # the first step's thrust (row 1: row 0 is before the master's first exchange) is the
-    # adhesion controller's F_a_start, the holding criterion's m g / (min(mu_r, mu_s) S_ref)
-    assert result["robot.F_a"][1] == mission.ADHESION["F_a_start"] == pytest.approx(1.75 * 9.81 / (0.5 * 0.45), abs=0.01)
+    # adhesion controller's F_a_start, the holding criterion's: the weight held at S_after = 0.8
+    # after a loss of the 50 N reserve, m g / (min(mu_r, mu_s) S_after) + 50 N (docs/controllers.md)
+    assert result["robot.F_a"][1] == mission.ADHESION["F_a_start"] == pytest.approx(1.75 * 9.81 / (0.5 * 0.8) + 50.0, abs=0.01)
 
 
 def test_holding_facing_down_the_torques_carry_gravity_and_the_damping_of_the_wheels_slip(runs):
