@@ -51,6 +51,8 @@ def test_the_judge_passes_a_run_that_keeps_to_every_number_and_reads_the_mission
     points = mission.parse_waypoints(mission.WAYPOINTS)
     assert mission.mission_of(ssp)["waypoints"] == points
     assert mission.judge(_run_along(points), ssp) == []
+    columns = _run_along(points)
+    assert mission.judge({name: columns[name] for name in columns.dtype.names}, ssp) == []   # a mapping too
 
 
 def test_the_judge_names_each_miss_in_the_users_terms(ssp):

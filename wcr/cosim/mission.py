@@ -281,7 +281,7 @@ def measure(result, waypoints=WAYPOINTS, start=(0.0, 0.0)) -> dict:
         done = None if end > HOLD_RADIUS else float(t[outside[-1] + 1] if len(outside) else t[0])
     steps = slice(1, None) if len(t) > 1 else slice(None)   # row 0: before the first step
     F_a = np.asarray(result["robot.F_a"], dtype=float)[steps]
-    names = result.dtype.names
+    names = set(result.dtype.names) if hasattr(result, "dtype") else set(result)
     return {"path": float(path.max()), "path_time": float(t[int(path.argmax())]),
             "holds": holds, "hold_starts": hold_starts, "reached": reached,
             "end": end, "end_position": (float(X[-1]), float(Y[-1])),
