@@ -21,6 +21,7 @@ import re
 from dataclasses import dataclass, field
 
 from ..physics.parameters import STATE_RANGES, Parameters
+from .holding import adhesion_settings
 
 
 def wrap(angle: float) -> float:
@@ -62,14 +63,23 @@ class MotionController:
     k_ri: float = 4.0         # N m per rad, yaw-rate integral gain
     u_max: float = 2.0        # N m, torque limit per wheel
     turn_max: float = 1.0     # N m, limit of the differential (turning) torque
-    mass: float = Parameters().m
-    p: Parameters = field(default_factory=Parameters)
+    # the plant constants of the feed-forward: the robot's own values, bound from the same SSP
+    # value as the robot's parameters (wcr.cosim.mission.PLANT_CONSTANTS); the paper robot's here
+    mass: float = Parameters().m  # kg, the robot's m
+    r: float = Parameters().r     # m, wheel radius
+    c_r: float = Parameters().c_r  # N m s/rad, rotational damping of one wheel
+    g: float = Parameters().g     # m/s2, gravitational acceleration
     integral: float = 0.0     # N m, integral part of the common torque
     turn_integral: float = 0.0  # N m, integral part of the differential torque
 
     def feed_forward(self, v_cmd: float, psi: float) -> float:
-        """Torque per wheel holding m g cos(psi) against gravity plus the damping at v_cmd."""
-        return self.p.r * self.mass * self.p.g * math.cos(psi) / 4 + self.p.c_r * v_cmd / self.p.r
+        """Torque per wheel (N m) holding m g cos(psi) against gravity plus the wheel damping at
+        v_cmd (m/s): r m g cos(psi) / 4 + c_r v_cmd / r."""
+        return self.r * self.mass * self.g * math.cos(psi) / 4 + self.c_r * v_cmd / self.r
+
+    def holding_torque(self) -> float:
+        """Torque per wheel (N m) that holds the robot facing straight up or down: r m g / 4."""
+        return self.r * self.mass * self.g / 4
 
     def step(self, h: float, v_cmd: float, psi_cmd: float, v_x: float, psi: float, omega: float):
         """Advance the integrators by h (s) and return (u_r1, u_r2, u_r3, u_r4) in N m."""
@@ -421,6 +431,10 @@ class WaypointGuide:
         return None
 
 
+#: The adhesion controller's thrust settings for the paper robot (the FMU's defaults).
+_PAPER_LIMITS = adhesion_settings(Parameters())
+
+
 @dataclass
 class AdhesionController:
     """Sets the thrust F_a from the wheels' friction use S_f1..4, the normal forces and the
@@ -431,24 +445,35 @@ class AdhesionController:
     * normal forces: the smallest one stays above ``margin`` (the thrust is four times margin
       plus the load transfer);
     * manoeuvre: a turn ahead raises the thrust towards ``F_a_max`` before it starts;
+    * reserve: a loss of ``reserve`` N of thrust (a dip of the thrust unit, a gust pulling the
+      robot off the wall) leaves the largest use at most ``S_after``: the friction the wheels use
+      is F_a max(S_f) in thrust's worth, so the thrust is at least F_a max(S_f) / S_after +
+      reserve. A dip acts faster than any lag can follow (at S_f = 1 the robot slides 5 mm in
+      about 0.1 s), so a hold survives it only on thrust it already has;
     the largest of these, within [F_a_min, F_a_max], through a first-order lag ``tau`` and a
     rate limit ``rate`` (N/s) of the thrust actuator; lowered with the slower ``tau_down``.
     """
-    S_ref: float = 0.45        # friction use to aim at while driving and holding
-    margin: float = 10.0       # N
-    F_a_min: float = 30.0      # N
-    F_a_max: float = 120.0     # N
+    # the defaults are the holding criterion's (wcr.control.holding) for the paper robot; a
+    # mission writes those of its robot (wcr.cosim.mission)
+    S_ref: float = _PAPER_LIMITS["S_ref"]        # friction use to aim at while driving and holding
+    margin: float = _PAPER_LIMITS["margin"]      # N
+    F_a_min: float = _PAPER_LIMITS["F_a_min"]    # N
+    F_a_max: float = _PAPER_LIMITS["F_a_max"]    # N
     tau: float = 0.3           # s, thrust time constant when raising it
     tau_down: float = 2.0      # s, when lowering it (raise quickly, lower slowly: no wobble)
-    rate: float = 100.0        # N/s, thrust rate limit
-    F_a: float = 51.5          # N, current thrust
+    rate: float = _PAPER_LIMITS["rate"]          # N/s, thrust rate limit
+    F_a: float = _PAPER_LIMITS["F_a_start"]      # N, current thrust
+    reserve: float = _PAPER_LIMITS["reserve"]    # N, loss of thrust a hold must survive
+    S_after: float = _PAPER_LIMITS["S_after"]    # friction use to keep after losing the reserve
 
     def command(self, F_N, S_f, manoeuvre: float = 0.0) -> float:
-        friction = self.F_a * max(S_f) / self.S_ref
+        used = self.F_a * max(S_f)                   # N of thrust's worth of friction in use
+        friction = used / self.S_ref
+        reserve = used / self.S_after + self.reserve
         transfer = self.F_a / 4 - min(F_N)
         normal = 4 * (self.margin + transfer)
         anticipated = self.F_a_min + clamp(manoeuvre, 0.0, 1.0) * (self.F_a_max - self.F_a_min)
-        return clamp(max(friction, normal, anticipated), self.F_a_min, self.F_a_max)
+        return clamp(max(friction, reserve, normal, anticipated), self.F_a_min, self.F_a_max)
 
     def step(self, h: float, F_N, S_f=(0.0, 0.0, 0.0, 0.0), manoeuvre: float = 0.0) -> float:
         target = self.command(F_N, S_f, manoeuvre)
