@@ -376,36 +376,26 @@ def parameter_values(ssp_path, parameters: dict | None = None) -> dict:
 @functools.lru_cache(maxsize=16)
 def _read_bindings(ssp_path: str, mtime_ns: int, size: int):
     """(types, values, connections) of an SSP archive: each parameter's FMI type and its start
-    value or (type, text) of its last binding; kept per file version (the judge reads it once)."""
-    import io
-    import zipfile
+    value as (type, text), or its bound value as the master reads it (wcr.cosim.master.load: the
+    components' bindings under the system's); kept per file version (the judge reads it once)."""
+    from .errors import CosimError
+    from .master import load
 
-    from fmpy import read_model_description
-    from fmpy.ssp.ssd import read_ssd
-
-    from .master import bound_parameters
-
-    ssd = read_ssd(ssp_path)
-    system = ssd.system
+    try:
+        plan = load(Path(ssp_path))
+    except CosimError as exc:
+        raise ValueError(str(exc)) from None
     types, values = {}, {}
-    with zipfile.ZipFile(ssp_path) as archive:
-        members = set(archive.namelist())
-        for element in system.elements:
-            if element.source not in members:
-                raise ValueError(f"component {element.name!r}: its source {element.source!r} is not a member "
-                                 "of the archive")
-            md = read_model_description(io.BytesIO(archive.read(element.source)))
-            for v in md.modelVariables:
-                if v.causality == "parameter":
-                    name = f"{element.name}.{v.name}"
-                    types[name] = v.type
-                    if v.start is not None:
-                        values[name] = (v.type, v.start)
-            for name, p in bound_parameters(element):
-                values[f"{element.name}.{name}"] = (p.type, p.value)
-    for name, p in bound_parameters(system):
-        values[name] = (p.type, p.value)
-    connections = tuple((c.startElement, c.startConnector, c.endElement, c.endConnector) for c in system.connections)
+    for c in plan.system.components:
+        for v in plan.model(c.name).md.modelVariables:
+            if v.causality == "parameter":
+                name = f"{c.name}.{v.name}"
+                types[name] = v.type
+                if v.start is not None:
+                    values[name] = (v.type, v.start)
+        for variable, value in plan.parameters[c.name].items():
+            values[f"{c.name}.{variable}"] = value
+    connections = tuple((k.start, k.start_connector, k.end, k.end_connector) for k in plan.system.connections)
     return types, values, connections
 
 
