@@ -32,16 +32,95 @@ def require_extra(feature: str, who: str) -> None:
 
 def _existing(path: str, what: str) -> Path:
     if not Path(path).is_file():
-        raise UsageError(f"{path}: no such {what}")
+        raise UsageError(f"{path}: no such {what}" if not Path(path).exists() else f"{path}: not a file")
     return Path(path)
+
+
+def _writable_folder(path) -> None:
+    """UsageError unless ``path`` is a folder that exists or can be made (its nearest existing
+    parent is a folder this user can write): checked before a run, so no result is lost."""
+    import os
+    path = Path(path)
+    existing = path
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UsageError(f"{path}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise UsageError(f"{path}: {existing} is a folder this user cannot write to")
+
+
+def _output_folder(path: str, option: str = "--out") -> Path:
+    """The output folder ``path`` of ``option``, checked before the run (it is made when written)."""
+    if Path(path).exists() and not Path(path).is_dir():
+        raise UsageError(f"{option} {path}: a file, not a folder")
+    try:
+        _writable_folder(path)
+    except UsageError as exc:
+        raise UsageError(f"{option} {exc}") from None
+    return Path(path)
+
+
+def _output_file(path: str | None, option: str = "--output") -> Path | None:
+    """The output file ``path`` of ``option``, checked before the run: not a folder, in a folder
+    that exists or can be made."""
+    if path is None:
+        return None
+    if Path(path).is_dir():
+        raise UsageError(f"{option} {path}: a folder, not a file (name the CSV file to write)")
+    try:
+        _writable_folder(Path(path).parent)
+    except UsageError as exc:
+        raise UsageError(f"{option} {path}: {str(exc).split(': ', 1)[1]}") from None
+    return Path(path)
+
+
+def _write_csv(path: Path, write) -> None:
+    """Call write(path) after making the folder it goes into."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write(path)
+
+
+def _fmu_file(path: str, name: str = "WallClimbingRobot.fmu") -> Path:
+    """``path`` as an FMU to run: a file, or a folder holding ``name`` (as ``wcr build --out``
+    writes); UsageError unless it is an FMU (a zip archive with a modelDescription.xml)."""
+    import zipfile
+    fmu = Path(path)
+    if fmu.is_dir():
+        if not (fmu / name).is_file():
+            raise UsageError(f"{path}: a folder without {name} (wcr build --out {path} writes it)")
+        fmu = fmu / name
+    fmu = _existing(str(fmu), "FMU")
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            if "modelDescription.xml" not in z.namelist():
+                raise UsageError(f"{fmu}: not an FMU (a zip archive without modelDescription.xml)")
+    except (zipfile.BadZipFile, OSError):
+        raise UsageError(f"{fmu}: not an FMU (an FMU is a zip archive with a modelDescription.xml)") from None
+    return fmu
+
+
+def _run_times(stop_time: float, step: float, start_time: float = 0.0) -> None:
+    """UsageError for a stop time or communication step no run can have (as wcr simulate does)."""
+    import math
+    if not (math.isfinite(stop_time) and stop_time > start_time):
+        raise UsageError(f"--stop-time {stop_time:g}: the stop time must be finite and after the start "
+                         f"time ({start_time:g} s)")
+    if not (math.isfinite(step) and step > 0):
+        raise UsageError(f"--step {step:g}: the communication step must be finite and positive")
+
+
+def _say_running(command: str, path: Path) -> None:
+    """Say which file runs (a user may have several builds), on stderr."""
+    print(f"wcr {command}: running {Path(path).resolve()}", file=sys.stderr, flush=True)
 
 
 def _build(args):
     from .cosim import mission
     from .fmi.build import build_all
-    from .fmi.runner import compile_notice
-    out = Path(args.out)
-    notice = compile_notice(out / "WallClimbingRobot.fmu")    # names the code, not the file
+    from .fmi.runner import build_notice
+    out = _output_folder(args.out)
+    notice = build_notice()
     if notice:
         print(notice, flush=True)
     build_all(out)
@@ -51,8 +130,11 @@ def _build(args):
 
 def _paper(args):
     from .studies.reproduction import run_paper_cases
-    run_paper_cases(Path(args.out), args.interval, args.variant == "paper", args.cases)
-    print(f"figures and CSVs in {Path(args.out).resolve()}")
+    out = _output_folder(args.out)
+    if not args.interval > 0 or args.interval != args.interval or args.interval == float("inf"):
+        raise UsageError(f"--interval {args.interval:g}: the communication step must be finite and positive")
+    run_paper_cases(out, args.interval, args.variant == "paper", args.cases)
+    print(f"figures and CSVs in {out.resolve()}")
 
 
 def _start_values(pairs) -> dict:
@@ -72,18 +154,14 @@ def _start_values(pairs) -> dict:
     return values
 
 
-def _input_table(path):
-    """The fmpy input table in the CSV file ``path``, or a one-line UsageError."""
-    from fmpy.util import read_csv
+def _input_table(path, fmu):
+    """The input table in the CSV file ``path`` for ``fmu``, checked, or a one-line UsageError."""
+    from .fmi.runner import read_input_table, unpack
     file = _existing(path, "input file")
     try:
-        table = read_csv(str(file))
-    except Exception as exc:
-        raise UsageError(f"{path}: not an input table (a CSV with a time column and a column per "
-                         f"input): {exc}") from None
-    if table.dtype.names is None or "time" not in table.dtype.names:
-        raise UsageError(f"{path}: not an input table (it has no time column)")
-    return table
+        return read_input_table(file, unpack(fmu)[1])
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _simulate(args):
@@ -91,11 +169,20 @@ def _simulate(args):
 
     from .physics.cases import CASES
     from .physics.parameters import INPUT_NAMES
-    from .fmi.runner import (EarlyEnd, case_input, compile_notice, ensure_robot_fmu, not_holding,
-                             simulate_fmu)
+    from .fmi.runner import (EarlyEnd, case_input, check_request, compile_notice, ensure_robot_fmu,
+                             not_holding, simulate_fmu, unpack)
     from .studies.reproduction import write_result_csv
 
+    if args.case and args.input:
+        raise UsageError(f"--case {args.case} and --input {args.input}: a run takes one input table, "
+                         "the case's or the file's (give one of them)")
+    output = _output_file(args.output)
     start_values = _start_values(args.start_values)
+    fmu = _fmu_file(args.fmu) if args.fmu else None
+    if args.input:
+        _existing(args.input, "input file")
+    if fmu is None:
+        fmu = ensure_robot_fmu()
     if args.case:
         case = CASES[args.case]
         if args.F_a is not None:
@@ -104,7 +191,7 @@ def _simulate(args):
         start_values.setdefault("psi_start", case.psi0)
         stop = case.stop_time if args.stop_time is None else args.stop_time
     else:
-        table = _input_table(args.input) if args.input else None
+        table = _input_table(args.input, fmu) if args.input else None
         source = f"the input file {args.input}"
         if table is not None and args.F_a is not None:
             if "F_a" not in table.dtype.names:
@@ -119,7 +206,11 @@ def _simulate(args):
                 "edit the input table (--input FILE)"
             raise UsageError(f"--start-values {name}: {name} is an input, and {source} sets it "
                              f"(the start value would be replaced at t = 0); {hint}")
-    fmu = _existing(args.fmu, "FMU") if args.fmu else ensure_robot_fmu()
+    try:
+        check_request(unpack(fmu)[1], stop, args.output_interval, start_values)
+    except ValueError as exc:             # a request fmpy cannot do as asked
+        raise UsageError(str(exc)) from None
+    _say_running("simulate", fmu)
     notice = compile_notice(fmu)
     if notice:
         print(notice, file=sys.stderr, flush=True)
@@ -132,12 +223,17 @@ def _simulate(args):
         result, code = exc.result, 2
         print(f"error: {exc}", file=sys.stderr)
         if result is None or not len(result):   # refused before the first communication point
+            if output is not None:
+                print(f"nothing written to {output} (no result)", file=sys.stderr)
             return code
     warning = not_holding(result)
     if warning:
         print(f"warning: {warning}", file=sys.stderr)
-    if args.output:
-        write_result_csv(result, Path(args.output))
+    if output is not None:
+        _write_csv(output, lambda path: write_result_csv(result, path))
+        if code:
+            print(f"wrote the result up to t = {float(result['time'][-1]):.6g} s (cut short) to {output}",
+                  file=sys.stderr)
     last = {n: float(result[n][-1]) for n in ("time", "X", "Y", "psi")}
     print("  ".join(f"{k} = {v:.6g}" for k, v in last.items()))
     return code
@@ -147,17 +243,32 @@ def _sweep(args):
     import time as _time
 
     require_extra("sweep", "wcr sweep")
+    out = _output_folder(args.out)
+    if args.workers < 1 and not args.scheduler:
+        raise UsageError(f"--workers {args.workers}: a local cluster needs at least 1 worker process")
+    if args.samples < 1:
+        raise UsageError(f"--samples {args.samples}: a study needs at least 1 sample")
+    if args.iterations < 1:
+        raise UsageError(f"--iterations {args.iterations}: a bisection needs at least 1 step")
+    if args.batch is not None and args.batch < 1:
+        raise UsageError(f"--batch {args.batch}: a task holds at least 1 sample")
     from .fmi.runner import ensure_robot_fmu
-    from .studies.sweep import figure, nominal_row, run_study, write_results
+    from .studies.sweep import Interrupted, SchedulerUnreachable, figure, nominal_row, run_study, write_results
     t0 = _time.perf_counter()
-    fmu = ensure_robot_fmu()
+    fmu = _fmu_file(args.fmu) if args.fmu else ensure_robot_fmu()
+    _say_running("sweep", fmu)
     try:
         rows = run_study(args.study, args.samples, args.workers, args.scheduler, fmu=fmu,
                          iterations=args.iterations, batch=args.batch)
+    except SchedulerUnreachable as exc:
+        raise UsageError(f"--scheduler {args.scheduler}: {exc}") from None
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    out = Path(args.out)
+        raise UsageError(str(exc)) from None
+    except Interrupted as exc:
+        if not exc.rows:
+            raise KeyboardInterrupt(f"0 of {exc.total} samples finished: nothing written") from None
+        csv_path = write_results(exc.rows, out)
+        raise KeyboardInterrupt(f"{len(exc.rows)} of {exc.total} samples finished: written to {csv_path}") from None
     csv_path = write_results(rows, out)
     png = figure(args.study, rows, out, nominal=nominal_row(args.study, fmu))
     failed = sum(1 for r in rows if str(r.get("outcome", "")).startswith("error"))
@@ -176,13 +287,32 @@ def _mission_paths() -> dict:
     return {mission.default_path(sweep).resolve(): sweep for sweep in (False, True)}
 
 
+def _mission_in(folder: Path) -> Path:
+    """The closed-loop mission of the FMUs in ``folder`` (as wcr build --out writes them):
+    folder/closed_loop.ssp, written from them if missing."""
+    from .cosim import mission
+    from .fmi.build import FMUS
+    ssp = folder / mission.SSP_NAME
+    if ssp.is_file():
+        return ssp
+    missing = [f"{spec.model_name}.fmu" for spec in FMUS if not (folder / f"{spec.model_name}.fmu").is_file()]
+    if missing:
+        raise UsageError(f"{folder}: a folder without {mission.SSP_NAME} or the FMUs to write it from "
+                         f"({', '.join(missing)} missing; wcr build --out {folder} writes them)")
+    return mission.write(build_dir=folder)
+
+
 def _cosim(args):
     import numpy as np
 
     from .cosim.master import CosimError, simulate
     from .cosim.mission import RECORD
     record = args.record.split(",") if args.record else list(RECORD)
-    if args.ssp is None:                  # the mission: written (and its FMUs built) on demand
+    _run_times(args.stop_time, args.step)
+    _output_file(args.output)
+    if args.ssp is not None and Path(args.ssp).is_dir():   # a folder of FMUs (wcr build --out DIR)
+        ssp = _mission_in(Path(args.ssp))
+    elif args.ssp is None:                  # the mission: written (and its FMUs built) on demand
         from .cosim import mission
         ssp = mission.write()
     elif not Path(args.ssp).is_file() and Path(args.ssp).resolve() in _mission_paths():
@@ -193,6 +323,7 @@ def _cosim(args):
     if args.master == "fmpy" and args.algorithm != "jacobi":
         raise UsageError("--master fmpy: fmpy's simulate_ssp has one algorithm, Jacobi (each component gets the "
                          f"outputs of the step before); --algorithm {args.algorithm} needs --master wcr")
+    _say_running("cosim", ssp)
     try:
         if args.master == "fmpy":
             from .cosim import fmpy_ssp
@@ -212,6 +343,7 @@ def _cosim(args):
             return 2
         result, code = exc.result, 2
     if args.output:
+        Path(args.output).parent.mkdir(parents=True, exist_ok=True)
         np.savetxt(args.output, np.column_stack([result[n] for n in result.dtype.names]), delimiter=",",
                    header=",".join(result.dtype.names), comments="")
     print(f"t = {result['time'][-1]:g} s; " + ", ".join(f"{n} = {result[n][-1]:.6g}" for n in result.dtype.names[1:4]))
@@ -267,7 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run the robot FMU with fmpy over a paper case, an input file or "
                                    "constant inputs; say why if it ends early (exit 2) and warn if "
                                    "the robot is not held by the wall.")
-    p.add_argument("--fmu", help="FMU file (default: WallClimbingRobot.fmu in wcr build's default "
+    p.add_argument("--fmu", help="FMU file, or a folder holding WallClimbingRobot.fmu such as wcr build "
+                                 "--out DIR writes (default: WallClimbingRobot.fmu in wcr build's default "
                                  "folder, built if missing or stale)")
     p.add_argument("--case", type=int, choices=[1, 2, 3],
                    help="one of the paper's cases (its input table; default: none)")
@@ -285,8 +418,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_simulate)
 
     p = sub.add_parser("sweep", formatter_class=fmt,
-                       help="a parameter study on Dask (holding-envelope, monte-carlo, lift-off)")
-    p.add_argument("study", choices=["holding-envelope", "monte-carlo", "lift-off"])
+                       help="a parameter study on Dask (holding-envelope, monte-carlo, lift-off)",
+                       description="Run a parameter study of the robot FMU on Dask (a local cluster, or "
+                                   "--scheduler) and write OUT/results.csv (a row per sample) and "
+                                   "OUT/STUDY.png. holding-envelope: the smallest adhesion force F_a to "
+                                   "hold station and to climb at 5 cm/s, over heading and payload; "
+                                   "monte-carlo: the paper's Case 3 with mu_r, mu_s, m and H uncertain; "
+                                   "lift-off: the smallest normal force over the centre-of-mass height H "
+                                   "and the drive torque. Ctrl-C writes the samples that finished. "
+                                   "Needs pip install 'wcr[sweep]'; docs/sweeps.md.")
+    p.add_argument("study", choices=["holding-envelope", "monte-carlo", "lift-off"],
+                   help="which study")
     p.add_argument("--samples", type=int, default=40, help="samples of the study (grid points or draws)")
     p.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786 (default: a "
@@ -294,6 +436,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, default=12, help="bisection steps per search")
     p.add_argument("--batch", type=int, help="samples per Dask task (default: about 0.5 s of work, at "
                                              "least 4 tasks per worker)")
+    p.add_argument("--fmu", help="robot FMU file, or a folder holding WallClimbingRobot.fmu (default: "
+                                 "the one in wcr build's default folder, built if missing or stale)")
     p.add_argument("--out", default="sweep", help="output folder (CSV and figure)")
     p.set_defaults(run=_sweep)
 
@@ -302,7 +446,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run an SSP system of FMUs with the project's fmpy-driven master "
                                    "(default: the closed-loop mission, built first where missing or stale).")
     p.add_argument("ssp", nargs="?",
-                   help="SSP file (default: the mission, %s; it and the inspection sweep's "
+                   help="SSP file, or a folder of FMUs (wcr build --out DIR) whose closed_loop.ssp runs "
+                        "(default: the mission, %s; it and the inspection sweep's "
                         "inspection_sweep.ssp beside it are written when missing)" % _default_mission())
     p.add_argument("--stop-time", type=float, default=90.0, help="stop time, s")
     p.add_argument("--step", type=float, default=0.01, help="communication step, s")
@@ -317,20 +462,48 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_cosim)
 
     p = sub.add_parser("host-env", formatter_class=fmt,
-                       help="environment a C/C++ FMI host needs for these FMUs")
+                       help="environment a C/C++ FMI host needs for these FMUs",
+                       description="Print the shell lines (export NAME=value) that let a C or C++ FMI "
+                                   "host (libcosim, Ecos, OMSimulator, Simulink, ...) on another machine "
+                                   "load these FMUs' Python: LD_PRELOAD (libpython), PYTHONHOME and "
+                                   "PYTHONPATH (numpy, scipy). On the machine that built them no setting "
+                                   "is needed. Use: eval \"$(wcr host-env)\"; docs/interop.md.")
     p.set_defaults(run=_host_env)
 
     return parser
 
 
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
 def main(argv=None):
+    """The wcr command: every refusal is one line on stderr and exit 2, Ctrl-C one line and exit
+    130 (with what was kept), an unexpected error one line and exit 1 (WCR_TRACEBACK=1 shows its
+    traceback); never a traceback otherwise."""
+    import os
     parser = build_parser()
     args = parser.parse_args(argv)
+    who = f"wcr {args.command}"
     try:
-        return args.run(args) or 0
+        from .fmi.runner import Interrupts
+        Interrupts.watch()
+        code = args.run(args) or 0
+        Interrupts.check()                # an interrupt something swallowed
+        return code
+    except KeyboardInterrupt as exc:
+        detail = f": {_one_line(exc)}" if str(exc) else ""
+        print(f"{who}: interrupted (Ctrl-C){detail}", file=sys.stderr, flush=True)
+        return 130
     except UsageError as exc:
-        print(f"wcr {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{who}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        if os.environ.get("WCR_TRACEBACK"):
+            raise
+        print(f"{who}: error: {type(exc).__name__}: {_one_line(exc)[:500]} (WCR_TRACEBACK=1 shows where)",
+              file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

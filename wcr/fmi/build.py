@@ -207,6 +207,18 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path
 UNTESTED_PLATFORMS = ("win64",)
 
 
+def kept_compiled_model(package_name: str) -> Path:
+    """Where :func:`compile_model` keeps the compiled model of the wcr copy ``package_name``
+    (needs Numba): present when the build will not compile it again."""
+    import importlib.machinery
+
+    import numba
+
+    from ..solver import radau
+    name = radau.EXTENSION + importlib.machinery.EXTENSION_SUFFIXES[0]
+    return BUILD_DIR / "compiled" / f"{package_name}-numba{numba.__version__}" / name
+
+
 def compile_model(package: Path) -> dict:
     """Compile the solver and model of the wcr copy ``package`` (a folder) ahead of time into the
     extension module it will carry (radau.EXTENSION, next to radau.py), if it holds the solver;
@@ -215,7 +227,6 @@ def compile_model(package: Path) -> dict:
 
     Compiling takes about 20 s, so the result is kept in BUILD_DIR/compiled per package (the name
     carries the digest of the code), Python ABI and Numba version."""
-    import importlib.machinery
     import hashlib
     import subprocess
     import sys
@@ -227,10 +238,8 @@ def compile_model(package: Path) -> dict:
         import numba
     except ImportError:
         return {}
-    from ..solver import radau
-    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-    name = radau.EXTENSION + suffix
-    kept = BUILD_DIR / "compiled" / f"{package.name}-numba{numba.__version__}" / name
+    kept = kept_compiled_model(package.name)
+    name = kept.name
     if not kept.is_file():
         code = ("import importlib, sys; sys.path.insert(0, sys.argv[1]); "
                 "jit = importlib.import_module(sys.argv[2] + '.physics.jit'); "

@@ -23,6 +23,34 @@ from .build import BUILD_DIR
 ROBOT_FMU = BUILD_DIR / "WallClimbingRobot.fmu"
 
 
+class Interrupts:
+    """Ctrl-C while a Python-hosted FMU runs is raised inside the FMU's own callback, which must
+    catch it (it may not leak into the master) and so reports it as a refused call: the run
+    would end as a refusal. :func:`watch` installs a SIGINT handler that also records the
+    interrupt, and :func:`simulate_fmu` turns a run that saw one into KeyboardInterrupt."""
+    seen = False
+
+    @classmethod
+    def watch(cls) -> None:
+        """Record every SIGINT (and raise KeyboardInterrupt, as Python does) from now on."""
+        import signal
+        import threading
+        if threading.current_thread() is not threading.main_thread():
+            return
+
+        def handler(signum, frame):
+            cls.seen = True
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGINT, handler)
+
+    @classmethod
+    def check(cls) -> None:
+        """KeyboardInterrupt if an interrupt was recorded (even if something swallowed it)."""
+        if cls.seen:
+            raise KeyboardInterrupt
+
+
 class EarlyEnd(RuntimeError):
     """The FMU refused to go on before the stop time."""
 
@@ -125,12 +153,16 @@ def simulate_fmu(fmu: Path, stop_time: float, output_interval: float, input: np.
 
     from fmpy.fmi1 import FMICallException
 
-    check_request(unpack(fmu)[1], stop_time, output_interval, start_values or {}, start_time)
+    md = unpack(fmu)[1]
+    check_request(md, stop_time, output_interval, start_values or {}, start_time)
+    if input is not None:
+        check_input_table(md, input)
     slave, folder, md = instantiate(fmu, Path(fmu).stem)
     del _messages[:]
     recorders, step_finished = [], options.pop("step_finished", None)
 
     def keep_recorder(time, recorder):
+        Interrupts.check()
         if not recorders:
             recorders.append(recorder)
         return step_finished(time, recorder) if step_finished is not None else True
@@ -141,6 +173,7 @@ def simulate_fmu(fmu: Path, stop_time: float, output_interval: float, input: np.
                                    start_values=start_values or {}, model_description=md,
                                    fmu_instance=slave, step_finished=keep_recorder, **options)
     except FMICallException as exc:
+        Interrupts.check()                # an interrupt the FMU's callback caught
         # refused at the call (the FMU's guard returns fmi2Error: a refused setter or
         # initialisation): the results so far, and the FMU's message
         text = _messages[-1] if _messages else f"{exc}"
@@ -150,6 +183,7 @@ def simulate_fmu(fmu: Path, stop_time: float, output_interval: float, input: np.
                        f"{text}", partial) from None
     finally:
         slave.freeInstance()
+    Interrupts.check()
     messages = list(_messages)
     if result["time"][-1] < stop_time - 0.5 * output_interval:
         text = messages[-1] if messages else "the FMU stopped without saying why"
@@ -183,6 +217,117 @@ def check_request(md, stop_time: float, output_interval: float, start_values: di
             raise ValueError(f"{name} is an {variables[name].causality} of {md.modelName}: only "
                              f"parameters and inputs take start values{hint}")
         raise ValueError(f"{md.modelName} has no variable {name!r}{hint}")
+
+
+def _number(value: float) -> str:
+    return f"{value:.6g}"
+
+
+def _row(k: int, file: bool) -> str:
+    """Where row ``k`` (0-based, after the header) of an input table is, for a message."""
+    return f"row {k + 1} (line {k + 2})" if file else f"row {k + 1}"
+
+
+def check_input_table(md, table: np.ndarray, source: str = "the input table", file: bool = False) -> None:
+    """ValueError, in one line in the user's terms, for an input table fmpy would apply wrongly
+    without a word: a column that names no input (fmpy leaves that input at its start value; the
+    message names the nearest input), a first column that is not time, times that are not finite
+    or go backwards, values that are not finite or outside the input's range."""
+    names = table.dtype.names
+    if not names or names[0] != "time":
+        first = names[0] if names else ""
+        raise ValueError(f"{source}: the first column must be time, in s (it is {first!r})")
+    if len(table) == 0:
+        raise ValueError(f"{source}: no rows (a header and at least one row of values are needed)")
+    variables = {v.name: v for v in md.modelVariables}
+    inputs = [n for n, v in variables.items() if v.causality == "input"]
+    for name in names[1:]:
+        if name in inputs:
+            continue
+        if name in variables:
+            raise ValueError(f"{source}: column {name!r}: {name} is an {variables[name].causality} of "
+                             f"{md.modelName}, not an input (its inputs: {', '.join(inputs)})")
+        bare = name.strip()
+        close = [bare] if bare in inputs else \
+            [n for n in inputs if n.lower() == bare.lower().replace(" ", "_")] or \
+            [n for n in inputs if n.lower().replace("_", "") == bare.lower().replace("_", "")] or \
+            difflib.get_close_matches(bare, inputs, 1, 0.5)
+        hint = f" (did you mean {close[0]}?)" if close else ""
+        raise ValueError(f"{source}: column {name!r} is no input of {md.modelName}{hint}: fmpy would "
+                         f"leave it at its start value (the inputs: {', '.join(inputs)})")
+    time = np.asarray(table["time"], dtype=float)
+    for name in names:
+        column = np.asarray(table[name], dtype=float)
+        if column.ndim != 1:
+            raise ValueError(f"{source}: column {name!r} holds several numbers per row (one is needed)")
+        bad = np.flatnonzero(~np.isfinite(column))
+        if len(bad):
+            raise ValueError(f"{source}: {name} = {column[bad[0]]} at {_row(int(bad[0]), file)}: "
+                             "every value must be a finite number")
+    back = np.flatnonzero(np.diff(time) < 0)
+    if len(back):
+        k = int(back[0]) + 1
+        raise ValueError(f"{source}: the time goes backwards at {_row(k, file)}: t = {_number(time[k])} s "
+                         f"after t = {_number(time[k - 1])} s (times must not decrease; a repeated time "
+                         "is a step)")
+    for name in names[1:]:
+        v = variables[name]
+        column = np.asarray(table[name], dtype=float)
+        unit = f" {v.unit}" if v.unit else ""
+        for bound, outside, word in ((v.min, column < float(v.min) if v.min is not None else None, "below"),
+                                     (v.max, column > float(v.max) if v.max is not None else None, "above")):
+            if outside is not None and outside.any():
+                k = int(np.flatnonzero(outside)[0])
+                raise ValueError(f"{source}: {name} = {_number(column[k])}{unit} at {_row(k, file)} (t = "
+                                 f"{_number(time[k])} s) is {word} its range, {_number(float(v.min))} to "
+                                 f"{_number(float(v.max))}{unit}")
+
+
+def read_input_table(path: Path, md) -> np.ndarray:
+    """The input table in the CSV file ``path`` (fmpy's format: a header line naming time and
+    the inputs, a line of numbers per row), checked by :func:`check_input_table`; ValueError in
+    one line for a file that is not such a table."""
+    path = Path(path)
+    source = str(path)
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{source}: not an input table (a CSV text file with a time column and a "
+                         f"column per input): byte {exc.start} is not UTF-8 text") from None
+    lines = text.splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    if not lines:
+        raise ValueError(f"{source}: empty (an input table needs a header line, e.g. "
+                         f"time,{','.join(n for n in INPUT_NAMES)}, and a line of numbers per row)")
+    names = [n.strip('"') for n in lines[0].rstrip().split(",")]
+    if len(lines) < 2:
+        raise ValueError(f"{source}: a header and no rows (at least one line of numbers is needed)")
+    if "" in (n.strip() for n in names):
+        raise ValueError(f"{source}: column {[n.strip() for n in names].index('') + 1} of the header "
+                         "line has no name")
+    if len(set(names)) != len(names):
+        twice = next(n for n in names if names.count(n) > 1)
+        raise ValueError(f"{source}: the column {twice!r} appears twice")
+    rows = []
+    for number, line in enumerate(lines[1:], start=2):
+        fields = line.rstrip().split(",")
+        if len(fields) != len(names):
+            raise ValueError(f"{source}: line {number} has {len(fields)} values and the header "
+                             f"{len(names)} names")
+        row = []
+        for name, literal in zip(names, fields):
+            try:
+                row.append(float(literal))
+            except ValueError:
+                shown = literal if len(literal) <= 20 else literal[:20] + "..."
+                raise ValueError(f"{source}: not an input table: line {number}, column {name!r}: "
+                                 f"{shown!r} is not a number") from None
+        rows.append(tuple(row))
+    table = np.array(rows, dtype=[(n, np.float64) for n in names])
+    check_input_table(md, table, source, file=True)
+    return table
 
 
 def simulate_fmu_case(case: Case, output_interval: float = 0.01, fmu: Path | None = None,
@@ -222,6 +367,20 @@ def compile_notice(fmu: Path) -> str | None:
         if any((cache / "numba" / f"solver_{hashlib.sha1(solver.encode()).hexdigest()}").glob("*.nbi")):
             return None
     return "compiling the model for this machine, once: about 15 s"
+
+
+def build_notice() -> str | None:
+    """The line to print before a build that will compile the robot's model ahead of time (it
+    is not kept from an earlier build of the same code: build.compile_model); None otherwise."""
+    import importlib.util
+
+    from .build import c_compiler, kept_compiled_model, private_package_name
+    if importlib.util.find_spec("numba") is None or c_compiler() is None:
+        return None
+    if kept_compiled_model(private_package_name()).is_file():
+        return None
+    return ("compiling the robot's model ahead of time into its FMU (once per version of the code; "
+            "about 20 s on a quiet machine, minutes on a busy one)")
 
 
 #: The rule for "not holding": every wheel uses more than this fraction of its friction ...

@@ -361,7 +361,13 @@ class TableSlave(Fmi2Slave):
             try:
                 self.check_input(name, kind(value))
             except (Refusal, ValueError) as exc:
-                return f"{call} refused: {exc} (the value was ignored: {name} stays {getattr(self, name)!r})"
+                kept = getattr(self, name)
+                try:                      # say what it keeps only if that is a value it accepts
+                    self.check_input(name, kept)
+                    stays = f": {name} stays {kept:.6g}"
+                except (Refusal, ValueError):
+                    stays = ""
+                return f"{call} refused: {exc} (the value was ignored{stays})"
         return None
 
     def get_real(self, vrs):

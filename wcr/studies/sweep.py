@@ -20,6 +20,7 @@ Built-in studies:
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -82,11 +83,17 @@ class _WorkerFmu:
     """One unpacked FMU and one instance per worker process, reset between runs."""
 
     def __init__(self, data: bytes):
+        import shutil
+
         from ..fmi.runner import instantiate
-        path = Path(tempfile.mkdtemp(prefix="wcr_worker_")) / "model.fmu"
-        path.write_bytes(data)
-        # refusals are read from the FMU's `message` output, so its log is not collected
-        self.fmu, self.folder, self.md = instantiate(path, f"sweep{os.getpid()}", logging=False)
+        folder = Path(tempfile.mkdtemp(prefix="wcr_worker_"))
+        try:
+            path = folder / "model.fmu"
+            path.write_bytes(data)
+            # refusals are read from the FMU's `message` output, so its log is not collected
+            self.fmu, self.folder, self.md = instantiate(path, f"sweep{os.getpid()}", logging=False)
+        finally:                          # unpacked (runner.unpack): the archive is not needed
+            shutil.rmtree(folder, ignore_errors=True)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.refs = [self.vr[n] for n in OUTPUTS]
         self.normal_refs = [self.vr[f"F_N{i}"] for i in range(1, 5)]
@@ -446,6 +453,40 @@ def _rss():
     return os.getpid(), psutil.Process().memory_info().rss
 
 
+#: Seconds to wait for an existing Dask scheduler (--scheduler) to answer.
+CONNECT_TIMEOUT = 5.0
+
+
+class SchedulerUnreachable(RuntimeError):
+    """No Dask scheduler answered at the address given."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during a study: the rows of the samples that finished (in sample order)."""
+
+    def __init__(self, rows: list, total: int):
+        super().__init__(f"{len(rows)} of {total} samples finished")
+        self.rows, self.total = rows, total
+
+
+@contextlib.contextmanager
+def _workers_ignore_interrupts():
+    """Worker processes started inside inherit SIGINT ignored: a Ctrl-C in a terminal reaches
+    the whole process group, and a worker stopped by it prints Dask's tracebacks; this process
+    alone handles it, closing the cluster (Python keeps an inherited SIGINT ignored, and so
+    does asyncio). Only in the main thread, where signals can be set."""
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None = None,
               fmu: Path | None = None, iterations: int = 12, overrides: dict | None = None,
               progress=sys.stderr, batch: int | None = None, stats: SweepStats | None = None,
@@ -468,22 +509,42 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
         raise ValueError(f"samples = {samples}: a study needs at least 1 sample")
     if batch is not None and batch < 1:
         raise ValueError(f"batch = {batch}: the samples per task must be at least 1")
+    if scheduler is None and workers < 1:
+        raise ValueError(f"workers = {workers}: a local cluster needs at least 1 worker process")
     stats = SweepStats() if stats is None else stats
     overrides = overrides or {}
     t0 = time.perf_counter()
     fmu_path = ensure_robot_fmu() if fmu is None else Path(fmu)
     data = fmu_path.read_bytes()
     todo = STUDIES[study](samples)
-    cluster = None
-    if scheduler:
-        client = Client(scheduler)
-    else:
-        with dask.config.set(WORKER_CONFIG):
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=40)
-        client = Client(cluster)
-    rows_of, failed, reruns = {}, 0, {}
+    cluster = client = scratch = None
+    rows_of, failed, reruns, interrupted = {}, 0, {}, False
     try:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+            except Exception as exc:      # whatever a wrong address gives, in one line
+                why = " ".join(str(exc).split())[:160] or type(exc).__name__
+                if isinstance(exc, (ValueError, TypeError)):
+                    text = f"not a Dask scheduler's address ({why})"
+                elif isinstance(exc, (OSError, TimeoutError)):
+                    text = f"no Dask scheduler answered within {CONNECT_TIMEOUT:g} s ({why})"
+                else:                     # something answered that does not speak Dask's protocol
+                    text = f"what answers there is no Dask scheduler ({type(exc).__name__}: {why})"
+                raise SchedulerUnreachable(text) from None
+        else:
+            # Dask's scratch folders and the workers' temporary files (their unpacked FMU) in
+            # one folder of ours, removed after the cluster, also when a worker is stopped in a
+            # task (Ctrl-C) before its own clean-up; the workers' logs silenced below CRITICAL:
+            # a task's error comes back with its future, and a worker still in a task when the
+            # cluster closes logs errors about the scheduler it lost
+            scratch = tempfile.mkdtemp(prefix="wcr_dask_")
+            with dask.config.set({**WORKER_CONFIG, "temporary-directory": scratch}), \
+                    _workers_ignore_interrupts():
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=50,
+                                       local_directory=scratch, env={"TMPDIR": scratch})
+            client = Client(cluster)
         stats.threads = sum(client.nthreads().values()) or workers
         stats.batch = batch or batch_size(study, len(todo), stats.threads, iterations)
         batches = [todo[i:i + stats.batch] for i in range(0, len(todo), stats.batch)]
@@ -546,12 +607,23 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
         if progress is not None:
             lost = sum(reruns.values())
             progress.write(f"\n{lost} task run(s) repeated after a worker died or a run failed\n" if lost else "\n")
+    except KeyboardInterrupt:          # keep what finished: the caller writes it
+        interrupted = True
+        if progress is not None and rows_of:   # end the progress bar's line
+            progress.write("\n")
+            progress.flush()
     finally:
-        client.close()
+        if client is not None:
+            client.close()
         if cluster is not None:
             cluster.close()
+        if scratch is not None:
+            import shutil
+            shutil.rmtree(scratch, ignore_errors=True)
     rows = [{**row, "reruns": reruns.get(key, 0)} for key, batch_rows in rows_of.items() for row in batch_rows]
     rows.sort(key=lambda r: r["index"])
+    if interrupted:
+        raise Interrupted(rows, len(todo))
     return rows
 
 
