@@ -4,8 +4,9 @@ Builds the wheel from a copy of the tracked files (setuptools would otherwise wr
 the project's build/ folder and could pack stale files left there), installs it into a fresh venv
 and runs the wcr command from a folder outside the repository. The venv is made with
 --system-site-packages so that numpy, scipy, numba, fmpy and pythonfmu are not downloaded again
-(the wheel itself is installed with --no-deps); the test checks that wcr is imported from the
-venv, not from the source tree or the editable install. The per-user code cache is a fresh folder
+(the wheel itself is installed with --no-deps); inside a venv a .pth file makes the new venv
+see that venv's packages, not only the base Python's (see _venv_seeing_this_environment). The
+test checks that wcr is imported from the venv, not from the source tree or the editable install. The per-user code cache is a fresh folder
 (WCR_CACHE_DIR) whose fmu-code/ is the user's, so that the robot's compiled model is not compiled
 again when this source's model is already cached (if it is not, the run compiles it once: ~20 s).
 Takes about 30-50 s on 2 cores; runs in CI (marked ``wheel``, not ``slow``).
@@ -43,6 +44,24 @@ def _tracked_copy(dest: Path) -> Path:
     return dest
 
 
+def _venv_seeing_this_environment(folder: Path) -> Path:
+    """A fresh venv (its bin folder) that sees the packages of the Python running the tests.
+
+    ``--system-site-packages`` alone is not that when the tests run inside a venv: the new venv
+    is made from the base interpreter (sys._base_executable) and sees the base Python's
+    packages, which may lack pythonfmu, fmpy or numba. A .pth file in the new venv's
+    site-packages therefore lists this environment's site folders: plain paths, appended after
+    the venv's own site-packages, so the installed wheel comes first and this environment's .pth
+    files (the editable install of wcr among them) are not run."""
+    from wcr.fmi.host_env import site_packages
+    venv.create(folder, system_site_packages=True, with_pip=True)
+    bin_dir = folder / "bin"
+    inner = subprocess.run([bin_dir / "python", "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                           capture_output=True, text=True, check=True).stdout.strip()
+    (Path(inner) / "_wcr_test_outer_environment.pth").write_text("".join(f"{p}\n" for p in site_packages()))
+    return bin_dir
+
+
 def test_the_installed_wheel_builds_the_fmus_simulates_and_cosimulates_outside_the_repository(tmp_path):
     from wcr.fmi.build import FMUS
     from wcr.fmi.code_cache import cache_dir
@@ -59,8 +78,7 @@ def test_the_installed_wheel_builds_the_fmus_simulates_and_cosimulates_outside_t
     expected |= {f"wcr/fmi/fmu_src/{p.name}" for p in (ROOT / "fmu_src").glob("*.py")}
     assert expected <= names, sorted(expected - names)
 
-    venv.create(tmp_path / "venv", system_site_packages=True, with_pip=True)
-    bin_dir = tmp_path / "venv" / "bin"
+    bin_dir = _venv_seeing_this_environment(tmp_path / "venv")
     _run([bin_dir / "python", "-m", "pip", "install", "-q", "--no-deps", "--no-index",
           "--force-reinstall", wheel], tmp_path, env)
 

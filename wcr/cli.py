@@ -307,6 +307,7 @@ def _cosim(args):
 
     from .cosim.master import CosimError, simulate
     from .cosim.mission import RECORD
+    from .fmi.runner import Interrupts
     record = args.record.split(",") if args.record else list(RECORD)
     _run_times(args.stop_time, args.step)
     _output_file(args.output)
@@ -332,12 +333,14 @@ def _cosim(args):
             except CosimError:
                 raise
             except Exception as exc:          # fmpy names no component: say what it said
+                Interrupts.check()            # Ctrl-C caught by an FMU's callback: no error
                 print(f"error: fmpy's simulate_ssp stopped: {exc}", file=sys.stderr)
                 return 2
         else:
             result = simulate(ssp, args.stop_time, args.step, args.algorithm, record)
         code = 0
     except CosimError as exc:
+        Interrupts.check()                # Ctrl-C caught by an FMU's callback: no error
         print(f"error: {exc}", file=sys.stderr)
         if exc.result is None:
             return 2
@@ -485,8 +488,8 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     who = f"wcr {args.command}"
+    from .fmi.runner import Interrupts
     try:
-        from .fmi.runner import Interrupts
         Interrupts.watch()
         code = args.run(args) or 0
         Interrupts.check()                # an interrupt something swallowed
@@ -495,16 +498,18 @@ def main(argv=None):
         detail = f": {_one_line(exc)}" if str(exc) else ""
         print(f"{who}: interrupted (Ctrl-C){detail}", file=sys.stderr, flush=True)
         return 130
-    except UsageError as exc:
-        print(f"{who}: error: {_one_line(exc)}", file=sys.stderr)
-        return 2
     except Exception as exc:
+        if Interrupts.seen:               # Ctrl-C caught in an FMU's callback, which then failed
+            print(f"{who}: interrupted (Ctrl-C)", file=sys.stderr, flush=True)
+            return 130
+        if isinstance(exc, UsageError):
+            print(f"{who}: error: {_one_line(exc)}", file=sys.stderr)
+            return 2
         if os.environ.get("WCR_TRACEBACK"):
             raise
         print(f"{who}: error: {type(exc).__name__}: {_one_line(exc)[:500]} (WCR_TRACEBACK=1 shows where)",
               file=sys.stderr)
         return 1
-
 
 if __name__ == "__main__":
     sys.exit(main())

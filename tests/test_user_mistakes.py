@@ -1,0 +1,393 @@
+"""Every mistake a user makes with the wcr command ends in one clear line, never a traceback;
+Ctrl-C ends in one line and exit 130 and keeps finished work; nothing is left behind.
+
+Each test runs the command in a child process (python -m wcr.cli, in a folder of its own, with
+its own TMPDIR) and checks the exit status, that the message is at most three lines without a
+traceback, and what is left in the folder and in TMPDIR. Input tables are also generated
+(hypothesis): misspelt columns, shuffled times, NaNs, empty files, bytes that are no CSV; each is
+refused in one line or read as a valid table, and a few of the valid ones are run.
+"""
+import functools
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from fmu_helpers import robot_fmu
+
+ROOT = Path(__file__).resolve().parent.parent
+INPUTS = ("u_r1", "u_r2", "u_r3", "u_r4", "F_a")
+
+
+def _env(tmp: Path) -> dict:
+    (tmp / "tmpdir").mkdir(exist_ok=True)
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])),
+            "TMPDIR": str(tmp / "tmpdir")}
+
+
+def wcr(tmp: Path, *args, timeout=300):
+    """The wcr command in a child process, in ``tmp/work`` with TMPDIR ``tmp/tmpdir``."""
+    work = tmp / "work"
+    work.mkdir(exist_ok=True)
+    return subprocess.run([sys.executable, "-m", "wcr.cli", *map(str, args)], cwd=work, env=_env(tmp),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def assert_refused(done, *texts, code=2):
+    """Exit ``code``, at most three lines on stderr, the last one ``wcr ...: error: ...`` with
+    each of ``texts``, no traceback."""
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == code, (done.returncode, done.stderr[-2000:])
+    assert "Traceback" not in done.stderr and 1 <= len(lines) <= 3, done.stderr[-2000:]
+    assert lines[-1].startswith("wcr ") and ": error: " in lines[-1], lines
+    for text in texts:
+        assert text in lines[-1], (text, lines[-1])
+
+
+def left_behind(tmp: Path) -> list:
+    """What the command left in TMPDIR."""
+    return sorted(str(p.relative_to(tmp / "tmpdir")) for p in (tmp / "tmpdir").rglob("*"))
+
+
+# --- refusals before anything runs (one child for many: the command's main() in one interpreter) ---
+
+BATCH = """
+import contextlib, io, json, sys
+from wcr.cli import main
+out = []
+for argv in json.loads(sys.argv[1]):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            code = main(argv)
+        except SystemExit as exc:
+            code = exc.code
+    out.append([code, err.getvalue()])
+print(json.dumps(out))
+"""
+
+
+def test_each_mistake_on_the_command_line_is_refused_in_one_line_before_anything_runs(tmp_path):
+    robot_fmu()
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "notes.txt").write_text("not an FMU\n")
+    (work / "afile").write_text("keep me\n")
+    (work / "Fa.csv").write_text("time,u_r1,u_r2,u_r3,u_r4,Fa\n0,0,0,0,0,40\n1,0,0,0,0,40\n")
+    (work / "spaced.csv").write_text("time, F_a\n0,40\n")
+    (work / "back.csv").write_text("time,F_a\n0,40\n2,40\n1,40\n3,40\n")
+    (work / "output.csv").write_text("time,X\n0,1\n")
+    (work / "empty.csv").write_text("")
+    (work / "binary.csv").write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\xff")
+    (work / "folder").mkdir()
+    cases = {
+        ("simulate", "--case", "2", "--input", "nosuch.csv"):
+            ["--case 2 and --input nosuch.csv: a run takes one input table"],
+        ("simulate", "--input", "Fa.csv"): ["column 'Fa' is no input of WallClimbingRobot (did you mean F_a?)"],
+        ("simulate", "--input", "spaced.csv"): ["column ' F_a' is no input", "did you mean F_a?"],
+        ("simulate", "--input", "back.csv"): ["the time goes backwards at row 3 (line 4): t = 1 s after t = 2 s"],
+        ("simulate", "--input", "output.csv"): ["column 'X': X is an output of WallClimbingRobot, not an input"],
+        ("simulate", "--input", "empty.csv"): ["empty.csv: empty"],
+        ("simulate", "--input", "binary.csv"): ["not an input table", "is not UTF-8 text"],
+        ("simulate", "--fmu", "notes.txt"): ["notes.txt: not an FMU"],
+        ("simulate", "--fmu", "folder"): ["folder: a folder without WallClimbingRobot.fmu"],
+        ("simulate", "--case", "1", "--output", "folder"): ["--output folder: a folder, not a file"],
+        ("simulate", "--case", "1", "--output", "afile/case1.csv"): ["afile is a file, not a folder"],
+        ("paper", "--out", "afile"): ["--out afile: a file, not a folder"],
+        ("build", "--out", "afile"): ["--out afile: a file, not a folder"],
+        ("cosim", "--stop-time", "-5"): ["--stop-time -5: the stop time must be finite and after the start"],
+        ("cosim", "--step", "0"): ["--step 0: the communication step must be finite and positive"],
+        ("cosim", "folder"): ["folder: a folder without closed_loop.ssp or the FMUs to write it from"],
+        ("cosim", "--output", "folder"): ["--output folder: a folder, not a file"],
+        ("sweep", "lift-off", "--workers", "0"): ["--workers 0: a local cluster needs at least 1 worker"],
+        ("sweep", "lift-off", "--out", "afile"): ["--out afile: a file, not a folder"],
+        ("sweep", "lift-off", "--samples", "0"): ["--samples 0: a study needs at least 1 sample"],
+    }
+    before = sorted(p.name for p in work.iterdir())
+    done = subprocess.run([sys.executable, "-c", BATCH, json.dumps([list(c) for c in cases])], cwd=work,
+                          env=_env(tmp_path), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    for (argv, texts), (code, err) in zip(cases.items(), json.loads(done.stdout)):
+        if argv[0] == "sweep" and "needs Dask" in err:
+            continue                      # without the sweep extra the command says so first
+        assert_refused(subprocess.CompletedProcess(argv, code, "", err), *texts)
+    assert sorted(p.name for p in work.iterdir()) == before          # nothing written
+    assert (work / "afile").read_text() == "keep me\n"
+    assert left_behind(tmp_path) == []
+
+
+def test_the_command_itself_refuses_a_misspelt_column_with_exit_2_and_one_line(tmp_path):
+    # the same refusal through the real entry point (python -m wcr.cli), not main() in a loop
+    robot_fmu()
+    (tmp_path / "work").mkdir()
+    (tmp_path / "work" / "in.csv").write_text("time,ur1,F_a\n0,0.1,40\n1,0.1,40\n")
+    done = wcr(tmp_path, "simulate", "--input", "in.csv", "--output", "out.csv")
+    assert_refused(done, "in.csv: column 'ur1' is no input of WallClimbingRobot (did you mean u_r1?)")
+    assert len(done.stderr.strip().splitlines()) == 1 and done.stdout == ""
+    assert not (tmp_path / "work" / "out.csv").exists() and left_behind(tmp_path) == []
+
+
+def test_an_unreachable_scheduler_is_refused_in_one_line_after_a_short_timeout(tmp_path):
+    pytest.importorskip("dask.distributed")
+    robot_fmu()
+    t0 = time.perf_counter()
+    done = wcr(tmp_path, "sweep", "lift-off", "--samples", "4", "--scheduler", "tcp://127.0.0.1:1", "--out", "sw")
+    assert_refused(done, "--scheduler tcp://127.0.0.1:1: no Dask scheduler answered within 5 s")
+    assert time.perf_counter() - t0 < 60                   # 5 s timeout plus start-up on busy cores
+    assert not (tmp_path / "work" / "sw").exists() and left_behind(tmp_path) == []
+
+
+# --- runs the FMU refuses, and what they write --------------------------------------------------
+
+def test_a_refused_run_says_what_it_wrote_and_the_refusal_names_an_accepted_value_short(tmp_path):
+    robot_fmu()
+    work = tmp_path / "work"
+    work.mkdir()
+    # F_a ramps from 51.5 N to 0 N at t = 0.5 s: in its range (0 to 5000 N) but not positive, so
+    # the FMU refuses it at the setter and keeps the last value it accepted (interpolated)
+    (work / "ramp.csv").write_text("time,F_a\n0,51.5\n0.5,0\n1,0\n")
+    done = wcr(tmp_path, "simulate", "--input", "ramp.csv", "--stop-time", "1", "--output", "res/ramp.csv")
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr[-2000:]
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) <= 3, lines
+    error = next(l for l in lines if l.startswith("error: "))
+    assert "refused SetReal" in error and "F_a = 0 N: the adhesion force must be positive" in error, error
+    kept = error.split("(the value was ignored: F_a stays ")[1].split(")")[0]
+    assert 0 < float(kept) < 51.5 and len(kept) <= 8, kept     # 6 significant digits, not repr
+    wrote = lines[-1]
+    assert wrote.startswith("wrote the result up to t = ") and "(cut short) to res/ramp.csv" in wrote, lines
+    assert (work / "res" / "ramp.csv").is_file()
+    # F_a = 0 from the start: the FMU has no accepted value to keep, so the message names none
+    (work / "zero.csv").write_text("time,F_a\n0,0\n1,0\n")
+    done = wcr(tmp_path, "simulate", "--input", "zero.csv", "--stop-time", "1", "--output", "zero_out.csv")
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr[-2000:]
+    assert "stays" not in done.stderr and "(the value was ignored)" in done.stderr, done.stderr
+    assert done.stderr.strip().splitlines()[-1] == "nothing written to zero_out.csv (no result)"
+    assert not (work / "zero_out.csv").exists()
+    assert left_behind(tmp_path) == []
+
+
+def test_simulate_and_cosim_run_the_fmus_of_a_folder_and_say_which(tmp_path):
+    # after `wcr build --out fmus` the user points both commands at fmus/ (the build is the
+    # test suite's own build/ folder here, copied: building again takes minutes on busy cores)
+    import shutil
+
+    from wcr.cosim import mission
+    fmus = tmp_path / "work" / "fmus"
+    fmus.mkdir(parents=True)
+    for fmu in robot_fmu().parent.glob("*.fmu"):
+        shutil.copy2(fmu, fmus / fmu.name)
+    done = wcr(tmp_path, "simulate", "--fmu", "fmus", "--case", "1", "--stop-time", "0.2")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stderr.strip().splitlines()[0] == f"wcr simulate: running {fmus.resolve() / 'WallClimbingRobot.fmu'}"
+    done = wcr(tmp_path, "cosim", "fmus", "--stop-time", "0.1")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert f"wcr cosim: running {fmus.resolve() / mission.SSP_NAME}" in done.stderr
+    assert (fmus / mission.SSP_NAME).is_file() and done.stdout.startswith("t = 0.1 s; robot.X = ")
+
+
+# --- Ctrl-C -----------------------------------------------------------------------------------
+
+def interrupt(tmp: Path, args, started: str, after: float = 0.5, timeout=240):
+    """Run the wcr command in its own process group, wait until ``started`` appears on its
+    stderr, then send SIGINT to the group (as a terminal's Ctrl-C does); its CompletedProcess."""
+    work = tmp / "work"
+    work.mkdir(exist_ok=True)
+    child = subprocess.Popen([sys.executable, "-m", "wcr.cli", *map(str, args)], cwd=work, env=_env(tmp),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    err = []
+
+    def read():
+        for chunk in iter(lambda: child.stderr.read1(4096), b""):
+            err.append(chunk)
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    deadline = time.monotonic() + timeout
+    while started.encode() not in b"".join(err):
+        assert child.poll() is None, b"".join(err).decode()[-2000:]
+        assert time.monotonic() < deadline, b"".join(err).decode()[-2000:]
+        time.sleep(0.05)
+    time.sleep(after)
+    os.killpg(child.pid, signal.SIGINT)
+    out = child.stdout.read()
+    child.wait(timeout=120)
+    reader.join(timeout=10)
+    return subprocess.CompletedProcess(args, child.returncode, out.decode(), b"".join(err).decode())
+
+
+def terminal_lines(text: str) -> list:
+    """The lines a terminal shows (a progress bar redrawn with carriage returns is one)."""
+    return [line for line in text.split("\n") if line.strip()]
+
+
+def assert_interrupted(done, who):
+    lines = terminal_lines(done.stderr)
+    assert done.returncode == 130, (done.returncode, done.stderr[-3000:])
+    assert "Traceback" not in done.stderr and len(lines) <= 3, done.stderr[-3000:]
+    assert lines[-1].startswith(f"wcr {who}: interrupted (Ctrl-C)"), lines
+    return lines[-1]
+
+
+def test_ctrl_c_in_simulate_ends_in_one_line_with_exit_130_and_writes_nothing(tmp_path):
+    robot_fmu()
+    done = interrupt(tmp_path, ["simulate", "--case", "1", "--stop-time", "5000", "--output-interval", "0.001",
+                                "--output", "long.csv"], "wcr simulate: running")
+    assert assert_interrupted(done, "simulate") == "wcr simulate: interrupted (Ctrl-C)"
+    assert not (tmp_path / "work" / "long.csv").exists() and left_behind(tmp_path) == []
+
+
+def test_ctrl_c_in_cosim_ends_in_one_line_with_exit_130(tmp_path):
+    robot_fmu()
+    from wcr.cosim import mission
+    mission.write()                       # written before: the command would say it builds
+    done = interrupt(tmp_path, ["cosim", "--stop-time", "5000", "--output", "mission.csv"], "wcr cosim: running",
+                     after=1.0)
+    assert_interrupted(done, "cosim")
+    assert not (tmp_path / "work" / "mission.csv").exists() and left_behind(tmp_path) == []
+
+
+def test_ctrl_c_in_a_sweep_writes_the_finished_samples_says_how_many_and_leaves_nothing(tmp_path):
+    pytest.importorskip("dask.distributed")
+    import csv
+    robot_fmu()
+    done = interrupt(tmp_path, ["sweep", "holding-envelope", "--samples", "40", "--workers", "1", "--batch", "1",
+                                "--out", "sw"], " samples, ", after=0.2)
+    last = assert_interrupted(done, "sweep")
+    # wcr sweep: interrupted (Ctrl-C): N of 40 samples finished: written to sw/results.csv
+    finished = int(last.split("(Ctrl-C): ")[1].split(" of 40 samples finished")[0])
+    assert 1 <= finished < 40 and last.endswith("written to sw/results.csv"), last
+    with open(tmp_path / "work" / "sw" / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == finished and all(r["outcome"] == "ok" for r in rows)
+    assert sorted(int(r["index"]) for r in rows) == sorted(set(int(r["index"]) for r in rows))
+    assert left_behind(tmp_path) == []          # no wcr_worker_*/model.fmu, unpacked FMU, dask scratch
+
+
+def test_a_finished_sweep_leaves_nothing_in_the_temporary_folder(tmp_path):
+    pytest.importorskip("dask.distributed")
+    robot_fmu()
+    done = wcr(tmp_path, "sweep", "lift-off", "--samples", "4", "--workers", "1", "--out", "sw")
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert (tmp_path / "work" / "sw" / "results.csv").is_file()
+    assert left_behind(tmp_path) == []
+
+
+# --- generated input tables ---------------------------------------------------------------------
+
+@functools.lru_cache(maxsize=None)
+def _md():
+    from wcr.fmi.runner import unpack
+    return unpack(robot_fmu())[1]
+
+
+def _typo(name: str, kind: int) -> str:
+    """A user's misspelling of ``name`` that leaves it recognisable."""
+    return [name.lower() if name != name.lower() else name.upper(), f" {name}", f"{name} ",
+            name.replace("_", ""), name.replace("_", " ")][kind]
+
+
+finite = st.floats(-40, 40, allow_nan=False).map(lambda v: round(v, 3))
+
+
+@st.composite
+def tables(draw):
+    """(CSV text, what is wrong with it or None): a valid table, then one mistake or none."""
+    columns = draw(st.lists(st.sampled_from(INPUTS), min_size=1, max_size=5, unique=True))
+    n = draw(st.integers(1, 6))
+    times = sorted(draw(st.lists(st.floats(0, 5, allow_nan=False).map(lambda v: round(v, 2)), min_size=n, max_size=n)))
+    values = [[draw(finite) if c != "F_a" else draw(st.floats(1, 200).map(lambda v: round(v, 2)))
+               for c in columns] for _ in range(n)]
+    header = ["time", *columns]
+    mistake = draw(st.sampled_from(["none", "typo", "shuffle", "nan", "ragged"]))
+    wrong = None
+    if mistake == "typo":
+        k = draw(st.integers(0, len(columns) - 1))
+        header[k + 1] = _typo(columns[k], draw(st.integers(0, 4)))
+        # a space at the end of the header line is no part of the last name (fmpy strips it too)
+        wrong = ("typo", header[k + 1], columns[k]) if header[k + 1] != f"{columns[-1]} " else None
+    elif mistake == "shuffle" and len(set(times)) > 1:
+        shuffled = draw(st.permutations(times))
+        back = next((i for i in range(1, n) if shuffled[i] < shuffled[i - 1]), None)
+        times = list(shuffled)
+        wrong = ("back", back) if back is not None else None
+    elif mistake == "nan":
+        i, j = draw(st.integers(0, n - 1)), draw(st.integers(0, len(columns) - 1))
+        values[i][j] = float("nan")
+        wrong = ("nan", i, columns[j])
+    elif mistake == "ragged":
+        i = draw(st.integers(0, n - 1))
+        values[i] = values[i][:-1] if len(values[i]) > 1 else values[i] + [1.0]
+        wrong = ("ragged", i)
+    lines = [",".join(header)] + [",".join(map(str, [t, *v])) for t, v in zip(times, values)]
+    return "\n".join(lines) + "\n", wrong
+
+
+ACCEPTED: list = []
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(tables())
+def test_a_generated_input_table_is_read_or_refused_in_one_line_naming_the_mistake(tmp_path, generated):
+    from wcr.fmi.runner import read_input_table
+    text, wrong = generated
+    path = tmp_path / "in.csv"
+    path.write_text(text)
+    try:
+        table = read_input_table(path, _md())
+    except ValueError as exc:
+        message = str(exc)
+        assert "\n" not in message and message.startswith(f"{path}: "), message
+        assert wrong is not None, (text, message)
+        if wrong[0] == "typo":
+            assert f"column {wrong[1]!r} is no input of WallClimbingRobot (did you mean {wrong[2]}?)" in message
+        elif wrong[0] == "back":
+            assert f"the time goes backwards at row {wrong[1] + 1} (line {wrong[1] + 2})" in message, message
+        elif wrong[0] == "nan":
+            assert f"{wrong[2]} = nan at row {wrong[1] + 1} (line {wrong[1] + 2})" in message, message
+        else:
+            assert f"line {wrong[1] + 2} has" in message, message
+        return
+    assert wrong is None, (text, wrong)
+    assert table.dtype.names[0] == "time" and set(table.dtype.names[1:]) <= set(INPUTS)
+    if len(ACCEPTED) < 4:
+        ACCEPTED.append(text)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.one_of(st.binary(max_size=200), st.text(max_size=200),
+                 st.lists(st.text(st.characters(blacklist_categories=["Cs"]), max_size=8), max_size=6).map(",".join)))
+def test_bytes_that_are_no_table_are_refused_in_one_line(tmp_path, data):
+    from wcr.fmi.runner import read_input_table
+    path = tmp_path / "junk.csv"
+    path.write_bytes(data if isinstance(data, bytes) else data.encode("utf-8", "surrogatepass"))
+    try:
+        table = read_input_table(path, _md())
+    except ValueError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith(f"{path}: "), str(exc)
+        return
+    assert table.dtype.names[0] == "time" and set(table.dtype.names[1:]) <= set(INPUTS)
+
+
+def test_generated_tables_that_are_accepted_run_through_the_command(tmp_path):
+    # the valid tables the generated test accepted (or, run alone, one of its kind) run to the end
+    texts = ACCEPTED or ["time,u_r1,F_a\n0,0.1,40\n0.5,-0.2,60\n"]
+    robot_fmu()
+    work = tmp_path / "work"
+    work.mkdir()
+    argvs = []
+    for k, text in enumerate(texts[:4]):
+        (work / f"t{k}.csv").write_text(text)
+        argvs.append(["simulate", "--input", f"t{k}.csv", "--stop-time", "0.2", "--output-interval", "0.05"])
+    done = subprocess.run([sys.executable, "-c", BATCH, json.dumps(argvs)], cwd=work, env=_env(tmp_path),
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    for argv, (code, err) in zip(argvs, json.loads(done.stdout)):
+        assert code in (0, 2) and "Traceback" not in err, (argv, err)   # 2: the FMU refused (says why)
+        assert code == 0 or "error: WallClimbingRobot.fmu" in err, (argv, err)
