@@ -279,12 +279,47 @@ def table(rows, rat, start, load):
     return "\n".join(lines)
 
 
-def readme_sentence(start, repeat):
-    """The README's numbers about a first run (between its benchmark-start markers)."""
-    return (f"the first run on empty caches (a new user's `fmpy simulate` of Case 1 at 10 ms, new "
-            f"process) takes {start['first_s']:.2f} s ({start['first_min']:.2f}-{start['first_max']:.2f} s "
-            f"over {repeat} rounds); with warm caches a new process takes "
-            f"{start['ratios']['new_process_vs_floor']:.2f} times the do-nothing FMU's")
+def readme_blocks(doc: str) -> dict:
+    """The README's numbers, from the latest run in docs/performance.md (``doc``, its text, as
+    this script wrote it): each with the conditions it was measured under, and the targets that
+    run MISSED named where the README makes the claim. {marker name: text}."""
+    import re
+    block = doc[doc.index("<!-- benchmark:begin -->"):doc.index("<!-- benchmark:end -->")]
+    load = re.search(r"Load average before and after the run: ([^(]+) \((\d+) cores", block)
+    where = f"benchmarks/run.py on {load.group(2)} shared cores, load average {load.group(1).strip()}"
+    rounds = re.search(r"over the rounds.*?\n", block)
+    first = re.search(r"on empty caches: ([\d.]+) s, ([\d.]+)-([\d.]+) s", block)
+    warm = re.search(r"\| new process / do-nothing FMU's new process \| <= [\d.]+ \| ([\d.]+)", block)
+    times = {}
+    for line in block.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 9 and cells[0].isdigit():
+            times[cells[0]] = [float(c) for c in cells[1:4]]
+    missed = []
+    for line in block.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) >= 3 and any("MISSED" in c for c in cells[2:]):
+            cases = [f"case {k}" for k, c in enumerate(cells[2:], 1) if "MISSED" in c] if len(cells) == 5 else []
+            values = [c.split()[0] for c in cells[2:] if "MISSED" in c]
+            missed.append(f"{cells[0]} {cells[1]}: {', '.join(f'{v} in {c}' for v, c in zip(values, cases)) or values[0]}")
+    missed_text = ("; targets missed in that run: " + "; ".join(missed)) if missed else "; every target met"
+    span = {step: (min(t[i] for t in times.values()), max(t[i] for t in times.values()))
+            for i, step in enumerate(("1 ms", "10 ms", "100 ms"))}
+    speed = ", ".join(f"{lo:.2g}-{hi:.2g} s at {step}" for step, (lo, hi) in reversed(list(span.items())))
+    return {
+        "benchmark-start": (f"the first run on empty caches (a new user's `fmpy simulate` of Case 1 at 10 ms, new "
+                            f"process) took {first.group(1)} s ({first.group(2)}-{first.group(3)} s over the rounds; "
+                            f"{where}: a busier machine takes longer); with warm caches a new process took "
+                            f"{warm.group(1)} times the do-nothing FMU's"),
+        "benchmark-speed": (f"a 20 s case through `fmpy.simulate_fmu` took {speed} steps over the paper's three "
+                            f"cases ({where}){missed_text}"),
+    }
+
+
+def write_readme(doc_path: Path, readme: Path) -> None:
+    """Write the README's blocks from docs/performance.md (python benchmarks/run.py --readme)."""
+    for name, text in readme_blocks(doc_path.read_text()).items():
+        write_between(readme, name, text)
 
 
 def write_between(path: Path, name: str, text: str) -> None:
@@ -360,7 +395,12 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="skip the (slow) RK45 runs")
     parser.add_argument("--write-docs", action="store_true",
                         help="write the tables into docs/performance.md and the figure docs/performance.png")
+    parser.add_argument("--readme", action="store_true",
+                        help="only write the README's numbers from the latest run in docs/performance.md")
     args = parser.parse_args(argv)
+    if args.readme:
+        write_readme(ROOT / "docs" / "performance.md", ROOT / "README.md")
+        return 0
     before = loadavg()
     rows, start = run(args.repeat, args.quick)
     load = f"{before} / {loadavg()}"
@@ -369,7 +409,7 @@ def main(argv=None):
     print(text)
     if args.write_docs:
         write_between(ROOT / "docs" / "performance.md", "benchmark", "\n" + text + "\n")
-        write_between(ROOT / "README.md", "benchmark-start", readme_sentence(start, args.repeat))
+        write_readme(ROOT / "docs" / "performance.md", ROOT / "README.md")
         plot(rows, start, ROOT / "docs" / "performance.png", load, args.repeat)
     missed = [f"case {n}: {TARGETS[k][0]} = {rat[n][k]:.3f} > {TARGETS[k][1]}"
               for n in rat for k, v in rat[n].items() if v > TARGETS[k][1]]

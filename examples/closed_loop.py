@@ -72,6 +72,17 @@ def numbers_text(n):
             f"smallest F_N {n['F_N_min']:.1f} N; F_a {n['F_a'][0]:.1f}..{n['F_a'][1]:.1f} N; largest S_f {n['S_f_max']:.2f}")
 
 
+def _legend_above_the_curves(ax, ncol, room=0.32, ylim=None):
+    """The legend in a band added above the data (the y range grown by ``room``), so that it
+    covers no curve; the ticks stay those of the data."""
+    lo, hi = ylim if ylim is not None else ax.get_ylim()
+    ticks = [t for t in ax.get_yticks() if lo - 1e-12 <= t <= hi + 1e-12]
+    ax.set_ylim(lo, hi + room * (hi - lo))
+    ax.set_yticks(ticks)
+    ax.legend(loc="upper center", ncol=ncol, fontsize=8, frameon=False, borderaxespad=0.2,
+              columnspacing=1.2, handlelength=2.2)
+
+
 def figure(result, n, waypoints, title, path):
     import matplotlib
     matplotlib.use("Agg")
@@ -92,7 +103,8 @@ def figure(result, n, waypoints, title, path):
     ax.set_xlabel("Y [m] (to the left)")
     ax.set_ylabel("X [m] (up the wall)")
     ax.set_title("Path on the wall")
-    ax.legend(loc="lower left", fontsize=8)
+    # below the panel, where it covers no path
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=2, fontsize=8, frameon=False)
     # the left wheels (1, 3) and the right ones (2, 4) get the same torques: 1 and 2 wide and
     # pale, 3 and 4 thin and dark on top of them, so that all four stay visible
     styles = [dict(ls="-", lw=4, alpha=0.45, color="tab:blue"), dict(ls="-", lw=4, alpha=0.45, color="tab:orange"),
@@ -102,7 +114,7 @@ def figure(result, n, waypoints, title, path):
         a.plot(t, result[f"robot.u_r{i}"], label=f"u_r{i}", **styles[i - 1])
     a.set_ylabel("wheel torque [N m]")
     a.set_title("Wheel torques (1, 3 left; 2, 4 right)")
-    a.legend(ncol=4, fontsize=8)
+    _legend_above_the_curves(a, ncol=4)
     a = fig.add_subplot(grid[1, 1])
     a.plot(t, result["robot.F_a"], color="k", label="F_a (thrust)")
     a.plot(t, np.min([result[f"robot.F_N{i}"] for i in range(1, 5)], axis=0), color="tab:purple", ls="--",
@@ -111,7 +123,7 @@ def figure(result, n, waypoints, title, path):
     a.axhline(mission.ADHESION["F_a_min"], color="grey", ls=":", lw=1)
     a.set_ylabel("force [N]")
     a.set_title("Adhesion force and smallest normal force")
-    a.legend(fontsize=8, ncol=3)
+    _legend_above_the_curves(a, ncol=3)
     a = fig.add_subplot(grid[2, 1])
     for i in range(1, 5):
         a.plot(t, result[f"robot.S_f{i}"], label=f"S_f{i}", **styles[i - 1])
@@ -119,7 +131,7 @@ def figure(result, n, waypoints, title, path):
     a.set_ylim(0, 1)
     a.set_ylabel("friction use S_f [1]")
     a.set_title("Friction use per wheel")
-    a.legend(ncol=5, fontsize=8)
+    _legend_above_the_curves(a, ncol=5, ylim=(0, 1))
     for row, (measured, command, unit, name) in enumerate(
             [("v_x", "v_cmd", "speed [m/s]", "Forward speed and its command"),
              ("psi", "psi_cmd", "heading [rad]", "Heading (clockwise, 0 = up) and its command")]):
@@ -128,7 +140,7 @@ def figure(result, n, waypoints, title, path):
         a.plot(t, result[f"guide.{command}"], color="tab:orange", ls="--", label=command)
         a.set_ylabel(unit)
         a.set_title(name)
-        a.legend(fontsize=8)
+        _legend_above_the_curves(a, ncol=2)
     a = fig.add_subplot(grid[2, 2])
     distance = np.min([mission._segment_distance(result["robot.X"], result["robot.Y"], points[i], points[i + 1])
                        for i in range(len(points) - 1)], axis=0)
@@ -136,7 +148,7 @@ def figure(result, n, waypoints, title, path):
     a.axhline(1000 * mission.PATH_BAND, color="r", ls=":", label="limit")
     a.set_ylabel("distance [mm]")
     a.set_title("Distance from the waypoint polyline")
-    a.legend(fontsize=8)
+    _legend_above_the_curves(a, ncol=2)
     for a in fig.axes[1:]:
         a.set_xlabel("t [s]")
         a.grid(True, alpha=0.3)

@@ -668,24 +668,43 @@ def _envelope_figure(rows, plt):
     wrap = len(psis) > 1 and psis[0] == 0.0
     x = np.array(psis + [2 * math.pi]) if wrap else np.array(psis)
     ext = {k: (np.hstack([g, g[:, :1]]) if wrap else g) for k, g in {**grids, "diff": diff}.items()}
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.4))
     ax = axes[0]
+    climb_minus_hold = [(r["psi"], r["mass"], r.get("F_a_climb", np.nan) - r.get("F_a_hold", np.nan)) for r in rows]
+    differ = [(psi, m, d) for psi, m, d in climb_minus_hold if np.isfinite(d) and d != 0]
     if len(masses) > 1 and len(psis) > 1:
         cs = ax.contourf(x, masses, ext["hold"], levels=12, cmap="viridis")
         ax.contour(x, masses, ext["hold"], levels=[F_A_PAPER], colors="red", linewidths=2)
         fig.colorbar(cs, ax=ax, label="smallest F_a to hold [N]")
-        ax.plot([r["psi"] for r in rows], [r["mass"] for r in rows], "k.", ms=3, label="samples")
+        # samples on the edges drawn whole (clip_on=False), not cut in half by the axes
+        ax.plot([r["psi"] for r in rows], [r["mass"] for r in rows], "k.", ms=3, label="samples", clip_on=False)
         ax.plot([], [], color="red", lw=2, label=f"paper's F_a = {F_A_PAPER} N")
         ax.set_ylabel("robot + payload mass [kg]")
-        ax.legend(loc="upper right", fontsize=8)
         _heading_axis(ax)
+        # the difference only where there is one (it is zero almost everywhere), on the left
+        # panel's axes: the other samples as grey dots
         ax2 = axes[1]
-        mesh = ax2.pcolormesh(x, masses, ext["diff"], shading="nearest", cmap="coolwarm",
-                              vmin=-max(spread, 0.5), vmax=max(spread, 0.5))
-        fig.colorbar(mesh, ax=ax2, label="climb minus hold [N]")
-        ax2.plot([r["psi"] for r in rows], [r["mass"] for r in rows], "k.", ms=3)
+        ax2.plot([r["psi"] for r in rows], [r["mass"] for r in rows], ".", color="0.6", ms=3, clip_on=False,
+                 label="samples where climbing needs the same F_a")
+        import matplotlib.cm
+        import matplotlib.colors
+        norm = matplotlib.colors.Normalize(-max(spread, 0.5), max(spread, 0.5)) if np.isfinite(spread) else \
+            matplotlib.colors.Normalize(-0.5, 0.5)
+        if differ:
+            ax2.scatter([d[0] for d in differ], [d[1] for d in differ], c=[d[2] for d in differ], cmap="coolwarm",
+                        norm=norm, s=40, edgecolors="k", linewidths=0.5, zorder=3, clip_on=False,
+                        label="samples where climbing needs another F_a")
+        fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap="coolwarm"), ax=ax2,
+                     label="climb minus hold [N]")
         ax2.set_ylabel("robot + payload mass [kg]")
         _heading_axis(ax2)
+        ax2.set_xlim(ax.get_xlim())
+        ax2.set_ylim(ax.get_ylim())
+        handles = ax.get_legend_handles_labels()
+        more = ax2.get_legend_handles_labels()
+        # below the panels, where it covers no sample
+        fig.legend(handles[0] + more[0], handles[1] + more[1], loc="lower center", ncol=3, fontsize=8,
+                   frameon=False)
     else:
         # one mass (or one heading): F_a along the other axis
         along_psi = len(psis) > 1 or len(masses) == 1
@@ -707,9 +726,14 @@ def _envelope_figure(rows, plt):
         else:
             axes[1].set_xlabel("robot + payload mass [kg]")
     axes[0].set_title("smallest F_a to hold station (|v| <= 5 mm/s)", fontsize=10)
-    low, high = (np.nanmin(diff), np.nanmax(diff)) if np.isfinite(diff).any() else (math.nan, math.nan)
-    axes[1].set_title(f"climbing at 5 cm/s minus holding: {low:+.2f} to {high:+.2f} N in {len(rows)} samples\n"
-                      f"(same rule: velocity within 5 mm/s of the one asked for)", fontsize=10)
+    if differ:
+        low, high = min(d[2] for d in differ), max(d[2] for d in differ)
+        what = (f"climbing at 5 cm/s minus holding: another F_a at {len(differ)} of {len(rows)} samples\n"
+                f"({low:+.2f} to {high:+.2f} N; same rule: velocity within 5 mm/s of the one asked for)")
+    else:
+        what = (f"climbing at 5 cm/s needs the same F_a as holding at all {len(rows)} samples\n"
+                "(same rule: velocity within 5 mm/s of the one asked for)")
+    axes[1].set_title(what, fontsize=10)
     return fig
 
 
@@ -740,7 +764,7 @@ def _lift_off_figure(rows, plt, overrides):
     grid = np.full((len(Hs), len(us)), np.nan)
     for r in rows:
         grid[Hs.index(r["H"]), us.index(r["u_r"])] = r["F_N_min"]
-    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    fig, ax = plt.subplots(figsize=(7.5, 6.2))
     if len(Hs) > 1 and len(us) > 1:
         cs = ax.contourf(us, Hs, grid, levels=12, cmap="viridis")
         fig.colorbar(cs, ax=ax, label="smallest normal force of the run [N]")
@@ -767,7 +791,8 @@ def _lift_off_figure(rows, plt, overrides):
     ax.set_ylabel("centre-of-mass height H [m]")
     ax.set_title(f"lift-off margin: smallest F_N in {LIFT_OFF_TIME:g} s, F_a = {F_a:g} N "
                  f"(L = {L:.2f} m)", fontsize=10)
-    ax.legend(fontsize=7, loc="lower right")
+    # below the axes, where it covers no sample
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=7, frameon=False)
     return fig
 
 
@@ -783,7 +808,8 @@ def figure(study: str, rows: list, out: Path, nominal: dict | None = None,
         fig = _monte_carlo_figure(rows, plt, nominal)
     else:
         fig = _lift_off_figure(rows, plt, overrides or {})
-    fig.tight_layout()
+    # a legend of the figure's own sits in a band below the panels
+    fig.tight_layout(rect=(0, 0.1 if study == "lift-off" else 0.06, 1, 1) if fig.legends else None)
     fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
