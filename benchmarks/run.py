@@ -356,7 +356,7 @@ def plot(rows, start, path, load, repeat):
     # The ratios against their targets.
     short = {"fmu100_vs_scipy": "FMU 100 ms /\nSciPy", "fmu10_vs_scipy": "FMU 10 ms /\nSciPy",
              "fmu1_vs_floor": "FMU 1 ms /\ndo-nothing", "fmu100_vs_paper": "FMU 100 ms /\nRK45 1e-4",
-             "new_process_vs_floor": "new process /\ndo-nothing's", "ecos_step_vs_floor": "Ecos step /\ndo-nothing's"}
+             "new_process_vs_floor": "new process /\ndo-nothing", "ecos_step_vs_floor": "Ecos step /\ndo-nothing"}
     items = [(short[k], rows[n]["ratios"][k], rows[n]["spread"].get(k),
               TARGETS[k][1], f"case {n}") for k in TARGETS for n in rows if k in rows[n]["ratios"]]
     items += [(short[k], start["ratios"][k], start["spread"][k],
@@ -374,8 +374,11 @@ def plot(rows, start, path, load, repeat):
         bx.plot([x - 0.4, x + 0.4], [limit, limit], color="red", lw=2,
                 label="target" if "target" not in seen else None)
         seen.add("target")
+    # slanted: the one-item groups (new process, Ecos step) are too close for level labels
     bx.set_xticks([sum(x for x, item in zip(xs, items) if item[0] == name)
-                   / sum(1 for item in items if item[0] == name) for name in names], names, fontsize=7)
+                   / sum(1 for item in items if item[0] == name) for name in names],
+                  [name.replace("\n", " ") for name in names], fontsize=7,
+                  rotation=30, ha="right", rotation_mode="anchor")
     bx.set_yscale("log")
     bx.set_ylabel("ratio (median; bars: range over the rounds)")
     first = start["ratios"]["first_run_s"]

@@ -703,7 +703,7 @@ def _envelope_figure(rows, plt):
         handles = ax.get_legend_handles_labels()
         more = ax2.get_legend_handles_labels()
         # below the panels, where it covers no sample
-        fig.legend(handles[0] + more[0], handles[1] + more[1], loc="lower center", ncol=3, fontsize=8,
+        fig.legend(handles[0] + more[0], handles[1] + more[1], loc="lower center", ncol=4, fontsize=8,
                    frameon=False)
     else:
         # one mass (or one heading): F_a along the other axis
