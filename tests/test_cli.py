@@ -42,6 +42,10 @@ def test_build_writes_every_fmu_and_the_robot_carries_its_compiled_model(tmp_pat
     if jit.available():
         assert carries_compiled_model(tmp_path / "WallClimbingRobot.fmu")
         assert "it carries its model compiled ahead of time" in done.stdout
+    # a build that compiles says it compiles ahead of time into the FMU, not "for this machine"
+    # (which it then contradicted: "no machine compiles it")
+    assert "for this machine" not in done.stdout
+    assert all("ahead of time" in line for line in done.stdout.splitlines() if "compiling" in line)
 
 
 def test_simulate_refuses_a_start_value_for_an_input_the_case_table_sets_and_names_the_option():

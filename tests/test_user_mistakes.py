@@ -144,6 +144,19 @@ def test_an_unreachable_scheduler_is_refused_in_one_line_after_a_short_timeout(t
     assert not (tmp_path / "work" / "sw").exists() and left_behind(tmp_path) == []
 
 
+def test_every_subcommands_help_says_what_it_does():
+    import argparse
+
+    from wcr.cli import build_parser
+    parser = build_parser()
+    subparsers = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sub in subparsers.choices.items():
+        assert sub.description and len(sub.description) > 60, name
+    assert "holding-envelope" in subparsers.choices["sweep"].description
+    assert "Ctrl-C writes the samples that finished" in subparsers.choices["sweep"].description
+    assert "LD_PRELOAD" in subparsers.choices["host-env"].description
+
+
 # --- runs the FMU refuses, and what they write --------------------------------------------------
 
 def test_a_refused_run_says_what_it_wrote_and_the_refusal_names_an_accepted_value_short(tmp_path):

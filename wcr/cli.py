@@ -349,6 +349,8 @@ def _cosim(args):
         Path(args.output).parent.mkdir(parents=True, exist_ok=True)
         np.savetxt(args.output, np.column_stack([result[n] for n in result.dtype.names]), delimiter=",",
                    header=",".join(result.dtype.names), comments="")
+        if code:
+            print(f"wrote the result up to t = {result['time'][-1]:.6g} s (cut short) to {args.output}", file=sys.stderr)
     print(f"t = {result['time'][-1]:g} s; " + ", ".join(f"{n} = {result[n][-1]:.6g}" for n in result.dtype.names[1:4]))
     return code
 
