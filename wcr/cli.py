@@ -478,6 +478,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupted_exit(argv) -> int:
+    """130, the exit status of a command ended by Ctrl-C. Run as the command (``argv`` None),
+    the process ends here, after its exit handlers: an interrupt raised in Python code that a
+    pythonfmu FMU runs from C (PyRun_*) marks the interpreter, which then ends itself by SIGINT
+    at exit (status -2, whatever main returned)."""
+    import atexit
+    import os
+    if argv is not None:
+        return 130
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(130)
+
+
 def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
@@ -499,11 +514,11 @@ def main(argv=None):
     except KeyboardInterrupt as exc:
         detail = f": {_one_line(exc)}" if str(exc) else ""
         print(f"{who}: interrupted (Ctrl-C){detail}", file=sys.stderr, flush=True)
-        return 130
+        return _interrupted_exit(argv)
     except Exception as exc:
         if Interrupts.seen:               # Ctrl-C caught in an FMU's callback, which then failed
             print(f"{who}: interrupted (Ctrl-C)", file=sys.stderr, flush=True)
-            return 130
+            return _interrupted_exit(argv)
         if isinstance(exc, UsageError):
             print(f"{who}: error: {_one_line(exc)}", file=sys.stderr)
             return 2
