@@ -84,13 +84,14 @@ def write_input_csv(case: Case, path: Path) -> None:
 
 def ensure_robot_fmu(path: Path = ROBOT_FMU) -> Path:
     """The robot FMU, built first if it is missing or was built from other wcr code (saying so on
-    stderr: a build that compiles the model ahead of time takes about 20 s)."""
+    stderr, and whether the build compiles the model: see build_notice)."""
     import sys
 
     from .build import FMUS, build, is_current
     if not is_current(Path(path)):
-        print(f"building {path} (with its model compiled ahead of time: about 20 s when the code "
-              "changed, a few seconds otherwise)", file=sys.stderr, flush=True)
+        compiling = build_notice()
+        print(f"building {path}" + (f": {compiling}" if compiling else " (a few seconds: its compiled model "
+              "is kept from an earlier build)"), file=sys.stderr, flush=True)
         build(FMUS[0], Path(path).parent)
     return Path(path)
 
