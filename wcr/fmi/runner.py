@@ -64,7 +64,9 @@ def case_input(case: Case) -> np.ndarray:
     another for the new one, which fmpy reads as a step (the later value applies from that time)."""
     times = [0.0]
     rows = [case.inputs_at(0.0)]
-    for t in case.switch_times():
+    # only the switches before the stop time: a case cut short (stop_time before a switch) gave
+    # a table whose last time went backwards (fmpy interpolates such a table without a word)
+    for t in (t for t in case.switch_times() if t < case.stop_time):
         times += [t, t]
         rows += [case.inputs_at(t - 1e-9 * max(1.0, t)), case.inputs_at(t)]
     times.append(case.stop_time)
@@ -229,11 +231,13 @@ def _row(k: int, file: bool) -> str:
     return f"row {k + 1} (line {k + 2})" if file else f"row {k + 1}"
 
 
-def check_input_table(md, table: np.ndarray, source: str = "the input table", file: bool = False) -> None:
+def check_input_table(md, table: np.ndarray, source: str = "the input table", file: bool = False,
+                      ranges: bool = False) -> None:
     """ValueError, in one line in the user's terms, for an input table fmpy would apply wrongly
     without a word: a column that names no input (fmpy leaves that input at its start value; the
     message names the nearest input), a first column that is not time, times that are not finite
-    or go backwards, values that are not finite or outside the input's range."""
+    or go backwards, values that are not finite; with ``ranges`` also values outside the input's
+    range (else the FMU refuses them when they are set, with its own reason)."""
     names = table.dtype.names
     if not names or names[0] != "time":
         first = names[0] if names else ""
@@ -271,7 +275,7 @@ def check_input_table(md, table: np.ndarray, source: str = "the input table", fi
         raise ValueError(f"{source}: the time goes backwards at {_row(k, file)}: t = {_number(time[k])} s "
                          f"after t = {_number(time[k - 1])} s (times must not decrease; a repeated time "
                          "is a step)")
-    for name in names[1:]:
+    for name in names[1:] if ranges else ():
         v = variables[name]
         column = np.asarray(table[name], dtype=float)
         unit = f" {v.unit}" if v.unit else ""
@@ -327,7 +331,7 @@ def read_input_table(path: Path, md) -> np.ndarray:
                                  f"{shown!r} is not a number") from None
         rows.append(tuple(row))
     table = np.array(rows, dtype=[(n, np.float64) for n in names])
-    check_input_table(md, table, source, file=True)
+    check_input_table(md, table, source, file=True, ranges=True)
     return table
 
 
