@@ -20,6 +20,7 @@ Built-in studies:
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -82,11 +83,17 @@ class _WorkerFmu:
     """One unpacked FMU and one instance per worker process, reset between runs."""
 
     def __init__(self, data: bytes):
+        import shutil
+
         from ..fmi.runner import instantiate
-        path = Path(tempfile.mkdtemp(prefix="wcr_worker_")) / "model.fmu"
-        path.write_bytes(data)
-        # refusals are read from the FMU's `message` output, so its log is not collected
-        self.fmu, self.folder, self.md = instantiate(path, f"sweep{os.getpid()}", logging=False)
+        folder = Path(tempfile.mkdtemp(prefix="wcr_worker_"))
+        try:
+            path = folder / "model.fmu"
+            path.write_bytes(data)
+            # refusals are read from the FMU's `message` output, so its log is not collected
+            self.fmu, self.folder, self.md = instantiate(path, f"sweep{os.getpid()}", logging=False)
+        finally:                          # unpacked (runner.unpack): the archive is not needed
+            shutil.rmtree(folder, ignore_errors=True)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.refs = [self.vr[n] for n in OUTPUTS]
         self.normal_refs = [self.vr[f"F_N{i}"] for i in range(1, 5)]
@@ -446,6 +453,40 @@ def _rss():
     return os.getpid(), psutil.Process().memory_info().rss
 
 
+#: Seconds to wait for an existing Dask scheduler (--scheduler) to answer.
+CONNECT_TIMEOUT = 5.0
+
+
+class SchedulerUnreachable(RuntimeError):
+    """No Dask scheduler answered at the address given."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during a study: the rows of the samples that finished (in sample order)."""
+
+    def __init__(self, rows: list, total: int):
+        super().__init__(f"{len(rows)} of {total} samples finished")
+        self.rows, self.total = rows, total
+
+
+@contextlib.contextmanager
+def _workers_ignore_interrupts():
+    """Worker processes started inside inherit SIGINT ignored: a Ctrl-C in a terminal reaches
+    the whole process group, and a worker stopped by it prints Dask's tracebacks; this process
+    alone handles it, closing the cluster (Python keeps an inherited SIGINT ignored, and so
+    does asyncio). Only in the main thread, where signals can be set."""
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None = None,
               fmu: Path | None = None, iterations: int = 12, overrides: dict | None = None,
               progress=sys.stderr, batch: int | None = None, stats: SweepStats | None = None,
@@ -468,22 +509,42 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
         raise ValueError(f"samples = {samples}: a study needs at least 1 sample")
     if batch is not None and batch < 1:
         raise ValueError(f"batch = {batch}: the samples per task must be at least 1")
+    if scheduler is None and workers < 1:
+        raise ValueError(f"workers = {workers}: a local cluster needs at least 1 worker process")
     stats = SweepStats() if stats is None else stats
     overrides = overrides or {}
     t0 = time.perf_counter()
     fmu_path = ensure_robot_fmu() if fmu is None else Path(fmu)
     data = fmu_path.read_bytes()
     todo = STUDIES[study](samples)
-    cluster = None
-    if scheduler:
-        client = Client(scheduler)
-    else:
-        with dask.config.set(WORKER_CONFIG):
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=40)
-        client = Client(cluster)
-    rows_of, failed, reruns = {}, 0, {}
+    cluster = client = scratch = None
+    rows_of, failed, reruns, interrupted = {}, 0, {}, False
     try:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+            except Exception as exc:      # whatever a wrong address gives, in one line
+                why = " ".join(str(exc).split())[:160] or type(exc).__name__
+                if isinstance(exc, (ValueError, TypeError)):
+                    text = f"not a Dask scheduler's address ({why})"
+                elif isinstance(exc, (OSError, TimeoutError)):
+                    text = f"no Dask scheduler answered within {CONNECT_TIMEOUT:g} s ({why})"
+                else:                     # something answered that does not speak Dask's protocol
+                    text = f"what answers there is no Dask scheduler ({type(exc).__name__}: {why})"
+                raise SchedulerUnreachable(text) from None
+        else:
+            # Dask's scratch folders and the workers' temporary files (their unpacked FMU) in
+            # one folder of ours, removed after the cluster, also when a worker is stopped in a
+            # task (Ctrl-C) before its own clean-up; the workers' logs silenced below CRITICAL:
+            # a task's error comes back with its future, and a worker still in a task when the
+            # cluster closes logs errors about the scheduler it lost
+            scratch = tempfile.mkdtemp(prefix="wcr_dask_")
+            with dask.config.set({**WORKER_CONFIG, "temporary-directory": scratch}), \
+                    _workers_ignore_interrupts():
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=50,
+                                       local_directory=scratch, env={"TMPDIR": scratch})
+            client = Client(cluster)
         stats.threads = sum(client.nthreads().values()) or workers
         stats.batch = batch or batch_size(study, len(todo), stats.threads, iterations)
         batches = [todo[i:i + stats.batch] for i in range(0, len(todo), stats.batch)]
@@ -546,12 +607,23 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
         if progress is not None:
             lost = sum(reruns.values())
             progress.write(f"\n{lost} task run(s) repeated after a worker died or a run failed\n" if lost else "\n")
+    except KeyboardInterrupt:          # keep what finished: the caller writes it
+        interrupted = True
+        if progress is not None and rows_of:   # end the progress bar's line
+            progress.write("\n")
+            progress.flush()
     finally:
-        client.close()
+        if client is not None:
+            client.close()
         if cluster is not None:
             cluster.close()
+        if scratch is not None:
+            import shutil
+            shutil.rmtree(scratch, ignore_errors=True)
     rows = [{**row, "reruns": reruns.get(key, 0)} for key, batch_rows in rows_of.items() for row in batch_rows]
     rows.sort(key=lambda r: r["index"])
+    if interrupted:
+        raise Interrupted(rows, len(todo))
     return rows
 
 
@@ -596,24 +668,43 @@ def _envelope_figure(rows, plt):
     wrap = len(psis) > 1 and psis[0] == 0.0
     x = np.array(psis + [2 * math.pi]) if wrap else np.array(psis)
     ext = {k: (np.hstack([g, g[:, :1]]) if wrap else g) for k, g in {**grids, "diff": diff}.items()}
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.4))
     ax = axes[0]
+    climb_minus_hold = [(r["psi"], r["mass"], r.get("F_a_climb", np.nan) - r.get("F_a_hold", np.nan)) for r in rows]
+    differ = [(psi, m, d) for psi, m, d in climb_minus_hold if np.isfinite(d) and d != 0]
     if len(masses) > 1 and len(psis) > 1:
         cs = ax.contourf(x, masses, ext["hold"], levels=12, cmap="viridis")
         ax.contour(x, masses, ext["hold"], levels=[F_A_PAPER], colors="red", linewidths=2)
         fig.colorbar(cs, ax=ax, label="smallest F_a to hold [N]")
-        ax.plot([r["psi"] for r in rows], [r["mass"] for r in rows], "k.", ms=3, label="samples")
+        # samples on the edges drawn whole (clip_on=False), not cut in half by the axes
+        ax.plot([r["psi"] for r in rows], [r["mass"] for r in rows], "k.", ms=3, label="samples", clip_on=False)
         ax.plot([], [], color="red", lw=2, label=f"paper's F_a = {F_A_PAPER} N")
         ax.set_ylabel("robot + payload mass [kg]")
-        ax.legend(loc="upper right", fontsize=8)
         _heading_axis(ax)
+        # the difference only where there is one (it is zero almost everywhere), on the left
+        # panel's axes: the other samples as grey dots
         ax2 = axes[1]
-        mesh = ax2.pcolormesh(x, masses, ext["diff"], shading="nearest", cmap="coolwarm",
-                              vmin=-max(spread, 0.5), vmax=max(spread, 0.5))
-        fig.colorbar(mesh, ax=ax2, label="climb minus hold [N]")
-        ax2.plot([r["psi"] for r in rows], [r["mass"] for r in rows], "k.", ms=3)
+        ax2.plot([r["psi"] for r in rows], [r["mass"] for r in rows], ".", color="0.6", ms=3, clip_on=False,
+                 label="samples where climbing needs the same F_a")
+        import matplotlib.cm
+        import matplotlib.colors
+        norm = matplotlib.colors.Normalize(-max(spread, 0.5), max(spread, 0.5)) if np.isfinite(spread) else \
+            matplotlib.colors.Normalize(-0.5, 0.5)
+        if differ:
+            ax2.scatter([d[0] for d in differ], [d[1] for d in differ], c=[d[2] for d in differ], cmap="coolwarm",
+                        norm=norm, s=40, edgecolors="k", linewidths=0.5, zorder=3, clip_on=False,
+                        label="samples where climbing needs another F_a")
+        fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap="coolwarm"), ax=ax2,
+                     label="climb minus hold [N]")
         ax2.set_ylabel("robot + payload mass [kg]")
         _heading_axis(ax2)
+        ax2.set_xlim(ax.get_xlim())
+        ax2.set_ylim(ax.get_ylim())
+        handles = ax.get_legend_handles_labels()
+        more = ax2.get_legend_handles_labels()
+        # below the panels, where it covers no sample
+        fig.legend(handles[0] + more[0], handles[1] + more[1], loc="lower center", ncol=4, fontsize=8,
+                   frameon=False)
     else:
         # one mass (or one heading): F_a along the other axis
         along_psi = len(psis) > 1 or len(masses) == 1
@@ -635,9 +726,14 @@ def _envelope_figure(rows, plt):
         else:
             axes[1].set_xlabel("robot + payload mass [kg]")
     axes[0].set_title("smallest F_a to hold station (|v| <= 5 mm/s)", fontsize=10)
-    low, high = (np.nanmin(diff), np.nanmax(diff)) if np.isfinite(diff).any() else (math.nan, math.nan)
-    axes[1].set_title(f"climbing at 5 cm/s minus holding: {low:+.2f} to {high:+.2f} N in {len(rows)} samples\n"
-                      f"(same rule: velocity within 5 mm/s of the one asked for)", fontsize=10)
+    if differ:
+        low, high = min(d[2] for d in differ), max(d[2] for d in differ)
+        what = (f"climbing at 5 cm/s minus holding: another F_a at {len(differ)} of {len(rows)} samples\n"
+                f"({low:+.2f} to {high:+.2f} N; same rule: velocity within 5 mm/s of the one asked for)")
+    else:
+        what = (f"climbing at 5 cm/s needs the same F_a as holding at all {len(rows)} samples\n"
+                "(same rule: velocity within 5 mm/s of the one asked for)")
+    axes[1].set_title(what, fontsize=10)
     return fig
 
 
@@ -668,7 +764,7 @@ def _lift_off_figure(rows, plt, overrides):
     grid = np.full((len(Hs), len(us)), np.nan)
     for r in rows:
         grid[Hs.index(r["H"]), us.index(r["u_r"])] = r["F_N_min"]
-    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    fig, ax = plt.subplots(figsize=(7.5, 6.2))
     if len(Hs) > 1 and len(us) > 1:
         cs = ax.contourf(us, Hs, grid, levels=12, cmap="viridis")
         fig.colorbar(cs, ax=ax, label="smallest normal force of the run [N]")
@@ -695,7 +791,8 @@ def _lift_off_figure(rows, plt, overrides):
     ax.set_ylabel("centre-of-mass height H [m]")
     ax.set_title(f"lift-off margin: smallest F_N in {LIFT_OFF_TIME:g} s, F_a = {F_a:g} N "
                  f"(L = {L:.2f} m)", fontsize=10)
-    ax.legend(fontsize=7, loc="lower right")
+    # below the axes, where it covers no sample
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=7, frameon=False)
     return fig
 
 
@@ -711,7 +808,8 @@ def figure(study: str, rows: list, out: Path, nominal: dict | None = None,
         fig = _monte_carlo_figure(rows, plt, nominal)
     else:
         fig = _lift_off_figure(rows, plt, overrides or {})
-    fig.tight_layout()
+    # a legend of the figure's own sits in a band below the panels
+    fig.tight_layout(rect=(0, 0.1 if study == "lift-off" else 0.06, 1, 1) if fig.legends else None)
     fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
