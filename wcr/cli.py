@@ -222,7 +222,7 @@ def _judge(result, ssp, parameters, plan) -> list:
 def _cosim(args):
     import math
 
-    from .cosim.master import CosimError, load, signals, simulate
+    from .cosim.master import CosimError, check_record, load, signals, simulate, steps
     from .cosim.mission import RECORD
     if args.ssp is None:                  # the mission: written (and its FMUs built) on demand
         from .cosim import mission
@@ -237,6 +237,8 @@ def _cosim(args):
                          f"outputs of the step before); --algorithm {args.algorithm} needs --master wcr")
     if not (math.isfinite(args.step) and args.step > 0):
         raise UsageError(f"--step {args.step:g}: the communication step must be finite and positive")
+    if args.output and not Path(args.output).resolve().parent.is_dir():
+        raise UsageError(f"--output {args.output}: its folder {Path(args.output).resolve().parent} does not exist")
     result, code = None, 0
     try:
         plan = load(ssp)
@@ -254,6 +256,8 @@ def _cosim(args):
             every = signals(plan)
             record = [s for s in RECORD if s in every] if set(RECORD) <= set(every) else []
             record += [s for s in every if s not in record]
+        check_record(plan, record)
+        steps(start, stop, args.step, len(record))
         if args.master == "fmpy":
             from .cosim import fmpy_ssp
             try:
@@ -299,8 +303,11 @@ def _cosim(args):
 
 def _write_result(result, path):
     import numpy as np
-    np.savetxt(path, np.column_stack([result[n] for n in result.dtype.names]), delimiter=",",
-               header=",".join(result.dtype.names), comments="")
+    try:
+        np.savetxt(path, np.column_stack([result[n] for n in result.dtype.names]), delimiter=",",
+                   header=",".join(result.dtype.names), comments="")
+    except OSError as exc:
+        raise UsageError(f"--output {path}: cannot be written ({exc.strerror or exc})") from None
 
 
 def _host_env(args):

@@ -101,9 +101,13 @@ def _model(archive, member, what) -> Model:
     data = archive.read(member, what)
     fmu = ssp_read.Archive(data, member, archive.budget)
     try:
-        ssp_read.parse_xml(fmu.read("modelDescription.xml", member, ssp_read.MAX_XML), f"{member}: modelDescription.xml")
+        root = ssp_read.parse_xml(fmu.read("modelDescription.xml", member, ssp_read.MAX_XML),
+                                  f"{member}: modelDescription.xml")
     finally:
         fmu.close()
+    if root.tag != "fmiModelDescription" or root.get("fmiVersion") != "2.0":
+        raise CosimError(f"{what}: {member} is not an FMI 2.0 FMU (its modelDescription.xml: <{root.tag}> with "
+                         f"fmiVersion {root.get('fmiVersion')!r})")
     try:         # parsed by fmpy only once checked above (no DTD, no entities, size bounded)
         md = read_model_description(io.BytesIO(data), validate=False)
     except Exception as exc:   # fmpy's own messages: several lines of schema errors, KeyErrors
@@ -176,6 +180,8 @@ def _bind(values: dict, component, model: Model, ssd_units: dict, into: dict):
                 conversion = transforms.unit_conversion(what, value.unit, v.unit, ssd_units, {}, model.units)
                 if conversion is not None:
                     python = ((python * conversion.factor_s + conversion.offset_s) - conversion.offset_t) / conversion.factor_t
+                    if not math.isfinite(python):
+                        raise CosimError(f"{what}: {value.text} {value.unit} is not a finite number in {v.unit}")
         else:
             python = _value(value, v, what)
         into[name] = python
@@ -263,6 +269,45 @@ def load(ssp: Path, parameters: dict | None = None, archive=None) -> Plan:
             archive.close()
 
 
+#: the most values a run records (steps + 1 times signals + 1): 8 bytes each
+MAX_VALUES = 2 ** 27
+
+
+def steps(start_time: float, stop_time: float, step: float, signals: int = 0) -> int:
+    """The number of communication steps from ``start_time`` to ``stop_time``; a CosimError of one
+    line where that is not a whole number of steps (the run would end elsewhere than asked), no
+    step at all, or more values than MAX_VALUES to record."""
+    span = stop_time - start_time
+    exact = span / step
+    n = int(round(exact)) if math.isfinite(exact) and exact < 2 ** 62 else None
+    if n is None or (n + 1) * (signals + 1) > MAX_VALUES:
+        raise CosimError(f"{exact:.3g} steps of {step:g} s from {start_time:g} s to {stop_time:g} s with "
+                         f"{signals} signals recorded: more than {MAX_VALUES} values (a longer step, a shorter "
+                         f"run or fewer --record signals)")
+    if n < 1 or abs(exact - n) > 1e-6 * max(1.0, n):
+        raise CosimError(f"stop time {stop_time:g} s is not a whole number of steps of {step:g} s after the "
+                         f"start ({start_time:g} s): {exact:.6g} steps; the run would end at "
+                         f"{start_time + max(n, 0) * step:g} s")
+    return n
+
+
+def check_record(plan: Plan, record: list) -> None:
+    """Refuse, in one line, a recorded signal that is no Real, Integer or Boolean variable of a
+    component, or one named twice."""
+    by_comp = {c.name: c for c in plan.system.components}
+    seen = set()
+    for signal in record:
+        if signal in seen:
+            raise CosimError(f"cannot record {signal!r} twice")
+        seen.add(signal)
+        comp, _, var = signal.partition(".")
+        v = plan.model(comp).variables.get(var) if comp in by_comp else None
+        if v is None:
+            raise CosimError(f"cannot record {signal!r}: no such component variable")
+        if v.type not in _KINDS:
+            raise CosimError(f"cannot record {signal!r}: a {v.type} (Real, Integer and Boolean signals are recorded)")
+
+
 def signals(plan: Plan) -> list:
     """Every Real, Integer and Boolean input and output of every component, "component.variable",
     in the order of the SSD's elements and each FMU's variables: what is recorded by default."""
@@ -342,6 +387,14 @@ def _refused_input(c: _Component, message: str, t: float):
     return found
 
 
+def _not_finite(c: _Component, kind, side, indices, what, t):
+    """Refuse a value a connection's transformation or unit conversion made infinite or NaN."""
+    links = c.writes[kind][2]
+    j = next(int(j) for j in indices if not math.isfinite(side.view[j]))
+    raise CosimError(f"connection {links[j].connection} at t = {t:.9g} s: {what} gives {side.view[j]} "
+                     f"(not a finite number): refused", c.name, t)
+
+
 def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi",
              record: list | None = None, start_time: float = 0.0, parameters: dict | None = None,
              stop_on_stall: bool = False) -> np.ndarray:
@@ -368,14 +421,8 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
         plan = load(ssp, parameters, archive)
         system = plan.system
         record = signals(plan) if record is None else list(record)
-        by_comp = {c.name: c for c in system.components}
-        for signal in record:
-            comp, _, var = signal.partition(".")
-            v = plan.model(comp).variables.get(var) if comp in by_comp else None
-            if v is None:
-                raise CosimError(f"cannot record {signal!r}: no such component variable")
-            if v.type not in _KINDS:
-                raise CosimError(f"cannot record {signal!r}: a {v.type} (Real, Integer and Boolean signals are recorded)")
+        check_record(plan, record)
+        n_steps = steps(start_time, stop_time, step, len(record))
         folder = Path(stack_defects.uri_safe_temporary_folder("wcr_ssp_"))
         unpacked = {}
         for i, member in enumerate(plan.models):
@@ -463,10 +510,16 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
                 np.take(source[kind], idx, out=view)
                 if linear is not None:
                     i, f, o = linear
-                    view[i] = view[i] * f + o
+                    with np.errstate(all="ignore"):
+                        view[i] = view[i] * f + o
+                    if not np.isfinite(view[i]).all():
+                        _not_finite(c, kind, side, i, "its transformation", t)
                 if conv is not None:
                     i, fs, os_, ot, ft = conv
-                    view[i] = ((view[i] * fs + os_) - ot) / ft
+                    with np.errstate(all="ignore"):
+                        view[i] = ((view[i] * fs + os_) - ot) / ft
+                    if not np.isfinite(view[i]).all():
+                        _not_finite(c, kind, side, i, "its unit conversion", t)
                 if maps is not None:
                     for i, link in maps:
                         key = bool(view[i]) if kind == "Boolean" else int(view[i])
@@ -536,7 +589,6 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
                        np.array([i for kind, i in rec if kind == k], dtype=np.intp)) for k in _KINDS}
         rec_idx = {k: v for k, v in rec_idx.items() if len(v[0])}
         stall_idx = np.array([where[name, _STALLED][1] for name in stall], dtype=np.intp)
-        n_steps = int(round((stop_time - start_time) / step))
         rows = np.empty((n_steps + 1, len(record)))
         times = start_time + step * np.arange(n_steps + 1, dtype=float)
         done = [0]

@@ -83,6 +83,8 @@ def check_member_info(info: zipfile.ZipInfo, where: str) -> None:
     if "\\" in name or "\0" in name or name.startswith("/") or (len(name) > 1 and name[1] == ":") \
             or ".." in PurePosixPath(name).parts:
         raise CosimError(f"{where}: member {name!r} is not a relative name inside the archive: refused")
+    if info.flag_bits & 0x1:
+        raise CosimError(f"{where}: member {name!r} is encrypted: refused (SSP and FMU archives are not)")
     mode = info.external_attr >> 16
     if mode and stat.S_ISLNK(mode):
         raise CosimError(f"{where}: member {name!r} is a symbolic link: refused")
@@ -142,9 +144,13 @@ class Archive:
         for info in infos:
             check_member_info(info, where)
             name = "/".join(p for p in info.filename.split("/") if p not in ("", "."))
-            if name in self.members and not info.is_dir():
+            if name in self.members and not (info.is_dir() and self.members[name].is_dir()):
                 raise CosimError(f"{where}: member {name!r} appears twice: refused")
             self.members[name] = info
+        folders = {"/".join(name.split("/")[:i]) for name in self.members for i in range(1, name.count("/") + 1)}
+        for name in sorted(folders):
+            if name in self.members and not self.members[name].is_dir():
+                raise CosimError(f"{where}: member {name!r} is both a file and a folder of other members: refused")
 
     def info(self, name: str, what: str) -> zipfile.ZipInfo:
         info = self.members.get(name)
@@ -156,7 +162,7 @@ class Archive:
         self.used.add(name)
         try:
             return _read_member(self.zip, self.info(name, what), f"{self.where}", limit, self.budget)
-        except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as exc:
+        except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError, RuntimeError) as exc:
             raise CosimError(f"{self.where}: member {name!r} cannot be read ({exc})") from None
 
     def close(self):
@@ -181,14 +187,14 @@ def unpack_fmu(data: bytes, where: str, folder: Path, budget: _Budget) -> bytes:
             if not needed(name):
                 continue
             target = folder.joinpath(*name.split("/"))
-            if info.is_dir():
-                target.mkdir(parents=True, exist_ok=True)
-                continue
-            target.parent.mkdir(parents=True, exist_ok=True)
             try:
+                if info.is_dir():
+                    target.mkdir(parents=True, exist_ok=True)
+                    continue
+                target.parent.mkdir(parents=True, exist_ok=True)
                 with open(target, "xb") as sink:
                     _read_member(fmu.zip, info, where, MAX_TOTAL, budget, sink)
-            except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as exc:
+            except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError, RuntimeError) as exc:
                 if isinstance(exc, CosimError):
                     raise
                 raise CosimError(f"{where}: member {name!r} cannot be unpacked ({exc})") from None
@@ -330,6 +336,8 @@ def _units(parent, prefix, what) -> dict:
     units = {}
     for u in parent.findall(f"{prefix}:Units/ssc:Unit", NS):
         name = u.get("name")
+        if name in units:
+            raise CosimError(f"{what}: unit {name!r} is defined twice")
         base = u.find("ssc:BaseUnit", NS)
         if base is None:
             raise CosimError(f"{what}: unit {name!r} has no BaseUnit")
@@ -347,9 +355,21 @@ def _units(parent, prefix, what) -> dict:
     return units
 
 
+def add_units(units: dict, more: dict, origin: str) -> None:
+    """Add the unit definitions ``more`` (of ``origin``) to ``units``; a name defined otherwise
+    before (the SSD's, another parameter set's) is refused rather than silently redefined."""
+    for name, unit in more.items():
+        known = units.get(name)
+        if known is not None and (known.exponents, known.factor, known.offset) != (unit.exponents, unit.factor,
+                                                                                   unit.offset):
+            raise CosimError(f"{origin}: unit {name!r} is defined otherwise than before (SSD or another parameter "
+                             f"set): refused")
+        units[name] = unit
+
+
 def _parameter_set(pset, origin, units) -> dict:
     """name -> Value of an ssv:ParameterSet element; its ssv:Units go into ``units``."""
-    units.update(_units(pset, "ssv", origin))
+    add_units(units, _units(pset, "ssv", origin), origin)
     values = {}
     for p in pset.findall("ssv:Parameters/ssv:Parameter", NS):
         name = p.get("name")
@@ -461,6 +481,8 @@ def read_system(archive: Archive) -> System:
             declared = [t for t in c if isinstance(t.tag, str) and t.tag.split("}")[1] in TYPES
                         and t.tag.startswith(f"{{{NS['ssc']}}}")]
             ctype = declared[0].tag.split("}")[1] if declared else None
+            if c.get("name") in connectors:
+                raise CosimError(f"{what}: connector {c.get('name')!r} is declared twice")
             connectors[c.get("name")] = Connector(c.get("name"), c.get("kind"), ctype,
                                                   declared[0].get("unit") if declared else None)
         source = member_name(e.get("source"), what)

@@ -1,6 +1,7 @@
 """What a connection does to a value on its way (SSP 1.0): types, units and transformations.
 
-* **Types.** A connection joins variables of one type (Real, Integer, Boolean, String). SSP 1.0
+* **Types.** A connection joins variables of one type (Real, Integer or Boolean: String,
+  Enumeration and Binary connections are refused, as the master exchanges none). SSP 1.0
   changes a type only through a transformation written for it, so Real into Integer, Integer into
   Real or anything into Boolean is refused, naming the connection and both types (fmpy and
   libcosim would truncate or assert).
@@ -88,8 +89,9 @@ def check_types(connection, type_s, type_t, transformation):
     if type_s != type_t:
         raise CosimError(f"{connection}: {type_s} into {type_t}: SSP 1.0 connects variables of one type "
                          f"(a {type_s} would be {'truncated' if type_t == 'Integer' else 'reinterpreted'})")
-    if type_s in ("Enumeration", "Binary"):
-        raise CosimError(f"{connection}: {type_s} connections are not supported")
+    if type_s in ("Enumeration", "Binary", "String"):
+        raise CosimError(f"{connection}: {type_s} connections are not supported (Real, Integer and Boolean "
+                         f"values are exchanged)")
     if transformation is not None:
         applies = {"linear": "Real", "boolean": "Boolean", "integer": "Integer"}[transformation.kind]
         if applies != type_s:
