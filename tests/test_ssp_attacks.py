@@ -205,6 +205,9 @@ def test_the_number_of_steps_is_whole_and_bounded():
     for start, stop, step in [(0, 1.05, 0.1), (0, 0.5, 1.0), (0, 1e300, 0.01), (0, 0.05, 1e-300)]:
         _refused(master.steps, start, stop, step, 10)
     _refused(master.steps, 0, 1e5, 1e-3, 1000)            # 1e8 steps x 1001 values > MAX_VALUES
+    # before: from t = 1e20 s, t + 0.01 s == t: every step of the run was at the same time
+    assert "would not advance" in _refused(master.steps, 1e20, 1e20 + 2 ** 20, 1.0)
+    assert master.steps(1e6, 1e6 + 1.0, 1e-3) == 1000     # 1e6 s resolves 1.2e-10 s: fine
 
 
 def _cli(capsys, *args):

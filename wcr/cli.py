@@ -251,7 +251,7 @@ def _cosim(args):
         if not (math.isfinite(stop) and stop > start):
             raise UsageError(f"stop time {stop:g} s: it must be finite and after the start time ({start:g} s)")
         if args.record:
-            record = args.record.split(",")
+            record = [s.strip() for s in args.record.split(",")]
         else:                             # every input and output, the mission's signals first
             every = signals(plan)
             record = [s for s in RECORD if s in every] if set(RECORD) <= set(every) else []

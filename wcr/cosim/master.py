@@ -284,6 +284,11 @@ def steps(start_time: float, stop_time: float, step: float, signals: int = 0) ->
         raise CosimError(f"{exact:.3g} steps of {step:g} s from {start_time:g} s to {stop_time:g} s with "
                          f"{signals} signals recorded: more than {MAX_VALUES} values (a longer step, a shorter "
                          f"run or fewer --record signals)")
+    scale = max(abs(start_time), abs(stop_time))
+    if step < 1e6 * scale * 2.0 ** -52:
+        raise CosimError(f"step = {step:g} s: at t = {scale:g} s a double resolves {scale * 2.0 ** -52:.3g} s, "
+                         f"so the communication times would not advance by the step (a longer step or a start "
+                         f"time nearer 0)")
     if n < 1 or abs(exact - n) > 1e-6 * max(1.0, n):
         raise CosimError(f"stop time {stop_time:g} s is not a whole number of steps of {step:g} s after the "
                          f"start ({start_time:g} s): {exact:.6g} steps; the run would end at "
