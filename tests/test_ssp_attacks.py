@@ -238,3 +238,30 @@ def test_wcr_cosim_says_in_one_line_when_its_output_cannot_be_written(probes, tm
     code, err = _cli(capsys, ssp, "--stop-time", "0.02", "--output", tmp_path / "ok.csv", "--record", "A.x")
     assert code == 0
     assert np.loadtxt(tmp_path / "ok.csv", delimiter=",", skiprows=1).shape == (3, 2)
+
+
+# --- names with dots ----------------------------------------------------------------------------
+
+def test_a_component_whose_name_has_a_dot_runs_and_is_set_and_recorded(probes, tmp_path, capsys):
+    # before: the default record failed on its own names ("cannot record 'a.b.u'"), so the system
+    # could not run at all, and --set a.b.c=2 was "not 'component.variable'"
+    text = _two().replace('name="A"', 'name="a.b"').replace('startElement="A"', 'startElement="a.b"')
+    ssp = _ssp(tmp_path, probes, text)
+    r = master.simulate(ssp, 0.02, 0.01, parameters={"a.b.c": 2.0})
+    assert r["a.b.y"][-1] == 2.0 and r["B.u"][-1] == 2.0         # y = c + gain u, u = 0; B.u = a.b.y
+    code, err = _cli(capsys, ssp, "--stop-time", "0.02", "--set", "a.b.c=3", "--record", "a.b.y, B.u",
+                     "--output", tmp_path / "dots.csv")
+    assert code == 0, err
+    assert np.loadtxt(tmp_path / "dots.csv", delimiter=",", skiprows=1)[-1].tolist() == [0.02, 3.0, 3.0]
+
+
+def test_a_name_two_components_could_own_is_refused_as_ambiguous():
+    class M:
+        def __init__(self, *names):
+            self.variables = dict.fromkeys(names)
+    components = {"a": M("b.c", "x"), "a.b": M("c", "y")}
+    assert master.split_name("a.x", components) == ("a", "x")
+    assert master.split_name("a.b.y", components) == ("a.b", "y")
+    assert master.split_name("a.b.z", components) == ("a.b", "z")      # unknown variable: named later
+    assert master.split_name("q.x", components) is None
+    assert "rename one of the components" in _refused(master.split_name, "a.b.c", components)

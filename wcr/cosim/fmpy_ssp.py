@@ -77,7 +77,8 @@ def initial_exchange_caveat(ssp: Path, result: np.ndarray, step: float, start_ti
     from .master import simulate as master_simulate
     outputs = [n for n in result.dtype.names[1:]]
     plan = load(ssp, parameters)
-    outputs = [n for n in outputs if plan.model(n.split(".")[0]).variables[n.split(".", 1)[1]].causality == "output"]
+    outputs = [n for n in outputs if (cv := plan.split(n)) is not None
+               and plan.model(cv[0]).variables[cv[1]].causality == "output"]
     if not outputs or not len(result):
         return None
     mine = master_simulate(ssp, start_time + step, step, "jacobi", outputs, start_time, parameters)

@@ -95,6 +95,26 @@ class Plan:
     def component(self, name):
         return next(c for c in self.system.components if c.name == name)
 
+    def split(self, name: str):
+        """(component, variable) of a "component.variable" name (see :func:`split_name`), or None."""
+        return split_name(name, {c.name: self.models[c.source] for c in self.system.components})
+
+
+def split_name(name: str, components: dict):
+    """(component, variable) of a "component.variable" name, where component names and FMU
+    variable names may both contain dots ("arm.joint1.phi"): the split whose component exists and
+    has the variable; else the longest existing component (its variable then unknown); None
+    where no component name prefixes it; a CosimError where two splits name existing variables."""
+    name = str(name)
+    splits = [(c, name[len(c) + 1:]) for c in components if name.startswith(c + ".") and len(name) > len(c) + 1]
+    found = [(c, v) for c, v in splits if v in components[c].variables]
+    if len(found) > 1:
+        raise CosimError(f"{name!r} names {' and '.join(f'{v} of component {c!r}' for c, v in found)}: rename "
+                         f"one of the components")
+    if found:
+        return found[0]
+    return max(splits, key=lambda cv: len(cv[0])) if splits else None
+
 
 def _model(archive, member, what) -> Model:
     from fmpy import read_model_description
@@ -224,15 +244,16 @@ def load(ssp: Path, parameters: dict | None = None, archive=None) -> Plan:
                                          f"the FMU's variable in {v.unit}")
             bound[c.name] = {}
             _bind(c.parameters, c.name, model, system.units, bound[c.name])
+        models_of = {c.name: models[c.source] for c in system.components}
         for name, value in system.system_parameters.items():
-            comp, _, var = name.partition(".")
-            if comp not in by_name or not var:
+            comp, var = split_name(name, models_of) or (None, None)
+            if comp is None:
                 raise CosimError(f"parameter binding of system {system.name!r}: {name!r} is not 'component.variable' "
                                  f"of a component (components: {sorted(by_name)})")
             _bind({var: value}, comp, models[by_name[comp].source], system.units, bound[comp])
         for name, value in (parameters or {}).items():
-            comp, _, var = str(name).partition(".")
-            if comp not in by_name or not var:
+            comp, var = split_name(name, models_of) or (None, None)
+            if comp is None:
                 raise CosimError(f"parameter {name!r}: not 'component.variable' of a component "
                                  f"(components: {', '.join(by_name)})")
             _bind({var: value}, comp, models[by_name[comp].source], system.units, bound[comp])
@@ -305,7 +326,7 @@ def check_record(plan: Plan, record: list) -> None:
         if signal in seen:
             raise CosimError(f"cannot record {signal!r} twice")
         seen.add(signal)
-        comp, _, var = signal.partition(".")
+        comp, var = plan.split(signal) or (None, None)
         v = plan.model(comp).variables.get(var) if comp in by_comp else None
         if v is None:
             raise CosimError(f"cannot record {signal!r}: no such component variable")
@@ -441,7 +462,7 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
         for link in plan.links:
             need[link.connection.start][link.type].append(link.connection.start_connector)
         for signal in record:
-            comp, _, var = signal.partition(".")
+            comp, var = plan.split(signal)
             need[comp][plan.model(comp).variables[var].type].append(var)
         stall = []
         if stop_on_stall:
@@ -589,7 +610,7 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
             except Exception as exc:
                 raise CosimError(f"component {c.name!r} refused to give its values after initialisation: "
                                  f"{_message(c, exc)}", c.name, start_time) from None
-        rec = [(where[s.split(".", 1)[0], s.split(".", 1)[1]]) for s in record]
+        rec = [where[plan.split(s)] for s in record]
         rec_idx = {k: (np.array([j for j, (kind, i) in enumerate(rec) if kind == k], dtype=np.intp),
                        np.array([i for kind, i in rec if kind == k], dtype=np.intp)) for k in _KINDS}
         rec_idx = {k: v for k, v in rec_idx.items() if len(v[0])}
