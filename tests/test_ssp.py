@@ -246,8 +246,15 @@ def test_the_array_master_gives_the_numbers_of_the_per_connection_loop_to_the_la
 # --- the command line: a foreign system runs, a malformed one is one line -------------------
 
 def wcr(*args):
-    return subprocess.run([sys.executable, "-m", "wcr.cli", "cosim", *map(str, args)], capture_output=True, text=True,
+    """`wcr cosim ARGS` in a child process; its first stderr line, which says which SSP runs
+    (issue 25: "wcr cosim: running PATH"), is checked and taken off, so that stderr holds what
+    the run itself said."""
+    done = subprocess.run([sys.executable, "-m", "wcr.cli", "cosim", *map(str, args)], capture_output=True, text=True,
                           timeout=300, cwd=ROOT)
+    first, _, rest = done.stderr.partition("\n")
+    if first.startswith("wcr cosim: running "):
+        done.stderr = rest
+    return done
 
 
 def test_wcr_cosim_records_every_input_and_output_of_a_foreign_system_as_libcosim_computes_them(probes, tmp_path):

@@ -102,7 +102,7 @@ def test_each_mistake_on_the_command_line_is_refused_in_one_line_before_anything
         ("simulate", "--case", "1", "--output", "afile/case1.csv"): ["afile is a file, not a folder"],
         ("paper", "--out", "afile"): ["--out afile: a file, not a folder"],
         ("build", "--out", "afile"): ["--out afile: a file, not a folder"],
-        ("cosim", "--stop-time", "-5"): ["--stop-time -5: the stop time must be finite and after the start"],
+        ("cosim", "--stop-time", "-5"): ["stop time -5 s: it must be finite and after the start time (0 s)"],
         ("cosim", "--step", "0"): ["--step 0: the communication step must be finite and positive"],
         ("cosim", "folder"): ["folder: a folder without closed_loop.ssp or the FMUs to write it from"],
         ("cosim", "--output", "folder"): ["--output folder: a folder, not a file"],

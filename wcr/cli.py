@@ -100,16 +100,6 @@ def _fmu_file(path: str, name: str = "WallClimbingRobot.fmu") -> Path:
     return fmu
 
 
-def _run_times(stop_time: float, step: float, start_time: float = 0.0) -> None:
-    """UsageError for a stop time or communication step no run can have (as wcr simulate does)."""
-    import math
-    if not (math.isfinite(stop_time) and stop_time > start_time):
-        raise UsageError(f"--stop-time {stop_time:g}: the stop time must be finite and after the start "
-                         f"time ({start_time:g} s)")
-    if not (math.isfinite(step) and step > 0):
-        raise UsageError(f"--step {step:g}: the communication step must be finite and positive")
-
-
 def _say_running(command: str, path: Path) -> None:
     """Say which file runs (a user may have several builds), on stderr."""
     print(f"wcr {command}: running {Path(path).resolve()}", file=sys.stderr, flush=True)
@@ -348,7 +338,7 @@ def _judge(result, ssp, parameters, plan) -> list:
 def _cosim(args):
     import math
 
-    from .cosim.master import CosimError, load, signals, simulate
+    from .cosim.master import CosimError, check_record, load, signals, simulate, steps
     from .cosim.mission import RECORD
     from .fmi.runner import Interrupts
     _output_file(args.output)
@@ -380,11 +370,13 @@ def _cosim(args):
         if not (math.isfinite(stop) and stop > start):
             raise UsageError(f"stop time {stop:g} s: it must be finite and after the start time ({start:g} s)")
         if args.record:
-            record = args.record.split(",")
+            record = [s.strip() for s in args.record.split(",")]
         else:                             # every input and output, the mission's signals first
             every = signals(plan)
             record = [s for s in RECORD if s in every] if set(RECORD) <= set(every) else []
             record += [s for s in every if s not in record]
+        check_record(plan, record)
+        steps(start, stop, args.step, len(record))
         if args.master == "fmpy":
             from .cosim import fmpy_ssp
             try:
@@ -434,9 +426,12 @@ def _cosim(args):
 
 def _write_result(result, path):
     import numpy as np
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(path, np.column_stack([result[n] for n in result.dtype.names]), delimiter=",",
-               header=",".join(result.dtype.names), comments="")
+    try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        np.savetxt(path, np.column_stack([result[n] for n in result.dtype.names]), delimiter=",",
+                   header=",".join(result.dtype.names), comments="")
+    except OSError as exc:
+        raise UsageError(f"--output {path}: cannot be written ({exc.strerror or exc})") from None
 
 
 def _host_env(args):
