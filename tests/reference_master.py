@@ -1,6 +1,8 @@
 """The co-simulation master's stepping loop as it was at b6051d7 (one getReal/setReal per
 connection and step, fmpy's read_ssd and extract), kept only as the test's reference: the array
-master must give the same numbers to the last bit on the project's missions."""
+master must give the same numbers to the last bit on the project's missions. With the master it
+now exchanges values during initialisation (``initial_exchange=False``: as at b6051d7 and as
+fmpy's simulate_ssp with the workaround, once after initialisation)."""
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +29,8 @@ def _get(fmu, vr_type):
     return fmu.getBoolean([vr])[0]
 
 
-def simulate(ssp: Path, stop_time: float, step: float, algorithm: str, record: list, start_time: float = 0.0):
+def simulate(ssp: Path, stop_time: float, step: float, algorithm: str, record: list, start_time: float = 0.0,
+             initial_exchange: bool = True):
     import shutil
 
     from fmpy import extract
@@ -64,6 +67,20 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str, record: l
             for pname, value in params.items():
                 _set(fmu, vr[pname], value)
         by_name = {c[0]: c for c in comps}
+
+        def read_all():
+            return {(a, a_c): _get(by_name[a][1], by_name[a][2][a_c]) for a, a_c, _, _ in connections}
+        # SSP's initial exchange as the master does it (libcosim's rounds, Jacobi within a round, at
+        # most one round per component, ended by a fixed point), one connection at a time
+        outputs = read_all()
+        for _ in range(len(comps) if initial_exchange else 0):
+            before = dict(outputs)
+            for name, fmu, vr, inputs in comps:
+                for own, a, a_c in inputs:
+                    _set(fmu, vr[own], before[(a, a_c)])
+            outputs = read_all()
+            if outputs == before:
+                break
         for c in comps:
             c[1].exitInitializationMode()
         outputs = {(a, a_c): _get(by_name[a][1], by_name[a][2][a_c]) for a, a_c, _, _ in connections}

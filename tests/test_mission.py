@@ -170,7 +170,11 @@ def test_fmpy_simulate_ssp_with_the_workarounds_runs_the_mission_as_the_projects
     result = fmpy_mission
     assert len(result) == 9000 and result["time"][0] == 0.01 and result["time"][-1] == pytest.approx(90.0, abs=1e-9)
     reference, _ = runs(0.01, "jacobi")
-    assert _example().fmpy_distance(result, reference) < 1e-9          # measured 1.4e-12 m
+    # fmpy exchanges once after initialisation (in the order of the elements); the master repeats
+    # SSP's initial exchange to a fixed point, so the adhesion controller starts from the friction
+    # use it is fed then (its thrust reserve) and the paths differ by that start alone: measured
+    # 1.7e-6 m at 0.5 s; the same first exchange gives 1e-16 m (the Boolean test below)
+    assert _example().fmpy_distance(result, reference) < 1e-5
     assert mission.check(mission.measure(result)) == []
 
 
@@ -227,8 +231,10 @@ def test_fmpy_simulate_ssp_applies_a_boolean_false_of_the_parameter_set_as_false
     components[-1].parameters["paper_signs"] = False
     ssp = write_ssp(tmp_path / "closed_loop.ssp", "closed_loop", components, mission.CONNECTIONS, 2.0)
     assert b'<ssv:Boolean value="false"/>' in zipfile.ZipFile(ssp).read("resources/closed_loop.ssv")
+    import reference_master
     result = fmpy_ssp.simulate(ssp, 2.0, 0.01, record=["robot.X", "robot.Y"])
-    reference = master.simulate(ssp, 2.0, 0.01, "jacobi", record=["robot.X", "robot.Y"])
+    # the master's loop with fmpy's one exchange after initialisation (not SSP's fixed point)
+    reference = reference_master.simulate(ssp, 2.0, 0.01, "jacobi", ["robot.X", "robot.Y"], initial_exchange=False)
     assert _example().fmpy_distance(result, reference) < 1e-9
 
 
