@@ -16,7 +16,8 @@ class UsageError(Exception):
 
 #: optional feature -> (module it needs, what it is called, the extra that brings it)
 EXTRAS = {"sweep": ("dask.distributed", "Dask", "sweep"),
-          "libcosim": ("libcosimpy", "OSP libcosim (libcosimpy)", "cosim")}
+          "libcosim": ("libcosimpy", "OSP libcosim (libcosimpy)", "cosim"),
+          "fmi3": ("pythonfmu3", "pythonfmu3", "fmi3")}
 
 
 def require_extra(feature: str, who: str) -> None:
@@ -36,11 +37,25 @@ def _existing(path: str, what: str) -> Path:
     return Path(path)
 
 
+def _build_fmi3(out: Path) -> None:
+    """`wcr build --fmi 3`: the robot as an FMI 3.0 FMU (co-simulation and model exchange)."""
+    import time
+    require_extra("fmi3", "wcr build --fmi 3")
+    from .fmi.build import build_fmi3
+    t0 = time.perf_counter()
+    fmu = build_fmi3(out)
+    print(f"built {fmu} ({fmu.stat().st_size / 1024:.0f} KiB, {time.perf_counter() - t0:.1f} s; "
+          "FMI 3.0 co-simulation and model exchange)")
+
+
 def _build(args):
     from .cosim import mission
     from .fmi.build import build_all
     from .fmi.runner import compile_notice
     out = Path(args.out)
+    if getattr(args, "fmi", "2") == "3":
+        _build_fmi3(out)
+        return
     notice = compile_notice(out / "WallClimbingRobot.fmu")    # names the code, not the file
     if notice:
         print(notice, flush=True)
@@ -334,6 +349,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=str(BUILD_DIR),
                    help=f"destination folder (default: {BUILD_DIR}: build/ of a source tree, else a "
                         "per-user folder; wcr simulate and wcr cosim look there)")
+    p.add_argument("--fmi", choices=("2", "3"), default="2",
+                   help="FMI version: 2 (default) builds the four FMI 2.0 FMUs and the SSPs; 3 builds "
+                        "only WallClimbingRobot-fmi3.fmu (FMI 3.0, co-simulation and model exchange, "
+                        "with pythonfmu3: pip install 'wcr[fmi3]')")
     p.set_defaults(run=_build)
 
     p = sub.add_parser("paper", formatter_class=fmt, help="the paper's cases through the FMU, with figures",

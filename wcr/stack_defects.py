@@ -625,3 +625,44 @@ def scipy_radau_warm_restart(solver, t0: float, y0, atol) -> None:
     solver.LU_real = solver.LU_complex = None
     solver.current_jac = False
     solver.atol = atol
+
+
+# --- pythonfmu3 0.3.4 (the FMI 3.0 FMU, wcr/fmi/fmi3_slave.py) -------------------------------
+
+def pythonfmu3_flags(root) -> None:
+    """Write the capability flags of an FMI 3.0 modelDescription ``root`` (an ElementTree
+    element) as the FMU has them.
+
+    Symptom: pythonfmu3 writes canHandleVariableCommunicationStepSize (CoSimulation) and
+    needsCompletedIntegratorStep (ModelExchange) with the value of the last common option
+    (canSerializeFMUState), whatever was asked.
+    Cause: Fmi3SlaveBase.to_xml loops over FMI3_MODEL_OPTIONS_COSIM/_MX with ``value`` left over
+    from the previous loop (``options_cs[option.name] = str(value).lower()``).
+    Reproduction: build any pythonfmu3 0.3.4 FMU without canSerializeFMUState: the co-simulation
+    element says canHandleVariableCommunicationStepSize="false".
+    Upstream: not reported yet. Called by wcr.fmi.build.fmi3_model_description.
+    """
+    cs = root.find("CoSimulation")
+    if cs is not None:
+        cs.set("canHandleVariableCommunicationStepSize", "true")
+    me = root.find("ModelExchange")
+    if me is not None:
+        # pythonfmu3's fmi3CompletedIntegratorStep never calls Python (it answers OK): the model
+        # needs no call there.
+        me.set("needsCompletedIntegratorStep", "false")
+
+
+# Not a function: pythonfmu3 0.3.4 finds the slave class by a regular expression over the
+# script's text (builder.get_class_name and the C findClassName: ``class X(... Fmi3Slave[Base]
+# ...)``), so a class deriving from a class of another module is not found ("Unable to find class
+# extending Fmi3SlaveBase!") unless Fmi3SlaveBase is written among its bases. The workaround is in
+# fmu_src/wcr_robot_fmi3_slave.py (the bases list names it). Reproduction: a script with
+# ``class M(other.Slave):``. Upstream: not reported yet.
+
+# Not a function: pythonfmu3 0.3.4 reports every Python exception that leaves a callback as
+# fmi3Fatal ("Fatal py exception encountered"), and only doStep can return another status
+# (Fmi3StepResult.status). So wcr/fmi/fmi3_slave.py lets nothing out of a callback, and a refused
+# setter changes nothing, logs with status Error, keeps the reason in ``message`` and refuses the
+# next doStep (Discard). No C guard corrects the setters' fmi3OK yet (issue 27: not done).
+# Reproduction: set a parameter outside its range through pythonfmu3's own set_float64 of a
+# slave that raises. Upstream: not reported yet.

@@ -502,3 +502,109 @@ def ensure_all(build_dir: Path = BUILD_DIR) -> list:
         fmu = Path(build_dir) / f"{spec.model_name}.fmu"
         out.append(fmu if is_current(fmu) else build(spec, Path(build_dir)))
     return out
+
+
+# --- FMI 3.0 (`wcr build --fmi 3`): co-simulation and model exchange with pythonfmu3 ----------
+
+#: The FMI 3.0 robot: its own slave script over the same variable table; its file is
+#: FMI3_FILE (the class, hence modelIdentifier, stays WallClimbingRobot).
+FMI3_FMU = FmuSpec("WallClimbingRobot", "wcr_robot_fmi3_slave.py", variables_module.ROBOT_VARIABLES,
+                   ("fmi.fmi3_slave", "fmi.code_cache"))
+FMI3_FILE = "WallClimbingRobot-fmi3.fmu"
+
+
+def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None) -> Path:
+    """Build ``WallClimbingRobot-fmi3.fmu`` (FMI 3.0, co-simulation and model exchange) into
+    ``dest_dir`` with pythonfmu3, and complete its modelDescription.xml (fmi3_model_description)."""
+    import subprocess
+    import sys
+    spec = FMI3_FMU
+    dest_dir = Path(dest_dir)
+    dest_dir.mkdir(parents=True, exist_ok=True)
+    private = private_package_name(spec)
+    with tempfile.TemporaryDirectory(prefix="wcr_fmu3_") as tmp:
+        staging = Path(tmp) / "stage"
+        staging.mkdir()
+        script = staged_script_text(spec, source_dir)
+        staged_script = staging / f"{script_module_name(spec, script)}.py"
+        (staging / private).mkdir()
+        for path in module_closure(spec.modules):
+            target = staging / private / path.relative_to(PACKAGE_DIR)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(path, target)
+        compiled = compile_model(staging / private)
+        if compiled:
+            script = script.replace("\nCOMPILED = {}\n", f"\nCOMPILED = {compiled!r}\n")
+        staged_script.write_text(script)
+        out = Path(tmp) / "out"
+        code = ("import sys; from pythonfmu3.builder import FmuBuilder; "
+                "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=[sys.argv[3]], "
+                "canGetAndSetFMUState=True, canSerializeFMUState=True)")
+        done = subprocess.run([sys.executable, "-c", code, str(staged_script), str(out), str(staging / private)],
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"pythonfmu3 could not build {FMI3_FILE}:\n{done.stderr[-3000:]}")
+        fmu = dest_dir / FMI3_FILE
+        shutil.copyfile(out / f"{spec.model_name}.fmu", fmu)
+    fmi3_model_description(fmu)
+    return fmu
+
+
+def fmi3_model_description(fmu: Path) -> None:
+    """Complete the FMI 3.0 modelDescription.xml of ``fmu`` from the variable table: min/max
+    (the ranges the FMU accepts), nominal values of the states, UnitDefinitions, DefaultExperiment,
+    and the capability flags pythonfmu3 0.3.4 writes wrongly (stack_defects.pythonfmu3_flags);
+    drop the binaries of UNTESTED_PLATFORMS."""
+    from . import fmi3_slave
+    with zipfile.ZipFile(fmu) as z:
+        members = {name: z.read(name) for name in z.namelist()
+                   if not name.startswith("binaries/x86_64-windows/")}
+    root = ET.fromstring(members["modelDescription.xml"])
+    stack_defects.pythonfmu3_flags(root)
+    table = {v.name: v for v in FMI3_FMU.variables}
+    units = dict(variables_module.UNITS, **fmi3_slave.EXTRA_UNITS)
+    used = []
+    for var in root.find("ModelVariables"):
+        v = table.get(var.get("name"))
+        unit = var.get("unit")
+        if unit and unit not in used:
+            used.append(unit)
+        if v is not None and v.range is not None:
+            var.set("min", repr(float(v.range[0])))
+            var.set("max", repr(float(v.range[1])))
+        if var.get("name") in fmi3_slave.NOMINALS:
+            var.set("nominal", repr(fmi3_slave.NOMINALS[var.get("name")]))
+    for old in root.findall("UnitDefinitions") + root.findall("DefaultExperiment"):
+        root.remove(old)
+    unit_defs = ET.Element("UnitDefinitions")
+    for name in used:
+        unit = ET.SubElement(unit_defs, "Unit", name=name)
+        ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in units[name].items()})
+    children = list(root)
+    root.insert(children.index(root.find("CoSimulation")) + 1, unit_defs)
+    experiment = ET.Element("DefaultExperiment", startTime="0", stopTime=f"{FMI3_FMU.stop_time:g}",
+                            stepSize=f"{FMI3_FMU.step_size:g}")
+    children = list(root)
+    root.insert(children.index(root.find("ModelVariables")), experiment)
+    xml = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
+    members["modelDescription.xml"] = b"\n".join(line for line in xml.splitlines() if line.strip()) + b"\n"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+
+
+def is_current_fmi3(fmu: Path) -> bool:
+    """True if ``fmu`` (an FMI 3.0 robot FMU) exists and carries the wcr code of this tree."""
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            names = z.namelist()
+        return (f"resources/{private_package_name(FMI3_FMU)}/__init__.py" in names and
+                f"resources/{script_module_name(FMI3_FMU, staged_script_text(FMI3_FMU))}.py" in names)
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def ensure_fmi3(build_dir: Path = BUILD_DIR) -> Path:
+    """``WallClimbingRobot-fmi3.fmu`` in ``build_dir``, (re)built where missing or stale."""
+    fmu = Path(build_dir) / FMI3_FILE
+    return fmu if is_current_fmi3(fmu) else build_fmi3(build_dir)
