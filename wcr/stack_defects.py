@@ -666,3 +666,42 @@ def pythonfmu3_flags(root) -> None:
 # next doStep (Discard). No C guard corrects the setters' fmi3OK yet (issue 27: not done).
 # Reproduction: set a parameter outside its range through pythonfmu3's own set_float64 of a
 # slave that raises. Upstream: not reported yet.
+
+
+class Pythonfmu3DiscreteStates:
+    """What update_discrete_states of a pythonfmu3 0.3.4 slave returns, with the attribute names
+    its C code reads.
+
+    Symptom: fmi3UpdateDiscreteStates leaves discreteStatesNeedUpdate and
+    nominalsOfContinuousStatesChanged as the host passed them in: a host that starts them at true
+    (the Reference-FMUs' fmusim) repeats the call for ever at the first event iteration.
+    Cause: the C code (PySlaveInstance::UpdateDiscreteStates) reads ``discreteStatesNeedUpdate``
+    and ``nominalContinuousStatesChanged``, but pythonfmu3's Fmi3UpdateDiscreteStatesResult spells
+    them ``discreteStateNeedUpdate`` and ``nominalsOfContinuousStatesChanged``, so neither is ever
+    written.
+    Reproduction: ``fmusim --interface-type me`` of a pythonfmu3 ME FMU whose update_discrete_states
+    returns Fmi3UpdateDiscreteStatesResult(): it never leaves initialisation (666 530 calls of
+    fmi3UpdateDiscreteStates in 30 s, each answered discreteStatesNeedUpdate=1).
+    Upstream: not reported yet. Used by wcr/fmi/fmi3_slave.py.
+    """
+    __slots__ = ("discreteStatesNeedUpdate", "terminateSimulation", "nominalContinuousStatesChanged",
+                 "valuesOfContinuousStatesChanged", "nextEventTimeDefined", "nextEventTime")
+
+    def __init__(self, terminate: bool = False):
+        self.discreteStatesNeedUpdate = False
+        self.terminateSimulation = bool(terminate)
+        self.nominalContinuousStatesChanged = False
+        self.valuesOfContinuousStatesChanged = False
+        self.nextEventTimeDefined = False
+        self.nextEventTime = 0.0
+
+
+# Not a function: fmusim of the Reference-FMUs (0.0.39) does not restart CVODE at an input event
+# (FMI3MESimulation.c resets the solver only if the FMU reports nominals or values of its states
+# changed), and CVODE has then already integrated past the event with the old inputs: the step of
+# the input is lost. Symptom: Case 1 (torque -0.5 N.m from 7.5 s) by `fmusim --interface-type me`
+# ended at X(20 s) = 0.598 m, fmpy's CVODE and the FMI 2.0 FMU at -1.443 m. Workaround
+# (wcr/fmi/fmi3_slave.py, update_discrete_states): where the inputs changed since the last event
+# the FMU reports valuesOfContinuousStatesChanged (the states are unchanged: re-reading them is
+# harmless), so every host restarts its solver. Reproduction: fmusim --interface-type me
+# --input-file examples/case1_input.csv on a build without it. Upstream: not reported yet.

@@ -21,10 +21,10 @@ from __future__ import annotations
 import math
 
 from pythonfmu3 import Fmi3SlaveBase, Fmi3Status, Fmi3StepResult, ModelExchange, CoSimulation
-from pythonfmu3 import Fmi3UpdateDiscreteStatesResult
 from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Variability
 from pythonfmu3.variables import Boolean, Float64, String
 
+from .. import stack_defects
 from .._version import __version__
 from ..physics.model import OUTPUT_NAMES, Model
 from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES, WHEELS
@@ -94,6 +94,7 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self._integrator = None
         self._model = None
         self._evaluated = None          # (x, u) of the last evaluation
+        self._inputs_at_event = None    # the inputs at the last event (ME)
         self._refresh()
 
     # --- registration from the table --------------------------------------------------------
@@ -212,7 +213,7 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
             self._model = _model_of(self._values)
             self._refresh()
             self._phase = "running"
-            u = self._inputs()
+            u = self._inputs_at_event = self._inputs()
             lifted = [i for i in range(4) if not self._values[_F_N[i]] > 0]
             if u[4] > 0 and lifted:
                 self._refuse("at the start values " + " and ".join(
@@ -267,14 +268,19 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
             if lifted and self._values["F_a"] > 0:
                 self._values["message"] = (f"at t = {self.time:.9g} s wheel(s) {lifted} lift off the wall "
                                            "(normal force <= 0): the model is void beyond")
-                return Fmi3UpdateDiscreteStatesResult(terminateSimulation=True)
+                return stack_defects.Pythonfmu3DiscreteStates(terminate=True)
             if self._values[MARGIN] <= 0:
                 self._values["message"] = (f"at t = {self.time:.9g} s the paper-signs variant diverged "
                                            f"(a lateral slip beyond {PAPER_SLIDING_LIMIT:g} m/s)")
-                return Fmi3UpdateDiscreteStatesResult(terminateSimulation=True)
+                return stack_defects.Pythonfmu3DiscreteStates(terminate=True)
+            result = stack_defects.Pythonfmu3DiscreteStates()
+            if self._inputs() != self._inputs_at_event:     # stack_defects.fmusim_input_events
+                result.valuesOfContinuousStatesChanged = True
+                self._inputs_at_event = self._inputs()
+            return result
         except BaseException:
             pass
-        return Fmi3UpdateDiscreteStatesResult()
+        return stack_defects.Pythonfmu3DiscreteStates()
 
     # Getters and setters by value reference, each checked (pythonfmu3's raise on an unknown
     # reference or a variable of another type, and call a missing setter: fmi3Fatal).
