@@ -268,10 +268,12 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
             if lifted and self._values["F_a"] > 0:
                 self._values["message"] = (f"at t = {self.time:.9g} s wheel(s) {lifted} lift off the wall "
                                            "(normal force <= 0): the model is void beyond")
+                self.log(f"{self.instance_name}: {self._values['message']}", Fmi3Status.error)
                 return stack_defects.Pythonfmu3DiscreteStates(terminate=True)
             if self._values[MARGIN] <= 0:
                 self._values["message"] = (f"at t = {self.time:.9g} s the paper-signs variant diverged "
                                            f"(a lateral slip beyond {PAPER_SLIDING_LIMIT:g} m/s)")
+                self.log(f"{self.instance_name}: {self._values['message']}", Fmi3Status.error)
                 return stack_defects.Pythonfmu3DiscreteStates(terminate=True)
             result = stack_defects.Pythonfmu3DiscreteStates()
             if self._inputs() != self._inputs_at_event:     # stack_defects.fmusim_input_events

@@ -1,0 +1,193 @@
+"""The robot as an FMI 3.0 FMU (issue 27): both interfaces from the same variable table, model
+exchange integrated by the host's own solver (fmpy's CVODE, fmusim's CVODE) agreeing with the
+FMI 2.0 co-simulation FMU, refusals, FMU state, a wheel lifting off as a state event."""
+import math
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pythonfmu3", reason="pythonfmu3 is not installed (pip install 'wcr[fmi3]')")
+
+import fmpy  # noqa: E402
+from fmpy.validation import validate_fmu  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from fmu_helpers import robot_fmu  # noqa: E402
+
+from wcr.fmi import build  # noqa: E402
+from wcr.fmi.variables import ROBOT_VARIABLES  # noqa: E402
+from wcr.physics.cases import CASES  # noqa: E402
+from wcr.physics.parameters import STATE_NAMES  # noqa: E402
+
+INPUTS = ("u_r1", "u_r2", "u_r3", "u_r4", "F_a", "F_dX", "F_dY")
+TIGHT = 1e-10       # relative tolerance of both solvers in the comparisons
+
+
+@pytest.fixture(scope="module")
+def fmu3():
+    return build.ensure_fmi3(build.BUILD_DIR)
+
+
+def case_input(case):
+    """The case's piecewise-constant inputs as an fmpy input table (a repeated time at a switch)."""
+    rows, t = [], [s.start for s in case.segments] + [case.stop_time]
+    for i, seg in enumerate(case.segments):
+        values = case.inputs_at(seg.start)
+        rows.append((seg.start, *values))
+        rows.append((t[i + 1], *values))
+    return np.array(rows, dtype=[("time", float)] + [(n, float) for n in INPUTS])
+
+
+def test_fmi3_fmu_passes_fmpy_validation_with_both_interfaces_and_the_tables_variables(fmu3):
+    assert validate_fmu(str(fmu3)) == []
+    md = fmpy.read_model_description(str(fmu3))
+    assert md.fmiVersion == "3.0" and md.coSimulation is not None and md.modelExchange is not None
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    by_name = {v.name: v for v in md.modelVariables}
+    for row in ROBOT_VARIABLES:                        # the same table as the FMI 2.0 FMU
+        v = by_name[row.name]
+        assert v.type == {"Real": "Float64", "Boolean": "Boolean", "String": "String"}[row.type]
+        assert v.causality == row.causality and v.description == row.description
+        if row.type == "Real":
+            assert v.unit == row.unit
+        if row.range is not None:
+            assert (float(v.min), float(v.max)) == (float(row.range[0]), float(row.range[1]))
+    assert [v.valueReference for v in md.modelVariables[:len(ROBOT_VARIABLES)]] == list(range(len(ROBOT_VARIABLES)))
+    fmi2 = fmpy.read_model_description(str(robot_fmu()))
+    assert [v.name for v in fmi2.modelVariables] == [v.name for v in md.modelVariables[:len(ROBOT_VARIABLES)]]
+    # model exchange: the 10 states with nominals, their derivatives, 5 event indicators
+    assert [d.variable.derivative.name for d in md.derivatives] == list(STATE_NAMES)
+    assert all(d.variable.derivative.nominal is not None for d in md.derivatives)
+    assert [e.variable.name for e in md.eventIndicators] == ["F_N1", "F_N2", "F_N3", "F_N4", "sliding_margin"]
+
+
+@pytest.mark.parametrize("number", [1, 2, 3])
+def test_model_exchange_on_fmpys_cvode_agrees_with_the_fmi2_cosimulation_fmu_within_1e_6_m(fmu3, number):
+    case = CASES[number]
+    start = {"psi_start": case.psi0}
+    inputs = case_input(case)
+    out = ["X", "Y", "psi"]
+    cs = fmpy.simulate_fmu(str(robot_fmu()), stop_time=case.stop_time, output_interval=0.01, input=inputs,
+                           output=out, start_values=dict(start, rtol=TIGHT))
+    me = fmpy.simulate_fmu(str(fmu3), fmi_type="ModelExchange", stop_time=case.stop_time, output_interval=0.01,
+                           input=inputs, output=out, start_values=start, relative_tolerance=TIGHT)
+    # fmpy's ME result has a second row at each input event; compare at the FMI 2.0 output times
+    for name in ("X", "Y"):
+        at = np.interp(cs["time"], me["time"], me[name])
+        assert np.max(np.abs(at - cs[name])) < 1e-6, name
+    assert abs(me["X"][-1] - cs["X"][-1]) < 1e-6 and abs(me["Y"][-1] - cs["Y"][-1]) < 1e-6
+    assert me["time"][-1] == pytest.approx(case.stop_time)
+    assert abs(cs["X"]).max() > 0.1                    # the robot moved: not a trivial agreement
+
+
+def test_fmi3_cosimulation_steps_like_the_fmi2_fmu(fmu3):
+    inputs = case_input(CASES[3])
+    a = fmpy.simulate_fmu(str(robot_fmu()), stop_time=5.0, output_interval=0.01, input=inputs, output=["X", "Y", "F_N1"])
+    b = fmpy.simulate_fmu(str(fmu3), fmi_type="CoSimulation", stop_time=5.0, output_interval=0.01, input=inputs,
+                          output=["X", "Y", "F_N1"])
+    for name in ("X", "Y", "F_N1"):                  # the same integrator and model: the same numbers
+        assert np.max(np.abs(a[name] - b[name])) <= 1e-12 * max(1.0, np.max(np.abs(a[name]))), name
+
+
+def _slave(fmu3, tmp_path, interface="CoSimulation"):
+    from fmpy.fmi3 import FMU3Model, FMU3Slave
+    md = fmpy.read_model_description(str(fmu3))
+    unzipped = fmpy.extract(str(fmu3), str(tmp_path / "unzipped"))
+    cls = FMU3Slave if interface == "CoSimulation" else FMU3Model
+    fmu = cls(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+              instanceName="robot")
+    fmu.instantiate()
+    return fmu, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def test_out_of_range_parameter_and_input_are_refused_and_change_nothing(fmu3, tmp_path):
+    from fmpy.fmi1 import FMICallException
+    fmu, vr = _slave(fmu3, tmp_path)
+    try:
+        fmu.setFloat64([vr["m"]], [-1.0])                          # a negative mass
+        assert fmu.getFloat64([vr["m"]]) == [1.75]
+        assert "m = -1 kg" in fmu.getString([vr["message"]])[0]
+        fmu.setFloat64([vr["F_a"], vr["u_r1"]], [30.0, 1e9])       # one bad value: none applied
+        assert fmu.getFloat64([vr["F_a"], vr["u_r1"]]) == [51.5, 0.0]
+        assert "u_r1 = 1e+09 N.m" in fmu.getString([vr["message"]])[0]
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        with pytest.raises(FMICallException):                      # the refusal is not missed
+            fmu.doStep(0.0, 0.01)
+        fmu.doStep(0.0, 0.01)                                      # and then it steps again
+        assert fmu.getFloat64([vr["m"]]) == [1.75]
+        fmu.setFloat64([vr["m"]], [2.0])                           # fixed after initialisation
+        assert fmu.getFloat64([vr["m"]]) == [1.75]
+        assert "fixed parameter" in fmu.getString([vr["message"]])[0]
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+def test_a_serialized_fmu_state_restored_repeats_the_run_bit_for_bit(fmu3, tmp_path):
+    fmu, vr = _slave(fmu3, tmp_path)
+    try:
+        fmu.setFloat64([vr[n] for n in INPUTS], list(CASES[3].inputs_at(0.0)))
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        for k in range(50):
+            fmu.doStep(0.01 * k, 0.01)
+        data = fmu.serializeFMUState(fmu.getFMUState())
+        for k in range(50, 100):
+            fmu.doStep(0.01 * k, 0.01)
+        first = fmu.getFloat64([vr["X"], vr["Y"], vr["psi"]])
+        fmu.setFMUState(fmu.deserializeFMUState(data))
+        assert fmu.getFloat64([vr["X"]]) != first[:1]
+        for k in range(50, 100):
+            fmu.doStep(0.01 * k, 0.01)
+        assert fmu.getFloat64([vr["X"], vr["Y"], vr["psi"]]) == first
+        assert first[0] > 0.01
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+def test_a_lifting_wheel_is_a_state_event_that_ends_model_exchange_with_the_reason(fmu3):
+    # A tall robot (H = 0.5 m) lifts its front wheels within microseconds of 2 N.m per wheel
+    # (tests/test_lift_off.py); the host's solver finds F_N1 crossing 0 and is told to stop.
+    inputs = dict(zip(INPUTS, (2.0, 2.0, 2.0, 2.0, 51.5, 0.0, 0.0)))
+    lines = []
+    me = fmpy.simulate_fmu(str(fmu3), fmi_type="ModelExchange", stop_time=1.0, output_interval=0.01,
+                           start_values=dict(inputs, H=0.5), output=["F_N1", "F_N2"],
+                           logger=lambda *args: lines.append(args[-1].decode() if isinstance(args[-1], bytes) else str(args[-1])))
+    assert me["time"][-1] < 1e-3                       # stopped at the event, not at 1 s
+    assert me["F_N1"][0] > 0 and abs(me["F_N1"][-1]) < 1e-3 * 51.5
+    assert any("wheel(s) [1, 2] lift off" in line for line in lines), lines
+
+
+def _fmusim():
+    found = shutil.which("fmusim") or next((str(p) for p in (Path("/work/tools/bin/fmusim"),) if p.is_file()), None)
+    return os.environ.get("WCR_FMUSIM", found)
+
+
+@pytest.mark.parametrize("interface", ["cs", "me"])
+def test_fmusim_of_the_reference_fmus_runs_case_1_like_the_fmi2_fmu(fmu3, tmp_path, interface):
+    exe = _fmusim()
+    if not exe:
+        pytest.skip("fmusim (Reference-FMUs) not found: put it on PATH or set WCR_FMUSIM")
+    from wcr.fmi import host_env
+    case_csv = Path(__file__).resolve().parent.parent / "examples" / "case1_input.csv"
+    out = tmp_path / "out.csv"
+    # The FMI 3.0 FMU is not self-loading yet: a C host needs `wcr host-env`'s settings.
+    env = dict(os.environ, **host_env.host_environment())
+    done = subprocess.run([exe, "--interface-type", interface, "--solver", "cvode", "--tolerance", str(TIGHT),
+                           "--stop-time", "20", "--output-interval", "0.01", "--input-file", str(case_csv),
+                           "--output-variable", "X", "--output-variable", "Y", "--output-file", str(out), str(fmu3)],
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    run = np.genfromtxt(out, delimiter=",", names=True)
+    cs = fmpy.simulate_fmu(str(robot_fmu()), stop_time=20.0, output_interval=0.01, input=case_input(CASES[1]),
+                           output=["X", "Y"], start_values={"rtol": TIGHT})
+    assert run["time"][-1] == pytest.approx(20.0)
+    assert abs(run["X"][-1] - cs["X"][-1]) < 1e-6 and abs(run["Y"][-1] - cs["Y"][-1]) < 1e-6
