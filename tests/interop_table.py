@@ -149,6 +149,94 @@ def rows(fmu, work: Path):
     return out
 
 
+# --- the FMI 3.0 FMU (issue 27): its own block of docs/interop.md (interop-fmi3 markers) -------
+
+def _fmi3_tool(name):
+    """A tool built from source under /work/tools (or on PATH, or $WCR_<NAME>), else None."""
+    import os
+    import shutil
+    found = shutil.which(name) or next((str(p) for p in (Path("/work/tools/bin") / name,) if p.is_file()), None)
+    return os.environ.get(f"WCR_{name.upper()}", found)
+
+
+def fmi3_rows(work: Path):
+    """Runs of WallClimbingRobot-fmi3.fmu: fmpy (ME on CVODE, CS), the Reference-FMUs' fmusim
+    (ME, CS), OMSimulator, each against the FMI 2.0 FMU run by fmpy (rtol 1e-10 both)."""
+    import os
+    import subprocess
+    import fmpy
+    from fmpy.validation import validate_fmu
+    from test_fmi3 import INPUTS, TIGHT, case_input
+    from wcr.fmi import build, host_env
+    fmu3 = build.ensure_fmi3(build.BUILD_DIR)
+    fmu2 = ensure_robot_fmu()
+    out = [("fmpy 0.3 `validate_fmu` (schema and rules)", "in-process", "the FMI 3.0 modelDescription.xml", "0",
+            "problems: " + (", ".join(validate_fmu(str(fmu3))) or "none"))]
+    reference = {}
+    for number, case in CASES.items():
+        reference[number] = fmpy.simulate_fmu(str(fmu2), stop_time=case.stop_time, output_interval=0.01,
+                                              input=case_input(case), output=["X", "Y"],
+                                              start_values={"rtol": TIGHT, "psi_start": case.psi0})
+
+    def worst(number, run):
+        ref = reference[number]
+        return max(float(np.max(np.abs(np.interp(ref["time"], run["time"], run[n]) - ref[n]))) for n in ("X", "Y"))
+
+    me = [worst(n, fmpy.simulate_fmu(str(fmu3), fmi_type="ModelExchange", stop_time=c.stop_time, output_interval=0.01,
+                                     input=case_input(c), output=["X", "Y"], start_values={"psi_start": c.psi0},
+                                     relative_tolerance=TIGHT)) for n, c in CASES.items()]
+    out.append(("fmpy 0.3, model exchange (its CVODE, rtol 1e-10)", "in-process", "Cases 1-3, 20 s, X, Y every 10 ms",
+                "0", "max difference from the FMI 2.0 FMU: " + ", ".join(f"Case {n} {d:.1e} m" for n, d in zip(CASES, me))))
+    cs = worst(1, fmpy.simulate_fmu(str(fmu3), fmi_type="CoSimulation", stop_time=20.0, output_interval=0.01,
+                                    input=case_input(CASES[1]), output=["X", "Y"], start_values={"rtol": TIGHT}))
+    out.append(("fmpy 0.3, co-simulation", "in-process", "Case 1, 20 s at 10 ms", "0",
+                f"max difference from the FMI 2.0 FMU {cs:.1e} m"))
+    env = dict(os.environ, **host_env.host_environment())
+    fmusim = _fmi3_tool("fmusim")
+    if fmusim:
+        csv = Path(__file__).resolve().parent.parent / "examples" / "case1_input.csv"
+        for interface in ("me", "cs"):
+            result = work / f"fmusim_{interface}.csv"
+            done = subprocess.run([fmusim, "--interface-type", interface, "--solver", "cvode", "--tolerance", str(TIGHT),
+                                   "--stop-time", "20", "--output-interval", "0.01", "--input-file", str(csv),
+                                   "--output-variable", "X", "--output-variable", "Y", "--output-file", str(result),
+                                   str(fmu3)], capture_output=True, text=True, timeout=300, env=env)
+            text = "failed" if done.returncode else \
+                f"max difference from the FMI 2.0 FMU {worst(1, np.genfromtxt(result, delimiter=',', names=True)):.1e} m"
+            out.append((f"Reference-FMUs 0.0.39 `fmusim --interface-type {interface}` (C, built from source)"
+                        + (", CVODE rtol 1e-10" if interface == "me" else ""),
+                        "`wcr host-env` settings (the FMI 3.0 FMU is not self-loading yet)",
+                        "Case 1 from examples/case1_input.csv, 20 s, 10 ms", str(done.returncode), text))
+    oms = _fmi3_tool("OMSimulator")
+    if oms:
+        ref = fmpy.simulate_fmu(str(fmu2), stop_time=2.0, output_interval=0.01, output=["X", "Y"])
+        for mode in ("cs", "me"):
+            result = work / f"oms_{mode}.csv"
+            done = subprocess.run([oms, f"--mode={mode}", "--stopTime=2", "--intervals=200", f"--resultFile={result}",
+                                   str(fmu3)], capture_output=True, text=True, timeout=300, env=env, cwd=work)
+            if done.returncode == 0:
+                run = np.genfromtxt(result, delimiter=",", names=True)
+                text = f"max difference of X, Y from the FMI 2.0 FMU {max(abs(run[n][-1] - ref[n][-1]) for n in ('X', 'Y')):.1e} m (last values)"
+            else:
+                lines = [line for line in (done.stdout + done.stderr).splitlines() if line.startswith("error")]
+                text = "failed: " + (lines[0].replace("|", "/") if lines else "exit status " + str(done.returncode))
+            out.append((f"OMSimulator (built from source), `--mode={mode}`", "`wcr host-env` settings",
+                        "default inputs (no torque: the robot slides), 2 s", str(done.returncode), text))
+    return out
+
+
+def main_fmi3():
+    with tempfile.TemporaryDirectory(prefix="wcr_interop3_") as tmp:
+        table = fmi3_rows(Path(tmp))
+    lines = ["| host | environment | what was run | exit status | result |", "|---|---|---|---|---|"]
+    lines += ["| " + " | ".join(row) + " |" for row in table]
+    text = DOC.read_text()
+    new = re.sub(r"(<!-- interop-fmi3:begin -->\n).*?(<!-- interop-fmi3:end -->)",
+                 lambda m: m.group(1) + "\n".join(lines) + "\n" + m.group(2), text, flags=re.S)
+    DOC.write_text(new)
+    print("\n".join(lines))
+
+
 def main():
     fmu = ensure_robot_fmu()
     with tempfile.TemporaryDirectory(prefix="wcr_interop_") as tmp:
@@ -163,4 +251,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    main_fmi3() if "--fmi3" in sys.argv[1:] else main()
