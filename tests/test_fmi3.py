@@ -191,3 +191,50 @@ def test_fmusim_of_the_reference_fmus_runs_case_1_like_the_fmi2_fmu(fmu3, tmp_pa
                            output=["X", "Y"], start_values={"rtol": TIGHT})
     assert run["time"][-1] == pytest.approx(20.0)
     assert abs(run["X"][-1] - cs["X"][-1]) < 1e-6 and abs(run["Y"][-1] - cs["Y"][-1]) < 1e-6
+
+
+def test_the_paper_signs_divergence_is_a_state_event_that_ends_model_exchange(fmu3):
+    # Case 3 with the printed signs diverges at t = 0.078 s (the FMI 2.0 FMU refuses its step
+    # there: README); the ME FMU's sliding_margin reaches 0 and the host is told to stop.
+    lines = []
+    case = CASES[3]
+    me = fmpy.simulate_fmu(str(fmu3), fmi_type="ModelExchange", stop_time=1.0, output_interval=0.001,
+                           start_values=dict(zip(INPUTS, case.inputs_at(0.0)), paper_signs=True),
+                           output=["sliding_margin"], relative_tolerance=1e-8,
+                           logger=lambda *args: lines.append(args[-1].decode() if isinstance(args[-1], bytes) else str(args[-1])))
+    assert 0.07 < me["time"][-1] < 0.09
+    assert abs(me["sliding_margin"][-1]) < 1e-3 and me["sliding_margin"][0] == pytest.approx(1.0)
+    assert any("paper-signs variant diverged" in line for line in lines), lines
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_RANGED = [v for v in ROBOT_VARIABLES if v.range is not None]
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(_RANGED),
+                          st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-200.0, 200.0))),
+                min_size=1, max_size=4))
+def test_a_set_applies_all_values_or_none_and_refuses_exactly_the_out_of_range_ones(writes):
+    # in-process, on the slave class (no FMU): generated calls of setFloat64 with 1-4 values
+    from wcr.fmi.fmi3_slave import Robot3Slave
+    from wcr.fmi.variables import range_refusal
+    slave = Robot3Slave(instance_name="robot")
+    before = dict(slave._values)
+    slave.set_float64([slave._vr[v.name] for v, _ in writes], [value for _, value in writes])
+    state = dict(before)
+    ok = True
+    for v, value in writes:          # what the table says of each value, in order
+        if range_refusal(v, value) is not None:
+            ok = False
+            break
+        state[v.name] = value
+    unchanged = all(slave._values[v.name] == before[v.name] for v, _ in writes)
+    if ok:
+        # parameters within their own ranges may still break a rule between them (m, I_z, ...):
+        # then the whole call is refused, as any refusal
+        applied = all(slave._values[v.name] == state[v.name] for v, _ in writes)
+        assert applied or (unchanged and slave._values["message"].startswith("set refused"))
+    else:
+        assert unchanged and slave._values["message"].startswith("set refused")
