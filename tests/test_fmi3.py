@@ -238,3 +238,38 @@ def test_a_set_applies_all_values_or_none_and_refuses_exactly_the_out_of_range_o
         assert applied or (unchanged and slave._values["message"].startswith("set refused"))
     else:
         assert unchanged and slave._values["message"].startswith("set refused")
+
+
+def test_model_exchange_fmu_state_restores_the_states_and_their_derivatives(fmu3, tmp_path):
+    import ctypes
+    n = len(STATE_NAMES)
+    buffer = (ctypes.c_double * n)
+
+    def call(method, values=None):
+        out = buffer(*values) if values is not None else buffer()
+        method(out, n)
+        return list(out)
+
+    fmu, vr = _slave(fmu3, tmp_path, "ModelExchange")
+    try:
+        fmu.setFloat64([vr[name] for name in INPUTS], list(CASES[3].inputs_at(0.0)))
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.updateDiscreteStates()
+        fmu.enterContinuousTimeMode()
+        x1 = [0.1, -0.2, 0.3, 0.05, -0.01, 0.02, 1.0, 2.0, 3.0, 4.0]
+        fmu.setTime(0.5)
+        call(fmu.setContinuousStates, x1)
+        d1 = call(fmu.getContinuousStateDerivatives)
+        assert call(fmu.getNominalsOfContinuousStates) == [1.0, 1.0, 1.0, 0.1, 0.1, 0.1, 10.0, 10.0, 10.0, 10.0]
+        state = fmu.deserializeFMUState(fmu.serializeFMUState(fmu.getFMUState()))
+        call(fmu.setContinuousStates, [0.0] * n)
+        assert call(fmu.getContinuousStateDerivatives) != d1
+        fmu.setFMUState(state)
+        assert call(fmu.getContinuousStates) == x1
+        assert call(fmu.getContinuousStateDerivatives) == d1
+        # dX/dt, dY/dt: the body velocity (0.05, -0.01) m/s turned by psi = 0.3 rad (Eq. 5)
+        assert math.hypot(d1[0], d1[1]) == pytest.approx(math.hypot(0.05, -0.01), rel=1e-12)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
