@@ -273,3 +273,38 @@ def test_model_exchange_fmu_state_restores_the_states_and_their_derivatives(fmu3
     finally:
         fmu.terminate()
         fmu.freeInstance()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_generated_state_bytes_are_refused_or_applied_whole_never_half(data):
+    # in-process, on the slave class: a valid state's bytes cut, flipped or replaced
+    from wcr.fmi.fmi3_slave import Robot3Slave
+    slave = Robot3Slave(instance_name="robot")
+    slave.set_float64([slave._vr["u_r1"]], [1.0])
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    assert slave.do_step(0.0, 0.01).status == 0
+    good = slave._get_fmu_state()
+    kind = data.draw(st.sampled_from(["cut", "flip", "random"]))
+    if kind == "cut":
+        bad = good[:data.draw(st.integers(0, len(good) - 1))]
+    elif kind == "flip":
+        i = data.draw(st.integers(0, len(good) - 1))
+        bad = good[:i] + bytes([good[i] ^ data.draw(st.integers(1, 255))]) + good[i + 1:]
+    else:
+        bad = data.draw(st.binary(max_size=400))
+    slave.do_step(0.01, 0.01)
+    before = dict(slave._values)
+    slave._set_fmu_state(Robot3Slave._fmu_state_from_bytes(bad))
+    if slave._pending is not None:                       # refused: nothing changed but the message
+        assert {k: v for k, v in slave._values.items() if k != "message"} == \
+               {k: v for k, v in before.items() if k != "message"}
+        assert slave._values["message"].startswith("setFMUState refused")
+    else:                                                # applied: a consistent state that steps on
+        for name in ("m", "u_r1", "X"):
+            assert type(slave._values[name]) is float and math.isfinite(slave._values[name])
+        result = slave.do_step(slave.time, 0.01)
+        assert result.status in (0, 2)                   # OK, or Discard with a reason
+        if result.status == 2:
+            assert slave._values["message"]

@@ -390,6 +390,7 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
             values = {k[4:]: v for k, v in fields.items() if k.startswith("var.")}
             if set(values) != {k for k, v in self._values.items() if isinstance(v, (float, bool, str))}:
                 raise ValueError("not a state of this FMU")
+            self._check_state_values(values, fields)
             model = _model_of(values)
             integrator = None
             if fields["fmu.running"]:
@@ -403,6 +404,28 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
             self._integrator, self._evaluated = integrator, None
         except BaseException as exc:
             self._refuse(f"setFMUState refused: {exc}")
+
+    def _check_state_values(self, values, fields):
+        """Raise ValueError unless the saved ``values`` and FMU fields have this FMU's types and
+        ranges (a state from bytes is data from outside: nothing of it is trusted)."""
+        for name, value in values.items():
+            kind = type(self._values[name])
+            if type(value) is not kind:
+                raise ValueError(f"field var.{name}: a {type(value).__name__}, not a {kind.__name__}")
+            v = _TABLE.get(name)
+            if kind is float and v is not None and v.range is not None and range_refusal(v, value):
+                raise ValueError(f"field var.{name}: {range_refusal(v, value)}")
+            if kind is float and not math.isfinite(value) and (v is None or v.causality == "output"):
+                raise ValueError(f"field var.{name} = {value}: not finite")
+            if kind is str and len(value) > 1 << 16:
+                raise ValueError(f"field var.{name}: a text of {len(value)} characters")
+        if fields.get("fmu.phase") not in ("instantiated", "initialisation", "running", "terminated"):
+            raise ValueError("field fmu.phase: not a phase of this FMU")
+        time = fields.get("fmu.time")
+        if type(time) is not float or not math.isfinite(time):
+            raise ValueError("field fmu.time: not a finite float")
+        if type(fields.get("fmu.running")) is not bool:
+            raise ValueError("field fmu.running: not a boolean")
 
     @staticmethod
     def _fmu_state_to_bytes(state):
