@@ -4,8 +4,6 @@ fmusim and OMSimulator. Each runs in a child process with a clean environment (P
 its exit status is checked; each test skips, saying why, where its tool is not installed
 (tests/tools.py finds them). Results are compared with fmpy's (the FMUs) or the project's master
 (the SSPs)."""
-import math
-from pathlib import Path
 
 import numpy as np
 import pytest

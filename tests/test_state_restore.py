@@ -5,7 +5,6 @@ bits are refused (fmi2Error), the instance unchanged. Each FMU run is in a child
 every edit was restored with OK and read back, X jumped by 10 m at the next input change, and
 202 of these 300 bit flips were accepted."""
 import json
-import math
 import os
 import subprocess
 import sys
