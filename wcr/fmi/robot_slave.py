@@ -9,7 +9,7 @@ import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from .._version import __version__
-from ..solver.integrator import Integrator, check_input
+from ..solver.integrator import Integrator, check_input, input_bounds
 from ..physics import jit
 from ..physics.model import OUTPUT_NAMES, Model
 from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES, WHEELS
@@ -87,6 +87,14 @@ class RobotSlave(TableSlave):
             pass
         return super().get_real(vrs)
 
+    def _make_reader(self, names, kind):
+        if kind is float and names and all(name in _PUBLISHED_INDEX for name in names):
+            get = operator.itemgetter(*(_PUBLISHED_INDEX[name] for name in names))
+            if len(names) == 1:
+                return lambda slave: [get(slave._values)]
+            return lambda slave: list(get(slave._values))
+        return super()._make_reader(names, kind)
+
     def _apply(self, fields):
         super()._apply(fields)
         self._adopt_published()
@@ -105,6 +113,9 @@ class RobotSlave(TableSlave):
 
     def check_input(self, name, value):
         check_input(name, value)
+
+    def input_bounds(self, name):
+        return input_bounds(name)
 
     def initialize(self):
         model = self._model()

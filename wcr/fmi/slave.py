@@ -60,6 +60,7 @@ STEP_FRACTION = 1e-6
 #: Longest text a String variable takes (a hostile master cannot make the FMU hold megabytes).
 MAX_STRING = 1 << 16
 INT32 = (-(1 << 31), (1 << 31) - 1)
+_LE = operator.le
 
 
 def _reader(names, kind):
@@ -163,6 +164,7 @@ class TableSlave(Fmi2Slave):
                 self._outputs.add(vr)
         self._by_name = {v.name: v for v in self.variables}
         self._readers = {}              # (type, value references) -> function reading their values
+        self._writers = {}              # (type, value references) -> their write plan, or None
         self._set_phase(INSTANTIATED)
         self._pending = None            # a refusal outside doStep, reported by the next doStep
         self._error = None              # why the FMU is in the error state
@@ -277,7 +279,7 @@ class TableSlave(Fmi2Slave):
                 if bad is not None:
                     self._refuse(bad, pending=True)
                     return self._read_each(vrs, kind)
-                read = _reader([self._names[vr] for vr in vrs], kind)
+                read = self._make_reader([self._names[vr] for vr in vrs], kind)
                 if len(self._readers) < self.READERS_KEPT:
                     self._readers[key] = read
             values = read(self)
@@ -287,6 +289,11 @@ class TableSlave(Fmi2Slave):
         except BaseException as exc:
             self._failed(_GETTER[kind], exc)
             return [self._UNKNOWN[kind]] * _length(vrs)
+
+    def _make_reader(self, names, kind):
+        """A function of the slave returning the values of variables ``names`` as a list of
+        ``kind`` (subclasses that keep values elsewhere than in attributes override it)."""
+        return _reader(names, kind)
 
     def _bad_read(self, vrs, kind):
         """Why reading ``vrs`` as ``kind`` is refused (the first wrong reference), or None."""
@@ -316,6 +323,21 @@ class TableSlave(Fmi2Slave):
         """Set ``values`` of ``vrs``: all of them, or (if any is refused) none."""
         call = _SETTER[kind]
         try:
+            if self._phase is STEPPING:
+                # What masters do at every step: the same references as before, each value within
+                # bounds that _bad_write would accept (see _write_plan); anything else is judged
+                # value by value below.
+                key = (kind, tuple(vrs))
+                plan = self._writers.get(key)
+                if plan is not None:
+                    names, lows, highs = plan
+                    values = list(map(kind, values))
+                    if (len(values) == len(names) and all(map(_LE, lows, values))
+                            and all(map(_LE, values, highs))):
+                        self.__dict__.update(zip(names, values))
+                        return
+                elif key not in self._writers and len(self._writers) < self.READERS_KEPT:
+                    self._writers[key] = self._write_plan(kind, vrs)
             if self._out_of_order(call, (INSTANTIATED, INITIALISING, STEPPING)):
                 return
             changes = []
@@ -340,6 +362,30 @@ class TableSlave(Fmi2Slave):
                     pass
         except BaseException as exc:
             self._failed(call, exc)
+
+    def _write_plan(self, kind, vrs):
+        """How values of ``vrs`` may be set while stepping without asking _bad_write: (names, lows,
+        highs) such that _bad_write accepts every value v with lows[i] <= v <= highs[i] at
+        position i, or None where only _bad_write can tell (a reference it refuses whatever the
+        value, a text, an input without input_bounds, an attribute that is not a plain one)."""
+        if kind is str or type(self).__setattr__ is not object.__setattr__:
+            return None
+        names, lows, highs = [], [], []
+        for vr in vrs:
+            name = self._names.get(vr) if isinstance(vr, int) else None
+            if (name is None or self._kinds[vr] is not kind or vr in self._outputs or vr in self._fixed
+                    or hasattr(type(self), name)):
+                return None
+            low, high = -math.inf, math.inf         # NaN is outside: judged by _bad_write
+            if self._guard is not None and self._by_name[name].causality == "input":
+                bounds = self.input_bounds(name)
+                if bounds is None:
+                    return None
+                low, high = bounds
+            names.append(name)
+            lows.append(low)
+            highs.append(high)
+        return tuple(names), lows, highs
 
     def _bad_write(self, call, kind, vr, value):
         """Why setting ``value`` on value reference ``vr`` is refused, or None."""
@@ -608,6 +654,13 @@ class TableSlave(Fmi2Slave):
         when an input is set while stepping through the guard (in initialisation mode a master
         may set inputs that are not ready yet: they are judged at the next doStep). Default: any
         value."""
+
+    def input_bounds(self, name):
+        """(low, high) such that check_input accepts every value v of input ``name`` with
+        low <= v <= high, or None (then every value set is given to check_input). The
+        setter then judges a value with two comparisons; one outside goes to check_input,
+        which decides and words the refusal. Default: None."""
+        return None
 
     def initial_outputs(self):
         """Refresh calculated outputs while the master sets values in initialisation mode

@@ -111,6 +111,17 @@ def check_input(name: str, v: float) -> None:
                          f"within [{low:g}, {high:g}] {unit}")
 
 
+def input_bounds(name: str) -> tuple:
+    """(low, high): :func:`check_input` accepts every value v of input ``name`` with
+    low <= v <= high (its range; F_a's lower end moved above zero), and refuses every value
+    outside. For callers that judge many values with two comparisons each (the FMU's setter);
+    it must change with check_input."""
+    low, high = INPUT_RANGES[name]
+    if name == "F_a":
+        low = max(low, math.ulp(0.0))              # F_a > 0
+    return float(low), float(high)
+
+
 def check_state(x: Sequence[float]) -> tuple:
     if len(x) != len(STATE_NAMES):
         raise InputError(f"expected {len(STATE_NAMES)} state values {STATE_NAMES}, got {len(x)}")
