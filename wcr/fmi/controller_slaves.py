@@ -3,6 +3,8 @@ its inputs held, and publishes its outputs at the end of the step."""
 from __future__ import annotations
 
 import math
+import operator
+import sys
 
 from ..control.controllers import AdhesionController, MotionController, WaypointGuide, parse_waypoints, plan
 from ..physics.parameters import Parameters
@@ -23,6 +25,32 @@ def _check_range(v, value):
         raise Refusal(reason)
 
 
+def _bounds(v):
+    """(low, high) of variable ``v``: range_refusal accepts a value v exactly when low <= v <= high
+    (its range, an infinite end moved to the largest float: range_refusal refuses infinities)."""
+    low, high = v.range
+    return max(float(low), -sys.float_info.max), min(float(high), sys.float_info.max)
+
+
+class _Ranges:
+    """The ranges of some Real variables, to judge all their values with two comparisons each;
+    the first value outside is refused with range_refusal's words."""
+
+    def __init__(self, variables):
+        self.variables = tuple(variables)
+        names = [v.name for v in self.variables]
+        self._read = (operator.attrgetter(*names) if len(names) > 1
+                      else (lambda slave, name=names[0]: (getattr(slave, name),)) if names else (lambda slave: ()))
+        self._lows, self._highs = zip(*map(_bounds, self.variables)) if names else ((), ())
+
+    def check(self, slave):
+        values = self._read(slave)
+        if all(map(operator.le, self._lows, values)) and all(map(operator.le, values, self._highs)):
+            return
+        for v, value in zip(self.variables, values):
+            _check_range(v, value)
+
+
 def _check_ranges(slave, variables):
     """Refuse the first of ``variables`` whose value lies outside its range."""
     for v in variables:
@@ -33,11 +61,16 @@ def _finite_after_step(h, values, rollback):
     """Refuse a step whose results (name -> value) are not all finite, after ``rollback()``: the
     controllers' laws are bounded for values within the ranges, so only a communication step of
     astronomical length can overflow them."""
+    if all(map(math.isfinite, values.values())):
+        return
     bad = next((name for name, value in values.items() if not math.isfinite(value)), None)
     if bad is not None:
         rollback()
         raise Refusal(f"a step of {h:g} s makes the controller's {bad} overflow to {values[bad]}: "
                       "nothing of it was applied; use shorter communication steps")
+
+
+_TORQUES = ("u_r1", "u_r2", "u_r3", "u_r4")
 
 
 class _ControllerSlave(TableSlave):
@@ -50,11 +83,16 @@ class _ControllerSlave(TableSlave):
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         cls._INPUT_BY_NAME = {v.name: v for v in cls._INPUTS}
+        cls._INPUT_RANGES = _Ranges(cls._INPUTS)
 
     def check_input(self, name, value):
         v = self._INPUT_BY_NAME.get(name)
         if v is not None:
             _check_range(v, value)
+
+    def input_bounds(self, name):
+        v = self._INPUT_BY_NAME.get(name)
+        return _bounds(v) if v is not None else (-math.inf, math.inf)
 
 
 class MotionSlave(_ControllerSlave):
@@ -82,7 +120,7 @@ class MotionSlave(_ControllerSlave):
         self.u_r1, self.u_r2, self.u_r3, self.u_r4 = u
 
     def step(self, t, h):
-        _check_ranges(self, self._INPUTS)
+        self._INPUT_RANGES.check(self)
         c = self.controller
         before = c.integral, c.turn_integral
 
@@ -91,7 +129,7 @@ class MotionSlave(_ControllerSlave):
 
         u = c.step(h, self.v_cmd, self.psi_cmd, self.v_x, self.psi, self.omega)
         _finite_after_step(h, {"speed integral": c.integral, "turn integral": c.turn_integral,
-                               **{f"u_r{i}": v for i, v in enumerate(u, start=1)}}, rollback)
+                               **dict(zip(_TORQUES, u))}, rollback)
         self._output(u)
         self.time = t + h
 
@@ -134,7 +172,7 @@ class GuideSlave(_ControllerSlave):
         self.waypoint, self.holding, self.done = 1, False, False
 
     def step(self, t, h):
-        _check_ranges(self, self._INPUTS)
+        self._INPUT_RANGES.check(self)
         g = self.guide
         before = g.get_state()
         out = g.step(h, self.X, self.Y, self.psi, self.v_x, self.v_y)
@@ -207,7 +245,7 @@ class AdhesionSlave(_ControllerSlave):
         self.F_a = self.controller.F_a
 
     def step(self, t, h):
-        _check_ranges(self, self._INPUTS)
+        self._INPUT_RANGES.check(self)
         values = [getattr(self, v.name) for v in self._INPUTS]
         c = self.controller
         before = c.F_a
