@@ -41,12 +41,13 @@ class RobotSlave(TableSlave):
     # compiled model returns them, not in 32 attributes: getReal of exactly those outputs (what
     # masters ask at every step) returns a copy of the list; reads of single outputs go through
     # __getattr__. That spares the 32 attribute writes of each step (1 us measured) and their
-    # 32 reads in getReal.
+    # 32 reads in getReal. The list is made when first read after a step (_values): a master
+    # that only steps (Ecos without connections) never pays for it.
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.integrator = None
-        self._values = []
+        self._list = []
         self._adopt_published()
         self._published_vrs = [vr for vr, name in sorted(self._names.items()) if name in _PUBLISHED_INDEX]
         assert [self._names[vr] for vr in self._published_vrs] == list(_PUBLISHED)
@@ -66,18 +67,29 @@ class RobotSlave(TableSlave):
         """Move published outputs that were set as attributes (at construction, by a restored FMU
         state) into the list."""
         # a new list: the old one may be the integrator's cached outputs
-        values = list(self._values) if self._values else [0.0] * len(_PUBLISHED)
+        values = list(self._list) if self._list else [0.0] * len(_PUBLISHED)
         for name, i in _PUBLISHED_INDEX.items():
             if name in self.__dict__:
                 values[i] = self.__dict__.pop(name)
         self._values = values
 
+    @property
+    def _values(self):
+        """The published values (state, then model.OUTPUT_NAMES) at the FMU's time."""
+        values = self._list
+        if values is None:              # stepped since they were last read
+            values = self._list = self.integrator.published()
+        return values
+
+    @_values.setter
+    def _values(self, values):
+        self._list = values
+
     def __getattr__(self, name):
         index = _PUBLISHED_INDEX.get(name)
-        values = self.__dict__.get("_values")
-        if index is None or values is None:
+        if index is None or "_list" not in self.__dict__:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        return values[index]
+        return self._values[index]
 
     def get_real(self, vrs):
         try:
@@ -144,8 +156,8 @@ class RobotSlave(TableSlave):
         t_end = t + h
         if t_end < integrator.t:        # the master's time a few ulps behind the FMU's, h = 0
             t_end = integrator.t
-        integrator.advance(t_end, _read_inputs(self))
-        self._inputs_held, self.time, self._values = integrator.u, t_end, integrator.published()
+        integrator.advance_lazily(t_end, _read_inputs(self))
+        self._inputs_held, self.time, self._list = integrator.u, t_end, None
 
     def abandon_step(self):
         if self.integrator is not None:

@@ -153,6 +153,7 @@ class Integrator:
                  solver: str | None = None):
         self.model = model
         self.t = float(t0)
+        self._pending = None            # a time within the solver's last step whose state is unread
         self.x = check_state(x0)
         self.u: tuple | None = None
         self.solver_name = solver or default_solver()
@@ -162,10 +163,31 @@ class Integrator:
             raise InputError("solver = 'lsoda' needs SciPy >= 1.17 (re-entrant C LSODA)")
         self.rtol = rtol
         self._solver = None
+        self._lazy = False              # the solver reads state and outputs in one call (observe)
         self._published = None          # state and outputs at (t, x, u), once computed
         self.steps = 0                  # solver steps taken, for diagnostics and benchmarks
         self.max_steps, self.max_step_rate = MAX_STEPS, MAX_STEP_RATE      # the work bound
         self.restarts = 0               # solver (re)starts: the first, then one per input change
+
+    @property
+    def x(self) -> tuple:
+        """The state at ``t`` (read from the solver's interpolant when first asked for after an
+        advance: masters that only step never pay for it)."""
+        if self._pending is not None:
+            self._read_pending()
+        return self._x
+
+    @x.setter
+    def x(self, value: tuple) -> None:
+        self._pending = None
+        self._x = value
+
+    def _read_pending(self) -> None:
+        """The state and outputs at the pending time, from the solver's last step (which nothing
+        has changed since: every change of the solver reads a pending state first)."""
+        published = self._solver.observe(self._pending)
+        x = tuple(published[:len(STATE_NAMES)])
+        self._published, self._x, self._pending = published, x, None
 
     @property
     def rtol(self) -> float:
@@ -173,6 +195,8 @@ class Integrator:
 
     @rtol.setter
     def rtol(self, value: float) -> None:
+        if self._pending is not None:
+            self._read_pending()        # before the solver goes
         value = float(value)
         low, high = RTOL_RANGE
         if not (math.isfinite(value) and low <= value <= high):
@@ -184,13 +208,15 @@ class Integrator:
 
     def _start(self, u: tuple) -> None:
         """(Re)start the solver at (t, x) with inputs u: a warm restart where the solver has one."""
+        x = self.x                      # (a pending state read before the solver changes)
         self.u = u
         self.restarts += 1
         self._published = None
         if self._solver is not None and hasattr(self._solver, "restart"):
-            self._solver.restart(self.t, to_modal(self.x), u)
+            self._solver.restart(self.t, to_modal(x), u)
             return
-        self._solver = SOLVERS[self.solver_name](self.model, u, self.t, to_modal(self.x), self.rtol)
+        self._solver = SOLVERS[self.solver_name](self.model, u, self.t, to_modal(x), self.rtol)
+        self._lazy = hasattr(self._solver, "observe")
 
     def _step(self) -> None:
         s = self._solver
@@ -258,11 +284,24 @@ class Integrator:
         Raises :class:`InputError` (nothing changed), :class:`LiftOff` or :class:`Divergence`
         (``t`` and ``x`` stay at the last valid point).
         """
+        self.advance_lazily(t_end, u)
+        return self.x
+
+    def advance_lazily(self, t_end: float, u: Sequence[float]) -> None:
+        """:meth:`advance`, leaving the state at ``t_end`` to be read from the solver's
+        interpolant when ``x`` or :meth:`published` is asked for (the same values)."""
         s = self._solver
         if s is not None and self.t < t_end <= s.t and u == self.u:
-            # Within the solver's last step with the inputs held: only read the interpolant.
-            # (The usual case at short communication steps: the solver steps past many of them.)
-            return self._read(s, t_end)
+            # Within the solver's last step with the inputs held: only the interpolant is to be
+            # read. (The usual case at short communication steps: the solver steps past many.)
+            if self._lazy:              # _move, spelt out
+                self._published = None
+                self.t, self._pending = float(t_end), t_end
+            else:
+                self._move(s, t_end)
+            return
+        if self._pending is not None:
+            self._read_pending()        # before anything changes the solver
         t_end = float(t_end)
         if not math.isfinite(t_end) or t_end < self.t:
             raise InputError(f"cannot advance from t = {self.t:.9g} s to t = {t_end} s: "
@@ -281,7 +320,7 @@ class Integrator:
             t_lo, x_lo = s.t, from_modal(s.y)
             self._step()
             self._check_validity(t_lo, x_lo)
-        return self._read(s, t_end)
+        self._move(s, t_end)
 
     def _check_work(self, t_end: float, taken: int) -> None:
         """Raise TooStiff if ``taken`` solver steps exceed the bound for advancing to t_end."""
@@ -303,17 +342,15 @@ class Integrator:
         self._solver = None
         self._published = None
 
-    def _read(self, s, t_end):
-        """Move to t_end within the solver's last step."""
-        observe = getattr(s, "observe", None)
-        if observe is not None:         # state and outputs in one compiled call
-            self._published = observe(t_end)
-            x = self._published[:len(STATE_NAMES)]
-        else:
+    def _move(self, s, t_end):
+        """Move to t_end within the solver's last step: its state (and the outputs) are read
+        when asked for, by one compiled call (observe), where the solver has one."""
+        if self._lazy:
             self._published = None
-            x = self._interpolate(t_end)
-        self.t, self.x = float(t_end), tuple(x)
-        return self.x
+            self.t, self._pending = float(t_end), t_end
+            return
+        self._published = None
+        self.t, self.x = float(t_end), tuple(self._interpolate(t_end))
 
     def evaluate(self):
         """The model's outputs (slips, forces, accelerations) at the current state and inputs."""
@@ -321,6 +358,8 @@ class Integrator:
 
     def published(self) -> list:
         """The state, then the values of model.OUTPUT_NAMES, at the current state and inputs."""
+        if self._pending is not None:
+            self._read_pending()
         if self._published is None:
             self._published = [*self.x, *self.model.evaluate(self.x, self.u).outputs()]
         return self._published
