@@ -61,6 +61,7 @@ STEP_FRACTION = 1e-6
 MAX_STRING = 1 << 16
 INT32 = (-(1 << 31), (1 << 31) - 1)
 _LE = operator.le
+_INF = math.inf
 
 
 def _reader(names, kind):
@@ -439,17 +440,17 @@ class TableSlave(Fmi2Slave):
     def do_step(self, current_time, step_size):
         try:
             t = self.time
-            if (self._phase is not STEPPING or self._pending is not None
-                    or not 0.0 <= step_size < math.inf
-                    or not abs(current_time - t) <= STEP_FRACTION * step_size + TIME_ULPS * abs(t)
-                    or (t + step_size == t and step_size > 0)):
-                return self._refuse_step(current_time, step_size)
-            self.step(current_time, step_size)
+            if (self._phase is STEPPING and self._pending is None and 0.0 <= step_size < _INF
+                    and (current_time == t
+                         or abs(current_time - t) <= STEP_FRACTION * step_size + TIME_ULPS * abs(t))
+                    and (t + step_size != t or step_size == 0.0)):
+                self.step(current_time, step_size)
+                self.message = ""
+                return True
+            return self._refuse_step(current_time, step_size)
         except BaseException as exc:
             self._step_failed(current_time, exc)
             return False
-        self.message = ""
-        return True
 
     def _refuse_step(self, current_time, step_size):
         """Refuse a doStep that may not run (the checks of do_step's first test, spelt out)."""
