@@ -5,7 +5,11 @@
 For each of the paper's cases (20 s): the FMU through fmpy.simulate_fmu at 1, 10 and 100 ms
 communication steps; the wcr core alone at the same steps; idiomatic SciPy (solve_ivp Radau,
 rtol 1e-6, NumPy right-hand side); the paper's setting (solve_ivp RK45, rtol 1e-4); and the
-overhead floor (an FMU with the same variable table and no physics). Times are medians of
+overhead floors at 1 ms, the pose recorded: a do-nothing FMU written directly on pythonfmu's
+Fmi2Slave with the robot's variables (benchmarks/plain_null_slave.py, built here: the floor of
+any pythonfmu FMU) and the adapter's twin of it (fmu_src/wcr_null_slave.py: the same table on
+TableSlave, the C guard, the self-loading binary); their difference is the adapter's own cost.
+Each controller FMU is measured against a plain floor with its own variables. Times are medians of
 --repeat runs, made in rounds (each run once per round); a ratio is the median of its ratios
 within the rounds. Only ratios measured in this run are compared with the targets.
 
@@ -35,24 +39,55 @@ import fmpy  # noqa: E402
 
 from peers import solve_case  # noqa: E402
 from wcr.physics.cases import CASES  # noqa: E402
-from wcr.fmi.build import NULL_FMU, build  # noqa: E402
+from wcr.fmi.build import FMUS, NULL_FMU, build  # noqa: E402
 from wcr.fmi.runner import case_input, ensure_robot_fmu  # noqa: E402
 from wcr.solver.simulation import column, simulate_case  # noqa: E402
 from wcr.solver.solvers import default_solver  # noqa: E402
 
 INTERVALS = (0.001, 0.01, 0.1)
 FLOOR_INTERVAL = 0.001           # the do-nothing FMU runs at the shortest step only
+#: At 1 ms the FMUs compared with the floors record the pose only (issue 28's measurement): with
+#: all 36 outputs recorded, pythonfmu's own getReal (a Python call per value) would dominate the
+#: plain floor and hide what a step costs.
+POSE = ["X", "Y", "psi"]
 TARGETS = {  # name: (description, limit)
     "fmu100_vs_scipy": ("FMU at 100 ms / idiomatic SciPy", 0.15),
     "fmu10_vs_scipy": ("FMU at 10 ms / idiomatic SciPy", 0.3),
-    "fmu1_vs_floor": ("FMU at 1 ms / do-nothing FMU at 1 ms", 1.25),
+    "fmu1_vs_plain": ("FMU at 1 ms / plain pythonfmu do-nothing FMU at 1 ms (pose recorded)", 1.3),
+    "fmu1_vs_floor": ("FMU at 1 ms / adapter's do-nothing twin at 1 ms (pose recorded)", 1.25),
     "fmu100_vs_paper": ("FMU at 100 ms / paper's RK45 setting", 0.01),
 }
+CONTROLLER_TARGET = 1.5     # each controller FMU per 1 ms step / plain do-nothing FMU with its variables
 START_TARGETS = {  # name: (description, limit); Case 1 at 10 ms through the fmpy command line
     "first_run_s": ("first run on empty caches, new process [s]", 3.0),
     "new_process_vs_floor": ("new process / do-nothing FMU's new process", 1.5),
-    "ecos_step_vs_floor": ("per step at 1 ms in Ecos / do-nothing FMU's", 1.5),
+    "ecos_step_vs_floor": ("per step at 1 ms in Ecos / plain pythonfmu do-nothing FMU's", 1.5),
 }
+
+
+PLAIN_SCRIPT = ROOT / "benchmarks" / "plain_null_slave.py"
+_DEFAULT_START = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
+
+
+def plain_null_fmu(variables, model_name: str, dest: Path) -> Path:
+    """Build the floor: a do-nothing FMU on plain pythonfmu (benchmarks/plain_null_slave.py) with
+    ``variables`` (a variable table of wcr/fmi/variables.py, value references in its order),
+    named ``model_name``, into the folder ``dest``; returns the FMU's path."""
+    import subprocess
+    rows = tuple((v.name, v.type, v.causality, v.variability,
+                  v.start if v.start is not None else _DEFAULT_START[v.type]) for v in variables)
+    script = PLAIN_SCRIPT.read_text()
+    for old, new in (("\nVARIABLES = ()\n", f"\nVARIABLES = {rows!r}\n"),
+                     ("class WallClimbingRobotPlain(", f"class {model_name}(")):
+        if old not in script:
+            raise RuntimeError(f"{PLAIN_SCRIPT} must contain {old.strip()!r}")
+        script = script.replace(old, new)
+    # one module name per FMU: pythonfmu imports the slave's module by its name, once per process
+    staged = Path(tempfile.mkdtemp(prefix="wcr_plain_")) / f"plain_{model_name.lower()}.py"
+    staged.write_text(script)
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(staged), "-d", str(dest)],
+                   check=True, capture_output=True)
+    return Path(dest) / f"{model_name}.fmu"
 
 
 def timed(fn, repeat):
@@ -81,6 +116,11 @@ def rounds(functions: dict, repeat: int):
 def paired_ratio(times, a, b):
     """Median over the rounds of the ratio of a's time to b's time in the same round."""
     return statistics.median(x / y for x, y in zip(times[a], times[b]))
+
+
+def paired_difference(times, a, b):
+    """Median over the rounds of a's time minus b's time in the same round."""
+    return statistics.median(x - y for x, y in zip(times[a], times[b]))
 
 
 def pose_error(final, reference):
@@ -117,13 +157,13 @@ def empty_caches(folder: Path) -> dict:
 _ECOS = """
 import os, statistics, sys, time
 from ecospy import EcosSimulation, EcosSimulationStructure
-steps, repeat, names = int(sys.argv[1]), int(sys.argv[2]), ("robot", "null")
+steps, repeat, names = int(sys.argv[1]), int(sys.argv[2]), ("robot", "null", "plain")
 sims = {}
-for name, fmu in zip(names, sys.argv[3:5]):
+for name, fmu in zip(names, sys.argv[3:6]):
     structure = EcosSimulationStructure()
     structure.add_model("m", fmu)
     sims[name] = sim = EcosSimulation(structure=structure, step_size=0.001)
-    for variable, value in zip(("u_r1", "u_r2", "u_r3", "u_r4", "F_a"), sys.argv[5:10]):
+    for variable, value in zip(("u_r1", "u_r2", "u_r3", "u_r4", "F_a"), sys.argv[6:11]):
         sim.set_real("m::" + variable, float(value))
     sim.init()
     sim.step(10)
@@ -138,21 +178,21 @@ os._exit(0)
 """
 
 
-def ecos_per_step(robot: str, null: str, repeat: int, steps: int = 5000):
+def ecos_per_step(robot: str, null: str, plain: str, repeat: int, steps: int = 5000):
     """Seconds per 1 ms step of each FMU in Ecos (in process, a child of its own), in rounds:
-    (robot's times, do-nothing's times), or None where ecospy cannot be loaded."""
+    (robot's times, the adapter twin's, the plain floor's), or None where ecospy cannot be
+    loaded."""
     import subprocess
     u = CASES[1].inputs_at(0.0)
-    done = subprocess.run([sys.executable, "-c", _ECOS, str(steps), str(repeat), robot, null,
+    done = subprocess.run([sys.executable, "-c", _ECOS, str(steps), str(repeat), robot, null, plain,
                            *map(repr, u)], capture_output=True, text=True)
     if done.returncode != 0:
         print(f"Ecos not measured: {done.stderr.strip().splitlines()[-1:]}")
         return None
-    robot_times, null_times = done.stdout.split()
-    return [float(t) for t in robot_times.split(",")], [float(t) for t in null_times.split(",")]
+    return tuple([float(t) for t in column.split(",")] for column in done.stdout.split())
 
 
-def starts(robot: str, null: str, repeat: int) -> dict:
+def starts(robot: str, null: str, plain: str, repeat: int) -> dict:
     """The start and per-step measurements (see the module's docstring), with their ratios."""
     from wcr.fmi.runner import write_input_csv
     work = Path(tempfile.mkdtemp(prefix="wcr_bench_start_"))
@@ -164,7 +204,7 @@ def starts(robot: str, null: str, repeat: int) -> dict:
         times["first"].append(fmpy_command_line(robot, inputs, work / "out.csv", empty_caches(work / f"user{i}")))
         times["robot"].append(fmpy_command_line(robot, inputs, work / "out.csv"))
         times["null"].append(fmpy_command_line(null, inputs, work / "out.csv"))
-    ecos = ecos_per_step(robot, null, repeat)
+    ecos = ecos_per_step(robot, null, plain, repeat)
     row = {"first_s": statistics.median(times["first"]), "first_max": max(times["first"]),
            "first_min": min(times["first"]),
            "robot_s": statistics.median(times["robot"]), "null_s": statistics.median(times["null"]),
@@ -173,11 +213,14 @@ def starts(robot: str, null: str, repeat: int) -> dict:
     row["spread"] = {"first_run_s": (min(times["first"]), max(times["first"])),
                      "new_process_vs_floor": _ratio_range(times, "robot", "null")}
     if ecos is not None:
-        times["ecos_robot"], times["ecos_null"] = ecos
+        times["ecos_robot"], times["ecos_null"], times["ecos_plain"] = ecos
         row["ecos_robot_us"] = statistics.median(ecos[0]) * 1e6
         row["ecos_null_us"] = statistics.median(ecos[1]) * 1e6
-        row["ratios"]["ecos_step_vs_floor"] = paired_ratio(times, "ecos_robot", "ecos_null")
-        row["spread"]["ecos_step_vs_floor"] = _ratio_range(times, "ecos_robot", "ecos_null")
+        row["ecos_plain_us"] = statistics.median(ecos[2]) * 1e6
+        row["ecos_adapter_us"] = paired_difference(times, "ecos_null", "ecos_plain") * 1e6
+        row["ratios"]["ecos_step_vs_floor"] = paired_ratio(times, "ecos_robot", "ecos_plain")
+        row["spread"]["ecos_step_vs_floor"] = _ratio_range(times, "ecos_robot", "ecos_plain")
+        row["ecos_vs_twin"] = paired_ratio(times, "ecos_robot", "ecos_null")
     print("start: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items() if isinstance(v, float))
           + ", " + ", ".join(f"{k} {v:.3f}" for k, v in row["ratios"].items()), flush=True)
     return row
@@ -188,10 +231,23 @@ def _ratio_range(times, a, b):
     return min(ratios), max(ratios)
 
 
+def floors(folder: Path) -> dict:
+    """The do-nothing FMUs, built into ``folder``: the adapter's twin of the robot
+    (fmu_src/wcr_null_slave.py) and the plain pythonfmu floors with the variables of the robot
+    and of each controller (benchmarks/plain_null_slave.py)."""
+    out = {"null": str(build(NULL_FMU, folder)),
+           "plain": str(plain_null_fmu(NULL_FMU.variables, "WallClimbingRobotPlain", folder))}
+    for spec in FMUS[1:]:
+        out[spec.model_name] = str(plain_null_fmu(spec.variables, f"{spec.model_name}Plain", folder))
+    return out
+
+
 def run(repeat: int, quick: bool):
     robot = str(ensure_robot_fmu())
-    null = str(build(NULL_FMU, Path(tempfile.mkdtemp(prefix="wcr_bench_"))))
-    launch = starts(robot, null, repeat)
+    built = floors(Path(tempfile.mkdtemp(prefix="wcr_bench_")))
+    null, plain = built["null"], built["plain"]
+    launch = starts(robot, null, plain, repeat)
+    launch["controllers"] = controllers(built, repeat)
     rows = {}
     for n, case in CASES.items():
         # The reference comes from SciPy's Radau (not the compiled one being measured).
@@ -201,22 +257,31 @@ def run(repeat: int, quick: bool):
         start = {"psi_start": case.psi0}
         fmpy.simulate_fmu(robot, stop_time=0.1, output_interval=0.1)     # this process's first load
         fmpy.simulate_fmu(null, stop_time=0.1, output_interval=0.1)
+        fmpy.simulate_fmu(plain, stop_time=0.1, output_interval=0.1)
         functions = {}
         for h in INTERVALS:
             functions[f"fmu_{h}"] = partial(fmpy.simulate_fmu, robot, stop_time=20, output_interval=h,
                                             input=inp, start_values=start)
-            if h == FLOOR_INTERVAL:       # right after the FMU it is compared with
-                functions["floor_0.001"] = partial(fmpy.simulate_fmu, null, stop_time=20,
+            if h == FLOOR_INTERVAL:       # right after the FMU it is compared with, the pose recorded
+                functions["fmu_pose_0.001"] = partial(fmpy.simulate_fmu, robot, stop_time=20, output=POSE,
+                                                      output_interval=h, input=inp, start_values=start)
+                functions["floor_0.001"] = partial(fmpy.simulate_fmu, null, stop_time=20, output=POSE,
+                                                   output_interval=FLOOR_INTERVAL, input=inp)
+                functions["plain_0.001"] = partial(fmpy.simulate_fmu, plain, stop_time=20, output=POSE,
                                                    output_interval=FLOOR_INTERVAL, input=inp)
             functions[f"core_{h}"] = partial(simulate_case, case, h)
         functions["scipy"] = partial(solve_case, case, "Radau", 1e-6)
         times, results = rounds(functions, repeat)
         row = rows[n] = {name: statistics.median(t) for name, t in times.items()}
         pairs = {"fmu100_vs_scipy": ("fmu_0.1", "scipy"), "fmu10_vs_scipy": ("fmu_0.01", "scipy"),
-                 "fmu1_vs_floor": ("fmu_0.001", "floor_0.001")}
+                 "fmu1_vs_plain": ("fmu_pose_0.001", "plain_0.001"),
+                 "fmu1_vs_floor": ("fmu_pose_0.001", "floor_0.001")}
         row["ratios"] = {k: paired_ratio(times, a, b) for k, (a, b) in pairs.items()}
         row["spread"] = {k: _ratio_range(times, a, b) for k, (a, b) in pairs.items()}
         row["time_range"] = {k: (min(t), max(t)) for k, t in times.items()}
+        steps = round(20 / FLOOR_INTERVAL)          # the adapter's own cost, and the robot's, per step
+        row["adapter_us"] = paired_difference(times, "floor_0.001", "plain_0.001") / steps * 1e6
+        row["robot_over_plain_us"] = paired_difference(times, "fmu_pose_0.001", "plain_0.001") / steps * 1e6
         for h in INTERVALS:
             r = results[f"fmu_{h}"]
             row[f"fmu_{h}_err"] = pose_error([r["X"][-1], r["Y"][-1], r["psi"][-1]], reference)
@@ -233,6 +298,44 @@ def run(repeat: int, quick: bool):
     return rows, launch
 
 
+def controller_input(variables, stop):
+    """An input table that sets a new value of every Real input of ``variables`` at each step:
+    each one ramps across a part of its range (the measured normal forces from 10 to 20 N)."""
+    import numpy as np
+    inputs = [v for v in variables if v.causality == "input" and v.type == "Real"]
+    t = np.linspace(0.0, stop, 11)
+    table = np.zeros(len(t), dtype=[("time", np.float64)] + [(v.name, np.float64) for v in inputs])
+    table["time"] = t
+    for v in inputs:
+        low, high = (10.0, 20.0) if v.name.startswith("F_N") else (max(v.range[0], -1.0), min(v.range[1], 1.0))
+        table[v.name] = np.linspace(low, high, len(t))
+    return table
+
+
+def controllers(built: dict, repeat: int, stop: float = 10.0) -> dict:
+    """Each controller FMU against the plain do-nothing FMU with its variables: fmpy.simulate_fmu,
+    10 s at 1 ms, all outputs recorded, every input new at each step (controller_input); in
+    rounds. {model: (ratio, (low, high), controller's us per step, floor's us per step)}."""
+    from wcr.fmi.build import BUILD_DIR, is_current
+    out = {}
+    for spec in FMUS[1:]:
+        fmu = BUILD_DIR / f"{spec.model_name}.fmu"
+        if not is_current(fmu):
+            build(spec, BUILD_DIR)
+        inp = controller_input(spec.variables, stop)
+        functions = {name: partial(fmpy.simulate_fmu, str(path), stop_time=stop, output_interval=0.001, input=inp)
+                     for name, path in (("fmu", fmu), ("plain", built[spec.model_name]))}
+        for fn in functions.values():
+            fn()                                    # loaded once before the rounds
+        times, _ = rounds(functions, repeat)
+        steps = round(stop / 0.001)
+        out[spec.model_name] = (paired_ratio(times, "fmu", "plain"), _ratio_range(times, "fmu", "plain"),
+                                statistics.median(times["fmu"]) / steps * 1e6,
+                                statistics.median(times["plain"]) / steps * 1e6)
+        print(f"{spec.model_name}: {out[spec.model_name][0]:.3f} of its plain floor", flush=True)
+    return out
+
+
 def ratios(rows):
     return {n: r["ratios"] for n, r in rows.items()}
 
@@ -242,12 +345,13 @@ def table(rows, rat, start, load):
              "shared). Times in seconds (median of the rounds, after one run that loads the "
              "compiled model); ratios are medians of the ratios within each round of runs, with "
              "their range over the rounds; pose error in m against SciPy's Radau at rtol 1e-10.", "",
-             "| case | FMU 1 ms | FMU 10 ms | FMU 100 ms | core 1 ms | core 100 ms | do-nothing FMU 1 ms | SciPy Radau 1e-6 | paper RK45 1e-4 (steps) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| case | FMU 1 ms | FMU 10 ms | FMU 100 ms | core 1 ms | core 100 ms | FMU 1 ms, pose | adapter twin 1 ms, pose | plain pythonfmu 1 ms, pose | SciPy Radau 1e-6 | paper RK45 1e-4 (steps) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for n, r in rows.items():
         paper = f"{r['paper']:.2f} ({r['paper_steps']})" if "paper" in r else "-"
         lines.append(f"| {n} | {r['fmu_0.001']:.3f} | {r['fmu_0.01']:.3f} | {r['fmu_0.1']:.3f} | {r['core_0.001']:.3f} | "
-                     f"{r['core_0.1']:.3f} | {r['floor_0.001']:.3f} | {r['scipy']:.3f} ({r['scipy_steps']} steps) | {paper} |")
+                     f"{r['core_0.1']:.3f} | {r['fmu_pose_0.001']:.3f} | {r['floor_0.001']:.3f} | {r['plain_0.001']:.3f} | "
+                     f"{r['scipy']:.3f} ({r['scipy_steps']} steps) | {paper} |")
     lines += ["", "| case | FMU pose error 1 / 10 / 100 ms | SciPy Radau error | RK45 error |", "|---|---|---|---|"]
     for n, r in rows.items():
         lines.append(f"| {n} | {r['fmu_0.001_err']:.1e} / {r['fmu_0.01_err']:.1e} / {r['fmu_0.1_err']:.1e} | "
@@ -262,11 +366,23 @@ def table(rows, rat, start, load):
             cells.append("-" if v is None else f"{v:.3f} {_verdict(v, limit)}"
                          + (f" ({spread[0]:.3f}-{spread[1]:.3f})" if spread else ""))
         lines.append(f"| {label} | <= {limit} | " + " | ".join(cells) + " |")
+    lines += ["", "Floors: *plain pythonfmu* is a do-nothing FMU written directly on pythonfmu's Fmi2Slave "
+              "with the robot's variables (`benchmarks/plain_null_slave.py`, built by the benchmark): "
+              "what any pythonfmu FMU costs under the master. The *adapter twin* "
+              "(`fmu_src/wcr_null_slave.py`) is the same do-nothing model on this project's adapter "
+              "(TableSlave, the C guard, the self-loading binary). At 1 ms the FMU and both floors "
+              "record X, Y and psi. The adapter's own cost per 1 ms step (twin minus plain, median of "
+              "the rounds' differences): " + ", ".join(f"case {n} {r['adapter_us']:.2f} us" for n, r in rows.items())
+              + (f"; in Ecos {start['ecos_adapter_us']:.2f} us" if "ecos_adapter_us" in start else "")
+              + ". The robot's cost over the plain floor per 1 ms step: "
+              + ", ".join(f"case {n} {r['robot_over_plain_us']:.2f} us" for n, r in rows.items()) + "."]
     lines += ["", "As a user meets it, Case 1 at 10 ms through the `fmpy simulate` command line, each run "
               f"a new process (the do-nothing FMU: {start['null_s']:.2f} s; the robot's with warm caches: "
               f"{start['robot_s']:.2f} s; on empty caches: {start['first_s']:.2f} s, "
               f"{start['first_min']:.2f}-{start['first_max']:.2f} s), and per step at 1 ms in Ecos "
-              "(in process) " + (f"({start['ecos_robot_us']:.2f} us against {start['ecos_null_us']:.2f} us)"
+              "(in process) " + (f"(the robot {start['ecos_robot_us']:.2f} us, the plain floor "
+                                 f"{start['ecos_plain_us']:.2f} us, the adapter twin {start['ecos_null_us']:.2f} us; "
+                                 f"the robot / the twin {start['ecos_vs_twin']:.3f})"
                                  if "ecos_robot_us" in start else "(not measured: ecospy missing)") + ":", "",
               "| measure | target | value (range over the rounds) |", "|---|---|---|"]
     for key, (label, limit) in START_TARGETS.items():
@@ -276,6 +392,13 @@ def table(rows, rat, start, load):
         lines.append(f"| {label} | <= {limit} | {value} |")
     lines.append("")
     lines.append("The first run's target holds for its slowest round; the ratios are medians.")
+    lines += ["", "The controller FMUs per 1 ms step in fmpy (simulate_fmu, 10 s, all outputs recorded, every "
+              "input ramped so that each step sets new values) against a plain pythonfmu do-nothing FMU "
+              "with the same variables:", "",
+              "| FMU | target | FMU / plain floor (range) | FMU us per step | floor us per step |", "|---|---|---|---|---|"]
+    for model, (ratio, (low, high), us, floor_us) in start.get("controllers", {}).items():
+        lines.append(f"| {model} | <= {CONTROLLER_TARGET} | {ratio:.3f} {_verdict(ratio, CONTROLLER_TARGET)} "
+                     f"({low:.3f}-{high:.3f}) | {us:.1f} | {floor_us:.1f} |")
     return "\n".join(lines)
 
 
@@ -302,8 +425,10 @@ def plot(rows, start, path, load, repeat):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    labels = ["FMU 1 ms", "FMU 10 ms", "FMU 100 ms", "core 100 ms", "do-nothing 1 ms", "SciPy Radau", "RK45 1e-4"]
-    keys = ["fmu_0.001", "fmu_0.01", "fmu_0.1", "core_0.1", "floor_0.001", "scipy", "paper"]
+    labels = ["FMU 1 ms", "FMU 10 ms", "FMU 100 ms", "core 100 ms", "FMU 1 ms pose", "twin 1 ms pose",
+              "plain 1 ms pose", "SciPy Radau", "RK45 1e-4"]
+    keys = ["fmu_0.001", "fmu_0.01", "fmu_0.1", "core_0.1", "fmu_pose_0.001", "floor_0.001", "plain_0.001",
+            "scipy", "paper"]
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [1.1, 1]})
     width = 0.25
     for i, (n, r) in enumerate(rows.items()):
@@ -320,8 +445,9 @@ def plot(rows, start, path, load, repeat):
     ax.grid(True, axis="y", alpha=0.3)
     # The ratios against their targets.
     short = {"fmu100_vs_scipy": "FMU 100 ms /\nSciPy", "fmu10_vs_scipy": "FMU 10 ms /\nSciPy",
-             "fmu1_vs_floor": "FMU 1 ms /\ndo-nothing", "fmu100_vs_paper": "FMU 100 ms /\nRK45 1e-4",
-             "new_process_vs_floor": "new process /\ndo-nothing's", "ecos_step_vs_floor": "Ecos step /\ndo-nothing's"}
+             "fmu1_vs_floor": "FMU 1 ms /\nadapter twin", "fmu1_vs_plain": "FMU 1 ms /\nplain pythonfmu",
+             "fmu100_vs_paper": "FMU 100 ms /\nRK45 1e-4",
+             "new_process_vs_floor": "new process /\ndo-nothing's", "ecos_step_vs_floor": "Ecos step /\nplain pythonfmu"}
     items = [(short[k], rows[n]["ratios"][k], rows[n]["spread"].get(k),
               TARGETS[k][1], f"case {n}") for k in TARGETS for n in rows if k in rows[n]["ratios"]]
     items += [(short[k], start["ratios"][k], start["spread"][k],
@@ -375,6 +501,8 @@ def main(argv=None):
               for n in rat for k, v in rat[n].items() if v > TARGETS[k][1]]
     missed += [f"{START_TARGETS[k][0]} = {v:.3f} > {START_TARGETS[k][1]}"
                for k, v in start["ratios"].items() if v > START_TARGETS[k][1]]
+    missed += [f"{model} per 1 ms step / its plain floor = {r[0]:.3f} > {CONTROLLER_TARGET}"
+               for model, r in start["controllers"].items() if r[0] > CONTROLLER_TARGET]
     for line in missed:
         print(f"target missed: {line}")
     return 1 if missed else 0
