@@ -56,11 +56,11 @@ def plain_run(study: str, n: int, iterations: int, fmu: str, out: str, part: str
     t0 = time.perf_counter()
     data = Path(fmu).read_bytes()
     sweep._fmu_on_worker(data)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.thread_time()
     rows = [sweep.run_sample(study, s, data, iterations, {}) for s in sweep.STUDIES[study](n)[k::K]]
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.thread_time()
     sweep.write_results(rows, Path(out))
-    print(json.dumps({"load": t1 - t0, "run": t2 - t1}))
+    print(json.dumps({"load": t1 - t0, "run": t2 - t1, "cpu": c2 - c1}))
 
 
 def without_reruns(rows):
@@ -118,6 +118,21 @@ def climb_sentence(rows) -> str:
     return (f"In the benchmark's {c['rows']}-sample holding envelope (12 bisection steps of "
             f"{step:.2f} N), climb and hold differ in {c['differ']} rows, by at most {c['max_abs']:.2f} N; "
             f"in {c['climb_less']} of them climbing needs less.")
+
+
+def where_the_time_goes(plain: dict, n: int, s1, s2) -> str:
+    """Per sample: wall time and the CPU time of the thread that ran it, in the plain process and
+    in the workers' tasks, so that a worker's slowdown is told apart as more work (CPU) or as
+    waiting (wall time beyond the CPU: for the GIL, for a core)."""
+    def ms(x):
+        return f"{1000 * x / n:.1f} ms"
+    return (f"Per sample, wall time and CPU time of the thread that ran it: plain process {ms(plain['run'])} "
+            f"and {ms(plain['cpu'])}; tasks on 1 worker {ms(s1.busy_seconds)} and {ms(s1.busy_cpu_seconds)}; "
+            f"tasks on 2 workers {ms(s2.busy_seconds)} and {ms(s2.busy_cpu_seconds)} (summed over both). "
+            f"A task's CPU time / the plain process's: {s1.busy_cpu_seconds / plain['cpu']:.2f} on 1 worker, "
+            f"{s2.busy_cpu_seconds / plain['cpu']:.2f} on 2; its wall time / its CPU time: "
+            f"{s1.busy_seconds / s1.busy_cpu_seconds:.2f} and {s2.busy_seconds / s2.busy_cpu_seconds:.2f} "
+            f"(the plain process: {plain['run'] / plain['cpu']:.2f}).")
 
 
 def main(argv=None):
@@ -188,6 +203,8 @@ def main(argv=None):
               f"{'ok' if ok else 'MISSED'}")
     print(f"two plain processes at once (the machine's ceiling now): {ceiling:.2f}x; "
           f"Dask's speed-up is {ratios['speedup'] / ceiling:.2f} of it")
+    where = where_the_time_goes(one, n, s1, s2)
+    print(where)
     print(f"sweep part only (without cluster start): speed-up {s1.sweep_seconds / s2.sweep_seconds:.2f}, "
           f"per worker {2 * s2.sweep_seconds / one['run']:.2f}; Dask share on 1 worker {s1.dask_share:.3f}")
 
@@ -215,6 +232,8 @@ def main(argv=None):
             f"workers' time not spent in the runs: {100 * ratios['dask_share']:.1f} % (target below 5 %); CPU of "
             f"the client and scheduler: {100 * ratios['client_share']:.1f} % of the runs' work. "
             f"Rows of the plain process, 1 and 2 workers identical: {identical}.",
+            "",
+            where,
             "",
             f"The {args.mc_samples}-sample Monte-Carlo study: peak worker memory {mem['peak_mb']:.0f} MB "
             f"(resident, {mem['samples']} samples of {mem['workers']} workers), growth from the second to "

@@ -359,10 +359,12 @@ def run_sample(study: str, sample: Sample, fmu_data: bytes, iterations: int, ove
 
 
 def run_batch(study: str, samples: list, fmu_data: bytes, iterations: int, overrides: dict) -> dict:
-    """One Dask task: the rows of a batch of samples, with the worker's pid and busy seconds."""
-    started = time.perf_counter()
+    """One Dask task: the rows of a batch of samples, with the worker's pid, busy seconds and the
+    CPU seconds of the thread that ran them."""
+    started, cpu = time.perf_counter(), time.thread_time()
     rows = [run_sample(study, s, fmu_data, iterations, overrides) for s in samples]
-    return {"rows": rows, "pid": os.getpid(), "seconds": time.perf_counter() - started}
+    return {"rows": rows, "pid": os.getpid(), "seconds": time.perf_counter() - started,
+            "cpu_seconds": time.thread_time() - cpu}
 
 
 STUDIES = {"holding-envelope": holding_envelope_samples, "monte-carlo": monte_carlo_samples,
@@ -404,6 +406,7 @@ class SweepStats:
     start_seconds: float = 0.0       # cluster start (or connection) and scattering the FMU
     sweep_seconds: float = 0.0       # first submission to last result
     busy_seconds: float = 0.0        # sum over tasks of the time spent in run_batch
+    busy_cpu_seconds: float = 0.0    # ... and the CPU time of the threads that ran them
     client_cpu_seconds: float = 0.0  # CPU time of this process during the sweep (client; with a
                                      # LocalCluster also the scheduler, which runs in it)
     worker_rss: list = field(default_factory=list)   # (seconds into the sweep, {pid: bytes})
@@ -524,6 +527,7 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
                 result = future.result()
                 rows_of[future.key] = result["rows"]
                 stats.busy_seconds += result["seconds"]
+                stats.busy_cpu_seconds += result.get("cpu_seconds", math.nan)
             except Exception as exc:   # a task that failed even after Dask's retries
                 failed += len(b)
                 rows_of[future.key] = [{"index": s.index, **s.values,
