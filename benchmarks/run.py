@@ -480,6 +480,17 @@ def plot(rows, start, path, load, repeat):
     fig.savefig(path, dpi=80)
 
 
+def missed_targets(rat, start) -> list:
+    """Each target missed in this run, in one line."""
+    missed = [f"case {n}: {TARGETS[k][0]} = {rat[n][k]:.3f} > {TARGETS[k][1]}"
+              for n in rat for k, v in rat[n].items() if v > TARGETS[k][1]]
+    missed += [f"{START_TARGETS[k][0]} = {v:.3f} > {START_TARGETS[k][1]}"
+               for k, v in start["ratios"].items() if v > START_TARGETS[k][1]]
+    missed += [f"{model} per 1 ms step / its plain floor = {r[0]:.3f} > {CONTROLLER_TARGET}"
+               for model, r in start.get("controllers", {}).items() if r[0] > CONTROLLER_TARGET]
+    return missed
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeat", type=int, default=7, help="rounds of runs (default 7)")
@@ -492,17 +503,13 @@ def main(argv=None):
     load = f"{before} / {loadavg()}"
     rat = ratios(rows)
     text = table(rows, rat, start, load)
+    missed = missed_targets(rat, start)
+    text += "\n\nMissed in this run: " + ("; ".join(missed) if missed else "none") + "."
     print(text)
     if args.write_docs:
         write_between(ROOT / "docs" / "performance.md", "benchmark", "\n" + text + "\n")
         write_between(ROOT / "README.md", "benchmark-start", readme_sentence(start, args.repeat))
         plot(rows, start, ROOT / "docs" / "performance.png", load, args.repeat)
-    missed = [f"case {n}: {TARGETS[k][0]} = {rat[n][k]:.3f} > {TARGETS[k][1]}"
-              for n in rat for k, v in rat[n].items() if v > TARGETS[k][1]]
-    missed += [f"{START_TARGETS[k][0]} = {v:.3f} > {START_TARGETS[k][1]}"
-               for k, v in start["ratios"].items() if v > START_TARGETS[k][1]]
-    missed += [f"{model} per 1 ms step / its plain floor = {r[0]:.3f} > {CONTROLLER_TARGET}"
-               for model, r in start["controllers"].items() if r[0] > CONTROLLER_TARGET]
     for line in missed:
         print(f"target missed: {line}")
     return 1 if missed else 0
