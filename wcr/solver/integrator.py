@@ -18,8 +18,8 @@ from typing import Sequence
 import numpy as np
 
 from ..physics.modal import from_modal, to_modal
-from ..physics.model import Model
-from ..physics.parameters import INPUT_NAMES, INPUT_RANGES, INPUTS, RTOL_RANGE, STATE, STATE_NAMES, STATE_RANGES, WHEELS
+from ..physics.model import Model, full_inputs
+from ..physics.parameters import INPUT_NAMES, INPUT_RANGES, INPUTS, PAPER_INPUT_COUNT, RTOL_RANGE, STATE, STATE_NAMES, STATE_RANGES, WHEELS
 from . import state_fields
 from .base import SolverFailure
 from .state_fields import StateError
@@ -81,10 +81,12 @@ class InputError(ValueError):
 
 
 def check_inputs(u: Sequence[float]) -> tuple:
-    """The inputs as a tuple of floats, or :class:`InputError` saying which one is wrong."""
-    if len(u) != len(INPUT_NAMES):
-        raise InputError(f"expected {len(INPUT_NAMES)} inputs {INPUT_NAMES}, got {len(u)}")
-    values = tuple(float(v) for v in u)
+    """All inputs (INPUT_NAMES) as a tuple of floats, or :class:`InputError` saying which one is
+    wrong. The paper's five inputs alone (u_r1..u_r4, F_a) mean no external force (0 N)."""
+    if len(u) not in (PAPER_INPUT_COUNT, len(INPUT_NAMES)):
+        raise InputError(f"expected {len(INPUT_NAMES)} inputs {INPUT_NAMES} (or the first "
+                         f"{PAPER_INPUT_COUNT}, without an external force), got {len(u)}")
+    values = tuple(float(v) for v in full_inputs(u))
     for name, v in zip(INPUT_NAMES, values):         # non-finite first, then the adhesion force
         if not math.isfinite(v):
             check_input(name, v)
@@ -308,18 +310,24 @@ class Integrator:
                              "time must be finite and must not go backwards")
         if u != self.u:                 # the same inputs as the last step were checked then
             u = check_inputs(u)
-        if self._solver is None or not _same_inputs(u, self.u):
-            self._start(u)              # also for a zero-length advance: the new inputs hold from now
-        s = self._solver
-        if s.t == self.t:
-            self._check_validity(self.t, list(self.x))
-        first = self.steps
-        while s.t < t_end:
-            if self.steps - first >= self.max_steps:     # the work bound (cheap test first)
-                self._check_work(t_end, self.steps - first)
-            t_lo, x_lo = s.t, from_modal(s.y)
-            self._step()
-            self._check_validity(t_lo, x_lo)
+        held = self.u
+        try:
+            if self._solver is None or not _same_inputs(u, self.u):
+                self._start(u)          # also for a zero-length advance: the new inputs hold from now
+            s = self._solver
+            if s.t == self.t:
+                self._check_validity(self.t, list(self.x))
+            first = self.steps
+            while s.t < t_end:
+                if self.steps - first >= self.max_steps:     # the work bound (cheap test first)
+                    self._check_work(t_end, self.steps - first)
+                t_lo, x_lo = s.t, from_modal(s.y)
+                self._step()
+                self._check_validity(t_lo, x_lo)
+        except BaseException:
+            if self._solver is None:    # refused: (t, x, u) as before, so that a saved state's
+                self.u = held           # outputs are those shown (the next call starts afresh)
+            raise
         self._move(s, t_end)
 
     def _check_work(self, t_end: float, taken: int) -> None:
@@ -423,6 +431,23 @@ class Integrator:
             self._start(self.u)
             self.restarts = state["restarts"]
             self._solver.set_state({k[len("solver."):]: v for k, v in state.items() if k.startswith("solver.")})
+            self._agree()
+
+    def _agree(self) -> None:
+        """With a running solver, ``x`` is the solver's state at ``t`` (advance reads it there, and
+        the next input change restarts the solver from ``x``): a restored ``x`` that is not exactly
+        what the restored solver gives at ``t`` is refused (StateError), so the two can never
+        tell different stories. The published outputs are then the solver's at ``t`` as well."""
+        s = self._solver
+        observe = getattr(s, "observe", None)
+        published = observe(self.t) if observe is not None else None
+        x = tuple(published[:len(STATE_NAMES)]) if published is not None else tuple(self._interpolate(self.t))
+        if x != self.x:
+            i = next(i for i, (a, b) in enumerate(zip(x, self.x)) if not a == b)
+            raise StateError(f"field x: {STATE_NAMES[i]} = {self.x[i]!r} {STATE[i][1]}, but the solver's "
+                             f"own state gives {x[i]!r} {STATE[i][1]} at t = {self.t!r} s: the two "
+                             "parts of the state disagree (it was not saved by this FMU as it is)")
+        self._published = published
 
 
 def _describe_state(x: Sequence[float]) -> str:
