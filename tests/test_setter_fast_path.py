@@ -72,7 +72,7 @@ def test_a_refused_value_after_accepted_ones_changes_nothing_and_is_refused_at_t
     if not guarded(robot_fmu()):
         pytest.skip("without the FMI 2.0 guard inputs are judged at the next doStep")
     s = OpenSlave()
-    vrs = [s.vr[n] for n in INPUT_NAMES]
+    vrs = [s.vr[n] for n in ("u_r1", "u_r2", "u_r3", "u_r4", "F_a")]    # the paper's five inputs
     good = [1.0, 2.0, 3.0, 4.0, 60.0]
     for k in range(3):                             # the same references: the write plan is used
         s.fmu.setReal(vrs, [g + k for g in good])
