@@ -14,6 +14,7 @@ import pytest
 from wcr.physics.cases import CASES
 
 import host_runs
+import reference_master
 from fmu_helpers import robot_fmu
 
 needs_cc = pytest.mark.skipif(host_runs.c_compiler() is None, reason="no C compiler (cc or gcc) on PATH")
@@ -107,11 +108,14 @@ def test_ecos_command_line_with_no_environment_gives_fmpys_result(tmp_path):
 
 @pytest.mark.skipif(host_runs.ecos_command_line() is None, reason="ecospy is not installed")
 def test_ecos_command_line_runs_the_mission_ssp_unchanged_as_the_projects_jacobi_master(tmp_path):
-    from wcr.cosim import master, mission
+    from wcr.cosim import mission
     ssp = mission.write()
     done, ecos = host_runs.run_ecos(ssp.resolve(), 10.0, 0.01, tmp_path, outputs=("X", "Y"), component="robot")
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
-    reference = master.simulate(ssp, 10.0, 0.01, "jacobi", record=["robot.X", "robot.Y"])
+    # Ecos exchanges values once after initialisation, not during it (SSP's initial exchange, which
+    # the master repeats to a fixed point): the reference is the master's loop with that first exchange
+    reference = reference_master.simulate(ssp, 10.0, 0.01, "jacobi", ["robot.X", "robot.Y"],
+                                          initial_exchange=False)
     for name in ("X", "Y"):            # Ecos writes 6 decimals; measured 5.0e-7
         assert np.max(np.abs(ecos[name] - reference[f"robot.{name}"][1:])) <= 5.1e-7, name
     assert ecos["X"][-1] > 0.9                       # it climbed towards the first waypoint
@@ -121,12 +125,15 @@ def test_ecos_command_line_runs_the_mission_ssp_unchanged_as_the_projects_jacobi
 def test_ecos_command_line_applies_the_sweeps_parameters_when_asked_by_the_systems_name(tmp_path):
     # The inspection sweep's waypoints are not the guide's default: without --parameterSet Ecos
     # would run the mission's path (at 40 s near (1.0, -1.0) instead of (1.0, -0.3)).
-    from wcr.cosim import master, mission
+    from wcr.cosim import mission
     ssp = mission.write(tmp_path / "inspection_sweep.ssp", sweep=True)
     done, ecos = host_runs.run_ecos(ssp.resolve(), 40.0, 0.01, tmp_path / "ecos", outputs=("X", "Y"),
                                     component="robot", parameter_set="inspection_sweep")
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
-    reference = master.simulate(ssp, 40.0, 0.01, "jacobi", record=["robot.X", "robot.Y"])
+    # Ecos exchanges values once after initialisation, not during it (SSP's initial exchange, which
+    # the master repeats to a fixed point): the reference is the master's loop with that first exchange
+    reference = reference_master.simulate(ssp, 40.0, 0.01, "jacobi", ["robot.X", "robot.Y"],
+                                          initial_exchange=False)
     n = len(ecos["X"])                 # Ecos stops one step short of 40 s (3,999 steps)
     assert n >= 3990
     for name in ("X", "Y"):            # Ecos writes 6 decimals; measured 5.0e-7
@@ -184,7 +191,7 @@ def test_the_mission_in_one_fmu_container_runs_as_the_projects_master(c_host, tm
     # master's Gauss-Seidel (run by fmpy in a child process). Measured: equal to the last bit.
     from dataclasses import replace
 
-    from wcr.cosim import master, mission
+    from wcr.cosim import mission
     ssp = mission.write()
     parallel = host_runs.closed_loop_container(tmp_path / "parallel", sequential=False)
     done, outputs = host_runs.run_c_host(c_host, parallel, replace(CASES[1], stop_time=mission.STOP_TIME), 0.01,
@@ -195,7 +202,9 @@ def test_the_mission_in_one_fmu_container_runs_as_the_projects_master(c_host, tm
                                        outputs=host_runs.CLOSED_LOOP_OUTPUTS)
     record = list(host_runs.CLOSED_LOOP_OUTPUTS)
     for run, algorithm in ((outputs[0, 0], "jacobi"), (by_fmpy, "gauss-seidel")):
-        reference = master.simulate(ssp, mission.STOP_TIME, 0.01, algorithm, record=record)
+        # the container exchanges values once after initialisation, not during it (the master's
+        # SSP initial exchange): the reference is the master's loop with that first exchange
+        reference = reference_master.simulate(ssp, mission.STOP_TIME, 0.01, algorithm, record, initial_exchange=False)
         assert run.shape == (9000, len(record))
         assert np.max(np.abs(run - np.column_stack([reference[s][1:] for s in record]))) < 1e-9, algorithm
     assert math.hypot(outputs[0, 0, -1, 0] - 0.2, outputs[0, 0, -1, 1] + 1.0) < 0.005   # the last waypoint
