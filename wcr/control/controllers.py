@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from ..physics.parameters import STATE_RANGES, Parameters
 
@@ -155,40 +155,104 @@ def parse_waypoints(text: str):
 
 
 DRIVE, TURN, HOLD = "drive", "turn", "hold"
+#: A hold ends once its held time is within this fraction of a step of the hold time (the held
+#: time sums the steps h; masters that round the time make h differ from step to step).
+HOLD_SLACK = 0.25
 
 
 @dataclass(frozen=True)
 class Task:
-    """One piece of the guide's plan: drive a leg, turn in place, or hold a point."""
-    kind: str                 # DRIVE, TURN or HOLD
-    point: tuple              # (X, Y): the leg's end, or where to turn or hold, m
-    heading: float            # rad, heading to drive at, to turn to, or to hold (unwrapped)
+    """One piece of the guide's plan: drive a leg, or hold a point."""
+    kind: str                 # DRIVE or HOLD
+    point: tuple              # (X, Y): the leg's end, or where to hold, m
+    heading: float            # rad, heading to drive at, or to hold (unwrapped)
     waypoint: int             # 0-based waypoint the task leads to or is at
-    origin: tuple = None      # (X, Y) where a leg starts, m
+    origin: tuple = None      # (X, Y) where a leg starts (HOLD: a point on the line it keeps to), m
     direction: float = 1.0    # +1 forwards, -1 backwards (DRIVE)
     hold: float = 0.0         # s (HOLD)
-    pre_turn: bool = False    # DRIVE: its turn is made on the end of the leg before
+    profile: tuple = None     # DRIVE: the turn onto the next heading made on the end of this leg,
+    #                           ((drift still to come m, heading rad), ...) from the leg's end back
 
 
-def leg_heading(a, b, psi: float, creep=None):
-    """(heading, direction) for driving from a to b: the leg's bearing forwards or the opposite
-    heading backwards, whichever is nearer to psi, unwrapped near psi (the robot never turns
-    round). On a tie (a quarter turn either way) the one whose turn creeps forwards along the
-    leg: turning, the robot creeps downhill across its heading, along -sin(psi) (sin psi, cos psi)
-    on the wall, and a creep along the leg is one the drive takes up; then forwards."""
-    tX, tY = b[0] - a[0], b[1] - a[1]
-    forward = psi + wrap(bearing(tX, tY) - psi)
-    cX, cY = (tX, tY) if creep is None else creep
+class PlanError(ValueError):
+    """A mission the guide refuses before the run: what the robot cannot do there, and why."""
+
+
+#: |sin| of the angle between the heading and a line below which the robot counts as driving
+#: along it: its speed moves it along at will and the crab angle takes up the creep.
+ALONG = 0.15
+#: The drift still to come of a turn onto a hold is planned this much longer than the slide
+#: predicts: a robot that drifts slower than planned is further round and only takes longer,
+#: one that drifts faster would reach the point before its turn is done, and facing up or down
+#: it cannot move across to it (at a corner the next leg takes up what is left).
+PROFILE_SAFETY = 1.5
+#: rad: a turn made on the end of a leg hands over to the next leg within slide_margin of the
+#: corner once this near the next leg's heading (facing near up or down, what is left of the
+#: turn slides the robot a few millimetres).
+HANDOVER = 0.35
+#: Samples of a turn in the plan's drift integrals.
+TURN_SAMPLES = 48
+
+
+def creep(psi: float):
+    """Direction and relative size of the creep across the heading on the wall (X, Y): downhill
+    along body y, as large as the sideways part sin(psi) of gravity (the robot facing up or down
+    stands; sideways it creeps fastest)."""
+    s = math.sin(psi)
+    return -s * s, -s * math.cos(psi)
+
+
+def drift(psi: float, tangent) -> float | None:
+    """How fast the robot moves along a line (unit ``tangent``), per unit of creep, at heading
+    psi while its speed holds it on the line: the speed along the heading cancels the creep's
+    part across the line and adds its own part along it. None where the heading runs along the
+    line (|sin| of the angle below ALONG): there the speed drives along the line at will."""
+    tX, tY = tangent
+    nX, nY = -tY, tX
+    hX, hY = math.cos(psi), -math.sin(psi)
+    hn = hX * nX + hY * nY
+    if abs(hn) < ALONG:
+        return None
+    cX, cY = creep(psi)
+    return cX * tX + cY * tY - (cX * nX + cY * nY) * (hX * tX + hY * tY) / hn
+
+
+def turn_on_line(psi_a: float, psi_b: float, tangent, slide: float, safety: float = 1.0):
+    """A turn from psi_a to psi_b made while the speed holds the robot on a line (unit
+    ``tangent``): (how far it slides backwards along the line, m; the table of (drift still to
+    come, heading) from psi_b back to psi_a). ``slide``: the robot's creep per radian of a turn
+    (m/rad) facing sideways, at the thrust of a turn."""
+    back = ahead = 0.0
+    table = [(0.0, psi_b)]
+    step = (psi_b - psi_a) / TURN_SAMPLES
+    for k in range(TURN_SAMPLES):
+        d = drift(psi_b - (k + 0.5) * step, tangent)
+        move = slide * abs(step) * (d or 0.0)
+        if move >= 0:
+            ahead += safety * move
+        else:
+            back -= move
+        table.append((ahead, psi_b - (k + 1) * step))
+    return back, tuple(table)
+
+
+def _unit(a, b):
+    length = math.hypot(b[0] - a[0], b[1] - a[1])
+    return (b[0] - a[0]) / length, (b[1] - a[1]) / length
+
+
+def leg_headings(a, b, psi: float):
+    """(heading, direction) for driving from a to b forwards and backwards, each unwrapped near
+    psi (the robot never turns round: it drives backwards), the nearer first."""
+    forward = psi + wrap(bearing(b[0] - a[0], b[1] - a[1]) - psi)
     backward = psi + wrap(forward + math.pi - psi)
+    both = [(forward, 1.0), (backward, -1.0)]
+    return sorted(both, key=lambda o: abs(o[0] - psi) - (1e-9 if o[1] > 0 else 0.0))
 
-    def creep_along(heading):
-        middle = 0.5 * (psi + heading)
-        return -math.sin(middle) * (math.sin(middle) * cX + math.cos(middle) * cY)
 
-    gap = abs(backward - psi) - abs(forward - psi)
-    if gap < -1e-6 or (abs(gap) <= 1e-6 and creep_along(backward) > creep_along(forward) + 1e-9):
-        return backward, -1.0
-    return forward, 1.0
+def leg_heading(a, b, psi: float):
+    """The nearer of the leg's headings forwards and backwards (leg_headings)."""
+    return leg_headings(a, b, psi)[0]
 
 
 def hold_heading(psi: float) -> float:
@@ -197,37 +261,117 @@ def hold_heading(psi: float) -> float:
     return psi + wrap((0.0 if math.cos(psi) >= 0 else math.pi) - psi)
 
 
-def plan(waypoints, start, psi: float, tolerance: float = 0.002):
+def _where(point):
+    return f"({point[0]:g}, {point[1]:g})"
+
+
+def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float = 0.13, margin: float = 0.02):
     """The tasks that take the robot from ``start`` (X, Y) at heading ``psi`` through the
-    waypoints: per leg a drive (which also makes the leg's turn, see WaypointGuide), and at a
-    waypoint with a hold time, and at the last one, a turn to face up or down (along the next
-    leg, or the last one) and the hold."""
+    waypoints: a drive per leg, and at a waypoint with a hold time, and at the last one, a hold
+    facing up or down. Raises PlanError where the robot cannot follow.
+
+    Every change of heading is a turn, and turning the robot creeps downhill across its heading
+    (``slide`` m per radian facing sideways). While the speed holds the robot on a line the
+    creep moves it along the line (:func:`drift`), forwards or backwards depending on the
+    heading. So each turn is made where that drift runs forwards: on the end of the leg before
+    it (the drive then turns as the drift carries it into the corner: the task's profile) or on
+    the leg after it (turning at its start; for a hold, only onto a vertical leg that then
+    takes up the slide). Where both would slide the robot more than ``margin`` backwards, off
+    the polyline, the mission is refused."""
     tasks, a = [], tuple(start)
     points = [tuple(start)] + [(X, Y) for X, Y, _ in waypoints]
+    before = None           # index of the drive just before (no hold since), for a turn on its end
+
+    def on_leg_before(psi_a, psi_b, safety=1.0):
+        """(backward slide, profile) of the turn made on the end of the drive before, or None."""
+        if before is None:
+            return None
+        t = tasks[before]
+        # (a profile longer than the leg starts turning as the leg starts)
+        return turn_on_line(psi_a, psi_b, _unit(t.origin, t.point), slide, safety)
+
     for i, (X, Y, hold) in enumerate(waypoints):
         b = (X, Y)
-        length = math.hypot(X - a[0], Y - a[1])
-        if length > tolerance:
-            before = tasks[-1] if tasks and tasks[-1].kind == DRIVE else None
-            # a leg that goes up is turned onto on the end of the leg before: turning at its
-            # foot, the downhill creep would take the robot below the leg's start
-            pre_turn = before is not None and X - a[0] > 0.7 * length
-            creep = (a[0] - before.origin[0], a[1] - before.origin[1]) if pre_turn else None
-            heading, direction = leg_heading(a, b, psi, creep)
-            tasks.append(Task(DRIVE, b, heading, i, a, direction, pre_turn=pre_turn))
-            psi = heading
+        if math.hypot(X - a[0], Y - a[1]) > tolerance:
+            tangent = _unit(a, b)
+            options = []            # (backward slide, rank, heading, direction, profile)
+            for rank, (heading, direction) in enumerate(leg_headings(a, b, psi)):
+                options.append((turn_on_line(psi, heading, tangent, slide)[0], rank, heading, direction, None))
+                earlier = on_leg_before(psi, heading)
+                if earlier is not None:
+                    options.append((earlier[0], rank + 2, heading, direction, earlier[1]))
+            back, _, heading, direction, profile = min(options, key=lambda o: (round(o[0], 3), o[1]))
+            if back > margin:
+                raise PlanError(f"waypoint {i + 1} {_where(b)}: turning from heading {psi:.2f} rad onto the leg from "
+                                f"{_where(a)} slides the robot about {100 * back:.0f} cm backwards off the polyline "
+                                f"(the downhill creep of a turn, {slide:g} m/rad; limit {100 * margin:g} cm), "
+                                + ("whether it turns on the leg before or at the corner" if before is not None else
+                                   "and there is no leg before it to make the turn on"))
+            if profile is not None:
+                tasks[before] = replace(tasks[before], profile=profile)
+            tasks.append(Task(DRIVE, b, heading, i, a, direction))
+            before, psi = len(tasks) - 1, heading
         if hold > 0 or i + 1 == len(waypoints):
-            # the line to keep to while turning and holding: the next leg, else the last one
-            j = i + 1 if i + 1 < len(waypoints) else i
-            line = (points[j], points[j + 1])
-            if math.hypot(line[1][0] - line[0][0], line[1][1] - line[0][1]) <= tolerance:
-                line = (a, b)
-            # face along that line (forwards if it is a tie), up or down
-            heading = hold_heading(leg_heading(line[0], line[1], psi)[0])
-            tasks.append(Task(HOLD, b, heading, i, line[0] if line[1] == b else line[1], hold=hold))
-            psi = heading
+            nxt = (points[i + 1], points[i + 2]) if i + 2 < len(points) else None
+            if nxt is not None and math.hypot(nxt[1][0] - nxt[0][0], nxt[1][1] - nxt[0][1]) <= tolerance:
+                nxt = None
+            options = []            # (backward slide, rank, heading, origin of the line held, profile)
+            for rank, heading in enumerate(sorted((hold_heading(psi), hold_heading(psi + math.pi)),
+                                                  key=lambda h: abs(h - psi))):
+                earlier = on_leg_before(psi, heading, PROFILE_SAFETY)
+                if earlier is not None:     # turned on the approach: held on the vertical through b
+                    options.append((earlier[0], rank + 2, heading, (b[0] - 1.0, b[1]), earlier[1]))
+                if nxt is not None and abs(_unit(*nxt)[1]) < 0.02:
+                    # turned at b onto a vertical next leg, which takes up the slide
+                    t = _unit(*nxt)
+                    back = turn_on_line(psi, heading, t, slide)[0]
+                    options.append((back, rank, heading, (b[0] - t[0], b[1] - t[1]), None))
+                if abs(heading - psi) < 1e-9:
+                    options.append((0.0, rank, heading, (b[0] - 1.0, b[1]), None))
+            if not options:
+                turn = abs(hold_heading(psi) - psi)
+                back, table = turn_on_line(psi, hold_heading(psi), (1.0, 0.0), slide)
+                s = back + table[-1][0]         # the slide along the vertical, either way
+                raise PlanError(f"waypoint {i + 1} {_where(b)}: holding needs the robot to face up or down, a turn of "
+                                f"{turn:.2f} rad there that slides it about {100 * s:.0f} cm downhill (the creep of "
+                                f"a turn, {slide:g} m/rad), and there is no leg before it to make the turn on "
+                                "(nor a vertical leg after it to take up the slide)")
+            back, _, heading, origin, profile = min(options, key=lambda o: (round(o[0], 3), o[1]))
+            if back > margin:
+                raise PlanError(f"waypoint {i + 1} {_where(b)}: turning to face up or down for the hold slides the "
+                                f"robot about {100 * back:.0f} cm backwards off the polyline (the downhill creep of a "
+                                f"turn, {slide:g} m/rad; limit {100 * margin:g} cm)")
+            if profile is not None:
+                tasks[before] = replace(tasks[before], profile=profile)
+            tasks.append(Task(HOLD, b, heading, i, origin, hold=hold))
+            before, psi = None, heading
         a = b
     return tasks
+
+
+def _profile_heading(profile, remaining: float) -> float:
+    """The heading of a turn's profile ((drift still to come, heading) from its end back) at
+    which the drift still to come is ``remaining`` (m), interpolated."""
+    for (d0, h0), (d1, h1) in zip(profile, profile[1:]):
+        if d1 >= remaining:
+            return h0 if d1 <= d0 else h0 + (h1 - h0) * (remaining - d0) / (d1 - d0)
+    return profile[-1][1]
+
+
+def _profile_drift(profile, psi: float) -> float:
+    """The drift still to come (m) of a turn's profile at heading psi (all of it before the
+    turn, none after it)."""
+    (_, end), (total, begin) = profile[0], profile[-1]
+    if end == begin:
+        return 0.0
+    u = (psi - begin) / (end - begin)            # 0 at the turn's start, 1 at its end
+    if u <= 0.0:
+        return total
+    if u >= 1.0:
+        return 0.0
+    k = (1.0 - u) * (len(profile) - 1)           # the samples are even in heading
+    i = min(int(k), len(profile) - 2)
+    return profile[i][0] + (profile[i + 1][0] - profile[i][0]) * (k - i)
 
 
 @dataclass
@@ -273,7 +417,8 @@ class WaypointGuide:
     heading_tolerance: float = 0.02  # rad, heading error at which a hold may start
     anticipation: float = 0.15  # m
     crab_tau: float = 0.5       # s
-    pre_turn_distance: float = 0.15  # m before a corner at which a turn onto a leg up begins
+    slide: float = 0.13         # m/rad, the robot's downhill creep per radian of a turn facing sideways
+    slide_margin: float = 0.02  # m, the most a turn may slide the robot backwards off the polyline
     tasks: list = None          # the plan, made at the first step from the measured pose
     pose0: tuple = None         # (X, Y, psi) the plan was made from
     task: int = 0               # index of the current task
@@ -282,6 +427,12 @@ class WaypointGuide:
     psi_ref: float = 0.0        # rad, the (ramped) heading command
     v_ref: float = 0.0          # m/s, the (ramped) speed command
     crab: float = 0.0           # rad, filtered crab angle
+    stall_time: float = 30.0    # s without progress after which the guide reports stalled
+    stall_distance: float = 0.001  # m, the approach that counts as progress
+    stall_turn: float = 0.1     # m per rad of heading still to turn at a hold, in the progress
+    best: float = -1.0          # m, least error of the current task so far (< 0: not yet seen)
+    since: float = 0.0          # s since the error last fell by stall_distance
+    stalled: bool = False
 
     @property
     def current(self) -> Task:
@@ -300,9 +451,10 @@ class WaypointGuide:
     def start(self, X: float, Y: float, psi: float):
         """Plan from the pose (m, m, rad) the robot has at the first step."""
         self.pose0 = (X, Y, psi)
-        self.tasks = plan(self.waypoints, (X, Y), psi, self.tolerance)
+        self.tasks = plan(self.waypoints, (X, Y), psi, self.tolerance, self.slide, self.slide_margin)
         self.task, self.held, self.done = 0, 0.0, False
         self.psi_ref, self.v_ref, self.crab = psi, 0.0, 0.0
+        self.best, self.since, self.stalled = -1.0, 0.0, False
 
     def step(self, h: float, X: float, Y: float, psi: float, v_x: float = 0.0, v_y: float = 0.0):
         """(v_cmd, psi_cmd, manoeuvre) for the next h seconds from the measured pose (m, m, rad)
@@ -313,33 +465,44 @@ class WaypointGuide:
         a, b = t.origin, t.point
         length = math.hypot(b[0] - a[0], b[1] - a[1])
         tX, tY = (b[0] - a[0]) / length, (b[1] - a[1]) / length
+        self._watch(h, t, math.hypot(b[0] - X, b[1] - Y)
+                    + (self.stall_turn * abs(wrap(t.heading - psi)) if t.kind == HOLD else 0.0))
         remaining = (b[0] - X) * tX + (b[1] - Y) * tY       # m along the line to its end
         cross = (Y - a[1]) * tX - (X - a[0]) * tY          # m, > 0 left of the line (+90 deg)
         if math.hypot(v_x, v_y) > 0.02:
             measured = clamp(math.atan2(v_y, abs(v_x)) * (1.0 if v_x >= 0 else -1.0), -0.3, 0.3)
             self.crab += (measured - self.crab) * (1 - math.exp(-h / self.crab_tau))
+        profiled = t.kind == DRIVE and t.profile is not None and remaining < t.profile[-1][0]
         if t.kind == DRIVE:
-            d = max(remaining, 0.0)
+            # the speed stops the robot at the leg's end, or where the drift of the turn on its
+            # end still to come at the present heading would carry it to the end
+            d = max(remaining - (_profile_drift(t.profile, psi) if t.profile is not None else 0.0), 0.0)
             # planned with half the ramp's deceleration, so that the ramp keeps up with it
             along = min(self.v_max, math.sqrt(self.accel * d), self.k_station * d)
             heading = t.heading + self.crab
         else:
             along = clamp(self.k_station * remaining, -self.v_station, self.v_station)
             heading = t.heading
-        # psi grows clockwise: a robot left of the line and moving along it turns right (+),
-        # forwards or backwards; it corrects only while it moves along the line
-        moving = clamp(along / 0.02, -1.0, 1.0)
-        # the look-ahead grows with the speed (damping ratio about 0.8 with the heading loop)
-        lookahead = max(self.lookahead, abs(self.v_ref) * self.lookahead_time)
-        heading += moving * math.atan(cross / lookahead)
-        nxt = self.tasks[self.task + 1] if self.task + 1 < len(self.tasks) else None
-        pre_turning = (t.kind == DRIVE and nxt is not None and nxt.pre_turn
-                       and remaining < self.pre_turn_distance)
-        self.psi_ref = toward(self.psi_ref, nxt.heading if pre_turning else heading, self.turn_rate * h)
+        if profiled:
+            # the turn onto the next heading, made on the end of this leg: the heading whose
+            # drift still to come (the creep the speed turns into motion along the leg) is the
+            # distance left, so the drift carries the robot into the corner as the turn ends
+            heading = _profile_heading(t.profile, max(remaining, 0.0))
+        else:
+            # psi grows clockwise: a robot left of the line and moving along it turns right (+),
+            # forwards or backwards; it corrects only while it moves along the line
+            moving = clamp(along / 0.02, -1.0, 1.0)
+            # the look-ahead grows with the speed (damping ratio about 0.8 with the heading loop)
+            lookahead = max(self.lookahead, abs(self.v_ref) * self.lookahead_time)
+            heading += moving * math.atan(cross / lookahead)
+        self.psi_ref = toward(self.psi_ref, heading, self.turn_rate * h)
         aligned = max(0.0, math.cos(psi - heading)) ** 8      # drive on only once turned
         v = self._speed(psi, v_y, (tX, tY), along * aligned, -self.k_cross * cross)
+        if t.kind == DRIVE and v * (math.cos(psi) * tX - math.sin(psi) * tY) < 0:
+            v = 0.0             # never backwards along the leg: the plan's turns drift forwards
         self.v_ref = toward(self.v_ref, v, self.accel * h)
         turning = abs(wrap(heading - psi)) > 0.1
+        nxt = self.tasks[self.task + 1] if self.task + 1 < len(self.tasks) else None
         if t.kind == DRIVE:
             turn_ahead = self.task + 1 < len(self.tasks) and self.tasks[self.task + 1].kind == HOLD and \
                 abs(wrap(self.tasks[self.task + 1].heading - t.heading)) > 0.1
@@ -347,15 +510,24 @@ class WaypointGuide:
             if self.task + 1 < len(self.tasks) and self.tasks[self.task + 1].kind == DRIVE and \
                     abs(wrap(self.tasks[self.task + 1].heading - t.heading)) > 0.1:
                 manoeuvre = 1.0 - clamp((remaining - 0.02) / self.anticipation, 0.0, 1.0)
+            if t.profile is not None:
+                manoeuvre = 1.0 - clamp((remaining - t.profile[-1][0]) / self.anticipation, 0.0, 1.0)
             if turning:
                 manoeuvre = 1.0
-            if remaining <= self.tolerance or (pre_turning and self.psi_ref == nxt.heading):
+            # a turn made on the end of the leg hands over to the next leg once nearly done: the
+            # last millimetres of its drift come slowly, and the next leg takes up what is left
+            # (at most slide_margin across it)
+            if remaining <= self.tolerance or (
+                    profiled and nxt is not None and nxt.kind == DRIVE and remaining < self.slide_margin
+                    and abs(psi - t.profile[0][1]) < HANDOVER):
                 self._next()
             return self.v_ref, self.psi_ref, manoeuvre
         if self.held > 0 or (self.psi_ref == heading and abs(wrap(heading - psi)) < self.heading_tolerance
                              and abs(remaining) <= self.tolerance):
             self.held += h
-        if self.held >= t.hold and self.held > 0:
+        # the hold ends at the end of the step nearest to its time: held time is the sum of the
+        # steps, which a master's rounding of time can leave a hair short of or past the hold
+        if self.held > 0 and self.held >= t.hold - HOLD_SLACK * h:
             if self.task + 1 < len(self.tasks):
                 self._next()
             else:
@@ -365,18 +537,44 @@ class WaypointGuide:
     def _next(self):
         self.task += 1
         self.held = 0.0
+        self.best, self.since = -1.0, 0.0
+
+    def _watch(self, h: float, task: Task, error: float):
+        """Progress: the task's error (m: the distance to its point, for a hold plus
+        ``stall_turn`` per radian of heading still to turn) falls ``stall_distance`` below the
+        least it had; a hold counts while it holds. ``stalled`` while there was none for
+        ``stall_time`` seconds (false again once there is)."""
+        if self.best < 0 or error < self.best - self.stall_distance or self.held > 0:
+            self.best, self.since = error if self.best < 0 else min(error, self.best), 0.0
+        else:
+            self.since += h
+        self.stalled = self.since >= self.stall_time - HOLD_SLACK * h
+
+    @property
+    def stall_reason(self) -> str:
+        """Why the guide reports ``stalled`` (empty while it makes progress)."""
+        if not self.stalled:
+            return ""
+        t = self.current
+        what = "holding point" if t.kind == HOLD else "end of the leg to"
+        return (f"no progress for {self.since:.1f} s towards the {what} waypoint {t.waypoint + 1} "
+                f"({t.point[0]:g}, {t.point[1]:g}) m: within {self.stall_distance:g} m of the least distance "
+                f"{self.best:.4f} m it had (stall_time = {self.stall_time:g} s)")
 
     def get_state(self):
         """Everything that determines the continuation, as plain numbers."""
-        return (self.pose0, self.task, self.held, self.done, self.psi_ref, self.v_ref, self.crab)
+        return (self.pose0, self.task, self.held, self.done, self.psi_ref, self.v_ref, self.crab,
+                self.best, self.since)
 
     def set_state(self, state):
-        pose0, task, held, done, psi_ref, v_ref, crab = state
+        pose0, task, held, done, psi_ref, v_ref, crab, best, since = state
         self.tasks = None
         if pose0 is not None:
             self.start(*pose0)
         self.task, self.held, self.done = task, held, done
         self.psi_ref, self.v_ref, self.crab = psi_ref, v_ref, crab
+        self.best, self.since = best, since
+        self.stalled = self.since >= self.stall_time
 
     def _speed(self, psi, v_y, tangent, v_along, v_cross):
         """The speed along the heading whose velocity on the wall, plus the measured creep v_y
@@ -431,3 +629,14 @@ class AdhesionController:
         change = (target - self.F_a) * (1 - math.exp(-h / tau))
         self.F_a = clamp(self.F_a + clamp(change, -self.rate * h, self.rate * h), self.F_a_min, self.F_a_max)
         return self.F_a
+
+
+def plan_refusal(waypoints, start, **settings) -> str | None:
+    """Why the guide (with ``settings``, WaypointGuide's) refuses to drive ``waypoints`` from
+    ``start`` (X, Y, psi), or None."""
+    g = WaypointGuide(list(waypoints), **settings)
+    try:
+        plan(g.waypoints, start[:2], start[2], g.tolerance, g.slide, g.slide_margin)
+    except PlanError as exc:
+        return str(exc)
+    return None

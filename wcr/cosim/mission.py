@@ -57,7 +57,8 @@ ADHESION = {"S_ref": 0.45, "margin": 10.0, "F_a_min": 30.0, "F_a_max": 120.0, "t
 RECORD = (["robot.X", "robot.Y", "robot.psi", "robot.v_x", "robot.v_y", "robot.omega"]
           + [f"robot.u_r{i}" for i in range(1, 5)] + ["robot.F_a"]
           + [f"robot.F_N{i}" for i in range(1, 5)] + [f"robot.S_f{i}" for i in range(1, 5)]
-          + ["guide.v_cmd", "guide.psi_cmd", "guide.manoeuvre", "guide.waypoint", "guide.holding", "guide.done"])
+          + ["guide.v_cmd", "guide.psi_cmd", "guide.manoeuvre", "guide.waypoint", "guide.holding", "guide.done",
+             "guide.stalled"])
 
 #: The acceptance numbers of the missions (issue 15).
 PATH_BAND = 0.03          # m, largest distance from the waypoint polyline
@@ -83,6 +84,32 @@ def write(path: Path | None = None, build_dir: Path = BUILD_DIR, sweep: bool = F
         path = default_path(sweep) if build_dir == Path(BUILD_DIR) else build_dir / name
     ensure_all(build_dir)
     return write_ssp(path, name[:-4], components(build_dir, waypoints), CONNECTIONS, stop, STEP)
+
+
+def write_mission(path: Path, waypoints, start=(0.0, 0.0, 0.0), stop_time: float = STOP_TIME, step: float = STEP,
+                  robot: dict | None = None, guide: dict | None = None, motion: dict | None = None,
+                  adhesion: dict | None = None, build_dir: Path = BUILD_DIR) -> Path:
+    """Write a mission of one's own as an SSP archive at ``path``: the shipped controllers and
+    robot, the ``waypoints`` (text 'X,Y,hold; ...' or (X, Y, hold) tuples, read by the guide's
+    parser), the robot's start pose ``start`` (X, Y, psi in m, m, rad: its X_start, Y_start,
+    psi_start) and parameter values per component (``robot``: e.g. {"m": 2.5, "mu_r": 0.35};
+    ``guide``, ``motion``, ``adhesion``: the controllers' parameters), bound in the SSD over the
+    missions' defaults. The motion controller's feed-forward mass follows the robot's m unless
+    ``motion`` binds it. Builds the FMUs in ``build_dir`` where they are missing or stale."""
+    from ..fmi.build import ensure_all
+    text = waypoints if isinstance(waypoints, str) else "; ".join(f"{X!r},{Y!r},{h!r}" for X, Y, h in waypoints)
+    parse_waypoints(text)                   # refused here, in the parser's words, if malformed
+    build_dir = Path(build_dir)
+    ensure_all(build_dir)
+    robot = {"rtol": 1e-6, "X_start": float(start[0]), "Y_start": float(start[1]), "psi_start": float(start[2]),
+             **(robot or {})}
+    specs = [ComponentSpec("guide", build_dir / "WaypointGuide.fmu", {"waypoints": text, **(guide or {})}),
+             ComponentSpec("motion", build_dir / "MotionController.fmu",
+                           {"u_max": 2.0, **({"mass": robot["m"]} if "m" in robot else {}), **(motion or {})}),
+             ComponentSpec("adhesion", build_dir / "AdhesionController.fmu", {**ADHESION, **(adhesion or {})}),
+             ComponentSpec("robot", build_dir / "WallClimbingRobot.fmu", robot)]
+    path = Path(path)
+    return write_ssp(path, path.stem, specs, CONNECTIONS, stop_time, step)
 
 
 def _segment_distance(X, Y, a, b):

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 
-from ..control.controllers import AdhesionController, MotionController, WaypointGuide, parse_waypoints, plan
+from ..control.controllers import (AdhesionController, MotionController, PlanError, WaypointGuide,
+                                   parse_waypoints, plan)
 from ..physics.parameters import Parameters
 from ..solver import state_fields
 from ..solver.state_fields import StateError
@@ -115,7 +116,8 @@ class GuideSlave(_ControllerSlave):
     variables = GUIDE_VARIABLES
     description = "Waypoint guide for WallClimbingRobot (wcr): waypoints to speed and heading commands"
     _SETTINGS = ("v_max", "accel", "turn_rate", "lookahead", "lookahead_time", "k_station", "v_station", "k_cross", "w_cross",
-                 "tolerance", "heading_tolerance", "anticipation", "crab_tau", "pre_turn_distance")
+                 "tolerance", "heading_tolerance", "anticipation", "crab_tau", "slide", "slide_margin", "stall_time",
+                 "stall_distance", "stall_turn")
 
     _PARAMETERS, _INPUTS = _reals(GUIDE_VARIABLES, "parameter"), _reals(GUIDE_VARIABLES, "input")
 
@@ -131,22 +133,33 @@ class GuideSlave(_ControllerSlave):
         self.guide = WaypointGuide(points, **{n: getattr(self, n) for n in self._SETTINGS})
         # the plan is made at the first step, from the pose the robot then reports
         self.v_cmd, self.psi_cmd, self.manoeuvre = 0.0, self.psi, 0.0
-        self.waypoint, self.holding, self.done = 1, False, False
+        self.waypoint, self.holding, self.done, self.stalled = 1, False, False, False
 
     def step(self, t, h):
         _check_ranges(self, self._INPUTS)
         g = self.guide
         before = g.get_state()
-        out = g.step(h, self.X, self.Y, self.psi, self.v_x, self.v_y)
+        try:        # the plan, made at the first step from the pose the robot reports
+            out = g.step(h, self.X, self.Y, self.psi, self.v_x, self.v_y)
+        except PlanError as exc:
+            g.set_state(before)
+            raise Refusal(f"the mission cannot be driven from the start ({self.X:g}, {self.Y:g}) m, "
+                          f"psi = {self.psi:g} rad: {exc}") from None
         _finite_after_step(h, {"v_cmd": out[0], "psi_cmd": out[1], "manoeuvre": out[2], "hold time": g.held,
                                "heading command": g.psi_ref, "speed command": g.v_ref, "crab angle": g.crab},
                            lambda: g.set_state(before))
         self.v_cmd, self.psi_cmd, self.manoeuvre = out
-        self.waypoint, self.holding, self.done = g.index + 1, g.holding, g.done
+        self.waypoint, self.holding, self.done, self.stalled = g.index + 1, g.holding, g.done, g.stalled
         self.time = t + h
 
+    def do_step(self, current_time, step_size):
+        ok = super().do_step(current_time, step_size)
+        if ok and self.stalled:         # the reason is the message while the guide is stalled
+            self.message = self.guide.stall_reason
+        return ok
+
     _CORE = {"planned": bool, "X0": float, "Y0": float, "psi0": float, "task": int, "held": float,
-             "done": bool, "psi_ref": float, "v_ref": float, "crab": float}
+             "done": bool, "psi_ref": float, "v_ref": float, "crab": float, "best": float, "since": float}
 
     def get_core_state(self):
         g = getattr(self, "guide", None)
@@ -155,9 +168,10 @@ class GuideSlave(_ControllerSlave):
     @staticmethod
     def _core(g):
         if g is None:
-            return (None,) * 10
+            return (None,) * 12
         X0, Y0, psi0 = g.pose0 if g.pose0 is not None else (0.0, 0.0, 0.0)
-        return (g.pose0 is not None, X0, Y0, psi0, g.task, g.held, g.done, g.psi_ref, g.v_ref, g.crab)
+        return (g.pose0 is not None, X0, Y0, psi0, g.task, g.held, g.done, g.psi_ref, g.v_ref, g.crab, g.best,
+                g.since)
 
     def check_core_state(self, core, values, fields):
         _check_core(core, fields, self._CORE)
@@ -166,7 +180,11 @@ class GuideSlave(_ControllerSlave):
                 points = parse_waypoints(values["waypoints"])
             except ValueError as exc:
                 raise StateError(f"its waypoints are invalid: {exc}") from None
-            count = len(plan(points, (core["X0"], core["Y0"]), core["psi0"])) if core["planned"] else 1
+            try:
+                count = len(plan(points, (core["X0"], core["Y0"]), core["psi0"], values["tolerance"], values["slide"],
+                                 values["slide_margin"])) if core["planned"] else 1
+            except PlanError as exc:
+                raise StateError(f"its plan is refused: {exc}") from None
             if not 0 <= core["task"] < count:
                 raise StateError(f"field core.task = {core['task']}: the guide's plan has {count} tasks")
 
@@ -175,7 +193,8 @@ class GuideSlave(_ControllerSlave):
             self.initialize()
             pose0 = (core["X0"], core["Y0"], core["psi0"]) if core["planned"] else None
             self.guide.set_state((pose0, core["task"], core["held"], core["done"], core["psi_ref"],
-                                  core["v_ref"], core["crab"]))
+                                  core["v_ref"], core["crab"], core["best"], core["since"]))
+            self.stalled = self.guide.stalled
 
 
 class AdhesionSlave(_ControllerSlave):

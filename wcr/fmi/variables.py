@@ -33,6 +33,7 @@ UNITS = {
     "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
     "1/s": {"s": -1},
     "N/s": {"kg": 1, "m": 1, "s": -3},
+    "m/rad": {"m": 1, "rad": -1},
 }
 
 
@@ -147,9 +148,8 @@ THRUST = (1e-2, INPUT_RANGES["F_a"][1])            # N: what the robot accepts a
 FRACTION = (0.0, 1.0)
 
 
-def _message():
-    return Variable("message", "String", "output", "discrete",
-                    "Why the last call was refused (empty while all is well)", start="", initial="exact")
+def _message(description="Why the last call was refused (empty while all is well)"):
+    return Variable("message", "String", "output", "discrete", description, start="", initial="exact")
 
 
 def _inputs(rows):
@@ -231,7 +231,11 @@ def guide_variables() -> tuple:
                       initial="calculated", depends_on=deps),
              Variable("done", "Boolean", "output", "discrete", "The mission is complete (last hold finished)",
                       initial="calculated", depends_on=deps),
-             _message(),
+             Variable("stalled", "Boolean", "output", "discrete",
+                      "No progress towards the current waypoint for stall_time s (the reason is in message)",
+                      initial="calculated", depends_on=deps),
+             _message("Why the last call was refused, or while stalled why the guide makes no progress "
+                      "(empty while all is well)"),
              Variable("waypoints", "String", "parameter", "fixed",
                       "Waypoints 'X,Y,hold; X,Y,hold; ...' in m, m, s (FMI 2 has no arrays): 1 to "
                       f"{MAX_WAYPOINTS} waypoints, X and Y within [{x_low:g}, {x_high:g}] m, hold 0 to {hold_high:g} s",
@@ -250,8 +254,15 @@ def guide_variables() -> tuple:
                         ("heading_tolerance", "rad", "Heading error at which a hold may start", (1e-5, 3.14)),
                         ("anticipation", "m", "Distance before a corner at which manoeuvre rises to 1", (1e-3, 1e3)),
                         ("crab_tau", "s", "Time constant of the crab-angle filter", TIME_CONSTANT),
-                        ("pre_turn_distance", "m", "Distance before a corner at which the turn onto a leg that goes up begins",
-                         (1e-3, 1e3))])
+                        ("slide", "m/rad", "The robot's downhill creep per radian of a turn facing sideways, at "
+                         "the thrust of a turn (the plan's model of where a turn may be made)", (1e-4, 10.0)),
+                        ("slide_margin", "m", "The most a turn may slide the robot backwards off the polyline "
+                         "(more is refused before the run)", (0.0, 10.0)),
+                        ("stall_time", "s", "Time without progress after which the guide reports stalled", (1e-3, 1e7)),
+                        ("stall_distance", "m", "Approach to the current waypoint that counts as progress",
+                         (1e-6, 10.0)),
+                        ("stall_turn", "m/rad", "Weight of the heading still to turn at a hold in the progress "
+                         "measure (m per rad)", (0.0, 1e3))])
     return tuple(rows)
 
 

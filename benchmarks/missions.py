@@ -1,0 +1,169 @@
+"""The guidance over many generated missions (wcr/control/generated.py): how many meet every
+number of the missions, which the guide refuses before the run, and why.
+
+    python benchmarks/missions.py [--count N] [--seed S] [--step H] [--algorithm A]
+                                  [--write-docs] [--figure PATH] [--verbose]
+
+Each mission runs in one process with the robot's core and the Python controllers
+(wcr/control/loop.py: the master's exchange, without the FMUs) until the guide reports done
+(plus 0.5 s), reports stalled, or the mission's stop time. ``--write-docs`` writes the summary
+into docs/cosimulation.md, ``--figure`` draws a few generated missions beside the two shipped ones.
+"""
+import argparse
+import math
+import random
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from wcr.control import generated  # noqa: E402
+from wcr.cosim import inprocess as loop  # noqa: E402
+from wcr.control.controllers import plan_refusal  # noqa: E402
+from wcr.cosim import mission  # noqa: E402
+from wcr.physics.parameters import Parameters  # noqa: E402
+
+DOC = ROOT / "docs" / "cosimulation.md"
+BEGIN, END = "<!-- generated-missions:begin -->\n", "\n<!-- generated-missions:end -->"
+
+
+def missions(count, seed):
+    rng = random.Random(seed)
+    return [generated.generate(rng.uniform) for _ in range(count)]
+
+
+def settings(m):
+    """The controllers' settings for the robot of mission ``m``: the adhesion controller's thrust
+    limits from the holding criterion of issue 23 (the friction the weight needs at a friction
+    use S: m g / (S min(mu_r, mu_s)); start at S = 0.45, the largest thrust at S = 0.25, the least
+    at S = 1), and the guide's slide from the creep that largest thrust leaves
+    (generated.slide_for)."""
+    p = Parameters(m=m.m, mu_r=m.mu_r)
+    weight = p.m * p.g / min(p.mu_r, p.mu_s)
+    adhesion = {"F_a": weight / 0.45, "F_a_min": weight / 1.0, "F_a_max": weight / 0.25}
+    return p, adhesion, {"slide": generated.slide_for(p.m * p.g, p.mu_s, adhesion["F_a_max"])}
+
+
+def run(m, step, algorithm):
+    """(refusal or None, numbers or None, problems, result) of one generated mission."""
+    p, adhesion, guide = settings(m)
+    refusal = plan_refusal(list(m.waypoints), m.start, **guide)
+    if refusal is not None:
+        return refusal, None, [], None
+    result = loop.run(m.waypoints, m.stop_time, step, algorithm, start=m.start, parameters=p, guide=guide,
+                      adhesion=adhesion, stop_when_done=0.5, stop_when_stalled=True)
+    n = mission.measure(result, m.text, m.start[:2])
+    problems = [p for p in mission.check(n, m.text) if not p.startswith("F_a left")]
+    low, high = n["F_a"]
+    if low < adhesion["F_a_min"] - 1e-9 or high > adhesion["F_a_max"] + 1e-9:
+        problems.append(f"F_a left [{adhesion['F_a_min']:.1f}, {adhesion['F_a_max']:.1f}] N: {low:.2f}..{high:.2f} N")
+    if result["guide.stalled"][-1] > 0.5:
+        problems.append("the guide reported stalled")
+    return None, n, problems, result
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=23)
+    ap.add_argument("--step", type=float, default=0.05)
+    ap.add_argument("--algorithm", default="jacobi", choices=("jacobi", "gauss-seidel"))
+    ap.add_argument("--write-docs", action="store_true")
+    ap.add_argument("--figure", type=Path)
+    ap.add_argument("--verbose", action="store_true")
+    args = ap.parse_args(argv)
+    started = time.time()
+    refused, passed, failed, results = [], [], [], []
+    for i, m in enumerate(missions(args.count, args.seed)):
+        out = run(m, args.step, args.algorithm)
+        if out[0] is not None:
+            refused.append((m, out[0]))
+            line = f"refused: {out[0]}"
+        elif out[2]:
+            failed.append((m, out[2]))
+            line = "FAILED: " + "; ".join(out[2])
+        else:
+            passed.append(m)
+            results.append((m, out[3]))
+            line = "met every number"
+        if args.verbose:
+            print(f"{i + 1:4d} {m}: {line}", flush=True)
+    run_count = len(passed) + len(failed)
+    summary = (f"{args.count} missions (seed {args.seed}), step {1000 * args.step:g} ms, {args.algorithm}: "
+               f"{len(refused)} refused before the run, {len(passed)} of the {run_count} run met every number "
+               f"({100 * len(passed) / max(run_count, 1):.0f} %), {len(failed)} did not")
+    print(summary)
+    for m, why in failed:
+        print(f"  failed: {m}: {'; '.join(why)}")
+    print(f"[{time.time() - started:.0f} s]")
+    if args.write_docs:
+        write_docs(args, summary, refused, failed)
+    if args.figure:
+        figure(results[:4], args.figure)
+    return 0
+
+
+def write_docs(args, summary, refused, failed):
+    lines = [f"Written by `python benchmarks/missions.py --count {args.count} --seed {args.seed} --step {args.step:g} "
+             f"--algorithm {args.algorithm} --write-docs`: {summary}.", ""]
+    reasons = {}
+    for m, why in refused:
+        key = why.split(":")[0] if False else _kind(why)
+        reasons.setdefault(key, []).append((m, why))
+    if refused:
+        lines += ["| refused because | missions | example |", "|---|---|---|"]
+        for key, items in sorted(reasons.items(), key=lambda kv: -len(kv[1])):
+            lines.append(f"| {key} | {len(items)} | {items[0][1]} |")
+        lines.append("")
+    if failed:
+        lines += ["| mission that did not meet every number | what it missed |", "|---|---|"]
+        lines += [f"| {m} | {'; '.join(why)} |" for m, why in failed]
+    text = DOC.read_text()
+    start, end = text.index(BEGIN) + len(BEGIN), text.index(END)
+    DOC.write_text(text[:start] + "\n".join(lines).rstrip() + text[end:])
+    print(f"wrote {DOC}")
+
+
+def _kind(why):
+    """The rule a refusal names (the words before its first number)."""
+    return why.split(" (")[0].split(":")[-1].strip() if ":" in why else why
+
+
+def figure(results, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    shipped = [("closed_loop", mission.WAYPOINTS, mission.STOP_TIME), ("inspection_sweep", mission.SWEEP_WAYPOINTS,
+                                                                       mission.SWEEP_STOP_TIME)]
+    panels = [(name, mission.parse_waypoints(w), (0.0, 0.0, 0.0), loop.run(mission.parse_waypoints(w), stop, 0.05,
+                                                                          stop_when_done=0.5), None)
+              for name, w, stop in shipped]
+    panels += [(f"generated {i + 1}", m.waypoints, m.start, r, m) for i, (m, r) in enumerate(results)]
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 4.6))
+    for ax, (name, wps, start, r, m) in zip(axes, panels):
+        pts = [start[:2]] + [w[:2] for w in wps]
+        ax.plot([p[1] for p in pts], [p[0] for p in pts], "k--", lw=1, label="polyline")
+        ax.plot(r["robot.Y"], r["robot.X"], color="tab:blue", lw=1.3, label="robot")
+        for X, Y, hold in wps:
+            ax.plot(Y, X, "rs" if hold > 0 else "ko", ms=4)
+        ax.plot(start[1], start[0], "g^", ms=6)
+        ax.arrow(start[1], start[0], -0.15 * math.sin(start[2]), 0.15 * math.cos(start[2]), width=0.005,
+                 color="tab:green")
+        ax.invert_xaxis()
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("Y [m]")
+        title = name if m is None else f"{name}: {m.m:g} kg, mu_r {m.mu_r:g}"
+        ax.set_title(title, fontsize=9)
+    axes[0].set_ylabel("X [m] (up)")
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle("Shipped missions and generated ones (red squares: holds; green: start and heading)", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,164 @@
+"""The waypoint guide for missions of the user's own (issue 23): generated polylines with legs in
+any direction, holds anywhere, 3 cm to metres apart, any start heading, robots of 1-3 kg with
+mu_r 0.3-0.9, either refused before the run with the reason or driven within every limit of
+the missions; the hold timer does not depend on the master's rounding of time; a guide that
+makes no progress says so.
+
+The generated missions run in one process (wcr.cosim.inprocess: the robot's core and the
+controllers of controllers.py exchanged as the master exchanges the FMUs, equal to the FMUs'
+run as the first FMU test shows), and some through the FMUs with the project's master on an
+SSP written by wcr.cosim.mission.write_mission. The larger sample is benchmarks/missions.py's
+(its success rate and refusals are in docs/cosimulation.md).
+"""
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from wcr.control import generated
+from wcr.control.controllers import PlanError, WaypointGuide, plan, plan_refusal
+from wcr.cosim import inprocess, master, mission
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from benchmarks.missions import settings as robot_settings  # noqa: E402
+
+
+@st.composite
+def missions(draw):
+    """The generated family (wcr/control/generated.py), drawn by hypothesis."""
+    return generated.generate(lambda low, high: draw(st.floats(low, high, allow_nan=False)))
+
+
+def _judge(m, result, adhesion):
+    """What mission m's run missed of the missions' limits (empty: all met)."""
+    n = mission.measure(result, m.text, m.start[:2])
+    problems = [p for p in mission.check(n, m.text) if not p.startswith("F_a left")]
+    if not (adhesion["F_a_min"] - 1e-9 <= n["F_a"][0] and n["F_a"][1] <= adhesion["F_a_max"] + 1e-9):
+        problems.append(f"F_a {n['F_a']} outside [{adhesion['F_a_min']}, {adhesion['F_a_max']}] N")
+    return problems
+
+
+@pytest.mark.parametrize("step, algorithm", [(0.05, "jacobi"), (0.05, "gauss-seidel"), (0.01, "jacobi")])
+@settings(max_examples=4, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@given(m=missions())
+def test_a_generated_mission_is_refused_with_its_reason_or_meets_every_number(m, step, algorithm):
+    p, adhesion, guide = robot_settings(m)
+    refusal = plan_refusal(list(m.waypoints), m.start, **guide)
+    if refusal is not None:
+        # refused before the run: the reason names the waypoint and the slide it would cost
+        assert refusal.startswith("waypoint ") and " cm " in refusal, refusal
+        return
+    result = inprocess.run(m.waypoints, m.stop_time, step, algorithm, start=m.start, parameters=p, guide=guide,
+                           adhesion=adhesion, stop_when_done=0.5, stop_when_stalled=True)
+    assert _judge(m, result, adhesion) == [], str(m)
+    assert result["guide.stalled"].max() == 0.0, str(m)
+
+
+#: Two missions of the family that the guide accepts, and one it refuses, run through the FMUs.
+DIAGONAL_HOLD = generated.Mission(((0.4, -0.4, 2.0),), (0.0, 0.0, 0.0), 2.2, 0.4)
+TRAVERSE_HOLD = generated.Mission(((0.3, 0.0, 0.0), (0.3, -0.4, 1.5)), (0.0, 0.0, 0.0), 1.3, 0.8)
+SIDEWAYS_HOLD = generated.Mission(((0.0, 0.0, 3.0),), (0.0, 0.0, math.pi / 2), 1.75, 0.5)
+
+
+def _ssp(tmp_path, m):
+    p, adhesion, guide = robot_settings(m)
+    return mission.write_mission(tmp_path / "generated.ssp", m.text, m.start, m.stop_time, 0.05,
+                                 robot={"m": m.m, "mu_r": m.mu_r}, guide=guide,
+                                 adhesion={"F_a_start": adhesion["F_a"], "F_a_min": adhesion["F_a_min"],
+                                           "F_a_max": adhesion["F_a_max"]})
+
+
+@pytest.mark.parametrize("m, algorithm", [(DIAGONAL_HOLD, "jacobi"), (TRAVERSE_HOLD, "gauss-seidel")])
+def test_generated_missions_through_the_fmus_meet_every_number_and_equal_the_in_process_run(tmp_path, m, algorithm):
+    p, adhesion, guide = robot_settings(m)
+    assert plan_refusal(list(m.waypoints), m.start, **guide) is None
+    result = master.simulate(_ssp(tmp_path, m), m.stop_time, 0.05, algorithm, record=list(mission.RECORD))
+    assert _judge(m, result, adhesion) == [], str(m)
+    mine = inprocess.run(m.waypoints, m.stop_time, 0.05, algorithm, start=m.start, parameters=p, guide=guide,
+                         adhesion=adhesion)
+    # the same exchange and the same laws: the paths agree to the solver's rounding
+    assert np.abs(mine["robot.X"] - result["robot.X"]).max() < 1e-6
+    assert np.abs(mine["robot.Y"] - result["robot.Y"]).max() < 1e-6
+
+
+def test_a_mission_the_robot_cannot_drive_is_refused_at_the_first_step_with_the_reason(tmp_path):
+    # facing sideways at its start, the robot must turn a quarter to hold there: that turn
+    # slides it 10 cm downhill (docs/cosimulation.md) and there is no leg to make it on
+    with pytest.raises(PlanError, match=r"waypoint 1 \(0, 0\): holding needs the robot to face up or down"):
+        plan([(0.0, 0.0, 3.0)], (0.0, 0.0), math.pi / 2)
+    with pytest.raises(master.CosimError) as refused:
+        master.simulate(_ssp(tmp_path, SIDEWAYS_HOLD), 1.0, 0.05, record=["robot.X", "robot.Y"])
+    assert refused.value.component == "guide" and refused.value.time == 0.0
+    assert "the mission cannot be driven from the start (0, 0) m, psi = 1.5708 rad: waypoint 1" in str(refused.value)
+
+
+def test_a_turn_is_planned_on_the_leg_whose_drift_runs_forwards():
+    # up then across: the turn onto the traverse is made at its start (the creep carries the
+    # robot along it); across then up: on the end of the traverse, where the creep carries it
+    # into the corner, not below the foot of the leg up (the drift model, controllers.drift)
+    up_across = plan([(1.0, 0.0, 0.0), (1.0, -1.0, 0.0), (1.0, -1.0, 0.0)], (0.0, 0.0), 0.0)
+    assert up_across[0].profile is None
+    across_up = plan([(0.0, -1.0, 0.0), (1.0, -1.0, 0.0)], (0.0, 0.0), math.pi / 2)
+    assert across_up[0].profile is not None and across_up[0].profile[0][1] == across_up[1].heading
+
+
+@pytest.mark.parametrize("jitter", [0.0, 1e-9, -1e-9, "rounded"])
+def test_a_hold_ends_at_the_step_nearest_its_time_whatever_the_masters_rounding(jitter):
+    # a 5 s hold at 10 ms steps ends after exactly 500 steps, whether the master hands over
+    # h exactly, a hair long or short, or as differences of times rounded to nanoseconds
+    # (OMSimulator ended such a hold one step early)
+    g = WaypointGuide([(0.0, 0.0, 5.0)])
+    steps = 0
+    while not g.done and steps < 1000:
+        if jitter == "rounded":
+            h = round((steps + 1) * 0.01 * 1e9) / 1e9 - round(steps * 0.01 * 1e9) / 1e9
+        else:
+            h = 0.01 + jitter
+        g.step(h, 0.0, 0.0, 0.0)
+        steps += 1
+    assert steps == 500
+
+
+def test_a_guide_without_progress_reports_stalled_after_stall_time_and_says_why():
+    g = WaypointGuide([(1.0, 0.0, 0.0)], stall_time=5.0)
+    h, t = 0.05, 0.0
+    while t < 4.9:                                   # the robot does not move
+        g.step(h, 0.0, 0.0, 0.0)
+        t += h
+        assert not g.stalled and g.stall_reason == ""
+    g.step(h, 0.0, 0.0, 0.0)                         # 5 s without 1 mm of approach
+    assert g.stalled
+    assert g.stall_reason.startswith("no progress for 5.0 s towards the end of the leg to waypoint 1 (1, 0) m")
+    g.step(h, 0.002, 0.0, 0.0)                       # 2 mm closer: progress again
+    assert not g.stalled
+
+
+def test_the_guide_fmu_reports_stalled_in_its_output_and_message():
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from wcr.fmi.build import BUILD_DIR, ensure_all
+    ensure_all(BUILD_DIR)
+    fmu = BUILD_DIR / "WaypointGuide.fmu"
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    folder = extract(str(fmu))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="guide")
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.setString([vr["waypoints"]], [b"1.0,0.0,0"])
+    s.setReal([vr["stall_time"]], [2.0])
+    s.exitInitializationMode()
+    flags = []
+    for k in range(60):                               # 3 s at 50 ms, the robot standing still
+        s.doStep(k * 0.05, 0.05)
+        flags.append(s.getBoolean([vr["stalled"]])[0])
+    message = s.getString([vr["message"]])[0].decode()
+    s.terminate()
+    s.freeInstance()
+    assert flags.index(True) == 39                    # after the step that ends at 2.0 s
+    assert all(flags[39:]) and message.startswith("no progress for ")
