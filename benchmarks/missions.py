@@ -56,7 +56,7 @@ def run(m, step, algorithm):
                       adhesion=adhesion, stop_when_done=0.5, stop_when_stalled=True)
     n = mission.measure(result, m.text, m.start[:2])
     problems = [p for p in mission.check(n, m.text) if not p.startswith("F_a left")]
-    low, high = n["F_a"]
+    low, high = result["robot.F_a"][1:].min(), result["robot.F_a"][1:].max()   # row 0: before any exchange
     if low < adhesion["F_a_min"] - 1e-9 or high > adhesion["F_a_max"] + 1e-9:
         problems.append(f"F_a left [{adhesion['F_a_min']:.1f}, {adhesion['F_a_max']:.1f}] N: {low:.2f}..{high:.2f} N")
     if result["guide.stalled"][-1] > 0.5:

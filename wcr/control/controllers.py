@@ -181,11 +181,12 @@ class PlanError(ValueError):
 #: |sin| of the angle between the heading and a line below which the robot counts as driving
 #: along it: its speed moves it along at will and the crab angle takes up the creep.
 ALONG = 0.15
-#: The drift still to come of a turn onto a hold is planned this much longer than the slide
-#: predicts: a robot that drifts slower than planned is further round and only takes longer,
-#: one that drifts faster would reach the point before its turn is done, and facing up or down
-#: it cannot move across to it (at a corner the next leg takes up what is left).
-PROFILE_SAFETY = 1.5
+#: The drift still to come of a turn made on the end of a leg is planned this much longer than
+#: the slide predicts: a robot that drifts slower than planned is further round and only takes
+#: longer, one that drifts faster would reach the corner before its turn is done and make the
+#: rest of it on the next leg, where it slides backwards (or, at a hold, facing up or down
+#: cannot move across to the point).
+PROFILE_SAFETY = 1.25
 #: rad: a turn made on the end of a leg hands over to the next leg within slide_margin of the
 #: corner once this near the next leg's heading (facing near up or down, what is left of the
 #: turn slides the robot a few millimetres).
@@ -297,7 +298,7 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float = 
             options = []            # (backward slide, rank, heading, direction, profile)
             for rank, (heading, direction) in enumerate(leg_headings(a, b, psi)):
                 options.append((turn_on_line(psi, heading, tangent, slide)[0], rank, heading, direction, None))
-                earlier = on_leg_before(psi, heading)
+                earlier = on_leg_before(psi, heading, PROFILE_SAFETY)
                 if earlier is not None:
                     options.append((earlier[0], rank + 2, heading, direction, earlier[1]))
             back, _, heading, direction, profile = min(options, key=lambda o: (round(o[0], 3), o[1]))

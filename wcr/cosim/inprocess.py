@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from ..physics.model import Model, OUTPUT_NAMES
-from ..physics.parameters import Parameters, STATE_NAMES
+from ..physics.parameters import F_A_PAPER, Parameters, STATE_NAMES
 from ..solver.integrator import Integrator
 from ..control.controllers import AdhesionController, MotionController, WaypointGuide
 
@@ -46,7 +46,9 @@ def run(waypoints, stop_time: float, step: float, algorithm: str = "jacobi", sta
     a = AdhesionController(**settings)
     x0 = [start[0], start[1], start[2]] + [0.0] * (len(STATE_NAMES) - 3)
     robot = Integrator(Model(p), x0, 0.0, rtol)
-    y = [*x0, *robot.model.evaluate(x0, (0.0, 0.0, 0.0, 0.0, a.F_a)).outputs()]
+    # the robot's outputs after initialisation: at its inputs' start values (the master sets
+    # inputs only before each step)
+    y = [*x0, *robot.model.evaluate(x0, (0.0, 0.0, 0.0, 0.0, F_A_PAPER)).outputs()]
 
     def get(name):
         return y[_PUBLISHED[name]]
