@@ -110,8 +110,7 @@ def write_docs(args, summary, refused, failed):
              f"--algorithm {args.algorithm} --write-docs`: {summary}.", ""]
     reasons = {}
     for m, why in refused:
-        key = why.split(":")[0] if False else _kind(why)
-        reasons.setdefault(key, []).append((m, why))
+        reasons.setdefault(_kind(why), []).append((m, why))
     if refused:
         lines += ["| refused because | missions | example |", "|---|---|---|"]
         for key, items in sorted(reasons.items(), key=lambda kv: -len(kv[1])):
@@ -127,8 +126,14 @@ def write_docs(args, summary, refused, failed):
 
 
 def _kind(why):
-    """The rule a refusal names (the words before its first number)."""
-    return why.split(" (")[0].split(":")[-1].strip() if ":" in why else why
+    """The rule a refusal names."""
+    if "holding needs the robot to face up or down" in why:
+        return "a hold with no leg before it to turn on (a turn in place slides the robot downhill)"
+    if "for the hold" in why:
+        return "the turn to face up or down for a hold slides the robot backwards"
+    if "there is no leg before it" in why:
+        return "the turn at the start onto the first leg slides the robot backwards"
+    return "the turn at a corner slides the robot backwards, on either leg"
 
 
 def figure(results, path):
