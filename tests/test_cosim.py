@@ -74,11 +74,14 @@ def test_the_guide_drives_backwards_instead_of_turning_round():
 def test_the_guide_turns_a_corner_the_way_its_creep_runs_along_the_new_leg():
     # Facing down, the next leg goes right (-Y): either quarter turn is as short; turning
     # clockwise to face left (3 pi/2) and driving backwards, the downhill creep of the turn
-    # runs along the leg (-Y); turning to face right it would run back (+Y).
-    heading, direction = leg_heading((0.0, 0.0), (0.0, -0.3), math.pi)
-    assert heading == pytest.approx(1.5 * math.pi) and direction == -1.0
-    heading, direction = leg_heading((1.0, 0.0), (1.0, -1.0), 0.0)   # facing up, leg to the right
-    assert heading == pytest.approx(0.5 * math.pi) and direction == 1.0
+    # runs along the leg (-Y); turning to face right it would run back (+Y), so the plan
+    # (which integrates that drift, controllers.drift) drives it backwards.
+    tasks = plan([(0.0, -0.3, 0.0)], (0.0, 0.0), math.pi)
+    assert tasks[0].heading == pytest.approx(1.5 * math.pi) and tasks[0].direction == -1.0
+    tasks = plan([(1.0, 0.0, 0.0), (1.0, -1.0, 0.0)], (0.0, 0.0), 0.0)    # facing up, then right
+    assert tasks[1].heading == pytest.approx(0.5 * math.pi) and tasks[1].direction == 1.0
+    assert tasks[0].profile is None              # turned at the start of the leg to the right
+    assert leg_heading((0.0, 0.0), (0.0, -0.3), math.pi)[0] == pytest.approx(0.5 * math.pi)   # the nearer
 
 
 def test_waypoints_are_validated_in_the_users_terms():
@@ -130,12 +133,12 @@ def test_a_system_parameter_that_names_no_component_is_named(tmp_path):
 
 def test_the_guide_turns_onto_a_leg_that_goes_up_on_the_end_of_the_leg_before():
     # Across to the right, then up: turning at the foot of the up leg would creep below it, so
-    # the drive up is marked to be turned onto early, and the quarter turn is the one whose creep
-    # runs along the across leg (counter-clockwise to face up, forwards).
+    # the turn is made on the end of the across leg (its profile), counter-clockwise to face up,
+    # forwards, the creep carrying the robot along the across leg into the corner.
     tasks = plan([(0.0, -0.3, 0.0), (1.0, -0.3, 0.0)], (0.0, 0.0), 0.5 * math.pi)
     assert [t.kind for t in tasks] == ["drive", "drive", "hold"]
-    assert not tasks[0].pre_turn and tasks[1].pre_turn
-    assert tasks[1].heading == pytest.approx(0.0) and tasks[1].direction == 1.0
+    assert tasks[0].profile is not None and tasks[1].profile is None
+    assert tasks[0].profile[0][1] == tasks[1].heading == pytest.approx(0.0) and tasks[1].direction == 1.0
     # Facing left and driving backwards to the right: the clockwise quarter turn (to face up)
     # would creep back along the across leg, so the guide turns to face down and drives up
     # backwards.

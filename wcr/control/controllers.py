@@ -154,7 +154,7 @@ def parse_waypoints(text: str):
     return points
 
 
-DRIVE, TURN, HOLD = "drive", "turn", "hold"
+DRIVE, HOLD = "drive", "hold"
 #: A hold ends once its held time is within this fraction of a step of the hold time (the held
 #: time sums the steps h; masters that round the time make h differ from step to step).
 HOLD_SLACK = 0.25
