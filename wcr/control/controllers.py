@@ -12,7 +12,9 @@ Two facts of the plant shape every law here (docs/cosimulation.md derives them):
 * turning scrubs the wheels sideways at l omega whatever the thrust, so the friction a turn uses
   is set by its yaw rate, and while it turns the robot creeps downhill across its heading: turns
   are slow, with the thrust raised beforehand, made while the speed command holds the robot on
-  the next leg against that creep, and a heading reversal is avoided by driving backwards.
+  a leg against that creep (which turns it into a drift along the leg: the plan puts each turn
+  on the leg where that drift runs forwards), and a heading reversal is avoided by driving
+  backwards.
 """
 from __future__ import annotations
 
@@ -397,9 +399,16 @@ class WaypointGuide:
       part weighted ``w_cross``. So a corner is turned while driving on: while the heading is
       still across the new leg, the speed command holds the robot on the leg against its creep,
       and as the heading comes round it drives along it;
-    * hold: at a waypoint with a hold time (and at the last one) the robot turns to face up or
-      down (sideways it creeps: a wheel's lateral friction needs slip), keeping to the line of
-      the next leg, and is held on the point.
+    * where each turn is made (at the start of the next leg, or on the end of the leg before
+      with the heading a function of the distance left, a profile the creep's drift follows
+      into the corner) is planned by :func:`plan` from the drift of the creep along the line
+      (:func:`drift`); what would slide the robot backwards off the polyline is refused
+      (PlanError) at the first step;
+    * hold: at a waypoint with a hold time (and at the last one) the robot faces up or down
+      (sideways it creeps: a wheel's lateral friction needs slip) and is held on the point along
+      the vertical; the hold ends within a quarter step of its time;
+    * progress: ``stalled`` while the distance to the task's point has not fallen by
+      ``stall_distance`` for ``stall_time`` seconds (``stall_reason`` says why).
 
     ``manoeuvre`` (0..1) announces a turn ahead (over the last ``anticipation`` metres of a leg)
     or under way, for the adhesion controller to raise the thrust before the turn needs it.
