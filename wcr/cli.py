@@ -377,6 +377,12 @@ def _cosim(args):
     try:
         plan = load(ssp)
         parameters = _cosim_parameters(args, plan)
+        if any(name.startswith("robot.") for name in parameters):
+            from .cosim.mission import follow_robot_in     # the controllers' plant constants follow
+            try:
+                parameters = follow_robot_in(ssp, parameters)
+            except ValueError as exc:
+                raise UsageError(f"--set: {exc}") from None
         if parameters:
             plan = load(ssp, parameters)
         system = plan.system

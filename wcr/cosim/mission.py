@@ -198,20 +198,20 @@ def write_mission(path: Path, waypoints, start=(0.0, 0.0, 0.0), stop_time: float
     parser), the robot's start pose ``start`` (X, Y, psi in m, m, rad: its X_start, Y_start,
     psi_start) and parameter values per component (``robot``: e.g. {"m": 2.5, "mu_r": 0.35};
     ``guide``, ``motion``, ``adhesion``: the controllers' parameters), bound in the SSD over the
-    missions' defaults. The motion controller's feed-forward mass follows the robot's m unless
-    ``motion`` binds it. Builds the FMUs in ``build_dir`` where they are missing or stale."""
+    missions' defaults (:func:`components`: the controllers' plant constants and thrust settings
+    follow the robot's values unless bound). Builds the FMUs in ``build_dir`` where missing or stale."""
     from ..fmi.build import ensure_all
     text = waypoints if isinstance(waypoints, str) else "; ".join(f"{X!r},{Y!r},{h!r}" for X, Y, h in waypoints)
     parse_waypoints(text)                   # refused here, in the parser's words, if malformed
     build_dir = Path(build_dir)
     ensure_all(build_dir)
-    robot = {"rtol": 1e-6, "X_start": float(start[0]), "Y_start": float(start[1]), "psi_start": float(start[2]),
-             **(robot or {})}
-    specs = [ComponentSpec("guide", build_dir / "WaypointGuide.fmu", {"waypoints": text, **(guide or {})}),
-             ComponentSpec("motion", build_dir / "MotionController.fmu",
-                           {"u_max": 2.0, **({"mass": robot["m"]} if "m" in robot else {}), **(motion or {})}),
-             ComponentSpec("adhesion", build_dir / "AdhesionController.fmu", {**ADHESION, **(adhesion or {})}),
-             ComponentSpec("robot", build_dir / "WallClimbingRobot.fmu", robot)]
+    parameters = {"robot.X_start": float(start[0]), "robot.Y_start": float(start[1]),
+                  "robot.psi_start": float(start[2])}
+    for name, values in (("robot", robot), ("guide", guide), ("motion", motion), ("adhesion", adhesion)):
+        parameters.update({f"{name}.{k}": v for k, v in (values or {}).items()})
+    # through components(): each plant constant written once from the robot's value, the thrust
+    # settings of the holding criterion, the waypoints also as arrays
+    specs = components(build_dir, text, parameters)
     path = Path(path)
     return write_ssp(path, path.stem, specs, CONNECTIONS, stop_time, step)
 
