@@ -211,8 +211,12 @@ def test_the_number_of_steps_is_whole_and_bounded():
 
 
 def _cli(capsys, *args):
+    """`wcr cosim ARGS` in this process: exit code and stderr lines, less the first line that says
+    which SSP runs ("wcr cosim: running PATH", issue 25)."""
     code = cli.main(["cosim", *map(str, args)])
     err = capsys.readouterr().err.strip().splitlines()
+    if err and err[0].startswith("wcr cosim: running "):
+        err = err[1:]
     return code, err
 
 

@@ -30,7 +30,7 @@ SWEEP_NAME = "inspection_sweep.ssp"
 #: The second mission, with the same controller FMUs: an inspection sweep of three vertical
 #: lanes of 1 m, 0.3 m apart (up, across, down, across, up), holding at the end.
 SWEEP_WAYPOINTS = "1.0,0.0,0; 1.0,-0.3,0; 0.0,-0.3,0; 0.0,-0.6,0; 1.0,-0.6,1"
-SWEEP_STOP_TIME = 150.0
+SWEEP_STOP_TIME = 180.0    # s: done at 156 s (50 ms, Jacobi) with the holding criterion's thrust
 
 #: Where the missions' SSP archives go unless told otherwise: examples/ of a source tree, else
 #: next to the FMUs.
