@@ -103,8 +103,9 @@ def test_the_runner_keeps_its_logger_after_fmpy_runs_with_a_logger_of_its_own():
         import fmpy
         from wcr.fmi import runner
         fmu = {str(robot_fmu())!r}
-        bad = np.array([(0.0, 0, 0, 0, 0, -3.0), (1.0, 0, 0, 0, 0, -3.0)],
-                       dtype=[("time", float)] + [(n, float) for n in ("u_r1", "u_r2", "u_r3", "u_r4", "F_a")])
+        bad = np.array([(0.0, 0, 0, 0, 0, -3.0, 0, 0), (1.0, 0, 0, 0, 0, -3.0, 0, 0)],
+                       dtype=[("time", float)] + [(n, float) for n in ("u_r1", "u_r2", "u_r3", "u_r4", "F_a",
+                                                                       "F_dX", "F_dY")])
         from fmpy.fmi1 import FMICallException
         for attempt in range(3):
             try:            # the FMU's guard refuses the setReal of F_a = -3 N: fmpy raises
