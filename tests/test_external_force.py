@@ -301,6 +301,10 @@ def test_fmpy_s_simulate_ssp_leaves_the_unconnected_external_force_at_0():
     assert sinks[("robot", "F_dX")] == ("adhesion", "F_a")          # fmpy 0.3's defect, still there
     result = fmpy_ssp.simulate(ssp, 1.0, mission.STEP, record=["robot.F_dX", "robot.F_dY", "robot.X", "robot.Y"])
     assert np.all(result["robot.F_dX"] == 0.0) and np.all(result["robot.F_dY"] == 0.0)
-    master = wcr.simulate_ssp(ssp, 1.0, mission.STEP, "jacobi", record=["robot.X", "robot.Y"])
+    # the master's loop with fmpy's one exchange after initialisation (the master itself repeats
+    # SSP's initial exchange, which moves the adhesion controller's start: 9e-7 m at 1 s)
+    import reference_master
+    master = reference_master.simulate(ssp, 1.0, mission.STEP, "jacobi", ["robot.X", "robot.Y"],
+                                       initial_exchange=False)
     for name in ("robot.X", "robot.Y"):
         assert abs(result[name][-1] - master[name][-1]) < 1e-9, name
