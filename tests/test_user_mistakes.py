@@ -262,8 +262,14 @@ def test_ctrl_c_in_cosim_ends_in_one_line_with_exit_130(tmp_path):
     mission.write()                       # written before: the command would say it builds
     done = interrupt(tmp_path, ["cosim", "--stop-time", "5000", "--output", "mission.csv"], "wcr cosim: running",
                      after=1.0)
-    assert_interrupted(done, "cosim")
-    assert not (tmp_path / "work" / "mission.csv").exists() and left_behind(tmp_path) == []
+    line = assert_interrupted(done, "cosim")
+    # the rows finished before Ctrl-C are kept, and the one line says where
+    assert line.startswith("wcr cosim: interrupted (Ctrl-C): the result up to t = ") and line.endswith(
+        " s written to mission.csv"), line
+    kept = (tmp_path / "work" / "mission.csv").read_text().splitlines()
+    assert kept[0].startswith("time,robot.X,") and len(kept) >= 2
+    assert float(kept[-1].split(",")[0]) == pytest.approx(float(line.split("t = ")[1].split(" s")[0]), rel=1e-5)
+    assert left_behind(tmp_path) == []
 
 
 def test_ctrl_c_in_a_sweep_writes_the_finished_samples_says_how_many_and_leaves_nothing(tmp_path):

@@ -420,16 +420,14 @@ def _cosim(args):
             result = simulate(ssp, stop, args.step, args.algorithm, record, start, parameters,
                               stop_on_stall=True)
     except CosimError as exc:
-        Interrupts.check()                # Ctrl-C caught by an FMU's callback: no error
+        if Interrupts.seen:               # Ctrl-C caught by an FMU's callback: no error
+            _interrupted_with(exc.result, args.output)
         print(f"error: {exc}", file=sys.stderr)
         if exc.result is None or not len(exc.result):
             return 2
         result, code = exc.result, 2
     except KeyboardInterrupt as exc:      # keep the rows finished so far, then end as main() ends
-        partial = getattr(exc, "result", None)
-        if args.output and partial is not None and len(partial):
-            _write_result(partial, args.output)
-        raise
+        _interrupted_with(getattr(exc, "result", None), args.output)
     if args.output:
         _write_result(result, args.output)
         if code:
@@ -443,6 +441,15 @@ def _cosim(args):
         if problems:
             return 1
     return code
+
+
+def _interrupted_with(partial, output):
+    """End an interrupted run as main() ends one (KeyboardInterrupt), keeping the rows finished so
+    far in ``output`` and saying so in its one line."""
+    if output and partial is not None and len(partial):
+        _write_result(partial, output)
+        raise KeyboardInterrupt(f"the result up to t = {partial['time'][-1]:.6g} s written to {output}") from None
+    raise KeyboardInterrupt() from None
 
 
 def _write_result(result, path):
