@@ -35,7 +35,8 @@ def missions(draw):
 def _judge(m, result, adhesion):
     """What mission m's run missed of the missions' limits (empty: all met)."""
     n = mission.measure(result, m.text, m.start[:2])
-    problems = [p for p in mission.check(n, m.text) if not p.startswith("F_a left")]
+    # the thrust is judged below against this robot's own bounds (check's are the paper robot's)
+    problems = [p for p in mission.check(n, m.text) if not p.startswith("the thrust F_a the robot received left")]
     F_a = result["robot.F_a"][1:]       # the thrust the robot got (row 0: its input before any exchange)
     if not (adhesion["F_a_min"] - 1e-9 <= F_a.min() and F_a.max() <= adhesion["F_a_max"] + 1e-9):
         problems.append(f"F_a {F_a.min():.2f}..{F_a.max():.2f} N outside [{adhesion['F_a_min']:.2f}, "

@@ -197,7 +197,7 @@ def test_the_mission_in_one_fmu_container_runs_as_the_projects_master(c_host, tm
     # master's Gauss-Seidel (run by fmpy in a child process). Measured: equal to the last bit.
     from dataclasses import replace
 
-    from wcr.cosim import mission
+    from wcr.cosim import master, mission
     ssp = mission.write()
     parallel = host_runs.closed_loop_container(tmp_path / "parallel", sequential=False)
     done, outputs = host_runs.run_c_host(c_host, parallel, replace(CASES[1], stop_time=mission.STOP_TIME), 0.01,
@@ -208,9 +208,7 @@ def test_the_mission_in_one_fmu_container_runs_as_the_projects_master(c_host, tm
                                        outputs=host_runs.CLOSED_LOOP_OUTPUTS)
     record = list(host_runs.CLOSED_LOOP_OUTPUTS)
     for run, algorithm in ((outputs[0, 0], "jacobi"), (by_fmpy, "gauss-seidel")):
-        # the container exchanges values once after initialisation, not during it (the master's
-        # SSP initial exchange): the reference is the master's loop with that first exchange
-        reference = reference_master.simulate(ssp, mission.STOP_TIME, 0.01, algorithm, record, initial_exchange=False)
+        reference = master.simulate(ssp, mission.STOP_TIME, 0.01, algorithm, record=record)
         assert run.shape == (9000, len(record))
         assert np.max(np.abs(run - np.column_stack([reference[s][1:] for s in record]))) < 1e-9, algorithm
     assert math.hypot(outputs[0, 0, -1, 0] - 0.2, outputs[0, 0, -1, 1] + 1.0) < 0.005   # the last waypoint

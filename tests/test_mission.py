@@ -63,16 +63,18 @@ def test_the_robot_receives_the_controllers_commands_as_recorded(runs):
     assert result["robot.F_a"][1] == mission.ADHESION["F_a_start"] == pytest.approx(1.75 * 9.81 / (0.5 * 0.8) + 50.0, abs=0.01)
 
 
-def test_holding_facing_down_the_torques_carry_gravity_and_the_damping_of_the_wheels_slip(runs):
-    # At rest facing down, Eq. 9 summed over the wheels: sum u = r sum F_x + c_r sum omega_r,
-    # with sum F_x = m g cos(psi) and omega_r = s_x / r, where the slip follows from the wheel's
-    # friction use, s = tan(pi S_f / 2) / k_s (Eq. 7 inverted; no lateral slip when facing down).
+def test_holding_facing_up_or_down_the_torques_carry_gravity_and_the_damping_of_the_wheels_slip(runs):
+    # At rest facing up or down (the guide holds so), Eq. 9 summed over the wheels:
+    # sum u = r sum F_x + c_r sum omega_r, with sum F_x = m g cos(psi) and omega_r = s_x / r, where
+    # the slip follows from the wheel's friction use, |s_x| = tan(pi S_f / 2) / k_s (Eq. 7 inverted;
+    # no lateral slip facing up or down), its sign that of cos(psi).
     result, _ = runs(0.01, "jacobi")
     r, m, g, c_r, k_s = 0.035, 1.75, 9.81, 0.1, 90.0
-    assert math.cos(result["robot.psi"][-1]) < -0.9999
+    c = math.cos(result["robot.psi"][-1])
+    assert abs(c) > 0.9999
     slips = [math.tan(math.pi * result[f"robot.S_f{i}"][-1] / 2) / k_s for i in range(1, 5)]
     total = sum(result[f"robot.u_r{i}"][-1] for i in range(1, 5))
-    assert -total == pytest.approx(r * m * g + c_r * sum(slips) / r, rel=0.01)
+    assert total == pytest.approx(math.copysign(r * m * g + c_r * sum(slips) / r, c), rel=0.01)
 
 
 @pytest.fixture(scope="module")
