@@ -121,12 +121,12 @@ def test_omsimulator_runs_the_closed_loop_ssp_as_the_projects_jacobi_master(tmp_
 
 
 @needs("OMSimulator")
-@pytest.mark.xfail(strict=False, reason="OMSimulator does not apply ssv:String parameters (it logs 'Unknown "
-                   "ParameterBinding-type' and runs on, exit status 0), so the sweep runs the guide's default "
-                   "waypoints; passes once the SSP also gives the waypoints as Real parameters wp_X[1].. (issue 24)")
 def test_omsimulator_runs_the_inspection_sweep_ssp_as_the_projects_jacobi_master(tmp_path):
     # The sweep's second waypoint (1.0, -0.3) is not the default path's (1.0, -1.0): by 30 s the
     # two paths are 4.6 mm apart (the project's master), and they part for good after.
+    # OMSimulator does not apply ssv:String parameters (it logs 'Unknown ParameterBinding-type' and
+    # runs on, exit 0); the SSP gives the waypoints also as Real arrays wp_X[k] (wp_count >= 1
+    # selects them), which it applies.
     from wcr.cosim import mission
     ssp = mission.write(tmp_path / mission.SWEEP_NAME, build_dir=robot_fmu().parent, sweep=True)
     done, result = tools.run_omsimulator(ssp, tmp_path / "oms", 30.0, 0.01, extra=["--intervals=3000"])
