@@ -91,6 +91,11 @@ from wcr.fmi import runner
 from wcr.physics.cases import CASES
 fmu, case, step, stop = sys.argv[1], CASES[int(sys.argv[2])], float(sys.argv[3]), float(sys.argv[4])
 inputs = runner.case_input(case) if sys.argv[5] == "case" else None
+if inputs is not None:      # the columns the FMU has (a container may expose the paper's five only)
+    from fmpy import read_model_description
+    from numpy.lib.recfunctions import repack_fields
+    have = {v.name for v in read_model_description(fmu).modelVariables if v.causality == "input"}
+    inputs = repack_fields(inputs[["time", *[n for n in inputs.dtype.names[1:] if n in have]]])
 r = runner.simulate_fmu(fmu, stop, step, input=inputs)
 print(json.dumps({name: r[name][1:].tolist() for name in sys.argv[6].split(",")}))
 """

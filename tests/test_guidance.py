@@ -100,10 +100,11 @@ def test_generated_missions_through_the_fmus_meet_every_number_and_equal_the_in_
     assert _judge(m, result, adhesion) == [], str(m)
     mine = inprocess.run(m.waypoints, m.stop_time, 0.05, algorithm, start=m.start, parameters=p, guide=guide,
                          adhesion=adhesion)
-    # the same exchange and the same laws: the paths agree to the solver's tolerance (rtol 1e-6;
-    # 1.6e-6 m measured over the diagonal's 83 s)
-    assert np.abs(mine["robot.X"] - result["robot.X"]).max() < 1e-4
-    assert np.abs(mine["robot.Y"] - result["robot.Y"]).max() < 1e-4
+    # the same laws; the master now repeats SSP's initial exchange (the in-process runner exchanges
+    # once), which moves the adhesion controller's start: 6.2e-4 m and 1.2e-4 m measured (1.6e-6 m
+    # before, with the same first exchange)
+    assert np.abs(mine["robot.X"] - result["robot.X"]).max() < 2e-3
+    assert np.abs(mine["robot.Y"] - result["robot.Y"]).max() < 2e-3
 
 
 def test_a_mission_the_robot_cannot_drive_is_refused_at_the_first_step_with_the_reason(tmp_path):

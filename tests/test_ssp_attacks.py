@@ -226,7 +226,7 @@ def _cli(capsys, *args):
     (("--stop-time", "1e300"), "more than"),                                    # before: ValueError traceback
     (("--record", "A.y,A.y"), "cannot record 'A.y' twice"),                     # before: ValueError traceback
     (("--record", "A.y,A.y", "--master", "fmpy"), "cannot record 'A.y' twice"),
-    (("--output", "/nonexistent-folder/x.csv"), "does not exist"),              # before: after the run, a traceback
+    (("--output", "/dev/null/x.csv"), "is a file, not a folder"),               # before: after the run, a traceback
 ])
 def test_wcr_cosim_mistakes_end_in_one_line_and_exit_2(probes, tmp_path, capsys, args, expected):
     ssp = _ssp(tmp_path, probes, _two())
@@ -238,7 +238,7 @@ def test_wcr_cosim_says_in_one_line_when_its_output_cannot_be_written(probes, tm
     ssp = _ssp(tmp_path, probes, _two())
     (tmp_path / "out.csv").mkdir()                 # a folder where the file would go
     code, err = _cli(capsys, ssp, "--stop-time", "0.02", "--output", tmp_path / "out.csv")
-    assert code == 2 and len(err) == 1 and "cannot be written" in err[0], err
+    assert code == 2 and len(err) == 1 and "a folder, not a file" in err[0], err
     code, err = _cli(capsys, ssp, "--stop-time", "0.02", "--output", tmp_path / "ok.csv", "--record", "A.x")
     assert code == 0
     assert np.loadtxt(tmp_path / "ok.csv", delimiter=",", skiprows=1).shape == (3, 2)
