@@ -4,6 +4,7 @@ computes it, and every refusal one line naming what is wrong.
 
 The FMU is the test suite's own (tests/probe_fmu.c, compiled here), the SSDs are written as text."""
 import hashlib
+import re
 import subprocess
 import sys
 import zipfile
@@ -11,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
 import probe_fmu as P
 from probe_fmu import probes  # noqa: F401  (the fixture)
@@ -377,13 +378,16 @@ def malformed(draw):
     elif kind == "types":
         text = text.replace('startConnector="y"', f'startConnector="{draw(st.sampled_from(["n", "b"]))}"', 1)
     elif kind == "unsupported":       # SSP 1.0 constructs the master refuses rather than ignores
+        plain = text
         text = draw(st.sampled_from([
             text.replace("</ssd:Elements>", '<ssd:System name="inner"/></ssd:Elements>'),
             text.replace('<ssd:ParameterBinding>', '<ssd:ParameterBinding><ssd:ParameterMapping/>', 1),
-            text.replace('endConnector="u"/>', 'endConnector="u"><ssc:EnumerationMappingTransformation name="e">'
-                         '<ssc:MapEntry source="a" target="b"/></ssc:EnumerationMappingTransformation></ssd:Connection>', 1),
+            re.sub(r'(endConnector="u")(/>|>)', lambda m: m.group(1) + '><ssc:EnumerationMappingTransformation name="e">'
+                   '<ssc:MapEntry source="a" target="b"/></ssc:EnumerationMappingTransformation>'
+                   + ('</ssd:Connection>' if m.group(2) == "/>" else ""), text, count=1),
             text.replace('startElement="A"', '', 1),
             text.replace('type="application/x-fmu-sharedlibrary"', 'type="application/x-ssp-package"', 1)]))
+        assume(text != plain)         # a construct that this system's text cannot take is no case
     elif kind == "twice":
         text = text.replace("</ssd:Connections>", P.connection("A", "x", "B", "u") + "</ssd:Connections>")
     elif kind == "member":
