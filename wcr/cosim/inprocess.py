@@ -9,7 +9,6 @@ also run some of them through the FMUs and the master and compare.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -69,7 +68,6 @@ def run(waypoints, stop_time: float, step: float, algorithm: str = "jacobi", sta
 
     record(0.0, u, F_a)
     for k in range(n):
-        t = k * step
         X, Y, psi, v_x, v_y, omega = (get(s) for s in ("X", "Y", "psi", "v_x", "v_y", "omega"))
         F_N = [get(f"F_N{i}") for i in range(1, 5)]
         S_f = [get(f"S_f{i}") for i in range(1, 5)]
