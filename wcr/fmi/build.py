@@ -249,19 +249,7 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path
     private = private_package_name(spec)
     with tempfile.TemporaryDirectory(prefix="wcr_fmu_") as tmp:
         staging = Path(tmp)
-        script = staged_script_text(spec, source_dir)
-        staged_script = staging / f"{script_module_name(spec, script)}.py"
-        staged_script.write_text(script)
-        (staging / private).mkdir()
-        for path in module_closure(spec.modules):
-            target = staging / private / path.relative_to(PACKAGE_DIR)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(path, target)
-        compiled = compile_model(staging / private)
-        if compiled:
-            if "\nCOMPILED = {}\n" not in script:
-                raise RuntimeError(f"{spec.script} must contain the line COMPILED = {{}}")
-            staged_script.write_text(script.replace("\nCOMPILED = {}\n", f"\nCOMPILED = {compiled!r}\n"))
+        staged_script = _stage(spec, source_dir, staging, private)
         fmu = dest_dir / f"{spec.model_name}.fmu"
         stack_defects.build_in_child_process(staged_script, fmu, staging / private)
     complete_model_description(fmu, spec)
@@ -269,6 +257,26 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path
     add_fmi2_guard(fmu, spec, source_dir)
     _record_built(dest_dir, fmu.name, fmu)
     return fmu
+
+
+def _stage(spec, source_dir, staging: Path, private: str) -> Path:
+    """Stage one FMU's sources in ``staging``: its slave script (with the digests of the model
+    compiled ahead of time filled in, where there is one) and its private copy of wcr; returns the
+    script's path. Shared by the FMI 2.0 and FMI 3.0 builds."""
+    script = staged_script_text(spec, source_dir)
+    staged_script = staging / f"{script_module_name(spec, script)}.py"
+    (staging / private).mkdir()
+    for path in module_closure(spec.modules):
+        target = staging / private / path.relative_to(PACKAGE_DIR)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(path, target)
+    compiled = compile_model(staging / private)
+    if compiled:
+        if "\nCOMPILED = {}\n" not in script:
+            raise RuntimeError(f"{spec.script} must contain the line COMPILED = {{}}")
+        script = script.replace("\nCOMPILED = {}\n", f"\nCOMPILED = {compiled!r}\n")
+    staged_script.write_text(script)
+    return staged_script
 
 
 #: Platforms whose binaries pythonfmu packs but that nobody has run these FMUs on: dropped from
@@ -618,17 +626,7 @@ def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None) -> Pa
     with tempfile.TemporaryDirectory(prefix="wcr_fmu3_") as tmp:
         staging = Path(tmp) / "stage"
         staging.mkdir()
-        script = staged_script_text(spec, source_dir)
-        staged_script = staging / f"{script_module_name(spec, script)}.py"
-        (staging / private).mkdir()
-        for path in module_closure(spec.modules):
-            target = staging / private / path.relative_to(PACKAGE_DIR)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(path, target)
-        compiled = compile_model(staging / private)
-        if compiled:
-            script = script.replace("\nCOMPILED = {}\n", f"\nCOMPILED = {compiled!r}\n")
-        staged_script.write_text(script)
+        staged_script = _stage(spec, source_dir, staging, private)
         out = Path(tmp) / "out"
         code = ("import sys; from pythonfmu3.builder import FmuBuilder; "
                 "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=[sys.argv[3]], "
