@@ -8,6 +8,7 @@
  *               x   = integral of u dt       (state, starts at c)
  *               n   = k + i_in + steps taken (Integer)
  *               b   = (u > threshold) xor b_in  (Boolean)
+ *   k < -1000   every get after -1000 - k steps is refused (a component that fails mid-run)
  *
  * Value references: 0 c, 1 gain, 2 u, 3 y, 4 x, 5 threshold | Integer 0 k, 1 i_in, 2 n |
  * Boolean 0 b_in, 1 b. Compiled by tests/probe_fmu.py with fmpy's FMI 2.0 headers. */
@@ -54,6 +55,7 @@ fmi2Status fmi2Reset(fmi2Component c) { return fmi2OK; }
 #define GETSET(NAME, TYPE, FIELD, COUNT)                                                      \
 fmi2Status fmi2Get##NAME(fmi2Component c, const fmi2ValueReference vr[], size_t n, TYPE v[]) { \
     Probe *p = c; update(p);                                                                  \
+    if (p->i[0] < -1000 && p->steps >= -1000 - p->i[0]) return fmi2Error;                    \
     for (size_t k = 0; k < n; k++) { if (vr[k] >= COUNT) return fmi2Error; v[k] = p->FIELD[vr[k]]; } \
     return fmi2OK; }                                                                          \
 fmi2Status fmi2Set##NAME(fmi2Component c, const fmi2ValueReference vr[], size_t n, const TYPE v[]) { \

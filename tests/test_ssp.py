@@ -431,3 +431,14 @@ def test_a_malformed_archive_or_system_ends_in_one_line_and_a_non_zero_exit(prob
     lines = done.stderr.strip().splitlines()
     assert done.returncode != 0, (kind, done.stdout, done.stderr)
     assert "Traceback" not in done.stderr and 1 <= len(lines) <= 3, (kind, done.stderr)
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_a_get_refused_mid_run_ends_it_naming_the_component_and_keeps_the_finished_rows(probes, tmp_path, algorithm):
+    # A refuses every get once it has taken 3 steps (k = -1003): the values after the third step
+    # at t = 0.03 s cannot be read, so the run ends there in one message naming A and the time,
+    # with the rows of t = 0, 0.01 and 0.02 s
+    ssp = P.chain(tmp_path, probes, params_a={"c": ("Real", "0.75"), "gain": ("Real", "2.0"), "k": ("Integer", "-1003")})
+    with pytest.raises(master.CosimError, match=r"^component 'A' refused to give its values at t = 0\.03 s") as err:
+        master.simulate(ssp, 1.0, 0.01, algorithm, RECORD)
+    assert err.value.result is not None and list(err.value.result["time"]) == pytest.approx([0.0, 0.01, 0.02], abs=1e-12)

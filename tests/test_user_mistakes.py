@@ -260,8 +260,10 @@ def test_ctrl_c_in_cosim_ends_in_one_line_with_exit_130(tmp_path):
     robot_fmu()
     from wcr.cosim import mission
     mission.write()                       # written before: the command would say it builds
-    done = interrupt(tmp_path, ["cosim", "--stop-time", "5000", "--output", "mission.csv"], "wcr cosim: running",
-                     after=1.0)
+    # interrupted once stepping shows on the progress line (a busy machine may take seconds to
+    # load the four FMUs: Ctrl-C then comes before the first step, and nothing is written)
+    done = interrupt(tmp_path, ["cosim", "--stop-time", "5000", "--progress", "--output", "mission.csv"],
+                     "wcr cosim: t = ", after=1.0)
     line = assert_interrupted(done, "cosim")
     # the rows finished before Ctrl-C are kept, and the one line says where
     assert line.startswith("wcr cosim: interrupted (Ctrl-C): the result up to t = ") and line.endswith(
@@ -410,3 +412,24 @@ def test_generated_tables_that_are_accepted_run_through_the_command(tmp_path):
     for argv, (code, err) in zip(argvs, json.loads(done.stdout)):
         assert code in (0, 2) and "Traceback" not in err, (argv, err)   # 2: the FMU refused (says why)
         assert code == 0 or "error: WallClimbingRobot.fmu" in err, (argv, err)
+
+
+def test_cosim_progress_shows_the_simulated_time_on_one_redrawn_line(tmp_path):
+    robot_fmu()
+    from wcr.cosim import mission
+    mission.write()
+    done = wcr(tmp_path, "cosim", "--stop-time", "0.5", "--progress")
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = terminal_lines(done.stderr)
+    # one line for 'running', one progress line (redrawn with carriage returns), nothing else
+    assert len(lines) == 2 and lines[0].startswith("wcr cosim: running "), lines
+    shown = [float(p.split("t = ")[1].split(" s of")[0]) for p in lines[1].split("\r") if p]
+    assert shown[0] == 0.0 and all(0.0 <= t <= 0.5 for t in shown) and shown == sorted(shown), lines[1]
+    assert lines[1].endswith(" s of 0.5 s"), lines[1]
+
+
+def test_ctrl_c_before_the_first_step_says_the_output_was_not_written(tmp_path):
+    from wcr import cli
+    with pytest.raises(KeyboardInterrupt, match=r"^before the first step: out\.csv not written$"):
+        cli._interrupted_with(None, "out.csv")
+    assert not (tmp_path / "out.csv").exists()

@@ -417,8 +417,13 @@ def _cosim(args):
                 print(f"error: fmpy's simulate_ssp stopped: {text}", file=sys.stderr)
                 return 2
         else:
-            result = simulate(ssp, stop, args.step, args.algorithm, record, start, parameters,
-                              stop_on_stall=True)
+            show = _Progress("cosim", stop) if args.progress or sys.stderr.isatty() else None
+            try:
+                result = simulate(ssp, stop, args.step, args.algorithm, record, start, parameters,
+                                  stop_on_stall=True, progress=show)
+            finally:
+                if show is not None:
+                    show.end()
     except CosimError as exc:
         if Interrupts.seen:               # Ctrl-C caught by an FMU's callback: no error
             _interrupted_with(exc.result, args.output)
@@ -449,7 +454,27 @@ def _interrupted_with(partial, output):
     if output and partial is not None and len(partial):
         _write_result(partial, output)
         raise KeyboardInterrupt(f"the result up to t = {partial['time'][-1]:.6g} s written to {output}") from None
+    if output:
+        raise KeyboardInterrupt(f"before the first step: {output} not written") from None
     raise KeyboardInterrupt() from None
+
+
+class _Progress:
+    """The simulated time on one line of stderr, redrawn in place (``--progress``; on by itself
+    when stderr is a terminal)."""
+
+    def __init__(self, command: str, stop: float):
+        self.command, self.stop, self.shown = command, stop, False
+
+    def __call__(self, t: float):
+        print(f"\rwcr {self.command}: t = {t:.6g} s of {self.stop:g} s", end="", file=sys.stderr, flush=True)
+        self.shown = True
+
+    def end(self):
+        """End the progress line, so what follows starts a line of its own."""
+        if self.shown:
+            print(file=sys.stderr, flush=True)
+            self.shown = False
 
 
 def _write_result(result, path):
@@ -588,6 +613,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "thrust) and exit 1 on a miss")
     p.add_argument("--record", help="comma-separated component.variable names (default: every Real, Integer "
                                     "and Boolean input and output of every component, the mission's signals first)")
+    p.add_argument("--progress", action="store_true",
+                   help="show the simulated time on stderr as the run goes (on by itself on a terminal)")
     p.add_argument("--output", help="result CSV (default: none)")
     p.set_defaults(run=_cosim)
 

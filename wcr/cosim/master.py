@@ -33,6 +33,7 @@ import ctypes
 import io
 import math
 import shutil
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -423,12 +424,14 @@ def _not_finite(c: _Component, kind, side, indices, what, t):
 
 def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi",
              record: list | None = None, start_time: float = 0.0, parameters: dict | None = None,
-             stop_on_stall: bool = False) -> np.ndarray:
+             stop_on_stall: bool = False, progress=None) -> np.ndarray:
     """Run the system; return a structured array with 'time' and the recorded signals
     ("component.variable"; None: :func:`signals`). ``parameters``: 'component.variable' -> value
     (text as on a command line, or a Python value), taking precedence over the SSD's bindings.
     With ``stop_on_stall`` a component's Boolean output ``stalled`` turning true ends the run
-    with a CosimError giving the component's ``message`` (the recorded rows in its result)."""
+    with a CosimError giving the component's ``message`` (the recorded rows in its result).
+    ``progress``: called with the simulated time t (s) when stepping starts and then at most
+    once per second of wall time."""
     from fmpy.fmi2 import FMU2Slave
 
     from .. import stack_defects
@@ -629,8 +632,14 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
 
         sample(0)
         jacobi = algorithm == "jacobi"
+        if progress is not None:
+            progress(start_time)
+            shown = time.monotonic()
         for k in range(n_steps):
             t = start_time + k * step
+            if progress is not None and k % 64 == 0 and time.monotonic() - shown >= 1.0:
+                progress(t)
+                shown = time.monotonic()
             source = {kind: v.copy() for kind, v in vectors.items()} if jacobi else vectors
             for c in components:
                 try:
@@ -645,7 +654,11 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
                     via = f" ({'; '.join(found)})" if found else ""
                     raise CosimError(f"component {c.name!r} refused the step at t = {t:.9g} s: {text}{via}",
                                      c.name, t, partial()) from None
-                gather(c)
+                try:
+                    gather(c)
+                except Exception as exc:   # a get refused (or interrupted by Ctrl-C inside the FMU)
+                    raise CosimError(f"component {c.name!r} refused to give its values at t = {t + step:.9g} s: "
+                                     f"{_message(c, exc)}", c.name, t + step, partial()) from None
             sample(k + 1)
             if len(stall_idx) and vectors["Boolean"][stall_idx].any():
                 c = next(c for c, i in zip(stall, stall_idx) if vectors["Boolean"][i])
