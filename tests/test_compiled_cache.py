@@ -327,9 +327,14 @@ def test_an_edit_of_the_code_between_instantiation_and_the_first_step_is_not_run
 def test_an_unusable_cache_is_reported_in_the_fmus_log(tmp_path, variable):
     (tmp_path / "afile").write_text("")
     cache = tmp_path / "afile" if variable == "file" else tmp_path / "afile" / "wcr"
-    out = _run(ensure_robot_fmu(), _env(tmp_path, WCR_CACHE_DIR=str(cache)))
-    assert len([line for line in out["log"] if f"code cache {cache} cannot be used" in line]) == 1
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    out = _run(ensure_robot_fmu(), _env(tmp_path, WCR_CACHE_DIR=str(cache), TMPDIR=str(temporary)))
+    said = [line for line in out["log"] if f"code cache {cache} cannot be used" in line]
+    assert len(said) == 1 and f"the private folder {temporary}" in said[0], said
     assert max(abs(a - b) for a, b in zip(out["pose"], _reference_pose())) < 1e-7
+    # the private folder it used instead is the process's own: gone when the process ended
+    assert [p.name for p in temporary.iterdir() if p.name.startswith("wcr-cache-")] == []
 
 
 _WHERE = "import json; from wcr.fmi import code_cache; print(json.dumps(str(code_cache.private_cache())))"

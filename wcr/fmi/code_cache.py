@@ -26,6 +26,7 @@ package itself can be imported.
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import importlib
 import importlib.abc
@@ -162,6 +163,8 @@ def private_cache() -> Path:
         _private = configured
     else:
         _private = Path(tempfile.mkdtemp(prefix="wcr-cache-"))
+        # this process's alone: removed when the process ends (it held 107 leftovers in /tmp here)
+        atexit.register(shutil.rmtree, str(_private), True)
         NOTES.append(f"the code cache {configured} cannot be used ({reason}); this process uses "
                      f"the private folder {_private} instead, so a model compiled by Numba is not "
                      f"kept for the next process")
