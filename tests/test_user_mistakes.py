@@ -208,31 +208,35 @@ def test_simulate_and_cosim_run_the_fmus_of_a_folder_and_say_which(tmp_path):
 
 # --- Ctrl-C -----------------------------------------------------------------------------------
 
-def interrupt(tmp: Path, args, started: str, after: float = 0.5, timeout=240):
+def interrupt(tmp: Path, args, started: str, after: float = 0.5, timeout=240, on="stderr"):
     """Run the wcr command in its own process group, wait until ``started`` appears on its
-    stderr, then send SIGINT to the group (as a terminal's Ctrl-C does); its CompletedProcess."""
+    stderr (``on``: or stdout), then send SIGINT to the group (as a terminal's Ctrl-C does);
+    its CompletedProcess."""
     work = tmp / "work"
     work.mkdir(exist_ok=True)
     child = subprocess.Popen([sys.executable, "-m", "wcr.cli", *map(str, args)], cwd=work, env=_env(tmp),
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
-    err = []
+    got = {"stdout": [], "stderr": []}
 
-    def read():
-        for chunk in iter(lambda: child.stderr.read1(4096), b""):
-            err.append(chunk)
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
+    def read(name):
+        stream = getattr(child, name)
+        for chunk in iter(lambda: stream.read1(4096), b""):
+            got[name].append(chunk)
+    readers = [threading.Thread(target=read, args=(name,), daemon=True) for name in got]
+    for reader in readers:
+        reader.start()
     deadline = time.monotonic() + timeout
-    while started.encode() not in b"".join(err):
-        assert child.poll() is None, b"".join(err).decode()[-2000:]
-        assert time.monotonic() < deadline, b"".join(err).decode()[-2000:]
+    while started.encode() not in b"".join(got[on]):
+        assert child.poll() is None, b"".join(got["stderr"]).decode()[-2000:]
+        assert time.monotonic() < deadline, b"".join(got["stderr"]).decode()[-2000:]
         time.sleep(0.05)
     time.sleep(after)
     os.killpg(child.pid, signal.SIGINT)
-    out = child.stdout.read()
     child.wait(timeout=120)
-    reader.join(timeout=10)
-    return subprocess.CompletedProcess(args, child.returncode, out.decode(), b"".join(err).decode())
+    for reader in readers:
+        reader.join(timeout=10)
+    return subprocess.CompletedProcess(args, child.returncode, b"".join(got["stdout"]).decode(),
+                                       b"".join(got["stderr"]).decode())
 
 
 def terminal_lines(text: str) -> list:
@@ -433,3 +437,37 @@ def test_ctrl_c_before_the_first_step_says_the_output_was_not_written(tmp_path):
     with pytest.raises(KeyboardInterrupt, match=r"^before the first step: out\.csv not written$"):
         cli._interrupted_with(None, "out.csv")
     assert not (tmp_path / "out.csv").exists()
+
+
+def test_ctrl_c_in_build_leaves_only_finished_fmus_each_recorded_with_its_digest(tmp_path):
+    import hashlib
+    import json
+    # interrupted while the second FMU is being made (the first one's 'built' line has come)
+    done = interrupt(tmp_path, ["build", "--out", "b"], "built ", after=0.3, on="stdout")
+    assert_interrupted(done, "build")
+    folder = tmp_path / "work" / "b"
+    recorded = json.loads((folder / ".wcr-built.json").read_text())
+    fmus = sorted(p.name for p in folder.glob("*.fmu"))
+    assert 1 <= len(fmus) < 4, fmus
+    # every FMU there is complete: the manifest records it, byte for byte (none half made, say
+    # without its guard), and no part-written file is left beside them
+    assert {n: hashlib.sha256((folder / n).read_bytes()).hexdigest() for n in fmus} == {n: recorded[n] for n in fmus}
+    assert sorted(p.name for p in folder.iterdir()) == sorted([*fmus, ".wcr-built.json"])
+    assert left_behind(tmp_path) == []
+
+
+def test_a_build_interrupted_after_pythonfmu_leaves_the_fmu_that_was_there(tmp_path, monkeypatch):
+    # Ctrl-C lands in the steps after pythonfmu's (the C guard's compilation): the FMU in the
+    # folder is still the complete one of the build before, byte for byte, and still current
+    from wcr.fmi import build
+    spec = next(s for s in build.FMUS if s.model_name == "MotionController")
+    first = build.build(spec, tmp_path)
+    before = first.read_bytes()
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(build, "add_fmi2_guard", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        build.build(spec, tmp_path)
+    assert first.read_bytes() == before and build.is_current(first)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".wcr-built.json", first.name]

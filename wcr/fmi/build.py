@@ -247,14 +247,28 @@ def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path
                            "build into a folder that is yours and not writable by group or others")
     dest_dir = trusted
     private = private_package_name(spec)
+    fmu = dest_dir / f"{spec.model_name}.fmu"
     with tempfile.TemporaryDirectory(prefix="wcr_fmu_") as tmp:
         staging = Path(tmp)
         staged_script = _stage(spec, source_dir, staging, private)
-        fmu = dest_dir / f"{spec.model_name}.fmu"
-        stack_defects.build_in_child_process(staged_script, fmu, staging / private)
-    complete_model_description(fmu, spec)
-    make_self_loading(fmu, spec, source_dir)
-    add_fmi2_guard(fmu, spec, source_dir)
+        # finished in the staging folder, then moved into place in one step: an interrupted or
+        # failed build leaves the FMU that was there (or none), never one half made (say,
+        # without its guard)
+        made = staging / "out" / fmu.name
+        made.parent.mkdir()
+        stack_defects.build_in_child_process(staged_script, made, staging / private)
+        complete_model_description(made, spec)
+        make_self_loading(made, spec, source_dir)
+        add_fmi2_guard(made, spec, source_dir)
+        fd, incoming = tempfile.mkstemp(dir=dest_dir, prefix=f".{fmu.name}.", suffix=".incoming")
+        try:
+            with os.fdopen(fd, "wb") as out, open(made, "rb") as src:
+                shutil.copyfileobj(src, out)
+            os.chmod(incoming, 0o644)
+            os.replace(incoming, fmu)
+        finally:
+            if os.path.exists(incoming):
+                os.unlink(incoming)
     _record_built(dest_dir, fmu.name, fmu)
     return fmu
 
