@@ -471,3 +471,20 @@ def test_a_build_interrupted_after_pythonfmu_leaves_the_fmu_that_was_there(tmp_p
         build.build(spec, tmp_path)
     assert first.read_bytes() == before and build.is_current(first)
     assert sorted(p.name for p in tmp_path.iterdir()) == [".wcr-built.json", first.name]
+
+
+def test_ctrl_c_in_paper_keeps_the_finished_cases_and_removes_the_interrupted_ones_files(tmp_path, monkeypatch):
+    from wcr.studies import reproduction
+    drawn = reproduction.case_figure
+
+    def figure(result, title, path, **kwargs):
+        if "Case 2" in title:           # Ctrl-C while Case 2's figure is drawn (its CSV is written)
+            Path(path).write_bytes(b"\x89PNG half")
+            raise KeyboardInterrupt
+        return drawn(result, title, path, **kwargs)
+    monkeypatch.setattr(reproduction, "case_figure", figure)
+    with pytest.raises(KeyboardInterrupt, match=r"^Case 1 written to "):
+        reproduction.run_paper_cases(tmp_path, 0.05, echo=lambda line: None)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["case1.csv", "case1.png"]
+    rows = (tmp_path / "case1.csv").read_text().splitlines()
+    assert float(rows[-1].split(",")[0]) == pytest.approx(20.0, abs=1e-9)      # Case 1 complete

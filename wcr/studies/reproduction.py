@@ -59,19 +59,30 @@ def run_paper_cases(out: Path | None, interval: float = 0.01, paper_signs: bool 
         echo(notice)
     summaries = {}
     variant = "the paper's printed signs" if paper_signs else "consistent model"
+    finished = []
     for n in numbers:
         case = CASES[n]
         failure = None
-        try:
-            result = simulate_fmu_case(case, interval, fmu=fmu, paper_signs=paper_signs)
-        except EarlyEnd as exc:
-            result, failure = exc.result, str(exc).split(": ", 1)[-1]
         suffix = "_paper_signs" if paper_signs else ""
-        if out is not None and write_csv:
-            write_result_csv(result, out / f"{case.name}{suffix}.csv")
-        if out is not None:
-            case_figure(result, f"Case {n}, {variant}: {case.title}", out / f"{case.name}{suffix}.png",
-                        failure=failure, dpi=dpi, inputs=case_input(case))
+        files = [] if out is None else [out / f"{case.name}{suffix}.png"] + (
+            [out / f"{case.name}{suffix}.csv"] if write_csv else [])
+        try:
+            try:
+                result = simulate_fmu_case(case, interval, fmu=fmu, paper_signs=paper_signs)
+            except EarlyEnd as exc:
+                result, failure = exc.result, str(exc).split(": ", 1)[-1]
+            if out is not None and write_csv:
+                write_result_csv(result, files[1])
+            if out is not None:
+                case_figure(result, f"Case {n}, {variant}: {case.title}", files[0],
+                            failure=failure, dpi=dpi, inputs=case_input(case))
+        except KeyboardInterrupt:       # Ctrl-C: the cases finished stay, this one's files go
+            for path in files:
+                path.unlink(missing_ok=True)
+            kept = (f"Case{'s' if len(finished) > 1 else ''} {', '.join(map(str, finished))} written to {out}"
+                    if finished and out is not None else "no case finished")
+            raise KeyboardInterrupt(kept) from None
+        finished.append(n)
         s = summarize(result)
         s["failure"] = failure
         s["line"] = summary_line(n, s)
