@@ -1,0 +1,308 @@
+/* A small FMI 3.0 master in C that makes the calls a careless or hostile host makes, one
+   scenario per process (tests/test_fmi3_guard.py runs each in a child process and checks its
+   exit status: a crash of pythonfmu3's binary shows as a signal, not as a failed assertion).
+
+   fmi3_probe UNZIPDIR TOKEN SCENARIO VR_M VR_U_R1 VR_MESSAGE VR_X
+
+   It loads UNZIPDIR/binaries/x86_64-linux/WallClimbingRobot.so (dlopen, RTLD_LOCAL) and prints
+   one line "key value" per result as it goes (flushed: a crash keeps what came before). Statuses
+   are numbers (0 OK, 1 Warning, 2 Discard, 3 Error, 4 Fatal). Every message logged is printed as
+   "log STATUS TEXT". Exit status 0 if the scenario ran to its end, 3 if the binary cannot be loaded. */
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi3Functions.h"
+
+static void *lib;
+static fmi3ValueReference VR_M, VR_U, VR_MSG, VR_X;
+static char resources[4096];
+static const char *token;
+
+#define F(name) ((name##TYPE *)sym(#name))
+static void *sym(const char *name) {
+    void *p = dlsym(lib, name);
+    if (!p) { printf("missing %s\n", name); fflush(stdout); exit(4); }
+    return p;
+}
+
+static void out(const char *key, long value) { printf("%s %ld\n", key, value); fflush(stdout); }
+static void outd(const char *key, double value) { printf("%s %.17g\n", key, value); fflush(stdout); }
+static void outs(const char *key, const char *value) { printf("%s %s\n", key, value ? value : "(null)"); fflush(stdout); }
+
+static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message) {
+    (void)env, (void)category;
+    char line[600];
+    snprintf(line, sizeof line, "%s", message ? message : "(null)");
+    for (char *q = line; *q; q++) if (*q == '\n') *q = ' ';
+    printf("log %d %s\n", (int)status, line);
+    fflush(stdout);
+}
+
+static fmi3Instance cs(const char *name, const char *tok) {
+    return F(fmi3InstantiateCoSimulation)(name, tok, resources, fmi3False, fmi3False, fmi3False, fmi3False,
+                                          NULL, 0, NULL, logger, NULL);
+}
+
+static fmi3Instance me(const char *name) {
+    return F(fmi3InstantiateModelExchange)(name, token, resources, fmi3False, fmi3False, NULL, logger);
+}
+
+static double get(fmi3Instance c, fmi3ValueReference vr) {
+    double v = -12345.0;
+    F(fmi3GetFloat64)(c, &vr, 1, &v, 1);
+    return v;
+}
+
+static int set(fmi3Instance c, fmi3ValueReference vr, double v) {
+    return F(fmi3SetFloat64)(c, &vr, 1, &v, 1);
+}
+
+static int init(fmi3Instance c) {
+    int a = F(fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3False, 0.0);
+    int b = F(fmi3ExitInitializationMode)(c);
+    return a > b ? a : b;
+}
+
+static int step(fmi3Instance c, double t, double h) {
+    fmi3Boolean event = 0, terminate = 0, early = 0;
+    fmi3Float64 last = 0;
+    return F(fmi3DoStep)(c, t, h, fmi3True, &event, &terminate, &early, &last);
+}
+
+int main(int argc, char **argv) {
+    if (argc < 8) { fprintf(stderr, "usage: see the source\n"); return 2; }
+    char path[4096];
+    snprintf(path, sizeof path, "%s/binaries/x86_64-linux/WallClimbingRobot.so", argv[1]);
+    snprintf(resources, sizeof resources, "%s/resources/", argv[1]);
+    token = argv[2];
+    const char *s = argv[3];
+    VR_M = atoi(argv[4]); VR_U = atoi(argv[5]); VR_MSG = atoi(argv[6]); VR_X = atoi(argv[7]);
+    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) { fprintf(stderr, "cannot load %s: %s\n", path, dlerror()); return 3; }
+
+    if (!strcmp(s, "setter_refused")) {
+        /* a mass of -1 kg and a torque of 1e9 N.m: refused by the slave's Python */
+        fmi3Instance c = cs("robot", token);
+        out("instantiated", c != NULL);
+        out("set_mass", set(c, VR_M, -1.0));
+        outd("mass", get(c, VR_M));
+        out("set_torque", set(c, VR_U, 1e9));
+        outd("torque", get(c, VR_U));
+        out("set_good", set(c, VR_U, 1.0));
+        outd("torque_good", get(c, VR_U));
+        out("init", init(c));
+        out("step", step(c, 0.0, 0.01));
+        out("set_fixed_after_init", set(c, VR_M, 2.0));
+        out("step2", step(c, 0.01, 0.01));
+        outd("x", get(c, VR_X));
+        F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "freed_handle")) {
+        /* a call through the handle of a freed instance after a new one was made */
+        fmi3Instance a = cs("a", token);
+        F(fmi3FreeInstance)(a);
+        fmi3Instance b = cs("b", token);
+        out("b_made", b != NULL);
+        out("same_address", a == b);
+        out("set_through_a", set(a, VR_U, 7.0));
+        outd("b_torque", get(b, VR_U));
+        F(fmi3FreeInstance)(a);            /* a second free of a */
+        out("b_after_double_free", set(b, VR_U, 2.0));
+        outd("b_torque2", get(b, VR_U));
+        F(fmi3FreeInstance)(b);
+    } else if (!strcmp(s, "wrong_state")) {
+        /* calls the FMI 3.0 state machine does not allow where they are made */
+        fmi3Instance c = cs("robot", token);
+        out("step_before_init", step(c, 0.0, 0.01));
+        double d[10];
+        out("derivatives_in_cs", F(fmi3GetContinuousStateDerivatives)(c, d, 10));
+        out("enter_init", F(fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3False, 0.0));
+        out("enter_init_again", F(fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3False, 0.0));
+        out("step_in_init", step(c, 0.0, 0.01));
+        out("exit_init", F(fmi3ExitInitializationMode)(c));
+        out("exit_init_again", F(fmi3ExitInitializationMode)(c));
+        out("enter_configuration", F(fmi3EnterConfigurationMode)(c));
+        out("step_after_configuration", step(c, 0.0, 0.01));
+        out("enter_continuous_time_in_cs", F(fmi3EnterContinuousTimeMode)(c));
+        out("terminate", F(fmi3Terminate)(c));
+        out("step_after_terminate", step(c, 0.01, 0.01));
+        out("set_input_after_terminate", set(c, VR_U, 3.0));
+        F(fmi3FreeInstance)(c);
+        fmi3Instance m = me("me");
+        out("me_step", step(m, 0.0, 0.01));
+        out("me_set_time_before_init", F(fmi3SetTime)(m, 1.0));
+        F(fmi3FreeInstance)(m);
+    } else if (!strcmp(s, "token")) {
+        fmi3Instance c = cs("robot", "not-the-token");
+        out("other_token_instantiated", c != NULL);
+        if (c) F(fmi3FreeInstance)(c);
+        c = cs("robot", NULL);
+        out("null_token_instantiated", c != NULL);
+        if (c) F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "state_reuse")) {
+        /* fmi3GetFMUState into an existing state: the old one must be freed or re-used */
+        fmi3Instance c = cs("robot", token);
+        init(c);
+        fmi3FMUState st = NULL;
+        out("get", F(fmi3GetFMUState)(c, &st));
+        fmi3FMUState first = st;
+        out("get_reuse", F(fmi3GetFMUState)(c, &st));
+        out("reused_same_handle", st == first);
+        out("free", F(fmi3FreeFMUState)(c, &st));
+        out("freed_is_null", st == NULL);
+        F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "state_garbage")) {
+        fmi3Instance c = cs("robot", token);
+        init(c);
+        out("set_null_state", F(fmi3SetFMUState)(c, NULL));
+        static double junk[8] = {1, 2, 3, 4, 5, 6, 7, 8};
+        out("set_garbage_state", F(fmi3SetFMUState)(c, (fmi3FMUState)junk));
+        out("step_after", step(c, 0.0, 0.01));
+        F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "state_freed")) {
+        fmi3Instance c = cs("robot", token);
+        init(c);
+        fmi3FMUState st = NULL, kept;
+        F(fmi3GetFMUState)(c, &st);
+        kept = st;
+        out("free", F(fmi3FreeFMUState)(c, &st));
+        out("set_freed_state", F(fmi3SetFMUState)(c, kept));
+        out("step_after", step(c, 0.0, 0.01));
+        F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "serialize_sizes")) {
+        fmi3Instance c = cs("robot", token);
+        init(c);
+        step(c, 0.0, 0.01);
+        fmi3FMUState st = NULL;
+        F(fmi3GetFMUState)(c, &st);
+        size_t n = 0;
+        out("size_status", F(fmi3SerializedFMUStateSize)(c, st, &n));
+        out("size", (long)n);
+        /* the master's buffer is 1 MB and it says so: pythonfmu3 copies that many bytes out of a
+           Python bytes object of n bytes (a read past its end) */
+        size_t big = 1 << 20;
+        char *buffer = malloc(big);
+        memset(buffer, 0x55, big);
+        out("serialize_big", F(fmi3SerializeFMUState)(c, st, (fmi3Byte *)buffer, big));
+        long beyond = 0;
+        for (size_t i = n; i < big; i++) beyond += buffer[i] != 0x55;
+        out("bytes_written_beyond_the_state", beyond);
+        out("serialize_small", F(fmi3SerializeFMUState)(c, st, (fmi3Byte *)buffer, n / 2));
+        out("serialize_null", F(fmi3SerializeFMUState)(c, st, NULL, n));
+        free(buffer);
+        F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "deserialize_bad")) {
+        fmi3Instance c = cs("robot", token);
+        init(c);
+        const char *bad = "{\"not\": \"a state\"}";
+        fmi3FMUState st = NULL;
+        out("deserialize_bad", F(fmi3DeserializeFMUState)(c, (const fmi3Byte *)bad, strlen(bad), &st));
+        out("state_made", st != NULL);
+        if (st) out("set_bad", F(fmi3SetFMUState)(c, st));
+        out("step_after", step(c, 0.0, 0.01));
+        st = NULL;
+        out("deserialize_null", F(fmi3DeserializeFMUState)(c, NULL, 10, &st));
+        F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "python_exception")) {
+        /* an Int32 getter: the slave has no Int32 variables; pythonfmu3's own get_int32 raises */
+        fmi3Instance c = cs("robot", token);
+        fmi3ValueReference vr = VR_M;
+        fmi3Int32 v = 0;
+        out("get_int32", F(fmi3GetInt32)(c, &vr, 1, &v, 1));
+        out("get_after", F(fmi3GetFloat64)(c, &vr, 1, (double[1]){0}, 1));
+        out("set_after", set(c, VR_U, 1.0));
+        F(fmi3FreeInstance)(c);
+        out("freed", 1);
+    } else if (!strcmp(s, "not_implemented")) {
+        fmi3Instance c = cs("robot", token);
+        fmi3ValueReference vr = VR_M;
+        fmi3Float32 v = 0;
+        out("get_float32", F(fmi3GetFloat32)(c, &vr, 1, &v, 1));
+        fmi3Clock clock = 0;
+        out("get_clock", F(fmi3GetClock)(c, &vr, 1, &clock));
+        size_t nd = 0;
+        out("variable_dependencies", F(fmi3GetNumberOfVariableDependencies)(c, VR_X, &nd));
+        out("evaluate_discrete_states", F(fmi3EvaluateDiscreteStates)(c));
+        F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "scheduled_execution")) {
+        fmi3Instance c = F(fmi3InstantiateScheduledExecution)("se", token, resources, fmi3False, fmi3False,
+                                                              NULL, logger, NULL, NULL, NULL);
+        out("scheduled_instantiated", c != NULL);
+    } else if (!strcmp(s, "null_instance")) {
+        out("set_null", set(NULL, VR_U, 1.0));
+        out("step_null", step(NULL, 0.0, 0.01));
+        F(fmi3FreeInstance)(NULL);
+        out("free_null", 0);
+    } else if (!strcmp(s, "null_arguments")) {
+        fmi3Instance c = cs("robot", token);
+        out("debug_logging_null_categories", F(fmi3SetDebugLogging)(c, fmi3True, 2, NULL));
+        out("number_of_states_null", F(fmi3GetNumberOfContinuousStates)(c, NULL));
+        out("get_null_values", F(fmi3GetFloat64)(c, &VR_M, 1, NULL, 1));
+        F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "values_count")) {
+        /* nValues differs from nValueReferences (all variables are scalars: they must be equal) */
+        fmi3Instance c = cs("robot", token);
+        double v[4] = {-1, -1, -1, -1};
+        fmi3ValueReference vr = VR_M;
+        out("get_more_values", F(fmi3GetFloat64)(c, &vr, 1, v, 4));
+        outd("value_1", v[1]);
+        out("set_fewer_values", F(fmi3SetFloat64)(c, (fmi3ValueReference[2]){VR_U, VR_M}, 2, v, 1));
+        outd("mass_after", get(c, VR_M));
+        out("get_after", F(fmi3GetFloat64)(c, &vr, 1, v, 1));
+        F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "latin1_string")) {
+        fmi3Instance c = cs("robot", token);
+        fmi3ValueReference vr = VR_MSG;
+        fmi3String v = "caf\xe9";
+        out("set_latin1", F(fmi3SetString)(c, &vr, 1, &v, 1));
+        out("set_after", set(c, VR_U, 1.0));
+        F(fmi3FreeInstance)(c);
+        out("freed", 1);
+    } else if (!strcmp(s, "bad_name")) {
+        fmi3Instance c = cs("rob\xe9t", token);
+        out("bad_name_instantiated", c != NULL);
+        if (c) F(fmi3FreeInstance)(c);
+        c = cs(NULL, token);
+        out("null_name_instantiated", c != NULL);
+        if (c) F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "no_logger")) {
+        /* FMI 3.0 lets logMessage be NULL */
+        fmi3Instance c = F(fmi3InstantiateCoSimulation)("robot", token, resources, fmi3False, fmi3False,
+                                                        fmi3False, fmi3False, NULL, 0, NULL, NULL, NULL);
+        out("instantiated", c != NULL);
+        out("set_mass", set(c, VR_M, -1.0));
+        F(fmi3FreeInstance)(c);
+        out("freed", 1);
+    } else if (!strcmp(s, "odd_resources")) {
+        /* a resource path that is not this FMU's resources folder */
+        snprintf(resources, sizeof resources, "/tmp/");
+        fmi3Instance c = cs("robot", token);
+        out("tmp_instantiated", c != NULL);
+        if (c) F(fmi3FreeInstance)(c);
+        snprintf(resources, sizeof resources, "file://%s/resources/", argv[1]);
+        c = cs("robot", token);
+        out("uri_instantiated", c != NULL);
+        if (c) F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "run")) {
+        /* a plain run: 100 steps of 10 ms with 1 N.m on wheel 1 */
+        fmi3Instance c = cs("robot", token);
+        out("instantiated", c != NULL);
+        out("set", set(c, VR_U, 1.0));
+        out("init", init(c));
+        int worst = 0;
+        for (int k = 0; k < 100; k++) {
+            int st = step(c, 0.01 * k, 0.01);
+            if (st > worst) worst = st;
+        }
+        out("steps", worst);
+        outd("x", get(c, VR_X));
+        out("terminate", F(fmi3Terminate)(c));
+        F(fmi3FreeInstance)(c);
+    } else {
+        fprintf(stderr, "unknown scenario %s\n", s);
+        return 2;
+    }
+    out("end", 1);
+    return 0;
+}
