@@ -106,25 +106,31 @@ def _slave(fmu3, tmp_path, interface="CoSimulation"):
     return fmu, {v.name: v.valueReference for v in md.modelVariables}
 
 
-def test_out_of_range_parameter_and_input_are_refused_and_change_nothing(fmu3, tmp_path):
+def test_out_of_range_parameter_and_input_are_refused_at_the_call_and_change_nothing(fmu3, tmp_path):
+    # the guard (fmu_src/fmi3_guard.c) returns the slave's refusal at the call: fmi3Error
+    # (pythonfmu3's binary alone returned fmi3OK: stack_defects.fmi3_guard, P6)
     from fmpy.fmi1 import FMICallException
     fmu, vr = _slave(fmu3, tmp_path)
+
+    def refused(call, *args):
+        with pytest.raises(FMICallException) as raised:
+            call(*args)
+        return raised.value.status
+
     try:
-        fmu.setFloat64([vr["m"]], [-1.0])                          # a negative mass
+        assert refused(fmu.setFloat64, [vr["m"]], [-1.0]) == 3     # a negative mass
         assert fmu.getFloat64([vr["m"]]) == [1.75]
         assert "m = -1 kg" in fmu.getString([vr["message"]])[0]
-        fmu.setFloat64([vr["F_a"], vr["u_r1"]], [30.0, 1e9])       # one bad value: none applied
+        assert refused(fmu.setFloat64, [vr["F_a"], vr["u_r1"]], [30.0, 1e9]) == 3   # one bad: none applied
         assert fmu.getFloat64([vr["F_a"], vr["u_r1"]]) == [51.5, 0.0]
         assert "u_r1 = 1e+09 N.m" in fmu.getString([vr["message"]])[0]
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
-        with pytest.raises(FMICallException):                      # the refusal is not missed
-            fmu.doStep(0.0, 0.01)
-        fmu.doStep(0.0, 0.01)                                      # and then it steps again
-        assert fmu.getFloat64([vr["m"]]) == [1.75]
-        fmu.setFloat64([vr["m"]], [2.0])                           # fixed after initialisation
+        fmu.doStep(0.0, 0.01)                                      # nothing was kept for the step
+        assert refused(fmu.setFloat64, [vr["m"]], [2.0]) == 3      # fixed after initialisation
         assert fmu.getFloat64([vr["m"]]) == [1.75]
         assert "fixed parameter" in fmu.getString([vr["message"]])[0]
+        fmu.doStep(0.01, 0.01)
     finally:
         fmu.terminate()
         fmu.freeInstance()
@@ -171,11 +177,10 @@ def test_fmusim_of_the_reference_fmus_runs_case_1_like_the_fmi2_fmu(fmu3, tmp_pa
     exe = tools.find_tool("fmusim")
     if not exe:
         pytest.skip(tools.why_missing("fmusim"))
-    from wcr.fmi import host_env
     case_csv = Path(__file__).resolve().parent.parent / "examples" / "case1_input.csv"
     out = tmp_path / "out.csv"
-    # The FMI 3.0 FMU is not self-loading yet: a C host needs `wcr host-env`'s settings.
-    env = dict(os.environ, **host_env.host_environment())
+    # no environment but PATH (`env -i`): the FMU brings up the Python that built it itself
+    env = dict(tools.CLEAN_ENV)
     done = subprocess.run([exe, "--interface-type", interface, "--solver", "cvode", "--tolerance", str(TIGHT),
                            "--stop-time", "20", "--output-interval", "0.01", "--input-file", str(case_csv),
                            "--output-variable", "X", "--output-variable", "Y", "--output-file", str(out), str(fmu3)],

@@ -716,3 +716,171 @@ class Pythonfmu3DiscreteStates:
 # the FMU reports valuesOfContinuousStatesChanged (the states are unchanged: re-reading them is
 # harmless), so every host restarts its solver. Reproduction: fmusim --interface-type me
 # --input-file examples/case1_input.csv on a build without it. Upstream: not reported yet.
+
+
+# --- pythonfmu3 0.3.4: what only C can fix (fmu_src/fmi3_guard.c) ---------------------------
+
+#: The C source of the FMI 3.0 guard (in the slave scripts' folder, fmu_src/).
+FMI3_GUARD_SOURCE = "fmi3_guard.c"
+#: The platform folder of FMI 3.0 binaries on Linux.
+FMI3_PLATFORM = "x86_64-linux"
+
+
+def fmi3_guard(resources, model_identifier: str):
+    r"""The FMI 3.0 guard the FMU's binary is (a :class:`Guard`), or None if the binary is
+    pythonfmu3's own (a build without a C compiler, or the slave class made in Python).
+
+    The build (``wcr.fmi.build.add_fmi3_guard``) compiles fmu_src/fmi3_guard.c into
+    ``binaries/x86_64-linux/<modelIdentifier>.so`` and renames pythonfmu3's binary to
+    ``<modelIdentifier>_pythonfmu.so``, which the guard loads from its own folder. Found with
+    RTLD_NOLOAD when the slave is made (inside the guard's instantiation); ``Guard.refuse`` acts
+    on the call in progress on the calling thread (pythonfmu3, like pythonfmu, runs the slave's
+    Python on the caller's thread under PyGILState_Ensure).
+
+    The defects of pythonfmu3 0.3.4's binary (the C++ of pythonfmu-export/src, shipped in the
+    FMU's sources/) the guard answers, each measured with tests/fmi3_probe.c on the FMU built
+    without the guard (tests/test_fmi3_guard.py runs both builds, each scenario in a child
+    process; exit statuses 139 = SIGSEGV, 134 = abort). None is reported upstream yet; the
+    reproductions are written to be filed as they are (docs/reliability.md):
+
+    * P1. Symptom: a call through the handle of a freed instance segfaults the host (after
+      ``fmi3FreeInstance(a)``, ``fmi3InstantiateCoSimulation`` of b, ``fmi3SetFloat64(a, ...)``:
+      exit 139). Cause: the instance handle is the C++ object's address, deleted at free and
+      used unchecked. Reproduction: ``fmi3_probe DIR TOKEN freed_handle``. Guard: handles are
+      numbers (a 64-bit counter, never re-used) looked up at every call; a stale one gets
+      fmi3Error and touches nothing (b is untouched: its torque stays as set).
+    * P2. Symptom: a NULL instance segfaults every function (``null_instance``: 139). Cause:
+      no check. Guard: fmi3Error (fmi3FreeInstance(NULL) does nothing).
+    * P3. Symptom: fmi3GetFloat32 (and every Int8..UInt32 getter/setter, Binary, Clock,
+      variable dependencies, interval/shift functions, fmi3EvaluateDiscreteStates,
+      fmi3ActivateModelPartition) and fmi3InstantiateScheduledExecution abort the host
+      (``terminate called after throwing an instance of 'std::logic_error'``, exit 134).
+      Cause: their bodies ``throw std::logic_error`` out of ``extern "C"`` functions.
+      Reproduction: ``not_implemented``, ``scheduled_execution``. Guard: each refused with
+      fmi3Error (NULL for the instantiation) and a message naming what the FMU lacks.
+    * P4. Symptom: after a Python exception (any, e.g. ``fmi3GetInt32`` of a Float64 variable:
+      pythonfmu3's own ``get_int32`` raises TypeError) the call returns fmi3Fatal, and the
+      instance goes on answering fmi3OK. Cause: ``handle_py_exception`` runs ``cleanPyObject``,
+      which releases the slave's class, instance and log queue without clearing the pointers;
+      every later call uses released objects and fmi3FreeInstance releases them again (the
+      class's count, shared by every instance of the FMU, ends one short). Reproduction:
+      ``python_exception`` (get_after 0). Guard: the types the FMU has no variables of are
+      refused before Python (no exception), and a fmi3Fatal from pythonfmu3 locks the instance:
+      every later call but fmi3FreeInstance is refused, and pythonfmu3's instance is not freed
+      again (leaked rather than released twice). wcr/fmi/fmi3_slave.py lets no exception out.
+    * P5. Symptom: calls FMI 3.0's state machine forbids return fmi3OK: doStep in
+      initialisation mode or after fmi3Terminate (refused by the slave only as Discard),
+      fmi3EnterInitializationMode twice, fmi3ExitInitializationMode twice, model-exchange
+      functions on a co-simulation instance (fmi3GetContinuousStateDerivatives: OK with
+      nothing written), fmi3EnterConfigurationMode with no structural parameter, setters after
+      fmi3Terminate. Cause: pythonfmu3's Component::state is written by a few functions and read
+      by none. Reproduction: ``wrong_state``. Guard: the state (Instantiated, Initialization,
+      Event, Continuous-Time, Step, Terminated) and the interface are kept per instance and a
+      call outside its states is refused with fmi3Error naming the state (the states each call
+      is allowed in follow the FMI 3.0 standard's tables, as the Reference FMUs' masks do).
+    * P6. Symptom: a setter that the slave refuses (a mass of -1 kg, a torque of 1e9 N.m, a fixed
+      parameter after initialisation) returns fmi3OK; so do refused
+      fmi3ExitInitializationMode and fmi3SetFMUState. Cause: pythonfmu3 maps only doStep's
+      result to a status. Reproduction: ``setter_refused``. Guard: the slave reports the
+      refusal (``Guard.refuse``), the call returns fmi3Error, nothing is kept for the next
+      doStep (without the guard the slave still refuses that doStep with Discard).
+    * P7. Symptom: any instantiationToken is accepted (NULL too). Cause: ignored. Guard:
+      compared with the modelDescription.xml's; another one is refused (NULL) naming both.
+    * P8. Symptom: fmi3SetFMUState(NULL) returns fmi3Fatal, a pointer that is no state
+      segfaults (``state_garbage``: 139), a freed state's pointer is read (``state_freed``).
+      Cause: the state is a ``PyObject*`` used unchecked. Guard: states are numbered handles of
+      the instance that made them; anything else gets fmi3Error.
+    * P9. Symptom: a non-UTF-8 or NULL instance name segfaults the instantiation (``bad_name``),
+      so does a NULL logMessage at the first message (``no_logger``; FMI 3.0 allows NULL), and
+      NULL arrays (fmi3SetDebugLogging's categories, fmi3GetNumberOfContinuousStates' result,
+      a getter's values: ``null_arguments``). Cause: unchecked ``Py_BuildValue``, a logger
+      called unchecked, no argument checks. Guard: refused with fmi3Error (NULL) and a message
+      (the name's bad bytes as \xNN); messages go to the master's logger only if it has one.
+    * P10. Symptom: a resource path that is no FMU's resources folder (``/tmp/``) makes the
+      instantiation fail, and the host then hangs at exit (killed after 60 s). Cause: after
+      ``Unable to find class extending Fmi3SlaveBase!`` the constructor throws without releasing
+      the GIL it took, and Py_Finalize at exit waits for it. Also: pythonfmu3 turns every
+      ``%20`` of the path into a space and cuts ``file://`` wherever it occurs. Reproduction:
+      ``odd_resources``. Guard: the path must hold slavemodule.txt and the module it names, and
+      contain neither ``%20`` nor ``file://``; a file URI is decoded in full first.
+    * P11. Symptom: fmi3GetFMUState into an existing state leaks the old one (6.6 KB per call
+      with the robot), and fmi3FreeFMUState leaves ``*state`` as it was. Cause: the new
+      ``PyObject*`` is assigned over the old; FreeFMUState does not clear the pointer.
+      Reproduction: ``state_reuse`` (reused_same_handle 0, freed_is_null 0). Guard: the state
+      passed in is re-used (its inner state freed), and set to NULL when freed.
+    * P12. Symptom: fmi3SerializeFMUState with the master's buffer size copies that many bytes
+      out of the Python bytes object (a 1 MB buffer for a 6.6 KB state: 1,040,477 bytes of the
+      process's heap written into it), and with a NULL buffer segfaults. Cause: the copy loop
+      runs to ``size``, not to the state's length; no NULL check. Reproduction:
+      ``serialize_sizes``. Guard: exactly the state's bytes are written; a smaller or NULL
+      buffer is refused.
+    * P13. Symptom: nValues other than nValueReferences (every variable is a scalar) returns
+      fmi3OK with a Python error left set (``PyList_GetItem`` past the end); Latin-1 bytes in
+      fmi3SetString return fmi3Fatal (P4 follows). Reproduction: ``values_count``,
+      ``latin1_string``. Guard: refused with fmi3Error before anything is forwarded.
+    * P14. Symptom: fmi3DoStep never writes ``*eventHandlingNeeded`` and ``*earlyReturn``, and
+      ``*terminateSimulation`` only if the slave's result has the attribute; the host reads
+      what it passed in. Guard: every output flag is written (false where the FMU has no such
+      event), ``*lastSuccessfulTime`` too.
+    """
+    if not resources or not sys.platform.startswith("linux"):
+        return None
+    binary = Path(resources).parent / "binaries" / FMI3_PLATFORM / f"{model_identifier}.so"
+    try:
+        library = ctypes.CDLL(str(binary), mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+    except OSError:
+        return None
+    try:
+        guard = Guard(library._name, library)
+    except AttributeError:          # pythonfmu3's own binary: no guard
+        return None
+    finally:
+        import _ctypes
+        _ctypes.dlclose(library._handle)
+    _guard_paths.pop(guard.path, None)
+    _guard_paths[guard.path] = None
+    while len(_guard_paths) > 64:
+        _guard_paths.pop(next(iter(_guard_paths)))
+    return guard
+
+
+def fmi3_end_interpreter_before_extensions(resources, model_identifier: str) -> None:
+    """In a host that is not Python, end the interpreter at exit before extension modules' C++
+    static destructors have run: pythonfmu3 0.3.4 has pythonfmu 0.7.0's defect (see
+    end_interpreter_before_extensions above for symptom, cause and fix), with its binary in
+    FMI 3.0's platform folder (``binaries/x86_64-linux/<model>_pythonfmu.so`` behind the guard).
+
+    Symptom (P15): ``env -i fmusim --interface-type me`` of the robot wrote its whole result and
+    then segfaulted at exit (139): Py_Finalize, run by pythonfmu3's PyState worker among the
+    static destructors, freed SciPy's ``_uarray`` functions after their C++ statics were gone
+    (backtrace: ``Function::clear`` in _uarray.cpython-311, from ``PyState::Worker``).
+    Reproduction: that command on a build without this call. Upstream: not reported yet.
+    The same code as the FMI 2.0 entry with the other binary path (kept apart, so that either
+    can be deleted on its own); both share the one per-process record (_interpreter_owner).
+    Called by the FMI 3.0 slave script after its imports, and by Robot3Slave at instantiation
+    and at the end of initialisation (modules imported since are covered by a new
+    registration)."""
+    if _python_host() or not resources or not sys.platform.startswith("linux"):
+        return
+    folder = Path(resources).parent / "binaries" / FMI3_PLATFORM
+    binary = folder / f"{model_identifier}{GUARDED_SUFFIX}"
+    if not binary.is_file():
+        binary = folder / f"{model_identifier}.so"
+    try:
+        library = ctypes.CDLL(str(binary), mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+    except OSError:
+        return
+    owner = _interpreter_owner()
+    if owner.library is None:
+        owner.library = library                   # kept: this binary started the interpreter
+    else:
+        import _ctypes
+        try:
+            if library._handle != owner.library._handle:
+                library.finalizePythonInterpreter()   # its guard owns nothing: nothing pinned
+        finally:
+            _ctypes.dlclose(library._handle)
+    if owner.registered != len(sys.modules):
+        owner.registered = len(sys.modules)
+        libc = ctypes.CDLL(None)
+        libc.__cxa_atexit(ctypes.cast(owner.library.finalizePythonInterpreter, ctypes.c_void_p), None, None)

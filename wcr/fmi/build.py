@@ -434,7 +434,8 @@ def carries_compiled_model(fmu: Path) -> bool:
 HOME_LIBRARY = "libwcr_python_home.so"
 
 
-def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) -> None:
+def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None,
+                      platform: str = "linux64") -> None:
     """Let ``fmu`` bring up the Python that built it in a host that is not Python (issue 14):
 
     * resources/wcr_python.json records that Python (version, home, libpython, site-packages) and
@@ -444,6 +445,7 @@ def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) 
     * a tiny library (fmu_src/python_home.c, compiled here, next to the binary) sets the
       interpreter's home before pythonfmu starts it (only where Python is not running yet).
 
+    ``platform``: the binaries' folder (``linux64`` in FMI 2.0, ``x86_64-linux`` in FMI 3.0).
     The slave script does the rest (host_env.adopt_building_python). patchelf comes from PyPI;
     without it, a C compiler or a shared libpython the FMU is left as pythonfmu made it (hosts
     then need the settings of ``wcr host-env``), with a warning."""
@@ -456,7 +458,7 @@ def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) 
     with zipfile.ZipFile(fmu) as z:
         members = {name: z.read(name) for name in z.namelist()}
     members[f"resources/{host_env.REQUIREMENTS}"] = ("\n".join(host_env.requirement_lines()) + "\n").encode()
-    binary_name = f"binaries/linux64/{spec.model_name}.so"
+    binary_name = f"binaries/{platform}/{spec.model_name}.so"
     try:
         record = host_env.building_python()
         patchelf = shutil.which("patchelf") or shutil.which("patchelf", path=str(Path(sys.executable).parent))
@@ -483,7 +485,7 @@ def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) 
                             "--add-needed", HOME_LIBRARY, "--set-rpath", f"$ORIGIN:{libdir}",
                             str(binary)], check=True, capture_output=True)
             members[binary_name] = binary.read_bytes()
-            members[f"binaries/linux64/{HOME_LIBRARY}"] = home_library.read_bytes()
+            members[f"binaries/{platform}/{HOME_LIBRARY}"] = home_library.read_bytes()
     except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
         warnings.warn(f"{fmu.name} will need `wcr host-env` settings in hosts that are not Python: {exc}")
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
@@ -610,13 +612,16 @@ def ensure_all(build_dir: Path = BUILD_DIR) -> list:
 #: The FMI 3.0 robot: its own slave script over the same variable table; its file is
 #: FMI3_FILE (the class, hence modelIdentifier, stays WallClimbingRobot).
 FMI3_FMU = FmuSpec("WallClimbingRobot", "wcr_robot_fmi3_slave.py", variables_module.ROBOT_VARIABLES,
-                   ("fmi.fmi3_slave", "fmi.code_cache"))
+                   ("fmi.fmi3_slave", "fmi.code_cache", "fmi.host_env"))
 FMI3_FILE = "WallClimbingRobot-fmi3.fmu"
 
 
-def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None) -> Path:
+def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None, guard: bool = True) -> Path:
     """Build ``WallClimbingRobot-fmi3.fmu`` (FMI 3.0, co-simulation and model exchange) into
-    ``dest_dir`` with pythonfmu3, and complete its modelDescription.xml (fmi3_model_description)."""
+    ``dest_dir`` with pythonfmu3, complete its modelDescription.xml (fmi3_model_description), let
+    C hosts load it with no environment (make_self_loading) and put the FMI 3.0 guard in front
+    of pythonfmu3's binary (add_fmi3_guard; ``guard=False``: pythonfmu3's binary alone, for the
+    tests that measure its defects)."""
     import subprocess
     import sys
     spec = FMI3_FMU
@@ -638,7 +643,68 @@ def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None) -> Pa
         fmu = dest_dir / FMI3_FILE
         shutil.copyfile(out / f"{spec.model_name}.fmu", fmu)
     fmi3_model_description(fmu)
+    make_self_loading(fmu, spec, source_dir, platform=stack_defects.FMI3_PLATFORM)
+    if guard:
+        add_fmi3_guard(fmu, source_dir)
     return fmu
+
+
+#: Written by add_fmi3_guard: the SHA-256 of the guard's source the FMU's binary was built from.
+FMI3_GUARD_RECORD = "resources/fmi3_guard.sha256"
+
+
+def fmi3_guard_digest(source_dir: Path | None = None) -> str | None:
+    """SHA-256 of fmu_src/fmi3_guard.c, or None where the guard cannot be built here."""
+    import hashlib
+    source = Path(source_dir or slave_scripts_dir()) / stack_defects.FMI3_GUARD_SOURCE
+    headers = fmi2_headers()
+    if not source.is_file() or not c_compiler() or headers is None or not (headers / "fmi3Functions.h").is_file():
+        return None
+    return hashlib.sha256(source.read_bytes()).hexdigest()
+
+
+def add_fmi3_guard(fmu: Path, source_dir: Path | None = None) -> bool:
+    """Put the FMI 3.0 guard (fmu_src/fmi3_guard.c, compiled with the system's C compiler against
+    fmpy's FMI 3.0 headers) in front of pythonfmu3's binary: the guard becomes
+    ``binaries/x86_64-linux/<model>.so``, pythonfmu3's binary ``<model>_pythonfmu.so`` next to it
+    (stack_defects.fmi3_guard says what it fixes). Without a compiler or the headers the FMU keeps
+    pythonfmu3's binary alone, with a warning. True if added."""
+    import subprocess
+    import warnings
+    spec = FMI3_FMU
+    with zipfile.ZipFile(fmu) as z:
+        members = {name: z.read(name) for name in z.namelist()}
+    folder = f"binaries/{stack_defects.FMI3_PLATFORM}"
+    binary_name = f"{folder}/{spec.model_name}.so"
+    inner_name = f"{folder}/{spec.model_name}{stack_defects.GUARDED_SUFFIX}"
+    compiler, headers, digest = c_compiler(), fmi2_headers(), fmi3_guard_digest(source_dir)
+    try:
+        if binary_name not in members or inner_name in members:
+            raise RuntimeError(f"{binary_name} is missing or guarded already")
+        if digest is None:
+            raise RuntimeError("no C compiler (cc or gcc) or no FMI 3.0 headers (fmpy's c-code)")
+        with tempfile.TemporaryDirectory(prefix="wcr_guard3_") as tmp:
+            built = Path(tmp) / "guard.so"
+            subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", "-o", str(built),
+                            str(Path(source_dir or slave_scripts_dir()) / stack_defects.FMI3_GUARD_SOURCE),
+                            "-ldl", "-lpthread", "-lm"], check=True, capture_output=True, text=True)
+            if shutil.which("strip"):
+                subprocess.run(["strip", "--strip-unneeded", str(built)], capture_output=True)
+            guarded = {}
+            for name, data in members.items():
+                guarded[name] = built.read_bytes() if name == binary_name else data
+                if name == binary_name:
+                    guarded[inner_name] = data
+            guarded[FMI3_GUARD_RECORD] = (digest + "\n").encode()
+    except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
+        detail = getattr(exc, "stderr", "") or ""
+        warnings.warn(f"{fmu.name} is built without its FMI 3.0 guard (pythonfmu3's binary alone: "
+                      f"see wcr/stack_defects.py, fmi3_guard): {exc} {detail[-2000:]}")
+        return False
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
+        for name, data in guarded.items():
+            z.writestr(name, data)
+    return True
 
 
 def fmi3_model_description(fmu: Path) -> None:
@@ -689,6 +755,10 @@ def is_current_fmi3(fmu: Path) -> bool:
     try:
         with zipfile.ZipFile(fmu) as z:
             names = z.namelist()
+            digest = fmi3_guard_digest()
+            if digest is not None and (FMI3_GUARD_RECORD not in names or
+                                       z.read(FMI3_GUARD_RECORD).decode().strip() != digest):
+                return False            # built without the guard, or with another version of it
         return (f"resources/{private_package_name(FMI3_FMU)}/__init__.py" in names and
                 f"resources/{script_module_name(FMI3_FMU, staged_script_text(FMI3_FMU))}.py" in names)
     except (OSError, zipfile.BadZipFile):

@@ -12,9 +12,11 @@ slave, over the same variable table (variables.ROBOT_VARIABLES) as the FMI 2.0 F
 
 What pythonfmu3 0.3.4 lets a slave do (read from its sources; wcr/stack_defects.py, pythonfmu3_*):
 an exception leaving any callback is reported as fmi3Fatal (handle_py_exception), so no callback
-here lets one out; only doStep can return a status (Fmi3StepResult.status). A refused setter
-therefore changes nothing, logs the reason with status Error, keeps it in ``message`` and the
-next doStep is refused with it (Discard).
+here lets one out; only doStep can return a status (Fmi3StepResult.status). A refused call
+changes nothing, keeps the reason in ``message`` and reports it to the FMU's C guard
+(fmu_src/fmi3_guard.c, stack_defects.fmi3_guard), so that the call itself returns fmi3Error (a
+refused doStep fmi3Discard). Without the guard (pythonfmu3's binary alone) the reason is logged
+with status Error and the next doStep is refused with it (Discard).
 """
 from __future__ import annotations
 
@@ -91,6 +93,12 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.register_event_indicator(self._vr[MARGIN])
         self._phase = "instantiated"
         self._pending = None
+        self._refusals = 0              # refusals so far (a setter applies all values or none)
+        try:
+            self._guard = stack_defects.fmi3_guard(self.resources, type(self).__name__)
+            stack_defects.fmi3_end_interpreter_before_extensions(self.resources, type(self).__name__)
+        except BaseException:
+            self._guard = None
         self._integrator = None
         self._model = None
         self._evaluated = None          # (x, u) of the last evaluation
@@ -125,10 +133,19 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     # --- refusals ---------------------------------------------------------------------------
 
-    def _refuse(self, text):
+    def _refuse(self, text, status=Fmi3Status.error):
+        """Refuse the current call: ``message`` says why; through the guard the call returns
+        ``status`` (Error; Discard for a step), else the next doStep is refused with it."""
         self._values["message"] = text
+        self._refusals += 1
+        line = f"{self.instance_name}: {text}"      # FMI 3.0's logger takes no format: verbatim
+        try:
+            if self._guard is not None and self._guard.refuse(int(status), line):
+                return
+        except BaseException:
+            pass
         self._pending = text
-        self.log(f"{self.instance_name}: {text}".replace("%", "%%"), Fmi3Status.error)
+        self.log(line, Fmi3Status.error)
 
     def _set_value(self, name, value):
         """Apply one value unless it is refused (then nothing changes)."""
@@ -213,6 +230,7 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
             self._model = _model_of(self._values)
             self._refresh()
             self._phase = "running"
+            stack_defects.fmi3_end_interpreter_before_extensions(self.resources, type(self).__name__)
             u = self._inputs_at_event = self._inputs()
             lifted = [i for i in range(4) if not self._values[_F_N[i]] > 0]
             if u[4] > 0 and lifted:
@@ -310,11 +328,10 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
                 if var is None or not isinstance(var, _KINDS[kind]) or var.setter is None:
                     return self._refuse(f"set refused: value reference {vr} is no settable "
                                         f"{_KINDS[kind].__name__} variable (nothing of this call was applied)")
-            before = dict(self._values)
+            before, refusals = dict(self._values), self._refusals
             for vr, value in zip(vrs, values):
-                message = self._values["message"]
                 self.vars[vr].setter(value)
-                if self._pending is not None and self._values["message"] != message:
+                if self._refusals != refusals:
                     self._values = dict(before, message=self._values["message"])    # all or nothing
                     self._evaluated = None
                     return
@@ -343,11 +360,12 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
         try:
             if self._pending is not None:
                 reason, self._pending = self._pending, None
-                self._refuse(f"doStep at t = {current_time:.9g} s refused: {reason}")
+                self._refuse(f"doStep at t = {current_time:.9g} s refused: {reason}", Fmi3Status.discard)
                 self._pending = None
                 return Fmi3StepResult(status=Fmi3Status.discard)
             if self._phase != "running" or not 0.0 <= step_size < math.inf:
-                self._refuse(f"doStep at t = {current_time:.9g} s refused: not running or step size {step_size}")
+                self._refuse(f"doStep at t = {current_time:.9g} s refused: not running or step size {step_size}",
+                             Fmi3Status.discard)
                 self._pending = None
                 return Fmi3StepResult(status=Fmi3Status.discard)
             if self._integrator is None:
@@ -363,7 +381,7 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
             del published
             return Fmi3StepResult()
         except BaseException as exc:
-            self._refuse(f"doStep at t = {current_time:.9g} s refused: {exc}")
+            self._refuse(f"doStep at t = {current_time:.9g} s refused: {exc}", Fmi3Status.discard)
             self._pending = None
             return Fmi3StepResult(status=Fmi3Status.discard)
 
@@ -433,7 +451,17 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     @staticmethod
     def _fmu_state_from_bytes(data):
-        return bytes(data)
+        """The bytes, once they read as a state of this format (else fmi3DeserializeFMUState is
+        refused through the guard, and the bytes kept for fmi3SetFMUState to refuse)."""
+        try:
+            data = bytes(data)
+            state_format.decode(data)
+        except BaseException as exc:
+            try:
+                stack_defects.guard_refuse_any(int(Fmi3Status.error), f"fmi3DeserializeFMUState refused: {exc}")
+            except BaseException:
+                pass
+        return data
 
 
 def _model_of(values) -> Model:
