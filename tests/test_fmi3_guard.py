@@ -1,0 +1,241 @@
+"""The FMI 3.0 guard in front of pythonfmu3 0.3.4's binary (fmu_src/fmi3_guard.c; the defects
+P1-P15 of stack_defects.fmi3_guard and docs/reliability.md). Every scenario is a C master
+(tests/fmi3_probe.c) in a child process started with no environment but PATH (the FMU loads
+its Python itself), whose exit status is checked. The same scenarios on the FMU with
+pythonfmu3's binary alone (the guard's inner binary put back in its place) crash (139: SIGSEGV),
+abort (134), hang at exit, or answer fmi3OK to refused calls: test_pythonfmu3s_binary_alone_*
+keeps those reproductions true (when one fails, pythonfmu3 fixed that defect)."""
+import functools
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import tools
+
+pytest.importorskip("pythonfmu3", reason="pythonfmu3 is not installed (pip install 'wcr[fmi3]')")
+
+import fmpy  # noqa: E402
+
+from wcr import stack_defects  # noqa: E402
+from wcr.fmi import build  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+SIGSEGV, ABORT = -11, -6          # subprocess's return codes of a death by signal
+PLATFORM = f"binaries/{stack_defects.FMI3_PLATFORM}"
+
+
+@functools.lru_cache(maxsize=None)
+def _probe() -> Path:
+    compiler = build.c_compiler()
+    headers = build.fmi2_headers()
+    if not compiler or headers is None or not (headers / "fmi3Functions.h").is_file():
+        pytest.skip("no C compiler or no FMI 3.0 headers (fmpy's c-code)")
+    exe = Path(stack_defects.uri_safe_temporary_folder("wcr_probe3_")) / "fmi3_probe"
+    subprocess.run([compiler, "-O1", f"-I{headers}", "-o", str(exe), str(HERE / "fmi3_probe.c"), "-ldl"],
+                   check=True, capture_output=True)
+    return exe
+
+
+@functools.lru_cache(maxsize=None)
+def _unpacked(guarded: bool) -> tuple:
+    """(folder, token, value references) of the FMI 3.0 FMU unpacked; without the guard, its
+    inner binary (pythonfmu3's, as the build made it self-loading) is put back in its place."""
+    fmu = build.ensure_fmi3(build.BUILD_DIR)
+    folder = Path(stack_defects.uri_safe_temporary_folder("wcr_fmi3_guard_"))
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(folder)
+    inner = folder / PLATFORM / f"WallClimbingRobot{stack_defects.GUARDED_SUFFIX}"
+    if not guarded:
+        inner.replace(folder / PLATFORM / "WallClimbingRobot.so")
+    md = fmpy.read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return folder, md.guid, tuple(str(vr[n]) for n in ("m", "u_r1", "message", "X"))
+
+
+def run(scenario: str, guarded: bool = True, timeout: float = 120) -> dict:
+    """The probe's results of ``scenario`` ({key: int or float}, 'log': [texts], 'rc': exit
+    status; rc 'hang' if it did not end within ``timeout``)."""
+    folder, token, vrs = _unpacked(guarded)
+    try:
+        done = subprocess.run([str(_probe()), str(folder), token, scenario, *vrs], capture_output=True,
+                              text=True, errors="replace", env=dict(tools.CLEAN_ENV), timeout=timeout)
+        rc, stdout, stderr = done.returncode, done.stdout, done.stderr
+    except subprocess.TimeoutExpired as exc:
+        rc, stdout, stderr = "hang", (exc.stdout or b"").decode(errors="replace"), ""
+    out = {"rc": rc, "log": [], "stderr": stderr}
+    for line in stdout.splitlines():
+        key, _, value = line.partition(" ")
+        if key == "log":
+            out["log"].append(value)
+        elif key:
+            try:
+                out[key] = int(value)
+            except ValueError:
+                out[key] = float(value)
+    return out
+
+
+cached = functools.lru_cache(maxsize=None)(run)
+
+
+def ran(scenario: str) -> dict:
+    r = cached(scenario)
+    assert r["rc"] == 0 and r.get("end") == 1, f"the host died or hung ({r['rc']}): {r['stderr'][-2000:]}"
+    return r
+
+
+def test_the_built_fmus_binary_is_the_guard_with_pythonfmu3s_behind_it():
+    fmu = build.ensure_fmi3(build.BUILD_DIR)
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+        guard = z.read(f"{PLATFORM}/WallClimbingRobot.so")
+    assert f"{PLATFORM}/WallClimbingRobot{stack_defects.GUARDED_SUFFIX}" in names
+    assert b"wcr_guard_refuse" in guard and build.FMI3_GUARD_RECORD in names
+
+
+def test_a_plain_run_through_the_guard_in_a_c_host_with_no_environment():
+    r = ran("run")
+    assert r["instantiated"] == 1 and r["set"] == r["init"] == r["steps"] == r["terminate"] == OK
+    assert -0.1 < r["x"] < -0.01                    # 1 N.m on wheel 1 for 1 s moves it (0.058 m)
+
+
+def test_p6_a_refused_setter_returns_error_at_the_call_and_changes_nothing():
+    r = ran("setter_refused")
+    assert r["set_mass"] == ERROR and r["mass"] == 1.75
+    assert r["set_torque"] == ERROR and r["torque"] == 0.0
+    assert r["set_good"] == OK and r["torque_good"] == 1.0
+    assert r["init"] == OK and r["step"] == OK          # nothing kept for the next step
+    assert r["set_fixed_after_init"] == ERROR and r["step2"] == OK
+    assert any("m = -1 kg" in t for t in r["log"]) and any("fixed parameter" in t for t in r["log"])
+
+
+def test_p1_a_freed_instances_handle_is_refused_and_never_reaches_the_next_instance():
+    r = ran("freed_handle")
+    assert r["b_made"] == 1 and r["set_through_a"] == ERROR
+    assert r["b_torque"] == 0.0                        # b untouched by the call through a
+    assert r["b_after_double_free"] == OK and r["b_torque2"] == 2.0   # a second free of a: nothing
+
+
+def test_p2_calls_on_a_null_instance_are_refused():
+    r = ran("null_instance")
+    assert r["set_null"] == ERROR and r["step_null"] == ERROR
+
+
+def test_p3_functions_the_fmu_lacks_are_refused_not_thrown_through_c():
+    r = ran("not_implemented")
+    assert r["get_float32"] == r["get_clock"] == r["variable_dependencies"] == ERROR
+    assert r["evaluate_discrete_states"] == ERROR
+    assert any("no Float32 variables" in t for t in r["log"])
+    s = ran("scheduled_execution")
+    assert s["scheduled_instantiated"] == 0 and any("model exchange and co-simulation only" in t for t in s["log"])
+
+
+def test_p4_a_type_pythonfmu3_would_raise_on_is_refused_and_the_instance_goes_on():
+    r = ran("python_exception")
+    assert r["get_int32"] == ERROR and r["get_after"] == OK and r["set_after"] == OK
+    assert not any("Fatal py exception" in t for t in r["log"])
+
+
+def test_p5_calls_out_of_fmi3s_state_machine_are_refused_naming_the_state():
+    r = ran("wrong_state")
+    refused = ["step_before_init", "derivatives_in_cs", "enter_init_again", "step_in_init", "exit_init_again",
+               "enter_configuration", "enter_continuous_time_in_cs", "step_after_terminate",
+               "set_input_after_terminate", "me_step", "me_set_time_before_init"]
+    assert {k: r[k] for k in refused} == {k: ERROR for k in refused}
+    assert r["enter_init"] == r["exit_init"] == r["terminate"] == OK
+    assert r["step_after_configuration"] == OK         # the refused configuration changed nothing
+    assert any("not allowed in Terminated" in t for t in r["log"])
+
+
+def test_p7_another_fmus_instantiation_token_is_refused_naming_both():
+    r = ran("token")
+    assert r["other_token_instantiated"] == 0 and r["null_token_instantiated"] == 0
+    assert any('"not-the-token" is not this FMU' in t for t in r["log"])
+
+
+def test_p8_fmu_states_that_are_not_live_states_of_the_instance_are_refused():
+    g = ran("state_garbage")
+    assert g["set_null_state"] == ERROR and g["set_garbage_state"] == ERROR and g["step_after"] == OK
+    f = ran("state_freed")
+    assert f["free"] == OK and f["set_freed_state"] == ERROR and f["step_after"] == OK
+
+
+def test_p9_bad_names_null_arguments_and_no_logger_are_refused_or_survived():
+    b = ran("bad_name")
+    assert b["bad_name_instantiated"] == 0 and b["null_name_instantiated"] == 0
+    assert any(r"rob\xe9t" in t for t in b["log"])     # the bad byte quoted, the text valid UTF-8
+    n = ran("null_arguments")
+    assert n["debug_logging_null_categories"] == n["number_of_states_null"] == n["get_null_values"] == ERROR
+    q = ran("no_logger")
+    assert q["instantiated"] == 1 and q["set_mass"] == ERROR and q["freed"] == 1
+
+
+def test_p10_a_folder_that_is_no_fmus_resources_is_refused_and_the_host_ends():
+    r = ran("odd_resources")                           # pythonfmu3 alone hung at exit
+    assert r["tmp_instantiated"] == 0 and r["uri_instantiated"] == 1
+    assert any("/tmp/slavemodule.txt cannot be read" in t for t in r["log"])
+
+
+def test_p11_p12_fmu_states_are_reused_freed_to_null_and_serialized_to_their_exact_size():
+    r = ran("state_reuse")
+    assert r["get"] == r["get_reuse"] == r["free"] == OK
+    assert r["reused_same_handle"] == 1 and r["freed_is_null"] == 1
+    s = ran("serialize_sizes")
+    assert s["size_status"] == OK and s["size"] > 1000
+    assert s["serialize_big"] == OK and s["bytes_written_beyond_the_state"] == 0
+    assert s["serialize_small"] == ERROR and s["serialize_null"] == ERROR
+
+
+def test_bad_state_bytes_are_refused_at_deserialization():
+    r = ran("deserialize_bad")
+    assert r["deserialize_bad"] == ERROR and r["state_made"] == 0 and r["step_after"] == OK
+    assert r["deserialize_null"] == ERROR
+    assert any("no WCR-FMU-STATE header" in t for t in r["log"])
+
+
+def test_p13_value_counts_and_latin1_strings_are_refused_before_python():
+    r = ran("values_count")
+    assert r["get_more_values"] == ERROR and r["set_fewer_values"] == ERROR and r["mass_after"] == 1.75
+    assert r["get_after"] == OK
+    s = ran("latin1_string")
+    assert s["set_latin1"] == ERROR and s["set_after"] == OK
+    assert any("not valid UTF-8 (byte 0xe9 at offset 3)" in t for t in s["log"])
+
+
+# --- the same scenarios on pythonfmu3's binary alone: the defects the guard answers -----------
+
+@pytest.mark.parametrize("scenario, status", [
+    ("freed_handle", SIGSEGV), ("null_instance", SIGSEGV), ("state_garbage", SIGSEGV),
+    ("bad_name", SIGSEGV), ("no_logger", SIGSEGV), ("null_arguments", SIGSEGV),
+    ("not_implemented", ABORT), ("scheduled_execution", ABORT)])
+def test_pythonfmu3s_binary_alone_crashes_the_host_where_the_guard_refuses(scenario, status):
+    r = run(scenario, guarded=False)
+    assert r["rc"] == status, (r["rc"], r["stderr"][-1000:])
+
+
+def test_pythonfmu3s_binary_alone_answers_ok_to_refused_calls_and_copies_its_heap_out():
+    r = run("setter_refused", guarded=False)
+    assert r["rc"] == 0 and r["set_mass"] == OK and r["mass"] == 1.75      # refused, yet fmi3OK
+    assert r["step"] == DISCARD                                             # refused one call late
+    w = run("wrong_state", guarded=False)
+    assert w["enter_init_again"] == OK and w["derivatives_in_cs"] == OK and w["set_input_after_terminate"] == OK
+    s = run("serialize_sizes", guarded=False)
+    assert s["bytes_written_beyond_the_state"] > 1_000_000                  # its heap copied out
+
+
+@pytest.mark.slow
+def test_pythonfmu3s_binary_alone_hangs_the_host_at_exit_after_an_odd_resource_folder():
+    # the scenario takes about 1.5 s; pythonfmu3 alone had not ended after 60 s in 3 of 3 runs
+    h = run("odd_resources", guarded=False, timeout=20)
+    assert h["rc"] == "hang" and h.get("tmp_instantiated") == 0
+
+
+def test_without_the_guard_the_fmu_still_runs_as_pythonfmu3s_binary_alone():
+    r = run("run", guarded=False)
+    assert r["rc"] == 0 and r["steps"] == OK
+    assert r["x"] == ran("run")["x"]                   # the guard changes no number
