@@ -289,12 +289,11 @@ def _write_table(marker: str, header: list, table: list):
 def fmi3_rows(work: Path):
     """Runs of WallClimbingRobot-fmi3.fmu: fmpy (ME on CVODE, CS), the Reference-FMUs' fmusim
     (ME, CS), OMSimulator, each against the FMI 2.0 FMU run by fmpy (rtol 1e-10 both)."""
-    import os
     import subprocess
     import fmpy
     from fmpy.validation import validate_fmu
     from test_fmi3 import TIGHT, case_input
-    from wcr.fmi import build, host_env
+    from wcr.fmi import build
     fmu3 = build.ensure_fmi3(build.BUILD_DIR)
     fmu2 = ensure_robot_fmu()
     out = [("fmpy 0.3 `validate_fmu` (schema and rules)", "in-process", "the FMI 3.0 modelDescription.xml", "0",
@@ -318,7 +317,7 @@ def fmi3_rows(work: Path):
                                     input=case_input(CASES[1]), output=["X", "Y"], start_values={"rtol": TIGHT}))
     out.append(("fmpy 0.3, co-simulation", "in-process", "Case 1, 20 s at 10 ms", "0",
                 f"max difference from the FMI 2.0 FMU {cs:.1e} m"))
-    env = dict(os.environ, **host_env.host_environment())
+    env = dict(tools.CLEAN_ENV)         # `env -i PATH=...`: the FMU brings up its Python itself
     fmusim = tools.find_tool("fmusim")
     if fmusim:
         csv = Path(__file__).resolve().parent.parent / "examples" / "case1_input.csv"
@@ -332,7 +331,7 @@ def fmi3_rows(work: Path):
                 f"max difference from the FMI 2.0 FMU {worst(1, np.genfromtxt(result, delimiter=',', names=True)):.1e} m"
             out.append((f"Reference-FMUs 0.0.39 `fmusim --interface-type {interface}` (C, built from source)"
                         + (", CVODE rtol 1e-10" if interface == "me" else ""),
-                        "`wcr host-env` settings (the FMI 3.0 FMU is not self-loading yet)",
+                        "none but PATH (`env -i`)",
                         "Case 1 from examples/case1_input.csv, 20 s, 10 ms", str(done.returncode), text))
     oms = tools.find_tool("OMSimulator")
     if oms:
@@ -347,9 +346,42 @@ def fmi3_rows(work: Path):
             else:
                 lines = [line for line in (done.stdout + done.stderr).splitlines() if line.startswith("error")]
                 text = "failed: " + (lines[0].replace("|", "/") if lines else "exit status " + str(done.returncode))
-            out.append((f"OMSimulator (built from source), `--mode={mode}`", "`wcr host-env` settings",
+            out.append((f"OMSimulator (built from source), `--mode={mode}`", "none but PATH (`env -i`)",
                         "default inputs (no torque: the robot slides), 2 s", str(done.returncode), text))
+    out.extend(fmi3_probe_rows())
     return out
+
+
+#: The scenarios of tests/fmi3_probe.c (the C master of tests/test_fmi3_guard.py).
+PROBE_SCENARIOS = ("run", "setter_refused", "freed_handle", "wrong_state", "token", "state_reuse", "state_garbage",
+                   "state_freed", "serialize_sizes", "deserialize_bad", "python_exception", "not_implemented",
+                   "scheduled_execution", "null_instance", "null_arguments", "values_count", "latin1_string",
+                   "bad_name", "no_logger", "odd_resources")
+
+
+def fmi3_probe_rows():
+    """tests/fmi3_probe.c's scenarios through the guard and on pythonfmu3's binary alone: how
+    each process ended."""
+    import signal
+    import test_fmi3_guard as guard_tests
+
+    def ending(r):
+        rc = r["rc"]
+        if rc == "hang":
+            return "hung (killed after 20 s)"
+        return f"{signal.Signals(-rc).name}" if isinstance(rc, int) and rc < 0 else f"exit {rc}"
+
+    rows = []
+    for guarded in (True, False):
+        ends = {name: ending(guard_tests.run(name, guarded=guarded, timeout=20)) for name in PROBE_SCENARIOS}
+        clean = [n for n, e in ends.items() if e == "exit 0"]
+        others = ", ".join(f"{n}: {e}" for n, e in ends.items() if e != "exit 0")
+        rows.append(("C master tests/fmi3_probe.c (gcc, fmpy's FMI 3.0 headers), "
+                     + ("through the guard (fmu_src/fmi3_guard.c)" if guarded else "pythonfmu3 0.3.4's binary alone"),
+                     "none but PATH (`env -i`)", f"{len(PROBE_SCENARIOS)} scenarios of hostile or careless calls, "
+                     "one process each", "0" if not others else "see result",
+                     f"{len(clean)} of {len(ends)} ended with exit 0" + (f"; {others}" if others else "")))
+    return rows
 
 
 def main_fmi3():

@@ -673,10 +673,10 @@ def pythonfmu3_flags(root) -> None:
 # Not a function: pythonfmu3 0.3.4 reports every Python exception that leaves a callback as
 # fmi3Fatal ("Fatal py exception encountered"), and only doStep can return another status
 # (Fmi3StepResult.status). So wcr/fmi/fmi3_slave.py lets nothing out of a callback, and a refused
-# setter changes nothing, logs with status Error, keeps the reason in ``message`` and refuses the
-# next doStep (Discard). No C guard corrects the setters' fmi3OK yet (issue 27: not done).
-# Reproduction: set a parameter outside its range through pythonfmu3's own set_float64 of a
-# slave that raises. Upstream: not reported yet.
+# call changes nothing and keeps the reason in ``message``; the FMI 3.0 guard (fmi3_guard below,
+# P4 and P6) returns fmi3Error at that call, and without the guard the next doStep is refused
+# (Discard). Reproduction: set a parameter outside its range through pythonfmu3's own
+# set_float64 of a slave that raises. Upstream: not reported yet.
 
 
 class Pythonfmu3DiscreteStates:
