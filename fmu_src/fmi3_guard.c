@@ -177,6 +177,8 @@ typedef struct guard_state {
     unsigned magic;
     uintptr_t handle;
     uintptr_t owner;                      /* its instance's handle */
+    int machine;                          /* the instance's FMI 3.0 state when it was got (0: unknown,
+                                             a deserialized state) */
     fmi3FMUState inner;
 } guard_state;
 
@@ -382,11 +384,26 @@ __attribute__((visibility("default"))) int wcr_guard_refuse(int status, const ch
     return 1;
 }
 
-/* The slave's report of its phase (FMI 2.0's guard uses it for fmi2Terminated; here the state
-   machine is the guard's own): accepted and ignored, so that one slave serves both guards. */
-__attribute__((visibility("default"))) int wcr_guard_phase(int cannot_go_on) {
-    (void)cannot_go_on;
-    return current != NULL;
+/* The slave's report of the phase it restored with an FMU state (fmi3SetFMUState of a
+   deserialized state, whose FMI 3.0 state the guard cannot know): 1 instantiated, 2
+   initialisation, 3 running (Step Mode in co-simulation; in model exchange Event Mode unless
+   the instance is in Event or Continuous-Time Mode), 4 terminated. Returns 1 if there is a
+   current call on this thread, else 0. */
+__attribute__((visibility("default"))) int wcr_guard_phase(int phase) {
+    call_frame *call = current;
+    if (!call) return 0;
+    guard_instance *inst = call->inst;
+    switch (phase) {
+    case 1: inst->state = INSTANTIATED; break;
+    case 2: inst->state = INITIALIZATION; break;
+    case 3:
+        if (!inst->model_exchange) inst->state = STEP;
+        else if (!(inst->state & (EVENT | CONTINUOUS))) inst->state = EVENT;
+        break;
+    case 4: inst->state = TERMINATED; break;
+    default: break;
+    }
+    return 1;
 }
 
 static const char *state_name(int state) {
@@ -1052,11 +1069,12 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance c, fmi3ValueReference clockRe
 
 /* Wrap `made` (an inner state) into *state: a new handle if *state is NULL, else the live state
    of this instance that *state is (its inner state freed: FMI 3.0's re-use, P11). */
-static fmi3Status hand_out(guard_instance *inst, fmi3FMUState *state, fmi3FMUState made) {
+static fmi3Status hand_out(guard_instance *inst, fmi3FMUState *state, fmi3FMUState made, int machine) {
     guard_state *s = *state ? live_state(inst, *state) : NULL;
     if (s) {
         fmi3FMUState old = s->inner;
         s->inner = made;
+        s->machine = machine;
         inner.FreeFMUState(inst->inner, &old);
         return fmi3OK;
     }
@@ -1073,6 +1091,7 @@ static fmi3Status hand_out(guard_instance *inst, fmi3FMUState *state, fmi3FMUSta
     s->magic = STATE_MAGIC;
     s->handle = handle;
     s->owner = inst->handle;
+    s->machine = machine;
     s->inner = made;
     *state = (fmi3FMUState)handle;
     return fmi3OK;
@@ -1089,15 +1108,19 @@ fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {
         if (made && s != fmi3Fatal) inner.FreeFMUState(inst->inner, &made);
         return s > fmi3Warning ? s : fmi3Error;
     }
-    return worst(s, hand_out(inst, state, made));
+    return worst(s, hand_out(inst, state, made, inst->state));
 }
 
+/* The state restored brings back the FMI 3.0 state it was got in (the slave's Python restores its
+   phase with it); a deserialized one leaves the state machine where it is. */
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
     BEGIN("fmi3SetFMUState", ANY_STATE)
     guard_state *s = live_state(inst, state);
     NEED(s, "fmi3SetFMUState refused: %s", state ? "not a live FMU state of this instance (never got "
          "from it, or freed)" : "the state is NULL")
-    return END(inner.SetFMUState(inst->inner, s->inner));
+    fmi3Status status = END(inner.SetFMUState(inst->inner, s->inner));
+    if (status <= fmi3Warning && s->machine) inst->state = s->machine;
+    return status;
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
@@ -1157,7 +1180,7 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedStat
         if (made && s != fmi3Fatal) inner.FreeFMUState(inst->inner, &made);
         return s > fmi3Warning ? s : fmi3Error;
     }
-    return worst(s, hand_out(inst, state, made));
+    return worst(s, hand_out(inst, state, made, 0));
 }
 
 /* --- model exchange ------------------------------------------------------------------------ */

@@ -2,13 +2,22 @@
    scenario per process (tests/test_fmi3_guard.py runs each in a child process and checks its
    exit status: a crash of pythonfmu3's binary shows as a signal, not as a failed assertion).
 
-   fmi3_probe UNZIPDIR TOKEN SCENARIO VR_M VR_U_R1 VR_MESSAGE VR_X
+   fmi3_probe UNZIPDIR TOKEN SCENARIO VR_M VR_U_R1 VR_MESSAGE VR_X [ARGUMENT]
+
+   SCENARIO "sequence" runs ARGUMENT, call sequences separated by ',' (each on a new
+   co-simulation instance), one letter per call: i enter / x exit initialisation, s doStep
+   (10 ms from the instance's time), t terminate, r reset, u / U a valid / refused torque,
+   m / M a valid / refused mass, g getFMUState (a new state), G setFMUState (the last one got),
+   f freeFMUState (the last one got), k serialize and deserialize the last state got (a new
+   state), d getContinuousStateDerivatives (not for co-simulation); it prints "call K LETTER
+   STATUS" for each.
 
    It loads UNZIPDIR/binaries/x86_64-linux/WallClimbingRobot.so (dlopen, RTLD_LOCAL) and prints
    one line "key value" per result as it goes (flushed: a crash keeps what came before). Statuses
    are numbers (0 OK, 1 Warning, 2 Discard, 3 Error, 4 Fatal). Every message logged is printed as
    "log STATUS TEXT". Exit status 0 if the scenario ran to its end, 3 if the binary cannot be loaded. */
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -29,7 +38,6 @@ static void *sym(const char *name) {
 
 static void out(const char *key, long value) { printf("%s %ld\n", key, value); fflush(stdout); }
 static void outd(const char *key, double value) { printf("%s %.17g\n", key, value); fflush(stdout); }
-static void outs(const char *key, const char *value) { printf("%s %s\n", key, value ? value : "(null)"); fflush(stdout); }
 
 static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message) {
     (void)env, (void)category;
@@ -69,6 +77,71 @@ static int step(fmi3Instance c, double t, double h) {
     fmi3Boolean event = 0, terminate = 0, early = 0;
     fmi3Float64 last = 0;
     return F(fmi3DoStep)(c, t, h, fmi3True, &event, &terminate, &early, &last);
+}
+
+
+/* two threads on one instance: one makes refused calls, the other valid ones */
+static fmi3Instance shared;
+static int wrong_status[2];
+static void *caller(void *arg) {
+    int bad = arg != NULL;
+    for (int k = 0; k < 200; k++) {
+        int st = set(shared, bad ? VR_M : VR_U, bad ? -1.0 : 1.0);
+        if (st != (bad ? fmi3Error : fmi3OK)) wrong_status[bad]++;
+    }
+    return NULL;
+}
+
+static long rss_kb(void) {
+    FILE *f = fopen("/proc/self/statm", "r");
+    long pages = 0, resident = 0;
+    if (f) { if (fscanf(f, "%ld %ld", &pages, &resident) != 2) resident = 0; fclose(f); }
+    return resident * 4;
+}
+
+static void sequence(const char *codes) {
+    int k = 0;
+    while (*codes) {
+        fmi3Instance c = cs("robot", token);
+        double t = 0.0;
+        fmi3FMUState states[64];
+        int n = 0;
+        for (; *codes && *codes != ','; codes++, k++) {
+            int st = -1;
+            double d[10];
+            switch (*codes) {
+            case 'i': st = F(fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3False, 0.0); break;
+            case 'x': st = F(fmi3ExitInitializationMode)(c); break;
+            case 's': st = step(c, t, 0.01); if (st == fmi3OK) t += 0.01; break;
+            case 't': st = F(fmi3Terminate)(c); break;
+            case 'r': st = F(fmi3Reset)(c); t = 0.0; break;
+            case 'u': st = set(c, VR_U, 0.5); break;
+            case 'U': st = set(c, VR_U, 1e9); break;
+            case 'm': st = set(c, VR_M, 2.0); break;
+            case 'M': st = set(c, VR_M, -1.0); break;
+            case 'g': if (n < 64) { states[n] = NULL; st = F(fmi3GetFMUState)(c, &states[n]); if (st == fmi3OK) n++; } break;
+            case 'G': st = F(fmi3SetFMUState)(c, n ? states[n - 1] : NULL); break;
+            case 'f': if (n) { st = F(fmi3FreeFMUState)(c, &states[n - 1]); n--; } break;
+            case 'k':
+                if (n && n < 64) {
+                    size_t size = 0;
+                    st = F(fmi3SerializedFMUStateSize)(c, states[n - 1], &size);
+                    fmi3Byte *bytes = malloc(size ? size : 1);
+                    if (st == fmi3OK) st = F(fmi3SerializeFMUState)(c, states[n - 1], bytes, size);
+                    states[n] = NULL;
+                    if (st == fmi3OK) st = F(fmi3DeserializeFMUState)(c, bytes, size, &states[n]);
+                    if (st == fmi3OK) n++;
+                    free(bytes);
+                }
+                break;
+            case 'd': st = F(fmi3GetContinuousStateDerivatives)(c, d, 10); break;
+            }
+            printf("call %d %c %d\n", k, *codes, st);
+            fflush(stdout);
+        }
+        F(fmi3FreeInstance)(c);
+        if (*codes == ',') codes++;
+    }
 }
 
 int main(int argc, char **argv) {
@@ -284,6 +357,38 @@ int main(int argc, char **argv) {
         c = cs("robot", token);
         out("uri_instantiated", c != NULL);
         if (c) F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "sequence")) {
+        sequence(argc > 8 ? argv[8] : "");
+    } else if (!strcmp(s, "threads")) {
+        shared = cs("robot", token);
+        pthread_t a, b;
+        pthread_create(&a, NULL, caller, NULL);
+        pthread_create(&b, NULL, caller, (void *)1);
+        pthread_join(a, NULL);
+        pthread_join(b, NULL);
+        out("valid_calls_not_ok", wrong_status[0]);
+        out("refused_calls_not_error", wrong_status[1]);
+        outd("torque", get(shared, VR_U));
+        outd("mass", get(shared, VR_M));
+        F(fmi3FreeInstance)(shared);
+    } else if (!strcmp(s, "state_reuse_memory")) {
+        /* fmi3GetFMUState into the same state 5000 times (after 500 to settle the allocator) */
+        fmi3Instance c = cs("robot", token);
+        init(c);
+        step(c, 0.0, 0.01);
+        fmi3FMUState st = NULL;
+        for (int k = 0; k < 500; k++) F(fmi3GetFMUState)(c, &st);
+        long before = rss_kb();
+        int worst = 0;
+        for (int k = 0; k < 5000; k++) {
+            int status = F(fmi3GetFMUState)(c, &st);
+            if (status > worst) worst = status;
+        }
+        out("calls", 5000);
+        out("status", worst);
+        out("growth_kb", rss_kb() - before);
+        F(fmi3FreeFMUState)(c, &st);
+        F(fmi3FreeInstance)(c);
     } else if (!strcmp(s, "run")) {
         /* a plain run: 100 steps of 10 ms with 1 N.m on wheel 1 */
         fmi3Instance c = cs("robot", token);

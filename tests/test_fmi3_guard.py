@@ -6,13 +6,13 @@ pythonfmu3's binary alone (the guard's inner binary put back in its place) crash
 abort (134), hang at exit, or answer fmi3OK to refused calls: test_pythonfmu3s_binary_alone_*
 keeps those reproductions true (when one fails, pythonfmu3 fixed that defect)."""
 import functools
-import os
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 import tools
 
@@ -36,7 +36,7 @@ def _probe() -> Path:
     if not compiler or headers is None or not (headers / "fmi3Functions.h").is_file():
         pytest.skip("no C compiler or no FMI 3.0 headers (fmpy's c-code)")
     exe = Path(stack_defects.uri_safe_temporary_folder("wcr_probe3_")) / "fmi3_probe"
-    subprocess.run([compiler, "-O1", f"-I{headers}", "-o", str(exe), str(HERE / "fmi3_probe.c"), "-ldl"],
+    subprocess.run([compiler, "-O1", f"-I{headers}", "-o", str(exe), str(HERE / "fmi3_probe.c"), "-ldl", "-lpthread"],
                    check=True, capture_output=True)
     return exe
 
@@ -57,21 +57,25 @@ def _unpacked(guarded: bool) -> tuple:
     return folder, md.guid, tuple(str(vr[n]) for n in ("m", "u_r1", "message", "X"))
 
 
-def run(scenario: str, guarded: bool = True, timeout: float = 120) -> dict:
+def run(scenario: str, guarded: bool = True, timeout: float = 120, argument: str | None = None) -> dict:
     """The probe's results of ``scenario`` ({key: int or float}, 'log': [texts], 'rc': exit
     status; rc 'hang' if it did not end within ``timeout``)."""
     folder, token, vrs = _unpacked(guarded)
     try:
-        done = subprocess.run([str(_probe()), str(folder), token, scenario, *vrs], capture_output=True,
+        extra = [argument] if argument is not None else []
+        done = subprocess.run([str(_probe()), str(folder), token, scenario, *vrs, *extra], capture_output=True,
                               text=True, errors="replace", env=dict(tools.CLEAN_ENV), timeout=timeout)
         rc, stdout, stderr = done.returncode, done.stdout, done.stderr
     except subprocess.TimeoutExpired as exc:
         rc, stdout, stderr = "hang", (exc.stdout or b"").decode(errors="replace"), ""
-    out = {"rc": rc, "log": [], "stderr": stderr}
+    out = {"rc": rc, "log": [], "stderr": stderr, "calls": []}
     for line in stdout.splitlines():
         key, _, value = line.partition(" ")
         if key == "log":
             out["log"].append(value)
+        elif key == "call":
+            number, letter, status = value.split()
+            out["calls"].append((letter, int(status)))
         elif key:
             try:
                 out[key] = int(value)
@@ -205,6 +209,76 @@ def test_p13_value_counts_and_latin1_strings_are_refused_before_python():
     s = ran("latin1_string")
     assert s["set_latin1"] == ERROR and s["set_after"] == OK
     assert any("not valid UTF-8 (byte 0xe9 at offset 3)" in t for t in s["log"])
+
+
+def test_each_thread_gets_the_status_of_its_own_calls_on_one_instance():
+    # 200 refused mass settings on one thread, 200 valid torques on another, one instance
+    r = ran("threads")
+    assert r["valid_calls_not_ok"] == 0 and r["refused_calls_not_error"] == 0
+    assert r["torque"] == 1.0 and r["mass"] == 1.75
+
+
+def test_p11_getting_an_fmu_state_into_the_same_state_5000_times_keeps_memory_flat():
+    # pythonfmu3 alone: 32,580 KB over these 5000 calls (6.5 KB per call, the state's size);
+    # bound: 2 MB (allocator noise), about 400 bytes per call
+    r = ran("state_reuse_memory")
+    assert r["calls"] == 5000 and r["status"] == OK
+    assert r["growth_kb"] < 2048, r
+
+
+# --- generated call sequences against FMI 3.0's state machine ------------------------------
+
+LETTERS = "ixstruUmMgGfkd"
+
+
+def expected_statuses(sequence: str) -> list:
+    """What FMI 3.0 (and the robot's rules) make each call of ``sequence`` return on a new
+    co-simulation instance (tests/fmi3_probe.c's letters); None for a call the probe skips."""
+    state, saved, out = "instantiated", [], []
+    for letter in sequence:
+        status = ERROR
+        if letter == "i" and state == "instantiated":
+            status, state = OK, "initialisation"
+        elif letter == "x" and state == "initialisation":
+            status, state = OK, "step"
+        elif letter == "s" and state == "step":
+            status = OK
+        elif letter == "t" and state == "step":
+            status, state = OK, "terminated"
+        elif letter == "r":
+            status, state = OK, "instantiated"
+        elif letter == "u" and state != "terminated":
+            status = OK
+        elif letter == "m" and state in ("instantiated", "initialisation"):
+            status = OK                         # a fixed parameter: refused once initialised
+        elif letter == "g":
+            status = OK
+            saved.append(state)
+        elif letter == "G" and saved:
+            status, state = OK, saved[-1]       # the state brings its FMI 3.0 state back
+        elif letter == "f":
+            status = OK if saved else None
+            saved = saved[:-1]
+        elif letter == "k":
+            status = OK if saved and len(saved) < 64 else None
+            if status is not None:
+                saved.append(saved[-1])         # a deserialized copy
+        out.append(status)                      # U, M: out of range; d: model exchange only
+    return out
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.text(alphabet=LETTERS, max_size=30), min_size=1, max_size=6))
+def test_generated_call_sequences_get_the_statuses_fmi3s_state_machine_gives_and_the_host_lives(sequences):
+    r = run("sequence", argument=",".join(sequences))
+    assert r["rc"] == 0 and r.get("end") == 1, (sequences, r["rc"], r["stderr"][-2000:])
+    expected = [s for sequence in sequences for s in expected_statuses(sequence)]
+    letters = "".join(sequences)
+    got = [(letter, status) for letter, status in r["calls"]]
+    assert [g[0] for g in got] == list(letters)
+    mismatches = [(k, letters[k], want, status) for k, ((_, status), want) in enumerate(zip(got, expected))
+                  if want is not None and status != want]
+    assert not mismatches, (sequences, mismatches[:5])
 
 
 # --- the same scenarios on pythonfmu3's binary alone: the defects the guard answers -----------

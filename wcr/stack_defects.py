@@ -831,7 +831,7 @@ def fmi3_guard(resources, model_identifier: str):
     except OSError:
         return None
     try:
-        guard = Guard(library._name, library)
+        guard = Guard3(library._name, library)
     except AttributeError:          # pythonfmu3's own binary: no guard
         return None
     finally:
@@ -842,6 +842,16 @@ def fmi3_guard(resources, model_identifier: str):
     while len(_guard_paths) > 64:
         _guard_paths.pop(next(iter(_guard_paths)))
     return guard
+
+
+class Guard3(Guard):
+    """The FMI 3.0 guard as the slave sees it: :class:`Guard`'s ``refuse``, and ``restored(phase)``
+    telling it the phase an FMU state brought back (fmu_src/fmi3_guard.c, wcr_guard_phase)."""
+
+    PHASES = {"instantiated": 1, "initialisation": 2, "running": 3, "terminated": 4}
+
+    def restored(self, phase: str) -> bool:
+        return bool(self._phase(self.PHASES.get(phase, 0)))
 
 
 def fmi3_end_interpreter_before_extensions(resources, model_identifier: str) -> None:

@@ -420,6 +420,8 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
             self.time, self._phase = float(fields["fmu.time"]), str(fields["fmu.phase"])
             self._model = model if self._phase == "running" else None
             self._integrator, self._evaluated = integrator, None
+            if self._guard is not None:         # its FMI 3.0 state follows the restored phase
+                self._guard.restored(self._phase)
         except BaseException as exc:
             self._refuse(f"setFMUState refused: {exc}")
 
