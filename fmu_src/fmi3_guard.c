@@ -1,6 +1,7 @@
 /* The FMI 3.0 FMU's binary: a thin FMI 3.0 layer (co-simulation and model exchange) in front of
    pythonfmu3 0.3.4's binary (wcr/fmi/build.py: add_fmi3_guard builds it; wcr/stack_defects.py:
-   fmi3_guard lists the defects P1-P14 it answers, each measured with tests/fmi3_probe.c).
+   fmi3_guard lists the defects P1-P14 it answers, each measured with tests/fmi3_probe.c; P15
+   and P16 are answered in Python, next to it).
 
    The build renames pythonfmu3's binary to <modelIdentifier>_pythonfmu.so next to this one,
    which is <modelIdentifier>.so; it is loaded RTLD_LOCAL from this library's own folder at the

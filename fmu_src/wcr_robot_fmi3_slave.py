@@ -36,7 +36,7 @@ try:
         _robot.stack_defects.fmi3_end_interpreter_before_extensions(_resources, "WallClimbingRobot")
     _Robot = _robot.Robot3Slave
 except BaseException as _exc:   # noqa: B036 - pythonfmu3 0.3.4 segfaults on a failing import
-    _failure = f"WallClimbingRobot cannot start: {type(_exc).__name__}: {_exc}"   # (stack_defects P15)
+    _failure = f"WallClimbingRobot cannot start: {type(_exc).__name__}: {_exc}"   # (stack_defects P16)
 
     class _Robot:
         def __init__(self, **kwargs):

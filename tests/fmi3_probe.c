@@ -357,6 +357,42 @@ int main(int argc, char **argv) {
         c = cs("robot", token);
         out("uri_instantiated", c != NULL);
         if (c) F(fmi3FreeInstance)(c);
+    } else if (!strcmp(s, "model_exchange")) {
+        /* model exchange through its modes, with wrong sizes and calls of the other interface */
+        fmi3Instance m = me("me");
+        size_t n = 0, ni = 0;
+        out("number_of_states", F(fmi3GetNumberOfContinuousStates)(m, &n));
+        out("n_states", (long)n);
+        out("number_of_indicators", F(fmi3GetNumberOfEventIndicators)(m, &ni));
+        out("n_indicators", (long)ni);
+        out("set_torque", set(m, VR_U, 1.0));
+        out("init", init(m));
+        fmi3Boolean flags[5] = {1, 1, 1, 1, 1};
+        fmi3Float64 next = -1;
+        out("update", F(fmi3UpdateDiscreteStates)(m, &flags[0], &flags[1], &flags[2], &flags[3], &flags[4], &next));
+        out("need_update", flags[0]);
+        out("terminate_flag", flags[1]);
+        out("set_states_in_event_mode_9", F(fmi3SetContinuousStates)(m, (double[10]){0}, 9));
+        out("continuous", F(fmi3EnterContinuousTimeMode)(m));
+        out("update_in_continuous", F(fmi3UpdateDiscreteStates)(m, &flags[0], &flags[1], &flags[2], &flags[3], &flags[4], &next));
+        double x[10], dx[10], z[5];
+        out("get_states", F(fmi3GetContinuousStates)(m, x, 10));
+        out("set_time", F(fmi3SetTime)(m, 0.1));
+        out("set_states", F(fmi3SetContinuousStates)(m, x, 10));
+        out("derivatives", F(fmi3GetContinuousStateDerivatives)(m, dx, 10));
+        out("derivatives_11", F(fmi3GetContinuousStateDerivatives)(m, dx, 11));
+        out("indicators", F(fmi3GetEventIndicators)(m, z, 5));
+        outd("f_n1", z[0]);
+        out("indicators_4", F(fmi3GetEventIndicators)(m, z, 4));
+        fmi3Boolean enter = 1, stop = 1;
+        out("completed", F(fmi3CompletedIntegratorStep)(m, fmi3True, &enter, &stop));
+        out("enter_event_flag", enter);
+        out("do_step_in_me", step(m, 0.0, 0.01));
+        out("enter_event", F(fmi3EnterEventMode)(m));
+        out("enter_event_again", F(fmi3EnterEventMode)(m));
+        out("terminate", F(fmi3Terminate)(m));
+        out("derivatives_terminated", F(fmi3GetContinuousStateDerivatives)(m, dx, 10));
+        F(fmi3FreeInstance)(m);
     } else if (!strcmp(s, "sequence")) {
         sequence(argc > 8 ? argv[8] : "");
     } else if (!strcmp(s, "threads")) {

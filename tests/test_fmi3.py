@@ -2,7 +2,6 @@
 exchange integrated by the host's own solver (fmpy's CVODE, fmusim's CVODE) agreeing with the
 FMI 2.0 co-simulation FMU, refusals, FMU state, a wheel lifting off as a state event."""
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path

@@ -1,5 +1,5 @@
 """The FMI 3.0 guard in front of pythonfmu3 0.3.4's binary (fmu_src/fmi3_guard.c; the defects
-P1-P15 of stack_defects.fmi3_guard and docs/reliability.md). Every scenario is a C master
+P1-P14 of stack_defects.fmi3_guard and docs/reliability.md). Every scenario is a C master
 (tests/fmi3_probe.c) in a child process started with no environment but PATH (the FMU loads
 its Python itself), whose exit status is checked. The same scenarios on the FMU with
 pythonfmu3's binary alone (the guard's inner binary put back in its place) crash (139: SIGSEGV),
@@ -7,7 +7,6 @@ abort (134), hang at exit, or answer fmi3OK to refused calls: test_pythonfmu3s_b
 keeps those reproductions true (when one fails, pythonfmu3 fixed that defect)."""
 import functools
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -209,6 +208,21 @@ def test_p13_value_counts_and_latin1_strings_are_refused_before_python():
     s = ran("latin1_string")
     assert s["set_latin1"] == ERROR and s["set_after"] == OK
     assert any("not valid UTF-8 (byte 0xe9 at offset 3)" in t for t in s["log"])
+
+
+def test_model_exchange_through_the_guard_follows_its_modes_and_refuses_wrong_sizes():
+    r = ran("model_exchange")
+    assert r["n_states"] == 10 and r["n_indicators"] == 5
+    assert r["set_torque"] == r["init"] == r["update"] == OK
+    assert r["need_update"] == 0 and r["terminate_flag"] == 0       # written, not left as passed (1)
+    assert r["set_states_in_event_mode_9"] == ERROR                  # 9 of 10 states
+    assert r["continuous"] == OK and r["update_in_continuous"] == ERROR
+    assert r["get_states"] == r["set_time"] == r["set_states"] == r["derivatives"] == r["indicators"] == OK
+    assert r["derivatives_11"] == ERROR and r["indicators_4"] == ERROR
+    assert r["f_n1"] > 0                                             # a wheel's normal force, N
+    assert r["completed"] == OK and r["enter_event_flag"] == 0
+    assert r["do_step_in_me"] == ERROR and r["enter_event"] == OK and r["enter_event_again"] == ERROR
+    assert r["terminate"] == OK and r["derivatives_terminated"] == OK
 
 
 def test_each_thread_gets_the_status_of_its_own_calls_on_one_instance():

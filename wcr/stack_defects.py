@@ -894,3 +894,14 @@ def fmi3_end_interpreter_before_extensions(resources, model_identifier: str) -> 
         owner.registered = len(sys.modules)
         libc = ctypes.CDLL(None)
         libc.__cxa_atexit(ctypes.cast(owner.library.finalizePythonInterpreter, ctypes.c_void_p), None, None)
+
+
+# Not a function (P16): pythonfmu3 0.3.4 segfaults when the slave script fails to import
+# (PySlaveInstance's constructor prints the error with PyErr_Print, which clears it, so
+# handle_py_exception sees none and the NULL module is used: exit 139, measured with
+# `env -i fmusim` while the script still imported pythonfmu3 before libpython's symbols were
+# global: "math.cpython-311 ...so: undefined symbol: PyFloat_Type", then the crash). The
+# workaround is in fmu_src/wcr_robot_fmi3_slave.py: its imports sit in a try, and a failure
+# defines a slave class whose constructor raises with the reason, which pythonfmu3 reports
+# properly (the instantiation returns NULL with the message). Reproduction: a pythonfmu3 FMU
+# whose script raises ImportError at import, in any host. Upstream: not reported yet.
