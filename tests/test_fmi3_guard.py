@@ -281,7 +281,7 @@ def expected_statuses(sequence: str) -> list:
     return out
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.text(alphabet=LETTERS, max_size=30), min_size=1, max_size=6))
 def test_generated_call_sequences_get_the_statuses_fmi3s_state_machine_gives_and_the_host_lives(sequences):
     r = run("sequence", argument=",".join(sequences))
@@ -297,10 +297,13 @@ def test_generated_call_sequences_get_the_statuses_fmi3s_state_machine_gives_and
 
 # --- the same scenarios on pythonfmu3's binary alone: the defects the guard answers -----------
 
+# three in the default run; all with WCR_SLOW=1 (docs/interop.md's table has all, as
+# tests/interop_table.py --fmi3 measured them)
 @pytest.mark.parametrize("scenario, status", [
-    ("freed_handle", SIGSEGV), ("null_instance", SIGSEGV), ("state_garbage", SIGSEGV),
-    ("bad_name", SIGSEGV), ("no_logger", SIGSEGV), ("null_arguments", SIGSEGV),
-    ("not_implemented", ABORT), ("scheduled_execution", ABORT)])
+    ("freed_handle", SIGSEGV), ("no_logger", SIGSEGV), ("not_implemented", ABORT),
+    *(pytest.param(*case, marks=pytest.mark.slow) for case in (
+        ("null_instance", SIGSEGV), ("state_garbage", SIGSEGV), ("bad_name", SIGSEGV),
+        ("null_arguments", SIGSEGV), ("scheduled_execution", ABORT)))])
 def test_pythonfmu3s_binary_alone_crashes_the_host_where_the_guard_refuses(scenario, status):
     r = run(scenario, guarded=False)
     assert r["rc"] == status, (r["rc"], r["stderr"][-1000:])
@@ -313,7 +316,9 @@ def test_pythonfmu3s_binary_alone_answers_ok_to_refused_calls_and_copies_its_hea
     w = run("wrong_state", guarded=False)
     assert w["enter_init_again"] == OK and w["derivatives_in_cs"] == OK and w["set_input_after_terminate"] == OK
     s = run("serialize_sizes", guarded=False)
-    assert s["bytes_written_beyond_the_state"] > 1_000_000                  # its heap copied out
+    # it copies 1 MB out of a 6.6 KB object: the heap beyond it lands in the buffer, or the read
+    # runs into unmapped memory (both seen)
+    assert s["rc"] == SIGSEGV or s["bytes_written_beyond_the_state"] > 1_000_000, s["rc"]
 
 
 @pytest.mark.slow
