@@ -356,7 +356,7 @@ def fmi3_rows(work: Path):
 PROBE_SCENARIOS = ("run", "setter_refused", "freed_handle", "wrong_state", "token", "state_reuse", "state_garbage",
                    "state_freed", "serialize_sizes", "deserialize_bad", "python_exception", "not_implemented",
                    "scheduled_execution", "null_instance", "null_arguments", "values_count", "latin1_string",
-                   "bad_name", "no_logger", "odd_resources")
+                   "bad_name", "no_logger", "odd_resources", "model_exchange", "threads")
 
 
 def fmi3_probe_rows():
@@ -381,6 +381,10 @@ def fmi3_probe_rows():
                      "none but PATH (`env -i`)", f"{len(PROBE_SCENARIOS)} scenarios of hostile or careless calls, "
                      "one process each", "0" if not others else "see result",
                      f"{len(clean)} of {len(ends)} ended with exit 0" + (f"; {others}" if others else "")))
+    growth = {g: guard_tests.run("state_reuse_memory", guarded=g).get("growth_kb") for g in (True, False)}
+    rows.append(("C master tests/fmi3_probe.c, `fmi3GetFMUState` into the same state 5000 times",
+                 "none but PATH (`env -i`)", "resident memory before and after (after 500 calls to settle)", "0",
+                 f"through the guard {growth[True]} KB; pythonfmu3's binary alone {growth[False]} KB"))
     return rows
 
 
