@@ -58,6 +58,12 @@ TARGETS = {  # name: (description, limit)
     "fmu100_vs_paper": ("FMU at 100 ms / paper's RK45 setting", 0.01),
 }
 CONTROLLER_TARGET = 1.5     # each controller FMU per 1 ms step / plain do-nothing FMU with its variables
+#: The project's master (wcr.cosim.master, Jacobi) / OSP libcosim on the same SSP: the waypoint
+#: mission (robot and three controller FMUs) at a 1 ms step, MASTER_STOP s simulated, in rounds
+#: that alternate the two.
+MASTER_TARGET = 0.5
+MASTER_STOP = 10.0
+MASTER_STEP = 0.001
 START_TARGETS = {  # name: (description, limit); Case 1 at 10 ms through the fmpy command line
     "first_run_s": ("first run on empty caches, new process [s]", 3.0),
     "new_process_vs_floor": ("new process / do-nothing FMU's new process", 1.5),
@@ -242,14 +248,21 @@ def floors(folder: Path) -> dict:
     return out
 
 
-def run(repeat: int, quick: bool):
+PARTS = ("start", "controllers", "masters", "cases")
+
+
+def run(repeat: int, quick: bool, parts=PARTS):
+    """The measurements of ``parts`` (all for the docs; fewer to look at one quickly)."""
     robot = str(ensure_robot_fmu())
     built = floors(Path(tempfile.mkdtemp(prefix="wcr_bench_")))
     null, plain = built["null"], built["plain"]
-    launch = starts(robot, null, plain, repeat)
-    launch["controllers"] = controllers(built, repeat)
+    launch = starts(robot, null, plain, repeat) if "start" in parts else {"ratios": {}, "spread": {}}
+    if "controllers" in parts:
+        launch["controllers"] = controllers(built, repeat)
+    if "masters" in parts:
+        launch["masters"] = masters(repeat)
     rows = {}
-    for n, case in CASES.items():
+    for n, case in (CASES.items() if "cases" in parts else ()):
         # The reference comes from SciPy's Radau (not the compiled one being measured).
         ref = simulate_case(case, 0.5, rtol=1e-10, solver="scipy-radau")
         reference = [column(ref, name)[-1] for name in ("X", "Y", "psi")]
@@ -296,6 +309,56 @@ def run(repeat: int, quick: bool):
         print(f"case {n}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items() if isinstance(v, float))
               + ", " + ", ".join(f"{k} {v:.3f}" for k, v in row["ratios"].items()), flush=True)
     return rows, launch
+
+
+def run_libcosim(ssp, stop_time: float, step: float) -> None:
+    """The SSP in OSP libcosim (libcosimpy, in process), as a user runs it: from_ssp_file,
+    a last-value observer, simulate_until."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    log_output_level(CosimLogLevel.ERROR)
+    execution = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(step * 1e9)))
+    execution.add_observer(CosimObserver.create_last_value())
+    if not execution.simulate_until(int(round(stop_time * 1e9))):
+        raise RuntimeError("libcosim stopped early (see its log)")
+
+
+def masters(repeat: int, stop: float = MASTER_STOP, step: float = MASTER_STEP) -> dict | None:
+    """The project's master against libcosim on the waypoint mission's SSP (issue 26): wall time
+    of each, in rounds alternating the two, the master recording the mission's signals
+    (mission.RECORD) with Jacobi (libcosim's algorithm) and with Gauss-Seidel; then the master's
+    own time per step, all but the FMUs' calls (benchmarks/master_step.py). None where
+    libcosimpy cannot be imported."""
+    try:
+        import libcosimpy  # noqa: F401
+    except ImportError as exc:
+        print(f"master vs libcosim not measured: {exc}")
+        return None
+    import master_step
+    from wcr.cosim import master, mission
+    ssp = mission.write()
+    record = list(mission.RECORD)
+    functions = {"master": partial(master.simulate, ssp, stop, step, "jacobi", record=record),
+                 "master_gs": partial(master.simulate, ssp, stop, step, "gauss-seidel", record=record),
+                 "libcosim": partial(run_libcosim, ssp, stop, step)}
+    for name, fn in (("master", master.simulate), ("libcosim", run_libcosim)):   # loaded once
+        fn(ssp, 0.1, step)
+    times, _ = rounds(functions, repeat)
+    out = {"stop": stop, "step": step, "rounds": repeat,
+           "ratio": paired_ratio(times, "master", "libcosim"),
+           "spread": _ratio_range(times, "master", "libcosim"),
+           "ratio_gs": paired_ratio(times, "master_gs", "libcosim"),
+           "spread_gs": _ratio_range(times, "master_gs", "libcosim"),
+           **{f"{name}_s": statistics.median(t) for name, t in times.items()}}
+    steps = round(3.0 / step)
+    for algorithm, key in (("jacobi", "own"), ("gauss-seidel", "own_gs")):
+        best = min((master_step.measure(ssp, steps, step, algorithm) for _ in range(3)), key=lambda r: r[2] - r[3])
+        wall, inside, cpu, cpu_inside, calls = best
+        out[key] = {"wall_us": wall * 1e6, "own_wall_us": (wall - inside) * 1e6, "cpu_us": cpu * 1e6,
+                    "own_cpu_us": (cpu - cpu_inside) * 1e6, "calls": calls}
+    print("masters: " + ", ".join(f"{k} {v:.4g}" for k, v in out.items() if isinstance(v, float)), flush=True)
+    return out
 
 
 def controller_input(variables, stop):
@@ -399,7 +462,32 @@ def table(rows, rat, start, load):
     for model, (ratio, (low, high), us, floor_us) in start.get("controllers", {}).items():
         lines.append(f"| {model} | <= {CONTROLLER_TARGET} | {ratio:.3f} {_verdict(ratio, CONTROLLER_TARGET)} "
                      f"({low:.3f}-{high:.3f}) | {us:.1f} | {floor_us:.1f} |")
+    lines += ["", *master_lines(start.get("masters"))]
     return "\n".join(lines)
+
+
+def master_lines(m) -> list:
+    """The table of the project's master against libcosim (masters())."""
+    if m is None:
+        return ["The project's master against OSP libcosim: not measured (libcosimpy missing)."]
+    own, own_gs = m["own"], m["own_gs"]
+    return [f"The project's master (`wcr.cosim.master`) against OSP libcosim (libcosimpy, in process) on the "
+            f"same SSP: the waypoint mission (robot and three controller FMUs), {m['stop']:g} s simulated at a "
+            f"{1000 * m['step']:g} ms step, {m['rounds']} rounds alternating the two (the master recording the "
+            "mission's signals; libcosim with a last-value observer); wall times are medians, the ratio the "
+            "median of the rounds' ratios (range):", "",
+            "| measure | target | value (range over the rounds) |", "|---|---|---|",
+            f"| master (Jacobi) / libcosim, wall time | <= {MASTER_TARGET} | {m['ratio']:.3f} "
+            f"{_verdict(m['ratio'], MASTER_TARGET)} ({m['spread'][0]:.3f}-{m['spread'][1]:.3f}) |",
+            f"| master (Gauss-Seidel) / libcosim, wall time | - | {m['ratio_gs']:.3f} "
+            f"({m['spread_gs'][0]:.3f}-{m['spread_gs'][1]:.3f}) |", "",
+            f"Wall times: the master {m['master_s']:.2f} s (Jacobi), {m['master_gs_s']:.2f} s (Gauss-Seidel), "
+            f"libcosim {m['libcosim_s']:.2f} s. The master's own time per step, all but the FMUs' calls "
+            f"(`benchmarks/master_step.py`'s measurement, 3 s at {1000 * m['step']:g} ms, best of 3; an upper "
+            f"bound: its timing wrappers count as the master's): Jacobi {own['own_wall_us']:.0f} us wall "
+            f"({own['own_cpu_us']:.0f} us CPU) of {own['wall_us']:.0f} us per step, Gauss-Seidel "
+            f"{own_gs['own_wall_us']:.0f} us wall ({own_gs['own_cpu_us']:.0f} us CPU) of {own_gs['wall_us']:.0f} us; "
+            f"{own['calls']:.0f} FMU calls per step."]
 
 
 def readme_blocks(doc: str) -> dict:
@@ -526,6 +614,9 @@ def missed_targets(rat, start) -> list:
                for k, v in start["ratios"].items() if v > START_TARGETS[k][1]]
     missed += [f"{model} per 1 ms step / its plain floor = {r[0]:.3f} > {CONTROLLER_TARGET}"
                for model, r in start.get("controllers", {}).items() if r[0] > CONTROLLER_TARGET]
+    m = start.get("masters")
+    if m is not None and m["ratio"] > MASTER_TARGET:
+        missed.append(f"the master / libcosim on the mission at 1 ms = {m['ratio']:.3f} > {MASTER_TARGET}")
     return missed
 
 
@@ -537,15 +628,27 @@ def main(argv=None):
                         help="write the tables into docs/performance.md and the figure docs/performance.png")
     parser.add_argument("--readme", action="store_true",
                         help="only write the README's numbers from the latest run in docs/performance.md")
+    parser.add_argument("--only", nargs="+", choices=PARTS, default=PARTS,
+                        help="measure only these parts (printed, not written to the docs)")
     args = parser.parse_args(argv)
+    if args.write_docs and tuple(args.only) != PARTS:
+        parser.error("--write-docs needs every part (no --only)")
     if args.readme:
         write_readme(ROOT / "docs" / "performance.md", ROOT / "README.md")
         return 0
     before = loadavg()
-    rows, start = run(args.repeat, args.quick)
+    rows, start = run(args.repeat, args.quick, tuple(args.only))
     load = f"{before} / {loadavg()}"
     rat = ratios(rows)
-    text = table(rows, rat, start, load)
+    if tuple(args.only) == PARTS:
+        text = table(rows, rat, start, load)
+    else:                           # a part: its numbers as measured, no tables
+        text = f"Load average before and after: {load}; {args.repeat} rounds.\n" + "\n".join(
+            [f"case {n}: " + ", ".join(f"{k} {v:.3f}" for k, v in r.items()) for n, r in rat.items()]
+            + [f"{k}: {v:.3f}" for k, v in start["ratios"].items()]
+            + [f"{model}: {r[0]:.3f} of its plain floor ({r[1][0]:.3f}-{r[1][1]:.3f})"
+               for model, r in start.get("controllers", {}).items()]
+            + (master_lines(start["masters"]) if "masters" in start else []))
     missed = missed_targets(rat, start)
     text += "\n\nMissed in this run: " + ("; ".join(missed) if missed else "none") + "."
     print(text)

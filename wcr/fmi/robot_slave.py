@@ -23,7 +23,11 @@ _F_N = len(STATE_NAMES) + OUTPUT_NAMES.index("F_N1")      # where F_N1..F_N4 are
 _PUBLISHED = STATE_NAMES + OUTPUT_NAMES
 _STARTS = tuple(f"{name}_start" for name in STATE_NAMES)
 _read_inputs = operator.attrgetter(*INPUT_NAMES)          # slave -> tuple of the input values
+#: the same from the slave's __dict__ (inputs are plain attributes): a dict lookup per input
+#: instead of a generic attribute lookup each (0.1 us a step)
+_held_inputs = operator.itemgetter(*INPUT_NAMES)
 _PUBLISHED_INDEX = {name: i for i, name in enumerate(_PUBLISHED)}
+_INF = math.inf
 _notes_logged = 0                   # how many of jit.NOTES were logged in this process
 
 
@@ -40,14 +44,17 @@ class RobotSlave(TableSlave):
     # The published outputs (state, slips, forces, accelerations) live in one list, as the
     # compiled model returns them, not in 32 attributes: getReal of exactly those outputs (what
     # masters ask at every step) returns a copy of the list; reads of single outputs go through
-    # __getattr__. That spares the 32 attribute writes of each step (1 us measured) and their
-    # 32 reads in getReal. The list is made when first read after a step (_values): a master
-    # that only steps (Ecos without connections) never pays for it.
+    # one property per output (_published_property, below the class). That spares the 32
+    # attribute writes of each step (1 us measured) and their 32 reads in getReal. The list is
+    # made when first read after a step (_values): a master that only steps (Ecos without
+    # connections) never pays for it. (Properties, not __getattr__: a class with __getattr__
+    # makes every attribute access of the instance slower, pythonfmu's lookup of do_step
+    # included, and keeps the interpreter from specialising them; 0.5 us per step in Ecos.)
 
     def __init__(self, **kwargs):
+        self._list = [0.0] * len(_PUBLISHED)      # before TableSlave sets the start values
         super().__init__(**kwargs)
         self.integrator = None
-        self._list = []
         self._adopt_published()
         self._published_vrs = [vr for vr, name in sorted(self._names.items()) if name in _PUBLISHED_INDEX]
         assert [self._names[vr] for vr in self._published_vrs] == list(_PUBLISHED)
@@ -64,14 +71,9 @@ class RobotSlave(TableSlave):
         _notes_logged = len(jit.NOTES)
 
     def _adopt_published(self):
-        """Move published outputs that were set as attributes (at construction, by a restored FMU
-        state) into the list."""
-        # a new list: the old one may be the integrator's cached outputs
-        values = list(self._list) if self._list else [0.0] * len(_PUBLISHED)
-        for name, i in _PUBLISHED_INDEX.items():
-            if name in self.__dict__:
-                values[i] = self.__dict__.pop(name)
-        self._values = values
+        """A list of the published values of its own (the old one may be the integrator's
+        cached outputs, which a write through a property must not change)."""
+        self._values = list(self._values)
 
     @property
     def _values(self):
@@ -84,12 +86,6 @@ class RobotSlave(TableSlave):
     @_values.setter
     def _values(self, values):
         self._list = values
-
-    def __getattr__(self, name):
-        index = _PUBLISHED_INDEX.get(name)
-        if index is None or "_list" not in self.__dict__:
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        return self._values[index]
 
     def get_real(self, vrs):
         try:
@@ -150,6 +146,31 @@ class RobotSlave(TableSlave):
         self.integrator, self._inputs_held, self._values = integrator, held, values
         self.rtol = integrator.rtol
         self._log_notes()
+
+    def do_step(self, current_time, step_size):
+        try:
+            # The usual step, from the FMU's own time forward: TableSlave.do_step's checks for it,
+            # and step's work, in one call (each Python call level costs about 0.1 us a step).
+            # Anything else takes the general path.
+            if (current_time == self.time and self._phase is STEPPING and self._pending is None
+                    and 0.0 < step_size < _INF):
+                t_end = current_time + step_size
+                if t_end != current_time:           # time moves
+                    integrator = self.integrator
+                    u = _held_inputs(self.__dict__)
+                    s = integrator._solver
+                    if integrator._lazy and s is not None and t_end <= s.t and u == integrator.u:
+                        integrator._published = None    # Integrator.advance_lazily's first case
+                        integrator.t = integrator._pending = t_end
+                    else:
+                        integrator.advance_lazily(t_end, u)
+                    self._inputs_held, self.time, self._list = integrator.u, t_end, None
+                    self.message = ""
+                    return True
+            return TableSlave.do_step(self, current_time, step_size)
+        except BaseException as exc:
+            self._step_failed(current_time, exc)
+            return False
 
     def step(self, t, h):
         integrator = self.integrator
@@ -234,3 +255,19 @@ class RobotSlave(TableSlave):
             if name not in _PUBLISHED_INDEX:
                 setattr(self, name, value)
 
+
+def _published_property(index: int) -> property:
+    """The attribute of published value ``index``: read from the list; a write (TableSlave's
+    start values) replaces the list by a copy with the value changed."""
+    def get(slave):
+        return slave._values[index]
+
+    def put(slave, value):
+        values = list(slave._values)
+        values[index] = value
+        slave._list = values
+    return property(get, put)
+
+
+for _name, _index in _PUBLISHED_INDEX.items():
+    setattr(RobotSlave, _name, _published_property(_index))
