@@ -43,6 +43,7 @@
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <limits.h>
+#include <math.h>
 #include <pthread.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -392,6 +393,7 @@ static void inner_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Stat
 typedef struct call_frame {
     guard_instance *inst;
     fmi2Status status;                    /* raised by wcr_guard_refuse during the call */
+    int interrupted;                      /* doStep re-forwarded after an interrupt (C12) */
 } call_frame;
 
 static __thread call_frame *current = NULL;
@@ -423,12 +425,20 @@ __attribute__((visibility("default"))) int wcr_guard_phase(int cannot_go_on) {
     return 1;
 }
 
+/* Asked by the slave's Python while it refuses a doStep: 1 if the guard forwarded that doStep
+   again because the first forwarding was interrupted before the slave's code began (C12, see
+   fmi2DoStep), else 0. */
+__attribute__((visibility("default"))) int wcr_guard_interrupted(void) {
+    call_frame *call = current;
+    return call && call->interrupted;
+}
+
 #define BEGIN(call)                                                                       \
     guard_instance *inst = live_instance(c);                                              \
     if (!inst) return fmi2Error;                                                          \
     const char *call_name = call;                                                         \
     (void)call_name;                                                                      \
-    call_frame frame = {inst, fmi2OK};                                                    \
+    call_frame frame = {inst, fmi2OK, 0};                                                 \
     call_frame *previous = current;                                                       \
     current = &frame;
 
@@ -972,8 +982,27 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     BEGIN("fmi2DoStep")
-    fmi2Status s = END(inner.DoStep(inst->inner, currentCommunicationPoint, communicationStepSize,
-                                    noSetFMUStatePriorToCurrentPoint));
+    fmi2Status forwarded = inner.DoStep(inst->inner, currentCommunicationPoint, communicationStepSize,
+                                        noSetFMUStatePriorToCurrentPoint);
+    if (forwarded == fmi2Fatal) {
+        /* C12: the slave's do_step catches every exception (BaseException) but one raised at its
+           very first instruction, before its `try`: the interpreter runs a pending signal
+           handler there (a Ctrl-C's KeyboardInterrupt, a SIGALRM timeout's exception arriving
+           while pythonfmu's C code prepared the call), and pythonfmu makes that fmi2Fatal.
+           Nothing of the step ran. The step is refused instead, in the slave's words: it is
+           forwarded once more with a NaN step, which the slave refuses (changing nothing), and
+           the slave, asking wcr_guard_interrupted, words the refusal as an interrupt. */
+        frame.interrupted = 1;
+        forwarded = inner.DoStep(inst->inner, currentCommunicationPoint, (fmi2Real)NAN,
+                                 noSetFMUStatePriorToCurrentPoint);
+        frame.interrupted = 0;
+        if (forwarded != fmi2Discard) {      /* interrupted again: refused all the same */
+            guard_logf(inst, fmi2Error, "doStep at t = %.9g s refused: interrupted before the "
+                       "call completed: nothing of it was applied", currentCommunicationPoint);
+            forwarded = fmi2Discard;
+        }
+    }
+    fmi2Status s = END(forwarded);
     if (s == fmi2OK) inst->last_step_refused = 0;
     else if (s == fmi2Discard) inst->last_step_refused = 1;
     return s;

@@ -355,6 +355,36 @@ def interrupted_step():
     return out
 
 
+def interrupted_as_do_step_begins():
+    """The interrupt of interrupted_step raised at the first instruction of the FMU's do_step,
+    before its ``try`` (the handler raises only there: where the interpreter runs a signal that
+    arrived while pythonfmu's C code prepared the call; the flaky case of interrupted_step)."""
+    import signal
+    hits = []
+
+    def handler(signum, frame):
+        if frame.f_code.co_name == "do_step" and "/fmi/" in frame.f_code.co_filename and frame.f_lasti == 0:
+            hits.append(frame.f_lasti)
+            raise KeyboardInterrupt
+        signal.setitimer(signal.ITIMER_REAL, 0.00002)
+
+    s = OpenSlave(start_values={"u_r1": 1.0, "u_r2": 0.2, "u_r3": 1.0, "u_r4": 0.2}, instance_name="entry")
+    signal.signal(signal.SIGALRM, handler)
+    signal.setitimer(signal.ITIMER_REAL, 0.00002)
+    result, before, steps = 0, None, 0
+    for steps in range(200_000):
+        before = list(s.get(*OUTPUTS))
+        result = status(lambda: s.fmu.doStep(s.time, 0.001))
+        if result or hits:
+            break
+        s.time += 0.001
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    out = {"hits": len(hits), "steps": steps, "status": result, "message": s.message(),
+           "kept": list(s.get(*OUTPUTS)) == before, "then": status(lambda: s.fmu.doStep(s.time, 0.001))}
+    s.close()
+    return out
+
+
 def wrong_type_access():
     s = OpenSlave()
     vr = s.vr

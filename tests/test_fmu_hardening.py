@@ -162,6 +162,17 @@ def test_c12_an_interrupt_inside_do_step_is_a_refused_step_not_fatal(kind):
     assert r["kept"] and r["then"] == OK
 
 
+def test_c12_an_interrupt_before_do_steps_first_line_is_a_refused_step_not_fatal():
+    # where pythonfmu alone gives fmi2Fatal (the exception leaves do_step before its try)
+    r = run("interrupted_as_do_step_begins")
+    assert r["hits"] == 1, r
+    if not guarded(robot_fmu()):
+        pytest.skip("without the guard pythonfmu makes it fmi2Fatal (stack_defects.fmi2_guard, C12)")
+    assert r["status"] == DISCARD, r
+    assert "interrupted (" in r["message"] and "nothing of it was applied" in r["message"], r["message"]
+    assert r["kept"] and r["then"] == OK
+
+
 def test_c13_wrong_type_access_is_refused_without_a_python_error():
     r = run("wrong_type_access")
     call, step = at_the_call()

@@ -217,6 +217,8 @@ class Guard:
         self._refuse.argtypes, self._refuse.restype = (ctypes.c_int, ctypes.c_char_p), ctypes.c_int
         self._phase = library.wcr_guard_phase
         self._phase.argtypes, self._phase.restype = (ctypes.c_int,), ctypes.c_int
+        self._interrupted = library.wcr_guard_interrupted
+        self._interrupted.argtypes, self._interrupted.restype = (), ctypes.c_int
 
     # Called only from inside an FMI call of this instance: the guard is loaded then.
     def refuse(self, status: int, text: str) -> bool:
@@ -224,6 +226,11 @@ class Guard:
 
     def phase(self, cannot_go_on: bool) -> bool:
         return bool(self._phase(1 if cannot_go_on else 0))
+
+    def interrupted(self) -> bool:
+        """True inside the guard's second forwarding of a doStep whose first one an exception
+        left before the slave's code began (C12 in :func:`fmi2_guard`): the slave refuses it."""
+        return bool(self._interrupted())
 
 
 def fmi2_guard(resources, model_identifier: str):
@@ -284,6 +291,15 @@ def fmi2_guard(resources, model_identifier: str):
       location that is no FMU's resources folder (``""``, ``resources``, ``file:///tmp``: no
       ``slavemodule.txt`` in it, or not the module it names) segfaulted too: refused (NULL)
       naming what it lacks.
+    * C12. Symptom: a Ctrl-C or a signal handler's exception (a SIGALRM timeout) arriving while
+      pythonfmu prepares a doStep is fmi2Fatal, though the slave catches every exception in
+      do_step. Cause: the interpreter runs a pending signal handler at a function's first
+      instruction, before the slave's ``try``; pythonfmu turns the exception into fmi2Fatal.
+      Reproduction: a SIGALRM handler that raises KeyboardInterrupt only when its frame is the
+      slave's do_step at ``f_lasti == 0``, the timer re-armed every 20 us around fmpy's
+      doStep calls (the first step is fmi2Fatal). Guard: nothing of the step ran, so it forwards
+      the doStep once more with a NaN step, which the slave refuses (fmi2Discard, nothing
+      changed) in the words of an interrupt (it asks ``wcr_guard_interrupted``).
     * Statuses. Symptom: a refused setter, fmi2SetupExperiment, fmi2Enter/ExitInitializationMode,
       fmi2Terminate or FMU-state call returns fmi2OK. Cause: pythonfmu maps only doStep's
       result to a status (any exception becomes fmi2Fatal). Guard: the slave reports the refusal

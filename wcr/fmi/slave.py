@@ -26,6 +26,7 @@ What pythonfmu 0.7.0 lets a slave do (read from its sources and measured; docs/r
 """
 from __future__ import annotations
 
+import itertools
 import math
 import operator
 import re
@@ -174,6 +175,10 @@ class TableSlave(Fmi2Slave):
         self._master_tolerance = None   # from fmi2SetupExperiment, if given
         self._guid = _model_guid(self.resources)
         self.time = 0.0
+        # pythonfmu's C layer calls _get_log_queue after every callback (each doStep, getReal,
+        # setReal...) and empties the list it returns in place: a C callable returning that same
+        # list spares a Python call each time (0.05-0.1 us a call measured).
+        self._get_log_queue = itertools.repeat(self.log_queue).__next__
 
     # --- the state machine and refusals ----------------------------------------------------
 
@@ -216,9 +221,6 @@ class TableSlave(Fmi2Slave):
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
         """Queue ``msg`` for the master's logger, verbatim (its '%' escaped for printf)."""
         super().log(verbatim(_utf8(str(msg))), status, category)
-
-    def _get_log_queue(self):
-        return self.log_queue
 
     # --- initialisation -------------------------------------------------------------------
 
@@ -463,7 +465,12 @@ class TableSlave(Fmi2Slave):
         """Refuse a doStep that may not run (the checks of do_step's first test, spelt out)."""
         try:
             t = self.time
-            if self._pending is not None:
+            if self._guard is not None and self._guard.interrupted():
+                # the guard's second forwarding of a doStep whose first was interrupted before
+                # this code began (stack_defects.Guard.interrupted): refused, nothing changed
+                reason = ("interrupted (an exception raised as the call began: a Ctrl-C, a signal "
+                          "handler's) before the call completed: nothing of it was applied")
+            elif self._pending is not None:
                 reason, self._pending = self._pending, None
             elif self._phase is not STEPPING:
                 if self._phase is ERROR:
