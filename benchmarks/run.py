@@ -363,14 +363,16 @@ def masters(repeat: int, stop: float = MASTER_STOP, step: float = MASTER_STEP) -
 
 def controller_input(variables, stop):
     """An input table that sets a new value of every Real input of ``variables`` at each step:
-    each one ramps across a part of its range (the measured normal forces from 10 to 20 N)."""
+    each one ramps from 0 to 0.01 within its range (the measured normal forces from 10 to 20 N):
+    the guide then starts at the pose (0, 0, 0), from which its mission can be driven (from a
+    pose it cannot drive from it refuses the first step and the run ends there)."""
     import numpy as np
     inputs = [v for v in variables if v.causality == "input" and v.type == "Real"]
     t = np.linspace(0.0, stop, 11)
     table = np.zeros(len(t), dtype=[("time", np.float64)] + [(v.name, np.float64) for v in inputs])
     table["time"] = t
     for v in inputs:
-        low, high = (10.0, 20.0) if v.name.startswith("F_N") else (max(v.range[0], -1.0), min(v.range[1], 1.0))
+        low, high = (10.0, 20.0) if v.name.startswith("F_N") else (max(v.range[0], 0.0), min(v.range[1], 0.01))
         table[v.name] = np.linspace(low, high, len(t))
     return table
 
