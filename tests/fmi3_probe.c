@@ -381,6 +381,13 @@ int main(int argc, char **argv) {
         out("set_states", F(fmi3SetContinuousStates)(m, x, 10));
         out("derivatives", F(fmi3GetContinuousStateDerivatives)(m, dx, 10));
         out("derivatives_11", F(fmi3GetContinuousStateDerivatives)(m, dx, 11));
+        double nan_states[10];
+        for (int k = 0; k < 10; k++) nan_states[k] = x[k];
+        nan_states[3] = 0.0 / 0.0;
+        out("set_nan_state", F(fmi3SetContinuousStates)(m, nan_states, 10));
+        double kept[10];
+        F(fmi3GetContinuousStates)(m, kept, 10);
+        out("states_kept", memcmp(kept, x, sizeof x) == 0);
         out("indicators", F(fmi3GetEventIndicators)(m, z, 5));
         outd("f_n1", z[0]);
         out("indicators_4", F(fmi3GetEventIndicators)(m, z, 4));

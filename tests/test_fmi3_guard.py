@@ -219,6 +219,7 @@ def test_model_exchange_through_the_guard_follows_its_modes_and_refuses_wrong_si
     assert r["continuous"] == OK and r["update_in_continuous"] == ERROR
     assert r["get_states"] == r["set_time"] == r["set_states"] == r["derivatives"] == r["indicators"] == OK
     assert r["derivatives_11"] == ERROR and r["indicators_4"] == ERROR
+    assert r["set_nan_state"] == ERROR and r["states_kept"] == 1     # a NaN state: nothing applied
     assert r["f_n1"] > 0                                             # a wheel's normal force, N
     assert r["completed"] == OK and r["enter_event_flag"] == 0
     assert r["do_step_in_me"] == ERROR and r["enter_event"] == OK and r["enter_event_again"] == ERROR

@@ -210,12 +210,30 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
             self._values[MARGIN] = (PAPER_SLIDING_LIMIT - max(abs(s) for s in e.s_y)
                                     if model.paper_signs else PAPER_SLIDING_LIMIT)
             self._evaluated = (tuple(x), u)
+            return None
         except BaseException as exc:
-            self._values["message"] = f"the model could not be evaluated: {exc}"
+            self._evaluated = None
+            return f"the model could not be evaluated: {exc}"
 
     def _current(self):
+        """None if outputs, derivatives and event indicators are those of the current state and
+        inputs, else why they cannot be."""
         if self._evaluated != (tuple(self._state()), self._inputs()):
-            self._refresh()
+            return self._refresh()
+        return None
+
+    def _evaluated_list(self, names, call):
+        """The values ``names`` at the current state, or None after refusing ``call`` (Discard:
+        the model cannot be evaluated there, or gives non-finite values; the host's solver may
+        try a smaller step)."""
+        reason = self._current()
+        values = [float(self._values[n]) for n in names]
+        if reason is None and not all(math.isfinite(v) for v in values):
+            reason = "the model gives non-finite values at this state"
+        if reason is not None:
+            self._refuse(f"{call} at t = {self.time:.9g} s refused: {reason}", Fmi3Status.discard)
+            return None
+        return values
 
     # --- FMI calls --------------------------------------------------------------------------
 
@@ -254,8 +272,13 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     def set_continuous_states(self, values):
         try:
+            values = [float(v) for v in values]
+            bad = [f"{n} = {v!r}" for n, v in zip(STATE_NAMES, values) if not math.isfinite(v)]
+            if bad:
+                return self._refuse(f"fmi3SetContinuousStates refused: {', '.join(bad)}: states must be "
+                                    "finite (nothing was applied)")
             for name, value in zip(STATE_NAMES, values):
-                self._values[name] = float(value)
+                self._values[name] = value
         except BaseException:
             pass
 
@@ -264,8 +287,9 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     def get_continuous_state_derivatives(self):
         try:
-            self._current()
-            return [float(self._values[derivative_name(n)]) for n in STATE_NAMES]
+            values = self._evaluated_list([derivative_name(n) for n in STATE_NAMES],
+                                          "fmi3GetContinuousStateDerivatives")
+            return values if values is not None else [math.nan] * len(STATE_NAMES)
         except BaseException:
             return [math.nan] * len(STATE_NAMES)
 
@@ -274,14 +298,18 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     def get_event_indicators(self):
         try:
-            self._current()
-            return [float(self._values[n]) for n in (*_F_N, MARGIN)]
+            values = self._evaluated_list([*_F_N, MARGIN], "fmi3GetEventIndicators")
+            return values if values is not None else [math.nan] * 5
         except BaseException:
-            return [0.0] * 5
+            return [math.nan] * 5
 
     def update_discrete_states(self):
         try:
-            self._current()
+            reason = self._current()
+            if reason is not None:
+                self._values["message"] = f"at t = {self.time:.9g} s {reason}: the simulation cannot go on"
+                self.log(f"{self.instance_name}: {self._values['message']}", Fmi3Status.error)
+                return stack_defects.Pythonfmu3DiscreteStates(terminate=True)
             lifted = [i + 1 for i in range(4) if not self._values[_F_N[i]] > 0]
             if lifted and self._values["F_a"] > 0:
                 self._values["message"] = (f"at t = {self.time:.9g} s wheel(s) {lifted} lift off the wall "
@@ -308,7 +336,9 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
     def _get(self, vrs, kind, unknown):
         try:
             if kind is float:
-                self._current()
+                reason = self._current()
+                if reason is not None:
+                    self._refuse(f"get refused: {reason}")
             out = []
             for vr in vrs:
                 var = self.vars.get(vr)
@@ -399,7 +429,7 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
                 fields.update({f"integrator.{k}": v for k, v in self._integrator.get_state().items()})
             return state_format.encode(fields)
         except BaseException as exc:
-            self._values["message"] = f"getFMUState failed: {exc}"
+            self._refuse(f"getFMUState refused: {exc}")
             return b""
 
     def _set_fmu_state(self, state):
