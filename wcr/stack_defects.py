@@ -217,8 +217,11 @@ class Guard:
         self._refuse.argtypes, self._refuse.restype = (ctypes.c_int, ctypes.c_char_p), ctypes.c_int
         self._phase = library.wcr_guard_phase
         self._phase.argtypes, self._phase.restype = (ctypes.c_int,), ctypes.c_int
-        self._interrupted = library.wcr_guard_interrupted
-        self._interrupted.argtypes, self._interrupted.restype = (), ctypes.c_int
+        try:            # the FMI 2.0 guard's (C12); the FMI 3.0 guard has none
+            self._interrupted = library.wcr_guard_interrupted
+            self._interrupted.argtypes, self._interrupted.restype = (), ctypes.c_int
+        except AttributeError:
+            self._interrupted = lambda: 0
 
     # Called only from inside an FMI call of this instance: the guard is loaded then.
     def refuse(self, status: int, text: str) -> bool:
@@ -329,9 +332,9 @@ def fmi2_guard(resources, model_identifier: str):
     if library is None:
         return None
     try:
-        guard = Guard(library._name, library)
-    except AttributeError:          # pythonfmu's own binary: no guard
-        return None
+        if not hasattr(library, "wcr_guard_refuse"):    # pythonfmu's own binary: no guard
+            return None
+        guard = Guard(library._name, library)   # a guard lacking a symbol fails here, loudly
     finally:
         import _ctypes
         _ctypes.dlclose(library._handle)
@@ -847,9 +850,9 @@ def fmi3_guard(resources, model_identifier: str):
     except OSError:
         return None
     try:
-        guard = Guard3(library._name, library)
-    except AttributeError:          # pythonfmu3's own binary: no guard
-        return None
+        if not hasattr(library, "wcr_guard_refuse"):    # pythonfmu3's own binary: no guard
+            return None
+        guard = Guard3(library._name, library)  # a guard lacking a symbol fails here, loudly
     finally:
         import _ctypes
         _ctypes.dlclose(library._handle)
