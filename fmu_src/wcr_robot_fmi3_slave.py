@@ -12,9 +12,9 @@ COMPILED = {}
 
 
 
-def _load_by_path(name):
+def _load_by_path(name, folder="fmi"):
     """A standard-library-only module of the FMU's copy of wcr, loaded from its file."""
-    spec = importlib.util.spec_from_file_location(f"{CORE}_{name}", os.path.join(_resources, CORE, "fmi", f"{name}.py"))
+    spec = importlib.util.spec_from_file_location(f"{CORE}_{name}", os.path.join(_resources, CORE, folder, f"{name}.py"))
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -30,9 +30,13 @@ try:
         # package fails the instantiation with its name (host_env.py).
         _host_env = _load_by_path("host_env")
         _host_env.adopt_building_python(_resources)
+        # ... end that interpreter cleanly at exit, also if this instantiation fails below
+        # (wcr/stack_defects.py, P15; registered again after the imports)
+        _defects = _load_by_path("stack_defects", "")
+        _defects.fmi3_end_interpreter_before_extensions(_resources, "WallClimbingRobot")
         _host_env.require("WallClimbingRobot", _resources, f"{CORE}/solver/_radau_aot")
+        _defects.fmi3_end_interpreter_before_extensions(_resources, "WallClimbingRobot")
         _robot = _load_by_path("code_cache").import_core(CORE, _resources, "fmi.fmi3_slave", COMPILED)
-        # ... and end that interpreter cleanly at exit (wcr/stack_defects.py, P15)
         _robot.stack_defects.fmi3_end_interpreter_before_extensions(_resources, "WallClimbingRobot")
     _Robot = _robot.Robot3Slave
 except BaseException as _exc:   # noqa: B036 - pythonfmu3 0.3.4 segfaults on a failing import

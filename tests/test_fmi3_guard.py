@@ -56,10 +56,12 @@ def _unpacked(guarded: bool) -> tuple:
     return folder, md.guid, tuple(str(vr[n]) for n in ("m", "u_r1", "message", "X"))
 
 
-def run(scenario: str, guarded: bool = True, timeout: float = 120, argument: str | None = None) -> dict:
+def run(scenario: str, guarded: bool = True, timeout: float = 120, argument: str | None = None,
+        folder: Path | None = None) -> dict:
     """The probe's results of ``scenario`` ({key: int or float}, 'log': [texts], 'rc': exit
-    status; rc 'hang' if it did not end within ``timeout``)."""
-    folder, token, vrs = _unpacked(guarded)
+    status; rc 'hang' if it did not end within ``timeout``), on the FMU unpacked (or ``folder``)."""
+    unpacked, token, vrs = _unpacked(guarded)
+    folder = folder or unpacked
     try:
         extra = [argument] if argument is not None else []
         done = subprocess.run([str(_probe()), str(folder), token, scenario, *vrs, *extra], capture_output=True,
@@ -224,6 +226,22 @@ def test_model_exchange_through_the_guard_follows_its_modes_and_refuses_wrong_si
     assert r["completed"] == OK and r["enter_event_flag"] == 0
     assert r["do_step_in_me"] == ERROR and r["enter_event"] == OK and r["enter_event_again"] == ERROR
     assert r["terminate"] == OK and r["derivatives_terminated"] == OK
+
+
+def test_p16_an_fmu_whose_code_fails_to_import_is_refused_with_the_reason_and_the_host_ends_cleanly(tmp_path):
+    # pythonfmu3 segfaulted on a failing import of the slave script; the script turns it into a
+    # constructor that raises (the instantiation returns NULL with the reason), and the
+    # interpreter still ends before SciPy's statics at exit (P15: it segfaulted at exit before)
+    import shutil
+    folder = tmp_path / "damaged"
+    shutil.copytree(_unpacked(True)[0], folder)
+    removed = list(folder.glob("resources/wcr_*/fmi/fmi3_slave.py"))
+    assert len(removed) == 1
+    removed[0].unlink()
+    r = run("run", folder=folder)
+    assert r["rc"] == 0 and r["end"] == 1, (r["rc"], r["stderr"][-1000:])
+    assert r["instantiated"] == 0 and r["set"] == ERROR and r["steps"] == ERROR
+    assert any("WallClimbingRobot cannot start" in t and "the FMU is damaged" in t for t in r["log"]), r["log"]
 
 
 def test_each_thread_gets_the_status_of_its_own_calls_on_one_instance():
