@@ -400,6 +400,28 @@ int main(int argc, char **argv) {
         out("terminate", F(fmi3Terminate)(m));
         out("derivatives_terminated", F(fmi3GetContinuousStateDerivatives)(m, dx, 10));
         F(fmi3FreeInstance)(m);
+    } else if (!strcmp(s, "reload")) {
+        /* a host that unloads the FMU after a run and loads it again (three runs) */
+        for (int k = 0; k < 3; k++) {
+            fmi3Instance c = cs("robot", token);
+            set(c, VR_U, 1.0);
+            init(c);
+            int worst = 0;
+            for (int j = 0; j < 50; j++) {
+                int st = step(c, 0.01 * j, 0.01);
+                if (st > worst) worst = st;
+            }
+            char key[32];
+            snprintf(key, sizeof key, "steps_%d", k);
+            out(key, worst);
+            snprintf(key, sizeof key, "x_%d", k);
+            outd(key, get(c, VR_X));
+            F(fmi3Terminate)(c);
+            F(fmi3FreeInstance)(c);
+            dlclose(lib);
+            lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+            if (!lib) { fprintf(stderr, "cannot load %s again: %s\n", path, dlerror()); return 3; }
+        }
     } else if (!strcmp(s, "sequence")) {
         sequence(argc > 8 ? argv[8] : "");
     } else if (!strcmp(s, "threads")) {

@@ -356,7 +356,7 @@ def fmi3_rows(work: Path):
 PROBE_SCENARIOS = ("run", "setter_refused", "freed_handle", "wrong_state", "token", "state_reuse", "state_garbage",
                    "state_freed", "serialize_sizes", "deserialize_bad", "python_exception", "not_implemented",
                    "scheduled_execution", "null_instance", "null_arguments", "values_count", "latin1_string",
-                   "bad_name", "no_logger", "odd_resources", "model_exchange", "threads")
+                   "bad_name", "no_logger", "odd_resources", "model_exchange", "threads", "reload")
 
 
 def fmi3_probe_rows():

@@ -244,6 +244,12 @@ def test_p16_an_fmu_whose_code_fails_to_import_is_refused_with_the_reason_and_th
     assert any("WallClimbingRobot cannot start" in t and "the FMU is damaged" in t for t in r["log"]), r["log"]
 
 
+def test_a_host_that_unloads_and_reloads_the_fmu_gets_the_same_run_each_time():
+    r = ran("reload")
+    assert r["steps_0"] == r["steps_1"] == r["steps_2"] == OK
+    assert r["x_0"] == r["x_1"] == r["x_2"] and r["x_0"] < -0.01      # bit for bit, and it moved
+
+
 def test_each_thread_gets_the_status_of_its_own_calls_on_one_instance():
     # 200 refused mass settings on one thread, 200 valid torques on another, one instance
     r = ran("threads")
