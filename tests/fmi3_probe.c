@@ -9,8 +9,10 @@
    (10 ms from the instance's time), t terminate, r reset, u / U a valid / refused torque,
    m / M a valid / refused mass, g getFMUState (a new state), G setFMUState (the last one got),
    f freeFMUState (the last one got), k serialize and deserialize the last state got (a new
-   state), d getContinuousStateDerivatives (not for co-simulation); it prints "call K LETTER
-   STATUS" for each.
+   state), d getContinuousStateDerivatives; a sequence that starts with '@' runs on a
+   model-exchange instance, with also e enter event mode, c enter continuous-time mode, p
+   updateDiscreteStates, a setTime (10 ms on), z setContinuousStates (the states got, or zeros),
+   n getEventIndicators, q completedIntegratorStep. It prints "call K LETTER STATUS" for each.
 
    It loads UNZIPDIR/binaries/x86_64-linux/WallClimbingRobot.so (dlopen, RTLD_LOCAL) and prints
    one line "key value" per result as it goes (flushed: a crash keeps what came before). Statuses
@@ -102,7 +104,9 @@ static long rss_kb(void) {
 static void sequence(const char *codes) {
     int k = 0;
     while (*codes) {
-        fmi3Instance c = cs("robot", token);
+        int model_exchange = *codes == '@';
+        if (model_exchange) codes++;
+        fmi3Instance c = model_exchange ? me("robot") : cs("robot", token);
         double t = 0.0;
         fmi3FMUState states[64];
         int n = 0;
@@ -135,6 +139,27 @@ static void sequence(const char *codes) {
                 }
                 break;
             case 'd': st = F(fmi3GetContinuousStateDerivatives)(c, d, 10); break;
+            case 'e': st = F(fmi3EnterEventMode)(c); break;
+            case 'c': st = F(fmi3EnterContinuousTimeMode)(c); break;
+            case 'p': {
+                fmi3Boolean a, b, e, v, n;
+                fmi3Float64 next;
+                st = F(fmi3UpdateDiscreteStates)(c, &a, &b, &e, &v, &n, &next);
+                break;
+            }
+            case 'a': st = F(fmi3SetTime)(c, t += 0.01); break;
+            case 'z': {
+                double x[10] = {0};
+                F(fmi3GetContinuousStates)(c, x, 10);       /* refused where not allowed: zeros */
+                st = F(fmi3SetContinuousStates)(c, x, 10);
+                break;
+            }
+            case 'n': { double z[5]; st = F(fmi3GetEventIndicators)(c, z, 5); break; }
+            case 'q': {
+                fmi3Boolean enter, stop;
+                st = F(fmi3CompletedIntegratorStep)(c, fmi3True, &enter, &stop);
+                break;
+            }
             }
             printf("call %d %c %d\n", k, *codes, st);
             fflush(stdout);

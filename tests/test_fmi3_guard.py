@@ -268,27 +268,44 @@ def test_p11_getting_an_fmu_state_into_the_same_state_5000_times_keeps_memory_fl
 # --- generated call sequences against FMI 3.0's state machine ------------------------------
 
 LETTERS = "ixstruUmMgGfkd"
+ME_LETTERS = "ixecpazdnqtruUgGfs"
 
 
 def expected_statuses(sequence: str) -> list:
     """What FMI 3.0 (and the robot's rules) make each call of ``sequence`` return on a new
-    co-simulation instance (tests/fmi3_probe.c's letters); None for a call the probe skips."""
+    instance (tests/fmi3_probe.c's letters; co-simulation, or model exchange after '@'); None
+    for a call the probe skips."""
+    me = sequence.startswith("@")
+    sequence = sequence[1:] if me else sequence
+    running = ("event", "continuous") if me else ("step",)
     state, saved, out = "instantiated", [], []
     for letter in sequence:
         status = ERROR
         if letter == "i" and state == "instantiated":
             status, state = OK, "initialisation"
         elif letter == "x" and state == "initialisation":
-            status, state = OK, "step"
+            status, state = OK, running[0]
         elif letter == "s" and state == "step":
             status = OK
-        elif letter == "t" and state == "step":
+        elif letter == "t" and state in running:
             status, state = OK, "terminated"
+        elif me and letter == "e" and state == "continuous":
+            status, state = OK, "event"
+        elif me and letter == "c" and state == "event":
+            status, state = OK, "continuous"
+        elif me and letter == "p" and state == "event":
+            status = OK
+        elif me and letter in "az" and state in ("event", "continuous"):
+            status = OK
+        elif me and letter in "dn" and state in ("initialisation", "event", "continuous", "terminated"):
+            status = OK
+        elif me and letter == "q" and state == "continuous":
+            status = OK
         elif letter == "r":
             status, state = OK, "instantiated"
         elif letter == "u" and state != "terminated":
             status = OK
-        elif letter == "m" and state in ("instantiated", "initialisation"):
+        elif letter == "m" and not me and state in ("instantiated", "initialisation"):
             status = OK                         # a fixed parameter: refused once initialised
         elif letter == "g":
             status = OK
@@ -307,7 +324,13 @@ def expected_statuses(sequence: str) -> list:
 
 
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(st.text(alphabet=LETTERS, max_size=30), min_size=1, max_size=6))
+# half of the sequences start initialised ("ix"), so that the running states are reached often
+def _sequences(alphabet, prefix=""):
+    text = st.text(alphabet=alphabet, max_size=30)
+    return st.lists(st.one_of(text, text.map(lambda s: "ix" + s)).map(lambda s: prefix + s), min_size=1, max_size=6)
+
+
+@given(_sequences(LETTERS))
 def test_generated_call_sequences_get_the_statuses_fmi3s_state_machine_gives_and_the_host_lives(sequences):
     r = run("sequence", argument=",".join(sequences))
     assert r["rc"] == 0 and r.get("end") == 1, (sequences, r["rc"], r["stderr"][-2000:])
@@ -316,6 +339,19 @@ def test_generated_call_sequences_get_the_statuses_fmi3s_state_machine_gives_and
     got = [(letter, status) for letter, status in r["calls"]]
     assert [g[0] for g in got] == list(letters)
     mismatches = [(k, letters[k], want, status) for k, ((_, status), want) in enumerate(zip(got, expected))
+                  if want is not None and status != want]
+    assert not mismatches, (sequences, mismatches[:5])
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_sequences(ME_LETTERS, "@"))
+def test_generated_model_exchange_sequences_follow_its_modes_and_the_host_lives(sequences):
+    r = run("sequence", argument=",".join(sequences))
+    assert r["rc"] == 0 and r.get("end") == 1, (sequences, r["rc"], r["stderr"][-2000:])
+    expected = [s for sequence in sequences for s in expected_statuses(sequence)]
+    letters = "".join(sequence[1:] for sequence in sequences)
+    assert [letter for letter, _ in r["calls"]] == list(letters)
+    mismatches = [(k, letters[k], want, status) for k, ((_, status), want) in enumerate(zip(r["calls"], expected))
                   if want is not None and status != want]
     assert not mismatches, (sequences, mismatches[:5])
 
