@@ -323,13 +323,13 @@ def expected_statuses(sequence: str) -> list:
     return out
 
 
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 # half of the sequences start initialised ("ix"), so that the running states are reached often
 def _sequences(alphabet, prefix=""):
     text = st.text(alphabet=alphabet, max_size=30)
     return st.lists(st.one_of(text, text.map(lambda s: "ix" + s)).map(lambda s: prefix + s), min_size=1, max_size=6)
 
 
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_sequences(LETTERS))
 def test_generated_call_sequences_get_the_statuses_fmi3s_state_machine_gives_and_the_host_lives(sequences):
     r = run("sequence", argument=",".join(sequences))
