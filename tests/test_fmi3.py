@@ -307,3 +307,18 @@ def test_generated_state_bytes_are_refused_or_applied_whole_never_half(data):
         assert result.status in (0, 2)                   # OK, or Discard with a reason
         if result.status == 2:
             assert slave._values["message"]
+
+
+def test_an_fmi3_fmu_changed_after_its_build_is_not_taken_and_is_built_again(tmp_path):
+    import zipfile
+    folder = tmp_path / "build"
+    folder.mkdir(mode=0o700)
+    fmu = build.build_fmi3(folder)
+    assert build.is_current_fmi3(fmu)
+    with zipfile.ZipFile(fmu, "a") as z:               # a member added after the build
+        z.writestr("resources/extra.py", "print('not built here')\n")
+    assert not build.is_current_fmi3(fmu)
+    again = build.ensure_fmi3(folder)
+    assert build.is_current_fmi3(again)
+    with zipfile.ZipFile(again) as z:
+        assert "resources/extra.py" not in z.namelist()

@@ -627,6 +627,11 @@ def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None, guard
     spec = FMI3_FMU
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
+    trusted, reason = trusted_build_dir(dest_dir)
+    if reason is not None:
+        raise RuntimeError(f"the build folder {dest_dir} cannot hold FMUs that wcr runs: {reason}; "
+                           "build into a folder that is yours and not writable by group or others")
+    dest_dir = trusted
     private = private_package_name(spec)
     with tempfile.TemporaryDirectory(prefix="wcr_fmu3_") as tmp:
         staging = Path(tmp) / "stage"
@@ -646,6 +651,7 @@ def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None, guard
     make_self_loading(fmu, spec, source_dir, platform=stack_defects.FMI3_PLATFORM)
     if guard:
         add_fmi3_guard(fmu, source_dir)
+    _record_built(dest_dir, fmu.name, fmu)
     return fmu
 
 
@@ -751,7 +757,12 @@ def fmi3_model_description(fmu: Path) -> None:
 
 
 def is_current_fmi3(fmu: Path) -> bool:
-    """True if ``fmu`` (an FMI 3.0 robot FMU) exists and carries the wcr code of this tree."""
+    """True if ``fmu`` (an FMI 3.0 robot FMU) exists, was built by this wcr in its (trusted)
+    folder, byte for byte as its manifest says (built_here), and carries the wcr code of this
+    tree and the guard of this source."""
+    fmu = Path(fmu)
+    if not fmu.is_file() or not built_here(fmu.parent, fmu.name, fmu):
+        return False
     try:
         with zipfile.ZipFile(fmu) as z:
             names = z.namelist()
