@@ -56,10 +56,12 @@ def _unpacked(guarded: bool) -> tuple:
     return folder, md.guid, tuple(str(vr[n]) for n in ("m", "u_r1", "message", "X"))
 
 
-def run(scenario: str, guarded: bool = True, timeout: float = 120, argument: str | None = None) -> dict:
+def run(scenario: str, guarded: bool = True, timeout: float = 120, argument: str | None = None,
+        folder: Path | None = None) -> dict:
     """The probe's results of ``scenario`` ({key: int or float}, 'log': [texts], 'rc': exit
-    status; rc 'hang' if it did not end within ``timeout``)."""
-    folder, token, vrs = _unpacked(guarded)
+    status; rc 'hang' if it did not end within ``timeout``), on the FMU unpacked (or ``folder``)."""
+    unpacked, token, vrs = _unpacked(guarded)
+    folder = folder or unpacked
     try:
         extra = [argument] if argument is not None else []
         done = subprocess.run([str(_probe()), str(folder), token, scenario, *vrs, *extra], capture_output=True,
@@ -226,6 +228,28 @@ def test_model_exchange_through_the_guard_follows_its_modes_and_refuses_wrong_si
     assert r["terminate"] == OK and r["derivatives_terminated"] == OK
 
 
+def test_p16_an_fmu_whose_code_fails_to_import_is_refused_with_the_reason_and_the_host_ends_cleanly(tmp_path):
+    # pythonfmu3 segfaulted on a failing import of the slave script; the script turns it into a
+    # constructor that raises (the instantiation returns NULL with the reason), and the
+    # interpreter still ends before SciPy's statics at exit (P15: it segfaulted at exit before)
+    import shutil
+    folder = tmp_path / "damaged"
+    shutil.copytree(_unpacked(True)[0], folder)
+    removed = list(folder.glob("resources/wcr_*/fmi/fmi3_slave.py"))
+    assert len(removed) == 1
+    removed[0].unlink()
+    r = run("run", folder=folder)
+    assert r["rc"] == 0 and r["end"] == 1, (r["rc"], r["stderr"][-1000:])
+    assert r["instantiated"] == 0 and r["set"] == ERROR and r["steps"] == ERROR
+    assert any("WallClimbingRobot cannot start" in t and "the FMU is damaged" in t for t in r["log"]), r["log"]
+
+
+def test_a_host_that_unloads_and_reloads_the_fmu_gets_the_same_run_each_time():
+    r = ran("reload")
+    assert r["steps_0"] == r["steps_1"] == r["steps_2"] == OK
+    assert r["x_0"] == r["x_1"] == r["x_2"] and r["x_0"] < -0.01      # bit for bit, and it moved
+
+
 def test_each_thread_gets_the_status_of_its_own_calls_on_one_instance():
     # 200 refused mass settings on one thread, 200 valid torques on another, one instance
     r = ran("threads")
@@ -244,27 +268,44 @@ def test_p11_getting_an_fmu_state_into_the_same_state_5000_times_keeps_memory_fl
 # --- generated call sequences against FMI 3.0's state machine ------------------------------
 
 LETTERS = "ixstruUmMgGfkd"
+ME_LETTERS = "ixecpazdnqtruUgGfs"
 
 
 def expected_statuses(sequence: str) -> list:
     """What FMI 3.0 (and the robot's rules) make each call of ``sequence`` return on a new
-    co-simulation instance (tests/fmi3_probe.c's letters); None for a call the probe skips."""
+    instance (tests/fmi3_probe.c's letters; co-simulation, or model exchange after '@'); None
+    for a call the probe skips."""
+    me = sequence.startswith("@")
+    sequence = sequence[1:] if me else sequence
+    running = ("event", "continuous") if me else ("step",)
     state, saved, out = "instantiated", [], []
     for letter in sequence:
         status = ERROR
         if letter == "i" and state == "instantiated":
             status, state = OK, "initialisation"
         elif letter == "x" and state == "initialisation":
-            status, state = OK, "step"
+            status, state = OK, running[0]
         elif letter == "s" and state == "step":
             status = OK
-        elif letter == "t" and state == "step":
+        elif letter == "t" and state in running:
             status, state = OK, "terminated"
+        elif me and letter == "e" and state == "continuous":
+            status, state = OK, "event"
+        elif me and letter == "c" and state == "event":
+            status, state = OK, "continuous"
+        elif me and letter == "p" and state == "event":
+            status = OK
+        elif me and letter in "az" and state in ("event", "continuous"):
+            status = OK
+        elif me and letter in "dn" and state in ("initialisation", "event", "continuous", "terminated"):
+            status = OK
+        elif me and letter == "q" and state == "continuous":
+            status = OK
         elif letter == "r":
             status, state = OK, "instantiated"
         elif letter == "u" and state != "terminated":
             status = OK
-        elif letter == "m" and state in ("instantiated", "initialisation"):
+        elif letter == "m" and not me and state in ("instantiated", "initialisation"):
             status = OK                         # a fixed parameter: refused once initialised
         elif letter == "g":
             status = OK
@@ -282,8 +323,14 @@ def expected_statuses(sequence: str) -> list:
     return out
 
 
+# half of the sequences start initialised ("ix"), so that the running states are reached often
+def _sequences(alphabet, prefix=""):
+    text = st.text(alphabet=alphabet, max_size=30)
+    return st.lists(st.one_of(text, text.map(lambda s: "ix" + s)).map(lambda s: prefix + s), min_size=1, max_size=6)
+
+
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(st.text(alphabet=LETTERS, max_size=30), min_size=1, max_size=6))
+@given(_sequences(LETTERS))
 def test_generated_call_sequences_get_the_statuses_fmi3s_state_machine_gives_and_the_host_lives(sequences):
     r = run("sequence", argument=",".join(sequences))
     assert r["rc"] == 0 and r.get("end") == 1, (sequences, r["rc"], r["stderr"][-2000:])
@@ -292,6 +339,19 @@ def test_generated_call_sequences_get_the_statuses_fmi3s_state_machine_gives_and
     got = [(letter, status) for letter, status in r["calls"]]
     assert [g[0] for g in got] == list(letters)
     mismatches = [(k, letters[k], want, status) for k, ((_, status), want) in enumerate(zip(got, expected))
+                  if want is not None and status != want]
+    assert not mismatches, (sequences, mismatches[:5])
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_sequences(ME_LETTERS, "@"))
+def test_generated_model_exchange_sequences_follow_its_modes_and_the_host_lives(sequences):
+    r = run("sequence", argument=",".join(sequences))
+    assert r["rc"] == 0 and r.get("end") == 1, (sequences, r["rc"], r["stderr"][-2000:])
+    expected = [s for sequence in sequences for s in expected_statuses(sequence)]
+    letters = "".join(sequence[1:] for sequence in sequences)
+    assert [letter for letter, _ in r["calls"]] == list(letters)
+    mismatches = [(k, letters[k], want, status) for k, ((_, status), want) in enumerate(zip(r["calls"], expected))
                   if want is not None and status != want]
     assert not mismatches, (sequences, mismatches[:5])
 
