@@ -23,7 +23,6 @@ from wcr.control import generated  # noqa: E402
 from wcr.cosim import inprocess as loop  # noqa: E402
 from wcr.control.controllers import plan_refusal  # noqa: E402
 from wcr.cosim import mission  # noqa: E402
-from wcr.physics.parameters import Parameters  # noqa: E402
 
 DOC = ROOT / "docs" / "cosimulation.md"
 BEGIN, END = "<!-- generated-missions:begin -->\n", "\n<!-- generated-missions:end -->"
@@ -35,15 +34,9 @@ def missions(count, seed):
 
 
 def settings(m):
-    """The controllers' settings for the robot of mission ``m``: the adhesion controller's thrust
-    limits from the holding criterion of issue 23 (the friction the weight needs at a friction
-    use S: m g / (S min(mu_r, mu_s)); start at S = 0.45, the largest thrust at S = 0.25, the least
-    at S = 1), and the guide's slide from the creep that largest thrust leaves
-    (generated.slide_for)."""
-    p = Parameters(m=m.m, mu_r=m.mu_r)
-    weight = p.m * p.g / min(p.mu_r, p.mu_s)
-    adhesion = {"F_a": weight / 0.45, "F_a_min": weight / 1.0, "F_a_max": weight / 0.25}
-    return p, adhesion, {"slide": generated.slide_for(p.m * p.g, p.mu_s, adhesion["F_a_max"])}
+    """The controllers' settings for the robot of mission ``m`` as a mission written for it binds
+    them (generated.controller_settings: the holding criterion's thrusts, the guide's slide)."""
+    return generated.controller_settings(m)
 
 
 def run(m, step, algorithm):
@@ -55,10 +48,8 @@ def run(m, step, algorithm):
     result = loop.run(m.waypoints, m.stop_time, step, algorithm, start=m.start, parameters=p, guide=guide,
                       adhesion=adhesion, stop_when_done=0.5, stop_when_stalled=True)
     n = mission.measure(result, m.text, m.start[:2])
-    problems = [p for p in mission.check(n, m.text) if not p.startswith("F_a left")]
-    low, high = result["robot.F_a"][1:].min(), result["robot.F_a"][1:].max()   # row 0: before any exchange
-    if low < adhesion["F_a_min"] - 1e-9 or high > adhesion["F_a_max"] + 1e-9:
-        problems.append(f"F_a left [{adhesion['F_a_min']:.1f}, {adhesion['F_a_max']:.1f}] N: {low:.2f}..{high:.2f} N")
+    # the thrust judged against this robot's own bounds (check's default bounds are the paper robot's)
+    problems = mission.check(n, m.text, (adhesion["F_a_min"], adhesion["F_a_max"]))
     if result["guide.stalled"][-1] > 0.5:
         problems.append("the guide reported stalled")
     return None, n, problems, result

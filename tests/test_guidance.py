@@ -11,8 +11,6 @@ SSP written by wcr.cosim.mission.write_mission. The larger sample is benchmarks/
 (its success rate and refusals are in docs/cosimulation.md).
 """
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,8 +20,7 @@ from wcr.control import generated
 from wcr.control.controllers import PlanError, WaypointGuide, plan, plan_refusal
 from wcr.cosim import inprocess, master, mission
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from benchmarks.missions import settings as robot_settings  # noqa: E402
+robot_settings = generated.controller_settings
 
 
 @st.composite
@@ -33,15 +30,10 @@ def missions(draw):
 
 
 def _judge(m, result, adhesion):
-    """What mission m's run missed of the missions' limits (empty: all met)."""
+    """What mission m's run missed of the missions' limits (empty: all met), the thrust judged
+    against this robot's own bounds."""
     n = mission.measure(result, m.text, m.start[:2])
-    # the thrust is judged below against this robot's own bounds (check's are the paper robot's)
-    problems = [p for p in mission.check(n, m.text) if not p.startswith("the thrust F_a the robot received left")]
-    F_a = result["robot.F_a"][1:]       # the thrust the robot got (row 0: its input before any exchange)
-    if not (adhesion["F_a_min"] - 1e-9 <= F_a.min() and F_a.max() <= adhesion["F_a_max"] + 1e-9):
-        problems.append(f"F_a {F_a.min():.2f}..{F_a.max():.2f} N outside [{adhesion['F_a_min']:.2f}, "
-                        f"{adhesion['F_a_max']:.2f}] N")
-    return problems
+    return mission.check(n, m.text, (adhesion["F_a_min"], adhesion["F_a_max"]))
 
 
 def _refused_or_within_every_limit(m, step, algorithm):
@@ -86,10 +78,9 @@ SIDEWAYS_HOLD = generated.Mission(((0.0, 0.0, 3.0),), (0.0, 0.0, math.pi / 2), 1
 
 def _ssp(tmp_path, m):
     p, adhesion, guide = robot_settings(m)
+    # the adhesion controller's settings follow the robot's values (mission.follow_robot)
     return mission.write_mission(tmp_path / "generated.ssp", m.text, m.start, m.stop_time, 0.05,
-                                 robot={"m": m.m, "mu_r": m.mu_r}, guide=guide,
-                                 adhesion={"F_a_start": adhesion["F_a"], "F_a_min": adhesion["F_a_min"],
-                                           "F_a_max": adhesion["F_a_max"]})
+                                 robot={"m": m.m, "mu_r": m.mu_r}, guide=guide)
 
 
 @pytest.mark.parametrize("m, algorithm", [(DIAGONAL_HOLD, "jacobi"), (TRAVERSE_HOLD, "gauss-seidel")])
@@ -100,11 +91,18 @@ def test_generated_missions_through_the_fmus_meet_every_number_and_equal_the_in_
     assert _judge(m, result, adhesion) == [], str(m)
     mine = inprocess.run(m.waypoints, m.stop_time, 0.05, algorithm, start=m.start, parameters=p, guide=guide,
                          adhesion=adhesion)
-    # the same laws; the master now repeats SSP's initial exchange (the in-process runner exchanges
-    # once), which moves the adhesion controller's start: 6.2e-4 m and 1.2e-4 m measured (1.6e-6 m
-    # before, with the same first exchange)
-    assert np.abs(mine["robot.X"] - result["robot.X"]).max() < 2e-3
-    assert np.abs(mine["robot.Y"] - result["robot.Y"]).max() < 2e-3
+    # the same laws and the same exchange, SSP's initial exchange included (the in-process runner
+    # repeats the master's): until the guide reports done 1.3e-14 m and 2.3e-13 m measured, the
+    # round-off of the two processes' arithmetic. Standing after it, the thrust follows the most
+    # used wheel (a max over four uses that trade places at rest) and that round-off grows, to
+    # 1.1e-6 m in 30 s (Jacobi)
+    done = int(np.argmax(result["guide.done"] > 0.5))
+    assert done > 0
+    for name, bound in (("robot.X", 1e-9), ("robot.Y", 1e-9), ("robot.F_a", 1e-6), ("robot.u_r1", 1e-7),
+                        ("robot.u_r2", 1e-7), ("guide.psi_cmd", 1e-9)):
+        assert np.abs(mine[name][:done + 1] - result[name][:done + 1]).max() < bound, name
+    for name in ("robot.X", "robot.Y"):
+        assert np.abs(mine[name] - result[name]).max() < 1e-5, name
 
 
 def test_a_mission_the_robot_cannot_drive_is_refused_at_the_first_step_with_the_reason(tmp_path):

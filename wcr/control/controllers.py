@@ -212,11 +212,19 @@ class PlanError(ValueError):
 #: along it: its speed moves it along at will and the crab angle takes up the creep.
 ALONG = 0.15
 #: The drift still to come of a turn made on the end of a leg is planned this much longer than
-#: the slide predicts: a robot that drifts slower than planned is further round and only takes
-#: longer, one that drifts faster would reach the corner before its turn is done and make the
-#: rest of it on the next leg, where it slides backwards (or, at a hold, facing up or down
-#: cannot move across to the point).
-PROFILE_SAFETY = 1.25
+#: the slide predicts, so that its heading profile starts turning early: a robot that drifts
+#: slower than planned is further round and only takes longer, one that drifts faster would
+#: reach the corner before its turn is done and make the rest of it on the next leg, where it
+#: slides backwards (or, at a hold, facing up or down cannot move across to the point).
+#: Measured, the drift of a turn while the speed holds the robot on a traverse runs up to about
+#: twice the in-place slide's (the speed that cancels the creep across the line scrubs too).
+PROFILE_SAFETY = 2.5
+#: The speed drives on towards the corner while the distance left exceeds this share of the
+#: profile's drift still to come at the present heading: the heading command follows the
+#: profile by the distance left, so driving on turns the robot on; the heading's lag behind
+#: the command (the turn rate) then holds the speed back. With the whole drift (share 1) the
+#: speed would wait for the creep alone, which near the end of the turn is nearly none.
+DRIVE_SHARE = 0.75
 #: rad: a turn made on the end of a leg hands over to the next leg within slide_margin of the
 #: corner once this near the next leg's heading (facing near up or down, what is left of the
 #: turn slides the robot a few millimetres).
@@ -514,7 +522,7 @@ class WaypointGuide:
         if t.kind == DRIVE:
             # the speed stops the robot at the leg's end, or where the drift of the turn on its
             # end still to come at the present heading would carry it to the end
-            d = max(remaining - (_profile_drift(t.profile, psi) if t.profile is not None else 0.0), 0.0)
+            d = max(remaining - (DRIVE_SHARE * _profile_drift(t.profile, psi) if t.profile is not None else 0.0), 0.0)
             # planned with half the ramp's deceleration, so that the ramp keeps up with it
             along = min(self.v_max, math.sqrt(self.accel * d), self.k_station * d)
             heading = t.heading + self.crab

@@ -8,6 +8,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..physics.parameters import Parameters
+from .holding import adhesion_settings, turn_slide
+
 #: The family: how many waypoints, how far apart (m, drawn log-uniformly), hold times (s), the
 #: robot's mass (kg) and rolling friction, the wall area the waypoints stay within (m, from
 #: the start at (0, 0)).
@@ -65,12 +68,14 @@ def generate(uniform) -> Mission:
     return Mission(tuple(points), (0.0, 0.0, psi), round(uniform(*MASS), 2), round(uniform(*MU_R), 2))
 
 
-#: The guide's slide (m/rad) per unit of m g / (mu_s F_a): 0.13 m/rad for the paper's robot at
-#: F_a = 120 N, where a quarter turn in place drops it 9-11 cm (docs/cosimulation.md).
-SLIDE_PER_CREEP = 0.13 / (1.75 * 9.81 / (0.9 * 120.0))
-
-
-def slide_for(weight: float, mu_s: float, F_a_max: float) -> float:
-    """The guide's ``slide`` for a robot of ``weight`` (N) and lateral friction ``mu_s`` whose
-    turns are made at the thrust ``F_a_max`` (N): the creep of a turn grows as m g / (mu_s F_a)."""
-    return SLIDE_PER_CREEP * weight / (mu_s * F_a_max)
+def controller_settings(m: Mission):
+    """(robot Parameters, adhesion controller keyword arguments, guide keyword arguments) for
+    mission ``m``'s robot, as a mission written for it binds them: the adhesion controller's
+    thrust settings from the holding criterion (wcr.control.holding.adhesion_settings, as
+    wcr.cosim.mission.follow_robot writes them), the guide's ``slide`` the creep of a turn at
+    the largest of those thrusts (holding.turn_slide)."""
+    p = Parameters(m=m.m, mu_r=m.mu_r)
+    limits = adhesion_settings(p)
+    adhesion = {"F_a" if k == "F_a_start" else k: v for k, v in limits.items()}
+    adhesion.update(tau=0.3, tau_down=2.0)
+    return p, adhesion, {"slide": round(turn_slide(p.m, p.g, p.mu_r, p.mu_s, limits["F_a_max"]), 4)}

@@ -18,8 +18,9 @@ The adhesion controller is then given, for a heading it does not know (the worst
 F_a_min, the thrust at which friction can just hold the weight (S = 1); F_a_start, the thrust
 that holds it at the controller's aim S_ref from the first step; F_a_max, the thrust that holds
 it at S_manoeuvre, the share of the friction gravity may take while a turn's scrub uses the rest
-(the downhill creep during a turn is proportional to m g / (mu F_a), see docs/controllers.md);
-each at least the thrust that keeps a margin of half the weight on every wheel.
+(the downhill creep during a turn is proportional to m g / (mu F_a), see docs/controllers.md)
+and at which the weight takes at most S_TURN of the lateral friction mu_s F_a (that creep runs
+across the heading, so its lateral friction bounds it whatever mu_r is); each at least the thrust that keeps a margin of half the weight on every wheel.
 """
 from __future__ import annotations
 
@@ -29,6 +30,17 @@ import math
 #: turn scales with it; 0.25 is that of the paper robot at 137 N, below the 0.29 of its former
 #: fixed 120 N limit.
 S_MANOEUVRE = 0.25
+#: Share of the LATERAL friction mu_s F_a the weight may take while the robot turns (F_a_max):
+#: a turn scrubs the wheels sideways and the robot creeps downhill across its heading by about
+#: SLIDE_COEFFICIENT m g / (mu_s F_a) per radian (see turn_slide), so this bounds the slide of a
+#: turn whatever mu_r is; 0.14 keeps the paper robot's 137.34 N (it gives 136.3 N there).
+S_TURN = 0.14
+#: The slide of a turn made at the guide's turn rate (0.08 rad/s) facing sideways, per unit of
+#: m g / (mu_s F_a) and per radian: measured turning a quarter in place from sideways to up
+#: (m 1-3 kg, mu_r 0.3-0.9, F_a 60-392 N: 0.47-0.67, more at low mu_r, where the turn's
+#: lengthways slip takes more of the friction): SLIDE_BASE + SLIDE_PER_MU / mu_r.
+SLIDE_BASE = 0.40
+SLIDE_PER_MU = 0.07
 #: Friction use the adhesion controller aims at (its S_ref), and so holds with from the start.
 S_REF = 0.45
 #: The smallest normal force the adhesion controller keeps on every wheel (its margin), as a share
@@ -95,11 +107,23 @@ def thrust_limits(m: float, g: float, mu_r: float, mu_s: float, H: float, l_f: f
     low = max(friction_thrust(m, g, mu_r, mu_s, 1.0), floor)
     held = friction_thrust(m, g, mu_r, mu_s, S_after) + reserve        # survives a loss of the reserve
     start = max(friction_thrust(m, g, mu_r, mu_s, S_ref), held, floor)
-    high = max(friction_thrust(m, g, mu_r, mu_s, S_manoeuvre), held, floor)
+    high = max(friction_thrust(m, g, mu_r, mu_s, S_manoeuvre), held, floor,
+               m * g / (S_TURN * mu_s) if mu_s > 0 else 0.0)
     if high <= low:          # no weight to hold: the margin decides; keep a range to regulate in
         high = 2 * low
     return {"F_a_min": low, "F_a_start": start, "F_a_max": high, "rate": (high - low) / span_time,
             "S_ref": S_ref, "margin": margin, "reserve": reserve, "S_after": S_after}
+
+
+def turn_slide(m: float, g: float, mu_r: float, mu_s: float, F_a: float) -> float:
+    """How far (m) a robot of mass ``m`` (kg) under gravity ``g`` (m/s2), with the friction
+    coefficients ``mu_r``, ``mu_s`` (1), creeps downhill per radian of a turn facing sideways at
+    the thrust ``F_a`` (N): the scrub of the turn softens the lateral friction that holds the
+    weight's part across the heading, so the creep grows as m g / (mu_s F_a) (measured,
+    SLIDE_BASE + SLIDE_PER_MU / mu_r per unit); a heading psi creeps |sin psi| times that."""
+    if F_a <= 0 or mu_s <= 0 or mu_r <= 0:
+        return math.inf
+    return (SLIDE_BASE + SLIDE_PER_MU / mu_r) * m * g / (mu_s * F_a)
 
 
 def thrust_limits_of(p, **settings) -> dict:

@@ -13,9 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..physics.model import Model, OUTPUT_NAMES
-from ..physics.parameters import F_A_PAPER, Parameters, STATE_NAMES
+from ..physics.parameters import Parameters, STATE_NAMES
 from ..solver.integrator import Integrator
 from ..control.controllers import AdhesionController, MotionController, WaypointGuide
+from ..control.holding import adhesion_settings
 
 _PUBLISHED = {name: i for i, name in enumerate(STATE_NAMES + OUTPUT_NAMES)}
 #: The signals recorded, named as the master names them (wcr.cosim.mission.RECORD).
@@ -39,22 +40,32 @@ def run(waypoints, stop_time: float, step: float, algorithm: str = "jacobi", sta
         raise ValueError(f"algorithm {algorithm!r}: choose 'jacobi' or 'gauss-seidel'")
     p = parameters or Parameters()
     g = WaypointGuide(list(waypoints), **(guide or {}))
-    m = MotionController(**{"u_max": 2.0, "mass": p.m, **(motion or {})})
-    settings = {"S_ref": 0.45, "margin": 10.0, "F_a_min": 30.0, "F_a_max": 120.0, "tau": 0.3, "tau_down": 2.0,
-                "rate": 100.0, "F_a": 51.5, **(adhesion or {})}
+    m = MotionController(**{"u_max": 2.0, "mass": p.m, "r": p.r, "c_r": p.c_r, "g": p.g, **(motion or {})})
+    # the adhesion controller's settings as a mission binds them for this robot: the holding
+    # criterion's thrusts (wcr.cosim.mission.follow_robot) and the mission's lags
+    limits = adhesion_settings(p)
+    settings = {**{"F_a" if k == "F_a_start" else k: v for k, v in limits.items()}, "tau": 0.3, "tau_down": 2.0,
+                **(adhesion or {})}
     a = AdhesionController(**settings)
     x0 = [start[0], start[1], start[2]] + [0.0] * (len(STATE_NAMES) - 3)
     robot = Integrator(Model(p), x0, 0.0, rtol)
-    # the robot's outputs after initialisation: at its inputs' start values (the master sets
-    # inputs only before each step)
-    y = [*x0, *robot.model.evaluate(x0, (0.0, 0.0, 0.0, 0.0, F_A_PAPER)).outputs()]
+    # SSP's initial exchange, as the master makes it (wcr/cosim/master.py): in initialisation
+    # mode the controllers publish what they were made with (the guide's and the motion
+    # controller's calculated outputs 0, the adhesion controller's F_a_start) and the robot the
+    # outputs of its start state at the inputs set; the rounds stop at the fixed point that one
+    # round reaches (the controllers' outputs do not change in initialisation mode)
+    guide_init, torques_init = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0)
+    held = (*torques_init, a.F_a)
+    y = [*x0, *robot.model.evaluate(x0, held).outputs()]
 
     def get(name):
         return y[_PUBLISHED[name]]
 
-    # outputs after initialisation, as the FMUs publish them
-    gout = (0.0, start[2], 0.0)
-    u = m.step(0.0, 0.0, start[2], 0.0, start[2], 0.0)
+    # leaving initialisation mode each controller starts from the inputs it was given then:
+    # the guide publishes (0, psi, 0), the motion controller its law at the guide's
+    # initialisation outputs, the adhesion controller F_a_start; the robot keeps its outputs
+    gout = (0.0, get("psi"), 0.0)
+    u = m.step(0.0, guide_init[0], guide_init[1], get("v_x"), get("psi"), get("omega"))
     F_a = a.F_a
     rows = []
     n = int(round(stop_time / step))
@@ -66,7 +77,7 @@ def run(waypoints, stop_time: float, step: float, algorithm: str = "jacobi", sta
                      *gout, g.index + 1 if g.tasks else 1, float(g.holding if g.tasks else 0), float(g.done),
                      float(g.stalled)))
 
-    record(0.0, u, F_a)
+    record(0.0, torques_init, held[4])       # the robot's inputs as set in initialisation mode
     for k in range(n):
         X, Y, psi, v_x, v_y, omega = (get(s) for s in ("X", "Y", "psi", "v_x", "v_y", "omega"))
         F_N = [get(f"F_N{i}") for i in range(1, 5)]
