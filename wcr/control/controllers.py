@@ -23,7 +23,7 @@ import re
 from dataclasses import dataclass, replace
 
 from ..physics.parameters import STATE_RANGES, Parameters
-from .holding import adhesion_settings
+from .holding import adhesion_settings, turn_slide
 
 
 def wrap(angle: float) -> float:
@@ -217,18 +217,23 @@ ALONG = 0.15
 #: reach the corner before its turn is done and make the rest of it on the next leg, where it
 #: slides backwards (or, at a hold, facing up or down cannot move across to the point).
 #: Measured, the drift of a turn while the speed holds the robot on a traverse runs up to about
-#: twice the in-place slide's (the speed that cancels the creep across the line scrubs too).
-PROFILE_SAFETY = 2.5
+#: twice what the in-place slide (holding.turn_slide) predicts (the speed that cancels the
+#: creep across the line scrubs the wheels too).
+PROFILE_SAFETY = 2.2
 #: The speed drives on towards the corner while the distance left exceeds this share of the
-#: profile's drift still to come at the present heading: the heading command follows the
-#: profile by the distance left, so driving on turns the robot on; the heading's lag behind
-#: the command (the turn rate) then holds the speed back. With the whole drift (share 1) the
-#: speed would wait for the creep alone, which near the end of the turn is nearly none.
-DRIVE_SHARE = 0.75
+#: profile's drift still to come at the present heading (the drift a robot on the plan's slide
+#: would have): the heading command follows the profile by the distance left, so driving on
+#: turns the robot on, and the heading's lag behind the command holds the speed back. With
+#: the whole planned drift (share 1) the robot would wait for a drift it does not have, which
+#: near the end of the turn, facing nearly up or down, is nearly none.
+DRIVE_SHARE = 1.0 / PROFILE_SAFETY
 #: rad: a turn made on the end of a leg hands over to the next leg within slide_margin of the
 #: corner once this near the next leg's heading (facing near up or down, what is left of the
 #: turn slides the robot a few millimetres).
 HANDOVER = 0.35
+#: m: backward slides up to this count as equal when the plan chooses where to turn (a 1 mm
+#: saving is no reason for a turn the long way round).
+TIE = 0.005
 #: Samples of a turn in the plan's drift integrals.
 TURN_SAMPLES = 48
 
@@ -241,31 +246,36 @@ def creep(psi: float):
     return -s * s, -s * math.cos(psi)
 
 
-def drift(psi: float, tangent) -> float | None:
+def drift(psi: float, tangent, stopping: bool = False) -> float | None:
     """How fast the robot moves along a line (unit ``tangent``), per unit of creep, at heading
     psi while its speed holds it on the line: the speed along the heading cancels the creep's
-    part across the line and adds its own part along it. None where the heading runs along the
-    line (|sin| of the angle below ALONG): there the speed drives along the line at will."""
+    part across the line and adds its own part along it. Where the heading runs along the line
+    (|sin| of the angle below ALONG) None: there the speed drives along the line at will; but
+    for a robot that is to stop on the line (``stopping``) the drift at |sin| = ALONG: to hold
+    the line it still moves along it, at the creep over the sine of its crab angle."""
     tX, tY = tangent
     nX, nY = -tY, tX
     hX, hY = math.cos(psi), -math.sin(psi)
     hn = hX * nX + hY * nY
     if abs(hn) < ALONG:
-        return None
+        if not stopping:
+            return None
+        hn = math.copysign(ALONG, hn) if hn else ALONG
     cX, cY = creep(psi)
     return cX * tX + cY * tY - (cX * nX + cY * nY) * (hX * tX + hY * tY) / hn
 
 
-def turn_on_line(psi_a: float, psi_b: float, tangent, slide: float, safety: float = 1.0):
+def turn_on_line(psi_a: float, psi_b: float, tangent, slide: float, safety: float = 1.0, stopping: bool = False):
     """A turn from psi_a to psi_b made while the speed holds the robot on a line (unit
     ``tangent``): (how far it slides backwards along the line, m; the table of (drift still to
     come, heading) from psi_b back to psi_a). ``slide``: the robot's creep per radian of a turn
-    (m/rad) facing sideways, at the thrust of a turn."""
+    (m/rad) facing sideways, at the thrust of a turn; ``safety`` scales the drift ahead;
+    ``stopping``: the robot is to stop on the line (drift's)."""
     back = ahead = 0.0
     table = [(0.0, psi_b)]
     step = (psi_b - psi_a) / TURN_SAMPLES
     for k in range(TURN_SAMPLES):
-        d = drift(psi_b - (k + 0.5) * step, tangent)
+        d = drift(psi_b - (k + 0.5) * step, tangent, stopping)
         move = slide * abs(step) * (d or 0.0)
         if move >= 0:
             ahead += safety * move
@@ -304,7 +314,7 @@ def _where(point):
     return f"({point[0]:g}, {point[1]:g})"
 
 
-def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float = 0.13, margin: float = 0.02):
+def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | None = None, margin: float = 0.02):
     """The tasks that take the robot from ``start`` (X, Y) at heading ``psi`` through the
     waypoints: a drive per leg, and at a waypoint with a hold time, and at the last one, a hold
     facing up or down. Raises PlanError where the robot cannot follow.
@@ -316,18 +326,34 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float = 
     it (the drive then turns as the drift carries it into the corner: the task's profile) or on
     the leg after it (turning at its start; for a hold, only onto a vertical leg that then
     takes up the slide). Where both would slide the robot more than ``margin`` backwards, off
-    the polyline, the mission is refused."""
+    the polyline, the mission is refused. ``slide`` None: the paper robot's (PAPER_SLIDE)."""
+    slide = PAPER_SLIDE if slide is None else slide
     tasks, a = [], tuple(start)
     points = [tuple(start)] + [(X, Y) for X, Y, _ in waypoints]
     before = None           # index of the drive just before (no hold since), for a turn on its end
 
-    def on_leg_before(psi_a, psi_b, safety=1.0):
-        """(backward slide, profile) of the turn made on the end of the drive before, or None."""
+    def on_leg_before(psi_a, psi_b, rest, safety=1.0):
+        """(backward slide, profile) of the turn made on the end of the drive before, or None.
+        Where the turn's drift is longer than that leg, the robot reaches the corner before the
+        turn is done: ``rest(psi)``, the backward slide of the rest of the turn from psi made
+        there, is added."""
         if before is None:
             return None
         t = tasks[before]
-        # (a profile longer than the leg starts turning as the leg starts)
-        return turn_on_line(psi_a, psi_b, _unit(t.origin, t.point), slide, safety)
+        tangent, length = _unit(t.origin, t.point), math.dist(t.origin, t.point)
+        back, table = turn_on_line(psi_a, psi_b, tangent, slide, safety, stopping=True)
+        _, plain = turn_on_line(psi_a, psi_b, tangent, slide, 1.0, stopping=True)
+        if plain[-1][0] > length:
+            # (the profile then starts turning as the leg starts)
+            back += rest(_profile_heading(plain, plain[-1][0] - length))
+        return back, table
+
+    def in_place(psi_b):
+        """The slide (m, either way along the vertical) of a turn made at a point onto psi_b."""
+        def rest(psi_a):
+            back, table = turn_on_line(psi_a, psi_b, (1.0, 0.0), slide)
+            return back + table[-1][0]
+        return rest
 
     for i, (X, Y, hold) in enumerate(waypoints):
         b = (X, Y)
@@ -336,10 +362,11 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float = 
             options = []            # (backward slide, rank, heading, direction, profile)
             for rank, (heading, direction) in enumerate(leg_headings(a, b, psi)):
                 options.append((turn_on_line(psi, heading, tangent, slide)[0], rank, heading, direction, None))
-                earlier = on_leg_before(psi, heading, PROFILE_SAFETY)
+                earlier = on_leg_before(psi, heading, lambda p, h=heading, t=tangent: turn_on_line(p, h, t, slide)[0],
+                                        PROFILE_SAFETY)
                 if earlier is not None:
                     options.append((earlier[0], rank + 2, heading, direction, earlier[1]))
-            back, _, heading, direction, profile = min(options, key=lambda o: (round(o[0], 3), o[1]))
+            back, _, heading, direction, profile = min(options, key=lambda o: (max(round(o[0], 3), TIE), o[1]))
             if back > margin:
                 raise PlanError(f"waypoint {i + 1} {_where(b)}: turning from heading {psi:.2f} rad onto the leg from "
                                 f"{_where(a)} slides the robot about {100 * back:.0f} cm backwards off the polyline "
@@ -357,7 +384,7 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float = 
             options = []            # (backward slide, rank, heading, origin of the line held, profile)
             for rank, heading in enumerate(sorted((hold_heading(psi), hold_heading(psi + math.pi)),
                                                   key=lambda h: abs(h - psi))):
-                earlier = on_leg_before(psi, heading, PROFILE_SAFETY)
+                earlier = on_leg_before(psi, heading, in_place(heading), PROFILE_SAFETY)
                 if earlier is not None:     # turned on the approach: held on the vertical through b
                     options.append((earlier[0], rank + 2, heading, (b[0] - 1.0, b[1]), earlier[1]))
                 if nxt is not None and abs(_unit(*nxt)[1]) < 0.02:
@@ -375,7 +402,7 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float = 
                                 f"{turn:.2f} rad there that slides it about {100 * s:.0f} cm downhill (the creep of "
                                 f"a turn, {slide:g} m/rad), and there is no leg before it to make the turn on "
                                 "(nor a vertical leg after it to take up the slide)")
-            back, _, heading, origin, profile = min(options, key=lambda o: (round(o[0], 3), o[1]))
+            back, _, heading, origin, profile = min(options, key=lambda o: (max(round(o[0], 3), TIE), o[1]))
             if back > margin:
                 raise PlanError(f"waypoint {i + 1} {_where(b)}: turning to face up or down for the hold slides the "
                                 f"robot about {100 * back:.0f} cm backwards off the polyline (the downhill creep of a "
@@ -411,6 +438,16 @@ def _profile_drift(profile, psi: float) -> float:
     k = (1.0 - u) * (len(profile) - 1)           # the samples are even in heading
     i = min(int(k), len(profile) - 2)
     return profile[i][0] + (profile[i + 1][0] - profile[i][0]) * (k - i)
+
+
+def _paper_slide() -> float:
+    """The slide of a turn (m/rad, holding.turn_slide) of the paper robot at its largest thrust."""
+    p = Parameters()
+    return round(turn_slide(p.m, p.g, p.mu_r, p.mu_s, adhesion_settings(p)["F_a_max"]), 4)
+
+
+#: The guide's default slide (m/rad): the paper robot's (a mission binds its robot's).
+PAPER_SLIDE = _paper_slide()
 
 
 @dataclass
@@ -463,7 +500,7 @@ class WaypointGuide:
     heading_tolerance: float = 0.02  # rad, heading error at which a hold may start
     anticipation: float = 0.15  # m
     crab_tau: float = 0.5       # s
-    slide: float = 0.13         # m/rad, the robot's downhill creep per radian of a turn facing sideways
+    slide: float = PAPER_SLIDE  # m/rad, the robot's downhill creep per radian of a turn facing sideways
     slide_margin: float = 0.02  # m, the most a turn may slide the robot backwards off the polyline
     tasks: list = None          # the plan, made at the first step from the measured pose
     pose0: tuple = None         # (X, Y, psi) the plan was made from
@@ -523,6 +560,11 @@ class WaypointGuide:
             # the speed stops the robot at the leg's end, or where the drift of the turn on its
             # end still to come at the present heading would carry it to the end
             d = max(remaining - (DRIVE_SHARE * _profile_drift(t.profile, psi) if t.profile is not None else 0.0), 0.0)
+            if t.profile is not None:
+                # within HANDOVER of the turn's end the rest of it slides the robot a few
+                # millimetres at most: it drives on into the corner (the heading command, a
+                # function of the distance left, turns it on), not waiting for the last drift
+                d = max(d, remaining * clamp(1.0 - abs(psi - t.profile[0][1]) / HANDOVER, 0.0, 1.0))
             # planned with half the ramp's deceleration, so that the ramp keeps up with it
             along = min(self.v_max, math.sqrt(self.accel * d), self.k_station * d)
             heading = t.heading + self.crab

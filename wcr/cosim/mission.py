@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control.controllers import parse_waypoints
-from ..control.holding import adhesion_settings
+from ..control.holding import adhesion_settings, turn_slide
 from ..control.waypoint_arrays import COUNT, WP_ARRAY_MAX, as_arrays
 from ..physics.parameters import PARAMETERS, Parameters
 
@@ -89,12 +89,16 @@ def robot_of(parameters: dict | None = None) -> Parameters:
 def follow_robot(parameters: dict | None = None) -> dict:
     """``parameters`` (hierarchical names -> values, e.g. {'robot.m': 2.5}) completed with what
     follows from the robot's values and is not given itself: the controllers' copies of the plant
-    constants (PLANT_CONSTANTS) and the adhesion controller's thrust settings (the holding
-    criterion, wcr.control.holding). What is given explicitly is kept as given."""
+    constants (PLANT_CONSTANTS), the adhesion controller's thrust settings (the holding
+    criterion, wcr.control.holding) and the guide's slide of a turn at the largest of them.
+    What is given explicitly is kept as given."""
     given = dict(parameters or {})
     p = robot_of(given)
     follows = {copy: getattr(p, source.split(".", 1)[1]) for copy, source in PLANT_CONSTANTS.items()}
-    follows.update({f"adhesion.{k}": v for k, v in adhesion_settings(p).items()})
+    thrust = adhesion_settings(p)
+    follows.update({f"adhesion.{k}": v for k, v in thrust.items()})
+    # the guide's slide of a turn, at the largest thrust (wcr.control.holding.turn_slide)
+    follows["guide.slide"] = round(turn_slide(p.m, p.g, p.mu_r, p.mu_s, given.get("adhesion.F_a_max", thrust["F_a_max"])), 4)
     return {**follows, **given}
 
 
