@@ -555,6 +555,10 @@ class WaypointGuide:
         if math.hypot(v_x, v_y) > 0.02:
             measured = clamp(math.atan2(v_y, abs(v_x)) * (1.0 if v_x >= 0 else -1.0), -0.3, 0.3)
             self.crab += (measured - self.crab) * (1 - math.exp(-h / self.crab_tau))
+        else:
+            # too slow to measure it: it fades (a crab angle kept from a faster pace could point
+            # the robot away from the line, with no speed to show it)
+            self.crab -= self.crab * (1 - math.exp(-h / self.crab_tau))
         profiled = t.kind == DRIVE and t.profile is not None and remaining < t.profile[-1][0]
         if t.kind == DRIVE:
             # the speed stops the robot at the leg's end, or where the drift of the turn on its
