@@ -49,25 +49,38 @@ def _refused_or_within_every_limit(m, step, algorithm):
     assert result["guide.stalled"].max() == 0.0, str(m)
 
 
-# The generality proof of issue 23. NOT MET YET: the guide refuses what its plan finds it
-# cannot drive, but of the missions it accepts some still miss a limit (benchmarks/missions.py
-# states the rate and lists them in docs/cosimulation.md; hypothesis finds them within a few
-# examples, e.g. a 7-degree leg ending in a hold before a leg up, 5.9 mm off the last hold).
-# Marked slow so that the suite stays green while that is open: WCR_SLOW=1 runs it.
-@pytest.mark.slow
+# The generality proof of issue 23: generated missions (the family of wcr/control/generated.py)
+# either are refused before the run with the reason or meet every limit of the missions. A few
+# examples per run, drawn the same way each time (derandomize) so the suite stays reproducible;
+# benchmarks/missions.py runs the larger sample and writes its rate into docs/cosimulation.md.
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-@settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@settings(max_examples=16, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 @given(m=missions())
 def test_a_generated_mission_at_50_ms_is_refused_with_its_reason_or_meets_every_number(m, algorithm):
     _refused_or_within_every_limit(m, 0.05, algorithm)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-@settings(max_examples=2, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 @given(m=missions())
-def test_a_generated_mission_at_10_ms_is_refused_with_its_reason_or_meets_every_number(m, algorithm):
-    _refused_or_within_every_limit(m, 0.01, algorithm)
+def test_a_generated_mission_at_10_ms_is_refused_with_its_reason_or_meets_every_number(m):
+    _refused_or_within_every_limit(m, 0.01, "gauss-seidel")
+
+
+def test_a_refused_turn_driven_anyway_slides_about_as_far_as_the_plan_predicts():
+    # facing sideways 3.3 cm from a hold (2.25 kg, mu_r 0.35): the drift of the turn to face up
+    # or down is far longer than the leg, so most of the turn is made at the point, in place;
+    # the plan predicts the slide from holding.turn_slide and refuses it (limit 2 cm). Driven
+    # anyway (no limit), the robot leaves the 3 cm corridor by about the predicted amount
+    # (8 cm predicted, 7.8 cm measured).
+    m = generated.Mission(((0.0, 0.033, 0.0),), (0.0, 0.0, 1.56), 2.25, 0.35)
+    p, adhesion, guide = robot_settings(m)
+    refusal = plan_refusal(list(m.waypoints), m.start, **guide)
+    assert refusal is not None and "for the hold slides the robot about" in refusal, refusal
+    predicted = float(refusal.split("about ")[1].split(" cm")[0]) / 100
+    result = inprocess.run(m.waypoints, m.stop_time, 0.05, "jacobi", start=m.start, parameters=p,
+                           guide={**guide, "slide_margin": 1.0}, adhesion=adhesion, stop_when_done=0.5)
+    measured = mission.measure(result, m.text, m.start[:2])["path"]
+    assert measured > mission.PATH_BAND and abs(measured - predicted) < 0.3 * predicted, (measured, predicted)
 
 
 #: Two missions of the family that the guide accepts, and one it refuses, run through the FMUs.

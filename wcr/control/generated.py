@@ -37,11 +37,12 @@ class Mission:
 
     @property
     def stop_time(self) -> float:
-        """Time enough at the guide's pace: 0.05 m/s on the legs, the holds, 40 s per waypoint
-        for its turns (s)."""
+        """Time enough at the guide's pace: 0.05 m/s on the legs, the holds, 100 s per waypoint
+        for its turns (s): a quarter turn on the end of a traverse takes up to 80 s (a light
+        robot's), the drift that carries the robot into the corner slowing as it comes round."""
         points = [self.start[:2]] + [w[:2] for w in self.waypoints]
         length = sum(math.dist(a, b) for a, b in zip(points, points[1:]))
-        return round(30.0 + length / 0.05 + sum(w[2] for w in self.waypoints) + 40.0 * len(self.waypoints), 1)
+        return round(30.0 + length / 0.05 + sum(w[2] for w in self.waypoints) + 100.0 * len(self.waypoints), 1)
 
     def __str__(self):
         return (f"waypoints '{self.text}', start ({self.start[0]:g}, {self.start[1]:g}) m psi {self.start[2]:.3f} rad, "
