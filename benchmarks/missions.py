@@ -1,13 +1,15 @@
 """The guidance over many generated missions (wcr/control/generated.py): how many meet every
 number of the missions, which the guide refuses before the run, and why.
 
-    python benchmarks/missions.py [--count N] [--seed S] [--step H] [--algorithm A]
-                                  [--write-docs] [--figure PATH] [--verbose]
+    python benchmarks/missions.py [--count N] [--seed S] [--step H] [--algorithm A] [--all]
+                                  [--check-refusals] [--write-docs] [--figure PATH] [--verbose]
 
 Each mission runs in one process with the robot's core and the Python controllers
-(wcr/control/loop.py: the master's exchange, without the FMUs) until the guide reports done
+(wcr/cosim/inprocess.py: the master's exchange, its initial exchange included, without the FMUs) until the guide reports done
 (plus 0.5 s), reports stalled, or the mission's stop time. ``--write-docs`` writes the summary
-into docs/cosimulation.md, ``--figure`` draws a few generated missions beside the two shipped ones.
+into docs/cosimulation.md, ``--figure`` draws a few generated missions beside the two shipped ones;
+``--all`` runs 10 and 50 ms in both algorithms, ``--check-refusals`` drives the refused missions
+anyway and compares the slide the plan predicted with the distance from the polyline measured.
 """
 import argparse
 import math
@@ -55,20 +57,11 @@ def run(m, step, algorithm):
     return None, n, problems, result
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--count", type=int, default=100)
-    ap.add_argument("--seed", type=int, default=23)
-    ap.add_argument("--step", type=float, default=0.05)
-    ap.add_argument("--algorithm", default="jacobi", choices=("jacobi", "gauss-seidel"))
-    ap.add_argument("--write-docs", action="store_true")
-    ap.add_argument("--figure", type=Path)
-    ap.add_argument("--verbose", action="store_true")
-    args = ap.parse_args(argv)
-    started = time.time()
+def run_all(ms, step, algorithm, verbose=False):
+    """(refused, passed, failed, results) of the missions ``ms`` at ``step`` with ``algorithm``."""
     refused, passed, failed, results = [], [], [], []
-    for i, m in enumerate(missions(args.count, args.seed)):
-        out = run(m, args.step, args.algorithm)
+    for i, m in enumerate(ms):
+        out = run(m, step, algorithm)
         if out[0] is not None:
             refused.append((m, out[0]))
             line = f"refused: {out[0]}"
@@ -79,37 +72,119 @@ def main(argv=None):
             passed.append(m)
             results.append((m, out[3]))
             line = "met every number"
-        if args.verbose:
+        if verbose:
             print(f"{i + 1:4d} {m}: {line}", flush=True)
+    return refused, passed, failed, results
+
+
+def driven_anyway(refused, step, algorithm):
+    """The refused missions driven all the same (no limit on the slide): for each, (mission, the
+    slide the refusal predicts in m, the largest distance from the polyline measured in m, and
+    whether every number was met)."""
+    rows = []
+    for m, why in refused:
+        p, adhesion, guide = settings(m)
+        predicted = float(why.split("about ", 1)[1].split(" cm", 1)[0]) / 100
+        result = loop.run(m.waypoints, m.stop_time, step, algorithm, start=m.start, parameters=p,
+                          guide={**guide, "slide_margin": 10.0}, adhesion=adhesion, stop_when_done=0.5,
+                          stop_when_stalled=True)
+        n = mission.measure(result, m.text, m.start[:2])
+        met = not mission.check(n, m.text, (adhesion["F_a_min"], adhesion["F_a_max"]))
+        rows.append((m, predicted, n["path"], met))
+    return rows
+
+
+def summary_of(args, step, algorithm, refused, passed, failed):
     run_count = len(passed) + len(failed)
-    summary = (f"{args.count} missions (seed {args.seed}), step {1000 * args.step:g} ms, {args.algorithm}: "
-               f"{len(refused)} refused before the run, {len(passed)} of the {run_count} run met every number "
-               f"({100 * len(passed) / max(run_count, 1):.0f} %), {len(failed)} did not")
-    print(summary)
-    for m, why in failed:
-        print(f"  failed: {m}: {'; '.join(why)}")
+    return (f"{args.count} missions (seed {args.seed}), step {1000 * step:g} ms, {algorithm}: "
+            f"{len(refused)} refused before the run, {len(passed)} of the {run_count} run met every number "
+            f"({100 * len(passed) / max(run_count, 1):.0f} %), {len(failed)} did not")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=23)
+    ap.add_argument("--step", type=float, default=0.05)
+    ap.add_argument("--algorithm", default="jacobi", choices=("jacobi", "gauss-seidel"))
+    ap.add_argument("--all", action="store_true", help="10 and 50 ms, Jacobi and Gauss-Seidel")
+    ap.add_argument("--check-refusals", action="store_true",
+                    help="drive the refused missions anyway (at --step, --algorithm) and compare")
+    ap.add_argument("--write-docs", action="store_true")
+    ap.add_argument("--figure", type=Path)
+    ap.add_argument("--verbose", action="store_true")
+    args = ap.parse_args(argv)
+    started = time.time()
+    ms = missions(args.count, args.seed)
+    configs = ([(0.05, "jacobi"), (0.05, "gauss-seidel"), (0.01, "jacobi"), (0.01, "gauss-seidel")] if args.all
+               else [(args.step, args.algorithm)])
+    outcomes = []
+    try:
+        for step, algorithm in configs:
+            refused, passed, failed, results = run_all(ms, step, algorithm, args.verbose)
+            summary = summary_of(args, step, algorithm, refused, passed, failed)
+            print(summary, flush=True)
+            for m, why in failed:
+                print(f"  failed: {m}: {'; '.join(why)}")
+            outcomes.append((step, algorithm, refused, passed, failed, results, summary))
+        checked = driven_anyway(outcomes[0][2], *configs[0]) if args.check_refusals else None
+    except KeyboardInterrupt:
+        print("interrupted (Ctrl-C): nothing written")
+        return 130
+    if checked is not None:
+        wrong = [row for row in checked if row[3]]
+        print(f"refused missions driven anyway: {len(checked) - len(wrong)} missed a number, {len(wrong)} met every "
+              "number")
     print(f"[{time.time() - started:.0f} s]")
     if args.write_docs:
-        write_docs(args, summary, refused, failed)
+        write_docs(args, outcomes, checked)
     if args.figure:
-        figure(results[:4], args.figure)
+        figure(outcomes[0][5][:4], args.figure)
     return 0
 
 
-def write_docs(args, summary, refused, failed):
-    lines = [f"Written by `python benchmarks/missions.py --count {args.count} --seed {args.seed} --step {args.step:g} "
-             f"--algorithm {args.algorithm} --write-docs`: {summary}.", ""]
+def write_docs(args, outcomes, checked):
+    command = (f"python benchmarks/missions.py --count {args.count} --seed {args.seed} "
+               + ("--all" if args.all else f"--step {args.step:g} --algorithm {args.algorithm}")
+               + (" --check-refusals" if checked is not None else "") + " --write-docs")
+    lines = [f"Written by `{command}`:", ""]
+    lines += ["| step [ms] | algorithm | refused before the run | run | met every number | success |",
+              "|---|---|---|---|---|---|"]
+    for step, algorithm, refused, passed, failed, _, _ in outcomes:
+        run_count = len(passed) + len(failed)
+        lines.append(f"| {1000 * step:g} | {algorithm} | {len(refused)} | {run_count} | {len(passed)} | "
+                     f"{100 * len(passed) / max(run_count, 1):.0f} % |")
+    lines.append("")
+    refused = outcomes[0][2]
     reasons = {}
     for m, why in refused:
         reasons.setdefault(_kind(why), []).append((m, why))
     if refused:
-        lines += ["| refused because | missions | example |", "|---|---|---|"]
+        lines += ["The refusals (the plan's, the same at every step and algorithm), by the turn refused:", "",
+                  "| refused because | missions | example |", "|---|---|---|"]
         for key, items in sorted(reasons.items(), key=lambda kv: -len(kv[1])):
             lines.append(f"| {key} | {len(items)} | {items[0][1]} |")
         lines.append("")
-    if failed:
-        lines += ["| mission that did not meet every number | what it missed |", "|---|---|"]
-        lines += [f"| {m} | {'; '.join(why)} |" for m, why in failed]
+    if checked is not None:
+        step, algorithm = outcomes[0][0], outcomes[0][1]
+        missed = [row for row in checked if not row[3]]
+        wrong = [row for row in checked if row[3]]
+        ratios = sorted(row[2] / row[1] for row in checked if row[1] > 0)
+        lines += [f"The refused missions driven all the same ({1000 * step:g} ms, {algorithm}, no limit on the slide): "
+                  f"{len(missed)} of {len(checked)} missed a number (rightly refused), {len(wrong)} met every number "
+                  f"(refused although they could be driven); the largest distance from the polyline measured over "
+                  f"the slide predicted ranges from {ratios[0]:.2f} to {ratios[-1]:.2f} (median "
+                  f"{ratios[len(ratios) // 2]:.2f}):", "",
+                  "| refused mission | slide predicted [cm] | measured off the polyline [cm] | every number met |",
+                  "|---|---|---|---|"]
+        lines += [f"| {m} | {100 * pred:.0f} | {100 * meas:.1f} | {'yes' if met else 'no'} |"
+                  for m, pred, meas, met in checked]
+        lines.append("")
+    failed_rows = [(step, algorithm, m, why) for step, algorithm, _, _, failed, _, _ in outcomes for m, why in failed]
+    if failed_rows:
+        lines += ["| step [ms] | algorithm | mission run that did not meet every number | what it missed |",
+                  "|---|---|---|---|"]
+        lines += [f"| {1000 * step:g} | {algorithm} | {m} | {'; '.join(why)} |" for step, algorithm, m, why in failed_rows]
     text = DOC.read_text()
     start, end = text.index(BEGIN) + len(BEGIN), text.index(END)
     DOC.write_text(text[:start] + "\n".join(lines).rstrip() + text[end:])
