@@ -390,7 +390,9 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
                 if nxt is not None and abs(_unit(*nxt)[1]) < 0.02:
                     # turned at b onto a vertical next leg, which takes up the slide
                     t = _unit(*nxt)
-                    back = turn_on_line(psi, heading, t, slide)[0]
+                    back, table = turn_on_line(psi, heading, t, slide)
+                    # what slides past the next leg's end is off the polyline too
+                    back += max(0.0, table[-1][0] - math.dist(*nxt))
                     options.append((back, rank, heading, (b[0] - t[0], b[1] - t[1]), None))
                 if abs(heading - psi) < 1e-9:
                     options.append((0.0, rank, heading, (b[0] - 1.0, b[1]), None))
