@@ -270,7 +270,7 @@ def turn_on_line(psi_a: float, psi_b: float, tangent, slide: float, safety: floa
     ``tangent``): (how far it slides backwards along the line, m; the table of (drift still to
     come, heading) from psi_b back to psi_a). ``slide``: the robot's creep per radian of a turn
     (m/rad) facing sideways, at the thrust of a turn; ``safety`` scales the drift ahead;
-    ``stopping``: the robot is to stop on the line (drift's)."""
+    ``stopping``: the robot is to stop on the line (see :func:`drift`)."""
     back = ahead = 0.0
     table = [(0.0, psi_b)]
     step = (psi_b - psi_a) / TURN_SAMPLES
