@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, event, given, settings, strategies as st
 
 from wcr.control import generated
 from wcr.control.controllers import PlanError, WaypointGuide, plan, plan_refusal
@@ -42,7 +42,9 @@ def _refused_or_within_every_limit(m, step, algorithm):
     if refusal is not None:
         # refused before the run: the reason names the waypoint and the slide it would cost
         assert refusal.startswith("waypoint ") and " cm " in refusal, refusal
+        event("refused before the run")
         return
+    event("run")
     result = inprocess.run(m.waypoints, m.stop_time, step, algorithm, start=m.start, parameters=p, guide=guide,
                            adhesion=adhesion, stop_when_done=0.5, stop_when_stalled=True)
     assert _judge(m, result, adhesion) == [], str(m)
