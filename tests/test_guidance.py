@@ -11,19 +11,16 @@ SSP written by wcr.cosim.mission.write_mission. The larger sample is benchmarks/
 (its success rate and refusals are in docs/cosimulation.md).
 """
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, event, given, settings, strategies as st
 
 from wcr.control import generated
 from wcr.control.controllers import PlanError, WaypointGuide, plan, plan_refusal
 from wcr.cosim import inprocess, master, mission
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from benchmarks.missions import settings as robot_settings  # noqa: E402
+robot_settings = generated.controller_settings
 
 
 @st.composite
@@ -33,15 +30,10 @@ def missions(draw):
 
 
 def _judge(m, result, adhesion):
-    """What mission m's run missed of the missions' limits (empty: all met)."""
+    """What mission m's run missed of the missions' limits (empty: all met), the thrust judged
+    against this robot's own bounds."""
     n = mission.measure(result, m.text, m.start[:2])
-    # the thrust is judged below against this robot's own bounds (check's are the paper robot's)
-    problems = [p for p in mission.check(n, m.text) if not p.startswith("the thrust F_a the robot received left")]
-    F_a = result["robot.F_a"][1:]       # the thrust the robot got (row 0: its input before any exchange)
-    if not (adhesion["F_a_min"] - 1e-9 <= F_a.min() and F_a.max() <= adhesion["F_a_max"] + 1e-9):
-        problems.append(f"F_a {F_a.min():.2f}..{F_a.max():.2f} N outside [{adhesion['F_a_min']:.2f}, "
-                        f"{adhesion['F_a_max']:.2f}] N")
-    return problems
+    return mission.check(n, m.text, (adhesion["F_a_min"], adhesion["F_a_max"]))
 
 
 def _refused_or_within_every_limit(m, step, algorithm):
@@ -50,32 +42,61 @@ def _refused_or_within_every_limit(m, step, algorithm):
     if refusal is not None:
         # refused before the run: the reason names the waypoint and the slide it would cost
         assert refusal.startswith("waypoint ") and " cm " in refusal, refusal
+        event("refused before the run")
         return
+    event("run")
     result = inprocess.run(m.waypoints, m.stop_time, step, algorithm, start=m.start, parameters=p, guide=guide,
                            adhesion=adhesion, stop_when_done=0.5, stop_when_stalled=True)
     assert _judge(m, result, adhesion) == [], str(m)
     assert result["guide.stalled"].max() == 0.0, str(m)
 
 
-# The generality proof of issue 23. NOT MET YET: the guide refuses what its plan finds it
-# cannot drive, but of the missions it accepts some still miss a limit (benchmarks/missions.py
-# states the rate and lists them in docs/cosimulation.md; hypothesis finds them within a few
-# examples, e.g. a 7-degree leg ending in a hold before a leg up, 5.9 mm off the last hold).
-# Marked slow so that the suite stays green while that is open: WCR_SLOW=1 runs it.
-@pytest.mark.slow
+# The generality proof of issue 23: generated missions (the family of wcr/control/generated.py)
+# either are refused before the run with the reason or meet every limit of the missions. A few
+# examples per run, drawn the same way each time (derandomize) so the suite stays reproducible;
+# benchmarks/missions.py runs the larger sample and writes its rate into docs/cosimulation.md.
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-@settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@settings(max_examples=16, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 @given(m=missions())
 def test_a_generated_mission_at_50_ms_is_refused_with_its_reason_or_meets_every_number(m, algorithm):
     _refused_or_within_every_limit(m, 0.05, algorithm)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-@settings(max_examples=2, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 @given(m=missions())
-def test_a_generated_mission_at_10_ms_is_refused_with_its_reason_or_meets_every_number(m, algorithm):
-    _refused_or_within_every_limit(m, 0.01, algorithm)
+def test_a_generated_mission_at_10_ms_is_refused_with_its_reason_or_meets_every_number(m):
+    _refused_or_within_every_limit(m, 0.01, "gauss-seidel")
+
+
+def test_a_refused_turn_driven_anyway_slides_about_as_far_as_the_plan_predicts():
+    # facing sideways 3.3 cm from a hold (2.25 kg, mu_r 0.35): the drift of the turn to face up
+    # or down is far longer than the leg, so most of the turn is made at the point, in place;
+    # the plan predicts the slide from holding.turn_slide and refuses it (limit 2 cm). Driven
+    # anyway (no limit), the robot leaves the 3 cm corridor by about the predicted amount
+    # (8 cm predicted, 7.8 cm measured).
+    m = generated.Mission(((0.0, 0.033, 0.0),), (0.0, 0.0, 1.56), 2.25, 0.35)
+    p, adhesion, guide = robot_settings(m)
+    refusal = plan_refusal(list(m.waypoints), m.start, **guide)
+    assert refusal is not None and "for the hold slides the robot about" in refusal, refusal
+    predicted = float(refusal.split("about ")[1].split(" cm")[0]) / 100
+    result = inprocess.run(m.waypoints, m.stop_time, 0.05, "jacobi", start=m.start, parameters=p,
+                           guide={**guide, "slide_margin": 1.0}, adhesion=adhesion, stop_when_done=0.5)
+    measured = mission.measure(result, m.text, m.start[:2])["path"]
+    assert measured > mission.PATH_BAND and abs(measured - predicted) < 0.3 * predicted, (measured, predicted)
+
+
+@pytest.mark.parametrize("sweep, m, mu_r", [(False, 3.0, 0.3), (False, 1.0, 0.9), (True, 3.0, 0.9), (True, 1.75, 0.9)])
+def test_the_documented_missions_meet_every_number_across_the_robots_range(sweep, m, mu_r):
+    # the shipped missions with robots at the corners of the range (1-3 kg, mu_r 0.3-0.9), each
+    # with the thrust settings and slide a mission binds for it, at 50 ms within the missions'
+    # own stop times (the sweep with 3 kg and mu_r 0.3 needs 180.6 s of its 180 s, so it is not
+    # here; 2.7 cm from the polyline on the waypoint mission is that robot's closest)
+    text, stop = (mission.SWEEP_WAYPOINTS, mission.SWEEP_STOP_TIME) if sweep else (mission.WAYPOINTS, mission.STOP_TIME)
+    robot = generated.Mission(tuple(mission.parse_waypoints(text)), (0.0, 0.0, 0.0), m, mu_r)
+    p, adhesion, guide = robot_settings(robot)
+    result = inprocess.run(robot.waypoints, stop, 0.05, "jacobi", parameters=p, guide=guide, adhesion=adhesion,
+                           stop_when_done=0.5)
+    assert _judge(robot, result, adhesion) == [], str(robot)
 
 
 #: Two missions of the family that the guide accepts, and one it refuses, run through the FMUs.
@@ -86,10 +107,9 @@ SIDEWAYS_HOLD = generated.Mission(((0.0, 0.0, 3.0),), (0.0, 0.0, math.pi / 2), 1
 
 def _ssp(tmp_path, m):
     p, adhesion, guide = robot_settings(m)
+    # the adhesion controller's settings follow the robot's values (mission.follow_robot)
     return mission.write_mission(tmp_path / "generated.ssp", m.text, m.start, m.stop_time, 0.05,
-                                 robot={"m": m.m, "mu_r": m.mu_r}, guide=guide,
-                                 adhesion={"F_a_start": adhesion["F_a"], "F_a_min": adhesion["F_a_min"],
-                                           "F_a_max": adhesion["F_a_max"]})
+                                 robot={"m": m.m, "mu_r": m.mu_r}, guide=guide)
 
 
 @pytest.mark.parametrize("m, algorithm", [(DIAGONAL_HOLD, "jacobi"), (TRAVERSE_HOLD, "gauss-seidel")])
@@ -100,11 +120,18 @@ def test_generated_missions_through_the_fmus_meet_every_number_and_equal_the_in_
     assert _judge(m, result, adhesion) == [], str(m)
     mine = inprocess.run(m.waypoints, m.stop_time, 0.05, algorithm, start=m.start, parameters=p, guide=guide,
                          adhesion=adhesion)
-    # the same laws; the master now repeats SSP's initial exchange (the in-process runner exchanges
-    # once), which moves the adhesion controller's start: 6.2e-4 m and 1.2e-4 m measured (1.6e-6 m
-    # before, with the same first exchange)
-    assert np.abs(mine["robot.X"] - result["robot.X"]).max() < 2e-3
-    assert np.abs(mine["robot.Y"] - result["robot.Y"]).max() < 2e-3
+    # the same laws and the same exchange, SSP's initial exchange included (the in-process runner
+    # repeats the master's): until the guide reports done 1.3e-14 m and 2.3e-13 m measured, the
+    # round-off of the two processes' arithmetic. Standing after it, the thrust follows the most
+    # used wheel (a max over four uses that trade places at rest) and that round-off grows, to
+    # 1.1e-6 m in 30 s (Jacobi)
+    done = int(np.argmax(result["guide.done"] > 0.5))
+    assert done > 0
+    for name, bound in (("robot.X", 1e-9), ("robot.Y", 1e-9), ("robot.F_a", 1e-6), ("robot.u_r1", 1e-7),
+                        ("robot.u_r2", 1e-7), ("guide.psi_cmd", 1e-9)):
+        assert np.abs(mine[name][:done + 1] - result[name][:done + 1]).max() < bound, name
+    for name in ("robot.X", "robot.Y"):
+        assert np.abs(mine[name] - result[name]).max() < 1e-5, name
 
 
 def test_a_mission_the_robot_cannot_drive_is_refused_at_the_first_step_with_the_reason(tmp_path):
