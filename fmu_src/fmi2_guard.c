@@ -38,6 +38,11 @@
      stack), never in the instance, so a call of another thread on the same instance cannot
      turn a refusal into fmi2OK.
      nvr = 0 (NULL arrays allowed) is fmi2OK and not forwarded (pythonfmu's getters failed).
+   * Speed, not a defect: a doStep that only moves time (the slave says, after such a step, up to
+     which time the next ones would too: the robot within its solver's last step, the inputs
+     unchanged) is made here without Python; before any other call the slave is told the time
+     (fmi2DoStep, settle). A master that only steps pays pythonfmu's call into Python once per
+     solver step instead of once per step; results are the same to the bit.
 
    When pythonfmu is fixed, the build step can be dropped: the FMU works without this file. */
 #define _GNU_SOURCE
@@ -151,6 +156,13 @@ typedef struct guard_instance {
     int last_step_refused;                /* the last doStep returned Discard */
     int cannot_go_on;                     /* error state or terminated (the slave reports it) */
     int errors_logged;                    /* messages of status Error or worse logged so far */
+    /* Steps that only move time (see fmi2DoStep): written by the slave's Python through
+       wcr_guard_window, [0] its time after a step that moved only time, [1] the latest time
+       the following steps may reach so; [1] = -INFINITY: none (closed before every other
+       forwarded call). */
+    double window[2];
+    double deferred_to;                   /* time reached by steps done here, not yet told (NAN) */
+    double caught_up_to;                  /* the time those steps reached, told (NAN: none since) */
     struct guard_instance *next_free;
 } guard_instance;
 
@@ -394,6 +406,7 @@ typedef struct call_frame {
     guard_instance *inst;
     fmi2Status status;                    /* raised by wcr_guard_refuse during the call */
     int interrupted;                      /* doStep re-forwarded after an interrupt (C12) */
+    double catch_up;                      /* the time a catching-up doStep tells (NAN: none) */
 } call_frame;
 
 static __thread call_frame *current = NULL;
@@ -433,14 +446,53 @@ __attribute__((visibility("default"))) int wcr_guard_interrupted(void) {
     return call && call->interrupted;
 }
 
+/* The slave's window for steps that only move time (doubles the slave's Python writes; see
+   fmi2DoStep): asked once, at the slave's construction inside fmi2Instantiate. NULL outside a
+   call of this library. */
+__attribute__((visibility("default"))) double *wcr_guard_window(void) {
+    call_frame *call = current;
+    return call ? call->inst->window : NULL;
+}
+
+/* Asked by the slave's Python in a doStep with a NaN step: the time to which the steps done
+   here moved it (the slave then moves there, as those steps would have), or NAN (a refused
+   step, as any NaN step). */
+__attribute__((visibility("default"))) double wcr_guard_catch_up(void) {
+    call_frame *call = current;
+    return call ? call->catch_up : NAN;
+}
+
+/* Before any forwarded call: the window closes, and steps done here are told to the slave
+   first (a doStep with a NaN step, wcr_guard_catch_up giving the time), so that the call finds
+   the slave where the master put it. */
+static void settle(guard_instance *inst, call_frame *frame) {
+    pthread_mutex_lock(&lock);
+    double to = inst->deferred_to, from = inst->window[0];
+    inst->deferred_to = NAN;
+    inst->window[1] = -INFINITY;
+    pthread_mutex_unlock(&lock);
+    if (isnan(to)) return;
+    frame->catch_up = to;
+    fmi2Status s = inner.DoStep(inst->inner, from, (fmi2Real)NAN, fmi2False);
+    frame->catch_up = NAN;
+    frame->status = fmi2OK;                  /* the catching-up is no part of the call's status */
+    if (s == fmi2OK) inst->caught_up_to = to;
+    else guard_logf(inst, fmi2Error, "the steps to t = %.17g s, done by the FMU's binary, could not "
+                    "be told to the model (doStep status %d): it stays at t = %.17g s", to, (int)s, from);
+}
+
+#define OPEN(call)                                                                        \
+    const char *call_name = call;                                                         \
+    (void)call_name;                                                                      \
+    call_frame frame = {inst, fmi2OK, 0, NAN};                                            \
+    call_frame *previous = current;                                                       \
+    current = &frame;                                                                     \
+    settle(inst, &frame);
+
 #define BEGIN(call)                                                                       \
     guard_instance *inst = live_instance(c);                                              \
     if (!inst) return fmi2Error;                                                          \
-    const char *call_name = call;                                                         \
-    (void)call_name;                                                                      \
-    call_frame frame = {inst, fmi2OK, 0};                                                 \
-    call_frame *previous = current;                                                       \
-    current = &frame;
+    OPEN(call)
 
 /* the forwarded call's status, or worse if the slave refused the call (GNU C statement
    expression: `status` is evaluated, i.e. the call made, before `current` is restored) */
@@ -654,9 +706,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->callbacks.freeMemory = functions->freeMemory;
     inst->callbacks.componentEnvironment = inst;
     inst->logging_on = loggingOn != fmi2False;
+    inst->window[0] = NAN;
+    inst->window[1] = -INFINITY;
+    inst->deferred_to = inst->caught_up_to = NAN;
     inst->magic = INSTANCE_MAGIC;
 
-    call_frame frame = {inst, fmi2OK}, *previous = current;
+    call_frame frame = {inst, fmi2OK, 0, NAN}, *previous = current;
     current = &frame;
     /* pythonfmu logs only with logging on: it always gets it on, and guard_log filters */
     inst->inner = inner.Instantiate(inst->name, fmuType, fmuGUID, location, &inst->callbacks,
@@ -694,7 +749,7 @@ void fmi2FreeInstance(fmi2Component c) {
     else inst = NULL;
     pthread_mutex_unlock(&lock);
     if (!inst) return;
-    call_frame frame = {inst, fmi2OK}, *previous = current;
+    call_frame frame = {inst, fmi2OK, 0, NAN}, *previous = current;
     current = &frame;
     /* the states the master did not free */
     for (;;) {
@@ -981,7 +1036,30 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    BEGIN("fmi2DoStep")
+    guard_instance *inst = live_instance(c);
+    if (!inst) return fmi2Error;
+    /* A step that only moves time is done here, without the slave's Python: after a step in
+       which the slave did nothing but move time (the robot within its solver's last step, the
+       inputs unchanged), it leaves its time and the latest time such steps can reach in
+       `window`. A step from exactly the FMU's time, of a finite positive size that moves time,
+       ending within the window, only moves time too: the slave's own first test of a doStep
+       (TableSlave.do_step), made here. Any other call closes the window and tells the slave
+       the time first (settle), so every other call, and any other step, finds it as the master
+       left it. */
+    pthread_mutex_lock(&lock);
+    double from = isnan(inst->deferred_to) ? inst->window[0] : inst->deferred_to;
+    double end = currentCommunicationPoint + communicationStepSize;
+    int here = currentCommunicationPoint == from && communicationStepSize > 0 &&
+               communicationStepSize < INFINITY && end != currentCommunicationPoint &&
+               end <= inst->window[1];
+    if (here) inst->deferred_to = end;
+    pthread_mutex_unlock(&lock);
+    if (here) {
+        inst->last_step_refused = 0;
+        return fmi2OK;
+    }
+    OPEN("fmi2DoStep")
+    inst->caught_up_to = NAN;
     fmi2Status forwarded = inner.DoStep(inst->inner, currentCommunicationPoint, communicationStepSize,
                                         noSetFMUStatePriorToCurrentPoint);
     if (forwarded == fmi2Fatal) {
@@ -1026,6 +1104,10 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     BEGIN("fmi2GetRealStatus")
     NEED(value, "fmi2GetRealStatus refused: the address of the value is NULL")
     if (s != fmi2LastSuccessfulTime) return END(fmi2Discard);
+    if (!isnan(inst->caught_up_to)) {        /* steps done here last (pythonfmu saw none of them) */
+        *value = inst->caught_up_to;
+        return END(fmi2OK);
+    }
     return END(inner.GetRealStatus(inst->inner, s, value));
 }
 

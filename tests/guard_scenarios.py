@@ -486,5 +486,49 @@ def refusal_while_another_thread_calls():
     return out
 
 
+
+def time_only_steps():
+    """The same 1 ms steps (a change of input half-way, a saved state) by a master that reads the
+    pose after every step and by one that only steps: the guard makes most of the latter's steps
+    itself (fmi2DoStep's window); both must end with the same outputs, FMU state and
+    fmi2LastSuccessfulTime, to the bit. Counts the steps that reached the slave's Python."""
+    from fmpy.fmi2 import fmi2LastSuccessfulTime
+
+    def run(read_each):
+        calls = [0]
+
+        def profile(frame, event, arg):
+            if event == "call" and frame.f_code.co_name == "do_step" and "/fmi/" in frame.f_code.co_filename:
+                calls[0] += 1
+        s = OpenSlave(start_values=CLIMB, instance_name="steps")
+        out = {}
+        sys.setprofile(profile)
+        for k in range(1500):
+            s.step(0.001)
+            if read_each:
+                s.get("X")
+            if k == 700:
+                out["middle"] = list(s.get(*OUTPUTS))     # reads after steps made by the guard
+                state = s.fmu.getFMUstate()
+                out["state"] = list(s.fmu.serializeFMUstate(state))
+                s.fmu.freeFMUstate(state)
+            if k == 900:
+                s.set("u_r1", 0.8)                        # an input set after such steps
+        sys.setprofile(None)
+        last = c_double(-1.0)
+        out["last_status"] = raw(s, "fmi2GetRealStatus", c_void_p, c_int, ctypes.POINTER(c_double))(
+            s.fmu.component, fmi2LastSuccessfulTime, byref(last))
+        out["last_successful"] = last.value
+        out["end"] = list(s.get(*OUTPUTS))
+        out["time"] = s.time
+        out["python_steps"] = calls[0]
+        s.close()
+        return out
+    reading, stepping = run(True), run(False)
+    return {"same": {k: reading[k] == stepping[k] for k in ("middle", "state", "end", "last_successful")},
+            "python_steps": [reading["python_steps"], stepping["python_steps"]],
+            "last_status": [reading["last_status"], stepping["last_status"]],
+            "last_successful": stepping["last_successful"], "time": stepping["time"]}
+
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]]()))

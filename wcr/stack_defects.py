@@ -219,6 +219,11 @@ class Guard:
         self._phase.argtypes, self._phase.restype = (ctypes.c_int,), ctypes.c_int
         self._interrupted = library.wcr_guard_interrupted
         self._interrupted.argtypes, self._interrupted.restype = (), ctypes.c_int
+        self._window = getattr(library, "wcr_guard_window", None)
+        if self._window is not None:
+            self._window.argtypes, self._window.restype = (), ctypes.POINTER(ctypes.c_double)
+        self._catch_up = library.wcr_guard_catch_up
+        self._catch_up.argtypes, self._catch_up.restype = (), ctypes.c_double
 
     # Called only from inside an FMI call of this instance: the guard is loaded then.
     def refuse(self, status: int, text: str) -> bool:
@@ -226,6 +231,22 @@ class Guard:
 
     def phase(self, cannot_go_on: bool) -> bool:
         return bool(self._phase(1 if cannot_go_on else 0))
+
+    def window(self):
+        """The two doubles of this instance in which the slave tells the guard, after a step
+        that only moved time, its time and the latest time the next such steps may reach (the
+        guard then makes them without Python: fmi2DoStep in fmu_src/fmi2_guard.c), as a
+        memoryview of format 'd'; None outside a call through the guard. Asked at the slave's
+        construction (inside fmi2Instantiate); the memory lives as long as the library."""
+        pointer = self._window() if self._window is not None else None
+        if not pointer:
+            return None
+        return memoryview((ctypes.c_double * 2).from_address(ctypes.addressof(pointer.contents))).cast("B").cast("d")
+
+    def catch_up(self) -> float:
+        """In a doStep with a NaN step: the time to which the guard's own steps moved the FMU
+        (the slave moves there), else NaN."""
+        return self._catch_up()
 
     def interrupted(self) -> bool:
         """True inside the guard's second forwarding of a doStep whose first one an exception

@@ -59,6 +59,8 @@ class RobotSlave(TableSlave):
         self._published_vrs = [vr for vr, name in sorted(self._names.items()) if name in _PUBLISHED_INDEX]
         assert [self._names[vr] for vr in self._published_vrs] == list(_PUBLISHED)
         self._inputs_held = None
+        # where do_step tells the guard that the next steps may only move time (None: no guard)
+        self._window = self._guard.window() if self._guard is not None else None
         self.initial_outputs()          # outputs of the start values from the start
         self._log_notes()
 
@@ -162,15 +164,39 @@ class RobotSlave(TableSlave):
                     if integrator._lazy and s is not None and t_end <= s.t and u == integrator.u:
                         integrator._published = None    # Integrator.advance_lazily's first case
                         integrator.t = integrator._pending = t_end
+                        window = self._window
+                        if window is not None:
+                            # the next steps up to s.t would only move time as this one did: the
+                            # guard makes them in C, telling the time before any other call
+                            window[0], window[1] = t_end, s.t
                     else:
                         integrator.advance_lazily(t_end, u)
                     self._inputs_held, self.time, self._list = integrator.u, t_end, None
                     self.message = ""
                     return True
+            if step_size != step_size and self._window is not None:
+                end = self._guard.catch_up()
+                if end == end:
+                    return self._catch_up(end)
             return TableSlave.do_step(self, current_time, step_size)
         except BaseException as exc:
             self._step_failed(current_time, exc)
             return False
+
+    def _catch_up(self, end):
+        """Move to ``end``, as the guard's steps since the last one here did (each from the
+        FMU's time, within the solver's last step, the inputs unchanged: only time moved)."""
+        integrator = self.integrator
+        s = integrator._solver
+        if not (self._phase is STEPPING and self._pending is None and integrator._lazy and s is not None
+                and self.time < end <= s.t and _held_inputs(self.__dict__) == integrator.u):
+            raise RuntimeError(f"the FMU's binary moved the time to {end!r} s, which the model cannot "
+                               f"reach from t = {self.time!r} s by moving time alone")
+        integrator._published = None
+        integrator.t = integrator._pending = end
+        self.time, self._list = end, None
+        self.message = ""
+        return True
 
     def step(self, t, h):
         integrator = self.integrator
