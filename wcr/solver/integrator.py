@@ -13,6 +13,7 @@ Radau, 1.1e-5 m pose error on Case 3 at rtol 1e-6). Times: docs/performance.md.
 from __future__ import annotations
 
 import math
+import operator
 from typing import Sequence
 
 import numpy as np
@@ -86,7 +87,9 @@ def check_inputs(u: Sequence[float]) -> tuple:
     if len(u) not in (PAPER_INPUT_COUNT, len(INPUT_NAMES)):
         raise InputError(f"expected {len(INPUT_NAMES)} inputs {INPUT_NAMES} (or the first "
                          f"{PAPER_INPUT_COUNT}, without an external force), got {len(u)}")
-    values = tuple(float(v) for v in full_inputs(u))
+    values = tuple(map(float, full_inputs(u)))
+    if all(map(_LE, _LOWS, values)) and all(map(_LE, values, _HIGHS)):
+        return values                   # every one within input_bounds: check_input accepts it
     for name, v in zip(INPUT_NAMES, values):         # non-finite first, then the adhesion force
         if not math.isfinite(v):
             check_input(name, v)
@@ -136,6 +139,10 @@ def check_state(x: Sequence[float]) -> tuple:
             raise InputError(f"{name}_start = {v:g} {unit}: the initial {description[0].lower()}"
                              f"{description[1:]} must lie within [{low:g}, {high:g}] {unit}")
     return values
+
+
+_LE = operator.le
+_LOWS, _HIGHS = (tuple(input_bounds(name)[i] for name in INPUT_NAMES) for i in (0, 1))
 
 
 def _same_inputs(a: tuple, b: tuple) -> bool:
