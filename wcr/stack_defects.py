@@ -14,6 +14,7 @@ default solver is the compiled Radau, whose warm restarts keep memory flat. Not 
 from __future__ import annotations
 
 import ctypes
+import math
 import os
 import sys
 from contextlib import contextmanager
@@ -217,13 +218,16 @@ class Guard:
         self._refuse.argtypes, self._refuse.restype = (ctypes.c_int, ctypes.c_char_p), ctypes.c_int
         self._phase = library.wcr_guard_phase
         self._phase.argtypes, self._phase.restype = (ctypes.c_int,), ctypes.c_int
-        self._interrupted = library.wcr_guard_interrupted
-        self._interrupted.argtypes, self._interrupted.restype = (), ctypes.c_int
+        # newer than the guard's first version: optional (a guard without them works as before)
+        self._interrupted = getattr(library, "wcr_guard_interrupted", None)
+        if self._interrupted is not None:
+            self._interrupted.argtypes, self._interrupted.restype = (), ctypes.c_int
         self._window = getattr(library, "wcr_guard_window", None)
         if self._window is not None:
             self._window.argtypes, self._window.restype = (), ctypes.POINTER(ctypes.c_double)
-        self._catch_up = library.wcr_guard_catch_up
-        self._catch_up.argtypes, self._catch_up.restype = (), ctypes.c_double
+        self._catch_up = getattr(library, "wcr_guard_catch_up", None)
+        if self._catch_up is not None:
+            self._catch_up.argtypes, self._catch_up.restype = (), ctypes.c_double
 
     # Called only from inside an FMI call of this instance: the guard is loaded then.
     def refuse(self, status: int, text: str) -> bool:
@@ -246,12 +250,12 @@ class Guard:
     def catch_up(self) -> float:
         """In a doStep with a NaN step: the time to which the guard's own steps moved the FMU
         (the slave moves there), else NaN."""
-        return self._catch_up()
+        return self._catch_up() if self._catch_up is not None else math.nan
 
     def interrupted(self) -> bool:
         """True inside the guard's second forwarding of a doStep whose first one an exception
         left before the slave's code began (C12 in :func:`fmi2_guard`): the slave refuses it."""
-        return bool(self._interrupted())
+        return self._interrupted is not None and bool(self._interrupted())
 
 
 def fmi2_guard(resources, model_identifier: str):
