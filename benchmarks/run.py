@@ -67,7 +67,9 @@ MASTER_STEP = 0.001
 START_TARGETS = {  # name: (description, limit); Case 1 at 10 ms through the fmpy command line
     "first_run_s": ("first run on empty caches, new process [s]", 3.0),
     "new_process_vs_floor": ("new process / do-nothing FMU's new process", 1.5),
-    "ecos_step_vs_floor": ("per step at 1 ms in Ecos / plain pythonfmu do-nothing FMU's", 1.5),
+    "ecos_step_vs_floor": ("per step at 1 ms in Ecos, nothing read between steps / plain pythonfmu do-nothing FMU's", 1.5),
+    "ecos_read_step_vs_floor": ("per step at 1 ms in Ecos, its CSV writer reading X, Y, psi at every step / "
+                                "plain pythonfmu do-nothing FMU's", 1.5),
 }
 
 
@@ -161,16 +163,23 @@ def empty_caches(folder: Path) -> dict:
 
 
 _ECOS = """
-import os, statistics, sys, time
+import os, statistics, sys, tempfile, time
 from ecospy import EcosSimulation, EcosSimulationStructure
-steps, repeat, names = int(sys.argv[1]), int(sys.argv[2]), ("robot", "null", "plain")
+steps, repeat = int(sys.argv[1]), int(sys.argv[2])
+# robot, null, plain: nothing read between steps; robot_read, plain_read: Ecos's CSV writer (C++)
+# reads the pose at every step, as a master that records or connects it does
+names = ("robot", "null", "plain", "robot_read", "plain_read")
+fmus = dict(zip(names, sys.argv[3:6] + [sys.argv[3], sys.argv[5]]))
+out = tempfile.mkdtemp(prefix="wcr_bench_ecos_")
 sims = {}
-for name, fmu in zip(names, sys.argv[3:6]):
+for name in names:
     structure = EcosSimulationStructure()
-    structure.add_model("m", fmu)
+    structure.add_model("m", fmus[name])
     sims[name] = sim = EcosSimulation(structure=structure, step_size=0.001)
     for variable, value in zip(("u_r1", "u_r2", "u_r3", "u_r4", "F_a"), sys.argv[6:11]):
         sim.set_real("m::" + variable, float(value))
+    if name.endswith("_read"):
+        sim.add_csv_writer(os.path.join(out, name + ".csv"), identifiers=["m::X", "m::Y", "m::psi"])
     sim.init()
     sim.step(10)
 times = {name: [] for name in names}
@@ -180,13 +189,16 @@ for _ in range(repeat):
         sims[name].step(steps)
         times[name].append((time.perf_counter() - t0) / steps)
 print(" ".join(",".join(repr(t) for t in times[name]) for name in names), flush=True)
+import shutil
+shutil.rmtree(out, ignore_errors=True)
 os._exit(0)
 """
 
 
 def ecos_per_step(robot: str, null: str, plain: str, repeat: int, steps: int = 5000):
     """Seconds per 1 ms step of each FMU in Ecos (in process, a child of its own), in rounds:
-    (robot's times, the adapter twin's, the plain floor's), or None where ecospy cannot be
+    (robot's times, the adapter twin's, the plain floor's, and the robot's and the plain floor's
+    with Ecos's CSV writer reading X, Y, psi at every step), or None where ecospy cannot be
     loaded."""
     import subprocess
     u = CASES[1].inputs_at(0.0)
@@ -219,7 +231,12 @@ def starts(robot: str, null: str, plain: str, repeat: int) -> dict:
     row["spread"] = {"first_run_s": (min(times["first"]), max(times["first"])),
                      "new_process_vs_floor": _ratio_range(times, "robot", "null")}
     if ecos is not None:
-        times["ecos_robot"], times["ecos_null"], times["ecos_plain"] = ecos
+        times["ecos_robot"], times["ecos_null"], times["ecos_plain"], times["ecos_robot_read"], \
+            times["ecos_plain_read"] = ecos
+        row["ecos_robot_read_us"] = statistics.median(ecos[3]) * 1e6
+        row["ecos_plain_read_us"] = statistics.median(ecos[4]) * 1e6
+        row["ratios"]["ecos_read_step_vs_floor"] = paired_ratio(times, "ecos_robot_read", "ecos_plain_read")
+        row["spread"]["ecos_read_step_vs_floor"] = _ratio_range(times, "ecos_robot_read", "ecos_plain_read")
         row["ecos_robot_us"] = statistics.median(ecos[0]) * 1e6
         row["ecos_null_us"] = statistics.median(ecos[1]) * 1e6
         row["ecos_plain_us"] = statistics.median(ecos[2]) * 1e6
@@ -447,7 +464,11 @@ def table(rows, rat, start, load):
               f"{start['first_min']:.2f}-{start['first_max']:.2f} s), and per step at 1 ms in Ecos "
               "(in process) " + (f"(the robot {start['ecos_robot_us']:.2f} us, the plain floor "
                                  f"{start['ecos_plain_us']:.2f} us, the adapter twin {start['ecos_null_us']:.2f} us; "
-                                 f"the robot / the twin {start['ecos_vs_twin']:.3f})"
+                                 f"the robot / the twin {start['ecos_vs_twin']:.3f}; with Ecos's CSV writer "
+                                 f"reading X, Y, psi at every step the robot {start['ecos_robot_read_us']:.2f} us "
+                                 f"and the plain floor {start['ecos_plain_read_us']:.2f} us. Without reads most "
+                                 "of the robot's steps only move time and the guard makes them in C; a read "
+                                 "makes the FMU catch up in Python)"
                                  if "ecos_robot_us" in start else "(not measured: ecospy missing)") + ":", "",
               "| measure | target | value (range over the rounds) |", "|---|---|---|"]
     for key, (label, limit) in START_TARGETS.items():
@@ -572,7 +593,8 @@ def plot(rows, start, path, load, repeat):
     short = {"fmu100_vs_scipy": "FMU 100 ms /\nSciPy", "fmu10_vs_scipy": "FMU 10 ms /\nSciPy",
              "fmu1_vs_floor": "FMU 1 ms /\nadapter twin", "fmu1_vs_plain": "FMU 1 ms /\nplain pythonfmu",
              "fmu100_vs_paper": "FMU 100 ms /\nRK45 1e-4",
-             "new_process_vs_floor": "new process /\ndo-nothing's", "ecos_step_vs_floor": "Ecos step /\nplain pythonfmu"}
+             "new_process_vs_floor": "new process /\ndo-nothing's", "ecos_step_vs_floor": "Ecos step /\nplain pythonfmu",
+             "ecos_read_step_vs_floor": "Ecos step, pose read /\nplain pythonfmu"}
     items = [(short[k], rows[n]["ratios"][k], rows[n]["spread"].get(k),
               TARGETS[k][1], f"case {n}") for k in TARGETS for n in rows if k in rows[n]["ratios"]]
     items += [(short[k], start["ratios"][k], start["spread"][k],
