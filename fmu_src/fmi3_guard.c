@@ -74,6 +74,8 @@ static struct {
     fmi3TerminateTYPE *Terminate;
     fmi3ResetTYPE *Reset;
     fmi3GetFloat64TYPE *GetFloat64;
+    fmi3GetInt32TYPE *GetInt32;
+    fmi3SetInt32TYPE *SetInt32;
     fmi3GetBooleanTYPE *GetBoolean;
     fmi3GetStringTYPE *GetString;
     fmi3SetFloat64TYPE *SetFloat64;
@@ -136,6 +138,9 @@ static int load_inner(char *why, size_t size) {
     SYM(SetContinuousStates) SYM(GetContinuousStateDerivatives) SYM(GetEventIndicators)
     SYM(GetContinuousStates) SYM(GetNominalsOfContinuousStates) SYM(GetNumberOfEventIndicators)
     SYM(GetNumberOfContinuousStates) SYM(DoStep)
+#ifdef WCR_INT32
+    SYM(GetInt32) SYM(SetInt32)
+#endif
 #undef SYM
     inner.handle = h;
     return 1;
@@ -849,18 +854,36 @@ fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) {
 #define GETTABLE ANY_STATE
 #define SETTABLE (INSTANTIATED | INITIALIZATION | EVENT | CONTINUOUS | STEP)
 
-/* every variable is a scalar: nValues == nValueReferences; n = 0 is OK and forwarded to nobody */
-#define ARRAYS(call, values)                                                              \
-    NEED(nValues == nValueReferences, call " refused: %zu values for %zu value references (every " \
-         "variable of this FMU is a scalar)", nValues, nValueReferences)                  \
+/* Per model (the build's -D options, wcr.fmi.build.add_fmi3_guard): WCR_ARRAY_VR, WCR_ARRAY_SIZE
+   name the one Float64 array variable and its number of elements (the guide's waypoint table);
+   WCR_INT32: the FMU has Int32 variables (forwarded). Every other variable is a scalar. */
+#ifndef WCR_ARRAY_VR
+#define WCR_ARRAY_VR 0xFFFFFFFFu
+#define WCR_ARRAY_SIZE 1
+#define WCR_ARRAY_NOTE "every variable of this FMU is a scalar"
+#else
+#define WCR_ARRAY_NOTE "every variable of this FMU is a scalar but its one Float64 array"
+#endif
+static size_t values_expected(const fmi3ValueReference vrs[], size_t n, int arrays) {
+    size_t total = n;
+    for (size_t i = 0; arrays && vrs && i < n; i++)
+        if (vrs[i] == (fmi3ValueReference)WCR_ARRAY_VR) total += (size_t)WCR_ARRAY_SIZE - 1;
+    return total;
+}
+
+/* nValues is the number of the variables' elements; n = 0 is OK and forwarded to nobody */
+#define VALUES(call, values, arrays)                                                      \
+    NEED(nValues == values_expected(valueReferences, nValueReferences, arrays), call " refused: %zu " \
+         "values for %zu value references (" WCR_ARRAY_NOTE ")", nValues, nValueReferences) \
     NEED(nValueReferences == 0 || (valueReferences && values), call " refused: %zu value " \
          "references but a NULL array", nValueReferences)                                 \
     if (nValueReferences == 0) { current = previous; return fmi3OK; }
+#define ARRAYS(call, values) VALUES(call, values, 0)
 
 fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           fmi3Float64 values[], size_t nValues) {
     BEGIN("fmi3GetFloat64", GETTABLE)
-    ARRAYS("fmi3GetFloat64", values)
+    VALUES("fmi3GetFloat64", values, 1)
     return END(inner.GetFloat64(inst->inner, valueReferences, nValueReferences, values, nValues));
 }
 
@@ -881,7 +904,7 @@ fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference valueReference
 fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           const fmi3Float64 values[], size_t nValues) {
     BEGIN("fmi3SetFloat64", SETTABLE)
-    ARRAYS("fmi3SetFloat64", values)
+    VALUES("fmi3SetFloat64", values, 1)
     return END(inner.SetFloat64(inst->inner, valueReferences, nValueReferences, values, nValues));
 }
 
@@ -934,7 +957,23 @@ NO_VARIABLES(Int8, fmi3Int8)
 NO_VARIABLES(UInt8, fmi3UInt8)
 NO_VARIABLES(Int16, fmi3Int16)
 NO_VARIABLES(UInt16, fmi3UInt16)
+#ifdef WCR_INT32
+fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                        fmi3Int32 values[], size_t nValues) {
+    BEGIN("fmi3GetInt32", GETTABLE)
+    ARRAYS("fmi3GetInt32", values)
+    return END(inner.GetInt32(inst->inner, valueReferences, nValueReferences, values, nValues));
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                        const fmi3Int32 values[], size_t nValues) {
+    BEGIN("fmi3SetInt32", SETTABLE)
+    ARRAYS("fmi3SetInt32", values)
+    return END(inner.SetInt32(inst->inner, valueReferences, nValueReferences, values, nValues));
+}
+#else
 NO_VARIABLES(Int32, fmi3Int32)
+#endif
 NO_VARIABLES(UInt32, fmi3UInt32)
 NO_VARIABLES(Int64, fmi3Int64)
 NO_VARIABLES(UInt64, fmi3UInt64)

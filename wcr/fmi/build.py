@@ -628,17 +628,37 @@ def ensure_all(build_dir: Path = BUILD_DIR) -> list:
 FMI3_FMU = FmuSpec("WallClimbingRobot", "wcr_robot_fmi3_slave.py", variables_module.ROBOT_VARIABLES,
                    ("fmi.fmi3_slave", "fmi.code_cache", "fmi.host_env"))
 FMI3_FILE = "WallClimbingRobot-fmi3.fmu"
+#: The FMI 3.0 waypoint guide (co-simulation): the FMI 2.0 guide's variables from the same table
+#: plus its waypoints as a Float64 array (wcr/fmi/fmi3_guide.py); written beside the robot's.
+FMI3_GUIDE = FmuSpec("WaypointGuide", "wcr_guide_fmi3_slave.py", variables_module.GUIDE_VARIABLES,
+                     ("fmi.fmi3_guide", "fmi.code_cache", "fmi.host_env"), 90.0)
+FMI3_SPECS = (FMI3_FMU, FMI3_GUIDE)
+#: The FMU states each FMI 3.0 FMU supports (the guide has none).
+_FMI3_STATES = {"WallClimbingRobot": True, "WaypointGuide": False}
 
 
-def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None, guard: bool = True) -> Path:
-    """Build ``WallClimbingRobot-fmi3.fmu`` (FMI 3.0, co-simulation and model exchange) into
+def fmi3_file(spec: FmuSpec = FMI3_FMU) -> str:
+    """The file name of an FMI 3.0 FMU: ``<model>-fmi3.fmu`` (beside the FMI 2.0 ``<model>.fmu``)."""
+    return f"{spec.model_name}-fmi3.fmu"
+
+
+def _fmi3_spec_of(fmu: Path) -> FmuSpec:
+    for spec in FMI3_SPECS:
+        if Path(fmu).name == fmi3_file(spec):
+            return spec
+    raise KeyError(f"{Path(fmu).name}: no FMI 3.0 FMU of this project has this name")
+
+
+def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None, guard: bool = True,
+               spec: FmuSpec = FMI3_FMU) -> Path:
+    """Build the FMI 3.0 FMU of ``spec`` (``WallClimbingRobot-fmi3.fmu``, co-simulation and model
+    exchange; FMI3_GUIDE: ``WaypointGuide-fmi3.fmu``, co-simulation) into
     ``dest_dir`` with pythonfmu3, complete its modelDescription.xml (fmi3_model_description), let
     C hosts load it with no environment (make_self_loading) and put the FMI 3.0 guard in front
     of pythonfmu3's binary (add_fmi3_guard; ``guard=False``: pythonfmu3's binary alone, for the
     tests that measure its defects)."""
     import subprocess
     import sys
-    spec = FMI3_FMU
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     trusted, reason = trusted_build_dir(dest_dir)
@@ -652,19 +672,20 @@ def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None, guard
         staging.mkdir()
         staged_script = _stage(spec, source_dir, staging, private)
         out = Path(tmp) / "out"
+        states = _FMI3_STATES[spec.model_name]
         code = ("import sys; from pythonfmu3.builder import FmuBuilder; "
                 "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=[sys.argv[3]], "
-                "canGetAndSetFMUState=True, canSerializeFMUState=True)")
+                f"canGetAndSetFMUState={states}, canSerializeFMUState={states})")
         done = subprocess.run([sys.executable, "-c", code, str(staged_script), str(out), str(staging / private)],
                               capture_output=True, text=True)
         if done.returncode != 0:
-            raise RuntimeError(f"pythonfmu3 could not build {FMI3_FILE}:\n{done.stderr[-3000:]}")
-        fmu = dest_dir / FMI3_FILE
+            raise RuntimeError(f"pythonfmu3 could not build {fmi3_file(spec)}:\n{done.stderr[-3000:]}")
+        fmu = dest_dir / fmi3_file(spec)
         shutil.copyfile(out / f"{spec.model_name}.fmu", fmu)
-    fmi3_model_description(fmu)
+    fmi3_model_description(fmu, spec)
     make_self_loading(fmu, spec, source_dir, platform=stack_defects.FMI3_PLATFORM)
     if guard:
-        add_fmi3_guard(fmu, source_dir)
+        add_fmi3_guard(fmu, source_dir, spec)
     _record_built(dest_dir, fmu.name, fmu)
     return fmu
 
@@ -683,7 +704,27 @@ def fmi3_guard_digest(source_dir: Path | None = None) -> str | None:
     return hashlib.sha256(source.read_bytes()).hexdigest()
 
 
-def add_fmi3_guard(fmu: Path, source_dir: Path | None = None) -> bool:
+def _fmi3_guard_options(root) -> list:
+    """The guard's compile options for the FMU of modelDescription ``root``: its one Float64
+    array (WCR_ARRAY_VR, WCR_ARRAY_SIZE: the number of its elements) and whether it has Int32
+    variables (WCR_INT32); none for the robot, whose variables are Float64, Boolean and String
+    scalars."""
+    options = []
+    variables = root.find("ModelVariables")
+    if variables.find("Int32") is not None:
+        options.append("-DWCR_INT32")
+    arrays = [v for v in variables if v.find("Dimension") is not None]
+    if len(arrays) > 1 or any(v.tag != "Float64" for v in arrays):
+        raise RuntimeError("the FMI 3.0 guard handles one Float64 array per FMU")
+    for v in arrays:
+        size = 1
+        for d in v.findall("Dimension"):
+            size *= int(d.get("start"))
+        options += [f"-DWCR_ARRAY_VR={int(v.get('valueReference'))}u", f"-DWCR_ARRAY_SIZE={size}"]
+    return options
+
+
+def add_fmi3_guard(fmu: Path, source_dir: Path | None = None, spec: FmuSpec = FMI3_FMU) -> bool:
     """Put the FMI 3.0 guard (fmu_src/fmi3_guard.c, compiled with the system's C compiler against
     fmpy's FMI 3.0 headers) in front of pythonfmu3's binary: the guard becomes
     ``binaries/x86_64-linux/<model>.so``, pythonfmu3's binary ``<model>_pythonfmu.so`` next to it
@@ -691,7 +732,6 @@ def add_fmi3_guard(fmu: Path, source_dir: Path | None = None) -> bool:
     pythonfmu3's binary alone, with a warning. True if added."""
     import subprocess
     import warnings
-    spec = FMI3_FMU
     with zipfile.ZipFile(fmu) as z:
         members = {name: z.read(name) for name in z.namelist()}
     folder = f"binaries/{stack_defects.FMI3_PLATFORM}"
@@ -705,7 +745,8 @@ def add_fmi3_guard(fmu: Path, source_dir: Path | None = None) -> bool:
             raise RuntimeError("no C compiler (cc or gcc) or no FMI 3.0 headers (fmpy's c-code)")
         with tempfile.TemporaryDirectory(prefix="wcr_guard3_") as tmp:
             built = Path(tmp) / "guard.so"
-            subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", "-o", str(built),
+            options = _fmi3_guard_options(ET.fromstring(members["modelDescription.xml"]))
+            subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", *options, "-o", str(built),
                             str(Path(source_dir or slave_scripts_dir()) / stack_defects.FMI3_GUARD_SOURCE),
                             "-ldl", "-lpthread", "-lm"], check=True, capture_output=True, text=True)
             if shutil.which("strip"):
@@ -727,7 +768,7 @@ def add_fmi3_guard(fmu: Path, source_dir: Path | None = None) -> bool:
     return True
 
 
-def fmi3_model_description(fmu: Path) -> None:
+def fmi3_model_description(fmu: Path, spec: FmuSpec = FMI3_FMU) -> None:
     """Complete the FMI 3.0 modelDescription.xml of ``fmu`` from the variable table: min/max
     (the ranges the FMU accepts), nominal values of the states, UnitDefinitions, DefaultExperiment,
     and the capability flags pythonfmu3 0.3.4 writes wrongly (stack_defects.pythonfmu3_flags);
@@ -738,7 +779,7 @@ def fmi3_model_description(fmu: Path) -> None:
                    if not name.startswith("binaries/x86_64-windows/")}
     root = ET.fromstring(members["modelDescription.xml"])
     stack_defects.pythonfmu3_flags(root)
-    table = {v.name: v for v in FMI3_FMU.variables}
+    table = {v.name: v for v in spec.variables}
     units = dict(variables_module.UNITS, **fmi3_slave.EXTRA_UNITS)
     used = []
     for var in root.find("ModelVariables"):
@@ -759,8 +800,8 @@ def fmi3_model_description(fmu: Path) -> None:
         ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in units[name].items()})
     children = list(root)
     root.insert(children.index(root.find("CoSimulation")) + 1, unit_defs)
-    experiment = ET.Element("DefaultExperiment", startTime="0", stopTime=f"{FMI3_FMU.stop_time:g}",
-                            stepSize=f"{FMI3_FMU.step_size:g}")
+    experiment = ET.Element("DefaultExperiment", startTime="0", stopTime=f"{spec.stop_time:g}",
+                            stepSize=f"{spec.step_size:g}")
     children = list(root)
     root.insert(children.index(root.find("ModelVariables")), experiment)
     xml = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
@@ -771,11 +812,15 @@ def fmi3_model_description(fmu: Path) -> None:
 
 
 def is_current_fmi3(fmu: Path) -> bool:
-    """True if ``fmu`` (an FMI 3.0 robot FMU) exists, was built by this wcr in its (trusted)
+    """True if ``fmu`` (an FMI 3.0 FMU of FMI3_SPECS, by its file name) exists, was built by this wcr in its (trusted)
     folder, byte for byte as its manifest says (built_here), and carries the wcr code of this
     tree and the guard of this source."""
     fmu = Path(fmu)
     if not fmu.is_file() or not built_here(fmu.parent, fmu.name, fmu):
+        return False
+    try:
+        spec = _fmi3_spec_of(fmu)
+    except KeyError:
         return False
     try:
         with zipfile.ZipFile(fmu) as z:
@@ -784,13 +829,14 @@ def is_current_fmi3(fmu: Path) -> bool:
             if digest is not None and (FMI3_GUARD_RECORD not in names or
                                        z.read(FMI3_GUARD_RECORD).decode().strip() != digest):
                 return False            # built without the guard, or with another version of it
-        return (f"resources/{private_package_name(FMI3_FMU)}/__init__.py" in names and
-                f"resources/{script_module_name(FMI3_FMU, staged_script_text(FMI3_FMU))}.py" in names)
+        return (f"resources/{private_package_name(spec)}/__init__.py" in names and
+                f"resources/{script_module_name(spec, staged_script_text(spec))}.py" in names)
     except (OSError, zipfile.BadZipFile):
         return False
 
 
-def ensure_fmi3(build_dir: Path = BUILD_DIR) -> Path:
-    """``WallClimbingRobot-fmi3.fmu`` in ``build_dir``, (re)built where missing or stale."""
-    fmu = Path(build_dir) / FMI3_FILE
-    return fmu if is_current_fmi3(fmu) else build_fmi3(build_dir)
+def ensure_fmi3(build_dir: Path = BUILD_DIR, spec: FmuSpec = FMI3_FMU) -> Path:
+    """The FMI 3.0 FMU of ``spec`` (``WallClimbingRobot-fmi3.fmu``) in ``build_dir``, (re)built
+    where missing or stale."""
+    fmu = Path(build_dir) / fmi3_file(spec)
+    return fmu if is_current_fmi3(fmu) else build_fmi3(build_dir, spec=spec)

@@ -24,7 +24,7 @@ import math
 
 from pythonfmu3 import Fmi3SlaveBase, Fmi3Status, Fmi3StepResult, ModelExchange, CoSimulation
 from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Variability
-from pythonfmu3.variables import Boolean, Float64, String
+from pythonfmu3.variables import Boolean, Float64, Int32, String
 
 from .. import stack_defects
 from .._version import __version__
@@ -46,15 +46,149 @@ MARGIN = "sliding_margin"
 _F_N = tuple(f"F_N{i}" for i in range(1, 5))
 _STARTS = tuple(f"{n}_start" for n in STATE_NAMES)
 _TABLE = {v.name: v for v in ROBOT_VARIABLES}
-_KINDS = {float: Float64, bool: Boolean, str: String}
+_KINDS = {float: Float64, bool: Boolean, str: String, int: Int32}
 
 
 def derivative_name(state: str) -> str:
     return f"der({state})"
 
 
-class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
+class Table3Adapter:
+    """What the FMI 3.0 slaves share (the robot's and the guide's): variables registered from
+    their table, refusals (``message``, the guard), and the getters and setters by value
+    reference, each checked, a Float64 array's elements counted in the values (FMI 3.0)."""
+
+    _TABLE: dict = {}
+
+    # --- registration from the table --------------------------------------------------------
+
+    def _getter(self, name):
+        return lambda: self._values[name]
+
+    def _setter(self, name):
+        return lambda value: self._set_value(name, value)
+
+    def _register(self, v):
+        if not hasattr(self, "_vr"):
+            self._vr = {}
+        options = dict(causality=getattr(Fmi3Causality, v.causality),
+                       variability=getattr(Fmi3Variability, v.variability),
+                       description=v.description, getter=self._getter(v.name),
+                       setter=None if v.causality == "output" else self._setter(v.name))
+        if v.initial is not None:
+            options["initial"] = getattr(Fmi3Initial, v.initial)
+        if v.type == "Real":
+            var = Float64(v.name, unit=v.unit, **options)
+        elif v.type == "Boolean":
+            var = Boolean(v.name, **options)
+        elif v.type == "Integer":
+            var = Int32(v.name, **options)
+        else:
+            var = String(v.name, **options)
+        self.register_variable(var)
+        self._vr[v.name] = var.value_reference
+
+    # --- refusals ---------------------------------------------------------------------------
+
+    def _refuse(self, text, status=Fmi3Status.error):
+        """Refuse the current call: ``message`` says why; through the guard the call returns
+        ``status`` (Error; Discard for a step), else the next doStep is refused with it."""
+        self._values["message"] = text
+        self._refusals += 1
+        line = f"{self.instance_name}: {text}"      # FMI 3.0's logger takes no format: verbatim
+        try:
+            if self._guard is not None and self._guard.refuse(int(status), line):
+                return
+        except BaseException:
+            pass
+        self._pending = text
+        self.log(line, Fmi3Status.error)
+
+    # Getters and setters by value reference, each checked (pythonfmu3's raise on an unknown
+    # reference or a variable of another type, and call a missing setter: fmi3Fatal).
+
+    @staticmethod
+    def _size(var):
+        """How many values ``var`` takes in a getter's or setter's array (1: a scalar)."""
+        dimensions = getattr(var, "dimensions", None) or ()
+        size = 1
+        for d in dimensions:
+            size *= int(d.start)
+        return size
+
+    def _get(self, vrs, kind, unknown):
+        try:
+            if kind is float:
+                reason = self._fresh()
+                if reason is not None:
+                    self._refuse(f"get refused: {reason}")
+            out = []
+            for vr in vrs:
+                var = self.vars.get(vr)
+                if var is None or not isinstance(var, _KINDS[kind]):
+                    self._refuse(f"get refused: value reference {vr} is no {_KINDS[kind].__name__} variable")
+                    out.append(unknown)
+                elif self._size(var) > 1:
+                    out.extend(kind(x) for x in var.getter())
+                else:
+                    out.append(kind(var.getter()))
+            return out
+        except BaseException:
+            return [unknown] * sum(self._size(self.vars[vr]) if vr in self.vars else 1 for vr in vrs)
+
+    def _set(self, vrs, values, kind):
+        try:
+            sizes = []
+            for vr in vrs:
+                var = self.vars.get(vr)
+                if var is None or not isinstance(var, _KINDS[kind]) or var.setter is None:
+                    return self._refuse(f"set refused: value reference {vr} is no settable "
+                                        f"{_KINDS[kind].__name__} variable (nothing of this call was applied)")
+                sizes.append(self._size(var))
+            values = list(values)
+            if len(values) != sum(sizes):
+                return self._refuse(f"set refused: {len(values)} values for variables of {sum(sizes)} elements "
+                                    "(nothing of this call was applied)")
+            before, refusals = dict(self._values), self._refusals
+            offset = 0
+            for vr, size in zip(vrs, sizes):
+                value = values[offset] if size == 1 else values[offset:offset + size]
+                offset += size
+                self.vars[vr].setter(value)
+                if self._refusals != refusals:
+                    self._values = dict(before, message=self._values["message"])    # all or nothing
+                    self._evaluated = None
+                    return
+        except BaseException:
+            pass
+
+    def get_float64(self, vrs):
+        return self._get(vrs, float, math.nan)
+
+    def get_boolean(self, vrs):
+        return self._get(vrs, bool, False)
+
+    def get_string(self, vrs):
+        return self._get(vrs, str, "")
+
+    def set_float64(self, vrs, values):
+        self._set(vrs, values, float)
+
+    def set_boolean(self, vrs, values):
+        self._set(vrs, values, bool)
+
+    def set_string(self, vrs, values):
+        self._set(vrs, values, str)
+
+    def _fresh(self):
+        """None if the Float64 values may be read now, else why not (the robot: its model)."""
+        return None
+
+
+class Robot3Slave(Table3Adapter, Fmi3SlaveBase, ModelExchange, CoSimulation):
     """Both FMI 3.0 interfaces of the robot (a host instantiates one of them)."""
+
+    _TABLE = _TABLE
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -104,48 +238,6 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self._evaluated = None          # (x, u) of the last evaluation
         self._inputs_at_event = None    # the inputs at the last event (ME)
         self._refresh()
-
-    # --- registration from the table --------------------------------------------------------
-
-    def _getter(self, name):
-        return lambda: self._values[name]
-
-    def _setter(self, name):
-        return lambda value: self._set_value(name, value)
-
-    def _register(self, v):
-        if not hasattr(self, "_vr"):
-            self._vr = {}
-        options = dict(causality=getattr(Fmi3Causality, v.causality),
-                       variability=getattr(Fmi3Variability, v.variability),
-                       description=v.description, getter=self._getter(v.name),
-                       setter=None if v.causality == "output" else self._setter(v.name))
-        if v.initial is not None:
-            options["initial"] = getattr(Fmi3Initial, v.initial)
-        if v.type == "Real":
-            var = Float64(v.name, unit=v.unit, **options)
-        elif v.type == "Boolean":
-            var = Boolean(v.name, **options)
-        else:
-            var = String(v.name, **options)
-        self.register_variable(var)
-        self._vr[v.name] = var.value_reference
-
-    # --- refusals ---------------------------------------------------------------------------
-
-    def _refuse(self, text, status=Fmi3Status.error):
-        """Refuse the current call: ``message`` says why; through the guard the call returns
-        ``status`` (Error; Discard for a step), else the next doStep is refused with it."""
-        self._values["message"] = text
-        self._refusals += 1
-        line = f"{self.instance_name}: {text}"      # FMI 3.0's logger takes no format: verbatim
-        try:
-            if self._guard is not None and self._guard.refuse(int(status), line):
-                return
-        except BaseException:
-            pass
-        self._pending = text
-        self.log(line, Fmi3Status.error)
 
     def _set_value(self, name, value):
         """Apply one value unless it is refused (then nothing changes)."""
@@ -330,61 +422,8 @@ class Robot3Slave(Fmi3SlaveBase, ModelExchange, CoSimulation):
             pass
         return stack_defects.Pythonfmu3DiscreteStates()
 
-    # Getters and setters by value reference, each checked (pythonfmu3's raise on an unknown
-    # reference or a variable of another type, and call a missing setter: fmi3Fatal).
-
-    def _get(self, vrs, kind, unknown):
-        try:
-            if kind is float:
-                reason = self._current()
-                if reason is not None:
-                    self._refuse(f"get refused: {reason}")
-            out = []
-            for vr in vrs:
-                var = self.vars.get(vr)
-                if var is None or not isinstance(var, _KINDS[kind]):
-                    self._refuse(f"get refused: value reference {vr} is no {_KINDS[kind].__name__} variable")
-                    out.append(unknown)
-                else:
-                    out.append(kind(var.getter()))
-            return out
-        except BaseException:
-            return [unknown] * len(vrs)
-
-    def _set(self, vrs, values, kind):
-        try:
-            for vr in vrs:
-                var = self.vars.get(vr)
-                if var is None or not isinstance(var, _KINDS[kind]) or var.setter is None:
-                    return self._refuse(f"set refused: value reference {vr} is no settable "
-                                        f"{_KINDS[kind].__name__} variable (nothing of this call was applied)")
-            before, refusals = dict(self._values), self._refusals
-            for vr, value in zip(vrs, values):
-                self.vars[vr].setter(value)
-                if self._refusals != refusals:
-                    self._values = dict(before, message=self._values["message"])    # all or nothing
-                    self._evaluated = None
-                    return
-        except BaseException:
-            pass
-
-    def get_float64(self, vrs):
-        return self._get(vrs, float, math.nan)
-
-    def get_boolean(self, vrs):
-        return self._get(vrs, bool, False)
-
-    def get_string(self, vrs):
-        return self._get(vrs, str, "")
-
-    def set_float64(self, vrs, values):
-        self._set(vrs, values, float)
-
-    def set_boolean(self, vrs, values):
-        self._set(vrs, values, bool)
-
-    def set_string(self, vrs, values):
-        self._set(vrs, values, str)
+    def _fresh(self):
+        return self._current()
 
     def do_step(self, current_time, step_size):
         try:
