@@ -388,6 +388,63 @@ def fmi3_probe_rows():
     return rows
 
 
+def fmi3_guide_rows(work: Path):
+    """Runs of WaypointGuide-fmi3.fmu with its waypoints as the Float64 array waypoint_table:
+    fmpy (validation; a closed loop against the FMI 2.0 guide given them as the String) and the
+    Reference-FMUs' fmusim (co-simulation, no environment; a table with a NaN)."""
+    import json
+    import subprocess
+    import fmpy
+    from fmpy.validation import validate_fmu
+    from test_fmi3_guide import LOOP, POINTS, run_child
+    from wcr.fmi import build
+    fmu3 = build.ensure_fmi3(build.BUILD_DIR, build.FMI3_GUIDE)
+    spec = next(s for s in build.FMUS if s.model_name == "WaypointGuide")
+    fmu2 = build.BUILD_DIR / f"{spec.model_name}.fmu"
+    fmu2 = fmu2 if build.is_current(fmu2) else build.build(spec, build.BUILD_DIR)
+    text = "; ".join(f"{x!r},{y!r},{t!r}" for x, y, t in POINTS)
+    out = [("fmpy 0.3 `validate_fmu` (schema and rules)", "in-process", "the guide's FMI 3.0 modelDescription.xml",
+            "0", "problems: " + (", ".join(validate_fmu(str(fmu3))) or "none"))]
+    r = run_child(LOOP, fmu2, fmu3, json.dumps(POINTS))
+    worst = max(abs(a - b) for r2, r3 in zip(r["fmi2"], r["fmi3"]) for a, b in zip(r2[:3], r3[:3]))
+    same = sum(r2[3:] == r3[3:] for r2, r3 in zip(r["fmi2"], r["fmi3"]))
+    out.append(("fmpy 0.3, co-simulation, `waypoint_table` set (3 rows)", "child process",
+                f"closed loop with a kinematic robot, {len(r['fmi3'])} steps of 50 ms",
+                "0", f"max difference of v_cmd, psi_cmd, manoeuvre from the FMI 2.0 guide given the String "
+                     f"{worst:.1e}; waypoint and flags equal in {same} of {len(r['fmi3'])} steps"))
+    fmusim = tools.find_tool("fmusim")
+    if fmusim:
+        table = " ".join(repr(float(x)) for p in POINTS for x in p) + " 0" * (96 - 3 * len(POINTS))
+        inputs = {"X": 0.1, "Y": -0.05, "psi": 0.2}
+        starts = [a for n, v in inputs.items() for a in ("--start-value", n, repr(v))]
+        result = work / "fmusim_guide.csv"
+        done = subprocess.run([fmusim, "--interface-type", "cs", "--stop-time", "10", "--output-interval", "0.05",
+                               "--start-value", "waypoint_table", table, "--start-value", "waypoint_rows",
+                               str(len(POINTS)), *starts, "--output-file", str(result), str(fmu3)],
+                              env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=300)
+        if done.returncode == 0:
+            got = np.genfromtxt(result, delimiter=",", names=True)
+            ref = fmpy.simulate_fmu(str(fmu2), stop_time=10.0, output_interval=0.05,
+                                    start_values={"waypoints": text, **inputs},
+                                    output=["v_cmd", "psi_cmd", "manoeuvre"])
+            n = min(len(got), len(ref))
+            diff = max(float(np.max(np.abs(got[k][:n] - ref[k][:n]))) for k in ("v_cmd", "psi_cmd", "manoeuvre"))
+            text_result = (f"max difference of v_cmd, psi_cmd, manoeuvre from the FMI 2.0 guide (fmpy, the "
+                           f"String) {diff:.1e} over {n} rows")
+        else:
+            text_result = "failed: " + (done.stderr.strip().splitlines() or ["(no message)"])[-1]
+        out.append(("Reference-FMUs 0.0.39 `fmusim --interface-type cs` (C, built from source)",
+                    "none but PATH (`env -i`)", "`--start-value waypoint_table` (96 values), `waypoint_rows` 3, "
+                    "constant inputs, 10 s at 50 ms", str(done.returncode), text_result))
+        bad = subprocess.run([fmusim, "--interface-type", "cs", "--stop-time", "1", "--start-value", "waypoint_table",
+                              table.replace("0.6", "nan", 1), "--output-file", str(work / "bad.csv"), str(fmu3)],
+                             env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=300)
+        said = " ".join(line.strip() for line in (bad.stdout + bad.stderr).splitlines() if "refused" in line)
+        out.append(("Reference-FMUs 0.0.39 `fmusim --interface-type cs`", "none but PATH (`env -i`)",
+                    "`waypoint_table` with a NaN", str(bad.returncode), f"refused: {said[:200] or '(no message)'}"))
+    return out
+
+
 def main_fmi3():
     with tempfile.TemporaryDirectory(prefix="wcr_interop3_") as tmp:
         _write_table("interop-fmi3", ["host", "environment", "what was run", "exit status", "result"],
@@ -404,5 +461,16 @@ def main():
                      external_tool_rows(fmu, Path(tmp)))
 
 
+def main_fmi3_guide():
+    with tempfile.TemporaryDirectory(prefix="wcr_interop3g_") as tmp:
+        _write_table("interop-fmi3-guide", ["host", "environment", "what was run", "exit status", "result"],
+                     fmi3_guide_rows(Path(tmp)))
+
+
 if __name__ == "__main__":
-    main_fmi3() if "--fmi3" in sys.argv[1:] else main()
+    if "--fmi3-guide" in sys.argv[1:]:
+        main_fmi3_guide()
+    elif "--fmi3" in sys.argv[1:]:
+        main_fmi3()
+    else:
+        main()

@@ -107,14 +107,18 @@ def _say_running(command: str, path: Path) -> None:
 
 
 def _build_fmi3(out: Path) -> None:
-    """`wcr build --fmi 3`: the robot as an FMI 3.0 FMU (co-simulation and model exchange)."""
+    """`wcr build --fmi 3`: the robot as an FMI 3.0 FMU (co-simulation and model exchange) and
+    the waypoint guide as one (co-simulation, its waypoints also as a Float64 array)."""
     import time
     require_extra("fmi3", "wcr build --fmi 3")
-    from .fmi.build import build_fmi3
-    t0 = time.perf_counter()
-    fmu = build_fmi3(out)
-    print(f"built {fmu} ({fmu.stat().st_size / 1024:.0f} KiB, {time.perf_counter() - t0:.1f} s; "
-          "FMI 3.0 co-simulation and model exchange)")
+    from .fmi.build import FMI3_SPECS, build_fmi3
+    kinds = {"WallClimbingRobot": "FMI 3.0 co-simulation and model exchange",
+             "WaypointGuide": "FMI 3.0 co-simulation, waypoints also as the Float64 array waypoint_table"}
+    for spec in FMI3_SPECS:
+        t0 = time.perf_counter()
+        fmu = build_fmi3(out, spec=spec)
+        print(f"built {fmu} ({fmu.stat().st_size / 1024:.0f} KiB, {time.perf_counter() - t0:.1f} s; "
+              f"{kinds[spec.model_name]})", flush=True)
 
 
 def _build(args):
@@ -520,8 +524,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "per-user folder; wcr simulate and wcr cosim look there)")
     p.add_argument("--fmi", choices=("2", "3"), default="2",
                    help="FMI version: 2 (default) builds the four FMI 2.0 FMUs and the SSPs; 3 builds "
-                        "only WallClimbingRobot-fmi3.fmu (FMI 3.0, co-simulation and model exchange, "
-                        "with pythonfmu3: pip install 'wcr[fmi3]')")
+                        "only WallClimbingRobot-fmi3.fmu (FMI 3.0, co-simulation and model exchange) and "
+                        "WaypointGuide-fmi3.fmu (co-simulation), with pythonfmu3: pip install 'wcr[fmi3]'")
     p.set_defaults(run=_build)
 
     p = sub.add_parser("paper", formatter_class=fmt, help="the paper's cases through the FMU, with figures",

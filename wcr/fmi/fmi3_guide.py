@@ -158,8 +158,8 @@ class Guide3Slave(Table3Adapter, Fmi3SlaveBase, CoSimulation):
             if reason is None and fixed and self._phase not in ("instantiated", "initialisation"):
                 reason = f"{name} is a fixed parameter: it cannot be changed after initialisation"
             if reason is not None:
-                shown = self._values[name] if name != TABLE else "as it was"
-                return self._refuse(f"set refused: {reason} (it stays {shown!r})")
+                kept = f"it stays {self._values[name]!r}" if name != TABLE else "the table stays as it was"
+                return self._refuse(f"set refused: {reason} ({kept})")
             self._values[name] = value
         except BaseException as exc:        # nothing leaves a callback (fmi3Fatal otherwise)
             self._values["message"] = f"set of {name} refused: {type(exc).__name__}: {exc}"
