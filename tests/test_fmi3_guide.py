@@ -54,6 +54,7 @@ import fmpy
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 fmu2, fmu3, points = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
+rows_used = len(points) if len(sys.argv) < 5 else int(sys.argv[4])   # 0: the String (default) wins
 OUT = ("v_cmd", "psi_cmd", "manoeuvre")
 FLAGS = ("holding", "done", "stalled")
 
@@ -87,7 +88,8 @@ text = "; ".join(f"{x!r},{y!r},{t!r}" for x, y, t in points)
 s2, vr2 = open_(fmu2, FMU2Slave)
 s2.setupExperiment(startTime=0.0)
 s2.enterInitializationMode()
-s2.setString([vr2["waypoints"]], [text])
+if rows_used:
+    s2.setString([vr2["waypoints"]], [text])
 s2.exitInitializationMode()
 rows2 = loop(s2, vr2, False)
 s2.terminate(); s2.freeInstance()
@@ -96,7 +98,7 @@ s3, vr3 = open_(fmu3, FMU3Slave)
 s3.enterInitializationMode()
 flat = [float(x) for p in points for x in p] + [0.0] * (96 - 3 * len(points))
 s3.setFloat64([vr3["waypoint_table"]], flat)
-s3.setInt32([vr3["waypoint_rows"]], [len(points)])
+s3.setInt32([vr3["waypoint_rows"]], [rows_used])
 table = list(s3.getFloat64([vr3["waypoint_table"]], nValues=96))
 s3.exitInitializationMode()
 rows3 = loop(s3, vr3, True)
@@ -136,6 +138,16 @@ def test_waypoint_table_drives_the_same_commands_as_the_fmi2_guides_string(guide
     # robot here is no test of the guide's laws: test_guidance.py is)
     assert {1, 2} <= {r[3] for r in rows3}
     assert max(abs(r[0]) for r in rows3) > 0.01
+
+
+def test_with_waypoint_rows_0_the_string_wins_over_a_set_table(guide2, guide3):
+    # the table is set but waypoint_rows stays 0: both guides drive the String's default mission
+    r = run_child(LOOP, guide2, guide3, json.dumps(POINTS), 0)
+    assert r["fmi2"] == r["fmi3"]
+    default = [float(x) for p in next(v for v in GUIDE_VARIABLES if v.name == "waypoints").start.split(";")
+               for x in p.split(",")]
+    assert default[:9] != [x for p in POINTS for x in p]   # another mission than the table's
+    assert {1, 2} <= {row[3] for row in r["fmi3"]}
 
 
 REFUSALS = r"""
@@ -204,3 +216,63 @@ def test_an_invalid_waypoint_table_is_refused_at_the_call_and_changes_nothing(gu
     assert "waypoint_table[32, 1] = 1000000000.0 m" in log
     assert "93 values for 1 value references" in log and "99 values for 1 value references" in log
     assert "waypoint_rows = 33" in log
+
+
+GENERATED = r"""
+import ctypes, json, sys
+import fmpy
+from fmpy.fmi3 import FMU3Slave
+fmu3, tables = sys.argv[1], json.loads(sys.stdin.read())
+md = fmpy.read_model_description(fmu3)
+vr = {v.name: v.valueReference for v in md.modelVariables}["waypoint_table"]
+s = FMU3Slave(guid=md.instantiationToken, unzipDirectory=fmpy.extract(fmu3), modelIdentifier="WaypointGuide",
+              instanceName="guide")
+s.instantiate()
+lib = s.dll
+lib.fmi3SetFloat64.restype = lib.fmi3GetFloat64.restype = ctypes.c_int
+vrs = (ctypes.c_uint32 * 1)(vr)
+out = []
+for values in tables:
+    values = [float(v) for v in values]
+    status = lib.fmi3SetFloat64(s.component, vrs, ctypes.c_size_t(1), (ctypes.c_double * 96)(*values),
+                                ctypes.c_size_t(96))
+    got = (ctypes.c_double * 96)()
+    lib.fmi3GetFloat64(s.component, vrs, ctypes.c_size_t(1), got, ctypes.c_size_t(96))
+    out.append([status, list(got)])
+print(json.dumps(out))
+"""
+
+
+def generated_tables(seed=27, count=60):
+    """Tables drawn at random: valid ones (X, Y within +-2 m, hold 0..10 s) and ones with one
+    element made invalid (NaN, an infinity, a negative hold, a position beyond the wall's range)."""
+    import math
+    import random
+    rng = random.Random(seed)
+    tables = []
+    for i in range(count):
+        t = [v for _ in range(TABLE_SHAPE[0]) for v in (rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(0, 10))]
+        if i % 2:
+            k = rng.randrange(len(t))
+            t[k] = rng.choice([math.nan, math.inf, -math.inf, -rng.uniform(1e-9, 5) if k % 3 == 2 else 2e6])
+        tables.append(t)
+    return tables
+
+
+def test_generated_tables_are_taken_exactly_when_valid_and_a_refusal_keeps_the_last_one(guide3):
+    from wcr.fmi.fmi3_guide import table_refusal
+    tables = generated_tables()
+    done = subprocess.run([sys.executable, "-c", GENERATED, str(guide3)], input=json.dumps(tables, allow_nan=True),
+                          capture_output=True, text=True, timeout=120, cwd=TESTS.parent)
+    assert done.returncode == 0, done.stderr[-3000:]
+    results = json.loads(done.stdout.strip().splitlines()[-1])
+    kept = [0.0] * 96                                   # the table's start values
+    refused = 0
+    for table, (status, got) in zip(tables, results):
+        if table_refusal(table) is None:
+            assert status == OK and got == table        # taken bit for bit
+            kept = table
+        else:
+            refused += 1
+            assert status == ERROR and got == kept      # refused: the last valid table stays
+    assert refused == 30 and len(results) == 60
