@@ -31,7 +31,8 @@
      it), fmi3FreeFMUState sets it to NULL, fmi3SerializeFMUState writes exactly the state's
      bytes and refuses a smaller or NULL buffer (P12: pythonfmu3 copied `size` bytes out of a
      shorter Python object and wrote through NULL).
-   * Arguments: NULL arrays with n > 0, nValues != nValueReferences (every variable is a scalar),
+   * Arguments: NULL arrays with n > 0, nValues other than the variables' elements (every variable
+     is a scalar but an FMU's one Float64 array, WCR_ARRAY_VR of WCR_ARRAY_SIZE elements: the guide's),
      nContinuousStates or nEventIndicators other than the FMU's, NULL or non-UTF-8 strings (P13)
      are refused with fmi3Error before anything is forwarded. The output flags of fmi3DoStep
      and fmi3UpdateDiscreteStates are always written (P14: pythonfmu3 left some as the host

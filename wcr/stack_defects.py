@@ -836,7 +836,9 @@ def fmi3_guard(resources, model_identifier: str):
     * P13. Symptom: nValues other than nValueReferences (every variable is a scalar) returns
       fmi3OK with a Python error left set (``PyList_GetItem`` past the end); Latin-1 bytes in
       fmi3SetString return fmi3Fatal (P4 follows). Reproduction: ``values_count``,
-      ``latin1_string``. Guard: refused with fmi3Error before anything is forwarded.
+      ``latin1_string``. Guard: refused with fmi3Error before anything is forwarded (nValues
+      must be the variables' elements: the guide's Float64 array waypoint_table counts 96, the
+      build's -DWCR_ARRAY_VR/-DWCR_ARRAY_SIZE; the robot has scalars only).
     * P14. Symptom: fmi3DoStep never writes ``*eventHandlingNeeded`` and ``*earlyReturn``, and
       ``*terminateSimulation`` only if the slave's result has the attribute; the host reads
       what it passed in. Guard: every output flag is written (false where the FMU has no such
