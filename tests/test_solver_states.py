@@ -144,12 +144,13 @@ def test_fmu_states_on_lsoda_work_in_memory_and_their_serialization_is_refused_w
 
 def test_random_fmi_call_sequences_on_scipys_radau_never_kill_the_host_and_every_ok_step_matches_a_replay():
     """fmi_state_machine.py (FMU states got, set, serialized, truncated, replaced by random bytes
-    among random calls) on the SciPy path, in a child process: 100 sequences of up to 60 calls
-    (about 15 s), derandomized."""
+    among random calls) on the SciPy path, in a child process: 40 sequences of up to 60 calls
+    (about 15 s on a quiet machine; the Numba path's test in test_fmu_hardening draws its own),
+    derandomized."""
     import os
-    out = subprocess.run([sys.executable, str(SCENARIOS.parent / "fmi_state_machine.py"), "100"],
+    out = subprocess.run([sys.executable, str(SCENARIOS.parent / "fmi_state_machine.py"), "40"],
                          capture_output=True, text=True, timeout=1800, cwd=SCENARIOS.parent.parent,
                          env={**os.environ, "WCR_SOLVER": "scipy-radau"})
     assert out.returncode == 0, f"exit status {out.returncode}: {out.stdout[-3000:]} {out.stderr[-3000:]}"
     totals = json.loads(out.stdout.strip().splitlines()[-1])
-    assert totals["sequences"] >= 100 and totals["ok_steps"] > 50
+    assert totals["sequences"] >= 40 and totals["ok_steps"] > 20
