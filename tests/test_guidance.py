@@ -213,3 +213,29 @@ def test_the_guide_fmu_reports_stalled_in_its_output_and_message():
     assert flags.index(True) == 40                    # the step from 2.0 s, which sees 2 s without progress
     assert all(flags[40:]) and message.startswith("no progress for 2.9 s towards the end of the leg to waypoint 1 "
                                                   "(1, 0) m") and message.endswith("(stall_time = 2 s)")
+
+
+def _turn_slide_bench():
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "turn_slide.py"
+    spec = importlib.util.spec_from_file_location("turn_slide_bench", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("psi_a, psi_b", [(math.pi / 2, 0.0), (0.0, math.pi / 2)])
+def test_turn_in_place_slides_as_the_plan_predicts(psi_a, psi_b):
+    # a quarter turn in place between sideways and up (2 kg, mu_r 0.6, the thrust raised for the
+    # manoeuvre, the heading ramped at the guide's turn rate; benchmarks/turn_slide.py measures
+    # 30 such turns): the plan's model (holding.turn_slide times the creep direction, integrated
+    # over the turn) predicts the displacement within 0.25 rad of its direction and its size
+    # within -20 % / +60 % (measured 1.04 turning towards up, 1.31 turning away from it: the
+    # model under-predicts a turn that starts facing up or down)
+    bench = _turn_slide_bench()
+    row = bench.compare(psi_a, psi_b, 2.0, 0.6, 0.05)
+    assert row["angle"] < 0.25, row
+    assert 0.8 < row["ratio"] < 1.6, row
+    # and it slides downhill, by centimetres
+    assert row["measured"][0] < -0.03, row
