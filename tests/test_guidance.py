@@ -239,3 +239,22 @@ def test_turn_in_place_slides_as_the_plan_predicts(psi_a, psi_b):
     assert 0.8 < row["ratio"] < 1.6, row
     # and it slides downhill, by centimetres
     assert row["measured"][0] < -0.03, row
+
+
+@pytest.mark.parametrize("waypoints, start, m, mu_r", [
+    # facing 0.47 rad from up, 3.3 cm from a hold across the wall: the profile of the turn to
+    # face up starts before the leg does, so the robot turns on from its own heading (the plan
+    # used to count a turn onto the leg and back, 10 cm, and refuse it)
+    (((0.0, -0.033, 0.0),), (0.0, 0.0, 0.469), 2.61, 0.53),
+    # facing 2.91 rad (nearly down), a hold 31 cm up, then legs of 5 and 7 cm (the plan used to
+    # refuse the corner between them, 4 cm predicted)
+    (((0.307, 0.0, 1.9), (0.27, 0.035, 0.0), (0.337, 0.014, 0.0)), (0.0, 0.0, 2.911), 1.3, 0.71),
+])
+def test_a_short_leg_entered_further_round_than_its_turn_is_driven_within_every_limit(waypoints, start, m, mu_r):
+    mission_ = generated.Mission(waypoints, start, m, mu_r)
+    p, adhesion, guide = robot_settings(mission_)
+    assert plan_refusal(list(mission_.waypoints), mission_.start, **guide) is None
+    result = inprocess.run(mission_.waypoints, mission_.stop_time, 0.05, "jacobi", start=mission_.start,
+                           parameters=p, guide=guide, adhesion=adhesion, stop_when_done=0.5)
+    assert result["guide.done"][-1] > 0.5
+    assert _judge(mission_, result, adhesion) == []

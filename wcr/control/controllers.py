@@ -331,6 +331,7 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
     tasks, a = [], tuple(start)
     points = [tuple(start)] + [(X, Y) for X, Y, _ in waypoints]
     before = None           # index of the drive just before (no hold since), for a turn on its end
+    entries = {}            # index of a drive whose turn onto it is made at its start: the heading before
 
     def on_leg_before(psi_a, psi_b, rest, safety=1.0):
         """(backward slide, profile) of the turn made on the end of the drive before, or None.
@@ -345,7 +346,18 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
         _, plain = turn_on_line(psi_a, psi_b, tangent, slide, 1.0, stopping=True)
         if plain[-1][0] > length:
             # (the profile then starts turning as the leg starts)
-            back += rest(_profile_heading(plain, plain[-1][0] - length))
+            entry = entries.get(before, psi_a)
+            begin = _profile_heading(plain, plain[-1][0] - length)
+            if (entry - begin) * (psi_b - begin) > 0 and abs(entry - begin) < abs(psi_b - begin):
+                # the robot came onto the leg further round than the profile's heading at its
+                # start (its turn onto the leg made at the start, not yet done): the heading
+                # command is the profile's from the start, so it turns on from there
+                _, ahead = turn_on_line(entry, psi_b, tangent, slide, 1.0, stopping=True)
+                back = turn_on_line(entry, psi_b, tangent, slide, safety, stopping=True)[0]
+                if ahead[-1][0] > length:
+                    back += rest(_profile_heading(ahead, ahead[-1][0] - length))
+            else:
+                back += rest(begin)
         return back, table
 
     def in_place(psi_b):
@@ -376,6 +388,8 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
             if profile is not None:
                 tasks[before] = replace(tasks[before], profile=profile)
             tasks.append(Task(DRIVE, b, heading, i, a, direction))
+            if profile is None:
+                entries[len(tasks) - 1] = psi
             before, psi = len(tasks) - 1, heading
         if hold > 0 or i + 1 == len(waypoints):
             nxt = (points[i + 1], points[i + 2]) if i + 2 < len(points) else None
