@@ -213,3 +213,48 @@ def test_the_guide_fmu_reports_stalled_in_its_output_and_message():
     assert flags.index(True) == 40                    # the step from 2.0 s, which sees 2 s without progress
     assert all(flags[40:]) and message.startswith("no progress for 2.9 s towards the end of the leg to waypoint 1 "
                                                   "(1, 0) m") and message.endswith("(stall_time = 2 s)")
+
+
+def _turn_slide_bench():
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "turn_slide.py"
+    spec = importlib.util.spec_from_file_location("turn_slide_bench", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("psi_a, psi_b", [(math.pi / 2, 0.0), (0.0, math.pi / 2)])
+def test_turn_in_place_slides_as_the_plan_predicts(psi_a, psi_b):
+    # a quarter turn in place between sideways and up (2 kg, mu_r 0.6, the thrust raised for the
+    # manoeuvre, the heading ramped at the guide's turn rate; benchmarks/turn_slide.py measures
+    # 30 such turns): the plan's model (holding.turn_slide times the creep direction, integrated
+    # over the turn) predicts the displacement within 0.25 rad of its direction and its size
+    # within -20 % / +60 % (measured 1.04 turning towards up, 1.31 turning away from it: the
+    # model under-predicts a turn that starts facing up or down)
+    bench = _turn_slide_bench()
+    row = bench.compare(psi_a, psi_b, 2.0, 0.6, 0.05)
+    assert row["angle"] < 0.25, row
+    assert 0.8 < row["ratio"] < 1.6, row
+    # and it slides downhill, by centimetres
+    assert row["measured"][0] < -0.03, row
+
+
+@pytest.mark.parametrize("waypoints, start, m, mu_r", [
+    # facing 0.47 rad from up, 3.3 cm from a hold across the wall: the profile of the turn to
+    # face up starts before the leg does, so the robot turns on from its own heading (the plan
+    # used to count a turn onto the leg and back, 10 cm, and refuse it)
+    (((0.0, -0.033, 0.0),), (0.0, 0.0, 0.469), 2.61, 0.53),
+    # facing 2.91 rad (nearly down), a hold 31 cm up, then legs of 5 and 7 cm (the plan used to
+    # refuse the corner between them, 4 cm predicted)
+    (((0.307, 0.0, 1.9), (0.27, 0.035, 0.0), (0.337, 0.014, 0.0)), (0.0, 0.0, 2.911), 1.3, 0.71),
+])
+def test_a_short_leg_entered_further_round_than_its_turn_is_driven_within_every_limit(waypoints, start, m, mu_r):
+    mission_ = generated.Mission(waypoints, start, m, mu_r)
+    p, adhesion, guide = robot_settings(mission_)
+    assert plan_refusal(list(mission_.waypoints), mission_.start, **guide) is None
+    result = inprocess.run(mission_.waypoints, mission_.stop_time, 0.05, "jacobi", start=mission_.start,
+                           parameters=p, guide=guide, adhesion=adhesion, stop_when_done=0.5)
+    assert result["guide.done"][-1] > 0.5
+    assert _judge(mission_, result, adhesion) == []
