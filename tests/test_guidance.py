@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
 from wcr.control import generated
-from wcr.control.controllers import PlanError, WaypointGuide, plan, plan_refusal
+from wcr.control.controllers import PlanError, WaypointGuide, drift, hold_headings, plan, plan_refusal
 from wcr.cosim import inprocess, master, mission
 
 robot_settings = generated.controller_settings
@@ -258,3 +258,38 @@ def test_a_short_leg_entered_further_round_than_its_turn_is_driven_within_every_
                            parameters=p, guide=guide, adhesion=adhesion, stop_when_done=0.5)
     assert result["guide.done"][-1] > 0.5
     assert _judge(mission_, result, adhesion) == []
+
+
+def test_a_robot_facing_exactly_sideways_may_hold_facing_down_when_that_turn_drifts_forwards():
+    # facing exactly sideways (psi = -pi/2, body x along +Y) up and down are both a quarter
+    # turn away: the hold may face either (each the short way round); from psi = -1 down is
+    # -pi, 2.14 rad away (not +pi, 4.14 rad the long way round)
+    assert sorted(hold_headings(-math.pi / 2)) == pytest.approx([-math.pi, 0.0], abs=1e-12)
+    assert sorted(hold_headings(math.pi / 2)) == pytest.approx([0.0, math.pi], abs=1e-12)
+    assert hold_headings(-1.0) == pytest.approx([0.0, -math.pi], abs=1e-12)
+    # by hand: at psi the creep is (X, Y) = (-sin^2 psi, -sin psi cos psi) per unit (downhill
+    # along body y); on the line along -Y (tangent (0, -1), normal (1, 0)), the speed along the
+    # heading (cos psi, -sin psi) that cancels the creep's part across it, (sin^2 psi) / cos psi,
+    # adds sin psi (sin^2 psi) / cos psi along the line, so the drift is
+    # sin psi cos psi + sin^3 psi / cos psi: 0.3 rad past sideways towards down (psi = -pi/2 - 0.3,
+    # cos psi < 0) it is +3.23 (forwards), towards up (psi = -pi/2 + 0.3) -3.23 (backwards)
+    for offset, sign in ((-0.3, 1.0), (0.3, -1.0)):
+        psi = -math.pi / 2 + offset
+        s, c = math.sin(psi), math.cos(psi)
+        assert drift(psi, (0.0, -1.0), stopping=True) == pytest.approx(s * c + s ** 3 / c, rel=1e-12)
+        assert math.copysign(1.0, drift(psi, (0.0, -1.0), stopping=True)) == sign
+    # so a robot driven backwards along -Y facing exactly +Y (from psi = -1.6 the leg's backward
+    # heading is -pi/2 to the last bit) turns to face down on the end of the leg, where the creep
+    # carries it into the hold; facing up it would slide backwards (22 cm: the plan refused it)
+    tasks = plan([(0.0, -0.4, 1.0)], (0.0, 0.0), -1.6)
+    assert tasks[0].heading == -math.pi / 2 and tasks[0].direction == -1.0
+    assert tasks[1].kind == "hold" and tasks[1].heading == pytest.approx(-math.pi, abs=1e-12)
+    assert tasks[0].profile is not None and tasks[0].profile[0][1] == tasks[1].heading
+    # and driven (a 1.3 kg robot with mu_r = 0.8, 50 ms, Jacobi) it meets every number of the missions
+    m = generated.Mission(((0.0, -0.4, 1.0),), (0.0, 0.0, -1.6), 1.3, 0.8)
+    p, adhesion, guide = robot_settings(m)
+    assert plan_refusal(list(m.waypoints), m.start, **guide) is None
+    result = inprocess.run(m.waypoints, m.stop_time, 0.05, "jacobi", start=m.start, parameters=p, guide=guide,
+                           adhesion=adhesion, stop_when_done=0.5)
+    assert result["guide.done"][-1] > 0.5
+    assert _judge(m, result, adhesion) == []

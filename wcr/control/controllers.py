@@ -310,6 +310,13 @@ def hold_heading(psi: float) -> float:
     return psi + wrap((0.0 if math.cos(psi) >= 0 else math.pi) - psi)
 
 
+def hold_headings(psi: float):
+    """Up (0) and down (pi), each unwrapped near psi (the shorter turn onto it), the nearer first
+    (up on a tie): the two headings a hold may face."""
+    both = [psi + wrap(0.0 - psi), psi + wrap(math.pi - psi)]
+    return sorted(both, key=lambda h: abs(h - psi))
+
+
 def _where(point):
     return f"({point[0]:g}, {point[1]:g})"
 
@@ -326,7 +333,12 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
     it (the drive then turns as the drift carries it into the corner: the task's profile) or on
     the leg after it (turning at its start; for a hold, only onto a vertical leg that then
     takes up the slide). Where both would slide the robot more than ``margin`` backwards, off
-    the polyline, the mission is refused. ``slide`` None: the paper robot's (PAPER_SLIDE)."""
+    the polyline, the mission is refused. A turn made at a leg's start whose drift is longer
+    than the leg is not done at its end: the turn at the next corner starts from the heading
+    the robot has there (HEADING_LAG behind the command), and a turn on the end of a leg whose
+    profile begins at once starts from the heading the robot enters the leg with. The hold
+    faces up or down, whichever slides less (each the short way round, :func:`hold_headings`).
+    ``slide`` None: the paper robot's (PAPER_SLIDE)."""
     slide = PAPER_SLIDE if slide is None else slide
     tasks, a = [], tuple(start)
     points = [tuple(start)] + [(X, Y) for X, Y, _ in waypoints]
@@ -344,14 +356,25 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
         tangent, length = _unit(t.origin, t.point), math.dist(t.origin, t.point)
         back, table = turn_on_line(psi_a, psi_b, tangent, slide, safety, stopping=True)
         _, plain = turn_on_line(psi_a, psi_b, tangent, slide, 1.0, stopping=True)
-        if plain[-1][0] > length:
+        entry = entries.get(before, psi_a)
+        first = _profile_heading(table, table[-1][0] - length)     # the command at the leg's start
+        if table[-1][0] > length and (psi_b - entry) * (psi_b - first) > 0 and \
+                abs(psi_b - entry) > abs(psi_b - first) + 1e-9:
+            # the profile's heading command starts at the leg's start, and the robot comes onto
+            # the leg short of it (its turn onto the leg not done): it turns from where it is,
+            # and the drift of all of that turn runs along this leg
+            back = turn_on_line(entry, psi_b, tangent, slide, safety, stopping=True)[0]
+            _, ahead = turn_on_line(entry, psi_b, tangent, slide, 1.0, stopping=True)
+            if ahead[-1][0] > length:
+                back += rest(_profile_heading(ahead, ahead[-1][0] - length))
+        elif plain[-1][0] > length:
             # (the profile then starts turning as the leg starts)
-            entry = entries.get(before, psi_a)
             begin = _profile_heading(plain, plain[-1][0] - length)
-            if (entry - begin) * (psi_b - begin) > 0 and abs(entry - begin) < abs(psi_b - begin):
-                # the robot came onto the leg further round than the profile's heading at its
-                # start (its turn onto the leg made at the start, not yet done): the heading
-                # command is the profile's from the start, so it turns on from there
+            if (psi_b - entry) * (psi_b - begin) > 0 and abs(entry - begin) > 1e-9:
+                # the robot came onto the leg with a heading other than the profile's at its
+                # start (its turn onto the leg, or the one before it, not yet done): the heading
+                # command is the profile's from the start, so it turns on from there, and the
+                # drift of all of that turn runs along this leg
                 _, ahead = turn_on_line(entry, psi_b, tangent, slide, 1.0, stopping=True)
                 back = turn_on_line(entry, psi_b, tangent, slide, safety, stopping=True)[0]
                 if ahead[-1][0] > length:
@@ -367,37 +390,52 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
             return back + table[-1][0]
         return rest
 
+    lagging = None          # the heading a drive just before ends with, its turn onto it not done
     for i, (X, Y, hold) in enumerate(waypoints):
         b = (X, Y)
         if math.hypot(X - a[0], Y - a[1]) > tolerance:
             tangent = _unit(a, b)
             options = []            # (backward slide, rank, heading, direction, profile)
+            # still turning onto the leg before, the robot makes the rest of that turn and this
+            # one at the corner, from the heading it has there (none on the end of that leg)
+            entering = psi if lagging is None else lagging
             for rank, (heading, direction) in enumerate(leg_headings(a, b, psi)):
-                options.append((turn_on_line(psi, heading, tangent, slide)[0], rank, heading, direction, None))
+                options.append((turn_on_line(entering, heading, tangent, slide)[0], rank, heading, direction, None))
                 earlier = on_leg_before(psi, heading, lambda p, h=heading, t=tangent: turn_on_line(p, h, t, slide)[0],
                                         PROFILE_SAFETY)
                 if earlier is not None:
                     options.append((earlier[0], rank + 2, heading, direction, earlier[1]))
             back, _, heading, direction, profile = min(options, key=lambda o: (max(round(o[0], 3), TIE), o[1]))
             if back > margin:
-                raise PlanError(f"waypoint {i + 1} {_where(b)}: turning from heading {psi:.2f} rad onto the leg from "
-                                f"{_where(a)} slides the robot about {100 * back:.0f} cm backwards off the polyline "
-                                f"(the downhill creep of a turn, {slide:g} m/rad; limit {100 * margin:g} cm), "
-                                + ("whether it turns on the leg before or at the corner" if before is not None else
+                raise PlanError(f"waypoint {i + 1} {_where(b)}: turning from heading {entering:.2f} rad onto the leg "
+                                f"from {_where(a)} slides the robot about {100 * back:.0f} cm backwards off the "
+                                f"polyline (the downhill creep of a turn, {slide:g} m/rad; limit {100 * margin:g} cm), "
+                                + ("still turning onto the leg before, which is shorter than that turn's drift"
+                                   if lagging is not None else
+                                   "whether it turns on the leg before or at the corner" if before is not None else
                                    "and there is no leg before it to make the turn on"))
+            if lagging is not None:
+                psi = entering      # the heading the turn onto this leg starts from
             if profile is not None:
                 tasks[before] = replace(tasks[before], profile=profile)
             tasks.append(Task(DRIVE, b, heading, i, a, direction))
+            lagging = None
             if profile is None:
                 entries[len(tasks) - 1] = psi
+                # a turn made at the leg's start whose drift along the leg is longer than the leg
+                # is not done at its end: the robot reaches the next leg still turning onto this
+                # one, HEADING_LAG behind the heading command, whose drift has carried it there
+                _, table = turn_on_line(psi, heading, tangent, slide, stopping=True)
+                if table[-1][0] > math.dist(a, b):
+                    command = _profile_heading(table, table[-1][0] - math.dist(a, b))
+                    lagging = command - math.copysign(min(HEADING_LAG, abs(command - psi)), heading - psi)
             before, psi = len(tasks) - 1, heading
         if hold > 0 or i + 1 == len(waypoints):
             nxt = (points[i + 1], points[i + 2]) if i + 2 < len(points) else None
             if nxt is not None and math.hypot(nxt[1][0] - nxt[0][0], nxt[1][1] - nxt[0][1]) <= tolerance:
                 nxt = None
             options = []            # (backward slide, rank, heading, origin of the line held, profile)
-            for rank, heading in enumerate(sorted((hold_heading(psi), hold_heading(psi + math.pi)),
-                                                  key=lambda h: abs(h - psi))):
+            for rank, heading in enumerate(hold_headings(psi)):
                 earlier = on_leg_before(psi, heading, in_place(heading), PROFILE_SAFETY)
                 if earlier is not None:     # turned on the approach: held on the vertical through b
                     options.append((earlier[0], rank + 2, heading, (b[0] - 1.0, b[1]), earlier[1]))
@@ -426,7 +464,7 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
             if profile is not None:
                 tasks[before] = replace(tasks[before], profile=profile)
             tasks.append(Task(HOLD, b, heading, i, origin, hold=hold))
-            before, psi = None, heading
+            before, psi, lagging = None, heading, None
         a = b
     return tasks
 
@@ -711,6 +749,12 @@ class WaypointGuide:
 
 #: The adhesion controller's thrust settings for the paper robot (the FMU's defaults).
 _PAPER_LIMITS = adhesion_settings(Parameters())
+
+
+#: rad: how far the robot's heading trails the guide's heading command while the command turns
+#: at its rate: the heading loop is first order (MotionController.T_psi), so at the ramp's
+#: turn_rate the heading follows it T_psi behind (0.08 rad/s x 0.7 s = 0.056 rad; measured 0.056).
+HEADING_LAG = WaypointGuide.turn_rate * MotionController.T_psi
 
 
 @dataclass
