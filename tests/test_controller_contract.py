@@ -84,13 +84,16 @@ def test_the_judge_says_in_one_line_which_robot_signals_it_lacks(ssp):
 
 
 def test_the_judge_takes_parameter_overrides_by_the_guides_one_rule(ssp):
-    # The SSP gives the waypoints twice (String and arrays, wp_count = 3): the arrays win, so a
-    # String override alone changes nothing; with wp_count = 0 the String is the mission.
+    # The SSP gives the waypoints twice (String and arrays, wp_count = 3). A String given over it
+    # replaces both (the master binds wp_count = 0 with it), so the run along the SSP's own
+    # waypoints misses the given mission, with wp_count = 0 given or not; the arrays win only
+    # where wp_count is given too.
     points = mission.parse_waypoints(mission.WAYPOINTS)
     run = _run_along(points)
-    assert mission.judge(run, ssp, {"guide.waypoints": "0.5,0.5,0"}) == []
-    misses = mission.judge(run, ssp, {"guide.waypoints": "0.5,0.5,0", "guide.wp_count": "0"})
-    assert any("from the last waypoint" in m for m in misses), misses
+    for given in ({"guide.waypoints": "0.5,0.5,0"}, {"guide.waypoints": "0.5,0.5,0", "guide.wp_count": "0"}):
+        misses = mission.judge(run, ssp, given)
+        assert any("from the last waypoint" in m for m in misses), (given, misses)
+    assert mission.judge(run, ssp, {"guide.waypoints": "0.5,0.5,0", "guide.wp_count": "3"}) == []
     # the start pose and the thrust bounds come from the bindings too
     moved = mission.judge(_run_along(points, start=(0.1, 0.0)), ssp, {"robot.X_start": "0.1"})
     assert moved == []

@@ -4,6 +4,7 @@ computes it, and every refusal one line naming what is wrong.
 
 The FMU is the test suite's own (tests/probe_fmu.c, compiled here), the SSDs are written as text."""
 import hashlib
+import math
 import re
 import subprocess
 import sys
@@ -442,3 +443,26 @@ def test_a_get_refused_mid_run_ends_it_naming_the_component_and_keeps_the_finish
     with pytest.raises(master.CosimError, match=r"^component 'A' refused to give its values at t = 0\.03 s") as err:
         master.simulate(ssp, 1.0, 0.01, algorithm, RECORD)
     assert err.value.result is not None and list(err.value.result["time"]) == pytest.approx([0.0, 0.01, 0.02], abs=1e-12)
+
+
+def test_waypoints_given_over_the_missions_arrays_are_the_ones_driven_and_judged(tmp_path):
+    # The shipped mission binds its waypoints twice, as the String and as the Real arrays
+    # (wp_count >= 1 selects the arrays, for OMSimulator): a String given over it must replace
+    # both, or the robot silently drives the SSP's mission (it did: --waypoints was ignored).
+    # One waypoint 0.3 m up from the start, 20 s at 50 ms: the SSP's own first waypoint is 1 m
+    # up, so driving that instead passes 0.3 m and does not stop there.
+    from wcr.cosim import mission
+    ssp = mission.write()
+    for given in ({"guide.waypoints": "0.3,0,0"}, {"guide.waypoints": "0.3,0,0", "guide.wp_count": "0"}):
+        r = master.simulate(ssp, 20.0, 0.05, record=["robot.X", "robot.Y"], parameters=given)
+        assert math.hypot(r["robot.X"][-1] - 0.3, r["robot.Y"][-1]) <= 0.005, (given, r["robot.X"][-1])
+        assert mission.mission_of(ssp, given)["waypoints"] == [(0.3, 0.0, 0.0)]
+    # the arrays given explicitly still win (the one rule): wp_count = 1 with the SSP's wp_X[1] = 1 m
+    assert mission.mission_of(ssp, {"guide.waypoints": "0.3,0,0", "guide.wp_count": "1"})["waypoints"] == [
+        (1.0, 0.0, 0.0)]
+    # the command line: --waypoints and --set give the same run, and --check judges the given ones
+    for how in (["--waypoints", "0.3,0,0"], ["--set", "guide.waypoints=0.3,0,0"]):
+        done = wcr("--stop-time", "20", "--step", "0.05", *how, "--check", "--output", str(tmp_path / "r.csv"))
+        assert done.returncode == 0, done.stderr[-2000:]
+        last = (tmp_path / "r.csv").read_text().splitlines()[-1].split(",")
+        assert abs(float(last[1]) - 0.3) <= 0.005, (how, last[:3])

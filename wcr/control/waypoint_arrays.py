@@ -4,7 +4,10 @@ String parameter (OMSimulator drops ssv:String values): ``wp_count`` (Integer) a
 
 The one rule for which wins: **``wp_count`` >= 1 selects the arrays** (their first ``wp_count``
 entries; the ``waypoints`` String is then ignored); ``wp_count`` = 0, the default, selects the
-``waypoints`` String. A mission that writes both writes the same waypoints in both.
+``waypoints`` String. A mission that writes both writes the same waypoints in both. A
+``waypoints`` String given over an SSP's bindings (``wcr cosim --waypoints`` or ``--set``, the
+``parameters`` of the Python API) replaces the arrays the SSP binds: ``wp_count`` becomes 0
+unless it is given too (:func:`arrays_to_drop`), so the waypoints given are the ones driven.
 """
 from __future__ import annotations
 
@@ -67,3 +70,13 @@ def as_arrays(points) -> dict:
     for k, point in enumerate(points, start=1):
         values.update({array_name(f, k): float(v) for f, v in zip(FIELDS, point)})
     return values
+
+
+def arrays_to_drop(given, variables, bound) -> dict:
+    """What to bind after a component's values ``given`` (the names set over the SSP's bindings)
+    so that a ``waypoints`` String given wins over arrays the SSP selected: {COUNT: 0} where the
+    String is given, the count is not, and the bindings (``bound``: name -> value) select the
+    arrays; else {}. ``variables``: the component's variable names."""
+    if "waypoints" in given and COUNT not in given and COUNT in variables and bound.get(COUNT, 0):
+        return {COUNT: 0}
+    return {}

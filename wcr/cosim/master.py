@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control import waypoint_arrays
 from . import ssp_read, transforms
 from .errors import CosimError
 
@@ -252,12 +253,18 @@ def load(ssp: Path, parameters: dict | None = None, archive=None) -> Plan:
                 raise CosimError(f"parameter binding of system {system.name!r}: {name!r} is not 'component.variable' "
                                  f"of a component (components: {sorted(by_name)})")
             _bind({var: value}, comp, models[by_name[comp].source], system.units, bound[comp])
+        given = {}
         for name, value in (parameters or {}).items():
             comp, var = split_name(name, models_of) or (None, None)
             if comp is None:
                 raise CosimError(f"parameter {name!r}: not 'component.variable' of a component "
                                  f"(components: {', '.join(by_name)})")
             _bind({var: value}, comp, models[by_name[comp].source], system.units, bound[comp])
+            given.setdefault(comp, set()).add(var)
+        for comp, names in given.items():      # a waypoints String given replaces the SSP's arrays
+            stale = waypoint_arrays.arrays_to_drop(names, models_of[comp].variables, bound[comp])
+            if stale:
+                _bind(stale, comp, models_of[comp], system.units, bound[comp])
         links, fed = [], {}
         for conn in system.connections:
             ends = []

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..control.controllers import parse_waypoints
 from ..control.holding import adhesion_settings, turn_slide
-from ..control.waypoint_arrays import COUNT, WP_ARRAY_MAX, as_arrays
+from ..control.waypoint_arrays import COUNT, WP_ARRAY_MAX, arrays_to_drop, as_arrays
 from ..physics.parameters import PARAMETERS, Parameters
 
 from ..fmi.build import BUILD_DIR, PROJECT_DIR, in_source_tree
@@ -393,6 +393,20 @@ def parameter_values(ssp_path, parameters: dict | None = None) -> dict:
     values = dict(bound)
     for name, value in (parameters or {}).items():
         values[name] = (None, value)
+    given = {}
+    for name in parameters or {}:
+        comp, _, var = name.rpartition(".")
+        given.setdefault(comp, set()).add(var)
+    for comp, names in given.items():      # as the master binds them (waypoint_arrays' rule)
+        own = {k.split(".", 1)[1] for k in values if k.startswith(comp + ".")}
+        count = values.get(f"{comp}.{COUNT}")
+        count = count[1] if isinstance(count, tuple) else count
+        try:
+            count = int(float(count)) if count is not None else 0
+        except (TypeError, ValueError):
+            count = 1                        # a text the typed check below refuses
+        for var, value in arrays_to_drop(names, own, {COUNT: count}).items():
+            values[f"{comp}.{var}"] = value
     for name, value in list(values.items()):
         if isinstance(value, tuple):
             kind = types.get(name, value[0] or "String")
