@@ -174,32 +174,43 @@ def test_a_worker_that_dies_mid_sweep_is_replaced_its_tasks_rerun_and_reported(d
 
     robot_fmu()
     clean = run_study("monte-carlo", 10, scheduler=dask_cluster, batch=2, progress=None)
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=50)
-    client = Client(cluster)
 
-    class KillAfterFirstResult:
-        """A progress stream that kills a worker busy with a batch once the first one is done."""
-        killed = False
+    def killing_one_worker():
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=50)
+        client = Client(cluster)
 
-        def write(self, text):
-            if self.killed:
-                return
-            busy = [worker for worker, keys in client.processing().items() if keys]
-            if busy:
-                self.killed = True
-                os.kill(client.run(os.getpid, workers=busy[:1])[busy[0]], signal.SIGKILL)
+        class KillAfterFirstResult:
+            """A progress stream that kills a worker busy with a batch once the first one is done."""
+            killed = False
 
-        def flush(self):
-            pass
+            def write(self, text):
+                if self.killed:
+                    return
+                busy = [worker for worker, keys in client.processing().items() if keys]
+                if busy:
+                    self.killed = True
+                    os.kill(client.run(os.getpid, workers=busy[:1])[busy[0]], signal.SIGKILL)
 
-    try:
-        progress = KillAfterFirstResult()
-        rows = run_study("monte-carlo", 10, scheduler=cluster.scheduler_address, batch=2, progress=progress)
-    finally:
-        client.close()
-        cluster.close()
-    assert progress.killed
-    strip = [{k: v for k, v in r.items() if k != "reruns"} for r in rows]
-    assert strip == [{k: v for k, v in r.items() if k != "reruns"} for r in clean]
+            def flush(self):
+                pass
+
+        try:
+            progress = KillAfterFirstResult()
+            rows = run_study("monte-carlo", 10, scheduler=cluster.scheduler_address, batch=2, progress=progress)
+        finally:
+            client.close()
+            cluster.close()
+        assert progress.killed
+        return rows
+
+    # The worker is killed while the scheduler lists a batch on it; that batch may have finished
+    # in the instant before (seen once in many runs: its result was in, nothing ran again). Then
+    # the kill proved nothing about reruns and is made again, at most three times in all.
+    for attempt in range(3):
+        rows = killing_one_worker()
+        strip = [{k: v for k, v in r.items() if k != "reruns"} for r in rows]
+        assert strip == [{k: v for k, v in r.items() if k != "reruns"} for r in clean]     # every time
+        if sum(r["reruns"] for r in rows) >= 1:
+            break
     assert sum(r["reruns"] for r in rows) >= 1
