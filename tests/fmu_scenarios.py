@@ -121,7 +121,8 @@ def fixed_parameter_after_initialisation():
 
 def many_refusals_then_free():
     # every kind of refusal on many instances, each freed: the host must survive its clean-up
-    for k in range(30):
+    # (12 instances, 4 of them with a refused mass; 30 took 20-30 s of the suite)
+    for k in range(12):
         s = OpenSlave(start_values={"m": -1.0} if k % 3 == 0 else {"H": 0.5, "u_r1": 2.0, "u_r2": 2.0},
                       instance_name=f"robot{k}", initialize=False)
         refused(s.fmu.exitInitializationMode)

@@ -241,11 +241,11 @@ def test_c17_a_state_got_into_an_existing_one_costs_at_most_its_serialized_size(
 
 
 def test_random_fmi_call_sequences_never_kill_the_host_and_every_ok_step_matches_a_replay():
-    """The rule-based state machine of fmi_state_machine.py, in a child process: 200 sequences of up
-    to 60 calls in CI (about 20 s), derandomized; WCR_FMI_MACHINE_EXAMPLES sets more (WCR_SLOW=1:
-    2,000)."""
+    """The rule-based state machine of fmi_state_machine.py, in a child process: 120 sequences of up
+    to 60 calls in CI (about 14 s on a quiet machine: 343 OK steps, 3,081 refusals), derandomized;
+    WCR_FMI_MACHINE_EXAMPLES sets more (WCR_SLOW=1: 2,000)."""
     import os
-    examples = os.environ.get("WCR_FMI_MACHINE_EXAMPLES", "2000" if os.environ.get("WCR_SLOW") == "1" else "200")
+    examples = os.environ.get("WCR_FMI_MACHINE_EXAMPLES", "2000" if os.environ.get("WCR_SLOW") == "1" else "120")
     robot_fmu()
     out = subprocess.run([sys.executable, str(SCENARIOS.parent / "fmi_state_machine.py"), examples],
                          capture_output=True, text=True, timeout=1800, cwd=SCENARIOS.parent.parent)
