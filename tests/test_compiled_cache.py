@@ -187,6 +187,7 @@ def jit_fmu_and_cache(tmp_path_factory):
 
 
 @needs_numba
+@pytest.mark.slow     # the Numba-JIT fallback's FMU and cache: 27 s + 26 s of the suite
 def test_without_its_compiled_model_the_fmu_compiles_once_into_its_private_cache(jit_fmu_and_cache, tmp_path):
     fmu, cache, first, _ = jit_fmu_and_cache
     assert first["numba"] is True and first["aot"] == []
@@ -270,6 +271,7 @@ def test_a_cache_folder_others_can_write_is_refused_and_its_planted_bytecode_not
 
 
 @needs_numba
+@pytest.mark.slow     # the Numba-JIT fallback's FMU and cache: 27 s + 26 s of the suite
 def test_a_planted_numba_index_in_a_world_writable_cache_is_not_unpickled(jit_fmu_and_cache, tmp_path):
     fmu, private, _, _ = jit_fmu_and_cache
     cache, marker = tmp_path / "shared", tmp_path / "ran"
