@@ -350,13 +350,20 @@ def fmi2_guard(resources, model_identifier: str):
       thread's stack (FMI 2.0 promises no thread safety for one instance, but a refusal never
       reads as OK).
     """
-    library = _loaded_binary(resources, model_identifier, pythonfmus=False)
+    return _attach(_loaded_binary(resources, model_identifier, pythonfmus=False), Guard)
+
+
+def _attach(library, guard_class):
+    """A ``guard_class`` over ``library`` (a handle from RTLD_NOLOAD, always closed here), or None
+    if there is no library or it is no guard (pythonfmu's or pythonfmu3's own binary: it lacks
+    ``wcr_guard_refuse``). The guard's path is remembered for :func:`guard_refuse_any`, the most
+    recent 64 of them."""
     if library is None:
         return None
     try:
-        if not hasattr(library, "wcr_guard_refuse"):    # pythonfmu's own binary: no guard
+        if not hasattr(library, "wcr_guard_refuse"):    # the Python binding's own binary: no guard
             return None
-        guard = Guard(library._name, library)   # a guard lacking a symbol fails here, loudly
+        guard = guard_class(library._name, library)     # a guard lacking a symbol fails here, loudly
     finally:
         import _ctypes
         _ctypes.dlclose(library._handle)
@@ -873,18 +880,7 @@ def fmi3_guard(resources, model_identifier: str):
         library = ctypes.CDLL(str(binary), mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
     except OSError:
         return None
-    try:
-        if not hasattr(library, "wcr_guard_refuse"):    # pythonfmu3's own binary: no guard
-            return None
-        guard = Guard3(library._name, library)  # a guard lacking a symbol fails here, loudly
-    finally:
-        import _ctypes
-        _ctypes.dlclose(library._handle)
-    _guard_paths.pop(guard.path, None)
-    _guard_paths[guard.path] = None
-    while len(_guard_paths) > 64:
-        _guard_paths.pop(next(iter(_guard_paths)))
-    return guard
+    return _attach(library, Guard3)
 
 
 class Guard3(Guard):
