@@ -473,6 +473,25 @@ def test_a_build_interrupted_after_pythonfmu_leaves_the_fmu_that_was_there(tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == [".wcr-built.json", first.name]
 
 
+def test_an_fmi3_build_interrupted_before_its_guard_leaves_no_fmu_half_made(tmp_path, monkeypatch):
+    # Ctrl-C lands in the FMI 3.0 build's last step (the C guard's compilation), after pythonfmu3
+    # made the FMU and its modelDescription was completed: nothing reaches the build folder (no
+    # FMU without its guard, no manifest entry) and the staging folder is gone
+    import tempfile
+    from wcr.fmi import build
+    folder, scratch = tmp_path / "b", tmp_path / "tmp"
+    folder.mkdir(mode=0o700)
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(build, "add_fmi3_guard", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        build.build_fmi3(folder)
+    assert list(folder.iterdir()) == [] and list(scratch.iterdir()) == []
+
+
 def test_ctrl_c_in_paper_keeps_the_finished_cases_and_removes_the_interrupted_ones_files(tmp_path, monkeypatch):
     from wcr.studies import reproduction
     drawn = reproduction.case_figure

@@ -240,37 +240,47 @@ def is_current(fmu: Path) -> bool:
 
 def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path:
     source_dir = slave_scripts_dir() if source_dir is None else Path(source_dir)
-    Path(dest_dir).mkdir(parents=True, exist_ok=True)
-    trusted, reason = trusted_build_dir(dest_dir)
-    if reason is not None:
-        raise RuntimeError(f"the build folder {dest_dir} cannot hold FMUs that wcr runs: {reason}; "
-                           "build into a folder that is yours and not writable by group or others")
-    dest_dir = trusted
+    dest_dir = _trusted_dest(dest_dir)
     private = private_package_name(spec)
     fmu = dest_dir / f"{spec.model_name}.fmu"
     with tempfile.TemporaryDirectory(prefix="wcr_fmu_") as tmp:
         staging = Path(tmp)
         staged_script = _stage(spec, source_dir, staging, private)
-        # finished in the staging folder, then moved into place in one step: an interrupted or
-        # failed build leaves the FMU that was there (or none), never one half made (say,
-        # without its guard)
         made = staging / "out" / fmu.name
         made.parent.mkdir()
         stack_defects.build_in_child_process(staged_script, made, staging / private)
         complete_model_description(made, spec)
         make_self_loading(made, spec, source_dir)
         add_fmi2_guard(made, spec, source_dir)
-        fd, incoming = tempfile.mkstemp(dir=dest_dir, prefix=f".{fmu.name}.", suffix=".incoming")
-        try:
-            with os.fdopen(fd, "wb") as out, open(made, "rb") as src:
-                shutil.copyfileobj(src, out)
-            os.chmod(incoming, 0o644)
-            os.replace(incoming, fmu)
-        finally:
-            if os.path.exists(incoming):
-                os.unlink(incoming)
-    _record_built(dest_dir, fmu.name, fmu)
+        _install(made, fmu)
     return fmu
+
+
+def _trusted_dest(dest_dir: Path) -> Path:
+    """``dest_dir``, made if missing, as trusted_build_dir resolves it; RuntimeError if it cannot
+    hold FMUs that wcr runs. Shared by the FMI 2.0 and FMI 3.0 builds."""
+    Path(dest_dir).mkdir(parents=True, exist_ok=True)
+    trusted, reason = trusted_build_dir(dest_dir)
+    if reason is not None:
+        raise RuntimeError(f"the build folder {dest_dir} cannot hold FMUs that wcr runs: {reason}; "
+                           "build into a folder that is yours and not writable by group or others")
+    return trusted
+
+
+def _install(made: Path, fmu: Path) -> None:
+    """Move ``made``, an FMU finished in a staging folder, to ``fmu`` in one step and record it in
+    the folder's manifest: an interrupted or failed build leaves the FMU that was there (or none),
+    never one half made (say, without its guard). Shared by the FMI 2.0 and FMI 3.0 builds."""
+    fd, incoming = tempfile.mkstemp(dir=fmu.parent, prefix=f".{fmu.name}.", suffix=".incoming")
+    try:
+        with os.fdopen(fd, "wb") as out, open(made, "rb") as src:
+            shutil.copyfileobj(src, out)
+        os.chmod(incoming, 0o644)
+        os.replace(incoming, fmu)
+    finally:
+        if os.path.exists(incoming):
+            os.unlink(incoming)
+    _record_built(fmu.parent, fmu.name, fmu)
 
 
 def _stage(spec, source_dir, staging: Path, private: str) -> Path:
@@ -428,8 +438,13 @@ def complete_model_description(fmu: Path, spec: FmuSpec) -> None:
     xml = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
     xml = b"\n".join(line for line in xml.splitlines() if line.strip()) + b"\n"
     members["modelDescription.xml"] = xml
-    # Stored, not deflated: masters unpack the FMU at every run, and inflating its binaries costs
-    # more than reading the larger file (measured: about 5 ms of a 30 ms run with fmpy).
+    _write_members(fmu, members)
+
+
+def _write_members(fmu: Path, members: dict) -> None:
+    """Rewrite the zip file ``fmu`` with ``members`` (name: bytes, in this order). Stored, not
+    deflated: masters unpack the FMU at every run, and inflating its binaries costs more than
+    reading the larger file (measured: about 5 ms of a 30 ms run with fmpy)."""
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
         for name, data in members.items():
             z.writestr(name, data)
@@ -502,9 +517,7 @@ def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None,
             members[f"binaries/{platform}/{HOME_LIBRARY}"] = home_library.read_bytes()
     except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
         warnings.warn(f"{fmu.name} will need `wcr host-env` settings in hosts that are not Python: {exc}")
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
-        for name, data in members.items():
-            z.writestr(name, data)
+    _write_members(fmu, members)
 
 
 def c_compiler() -> str | None:
@@ -543,23 +556,38 @@ def add_fmi2_guard(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) -> 
     (stack_defects.fmi2_guard says what it fixes). Without a C compiler or the headers the FMU
     keeps pythonfmu's binary alone, with a warning, and works as before. True if added."""
     import subprocess
+
+    def compile_guard(members: dict, guard: Path) -> str:
+        compiler, headers = c_compiler(), fmi2_headers()
+        if not compiler or headers is None:
+            raise RuntimeError("no C compiler (cc or gcc) or no FMI 2.0 headers (fmpy's c-code)")
+        subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", "-o", str(guard),
+                        str(Path(source_dir or slave_scripts_dir()) / stack_defects.GUARD_SOURCE),
+                        "-ldl", "-lpthread"], check=True, capture_output=True, text=True)
+        return guard_digest(source_dir)
+    return _put_guard(fmu, f"binaries/linux64/{spec.model_name}", compile_guard, GUARD_RECORD,
+                      "FMI 2.0 guard (pythonfmu's binary alone: see wcr/stack_defects.py, fmi2_guard)")
+
+
+def _put_guard(fmu: Path, binary: str, compile_guard, record: str, what: str) -> bool:
+    """What add_fmi2_guard and add_fmi3_guard share: ``compile_guard(members, guard)`` compiles
+    the guard for the FMU of these members into the file ``guard`` and returns the digest of its
+    source; the guard takes the place of the binary ``<binary>.so``, which becomes
+    ``<binary>_pythonfmu.so`` beside it, the digest is written to the member ``record``, and the
+    FMU is rewritten. If that fails (the binary missing or guarded already, no compiler, a
+    compile error) the FMU stays as it was, with a warning that it is built without its
+    ``what``. True if added."""
+    import subprocess
     import warnings
     with zipfile.ZipFile(fmu) as z:
         members = {name: z.read(name) for name in z.namelist()}
-    binary_name = f"binaries/linux64/{spec.model_name}.so"
-    inner_name = f"binaries/linux64/{spec.model_name}{stack_defects.GUARDED_SUFFIX}"
-    compiler = c_compiler()
-    headers = fmi2_headers()
+    binary_name, inner_name = f"{binary}.so", f"{binary}{stack_defects.GUARDED_SUFFIX}"
     try:
         if binary_name not in members or inner_name in members:
             raise RuntimeError(f"{binary_name} is missing or guarded already")
-        if not compiler or headers is None:
-            raise RuntimeError("no C compiler (cc or gcc) or no FMI 2.0 headers (fmpy's c-code)")
         with tempfile.TemporaryDirectory(prefix="wcr_guard_") as tmp:
             guard = Path(tmp) / "guard.so"
-            subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", "-o", str(guard),
-                            str(Path(source_dir or slave_scripts_dir()) / stack_defects.GUARD_SOURCE),
-                            "-ldl", "-lpthread"], check=True, capture_output=True, text=True)
+            digest = compile_guard(members, guard)
             if shutil.which("strip"):
                 subprocess.run(["strip", "--strip-unneeded", str(guard)], capture_output=True)
             guarded = {}
@@ -567,15 +595,12 @@ def add_fmi2_guard(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) -> 
                 guarded[name] = guard.read_bytes() if name == binary_name else data
                 if name == binary_name:
                     guarded[inner_name] = data
-            guarded[GUARD_RECORD] = (guard_digest(source_dir) + "\n").encode()
+            guarded[record] = (digest + "\n").encode()
     except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
         detail = getattr(exc, "stderr", "") or ""
-        warnings.warn(f"{fmu.name} is built without its FMI 2.0 guard (pythonfmu's binary alone: "
-                      f"see wcr/stack_defects.py, fmi2_guard): {exc} {detail[-2000:]}")
+        warnings.warn(f"{fmu.name} is built without its {what}: {exc} {detail[-2000:]}")
         return False
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
-        for name, data in guarded.items():
-            z.writestr(name, data)
+    _write_members(fmu, guarded)
     return True
 
 
@@ -659,14 +684,9 @@ def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None, guard
     tests that measure its defects)."""
     import subprocess
     import sys
-    dest_dir = Path(dest_dir)
-    dest_dir.mkdir(parents=True, exist_ok=True)
-    trusted, reason = trusted_build_dir(dest_dir)
-    if reason is not None:
-        raise RuntimeError(f"the build folder {dest_dir} cannot hold FMUs that wcr runs: {reason}; "
-                           "build into a folder that is yours and not writable by group or others")
-    dest_dir = trusted
+    dest_dir = _trusted_dest(dest_dir)
     private = private_package_name(spec)
+    fmu = dest_dir / fmi3_file(spec)
     with tempfile.TemporaryDirectory(prefix="wcr_fmu3_") as tmp:
         staging = Path(tmp) / "stage"
         staging.mkdir()
@@ -679,14 +699,14 @@ def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None, guard
         done = subprocess.run([sys.executable, "-c", code, str(staged_script), str(out), str(staging / private)],
                               capture_output=True, text=True)
         if done.returncode != 0:
-            raise RuntimeError(f"pythonfmu3 could not build {fmi3_file(spec)}:\n{done.stderr[-3000:]}")
-        fmu = dest_dir / fmi3_file(spec)
-        shutil.copyfile(out / f"{spec.model_name}.fmu", fmu)
-    fmi3_model_description(fmu, spec)
-    make_self_loading(fmu, spec, source_dir, platform=stack_defects.FMI3_PLATFORM)
-    if guard:
-        add_fmi3_guard(fmu, source_dir, spec)
-    _record_built(dest_dir, fmu.name, fmu)
+            raise RuntimeError(f"pythonfmu3 could not build {fmu.name}:\n{done.stderr[-3000:]}")
+        made = out / fmu.name               # pythonfmu3 names it <model>.fmu
+        os.replace(out / f"{spec.model_name}.fmu", made)
+        fmi3_model_description(made, spec)
+        make_self_loading(made, spec, source_dir, platform=stack_defects.FMI3_PLATFORM)
+        if guard:
+            add_fmi3_guard(made, source_dir, spec)
+        _install(made, fmu)
     return fmu
 
 
@@ -731,41 +751,19 @@ def add_fmi3_guard(fmu: Path, source_dir: Path | None = None, spec: FmuSpec = FM
     (stack_defects.fmi3_guard says what it fixes). Without a compiler or the headers the FMU keeps
     pythonfmu3's binary alone, with a warning. True if added."""
     import subprocess
-    import warnings
-    with zipfile.ZipFile(fmu) as z:
-        members = {name: z.read(name) for name in z.namelist()}
-    folder = f"binaries/{stack_defects.FMI3_PLATFORM}"
-    binary_name = f"{folder}/{spec.model_name}.so"
-    inner_name = f"{folder}/{spec.model_name}{stack_defects.GUARDED_SUFFIX}"
-    compiler, headers, digest = c_compiler(), fmi2_headers(), fmi3_guard_digest(source_dir)
-    try:
-        if binary_name not in members or inner_name in members:
-            raise RuntimeError(f"{binary_name} is missing or guarded already")
+
+    def compile_guard(members: dict, guard: Path) -> str:
+        compiler, headers, digest = c_compiler(), fmi2_headers(), fmi3_guard_digest(source_dir)
         if digest is None:
             raise RuntimeError("no C compiler (cc or gcc) or no FMI 3.0 headers (fmpy's c-code)")
-        with tempfile.TemporaryDirectory(prefix="wcr_guard3_") as tmp:
-            built = Path(tmp) / "guard.so"
-            options = _fmi3_guard_options(ET.fromstring(members["modelDescription.xml"]))
-            subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", *options, "-o", str(built),
-                            str(Path(source_dir or slave_scripts_dir()) / stack_defects.FMI3_GUARD_SOURCE),
-                            "-ldl", "-lpthread", "-lm"], check=True, capture_output=True, text=True)
-            if shutil.which("strip"):
-                subprocess.run(["strip", "--strip-unneeded", str(built)], capture_output=True)
-            guarded = {}
-            for name, data in members.items():
-                guarded[name] = built.read_bytes() if name == binary_name else data
-                if name == binary_name:
-                    guarded[inner_name] = data
-            guarded[FMI3_GUARD_RECORD] = (digest + "\n").encode()
-    except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
-        detail = getattr(exc, "stderr", "") or ""
-        warnings.warn(f"{fmu.name} is built without its FMI 3.0 guard (pythonfmu3's binary alone: "
-                      f"see wcr/stack_defects.py, fmi3_guard): {exc} {detail[-2000:]}")
-        return False
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
-        for name, data in guarded.items():
-            z.writestr(name, data)
-    return True
+        options = _fmi3_guard_options(ET.fromstring(members["modelDescription.xml"]))
+        subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", *options, "-o", str(guard),
+                        str(Path(source_dir or slave_scripts_dir()) / stack_defects.FMI3_GUARD_SOURCE),
+                        "-ldl", "-lpthread", "-lm"], check=True, capture_output=True, text=True)
+        return digest
+    return _put_guard(fmu, f"binaries/{stack_defects.FMI3_PLATFORM}/{spec.model_name}", compile_guard,
+                      FMI3_GUARD_RECORD,
+                      "FMI 3.0 guard (pythonfmu3's binary alone: see wcr/stack_defects.py, fmi3_guard)")
 
 
 def fmi3_model_description(fmu: Path, spec: FmuSpec = FMI3_FMU) -> None:
@@ -806,9 +804,7 @@ def fmi3_model_description(fmu: Path, spec: FmuSpec = FMI3_FMU) -> None:
     root.insert(children.index(root.find("ModelVariables")), experiment)
     xml = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
     members["modelDescription.xml"] = b"\n".join(line for line in xml.splitlines() if line.strip()) + b"\n"
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
-        for name, data in members.items():
-            z.writestr(name, data)
+    _write_members(fmu, members)
 
 
 def is_current_fmi3(fmu: Path) -> bool:
