@@ -1,5 +1,5 @@
 """pythonfmu3 slave script of WallClimbingRobot-fmi3.fmu (FMI 3.0): glue only, the behaviour
-lives in wcr/fmi/fmi3_slave.py."""
+lives in wcr/fmi/fmi3_slave.py, the loading in wcr/fmi/host_env.py (start_fmi3)."""
 import importlib
 import importlib.util
 import os
@@ -10,34 +10,17 @@ CORE = "wcr"
 # ... and this to the SHA-256 of the model compiled ahead of time that the FMU carries.
 COMPILED = {}
 
-
-
-def _load_by_path(name, folder="fmi"):
-    """A standard-library-only module of the FMU's copy of wcr, loaded from its file."""
-    spec = importlib.util.spec_from_file_location(f"{CORE}_{name}", os.path.join(_resources, CORE, folder, f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 try:
     if CORE in sys.modules:
         _robot = importlib.import_module(CORE + ".fmi.fmi3_slave")
     else:
         _resources = os.path.dirname(os.path.abspath(__file__))
-        # In a host that is not Python: the packages of the interpreter that built the FMU (its
-        # home and libpython come from the binary: wcr.fmi.build.make_self_loading); a missing
-        # package fails the instantiation with its name (host_env.py).
-        _host_env = _load_by_path("host_env")
-        _host_env.adopt_building_python(_resources)
-        # ... end that interpreter cleanly at exit, also if this instantiation fails below
-        # (wcr/stack_defects.py, P15; registered again after the imports)
-        _defects = _load_by_path("stack_defects", "")
-        _defects.fmi3_end_interpreter_before_extensions(_resources, "WallClimbingRobot")
-        _host_env.require("WallClimbingRobot", _resources, f"{CORE}/solver/_radau_aot")
-        _defects.fmi3_end_interpreter_before_extensions(_resources, "WallClimbingRobot")
-        _robot = _load_by_path("code_cache").import_core(CORE, _resources, "fmi.fmi3_slave", COMPILED)
-        _robot.stack_defects.fmi3_end_interpreter_before_extensions(_resources, "WallClimbingRobot")
+        # host_env.py uses the standard library only: loaded from its file, before the package
+        _spec = importlib.util.spec_from_file_location(f"{CORE}_host_env", os.path.join(_resources, CORE, "fmi", "host_env.py"))
+        _host_env = importlib.util.module_from_spec(_spec)
+        _spec.loader.exec_module(_host_env)
+        _robot = _host_env.start_fmi3(CORE, _resources, "WallClimbingRobot", "fmi.fmi3_slave", COMPILED,
+                                      compiled_model=f"{CORE}/solver/_radau_aot")
     _Robot = _robot.Robot3Slave
 except BaseException as _exc:   # noqa: B036 - pythonfmu3 0.3.4 segfaults on a failing import
     _failure = f"WallClimbingRobot cannot start: {type(_exc).__name__}: {_exc}"   # (stack_defects P16)

@@ -6,7 +6,8 @@ host does not. The build (build.py, make_self_loading) therefore records the bui
 the FMU (``resources/wcr_python.json``), makes the binary declare libpython with an rpath, and
 adds a tiny library whose constructor sets the interpreter's home before pythonfmu starts it
 (fmu_src/python_home.c). The slave script then calls :func:`adopt_building_python` and
-:func:`require` before it imports anything else. A Python host is left exactly as it is.
+:func:`require` before it imports anything else (an FMI 3.0 one calls :func:`start_fmi3`, which
+does that and imports the model). A Python host is left exactly as it is.
 
 This module uses the standard library only (and imports nothing but os and sys at import time):
 the slave script loads it by path, before any extension module can be loaded.
@@ -240,3 +241,39 @@ def require(model_name: str, resources, compiled_model: str | None = None) -> li
             notes.append(f"{package} is not installed: the model runs on SciPy's Radau, several "
                          f"times slower (python -m pip install {package} to compile it)")
     return notes
+
+
+# --- the start of an FMI 3.0 FMU's copy of wcr (its slave script's one call) -------------------
+
+def _load(package: str, resources, relative: str):
+    """A standard-library-only module of the FMU's copy ``package`` of wcr, loaded from its file
+    ``resources/<package>/<relative>.py`` (this module is loaded so too, outside any package)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(f"{package}_{os.path.basename(relative)}",
+                                                  os.path.join(resources, package, f"{relative}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def start_fmi3(package: str, resources, model_name: str, module: str, compiled: dict,
+               compiled_model: str | None = None):
+    """``package.module`` of an FMI 3.0 FMU, imported at its first instantiation in a process (its
+    slave script loads this module by path and calls this; later instantiations import the module).
+    In a host that is not Python the packages of the interpreter that built the FMU are adopted
+    first (its home and libpython come from the binary: build.make_self_loading), and that
+    interpreter is ended cleanly at exit, also if the instantiation fails below
+    (stack_defects.fmi3_end_interpreter_before_extensions, P15: registered again after each
+    import). ``compiled_model`` (the robot: its model compiled ahead of time, below
+    ``resources``): what the model needs is checked first (:func:`require`: a missing package
+    fails the instantiation with its name). The package is imported verified
+    (code_cache.import_core, with the digests ``compiled`` of its compiled extensions)."""
+    adopt_building_python(resources)
+    defects = _load(package, resources, "stack_defects")
+    defects.fmi3_end_interpreter_before_extensions(resources, model_name)
+    if compiled_model is not None:
+        require(model_name, resources, compiled_model)
+        defects.fmi3_end_interpreter_before_extensions(resources, model_name)
+    slave = _load(package, resources, "fmi/code_cache").import_core(package, resources, module, compiled)
+    slave.stack_defects.fmi3_end_interpreter_before_extensions(resources, model_name)
+    return slave
