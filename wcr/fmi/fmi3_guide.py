@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import math
 
-from pythonfmu3 import CoSimulation, Fmi3SlaveBase, Fmi3Status, Fmi3StepResult
-from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Variability
+from pythonfmu3 import CoSimulation, Fmi3SlaveBase, Fmi3StepResult
+from pythonfmu3.enums import Fmi3Causality, Fmi3Variability
 from pythonfmu3.variables import Dimension, Float64, Int32
 
 from .. import stack_defects
@@ -31,7 +31,7 @@ from .._version import __version__
 from ..control.controllers import WAYPOINT_RANGES, parse_waypoints
 from ..control.waypoint_arrays import COUNT, FIELDS, WP_ARRAY_MAX, array_name
 from .controller_slaves import GuideSlave
-from .fmi3_slave import Table3Adapter
+from .fmi3_slave import Table3Adapter, typed_accessors
 from .variables import GUIDE_VARIABLES, range_refusal
 
 TABLE = "waypoint_table"
@@ -113,11 +113,7 @@ class Guide3Slave(Table3Adapter, Fmi3SlaveBase, CoSimulation):
         self._pending = None
         self._refusals = 0
         self._core = None
-        try:
-            self._guard = stack_defects.fmi3_guard(self.resources, type(self).__name__)
-            stack_defects.fmi3_end_interpreter_before_extensions(self.resources, type(self).__name__)
-        except BaseException:
-            self._guard = None
+        self._attach_guard()
 
     # --- values -----------------------------------------------------------------------------
 
@@ -179,12 +175,6 @@ class Guide3Slave(Table3Adapter, Fmi3SlaveBase, CoSimulation):
 
     # --- FMI calls --------------------------------------------------------------------------
 
-    def enter_initialization_mode(self):
-        try:
-            self._phase = "initialisation"
-        except BaseException:
-            pass
-
     def exit_initialization_mode(self):
         try:
             core = _GuideValues(self._core_values())
@@ -205,16 +195,9 @@ class Guide3Slave(Table3Adapter, Fmi3SlaveBase, CoSimulation):
 
     def do_step(self, current_time, step_size):
         try:
-            if self._pending is not None:
-                reason, self._pending = self._pending, None
-                self._refuse(f"doStep at t = {current_time:.9g} s refused: {reason}", Fmi3Status.discard)
-                self._pending = None
-                return Fmi3StepResult(status=Fmi3Status.discard)
-            if self._phase != "running" or not 0.0 <= step_size < math.inf:
-                self._refuse(f"doStep at t = {current_time:.9g} s refused: not running or step size {step_size}",
-                             Fmi3Status.discard)
-                self._pending = None
-                return Fmi3StepResult(status=Fmi3Status.discard)
+            reason = self._step_refusal(step_size)
+            if reason is not None:
+                return self._refused_step(current_time, reason)
             core = self._core
             for v in GuideSlave._INPUTS:
                 setattr(core, v.name, self._values[v.name])
@@ -224,18 +207,9 @@ class Guide3Slave(Table3Adapter, Fmi3SlaveBase, CoSimulation):
             self._values["message"] = core.guide.stall_reason if core.stalled else ""
             return Fmi3StepResult()
         except BaseException as exc:
-            self._refuse(f"doStep at t = {current_time:.9g} s refused: {exc}", Fmi3Status.discard)
-            self._pending = None
-            return Fmi3StepResult(status=Fmi3Status.discard)
+            return self._refused_step(current_time, exc)
 
-    def terminate(self):
-        self._phase = "terminated"
-
-    def get_int32(self, vrs):
-        return self._get(vrs, int, 0)
-
-    def set_int32(self, vrs, values):
-        self._set(vrs, values, int)
+    get_int32, set_int32 = typed_accessors(int, 0)       # the robot has no Int32 variables
 
     def _get_fmu_state(self):
         self._refuse("fmi3GetFMUState refused: this FMU has no FMU state (canGetAndSetFMUState is false)")

@@ -53,6 +53,17 @@ def derivative_name(state: str) -> str:
     return f"der({state})"
 
 
+def typed_accessors(kind, unknown):
+    """A slave's ``get_<type>`` and ``set_<type>`` of the Python type ``kind`` (float, bool, str,
+    int), by value reference (Table3Adapter._get and _set); ``unknown``: a refused get's value."""
+    def get_values(self, vrs):
+        return self._get(vrs, kind, unknown)
+
+    def set_values(self, vrs, values):
+        self._set(vrs, values, kind)
+    return get_values, set_values
+
+
 class Table3Adapter:
     """What the FMI 3.0 slaves share (the robot's and the guide's): variables registered from
     their table, refusals (``message``, the guard), and the getters and setters by value
@@ -162,27 +173,50 @@ class Table3Adapter:
         except BaseException:
             pass
 
-    def get_float64(self, vrs):
-        return self._get(vrs, float, math.nan)
-
-    def get_boolean(self, vrs):
-        return self._get(vrs, bool, False)
-
-    def get_string(self, vrs):
-        return self._get(vrs, str, "")
-
-    def set_float64(self, vrs, values):
-        self._set(vrs, values, float)
-
-    def set_boolean(self, vrs, values):
-        self._set(vrs, values, bool)
-
-    def set_string(self, vrs, values):
-        self._set(vrs, values, str)
+    get_float64, set_float64 = typed_accessors(float, math.nan)
+    get_boolean, set_boolean = typed_accessors(bool, False)
+    get_string, set_string = typed_accessors(str, "")
 
     def _fresh(self):
         """None if the Float64 values may be read now, else why not (the robot: its model)."""
         return None
+
+    # --- what both slaves do alike ----------------------------------------------------------
+
+    def _attach_guard(self):
+        """At instantiation: the FMU's C guard, where its binary is one (stack_defects.fmi3_guard),
+        and the interpreter's end at exit registered (P15)."""
+        try:
+            self._guard = stack_defects.fmi3_guard(self.resources, type(self).__name__)
+            stack_defects.fmi3_end_interpreter_before_extensions(self.resources, type(self).__name__)
+        except BaseException:
+            self._guard = None
+
+    def enter_initialization_mode(self):
+        try:
+            self._phase = "initialisation"
+        except BaseException:
+            pass
+
+    def terminate(self):
+        self._phase = "terminated"
+
+    def _step_refusal(self, step_size):
+        """Why a doStep of ``step_size`` cannot be made (the refusal kept for it, not running, or
+        a step size that is no finite non-negative number), or None."""
+        if self._pending is not None:
+            reason, self._pending = self._pending, None
+            return reason
+        if self._phase != "running" or not 0.0 <= step_size < math.inf:
+            return f"not running or step size {step_size}"
+        return None
+
+    def _refused_step(self, current_time, reason):
+        """Refuse the doStep at ``current_time`` (Discard: nothing changed) and keep no refusal
+        for the next one."""
+        self._refuse(f"doStep at t = {current_time:.9g} s refused: {reason}", Fmi3Status.discard)
+        self._pending = None
+        return Fmi3StepResult(status=Fmi3Status.discard)
 
 
 class Robot3Slave(Table3Adapter, Fmi3SlaveBase, ModelExchange, CoSimulation):
@@ -228,11 +262,7 @@ class Robot3Slave(Table3Adapter, Fmi3SlaveBase, ModelExchange, CoSimulation):
         self._phase = "instantiated"
         self._pending = None
         self._refusals = 0              # refusals so far (a setter applies all values or none)
-        try:
-            self._guard = stack_defects.fmi3_guard(self.resources, type(self).__name__)
-            stack_defects.fmi3_end_interpreter_before_extensions(self.resources, type(self).__name__)
-        except BaseException:
-            self._guard = None
+        self._attach_guard()
         self._integrator = None
         self._model = None
         self._evaluated = None          # (x, u) of the last evaluation
@@ -329,12 +359,6 @@ class Robot3Slave(Table3Adapter, Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     # --- FMI calls --------------------------------------------------------------------------
 
-    def enter_initialization_mode(self):
-        try:
-            self._phase = "initialisation"
-        except BaseException:
-            pass
-
     def exit_initialization_mode(self):
         try:
             self._model = _model_of(self._values)
@@ -427,16 +451,9 @@ class Robot3Slave(Table3Adapter, Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     def do_step(self, current_time, step_size):
         try:
-            if self._pending is not None:
-                reason, self._pending = self._pending, None
-                self._refuse(f"doStep at t = {current_time:.9g} s refused: {reason}", Fmi3Status.discard)
-                self._pending = None
-                return Fmi3StepResult(status=Fmi3Status.discard)
-            if self._phase != "running" or not 0.0 <= step_size < math.inf:
-                self._refuse(f"doStep at t = {current_time:.9g} s refused: not running or step size {step_size}",
-                             Fmi3Status.discard)
-                self._pending = None
-                return Fmi3StepResult(status=Fmi3Status.discard)
+            reason = self._step_refusal(step_size)
+            if reason is not None:
+                return self._refused_step(current_time, reason)
             if self._integrator is None:
                 self._integrator = Integrator(self._model, self._state(), self.time, float(self._values["rtol"]))
             t_end = max(current_time + step_size, self._integrator.t)
@@ -450,12 +467,7 @@ class Robot3Slave(Table3Adapter, Fmi3SlaveBase, ModelExchange, CoSimulation):
             del published
             return Fmi3StepResult()
         except BaseException as exc:
-            self._refuse(f"doStep at t = {current_time:.9g} s refused: {exc}", Fmi3Status.discard)
-            self._pending = None
-            return Fmi3StepResult(status=Fmi3Status.discard)
-
-    def terminate(self):
-        self._phase = "terminated"
+            return self._refused_step(current_time, exc)
 
     # --- FMU state: data only (state_format), checked when read ---------------------------
 
