@@ -881,41 +881,29 @@ static size_t values_expected(const fmi3ValueReference vrs[], size_t n, int arra
     if (nValueReferences == 0) { current = previous; return fmi3OK; }
 #define ARRAYS(call, values) VALUES(call, values, 0)
 
-fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          fmi3Float64 values[], size_t nValues) {
-    BEGIN("fmi3GetFloat64", GETTABLE)
-    VALUES("fmi3GetFloat64", values, 1)
-    return END(inner.GetFloat64(inst->inner, valueReferences, nValueReferences, values, nValues));
-}
+/* The getter and setter of a type this FMU has variables of: checked (BEGIN, VALUES; `arrays` 1
+   for Float64, whose one array variable counts all its elements in nValues), then forwarded. */
+#define FORWARDED_GET(Type, arrays)                                                        \
+    fmi3Status fmi3Get##Type(fmi3Instance c, const fmi3ValueReference valueReferences[],  \
+                             size_t nValueReferences, fmi3##Type values[], size_t nValues) { \
+        BEGIN("fmi3Get" #Type, GETTABLE)                                                   \
+        VALUES("fmi3Get" #Type, values, arrays)                                            \
+        return END(inner.Get##Type(inst->inner, valueReferences, nValueReferences, values, nValues)); \
+    }
+#define FORWARDED(Type, arrays)                                                            \
+    FORWARDED_GET(Type, arrays)                                                            \
+    fmi3Status fmi3Set##Type(fmi3Instance c, const fmi3ValueReference valueReferences[],  \
+                             size_t nValueReferences, const fmi3##Type values[], size_t nValues) { \
+        BEGIN("fmi3Set" #Type, SETTABLE)                                                   \
+        VALUES("fmi3Set" #Type, values, arrays)                                            \
+        return END(inner.Set##Type(inst->inner, valueReferences, nValueReferences, values, nValues)); \
+    }
 
-fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          fmi3Boolean values[], size_t nValues) {
-    BEGIN("fmi3GetBoolean", GETTABLE)
-    ARRAYS("fmi3GetBoolean", values)
-    return END(inner.GetBoolean(inst->inner, valueReferences, nValueReferences, values, nValues));
-}
+FORWARDED(Float64, 1)
+FORWARDED(Boolean, 0)
+FORWARDED_GET(String, 0)
 
-fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                         fmi3String values[], size_t nValues) {
-    BEGIN("fmi3GetString", GETTABLE)
-    ARRAYS("fmi3GetString", values)
-    return END(inner.GetString(inst->inner, valueReferences, nValueReferences, values, nValues));
-}
-
-fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          const fmi3Float64 values[], size_t nValues) {
-    BEGIN("fmi3SetFloat64", SETTABLE)
-    VALUES("fmi3SetFloat64", values, 1)
-    return END(inner.SetFloat64(inst->inner, valueReferences, nValueReferences, values, nValues));
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          const fmi3Boolean values[], size_t nValues) {
-    BEGIN("fmi3SetBoolean", SETTABLE)
-    ARRAYS("fmi3SetBoolean", values)
-    return END(inner.SetBoolean(inst->inner, valueReferences, nValueReferences, values, nValues));
-}
-
+/* fmi3SetString checks each text as well, before anything is forwarded (P13) */
 fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          const fmi3String values[], size_t nValues) {
     BEGIN("fmi3SetString", SETTABLE)
@@ -959,19 +947,7 @@ NO_VARIABLES(UInt8, fmi3UInt8)
 NO_VARIABLES(Int16, fmi3Int16)
 NO_VARIABLES(UInt16, fmi3UInt16)
 #ifdef WCR_INT32
-fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        fmi3Int32 values[], size_t nValues) {
-    BEGIN("fmi3GetInt32", GETTABLE)
-    ARRAYS("fmi3GetInt32", values)
-    return END(inner.GetInt32(inst->inner, valueReferences, nValueReferences, values, nValues));
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        const fmi3Int32 values[], size_t nValues) {
-    BEGIN("fmi3SetInt32", SETTABLE)
-    ARRAYS("fmi3SetInt32", values)
-    return END(inner.SetInt32(inst->inner, valueReferences, nValueReferences, values, nValues));
-}
+FORWARDED(Int32, 0)
 #else
 NO_VARIABLES(Int32, fmi3Int32)
 #endif
