@@ -40,14 +40,15 @@ def balance_loader_namespace_reference(module_name: str) -> None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
 
 
-def _loaded_binary(resources, model_identifier: str, pythonfmus: bool = True):
+def _loaded_binary(resources, model_identifier: str, pythonfmus: bool = True, platform: str = "linux64"):
     """A ctypes handle of this FMU's binary as the host loaded it, or None (never loads it:
     RTLD_NOLOAD). The handle holds one more reference to the library, as dlopen does. With
-    ``pythonfmus``, pythonfmu's own binary: behind the guard (fmi2_guard below) it is
-    ``<model>_pythonfmu.so``; without the guard it is the FMU's binary itself."""
+    ``pythonfmus``, pythonfmu's (or pythonfmu3's) own binary: behind the guard (fmi2_guard,
+    fmi3_guard below) it is ``<model>_pythonfmu.so``; without the guard it is the FMU's binary
+    itself. ``platform``: the binaries' folder (FMI3_PLATFORM for an FMI 3.0 FMU)."""
     if not resources or not sys.platform.startswith("linux"):
         return None
-    folder = Path(resources).parent / "binaries" / "linux64"
+    folder = Path(resources).parent / "binaries" / platform
     binary = folder / f"{model_identifier}.so"
     if pythonfmus and (folder / f"{model_identifier}{GUARDED_SUFFIX}").is_file():
         binary = folder / f"{model_identifier}{GUARDED_SUFFIX}"
@@ -146,9 +147,15 @@ def end_interpreter_before_extensions(resources, model_identifier: str) -> None:
     aborted at exit with "free(): corrupted unsorted chunks"), and by ``TableSlave`` at
     instantiation and at the end of initialisation.
     """
-    if _python_host():
-        return
-    library = _loaded_binary(resources, model_identifier)
+    if not _python_host():
+        _end_at_exit(_loaded_binary(resources, model_identifier))
+
+
+def _end_at_exit(library) -> None:
+    """The registration that end_interpreter_before_extensions and its FMI 3.0 twin share, for
+    ``library`` (pythonfmu's or pythonfmu3's binary, from RTLD_NOLOAD; None: nothing): the first
+    binary is kept loaded for the process, a later one released; its finalizePythonInterpreter
+    registered at exit, again whenever more modules were imported since."""
     if library is None:
         return
     owner = _interpreter_owner()
@@ -873,14 +880,7 @@ def fmi3_guard(resources, model_identifier: str):
       what it passed in. Guard: every output flag is written (false where the FMU has no such
       event), ``*lastSuccessfulTime`` too.
     """
-    if not resources or not sys.platform.startswith("linux"):
-        return None
-    binary = Path(resources).parent / "binaries" / FMI3_PLATFORM / f"{model_identifier}.so"
-    try:
-        library = ctypes.CDLL(str(binary), mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
-    except OSError:
-        return None
-    return _attach(library, Guard3)
+    return _attach(_loaded_binary(resources, model_identifier, pythonfmus=False, platform=FMI3_PLATFORM), Guard3)
 
 
 class Guard3(Guard):
@@ -904,35 +904,14 @@ def fmi3_end_interpreter_before_extensions(resources, model_identifier: str) -> 
     static destructors, freed SciPy's ``_uarray`` functions after their C++ statics were gone
     (backtrace: ``Function::clear`` in _uarray.cpython-311, from ``PyState::Worker``).
     Reproduction: that command on a build without this call. Upstream: not reported yet.
-    The same code as the FMI 2.0 entry with the other binary path (kept apart, so that either
-    can be deleted on its own); both share the one per-process record (_interpreter_owner).
-    Called by the FMI 3.0 slave script after its imports, and by Robot3Slave at instantiation
+    The FMI 2.0 entry's registration (_end_at_exit) with the other binary path (an entry of its
+    own, so that either can be deleted alone); both share the one per-process record
+    (_interpreter_owner).
+    Called at the start of an FMI 3.0 FMU (host_env.start_fmi3), and by its slave at instantiation
     and at the end of initialisation (modules imported since are covered by a new
     registration)."""
-    if _python_host() or not resources or not sys.platform.startswith("linux"):
-        return
-    folder = Path(resources).parent / "binaries" / FMI3_PLATFORM
-    binary = folder / f"{model_identifier}{GUARDED_SUFFIX}"
-    if not binary.is_file():
-        binary = folder / f"{model_identifier}.so"
-    try:
-        library = ctypes.CDLL(str(binary), mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
-    except OSError:
-        return
-    owner = _interpreter_owner()
-    if owner.library is None:
-        owner.library = library                   # kept: this binary started the interpreter
-    else:
-        import _ctypes
-        try:
-            if library._handle != owner.library._handle:
-                library.finalizePythonInterpreter()   # its guard owns nothing: nothing pinned
-        finally:
-            _ctypes.dlclose(library._handle)
-    if owner.registered != len(sys.modules):
-        owner.registered = len(sys.modules)
-        libc = ctypes.CDLL(None)
-        libc.__cxa_atexit(ctypes.cast(owner.library.finalizePythonInterpreter, ctypes.c_void_p), None, None)
+    if not _python_host():
+        _end_at_exit(_loaded_binary(resources, model_identifier, platform=FMI3_PLATFORM))
 
 
 # Not a function (P16): pythonfmu3 0.3.4 segfaults when the slave script fails to import
