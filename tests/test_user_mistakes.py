@@ -278,12 +278,34 @@ def test_ctrl_c_in_cosim_ends_in_one_line_with_exit_130(tmp_path):
     assert left_behind(tmp_path) == []
 
 
+def held_port(port: int):
+    """A socket listening on ``port`` (as another program's server would), or None if the port
+    is already taken."""
+    import socket
+    sock = socket.socket()
+    try:
+        sock.bind(("", port))
+        sock.listen()
+        return sock
+    except OSError:
+        sock.close()
+        return None
+
+
 def test_ctrl_c_in_a_sweep_writes_the_finished_samples_says_how_many_and_leaves_nothing(tmp_path):
     pytest.importorskip("dask.distributed")
     import csv
     robot_fmu()
-    done = interrupt(tmp_path, ["sweep", "holding-envelope", "--samples", "40", "--workers", "1", "--batch", "1",
-                                "--out", "sw"], " samples, ", after=0.2)
+    # Dask's default HTTP port held by someone else (a user's cluster): the sweep says nothing
+    # about it (it printed four lines of Dask's port warning: stack_defects.DASK_HTTP_PORT)
+    port = held_port(8787)
+    try:
+        done = interrupt(tmp_path, ["sweep", "holding-envelope", "--samples", "40", "--workers", "1", "--batch",
+                                    "1", "--out", "sw"], " samples, ", after=0.2)
+    finally:
+        if port is not None:
+            port.close()
+    assert "8787" not in done.stderr, done.stderr
     last = assert_interrupted(done, "sweep")
     # wcr sweep: interrupted (Ctrl-C): N of 40 samples finished: written to sw/results.csv
     finished = int(last.split("(Ctrl-C): ")[1].split(" of 40 samples finished")[0])

@@ -641,6 +641,25 @@ def uri_safe_temporary_folder(prefix: str) -> str:
                   "(it decodes only %20): set TMPDIR to a plain ASCII path")
 
 
+# --- Dask distributed ----------------------------------------------------------------------
+
+#: LocalCluster keyword arguments for a cluster with no dashboard whose scheduler does not take
+#: port 8787.
+#:
+#: Symptom: ``wcr sweep`` printed "UserWarning: Port 8787 is already in use. Perhaps you already
+#: have a cluster running? Hosting the HTTP server on port ... instead" (four lines on stderr)
+#: when another Dask cluster (a user's, or a second sweep) held the port, although the cluster is
+#: made with ``dashboard_address=None``.
+#: Cause: distributed 2026.11 turns the dashboard off with None but still starts the scheduler's
+#: HTTP server (its health and metrics routes) on the default port 8787 and warns when it is taken.
+#: Reproduction: hold port 8787 (a listening socket), then ``LocalCluster(n_workers=1,
+#: dashboard_address=None)`` in a ``__main__`` script: the warning. An explicit ``":0"`` for the
+#: scheduler alone (``scheduler_kwargs``) takes a free port, silently, and keeps the dashboard off.
+#: Upstream: by design (the HTTP server is not the dashboard); no option to turn it off.
+#: Used by ``wcr.studies.sweep.run_study``.
+DASK_HTTP_PORT = {"dashboard_address": None, "scheduler_kwargs": {"dashboard_address": ":0"}}
+
+
 # --- SciPy ---------------------------------------------------------------------------------
 
 

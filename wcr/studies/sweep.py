@@ -505,6 +505,7 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
     from dask.distributed import Client, LocalCluster, as_completed
 
     from ..fmi.runner import ensure_robot_fmu
+    from ..stack_defects import DASK_HTTP_PORT
 
     if study not in STUDIES:
         raise ValueError(f"unknown study {study!r}: choose one of {sorted(STUDIES)}")
@@ -544,8 +545,9 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
             scratch = tempfile.mkdtemp(prefix="wcr_dask_")
             with dask.config.set({**WORKER_CONFIG, "temporary-directory": scratch}), \
                     _workers_ignore_interrupts():
+                # no dashboard, and no port 8787 taken (stack_defects.DASK_HTTP_PORT)
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=50,
+                                       silence_logs=50, **DASK_HTTP_PORT,
                                        local_directory=scratch, env={"TMPDIR": scratch})
             client = Client(cluster)
         stats.threads = sum(client.nthreads().values()) or workers
