@@ -474,7 +474,7 @@ def test_ctrl_c_in_build_leaves_only_finished_fmus_each_recorded_with_its_digest
     # every FMU there is complete: the manifest records it, byte for byte (none half made, say
     # without its guard), and no part-written file is left beside them
     assert {n: hashlib.sha256((folder / n).read_bytes()).hexdigest() for n in fmus} == {n: recorded[n] for n in fmus}
-    assert sorted(p.name for p in folder.iterdir()) == sorted([*fmus, ".wcr-built.json"])
+    assert sorted(p.name for p in folder.iterdir()) == sorted([*fmus, ".wcr-built.json", ".wcr-build.lock"])
     assert left_behind(tmp_path) == []
 
 
@@ -492,7 +492,41 @@ def test_a_build_interrupted_after_pythonfmu_leaves_the_fmu_that_was_there(tmp_p
     with pytest.raises(KeyboardInterrupt):
         build.build(spec, tmp_path)
     assert first.read_bytes() == before and build.is_current(first)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".wcr-built.json", first.name]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".wcr-build.lock", ".wcr-built.json", first.name]
+
+
+def test_a_build_folder_is_checked_and_built_in_by_one_process_at_a_time(tmp_path):
+    # two wcr processes (two sweeps, a suite on two cores) ensuring the FMUs of one folder: the
+    # second waits for the first's build instead of building the same FMUs again beside it
+    from wcr.fmi.build import build_lock
+    code = ("import sys, time\nfrom pathlib import Path\nfrom wcr.fmi.build import build_lock\n"
+            "with build_lock(sys.argv[1]):\n    print('held', flush=True)\n    time.sleep(1.0)\n"
+            "    (Path(sys.argv[1]) / 'finished').write_text('')\n")
+    child = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, env=_env(tmp_path))
+    try:
+        assert child.stdout.readline() == b"held\n"
+        with build_lock(tmp_path):
+            # the other process's build was finished when this one got the folder
+            assert (tmp_path / "finished").exists()
+            with build_lock(tmp_path):          # re-entrant within a process
+                pass
+    finally:
+        assert child.wait(timeout=60) == 0
+
+
+def test_an_ssp_archive_interrupted_while_written_leaves_the_one_that_was_there(tmp_path, monkeypatch):
+    import zipfile
+    robot_fmu()
+    from wcr.cosim import mission
+    first = mission.write(tmp_path / "m.ssp")
+    before = first.read_bytes()
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(zipfile.ZipFile, "write", interrupted)   # while the FMUs are packed
+    with pytest.raises(KeyboardInterrupt):
+        mission.write(tmp_path / "m.ssp")
+    assert first.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["m.ssp"]
 
 
 def test_ctrl_c_in_paper_keeps_the_finished_cases_and_removes_the_interrupted_ones_files(tmp_path, monkeypatch):

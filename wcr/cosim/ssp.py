@@ -14,6 +14,8 @@ sets by name and applies one only when asked (``ecos simulate ... --parameterSet
 """
 from __future__ import annotations
 
+import os
+import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -139,10 +141,19 @@ def write_ssp(path: Path, name: str, components: list, connections: list, stop_t
     ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": "0", "stopTime": f"{stop_time:g}"})
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", _pretty(root))
-        if hierarchical:
-            z.writestr(parameter_file(name), _pretty(_parameter_set(None, name, hierarchical, hierarchical_types)))
-        for c in components:
-            z.write(c.fmu, f"resources/{Path(c.fmu).name}")
+    # written beside it, then moved into place in one step: a master reading the archive while
+    # another process writes it (or a Ctrl-C mid-write) never sees a half-written one
+    fd, incoming = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".incoming")
+    try:
+        with os.fdopen(fd, "wb") as out, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("SystemStructure.ssd", _pretty(root))
+            if hierarchical:
+                z.writestr(parameter_file(name), _pretty(_parameter_set(None, name, hierarchical, hierarchical_types)))
+            for c in components:
+                z.write(c.fmu, f"resources/{Path(c.fmu).name}")
+        os.chmod(incoming, 0o644)
+        os.replace(incoming, path)
+    finally:
+        if os.path.exists(incoming):
+            os.unlink(incoming)
     return path

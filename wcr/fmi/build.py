@@ -3,6 +3,7 @@ with what pythonfmu does not write (units and ranges, ModelStructure with Initia
 from __future__ import annotations
 
 import ast
+import contextlib
 import os
 import shutil
 import tempfile
@@ -78,6 +79,45 @@ def _record_built(folder: Path, name: str, path: Path) -> None:
     with os.fdopen(fd, "w") as f:
         json.dump(entries, f, indent=1, sort_keys=True)
     os.replace(tmp, Path(folder) / MANIFEST)
+
+
+#: The lock file of a build folder (:func:`build_lock`).
+BUILD_LOCK = ".wcr-build.lock"
+_held_locks: dict = {}        # folder -> how many times this process holds its lock
+
+
+@contextlib.contextmanager
+def build_lock(folder: Path):
+    """Hold the build folder's lock (an exclusive ``flock`` on its BUILD_LOCK file): concurrent
+    wcr processes (two sweeps, a test suite on two cores) check and build each FMU in a folder
+    one at a time, so an FMU is built once and no manifest entry is lost to a concurrent write.
+    Re-entrant within a process. Where no lock file can be made (a folder that is not ours or is
+    read-only), the build itself says why it cannot write there."""
+    import fcntl
+    import threading
+    key = (os.path.realpath(folder), threading.get_ident())
+    if _held_locks.get(key):
+        _held_locks[key] += 1
+        try:
+            yield
+        finally:
+            _held_locks[key] -= 1
+        return
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        fd = os.open(Path(folder) / BUILD_LOCK, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+    except OSError:
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        _held_locks[key] = 1
+        try:
+            yield
+        finally:
+            del _held_locks[key]
+    finally:
+        os.close(fd)            # releases the lock
 
 
 def built_here(folder: Path, name: str, path: Path) -> bool:
@@ -239,6 +279,12 @@ def is_current(fmu: Path) -> bool:
 
 
 def build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path:
+    """Build the FMI 2.0 FMU of ``spec`` into ``dest_dir``, holding the folder's build lock."""
+    with build_lock(dest_dir):
+        return _build(spec, dest_dir, source_dir)
+
+
+def _build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Path:
     source_dir = slave_scripts_dir() if source_dir is None else Path(source_dir)
     Path(dest_dir).mkdir(parents=True, exist_ok=True)
     trusted, reason = trusted_build_dir(dest_dir)
@@ -615,9 +661,10 @@ def build_all(dest_dir: Path = BUILD_DIR, log=print) -> list:
 def ensure_all(build_dir: Path = BUILD_DIR) -> list:
     """Every FMU of the project in ``build_dir``, (re)built where missing or stale."""
     out = []
-    for spec in FMUS:
-        fmu = Path(build_dir) / f"{spec.model_name}.fmu"
-        out.append(fmu if is_current(fmu) else build(spec, Path(build_dir)))
+    with build_lock(build_dir):
+        for spec in FMUS:
+            fmu = Path(build_dir) / f"{spec.model_name}.fmu"
+            out.append(fmu if is_current(fmu) else build(spec, Path(build_dir)))
     return out
 
 
@@ -651,6 +698,13 @@ def _fmi3_spec_of(fmu: Path) -> FmuSpec:
 
 def build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None, guard: bool = True,
                spec: FmuSpec = FMI3_FMU) -> Path:
+    """:func:`_build_fmi3` holding the build folder's lock."""
+    with build_lock(dest_dir):
+        return _build_fmi3(dest_dir, source_dir, guard, spec)
+
+
+def _build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None, guard: bool = True,
+                spec: FmuSpec = FMI3_FMU) -> Path:
     """Build the FMI 3.0 FMU of ``spec`` (``WallClimbingRobot-fmi3.fmu``, co-simulation and model
     exchange; FMI3_GUIDE: ``WaypointGuide-fmi3.fmu``, co-simulation) into
     ``dest_dir`` with pythonfmu3, complete its modelDescription.xml (fmi3_model_description), let
@@ -839,4 +893,5 @@ def ensure_fmi3(build_dir: Path = BUILD_DIR, spec: FmuSpec = FMI3_FMU) -> Path:
     """The FMI 3.0 FMU of ``spec`` (``WallClimbingRobot-fmi3.fmu``) in ``build_dir``, (re)built
     where missing or stale."""
     fmu = Path(build_dir) / fmi3_file(spec)
-    return fmu if is_current_fmi3(fmu) else build_fmi3(build_dir, spec=spec)
+    with build_lock(build_dir):
+        return fmu if is_current_fmi3(fmu) else build_fmi3(build_dir, spec=spec)

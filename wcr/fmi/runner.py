@@ -89,12 +89,15 @@ def ensure_robot_fmu(path: Path = ROBOT_FMU) -> Path:
     stderr, and whether the build compiles the model: see build_notice)."""
     import sys
 
-    from .build import FMUS, build, is_current
-    if not is_current(Path(path)):
-        compiling = build_notice()
-        print(f"building {path}" + (f": {compiling}" if compiling else " (a few seconds: its compiled model "
-              "is kept from an earlier build)"), file=sys.stderr, flush=True)
-        build(FMUS[0], Path(path).parent)
+    from .build import FMUS, build, build_lock, is_current
+    if is_current(Path(path)):
+        return Path(path)
+    with build_lock(Path(path).parent):        # another process may be building it: once
+        if not is_current(Path(path)):
+            compiling = build_notice()
+            print(f"building {path}" + (f": {compiling}" if compiling else " (a few seconds: its compiled "
+                  "model is kept from an earlier build)"), file=sys.stderr, flush=True)
+            build(FMUS[0], Path(path).parent)
     return Path(path)
 
 
