@@ -43,6 +43,14 @@
      unchanged) is made here without Python; before any other call the slave is told the time
      (fmi2DoStep, settle). A master that only steps pays pythonfmu's call into Python once per
      solver step instead of once per step; results are the same to the bit.
+   * Speed, not a defect: an fmi2SetReal that sets every value reference to the value it was
+     last set to, bit for bit, by an fmi2SetReal the slave accepted (fmi2OK), with no call in
+     between that may change a variable (anything but a getter, fmi2SetReal and an accepted
+     fmi2DoStep), is answered fmi2OK here without Python: the slave would store the same
+     values again and change nothing (masters set every input at every step, fmpy from its
+     input table, most steps unchanged). It leaves an open window open (fmi2DoStep). Any
+     other call, a refused or interrupted fmi2SetReal, a refused fmi2DoStep and the error
+     state forget the values (fmi2SetReal: remember_set).
 
    When pythonfmu is fixed, the build step can be dropped: the FMU works without this file. */
 #define _GNU_SOURCE
@@ -61,6 +69,7 @@
 #define INSTANCE_MAGIC 0x57435247u   /* live instance */
 #define STATE_MAGIC 0x57435253u      /* live FMU state */
 #define MAX_CATEGORIES 16
+#define MAX_REMEMBERED 65536          /* value references whose set values are remembered */
 
 /* --- pythonfmu's binary ------------------------------------------------------------------ */
 
@@ -163,6 +172,13 @@ typedef struct guard_instance {
     double window[2];
     double deferred_to;                   /* time reached by steps done here, not yet told (NAN) */
     double caught_up_to;                  /* the time those steps reached, told (NAN: none since) */
+    /* The Real values the slave accepted (fmi2SetReal): set[vr] is the slave's value of vr if
+       set_mark[vr] == set_epoch; forget_set moves the epoch. Allocated at the first accepted
+       fmi2SetReal, for value references below MAX_REMEMBERED. */
+    double *set;
+    unsigned *set_mark;
+    size_t set_size;
+    unsigned set_epoch;
     struct guard_instance *next_free;
 } guard_instance;
 
@@ -462,6 +478,69 @@ __attribute__((visibility("default"))) double wcr_guard_catch_up(void) {
     return call ? call->catch_up : NAN;
 }
 
+/* --- Real values the slave accepted (see fmi2SetReal) -------------------------------------- */
+
+/* Forget them: none is known to be the slave's any more. With `lock` held. */
+static void forget_set(guard_instance *inst) {
+    if (++inst->set_epoch == 0) {            /* after 2^32 epochs: the marks start over */
+        if (inst->set_mark) memset(inst->set_mark, 0, inst->set_size * sizeof *inst->set_mark);
+        inst->set_epoch = 1;
+    }
+}
+
+/* 1 if the slave holds value[i] (bit for bit) as the value of vr[i] for every i: setting them
+   again would change nothing. */
+static int unchanged_set(guard_instance *inst, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2Real value[]) {
+    pthread_mutex_lock(&lock);
+    int same = inst->set_mark != NULL && !inst->cannot_go_on;
+    for (size_t i = 0; same && i < nvr; i++)
+        same = vr[i] < inst->set_size && inst->set_mark[vr[i]] == inst->set_epoch &&
+               memcmp(&inst->set[vr[i]], &value[i], sizeof value[i]) == 0;
+    pthread_mutex_unlock(&lock);
+    return same;
+}
+
+/* After a forwarded fmi2SetReal: the values are the slave's if it accepted them (`accepted`),
+   else nothing is known (a refused call changed nothing, but an interrupted one may have
+   changed some). */
+static void remember_set(guard_instance *inst, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2Real value[], int accepted) {
+    pthread_mutex_lock(&lock);
+    if (!accepted) {
+        forget_set(inst);
+        pthread_mutex_unlock(&lock);
+        return;
+    }
+    size_t needed = inst->set_size;
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] < MAX_REMEMBERED && vr[i] >= needed) needed = (size_t)vr[i] + 1;
+    if (needed > inst->set_size) {
+        double *values = realloc(inst->set, needed * sizeof *values);
+        if (values) inst->set = values;
+        unsigned *marks = values ? realloc(inst->set_mark, needed * sizeof *marks) : NULL;
+        if (marks) {
+            if (!inst->set_mark) inst->set_epoch = 1;
+            memset(marks + inst->set_size, 0, (needed - inst->set_size) * sizeof *marks);
+            inst->set_mark = marks;
+            inst->set_size = needed;
+        }
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] < inst->set_size) {
+            inst->set[vr[i]] = value[i];
+            inst->set_mark[vr[i]] = inst->set_epoch;
+        }
+    }
+    pthread_mutex_unlock(&lock);
+}
+
+static void forget_set_locked(guard_instance *inst) {
+    pthread_mutex_lock(&lock);
+    forget_set(inst);
+    pthread_mutex_unlock(&lock);
+}
+
 /* Before any forwarded call: the window closes, and steps done here are told to the slave
    first (a doStep with a NaN step, wcr_guard_catch_up giving the time), so that the call finds
    the slave where the master put it. */
@@ -477,7 +556,8 @@ static void settle(guard_instance *inst, call_frame *frame) {
     frame->catch_up = NAN;
     frame->status = fmi2OK;                  /* the catching-up is no part of the call's status */
     if (s == fmi2OK) inst->caught_up_to = to;
-    else guard_logf(inst, fmi2Error, "the steps to t = %.17g s, done by the FMU's binary, could not "
+    else forget_set_locked(inst);
+    if (s != fmi2OK) guard_logf(inst, fmi2Error, "the steps to t = %.17g s, done by the FMU's binary, could not "
                     "be told to the model (doStep status %d): it stays at t = %.17g s", to, (int)s, from);
 }
 
@@ -489,9 +569,17 @@ static void settle(guard_instance *inst, call_frame *frame) {
     current = &frame;                                                                     \
     settle(inst, &frame);
 
+/* a call that changes no variable of the slave: the values set are still known */
+#define BEGIN_KEEP(call)                                                                  \
+    guard_instance *inst = live_instance(c);                                              \
+    if (!inst) return fmi2Error;                                                          \
+    OPEN(call)
+
+/* any other call: the values set are forgotten (fmi2SetReal) */
 #define BEGIN(call)                                                                       \
     guard_instance *inst = live_instance(c);                                              \
     if (!inst) return fmi2Error;                                                          \
+    forget_set_locked(inst);                                                              \
     OPEN(call)
 
 /* the forwarded call's status, or worse if the slave refused the call (GNU C statement
@@ -777,6 +865,11 @@ void fmi2FreeInstance(fmi2Component c) {
     inst->name = NULL;
     for (size_t i = 0; i < inst->n_categories; i++) free(inst->categories[i]);
     inst->n_categories = 0;
+    free(inst->set);
+    free(inst->set_mark);
+    inst->set = NULL;
+    inst->set_mark = NULL;
+    inst->set_size = 0;
     inst->next_free = free_instances;
     free_instances = inst;
     pthread_mutex_unlock(&lock);
@@ -836,33 +929,40 @@ fmi2Status fmi2Reset(fmi2Component c) {
     if (nvr == 0) return END(fmi2OK);
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    BEGIN("fmi2GetReal")
+    BEGIN_KEEP("fmi2GetReal")
     ARRAYS("fmi2GetReal", value)
     return END(inner.GetReal(inst->inner, vr, nvr, value));
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    BEGIN("fmi2GetInteger")
+    BEGIN_KEEP("fmi2GetInteger")
     ARRAYS("fmi2GetInteger", value)
     return END(inner.GetInteger(inst->inner, vr, nvr, value));
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    BEGIN("fmi2GetBoolean")
+    BEGIN_KEEP("fmi2GetBoolean")
     ARRAYS("fmi2GetBoolean", value)
     return END(inner.GetBoolean(inst->inner, vr, nvr, value));
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    BEGIN("fmi2GetString")
+    BEGIN_KEEP("fmi2GetString")
     ARRAYS("fmi2GetString", value)
     return END(inner.GetString(inst->inner, vr, nvr, value));
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    BEGIN("fmi2SetReal")
+    guard_instance *inst = live_instance(c);
+    if (!inst) return fmi2Error;
+    /* the values the slave holds already (accepted by the last fmi2SetReal of each, nothing that
+       may change a variable since): storing them again would change nothing */
+    if (nvr > 0 && vr && value && unchanged_set(inst, vr, nvr, value)) return fmi2OK;
+    OPEN("fmi2SetReal")
     ARRAYS("fmi2SetReal", value)
-    return END(inner.SetReal(inst->inner, vr, nvr, value));
+    fmi2Status s = END(inner.SetReal(inst->inner, vr, nvr, value));
+    remember_set(inst, vr, nvr, value, s == fmi2OK);
+    return s;
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
@@ -1083,6 +1183,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     fmi2Status s = END(forwarded);
     if (s == fmi2OK) inst->last_step_refused = 0;
     else if (s == fmi2Discard) inst->last_step_refused = 1;
+    if (s != fmi2OK) forget_set_locked(inst);     /* a refused step: what it changed is unknown */
     return s;
 }
 
@@ -1093,7 +1194,7 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    BEGIN("fmi2GetStatus")
+    BEGIN_KEEP("fmi2GetStatus")
     (void)s;
     NEED(value, "fmi2GetStatus refused: the address of the value is NULL")
     /* fmi2DoStepStatus is defined only after a doStep returned fmi2Pending, which never happens */
@@ -1101,7 +1202,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    BEGIN("fmi2GetRealStatus")
+    BEGIN_KEEP("fmi2GetRealStatus")
     NEED(value, "fmi2GetRealStatus refused: the address of the value is NULL")
     if (s != fmi2LastSuccessfulTime) return END(fmi2Discard);
     if (!isnan(inst->caught_up_to)) {        /* steps done here last (pythonfmu saw none of them) */
@@ -1112,14 +1213,14 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    BEGIN("fmi2GetIntegerStatus")
+    BEGIN_KEEP("fmi2GetIntegerStatus")
     (void)s;
     NEED(value, "fmi2GetIntegerStatus refused: the address of the value is NULL")
     return END(fmi2Discard);             /* FMI 2.0 defines no integer status */
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    BEGIN("fmi2GetBooleanStatus")
+    BEGIN_KEEP("fmi2GetBooleanStatus")
     NEED(value, "fmi2GetBooleanStatus refused: the address of the value is NULL")
     if (s != fmi2Terminated) return END(fmi2Discard);
     /* true where the FMU wants the simulation to end: right after a refused doStep (the same
@@ -1129,7 +1230,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    BEGIN("fmi2GetStringStatus")
+    BEGIN_KEEP("fmi2GetStringStatus")
     (void)s;
     NEED(value, "fmi2GetStringStatus refused: the address of the value is NULL")
     return END(fmi2Discard);             /* fmi2PendingStatus: no doStep is ever pending */

@@ -530,5 +530,66 @@ def time_only_steps():
             "last_status": [reading["last_status"], stepping["last_status"]],
             "last_successful": stepping["last_successful"], "time": stepping["time"]}
 
+
+def unchanged_sets():
+    """fmi2SetReal of values the slave holds already: a master setting the same inputs before
+    every step (fmpy from its input table) against one that sets them once; then the calls after
+    which a repeated value must reach the slave again. Counts the sets that reached Python."""
+    inputs = ["u_r1", "u_r2", "u_r3", "u_r4", "F_a"]
+
+    def run(every_step):
+        calls = [0]
+
+        def profile(frame, event, arg):
+            if event == "call" and frame.f_code.co_name == "_set" and "/fmi/" in frame.f_code.co_filename:
+                calls[0] += 1
+        s = OpenSlave(start_values=CLIMB, instance_name="sets")
+        values = [CLIMB[n] for n in inputs[:4]] + [51.5]
+        sys.setprofile(profile)
+        for k in range(300):
+            if every_step or k == 0:
+                s.fmu.setReal([s.vr[n] for n in inputs], values)
+            s.step(0.001)
+            s.get("X")
+        sys.setprofile(None)
+        out = {"end": list(s.get(*OUTPUTS)), "python_sets": calls[0]}
+        state = s.fmu.getFMUstate()
+        out["state"] = list(s.fmu.serializeFMUstate(state))
+        s.fmu.freeFMUstate(state)
+        s.close()
+        return out
+    every, once = run(True), run(False)
+    out = {"same": every["end"] == once["end"] and every["state"] == once["state"],
+           "python_sets": [every["python_sets"], once["python_sets"]]}
+    s = OpenSlave(start_values=CLIMB, instance_name="after", record=True, logging_on=False)
+    u = s.vr["u_r1"]
+    set_real = raw(s, "fmi2SetReal", c_void_p, ctypes.POINTER(c_uint), ctypes.c_size_t, ctypes.POINTER(c_double))
+
+    def put(*pairs):
+        return set_real(s.fmu.component, (c_uint * len(pairs))(*(s.vr[n] for n, _ in pairs)), len(pairs),
+                        (c_double * len(pairs))(*(v for _, v in pairs)))
+    put(("u_r1", 0.3))
+    state = s.fmu.getFMUstate()                        # u_r1 = 0.3
+    put(("u_r1", 0.4))
+    s.fmu.setFMUstate(state)                           # u_r1 = 0.3 again
+    out["after setFMUstate"] = [put(("u_r1", 0.4)), s.get("u_r1")]
+    s.fmu.freeFMUstate(state)
+    out["refused"] = put(("u_r1", 0.6), ("F_a", -3.0))  # nothing applied: u_r1 stays 0.4
+    out["after refused"] = [put(("u_r1", 0.4)), s.get("u_r1"), put(("u_r1", 0.6)), s.get("u_r1")]
+    put(("u_r1", 0.0))
+    out["negative zero"] = [put(("u_r1", -0.0)), str(s.get("u_r1"))]
+    s.step(0.001)
+    s.fmu.reset()                                      # back to the start values (u_r1 = 0)
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    out["after reset"] = [put(("u_r1", -0.0)), str(s.get("u_r1"))]
+    s.fmu.exitInitializationMode()
+    put(("u_r1", 0.5))
+    s.fmu.terminate()
+    out["after terminate"] = put(("u_r1", 0.5))       # refused, not answered from what was set
+    out["logged"] = [t for st, t in s.logged if st >= ERROR]
+    s.fmu.freeInstance()
+    return out
+
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]]()))

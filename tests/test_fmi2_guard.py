@@ -244,3 +244,21 @@ def test_steps_that_only_move_time_are_made_by_the_guard_with_the_same_results_t
     assert r["python_steps"][0] == 1500, r        # reading after every step: each step in Python
     assert r["python_steps"][1] < 1500 / 4, r     # only stepping: 132 measured (solver steps, catch-ups)
     assert r["last_status"] == [OK, OK] and r["last_successful"] == r["time"], r
+
+
+def test_a_set_real_of_the_values_the_slave_holds_is_answered_by_the_guard_and_forgotten_when_it_may_not_hold():
+    # fmpy sets every input before every step, from its table: 300 steps set 5 unchanged inputs
+    # each, and only the first set reached the slave's Python; the outputs and the FMU state at
+    # the end are those of a master that set them once, to the bit
+    r = run("unchanged_sets")
+    assert r["same"], r
+    assert r["python_sets"] == [1, 1], r
+    # after a restored state, a refused call, a reset and fmi2Terminate the value goes to the
+    # slave again (a value the slave no longer holds, or a call it must refuse)
+    assert r["after setFMUstate"] == [OK, 0.4], r
+    assert r["refused"] == ERROR and r["after refused"] == [OK, 0.4, OK, 0.6], r
+    assert r["negative zero"] == [OK, "-0.0"], r            # bit for bit: -0.0 is not 0.0
+    assert r["after reset"] == [OK, "-0.0"], r
+    assert r["after terminate"] == ERROR, r
+    assert any("setReal refused: F_a = -3 N" in t for t in r["logged"]), r["logged"]
+    assert any("setReal refused" in t and "terminated" in t for t in r["logged"]), r["logged"]
