@@ -42,7 +42,9 @@
      which time the next ones would too: the robot within its solver's last step, the inputs
      unchanged) is made here without Python; before any other call the slave is told the time
      (fmi2DoStep, settle). A master that only steps pays pythonfmu's call into Python once per
-     solver step instead of once per step; results are the same to the bit.
+     solver step instead of once per step; results are the same to the bit. fmi2GetReal does
+     not close the window: the slave's getReal moves to the time of the steps made here itself
+     (window[0]), so a master that reads after every step pays one call into Python per step.
    * Speed, not a defect: an fmi2SetReal that sets every value reference to the value it was
      last set to, bit for bit, by an fmi2SetReal the slave accepted (fmi2OK), with no call in
      between that may change a variable (anything but a getter, fmi2SetReal and an accepted
@@ -167,8 +169,9 @@ typedef struct guard_instance {
     int errors_logged;                    /* messages of status Error or worse logged so far */
     /* Steps that only move time (see fmi2DoStep): written by the slave's Python through
        wcr_guard_window, [0] its time after a step that moved only time, [1] the latest time
-       the following steps may reach so; [1] = -INFINITY: none (closed before every other
-       forwarded call). */
+       the following steps may reach so; [1] = -INFINITY: none (closed, [0] = NAN, before
+       every other forwarded call but fmi2GetReal, which hands the time of the steps made here
+       to the slave in [0]). */
     double window[2];
     double deferred_to;                   /* time reached by steps done here, not yet told (NAN) */
     double caught_up_to;                  /* the time those steps reached, told (NAN: none since) */
@@ -548,6 +551,7 @@ static void settle(guard_instance *inst, call_frame *frame) {
     pthread_mutex_lock(&lock);
     double to = inst->deferred_to, from = inst->window[0];
     inst->deferred_to = NAN;
+    inst->window[0] = NAN;
     inst->window[1] = -INFINITY;
     pthread_mutex_unlock(&lock);
     if (isnan(to)) return;
@@ -561,12 +565,16 @@ static void settle(guard_instance *inst, call_frame *frame) {
                     "be told to the model (doStep status %d): it stays at t = %.17g s", to, (int)s, from);
 }
 
-#define OPEN(call)                                                                        \
+/* the call's frame, without telling the slave the time (fmi2GetReal) */
+#define OPEN_AS_IS(call)                                                                  \
     const char *call_name = call;                                                         \
     (void)call_name;                                                                      \
     call_frame frame = {inst, fmi2OK, 0, NAN};                                            \
     call_frame *previous = current;                                                       \
-    current = &frame;                                                                     \
+    current = &frame;
+
+#define OPEN(call)                                                                        \
+    OPEN_AS_IS(call)                                                                      \
     settle(inst, &frame);
 
 /* a call that changes no variable of the slave: the values set are still known */
@@ -929,9 +937,38 @@ fmi2Status fmi2Reset(fmi2Component c) {
     if (nvr == 0) return END(fmi2OK);
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    BEGIN_KEEP("fmi2GetReal")
+    guard_instance *inst = live_instance(c);
+    if (!inst) return fmi2Error;
+    /* No settle: a getter changes nothing, so the window stays open; and after steps made here
+       (fmi2DoStep) the slave's own getReal moves to the time they reached, which it finds in
+       window[0] (greater than its time), as the catching-up doStep would have: a master that
+       reads outputs after every step pays one call into Python per step, not two. A slave that
+       could not move writes its time back there, and is told later (settle). */
+    double to = NAN, from = NAN;
+    if (nvr > 0 && vr && value) {
+        pthread_mutex_lock(&lock);
+        if (!isnan(inst->deferred_to) && inst->deferred_to <= inst->window[1]) {
+            to = inst->deferred_to;
+            from = inst->window[0];
+            inst->window[0] = to;
+            inst->deferred_to = NAN;
+        }
+        pthread_mutex_unlock(&lock);
+    }
+    OPEN_AS_IS("fmi2GetReal")
     ARRAYS("fmi2GetReal", value)
-    return END(inner.GetReal(inst->inner, vr, nvr, value));
+    fmi2Status s = END(inner.GetReal(inst->inner, vr, nvr, value));
+    if (!isnan(to)) {
+        pthread_mutex_lock(&lock);
+        if (inst->window[0] == to) {
+            inst->caught_up_to = to;                  /* fmi2LastSuccessfulTime */
+        } else {
+            inst->window[0] = from;
+            inst->deferred_to = to;
+        }
+        pthread_mutex_unlock(&lock);
+    }
+    return s;
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {

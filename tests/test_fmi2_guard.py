@@ -238,11 +238,13 @@ def test_a_refusal_stays_a_refusal_while_another_thread_calls_the_same_instance(
 def test_steps_that_only_move_time_are_made_by_the_guard_with_the_same_results_to_the_bit():
     # fmi2DoStep's window: a master that only steps (Ecos without connections) pays no Python for
     # steps within the solver's last step; reads, a saved state, an input set and
-    # fmi2LastSuccessfulTime then find the FMU exactly where every-step Python would have left it
+    # fmi2LastSuccessfulTime then find the FMU exactly where every-step Python would have left it.
+    # A master that reads the pose after every step neither: the read moves the slave to the
+    # guard's time itself (fmi2GetReal), the window stays open (each step in Python before)
     r = run("time_only_steps")
     assert r["same"] == {"middle": True, "state": True, "end": True, "last_successful": True}, r
-    assert r["python_steps"][0] == 1500, r        # reading after every step: each step in Python
-    assert r["python_steps"][1] < 1500 / 4, r     # only stepping: 132 measured (solver steps, catch-ups)
+    assert r["python_steps"][0] < 1500 / 4, r     # reading after every step: 94 measured (solver steps)
+    assert r["python_steps"][1] < 1500 / 4, r     # only stepping: 131 measured (solver steps, catch-ups)
     assert r["last_status"] == [OK, OK] and r["last_successful"] == r["time"], r
 
 

@@ -59,6 +59,7 @@ class RobotSlave(TableSlave):
         self._published_vrs = [vr for vr, name in sorted(self._names.items()) if name in _PUBLISHED_INDEX]
         assert [self._names[vr] for vr in self._published_vrs] == list(_PUBLISHED)
         self._inputs_held = None
+        self._list_readers = {}         # value references -> reader of the published list (get_real)
         # where do_step tells the guard that the next steps may only move time (None: no guard)
         self._window = self._guard.window() if self._guard is not None else None
         self.initial_outputs()          # outputs of the start values from the start
@@ -90,19 +91,47 @@ class RobotSlave(TableSlave):
         self._list = values
 
     def get_real(self, vrs):
+        # What masters ask at every step, in one call level: exactly the published outputs (a
+        # copy of the list) or a list of them read before (a reader of the list, made once
+        # TableSlave._get has judged those references). Anything else, and any failure, takes
+        # TableSlave's path. First, where the guard made steps that only moved time since the
+        # slave's last call, it hands their time to this call in window[0] instead of telling
+        # it with a doStep of its own (fmi2GetReal in fmu_src/fmi2_guard.c): the slave moves
+        # there as that doStep would (_catch_up), before anything is read; if it cannot, the
+        # read is refused and the guard tells the time later.
         try:
+            window = self._window
+            if window is not None and window[0] > self.time:
+                self._catch_up(window[0])
+            values = self._list
+            if values is None:              # stepped since they were last read
+                values = self._list = self.integrator.published()
             if vrs == self._published_vrs:
-                return self._values[:]
+                return values[:]
+            read = self._list_readers.get(tuple(vrs))
+            if read is not None:
+                return read(values)
+        except BaseException as exc:
+            if self._window is not None and self._window[0] > self.time:
+                self._window[0] = self.time         # not moved: the guard tells it later
+                self._failed("getReal", exc)
+                return [math.nan] * len(vrs)
+        values = super().get_real(vrs)
+        try:
+            key = tuple(vrs)
+            if ((float, key) in self._readers and key not in self._list_readers
+                    and len(self._list_readers) < self.READERS_KEPT):
+                names = [self._names[vr] for vr in key]
+                if names and all(name in _PUBLISHED_INDEX for name in names):
+                    self._list_readers[key] = _list_reader(names)
         except BaseException:
             pass
-        return super().get_real(vrs)
+        return values
 
     def _make_reader(self, names, kind):
         if kind is float and names and all(name in _PUBLISHED_INDEX for name in names):
-            get = operator.itemgetter(*(_PUBLISHED_INDEX[name] for name in names))
-            if len(names) == 1:
-                return lambda slave: [get(slave._values)]
-            return lambda slave: list(get(slave._values))
+            read = _list_reader(names)
+            return lambda slave: read(slave._values)
         return super()._make_reader(names, kind)
 
     def _apply(self, fields):
@@ -280,6 +309,15 @@ class RobotSlave(TableSlave):
         for name, value in saved.items():
             if name not in _PUBLISHED_INDEX:
                 setattr(self, name, value)
+
+
+def _list_reader(names):
+    """A function of the published list returning the values of ``names`` (published ones) in a
+    new list."""
+    get = operator.itemgetter(*(_PUBLISHED_INDEX[name] for name in names))
+    if len(names) == 1:
+        return lambda values: [get(values)]
+    return lambda values: list(get(values))
 
 
 def _published_property(index: int) -> property:
