@@ -45,15 +45,21 @@ def make_rhs(p: Parameters, u: np.ndarray, F_a: float):
 
 
 def solve_case(case: Case, method: str, rtol: float, atol: float = None, p: Parameters = None):
-    """Integrate a case segment by segment with solve_ivp; return (final state, steps, fevals)."""
+    """Integrate a case segment by segment with solve_ivp; return (final state, steps, fevals).
+
+    ``atol`` None: solve_ivp's own default (1e-6), as a user writes it; it is also the absolute
+    tolerance the FMU's solver uses at rtol 1e-6 (rtol times one SI unit, modal.modal_atol).
+    (Until 2026-12-20 it was rtol * 1e-3 = 1e-9: 2114 steps instead of 279 on Case 1, 25 times
+    the time, for a pose error of 2.6e-10 m instead of 3.4e-10 m: a peer slowed by a tolerance
+    1000 times tighter than the FMU's.)"""
     p = p or Parameters()
     x = np.array(case.initial_state())
     starts = [seg.start for seg in case.segments] + [case.stop_time]
     steps = fevals = 0
     for seg, t0, t1 in zip(case.segments, starts[:-1], starts[1:]):
         rhs = make_rhs(p, np.array(seg.torques), case.F_a)
-        sol = solve_ivp(rhs, (t0, t1), x, method=method, rtol=rtol,
-                        atol=atol if atol is not None else rtol * 1e-3)
+        options = {} if atol is None else {"atol": atol}
+        sol = solve_ivp(rhs, (t0, t1), x, method=method, rtol=rtol, **options)
         if not sol.success:
             raise RuntimeError(sol.message)
         x = sol.y[:, -1]

@@ -57,6 +57,13 @@ TARGETS = {  # name: (description, limit)
     "fmu1_vs_floor": ("FMU at 1 ms / adapter's do-nothing twin at 1 ms (pose recorded)", 1.25),
     "fmu100_vs_paper": ("FMU at 100 ms / paper's RK45 setting", 0.01),
 }
+#: Ratios printed with the targets' but without a target of their own: what bounds one. At 10 ms
+#: fmpy's loop (input interpolation, recording all outputs) is most of the FMU's time; the plain
+#: do-nothing FMU under the same loop says how low any pythonfmu FMU can go there.
+INFO = {  # name: description
+    "plain10_vs_scipy": "plain pythonfmu do-nothing FMU at 10 ms / idiomatic SciPy (all outputs recorded)",
+    "fmu10_vs_plain10": "FMU at 10 ms / plain pythonfmu do-nothing FMU at 10 ms",
+}
 CONTROLLER_TARGET = 1.5     # each controller FMU per 1 ms step / plain do-nothing FMU with its variables
 #: The project's master (wcr.cosim.master, Jacobi) / OSP libcosim on the same SSP: the waypoint
 #: mission (robot and three controller FMUs) at a 1 ms step, MASTER_STOP s simulated, in rounds
@@ -299,6 +306,9 @@ def run(repeat: int, quick: bool, parts=PARTS):
                                                    output_interval=FLOOR_INTERVAL, input=inp)
                 functions["plain_0.001"] = partial(fmpy.simulate_fmu, plain, stop_time=20, output=POSE,
                                                    output_interval=FLOOR_INTERVAL, input=inp)
+            if h == 0.01:                 # fmpy's own floor at 10 ms, all outputs recorded (INFO)
+                functions["plain_0.01"] = partial(fmpy.simulate_fmu, plain, stop_time=20, output_interval=h,
+                                                  input=inp)
             functions[f"core_{h}"] = partial(simulate_case, case, h)
         functions["scipy"] = partial(solve_case, case, "Radau", 1e-6)
         times, results = rounds(functions, repeat)
@@ -308,6 +318,9 @@ def run(repeat: int, quick: bool, parts=PARTS):
                  "fmu1_vs_floor": ("fmu_pose_0.001", "floor_0.001")}
         row["ratios"] = {k: paired_ratio(times, a, b) for k, (a, b) in pairs.items()}
         row["spread"] = {k: _ratio_range(times, a, b) for k, (a, b) in pairs.items()}
+        info = {"plain10_vs_scipy": ("plain_0.01", "scipy"), "fmu10_vs_plain10": ("fmu_0.01", "plain_0.01")}
+        row["info"] = {k: paired_ratio(times, a, b) for k, (a, b) in info.items()}
+        row["spread"].update({k: _ratio_range(times, a, b) for k, (a, b) in info.items()})
         row["time_range"] = {k: (min(t), max(t)) for k, t in times.items()}
         steps = round(20 / FLOOR_INTERVAL)          # the adapter's own cost, and the robot's, per step
         row["adapter_us"] = paired_difference(times, "floor_0.001", "plain_0.001") / steps * 1e6
@@ -324,7 +337,7 @@ def run(repeat: int, quick: bool, parts=PARTS):
             row["paper"], row["paper_err"], row["paper_steps"] = t, pose_error(x, reference), steps
             row["ratios"]["fmu100_vs_paper"] = row["fmu_0.1"] / row["paper"]
         print(f"case {n}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items() if isinstance(v, float))
-              + ", " + ", ".join(f"{k} {v:.3f}" for k, v in row["ratios"].items()), flush=True)
+              + ", " + ", ".join(f"{k} {v:.3f}" for k, v in {**row["ratios"], **row["info"]}.items()), flush=True)
     return rows, launch
 
 
@@ -448,6 +461,10 @@ def table(rows, rat, start, load):
             cells.append("-" if v is None else f"{v:.3f} {_verdict(v, limit)}"
                          + (f" ({spread[0]:.3f}-{spread[1]:.3f})" if spread else ""))
         lines.append(f"| {label} | <= {limit} | " + " | ".join(cells) + " |")
+    for key, label in INFO.items():
+        cells = [f"{rows[n]['info'][key]:.3f} ({rows[n]['spread'][key][0]:.3f}-{rows[n]['spread'][key][1]:.3f})"
+                 if key in rows[n].get("info", {}) else "-" for n in rows]
+        lines.append(f"| {label} | - | " + " | ".join(cells) + " |")
     lines += ["", "Floors: *plain pythonfmu* is a do-nothing FMU written directly on pythonfmu's Fmi2Slave "
               "with the robot's variables (`benchmarks/plain_null_slave.py`, built by the benchmark): "
               "what any pythonfmu FMU costs under the master. The *adapter twin* "
@@ -668,7 +685,8 @@ def main(argv=None):
         text = table(rows, rat, start, load)
     else:                           # a part: its numbers as measured, no tables
         text = f"Load average before and after: {load}; {args.repeat} rounds.\n" + "\n".join(
-            [f"case {n}: " + ", ".join(f"{k} {v:.3f}" for k, v in r.items()) for n, r in rat.items()]
+            [f"case {n}: " + ", ".join(f"{k} {v:.3f}" for k, v in {**r, **rows[n]["info"]}.items())
+             for n, r in rat.items()]
             + [f"{k}: {v:.3f}" for k, v in start["ratios"].items()]
             + [f"{model}: {r[0]:.3f} of its plain floor ({r[1][0]:.3f}-{r[1][1]:.3f})"
                for model, r in start.get("controllers", {}).items()]
