@@ -591,5 +591,47 @@ def unchanged_sets():
     s.fmu.freeInstance()
     return out
 
+
+def read_that_cannot_move():
+    """After steps the guard made, a getReal whose move to their time fails (the slave's
+    _catch_up made to raise once) is refused, and the time is told later (the next call's
+    catching-up doStep): the outputs then equal those of a master that read after every step."""
+    import gc
+
+    def run(fail):
+        s = OpenSlave(start_values=CLIMB, instance_name="move", record=True, logging_on=False)
+        slave = next(o for o in gc.get_objects() if type(o).__name__ == "WallClimbingRobot"
+                     and getattr(o, "instance_name", None) == "move")
+        k = 0
+        while not (slave._window[1] >= slave.time + 0.0025 and k >= 100):
+            s.step(0.001)
+            s.get("X")                                 # until the window is open for 2 steps
+            k += 1
+        out = {"python time": slave.time}
+        for _ in range(2):
+            s.step(0.001)                              # made by the guard
+        out["steps by the guard"] = s.time - slave.time > 0.0015
+        if fail:
+            catch_up = slave._catch_up
+
+            def broken(end):
+                slave._catch_up = catch_up
+                raise RuntimeError("made to fail")
+            slave._catch_up = broken
+            get_real = raw(s, "fmi2GetReal", c_void_p, ctypes.POINTER(c_uint), ctypes.c_size_t,
+                           ctypes.POINTER(c_double))
+            values = (c_double * 1)()
+            out["refused read"] = get_real(s.fmu.component, (c_uint * 1)(s.vr["X"]), 1, values)
+            out["message"] = s.message()               # a getString: the guard tells the time first
+        out["outputs"] = list(s.get(*OUTPUTS))
+        out["logged"] = [t for st, t in s.logged if st >= ERROR]
+        s.close()
+        return out
+    failed, clean = run(True), run(False)
+    return {"steps by the guard": [failed["steps by the guard"], clean["steps by the guard"]],
+            "refused read": failed["refused read"], "message": failed["message"],
+            "same": failed["outputs"] == clean["outputs"], "logged": failed["logged"],
+            "clean logged": clean["logged"]}
+
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]]()))

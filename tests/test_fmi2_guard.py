@@ -264,3 +264,16 @@ def test_a_set_real_of_the_values_the_slave_holds_is_answered_by_the_guard_and_f
     assert r["after terminate"] == ERROR, r
     assert any("setReal refused: F_a = -3 N" in t for t in r["logged"]), r["logged"]
     assert any("setReal refused" in t and "terminated" in t for t in r["logged"]), r["logged"]
+
+
+def test_a_get_real_that_cannot_move_to_the_guards_time_is_refused_and_the_time_told_later():
+    # after steps the guard made, fmi2GetReal hands their time to the slave's getReal; a move that
+    # fails (made to raise once) refuses the read (fmi2Error, logged), the next call's catching-up
+    # doStep moves the FMU and keeps the refusal's message, and the outputs are then those of a
+    # master that never failed, to the bit
+    r = run("read_that_cannot_move")
+    assert r["steps by the guard"] == [True, True], r
+    assert r["refused read"] == ERROR, r
+    assert r["logged"] == ["move: getReal refused: made to fail"] and r["clean logged"] == [], r
+    assert r["message"] == "getReal refused: made to fail", r
+    assert r["same"], r

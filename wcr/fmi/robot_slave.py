@@ -60,6 +60,7 @@ class RobotSlave(TableSlave):
         assert [self._names[vr] for vr in self._published_vrs] == list(_PUBLISHED)
         self._inputs_held = None
         self._list_readers = {}         # value references -> reader of the published list (get_real)
+        self._message_after_move = ""   # see _catch_up
         # where do_step tells the guard that the next steps may only move time (None: no guard)
         self._window = self._guard.window() if self._guard is not None else None
         self.initial_outputs()          # outputs of the start values from the start
@@ -115,6 +116,7 @@ class RobotSlave(TableSlave):
             if self._window is not None and self._window[0] > self.time:
                 self._window[0] = self.time         # not moved: the guard tells it later
                 self._failed("getReal", exc)
+                self._message_after_move = self.message
                 return [math.nan] * len(vrs)
         values = super().get_real(vrs)
         try:
@@ -137,6 +139,7 @@ class RobotSlave(TableSlave):
     def _apply(self, fields):
         super()._apply(fields)
         self._adopt_published()
+        self._message_after_move = ""
 
     def _model(self, values=None) -> Model:
         """The model of the parameters in ``values`` (a name -> value mapping; default: the
@@ -224,7 +227,9 @@ class RobotSlave(TableSlave):
         integrator._published = None
         integrator.t = integrator._pending = end
         self.time, self._list = end, None
-        self.message = ""
+        # those steps came before any call since, but a getReal refused because it could not
+        # move here (get_real) came after them: its message stays
+        self.message, self._message_after_move = self._message_after_move, ""
         return True
 
     def step(self, t, h):
