@@ -238,9 +238,42 @@ def test_a_refusal_stays_a_refusal_while_another_thread_calls_the_same_instance(
 def test_steps_that_only_move_time_are_made_by_the_guard_with_the_same_results_to_the_bit():
     # fmi2DoStep's window: a master that only steps (Ecos without connections) pays no Python for
     # steps within the solver's last step; reads, a saved state, an input set and
-    # fmi2LastSuccessfulTime then find the FMU exactly where every-step Python would have left it
+    # fmi2LastSuccessfulTime then find the FMU exactly where every-step Python would have left it.
+    # A master that reads the pose after every step neither: the read moves the slave to the
+    # guard's time itself (fmi2GetReal), the window stays open (each step in Python before)
     r = run("time_only_steps")
     assert r["same"] == {"middle": True, "state": True, "end": True, "last_successful": True}, r
-    assert r["python_steps"][0] == 1500, r        # reading after every step: each step in Python
-    assert r["python_steps"][1] < 1500 / 4, r     # only stepping: 132 measured (solver steps, catch-ups)
+    assert r["python_steps"][0] < 1500 / 4, r     # reading after every step: 94 measured (solver steps)
+    assert r["python_steps"][1] < 1500 / 4, r     # only stepping: 131 measured (solver steps, catch-ups)
     assert r["last_status"] == [OK, OK] and r["last_successful"] == r["time"], r
+
+
+def test_a_set_real_of_the_values_the_slave_holds_is_answered_by_the_guard_and_forgotten_when_it_may_not_hold():
+    # fmpy sets every input before every step, from its table: 300 steps set 5 unchanged inputs
+    # each, and only the first set reached the slave's Python; the outputs and the FMU state at
+    # the end are those of a master that set them once, to the bit
+    r = run("unchanged_sets")
+    assert r["same"], r
+    assert r["python_sets"] == [1, 1], r
+    # after a restored state, a refused call, a reset and fmi2Terminate the value goes to the
+    # slave again (a value the slave no longer holds, or a call it must refuse)
+    assert r["after setFMUstate"] == [OK, 0.4], r
+    assert r["refused"] == ERROR and r["after refused"] == [OK, 0.4, OK, 0.6], r
+    assert r["negative zero"] == [OK, "-0.0"], r            # bit for bit: -0.0 is not 0.0
+    assert r["after reset"] == [OK, "-0.0"], r
+    assert r["after terminate"] == ERROR, r
+    assert any("setReal refused: F_a = -3 N" in t for t in r["logged"]), r["logged"]
+    assert any("setReal refused" in t and "terminated" in t for t in r["logged"]), r["logged"]
+
+
+def test_a_get_real_that_cannot_move_to_the_guards_time_is_refused_and_the_time_told_later():
+    # after steps the guard made, fmi2GetReal hands their time to the slave's getReal; a move that
+    # fails (made to raise once) refuses the read (fmi2Error, logged), the next call's catching-up
+    # doStep moves the FMU and keeps the refusal's message, and the outputs are then those of a
+    # master that never failed, to the bit
+    r = run("read_that_cannot_move")
+    assert r["steps by the guard"] == [True, True], r
+    assert r["refused read"] == ERROR, r
+    assert r["logged"] == ["move: getReal refused: made to fail"] and r["clean logged"] == [], r
+    assert r["message"] == "getReal refused: made to fail", r
+    assert r["same"], r
