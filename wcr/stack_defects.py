@@ -174,7 +174,7 @@ def _end_at_exit(library) -> None:
         libc.__cxa_atexit(ctypes.cast(owner.library.finalizePythonInterpreter, ctypes.c_void_p), None, None)
 
 
-def build_in_child_process(script: Path, dest: Path, project_dir: Path) -> None:
+def build_in_child_process(script: Path, dest: Path, project_dir: Path, env: dict | None = None) -> None:
     """Run pythonfmu's builder in a child process.
 
     Symptom: building an FMU in a process that has loaded one of them fails: "pythonfmu" is the
@@ -190,7 +190,7 @@ def build_in_child_process(script: Path, dest: Path, project_dir: Path) -> None:
             "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=[sys.argv[3]], "
             "canGetAndSetFMUstate=True, canSerializeFMUstate=True)")
     done = subprocess.run([sys.executable, "-c", code, str(script), str(dest), str(project_dir)],
-                          capture_output=True, text=True)
+                          capture_output=True, text=True, env=env)
     if done.returncode != 0:
         raise RuntimeError(f"pythonfmu could not build {Path(dest).name}:\n{done.stderr[-3000:]}")
 

@@ -81,6 +81,14 @@ def _record_built(folder: Path, name: str, path: Path) -> None:
     os.replace(tmp, Path(folder) / MANIFEST)
 
 
+def child_env(temporary: Path) -> dict:
+    """The environment of a build's child process (pythonfmu's builder, the ahead-of-time
+    compiler): this one with TMPDIR ``temporary`` (made here), a folder of the build's own that it
+    removes, so that a child ended by Ctrl-C leaves nothing in the user's temporary folder."""
+    Path(temporary).mkdir(parents=True, exist_ok=True)
+    return {**os.environ, "TMPDIR": str(temporary)}
+
+
 #: The lock file of a build folder (:func:`build_lock`).
 BUILD_LOCK = ".wcr-build.lock"
 _held_locks: dict = {}        # folder -> how many times this process holds its lock
@@ -294,7 +302,7 @@ def _build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Pat
         staged_script = _stage(spec, source_dir, staging, private)
         made = staging / "out" / fmu.name
         made.parent.mkdir()
-        stack_defects.build_in_child_process(staged_script, made, staging / private)
+        stack_defects.build_in_child_process(staged_script, made, staging / private, child_env(staging / "tmp"))
         complete_model_description(made, spec)
         make_self_loading(made, spec, source_dir)
         add_fmi2_guard(made, spec, source_dir)
@@ -388,32 +396,40 @@ def compile_model(package: Path) -> dict:
     kept = kept_compiled_model(package.name)
     name = kept.name
     relative = kept.relative_to(BUILD_DIR).as_posix()
-    # only an extension this wcr compiled into the (trusted) build folder is shipped
-    if not (kept.is_file() and built_here(BUILD_DIR, relative, kept)):
-        code = ("import importlib, sys; sys.path.insert(0, sys.argv[1]); "
-                "jit = importlib.import_module(sys.argv[2] + '.physics.jit'); "
-                "radau = importlib.import_module(sys.argv[2] + '.solver.radau'); "
-                "jit.compile_ahead_of_time({n: getattr(radau, n) for n in radau.ENTRY_POINTS}, "
-                "radau.EXTENSION, sys.argv[3])")
-        out = Path(tempfile.mkdtemp(prefix="wcr_aot_"))
-        try:
-            done = subprocess.run([sys.executable, "-c", code, str(package.parent), package.name, str(out)],
-                                  capture_output=True, text=True)
-            if done.returncode != 0 or not (out / name).is_file():
-                warnings.warn(f"the model could not be compiled ahead of time (the FMU will compile "
-                              f"it at its first run on each machine):\n{done.stderr[-2000:]}")
-                return {}
-            if shutil.which("strip"):       # its debugging symbols: half of its 0.9 MB, which
-                subprocess.run(["strip", "--strip-unneeded", str(out / name)])  # masters unpack at every run
-            kept.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(out / name, kept.with_suffix(".incoming"))
-            os.replace(kept.with_suffix(".incoming"), kept)
-            trusted, reason = trusted_build_dir(BUILD_DIR)
-            if reason is not None:
-                raise RuntimeError(f"the build folder {BUILD_DIR} cannot hold compiled models: {reason}")
-            _record_built(trusted, relative, kept)
-        finally:
-            shutil.rmtree(out, ignore_errors=True)
+    # only an extension this wcr compiled into the (trusted) build folder is shipped; compiled
+    # under that folder's lock, so that processes building at once compile it once and no entry
+    # of its manifest is lost
+    with build_lock(BUILD_DIR):
+        if not (kept.is_file() and built_here(BUILD_DIR, relative, kept)):
+            code = ("import importlib, sys; sys.path.insert(0, sys.argv[1]); "
+                    "jit = importlib.import_module(sys.argv[2] + '.physics.jit'); "
+                    "radau = importlib.import_module(sys.argv[2] + '.solver.radau'); "
+                    "jit.compile_ahead_of_time({n: getattr(radau, n) for n in radau.ENTRY_POINTS}, "
+                    "radau.EXTENSION, sys.argv[3])")
+            out = Path(tempfile.mkdtemp(prefix="wcr_aot_"))
+            try:
+                # the compiler's own temporary files in ``out`` too: removed below also when a
+                # Ctrl-C ends the child
+                done = subprocess.run([sys.executable, "-c", code, str(package.parent), package.name, str(out)],
+                                      capture_output=True, text=True, env=child_env(out))
+                if done.returncode != 0 or not (out / name).is_file():
+                    warnings.warn(f"the model could not be compiled ahead of time (the FMU will compile "
+                                  f"it at its first run on each machine):\n{done.stderr[-2000:]}")
+                    return {}
+                if shutil.which("strip"):       # its debugging symbols: half of its 0.9 MB, which
+                    subprocess.run(["strip", "--strip-unneeded", str(out / name)])  # masters unpack at every run
+                kept.parent.mkdir(parents=True, exist_ok=True)
+                fd, incoming = tempfile.mkstemp(dir=kept.parent, prefix=f".{kept.name}.", suffix=".incoming")
+                with os.fdopen(fd, "wb") as dst, open(out / name, "rb") as src:
+                    shutil.copyfileobj(src, dst)
+                os.chmod(incoming, 0o644)
+                os.replace(incoming, kept)
+                trusted, reason = trusted_build_dir(BUILD_DIR)
+                if reason is not None:
+                    raise RuntimeError(f"the build folder {BUILD_DIR} cannot hold compiled models: {reason}")
+                _record_built(trusted, relative, kept)
+            finally:
+                shutil.rmtree(out, ignore_errors=True)
     target = package / "solver" / name
     shutil.copyfile(kept, target)
     digest = hashlib.sha256(target.read_bytes()).hexdigest()
@@ -751,7 +767,7 @@ def _build_fmi3(dest_dir: Path = BUILD_DIR, source_dir: Path | None = None, guar
                 "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=[sys.argv[3]], "
                 f"canGetAndSetFMUState={states}, canSerializeFMUState={states})")
         done = subprocess.run([sys.executable, "-c", code, str(staged_script), str(out), str(staging / private)],
-                              capture_output=True, text=True)
+                              capture_output=True, text=True, env=child_env(Path(tmp) / "tmp"))
         if done.returncode != 0:
             raise RuntimeError(f"pythonfmu3 could not build {fmu.name}:\n{done.stderr[-3000:]}")
         made = out / fmu.name               # pythonfmu3 names it <model>.fmu
