@@ -285,6 +285,53 @@ def turn_on_line(psi_a: float, psi_b: float, tangent, slide: float, safety: floa
     return back, tuple(table)
 
 
+#: The creep of a turn the guide makes with its speed at 0 is predicted this much larger than
+#: holding.turn_slide's: where holding the robot on the leg would drive it backwards along the
+#: leg, WaypointGuide.step stops the speed, so the robot turns in place and slides with the
+#: creep. Measured in place (benchmarks/turn_slide.py, docs/controllers.md) 0.90-2.08 times the
+#: model, the most for small turns near facing up or down (where the scrub of the turn, not the
+#: weight, moves the robot sideways).
+FREE_SAFETY = 1.2
+
+
+def slide_path(psi_a: float, psi_b: float, tangent, slide: float, origin, safety: float = FREE_SAFETY):
+    """The points (X, Y) (m) the robot passes in a turn from psi_a to psi_b (rad) made on a leg
+    (unit ``tangent``) from ``origin`` as the guide drives it: at headings where holding it on
+    the line drifts it forwards (:func:`drift`), along the line by that drift; where holding it
+    would drift it backwards the speed is 0 and it slides in place with the creep
+    (:func:`creep`, ``safety`` times ``slide`` m/rad). Headings along the line add nothing (the
+    speed drives along it at will)."""
+    X, Y = origin
+    points = [(X, Y)]
+    step = (psi_b - psi_a) / TURN_SAMPLES
+    tX, tY = tangent
+    for k in range(TURN_SAMPLES):
+        psi = psi_a + (k + 0.5) * step
+        d = drift(psi, tangent)
+        if d is not None and d >= 0:
+            X, Y = X + slide * abs(step) * d * tX, Y + slide * abs(step) * d * tY
+        elif d is not None:
+            cX, cY = creep(psi)
+            X, Y = X + safety * slide * abs(step) * cX, Y + safety * slide * abs(step) * cY
+        points.append((X, Y))
+    return points
+
+
+def off_polyline(path, polyline) -> float:
+    """The largest distance (m) of the points ``path`` from the polyline through ``polyline``'s
+    points (as the mission's check measures the path, wcr.cosim.mission.measure)."""
+    worst = 0.0
+    for X, Y in path:
+        best = math.inf
+        for (aX, aY), (bX, bY) in zip(polyline, polyline[1:]):
+            dX, dY = bX - aX, bY - aY
+            length2 = dX * dX + dY * dY
+            u = 0.0 if length2 == 0 else clamp(((X - aX) * dX + (Y - aY) * dY) / length2, 0.0, 1.0)
+            best = min(best, math.hypot(X - aX - u * dX, Y - aY - u * dY))
+        worst = max(worst, best)
+    return worst
+
+
 def _unit(a, b):
     length = math.hypot(b[0] - a[0], b[1] - a[1])
     return (b[0] - a[0]) / length, (b[1] - a[1]) / length
@@ -346,10 +393,10 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
     entries = {}            # index of a drive whose turn onto it is made at its start: the heading before
 
     def on_leg_before(psi_a, psi_b, rest, safety=1.0):
-        """(backward slide, profile) of the turn made on the end of the drive before, or None.
-        Where the turn's drift is longer than that leg, the robot reaches the corner before the
-        turn is done: ``rest(psi)``, the backward slide of the rest of the turn from psi made
-        there, is added."""
+        """(backward slide, profile, off the polyline: the backward slide) of the turn made on the
+        end of the drive before, or None. Where the turn's drift is longer than that leg, the
+        robot reaches the corner before the turn is done: ``rest(psi)``, the backward slide of
+        the rest of the turn from psi made there, is added."""
         if before is None:
             return None
         t = tasks[before]
@@ -357,7 +404,17 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
         back, table = turn_on_line(psi_a, psi_b, tangent, slide, safety, stopping=True)
         _, plain = turn_on_line(psi_a, psi_b, tangent, slide, 1.0, stopping=True)
         entry = entries.get(before, psi_a)
-        first = _profile_heading(table, table[-1][0] - length)     # the command at the leg's start
+        command = _profile_heading(table, length)           # the heading command as the leg starts
+        if table[-1][0] > length and entry != psi_a and (entry - psi_b) * (command - entry) >= 0:
+            # a leg shorter than the drift of the turn on its end, entered still facing between
+            # that turn's end and the profile's command at the leg's start (its own turn at its
+            # start not begun: a short leg between two holds facing up or down): the heading
+            # command is the profile's from the start, so the robot swings out to it and back,
+            # the creep carrying it along the leg, and never makes the turn onto the leg
+            back = 2 * turn_on_line(entry, command, tangent, slide, 1.0, stopping=True)[0] + \
+                turn_on_line(psi_b, entry, tangent, slide, 1.0, stopping=True)[0]
+            return back, table, back
+        first = _profile_heading(table, table[-1][0] - length)
         if table[-1][0] > length and (psi_b - entry) * (psi_b - first) > 0 and \
                 abs(psi_b - entry) > abs(psi_b - first) + 1e-9:
             # the profile's heading command starts at the leg's start, and the robot comes onto
@@ -381,7 +438,7 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
                     back += rest(_profile_heading(ahead, ahead[-1][0] - length))
             else:
                 back += rest(begin)
-        return back, table
+        return back, table, back
 
     def in_place(psi_b):
         """The slide (m, either way along the vertical) of a turn made at a point onto psi_b."""
@@ -395,20 +452,28 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
         b = (X, Y)
         if math.hypot(X - a[0], Y - a[1]) > tolerance:
             tangent = _unit(a, b)
-            options = []            # (backward slide, rank, heading, direction, profile)
+            # (backward slide, rank, heading, direction, profile, off the polyline)
+            options = []
             # still turning onto the leg before, the robot makes the rest of that turn and this
             # one at the corner, from the heading it has there (none on the end of that leg)
             entering = psi if lagging is None else lagging
             for rank, (heading, direction) in enumerate(leg_headings(a, b, psi)):
-                options.append((turn_on_line(entering, heading, tangent, slide)[0], rank, heading, direction, None))
+                # at the start the robot stands, its heading known: the turn onto the first leg is
+                # judged by the path the guide drives it on (slide_path); elsewhere the robot comes
+                # into the turn moving, its heading off the plan's by the cross-track correction
+                # and creeping as it slows: judged by the backward slide alone
+                off = off_polyline(slide_path(entering, heading, tangent, slide, a), points) if not tasks else \
+                    turn_on_line(entering, heading, tangent, slide)[0]
+                options.append((turn_on_line(entering, heading, tangent, slide)[0], rank, heading, direction, None,
+                                off))
                 earlier = on_leg_before(psi, heading, lambda p, h=heading, t=tangent: turn_on_line(p, h, t, slide)[0],
                                         PROFILE_SAFETY)
                 if earlier is not None:
-                    options.append((earlier[0], rank + 2, heading, direction, earlier[1]))
-            back, _, heading, direction, profile = min(options, key=lambda o: (max(round(o[0], 3), TIE), o[1]))
+                    options.append((earlier[0], rank + 2, heading, direction, earlier[1], earlier[2]))
+            back, _, heading, direction, profile, _ = choose(options, margin)
             if back > margin:
                 raise PlanError(f"waypoint {i + 1} {_where(b)}: turning from heading {entering:.2f} rad onto the leg "
-                                f"from {_where(a)} slides the robot about {100 * back:.0f} cm backwards off the "
+                                f"from {_where(a)} slides the robot about {100 * back:.0f} cm off the "
                                 f"polyline (the downhill creep of a turn, {slide:g} m/rad; limit {100 * margin:g} cm), "
                                 + ("still turning onto the leg before, which is shorter than that turn's drift"
                                    if lagging is not None else
@@ -434,20 +499,20 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
             nxt = (points[i + 1], points[i + 2]) if i + 2 < len(points) else None
             if nxt is not None and math.hypot(nxt[1][0] - nxt[0][0], nxt[1][1] - nxt[0][1]) <= tolerance:
                 nxt = None
-            options = []            # (backward slide, rank, heading, origin of the line held, profile)
+            options = []    # (backward slide, rank, heading, origin of the line held, profile, off the polyline)
             for rank, heading in enumerate(hold_headings(psi)):
                 earlier = on_leg_before(psi, heading, in_place(heading), PROFILE_SAFETY)
                 if earlier is not None:     # turned on the approach: held on the vertical through b
-                    options.append((earlier[0], rank + 2, heading, (b[0] - 1.0, b[1]), earlier[1]))
+                    options.append((earlier[0], rank + 2, heading, (b[0] - 1.0, b[1]), earlier[1], earlier[2]))
                 if nxt is not None and abs(_unit(*nxt)[1]) < 0.02:
                     # turned at b onto a vertical next leg, which takes up the slide
                     t = _unit(*nxt)
                     back, table = turn_on_line(psi, heading, t, slide)
                     # what slides past the next leg's end is off the polyline too
                     back += max(0.0, table[-1][0] - math.dist(*nxt))
-                    options.append((back, rank, heading, (b[0] - t[0], b[1] - t[1]), None))
+                    options.append((back, rank, heading, (b[0] - t[0], b[1] - t[1]), None, back))
                 if abs(heading - psi) < 1e-9:
-                    options.append((0.0, rank, heading, (b[0] - 1.0, b[1]), None))
+                    options.append((0.0, rank, heading, (b[0] - 1.0, b[1]), None, 0.0))
             if not options:
                 turn = abs(hold_heading(psi) - psi)
                 back, table = turn_on_line(psi, hold_heading(psi), (1.0, 0.0), slide)
@@ -456,10 +521,10 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
                                 f"{turn:.2f} rad there that slides it about {100 * s:.0f} cm downhill (the creep of "
                                 f"a turn, {slide:g} m/rad), and there is no leg before it to make the turn on "
                                 "(nor a vertical leg after it to take up the slide)")
-            back, _, heading, origin, profile = min(options, key=lambda o: (max(round(o[0], 3), TIE), o[1]))
+            back, _, heading, origin, profile, _ = choose(options, margin)
             if back > margin:
                 raise PlanError(f"waypoint {i + 1} {_where(b)}: turning to face up or down for the hold slides the "
-                                f"robot about {100 * back:.0f} cm backwards off the polyline (the downhill creep of a "
+                                f"robot about {100 * back:.0f} cm off the polyline (the downhill creep of a "
                                 f"turn, {slide:g} m/rad; limit {100 * margin:g} cm)")
             if profile is not None:
                 tasks[before] = replace(tasks[before], profile=profile)
@@ -467,6 +532,20 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
             before, psi, lagging = None, heading, None
         a = b
     return tasks
+
+
+def choose(options, margin: float):
+    """The option a turn is planned with, from (backward slide, rank, ..., off the polyline)
+    tuples: the least backward slide (ties within TIE by rank) if it is within ``margin``;
+    else, of those whose path stays within ``margin`` of the polyline (the slide runs back
+    along legs of the polyline, or the speed stops and the robot turns in place:
+    :func:`slide_path`), the one nearest it, with that distance as its slide; else the least
+    of those distances (beyond ``margin``: the plan refuses)."""
+    best = min(options, key=lambda o: (max(round(o[0], 3), TIE), o[1]))
+    if best[0] <= margin:
+        return best
+    nearest = min(options, key=lambda o: (max(round(o[-1], 3), TIE), o[1]))
+    return (nearest[-1],) + nearest[1:]
 
 
 def _profile_heading(profile, remaining: float) -> float:
