@@ -380,7 +380,11 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
     it (the drive then turns as the drift carries it into the corner: the task's profile) or on
     the leg after it (turning at its start; for a hold, only onto a vertical leg that then
     takes up the slide). Where both would slide the robot more than ``margin`` backwards, off
-    the polyline, the mission is refused. A turn made at a leg's start whose drift is longer
+    the polyline, the mission is refused; except that the turn at the start is judged by the
+    largest distance from the polyline of the path the guide drives it on (:func:`slide_path`),
+    and a leg shorter than the drift of the turn on its end that the robot enters still facing
+    between that turn's end and the profile's first command by the swing out and back it makes
+    there (see :func:`choose`: a plan the backward slide accepts stays as it is). A turn made at a leg's start whose drift is longer
     than the leg is not done at its end: the turn at the next corner starts from the heading
     the robot has there (HEADING_LAG behind the command), and a turn on the end of a leg whose
     profile begins at once starts from the heading the robot enters the leg with. The hold
@@ -608,7 +612,8 @@ class WaypointGuide:
     * where each turn is made (at the start of the next leg, or on the end of the leg before
       with the heading a function of the distance left, a profile the creep's drift follows
       into the corner) is planned by :func:`plan` from the drift of the creep along the line
-      (:func:`drift`); what would slide the robot backwards off the polyline is refused
+      (:func:`drift`; at the start the path the guide drives, :func:`slide_path`); what would
+      slide the robot off the polyline is refused
       (PlanError) at the first step;
     * hold: at a waypoint with a hold time (and at the last one) the robot faces up or down
       (sideways it creeps: a wheel's lateral friction needs slip) and is held on the point along
@@ -634,7 +639,7 @@ class WaypointGuide:
     anticipation: float = 0.15  # m
     crab_tau: float = 0.5       # s
     slide: float = PAPER_SLIDE  # m/rad, the robot's downhill creep per radian of a turn facing sideways
-    slide_margin: float = 0.02  # m, the most a turn may slide the robot backwards off the polyline
+    slide_margin: float = 0.02  # m, the most a turn may slide the robot off the polyline
     tasks: list = None          # the plan, made at the first step from the measured pose
     pose0: tuple = None         # (X, Y, psi) the plan was made from
     task: int = 0               # index of the current task

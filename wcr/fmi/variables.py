@@ -280,7 +280,7 @@ def guide_variables() -> tuple:
                         ("crab_tau", "s", "Time constant of the crab-angle filter", TIME_CONSTANT),
                         ("slide", "m/rad", "The robot's downhill creep per radian of a turn facing sideways, at "
                          "the thrust of a turn (the plan's model of where a turn may be made)", (1e-4, 10.0)),
-                        ("slide_margin", "m", "The most a turn may slide the robot backwards off the polyline "
+                        ("slide_margin", "m", "The most a turn may slide the robot off the polyline "
                          "(more is refused before the run)", (0.0, 10.0)),
                         ("stall_time", "s", "Time without progress after which the guide reports stalled", (1e-3, 1e7)),
                         ("stall_distance", "m", "Approach to the current waypoint that counts as progress",
