@@ -3,6 +3,7 @@ number of the missions, which the guide refuses before the run, and why.
 
     python benchmarks/missions.py [--count N] [--seed S] [--step H] [--algorithm A] [--all]
                                   [--check-refusals] [--write-docs] [--figure PATH] [--verbose]
+    python benchmarks/missions.py --corners [--step H] [--algorithm A] [--write-docs]
 
 Each mission runs in one process with the robot's core and the Python controllers
 (wcr/cosim/inprocess.py: the master's exchange, its initial exchange included, without the FMUs) until the guide reports done
@@ -10,6 +11,9 @@ Each mission runs in one process with the robot's core and the Python controller
 into docs/cosimulation.md, ``--figure`` draws a few generated missions beside the two shipped ones;
 ``--all`` runs 10 and 50 ms in both algorithms, ``--check-refusals`` drives the refused missions
 anyway and compares the slide the plan predicted with the distance from the polyline measured.
+``--corners`` runs the two shipped missions with robots at the corners of the range instead
+(1 and 3 kg, mu_r 0.3 and 0.9) and writes their numbers, the mission's done time as judged and
+as the guide reports it.
 """
 import argparse
 import math
@@ -94,6 +98,46 @@ def driven_anyway(refused, step, algorithm):
     return rows
 
 
+#: The robots at the corners of the range (kg, mu_r) the shipped missions are run with (--corners).
+CORNERS = ((1.0, 0.3), (3.0, 0.3), (1.0, 0.9), (3.0, 0.9))
+CORNERS_BEGIN, CORNERS_END = "<!-- range-corners:begin -->\n", "\n<!-- range-corners:end -->"
+
+
+def corners(step=0.05, algorithm="jacobi"):
+    """The two shipped missions with the robots of CORNERS, each with the settings a mission
+    binds for it, within the mission's stop time: rows of (mission name, m, mu_r, largest
+    distance from the polyline m, done as judged s, done as the guide reports it s or None,
+    stop time s, what the check found missing)."""
+    rows = []
+    for name, text, stop in (("waypoint mission", mission.WAYPOINTS, mission.STOP_TIME),
+                             ("inspection sweep", mission.SWEEP_WAYPOINTS, mission.SWEEP_STOP_TIME)):
+        for m, mu_r in CORNERS:
+            robot = generated.Mission(tuple(mission.parse_waypoints(text)), (0.0, 0.0, 0.0), m, mu_r)
+            p, adhesion, guide = settings(robot)
+            result = loop.run(robot.waypoints, stop, step, algorithm, parameters=p, guide=guide, adhesion=adhesion,
+                              stop_when_done=0.5)
+            n = mission.measure(result, text)
+            done = result["guide.done"] > 0.5
+            rows.append((name, m, mu_r, n["path"], n["done"], float(result["time"][done.argmax()]) if done.any() else None,
+                         stop, mission.check(n, text, (adhesion["F_a_min"], adhesion["F_a_max"]))))
+    return rows
+
+
+def write_corners(rows, step, algorithm):
+    lines = [f"Written by `python benchmarks/missions.py --corners --write-docs` ({1000 * step:g} ms, {algorithm}):", "",
+             "| mission | m [kg] | mu_r | off the polyline [cm] | done, judged [s] | done, as the guide reports it [s] "
+             "| stop time [s] | every number met |", "|---|---|---|---|---|---|---|---|"]
+    for name, m, mu_r, path, done, guide_done, stop, problems in rows:
+        lines.append(f"| {name} | {m:g} | {mu_r:g} | {100 * path:.1f} | "
+                     f"{'not done' if done is None else f'{done:.1f}'} | "
+                     f"{'not within the stop time' if guide_done is None else f'{guide_done:.1f}'} | {stop:g} | "
+                     f"{'yes' if not problems else '; '.join(problems)} |")
+    text = DOC.read_text()
+    start, end = text.index(CORNERS_BEGIN) + len(CORNERS_BEGIN), text.index(CORNERS_END)
+    DOC.write_text(text[:start] + "\n".join(lines) + text[end:])
+    print(f"wrote {DOC}")
+
+
 def summary_of(args, step, algorithm, refused, passed, failed):
     run_count = len(passed) + len(failed)
     return (f"{args.count} missions (seed {args.seed}), step {1000 * step:g} ms, {algorithm}: "
@@ -113,8 +157,22 @@ def main(argv=None):
     ap.add_argument("--write-docs", action="store_true")
     ap.add_argument("--figure", type=Path)
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--corners", action="store_true",
+                    help="only the shipped missions with robots at the corners of the range (at --step, --algorithm)")
     args = ap.parse_args(argv)
     started = time.time()
+    if args.corners:
+        try:
+            rows = corners(args.step, args.algorithm)
+        except KeyboardInterrupt:
+            print("interrupted (Ctrl-C): nothing written")
+            return 130
+        for row in rows:
+            print(*row)
+        print(f"[{time.time() - started:.0f} s]")
+        if args.write_docs:
+            write_corners(rows, args.step, args.algorithm)
+        return 0
     ms = missions(args.count, args.seed)
     configs = ([(0.05, "jacobi"), (0.05, "gauss-seidel"), (0.01, "jacobi"), (0.01, "gauss-seidel")] if args.all
                else [(args.step, args.algorithm)])

@@ -87,7 +87,8 @@ def row(psi_a, m, mu_r, step):
     polyline = [(0.0, 0.0), LEG[0][:2]]
     pinned = C.turn_on_line(psi_a, heading, tangent, slide)[0]
     path = C.off_polyline(C.slide_path(psi_a, heading, tangent, slide, (0.0, 0.0)), polyline)
-    best = min(best_profile(psi_a, h, polyline, slide) for h in (heading, heading - math.copysign(2 * math.pi, heading - psi_a)))
+    the_long_way = heading - math.copysign(2 * math.pi, heading - psi_a)
+    best = min(best_profile(psi_a, h, polyline, slide) for h in (heading, the_long_way))
     refusal = C.plan_refusal(list(LEG), robot.start, **guide)
     result = loop.run(LEG, robot.stop_time, step, "jacobi", start=robot.start, parameters=p,
                       guide={**guide, "slide_margin": 10.0}, adhesion=adhesion, stop_when_done=0.5)

@@ -17,7 +17,8 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
 from wcr.control import generated
-from wcr.control.controllers import PlanError, WaypointGuide, drift, hold_headings, plan, plan_refusal
+from wcr.control.controllers import (ALONG, PlanError, WaypointGuide, drift, hold_headings, off_polyline, plan,
+                                     plan_refusal, slide_path)
 from wcr.cosim import inprocess, master, mission
 
 robot_settings = generated.controller_settings
@@ -89,8 +90,10 @@ def test_a_refused_turn_driven_anyway_slides_about_as_far_as_the_plan_predicts()
 def test_the_documented_missions_meet_every_number_across_the_robots_range(sweep, m, mu_r):
     # the shipped missions with robots at the corners of the range (1-3 kg, mu_r 0.3-0.9), each
     # with the thrust settings and slide a mission binds for it, at 50 ms within the missions'
-    # own stop times (the sweep with 3 kg and mu_r 0.3 needs 180.6 s of its 180 s, so it is not
-    # here; 2.7 cm from the polyline on the waypoint mission is that robot's closest)
+    # own stop times (the sweep with 3 kg and mu_r 0.3, which meets every number as judged but
+    # whose guide reports done only after its 180 s, docs/cosimulation.md, is left to
+    # benchmarks/missions.py --corners for the suite's time; 2.7 cm from the polyline on the
+    # waypoint mission is that robot's closest)
     text, stop = (mission.SWEEP_WAYPOINTS, mission.SWEEP_STOP_TIME) if sweep else (mission.WAYPOINTS, mission.STOP_TIME)
     robot = generated.Mission(tuple(mission.parse_waypoints(text)), (0.0, 0.0, 0.0), m, mu_r)
     p, adhesion, guide = robot_settings(robot)
@@ -293,3 +296,42 @@ def test_a_robot_facing_exactly_sideways_may_hold_facing_down_when_that_turn_dri
                            adhesion=adhesion, stop_when_done=0.5)
     assert result["guide.done"][-1] > 0.5
     assert _judge(m, result, adhesion) == []
+
+
+def test_held_on_a_leg_up_a_turn_drifts_down_it_while_in_place_its_creep_partly_cancels():
+    # by hand: on the vertical line (tangent (1, 0), normal (0, 1)) the speed along the heading
+    # (cos psi, -sin psi) that cancels the creep's part across it, (-sin psi cos psi) / sin psi,
+    # adds -cos^2 psi along the line: with the creep's own -sin^2 psi the drift is -1 at every
+    # heading (away from the line's own heading): held on a leg up, a turn always slides it down
+    for psi in (0.3, 0.8, 1.2, math.pi / 2, 2.0, 2.8, -0.5, -2.5):
+        assert drift(psi, (1.0, 0.0)) == pytest.approx(-1.0, abs=1e-12)
+    # in place the creep (-sin^2 psi, -sin psi cos psi) per radian integrates over a quarter turn
+    # from sideways to up to (-pi/4, -1/2), 0.93 of the 1.57 the held turn slides down the leg;
+    # the plan's path stops counting within |sin psi| < ALONG of the leg's heading (there the
+    # robot drives along the leg): from a = asin(ALONG) on, (-(pi/2 - a)/2 - sin(2a)/4,
+    # -cos^2(a)/2), and the plan's 48 midpoint samples (one straddles a) land within 2.5e-3 of it
+    a = math.asin(ALONG)
+    path = slide_path(math.pi / 2, 0.0, (1.0, 0.0), 1.0, (0.0, 0.0), safety=1.0)
+    assert path[-1] == pytest.approx((-(math.pi / 2 - a) / 2 - math.sin(2 * a) / 4, -math.cos(a) ** 2 / 2), abs=2.5e-3)
+    assert math.hypot(*path[-1]) == pytest.approx(math.hypot(math.pi / 4, 0.5), abs=0.015)
+    # its distance from the leg (behind the start, below it) is its distance from the start
+    assert off_polyline(path, [(0.0, 0.0), (1.0, 0.0)]) == pytest.approx(math.hypot(*path[-1]), abs=1e-12)
+
+
+@pytest.mark.parametrize("waypoints, start, m, mu_r", [
+    # half a radian off a leg up at the start: held on the leg the turn would slide the robot
+    # 2.6 cm down it (the plan refused it, 3 cm); the guide turns it in place (the speed that
+    # would hold it on the leg drives it backwards), 1.0 cm off the polyline predicted
+    (((0.5, 0.0, 0.0),), (0.0, 0.0, 0.5), 2.0, 0.6),
+    # a 4.5 cm traverse between two holds facing down (1.09 kg): the robot swings out towards
+    # the traverse and back, the creep carrying it across (the plan refused it, 10 cm predicted)
+    (((0.0, 0.0, 1.0), (0.0, 0.045, 1.0)), (0.0, 0.0, math.pi), 1.09, 0.58),
+])
+def test_a_turn_the_plan_used_to_over_refuse_is_driven_within_every_limit(waypoints, start, m, mu_r):
+    mission_ = generated.Mission(waypoints, start, m, mu_r)
+    p, adhesion, guide = robot_settings(mission_)
+    assert plan_refusal(list(mission_.waypoints), mission_.start, **guide) is None
+    result = inprocess.run(mission_.waypoints, mission_.stop_time, 0.05, "jacobi", start=mission_.start,
+                           parameters=p, guide=guide, adhesion=adhesion, stop_when_done=0.5)
+    assert result["guide.done"][-1] > 0.5
+    assert _judge(mission_, result, adhesion) == []
