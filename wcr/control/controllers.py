@@ -409,7 +409,8 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
         _, plain = turn_on_line(psi_a, psi_b, tangent, slide, 1.0, stopping=True)
         entry = entries.get(before, psi_a)
         command = _profile_heading(table, length)           # the heading command as the leg starts
-        if table[-1][0] > length and entry != psi_a and (entry - psi_b) * (command - entry) >= 0:
+        if table[-1][0] > length and abs(entry - psi_a) > 1e-9 and (
+                abs(entry - psi_b) < 1e-9 or (entry - psi_b) * (command - entry) > 0):
             # a leg shorter than the drift of the turn on its end, entered still facing between
             # that turn's end and the profile's command at the leg's start (its own turn at its
             # start not begun: a short leg between two holds facing up or down): the heading
@@ -417,7 +418,10 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
             # the creep carrying it along the leg, and never makes the turn onto the leg
             back = 2 * turn_on_line(entry, command, tangent, slide, 1.0, stopping=True)[0] + \
                 turn_on_line(psi_b, entry, tangent, slide, 1.0, stopping=True)[0]
-            return back, table, back
+            # where holding the line would drift the robot backwards the speed stops and it
+            # creeps in place: off the polyline by the path the guide drives (slide_path)
+            out = slide_path(entry, command, tangent, slide, t.origin)
+            return back, table, off_polyline(out + slide_path(command, psi_b, tangent, slide, out[-1]), points)
         first = _profile_heading(table, table[-1][0] - length)
         if table[-1][0] > length and (psi_b - entry) * (psi_b - first) > 0 and \
                 abs(psi_b - entry) > abs(psi_b - first) + 1e-9:
