@@ -410,14 +410,15 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
         entry = entries.get(before, psi_a)
         command = _profile_heading(table, length)           # the heading command as the leg starts
         if table[-1][0] > length and abs(entry - psi_a) > 1e-9 and (
-                abs(entry - psi_b) < 1e-9 or (entry - psi_b) * (command - entry) > 0):
-            # a leg shorter than the drift of the turn on its end, entered still facing between
-            # that turn's end and the profile's command at the leg's start (its own turn at its
-            # start not begun: a short leg between two holds facing up or down): the heading
-            # command is the profile's from the start, so the robot swings out to it and back,
-            # the creep carrying it along the leg, and never makes the turn onto the leg
-            back = 2 * turn_on_line(entry, command, tangent, slide, 1.0, stopping=True)[0] + \
-                turn_on_line(psi_b, entry, tangent, slide, 1.0, stopping=True)[0]
+                abs(entry - psi_b) < 1e-9 or (entry - command) * (psi_b - command) > 0):
+            # a leg shorter than the drift of the turn on its end, entered still facing that
+            # turn's end, or short of the profile's command at the leg's start on its side (its
+            # own turn at its start not begun: a short leg between two holds facing up or down):
+            # the heading command is the profile's from the start, so the robot swings out to
+            # it and back, the creep carrying it along the leg, and never makes the turn onto
+            # the leg
+            back = turn_on_line(entry, command, tangent, slide, 1.0, stopping=True)[0] + \
+                turn_on_line(command, psi_b, tangent, slide, 1.0, stopping=True)[0]
             # where holding the line would drift the robot backwards the speed stops and it
             # creeps in place: off the polyline by the path the guide drives (slide_path)
             out = slide_path(entry, command, tangent, slide, t.origin)
