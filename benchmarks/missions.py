@@ -254,10 +254,10 @@ def _kind(why):
     if "holding needs the robot to face up or down" in why:
         return "a hold with no leg before it to turn on (a turn in place slides the robot downhill)"
     if "for the hold" in why:
-        return "the turn to face up or down for a hold slides the robot backwards"
+        return "the turn to face up or down for a hold slides the robot backwards off the polyline"
     if "there is no leg before it" in why:
-        return "the turn at the start onto the first leg slides the robot backwards"
-    return "the turn at a corner slides the robot backwards, on either leg"
+        return "the turn at the start onto the first leg slides the robot off the polyline (the path the guide drives)"
+    return "the turn at a corner slides the robot backwards off the polyline, on either leg"
 
 
 def figure(results, path):

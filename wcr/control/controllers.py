@@ -288,9 +288,13 @@ def turn_on_line(psi_a: float, psi_b: float, tangent, slide: float, safety: floa
 #: The creep of a turn the guide makes with its speed at 0 is predicted this much larger than
 #: holding.turn_slide's: where holding the robot on the leg would drive it backwards along the
 #: leg, WaypointGuide.step stops the speed, so the robot turns in place and slides with the
-#: creep. Measured in place (benchmarks/turn_slide.py, docs/controllers.md) 0.90-2.08 times the
-#: model, the most for small turns near facing up or down (where the scrub of the turn, not the
-#: weight, moves the robot sideways).
+#: creep. Measured, the guide's turns at the start onto a leg up slid 1.00-1.13 times the model
+#: (the 9 such starts the old plan refused in benchmarks/missions.py's sample of 100);
+#: benchmarks/start_turns.py finds the largest distance from the polyline 0.85-1.41 times the
+#: plan's path with it (above 1.15 only where the path stays within 1 cm, and the drive onto
+#: the line after the turn sets the distance). Quarter turns in place that start facing up
+#: or down slide more than the model (up to 2.08, benchmarks/turn_slide.py: the scrub, not the
+#: weight, moves the robot sideways there): near those headings the path is an underestimate.
 FREE_SAFETY = 1.2
 
 
@@ -384,8 +388,8 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
     largest distance from the polyline of the path the guide drives it on (:func:`slide_path`),
     and a leg shorter than the drift of the turn on its end that the robot enters still facing
     between that turn's end and the profile's first command by the swing out and back it makes
-    there (see :func:`choose`: a plan the backward slide accepts stays as it is). A turn made at a leg's start whose drift is longer
-    than the leg is not done at its end: the turn at the next corner starts from the heading
+    there (see :func:`choose`: a plan the backward slide accepts stays as it is). A turn made
+    at a leg's start whose drift is longer than the leg is not done at its end: the turn at the next corner starts from the heading
     the robot has there (HEADING_LAG behind the command), and a turn on the end of a leg whose
     profile begins at once starts from the heading the robot enters the leg with. The hold
     faces up or down, whichever slides less (each the short way round, :func:`hold_headings`).
@@ -397,8 +401,9 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
     entries = {}            # index of a drive whose turn onto it is made at its start: the heading before
 
     def on_leg_before(psi_a, psi_b, rest, safety=1.0):
-        """(backward slide, profile, off the polyline: the backward slide) of the turn made on the
-        end of the drive before, or None. Where the turn's drift is longer than that leg, the
+        """(backward slide, profile, off the polyline: the backward slide, or for a swing over a
+        short leg a function that computes its path's) of the turn made on the end of the drive
+        before, or None. Where the turn's drift is longer than that leg, the
         robot reaches the corner before the turn is done: ``rest(psi)``, the backward slide of
         the rest of the turn from psi made there, is added."""
         if before is None:
@@ -408,21 +413,6 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
         back, table = turn_on_line(psi_a, psi_b, tangent, slide, safety, stopping=True)
         _, plain = turn_on_line(psi_a, psi_b, tangent, slide, 1.0, stopping=True)
         entry = entries.get(before, psi_a)
-        command = _profile_heading(table, length)           # the heading command as the leg starts
-        if table[-1][0] > length and abs(entry - psi_a) > 1e-9 and (
-                abs(entry - psi_b) < 1e-9 or (entry - command) * (psi_b - command) > 0):
-            # a leg shorter than the drift of the turn on its end, entered still facing that
-            # turn's end, or short of the profile's command at the leg's start on its side (its
-            # own turn at its start not begun: a short leg between two holds facing up or down):
-            # the heading command is the profile's from the start, so the robot swings out to
-            # it and back, the creep carrying it along the leg, and never makes the turn onto
-            # the leg
-            back = turn_on_line(entry, command, tangent, slide, 1.0, stopping=True)[0] + \
-                turn_on_line(command, psi_b, tangent, slide, 1.0, stopping=True)[0]
-            # where holding the line would drift the robot backwards the speed stops and it
-            # creeps in place: off the polyline by the path the guide drives (slide_path)
-            out = slide_path(entry, command, tangent, slide, t.origin)
-            return back, table, off_polyline(out + slide_path(command, psi_b, tangent, slide, out[-1]), points)
         first = _profile_heading(table, table[-1][0] - length)
         if table[-1][0] > length and (psi_b - entry) * (psi_b - first) > 0 and \
                 abs(psi_b - entry) > abs(psi_b - first) + 1e-9:
@@ -447,7 +437,28 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
                     back += rest(_profile_heading(ahead, ahead[-1][0] - length))
             else:
                 back += rest(begin)
+        command = _profile_heading(table, length)           # the heading command as the leg starts
+        if table[-1][0] > length and abs(entry - psi_a) > 1e-9 and (
+                abs(entry - psi_b) < 1e-9 or (entry - command) * (psi_b - command) > 0):
+            # a leg shorter than the drift of the turn on its end, entered still facing that
+            # turn's end, or short of the profile's command at the leg's start on its side (its
+            # own turn at its start not begun: a short leg between two holds facing up or down):
+            # the heading command is the profile's from the start, so the robot swings out to
+            # it and back, the creep carrying it along the leg, and never makes the turn onto
+            # the leg; where holding the line would drift it backwards the speed stops and it
+            # creeps in place: judged by the path the guide drives (slide_path), when needed
+            def swing():
+                out = slide_path(entry, command, tangent, slide, t.origin)
+                return off_polyline(out + slide_path(command, psi_b, tangent, slide, out[-1]), near(t.waypoint))
+            return back, table, swing
         return back, table, back
+
+    def near(i):
+        """The polyline's points around the leg to waypoint i (0-based): the legs within two of
+        it, which a turn's slide of centimetres can reach (a leg further along the polyline that
+        passes near is not counted: the distance is then overestimated, never under), so the
+        plan's work per waypoint stays bounded."""
+        return points[max(0, i - 2):i + 4]
 
     def in_place(psi_b):
         """The slide (m, either way along the vertical) of a turn made at a point onto psi_b."""
@@ -471,10 +482,10 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
                 # judged by the path the guide drives it on (slide_path); elsewhere the robot comes
                 # into the turn moving, its heading off the plan's by the cross-track correction
                 # and creeping as it slows: judged by the backward slide alone
-                off = off_polyline(slide_path(entering, heading, tangent, slide, a), points) if not tasks else \
-                    turn_on_line(entering, heading, tangent, slide)[0]
-                options.append((turn_on_line(entering, heading, tangent, slide)[0], rank, heading, direction, None,
-                                off))
+                held = turn_on_line(entering, heading, tangent, slide)[0]
+                off = held if tasks else \
+                    (lambda h=heading, t=tangent, a=a, i=i: off_polyline(slide_path(entering, h, t, slide, a), near(i)))
+                options.append((held, rank, heading, direction, None, off))
                 earlier = on_leg_before(psi, heading, lambda p, h=heading, t=tangent: turn_on_line(p, h, t, slide)[0],
                                         PROFILE_SAFETY)
                 if earlier is not None:
@@ -545,7 +556,7 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
 
 def choose(options, margin: float):
     """The option a turn is planned with, from (backward slide, rank, ..., off the polyline)
-    tuples: the least backward slide (ties within TIE by rank) if it is within ``margin``;
+    tuples (the last a number, or a function that computes it): the least backward slide (ties within TIE by rank) if it is within ``margin``;
     else, of those whose path stays within ``margin`` of the polyline (the slide runs back
     along legs of the polyline, or the speed stops and the robot turns in place:
     :func:`slide_path`), the one nearest it, with that distance as its slide; else the least
@@ -553,6 +564,8 @@ def choose(options, margin: float):
     best = min(options, key=lambda o: (max(round(o[0], 3), TIE), o[1]))
     if best[0] <= margin:
         return best
+    # the distances off the polyline, computed only now (a path costs a few hundred distances)
+    options = [o[:-1] + (o[-1]() if callable(o[-1]) else o[-1],) for o in options]
     nearest = min(options, key=lambda o: (max(round(o[-1], 3), TIE), o[1]))
     return (nearest[-1],) + nearest[1:]
 
