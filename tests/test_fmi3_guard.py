@@ -251,10 +251,14 @@ def test_a_host_that_unloads_and_reloads_the_fmu_gets_the_same_run_each_time():
 
 
 def test_each_thread_gets_the_status_of_its_own_calls_on_one_instance():
-    # 200 refused mass settings on one thread, 200 valid torques on another, one instance
-    r = ran("threads")
-    assert r["valid_calls_not_ok"] == 0 and r["refused_calls_not_error"] == 0
-    assert r["torque"] == 1.0 and r["mass"] == 1.75
+    # 200 refused mass settings on one thread, 200 valid torques on another, one instance; and
+    # no refused set undoes the other thread's valid one (a race: 2 of 40 runs lost the torque
+    # before the slave's sets held a lock; 0 of 60 after): four runs, about 1 s each
+    for _ in range(4):
+        r = run("threads")
+        assert r["rc"] == 0 and r.get("end") == 1, r["stderr"][-2000:]
+        assert r["valid_calls_not_ok"] == 0 and r["refused_calls_not_error"] == 0
+        assert r["torque"] == 1.0 and r["mass"] == 1.75
 
 
 def test_p11_getting_an_fmu_state_into_the_same_state_5000_times_keeps_memory_flat():

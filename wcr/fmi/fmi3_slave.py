@@ -21,6 +21,7 @@ with status Error and the next doStep is refused with it (Discard).
 from __future__ import annotations
 
 import math
+import threading
 
 from pythonfmu3 import Fmi3SlaveBase, Fmi3Status, Fmi3StepResult, ModelExchange, CoSimulation
 from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Variability
@@ -70,6 +71,11 @@ class Table3Adapter:
     reference, each checked, a Float64 array's elements counted in the values (FMI 3.0)."""
 
     _TABLE: dict = {}
+    #: Held by a set from its snapshot to its end: a host that calls one instance from two
+    #: threads (which FMI leaves undefined) must not have a refused set's "all or nothing" undo
+    #: a valid set another thread made meanwhile (2 of 40 runs of test_fmi3_guard's two-thread
+    #: scenario ended with the valid torque lost). One lock for all instances: they share the GIL.
+    _set_lock = threading.RLock()
 
     # --- registration from the table --------------------------------------------------------
 
@@ -160,16 +166,17 @@ class Table3Adapter:
             if len(values) != sum(sizes):
                 return self._refuse(f"set refused: {len(values)} values for variables of {sum(sizes)} elements "
                                     "(nothing of this call was applied)")
-            before, refusals = dict(self._values), self._refusals
-            offset = 0
-            for vr, size in zip(vrs, sizes):
-                value = values[offset] if size == 1 else values[offset:offset + size]
-                offset += size
-                self.vars[vr].setter(value)
-                if self._refusals != refusals:
-                    self._values = dict(before, message=self._values["message"])    # all or nothing
-                    self._evaluated = None
-                    return
+            with self._set_lock:
+                before, refusals = dict(self._values), self._refusals
+                offset = 0
+                for vr, size in zip(vrs, sizes):
+                    value = values[offset] if size == 1 else values[offset:offset + size]
+                    offset += size
+                    self.vars[vr].setter(value)
+                    if self._refusals != refusals:
+                        self._values = dict(before, message=self._values["message"])    # all or nothing
+                        self._evaluated = None
+                        return
         except BaseException:
             pass
 
