@@ -65,10 +65,23 @@ TASKS_PER_WORKER = 4
 #: estimate batch_size works from (the SciPy fallback is slower, which only makes tasks longer).
 RUN_SECONDS = {"holding-envelope": 0.0018, "monte-carlo": 0.0042, "lift-off": 0.0025}
 
-#: Dask settings of the LocalCluster's workers: no statistical profiler (it samples the running
-#: task's stack every 10 ms, and nothing here reads the profiles). On another cluster:
-#: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False in the workers' environment.
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+#: Dask settings of the LocalCluster (its scheduler, nannies and workers), measured by
+#: benchmarks/sweeps.py (docs/performance.md, "Sweeps on Dask"). No statistical profiler (it samples
+#: the running task's stack every 10 ms, and nothing here reads the profiles). And the worker's
+#: event loop wakes up once a second instead of 50 times (the tick that watches for a blocked loop,
+#: default 20 ms) and 12 times (the memory monitor, 100 ms; the system monitor, 500 ms): each FMU
+#: call goes through ctypes, which releases the GIL, so every wake-up of the loop takes the GIL
+#: from the task's thread, which then sleeps until the loop lets go and, on busy cores, until a
+#: core is free again; with Dask's defaults a task's thread slept 10-29 times per sample at load 3-6 (a plain
+#: process: never) and took 1.2-1.5 times its CPU time in wall time. Memory is still checked
+#: every second (spilling, pausing; the nanny restarts a worker over its limit). On another
+#: cluster the same settings go into the workers' environment:
+#: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL=1s
+#: DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__INTERVAL=1s DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL=1s
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
+                 "distributed.admin.tick.interval": "1s",
+                 "distributed.admin.system-monitor.interval": "1s",
+                 "distributed.worker.memory.monitor-interval": "1s"}
 
 
 # --- running the FMU on a worker ------------------------------------------------------------
@@ -140,10 +153,20 @@ class _WorkerFmu:
         return out
 
 
+#: The bytes object last seen and its FMU: the tasks of a study hand every sample the same object
+#: (the worker's copy of the scattered FMU), which is hashed once, not per sample (SHA-256 of the
+#: 1.4 MB FMU takes 2 ms, 3 % of a holding-envelope sample). Bytes are immutable, and holding the
+#: object keeps its identity from being reused.
+_last_fmu: list = [None, None]
+
+
 def _fmu_on_worker(data: bytes) -> _WorkerFmu:
+    if _last_fmu[0] is data:
+        return _last_fmu[1]
     key = hashlib.sha256(data).hexdigest()
     if key not in _worker_fmus:
         _worker_fmus[key] = _WorkerFmu(data)
+    _last_fmu[:] = [data, _worker_fmus[key]]
     return _worker_fmus[key]
 
 
@@ -365,13 +388,24 @@ def run_sample(study: str, sample: Sample, fmu_data: bytes, iterations: int, ove
     return row
 
 
+def thread_sleeps() -> int:
+    """How often the calling thread has gone to sleep so far (voluntary context switches; Linux,
+    else 0). Between FMU calls only a wait for the GIL puts a run's thread to sleep: a plain
+    process's count stays at 0 over a study."""
+    try:
+        import resource
+        return resource.getrusage(resource.RUSAGE_THREAD).ru_nvcsw
+    except (ImportError, AttributeError, OSError):
+        return 0
+
+
 def run_batch(study: str, samples: list, fmu_data: bytes, iterations: int, overrides: dict) -> dict:
-    """One Dask task: the rows of a batch of samples, with the worker's pid, busy seconds and the
-    CPU seconds of the thread that ran them."""
-    started, cpu = time.perf_counter(), time.thread_time()
+    """One Dask task: the rows of a batch of samples, with the worker's pid, busy seconds, the
+    CPU seconds of the thread that ran them and how often it slept (:func:`thread_sleeps`)."""
+    started, cpu, sleeps = time.perf_counter(), time.thread_time(), thread_sleeps()
     rows = [run_sample(study, s, fmu_data, iterations, overrides) for s in samples]
     return {"rows": rows, "pid": os.getpid(), "seconds": time.perf_counter() - started,
-            "cpu_seconds": time.thread_time() - cpu}
+            "cpu_seconds": time.thread_time() - cpu, "sleeps": thread_sleeps() - sleeps}
 
 
 STUDIES = {"holding-envelope": holding_envelope_samples, "monte-carlo": monte_carlo_samples,
@@ -414,6 +448,7 @@ class SweepStats:
     sweep_seconds: float = 0.0       # first submission to last result
     busy_seconds: float = 0.0        # sum over tasks of the time spent in run_batch
     busy_cpu_seconds: float = 0.0    # ... and the CPU time of the threads that ran them
+    busy_sleeps: int = 0             # ... and how often they slept (thread_sleeps: the GIL)
     client_cpu_seconds: float = 0.0  # CPU time of this process during the sweep (client; with a
                                      # LocalCluster also the scheduler, which runs in it)
     worker_rss: list = field(default_factory=list)   # (seconds into the sweep, {pid: bytes})
@@ -424,6 +459,11 @@ class SweepStats:
         (scheduling, communication, idle waiting)."""
         capacity = self.threads * self.sweep_seconds
         return 1 - self.busy_seconds / capacity if capacity else math.nan
+
+    @property
+    def dask_seconds_per_task(self) -> float:
+        """Seconds of the workers' time per task not spent in the tasks' own work."""
+        return (self.threads * self.sweep_seconds - self.busy_seconds) / self.tasks if self.tasks else math.nan
 
     @property
     def client_share(self) -> float:
@@ -493,13 +533,14 @@ def _workers_ignore_interrupts():
 def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None = None,
               fmu: Path | None = None, iterations: int = 12, overrides: dict | None = None,
               progress=sys.stderr, batch: int | None = None, stats: SweepStats | None = None,
-              memory_every: float | None = None) -> list:
+              memory_every: float | None = None, worker_config: dict | None = None) -> list:
     """Run a study on a LocalCluster of ``workers`` processes (or an existing scheduler); the rows
     in sample order.
 
     ``batch`` samples per task (default :func:`batch_size`). At most a few tasks per worker
     thread are in flight at a time, so neither the scheduler nor the client holds a million
     futures. With ``memory_every`` (s) the workers' resident memory is sampled into ``stats``.
+    ``worker_config``: the Dask settings of a LocalCluster (default :data:`WORKER_CONFIG`).
     """
     import dask
     from dask.distributed import Client, LocalCluster, as_completed
@@ -542,7 +583,8 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
             # a task's error comes back with its future, and a worker still in a task when the
             # cluster closes logs errors about the scheduler it lost
             scratch = tempfile.mkdtemp(prefix="wcr_dask_")
-            with dask.config.set({**WORKER_CONFIG, "temporary-directory": scratch}), \
+            config = WORKER_CONFIG if worker_config is None else worker_config
+            with dask.config.set({**config, "temporary-directory": scratch}), \
                     _workers_ignore_interrupts():
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                        dashboard_address=None, silence_logs=50,
@@ -589,6 +631,7 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
                 rows_of[future.key] = result["rows"]
                 stats.busy_seconds += result["seconds"]
                 stats.busy_cpu_seconds += result.get("cpu_seconds", math.nan)
+                stats.busy_sleeps += result.get("sleeps", 0)
             except Exception as exc:   # a task that failed even after Dask's retries
                 failed += len(b)
                 rows_of[future.key] = [{"index": s.index, **s.values,
