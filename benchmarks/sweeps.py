@@ -146,7 +146,15 @@ def climb_sentence(rows) -> str:
             f"in {c['climb_less']} of them climbing needs less.")
 
 
-def where_the_time_goes(plain: dict, n: int, s1, s2) -> str:
+def autogroup() -> str:
+    """Whether the kernel shares the cores between sessions (autogroup scheduling)."""
+    try:
+        return {"1": "on", "0": "off"}.get(Path("/proc/sys/kernel/sched_autogroup_enabled").read_text().strip(), "?")
+    except OSError:
+        return "not available"
+
+
+def where_the_time_goes(plain: dict, n: int, s1, s2, halves_cpu: float) -> str:
     """Per sample: wall time and the CPU time of the thread that ran it, in the plain process and
     in the workers' tasks, so that a worker's slowdown is told apart as more work (CPU) or as
     waiting (wall time beyond the CPU: for the GIL, for a core), and how often the thread slept."""
@@ -161,7 +169,9 @@ def where_the_time_goes(plain: dict, n: int, s1, s2) -> str:
             f"{s1.busy_seconds / s1.busy_cpu_seconds:.2f} and {s2.busy_seconds / s2.busy_cpu_seconds:.2f} "
             f"(the plain process: {plain['run'] / plain['cpu']:.2f}); the thread slept "
             f"{s1.busy_sleeps / n:.2f} and {s2.busy_sleeps / n:.2f} times per sample (the plain process: "
-            f"{plain['sleeps'] / n:.2f}). Dask's cost per task (the workers' time not spent in the runs, "
+            f"{plain['sleeps'] / n:.2f}). Two plain processes at once used {1000 * halves_cpu:.1f} ms of CPU per "
+            f"sample ({halves_cpu / (plain['cpu'] / n):.2f} of one alone: what running two at once costs on "
+            f"these cores, with or without Dask). Dask's cost per task (the workers' time not spent in the runs, "
             f"per task): {1000 * s1.dask_seconds_per_task:.1f} ms on 1 worker, "
             f"{1000 * s2.dask_seconds_per_task:.1f} ms on 2, against {1000 * s2.busy_seconds / s2.tasks:.0f} ms "
             f"of runs per task.")
@@ -183,7 +193,7 @@ def ab_table(ab: dict, plains: list, n_ab: int) -> str:
                       "loadavg": p["loadavg"]} for p in plains]
     lines = [f"| {n_ab} samples, medians over the rounds | time per sample | CPU per sample (the runs' thread) | "
              "runs' wall / CPU | sleeps per sample | load (each round) |", "|---|---|---|---|---|---|",
-             row("plain process (the 1,000 samples)", plain_entries)]
+             row(f"plain process (the {plain_entries[0]['n']} samples)", plain_entries)]
     for workers in (1, 2):
         for config in ("defaults", "ours"):
             what = ("Dask's default intervals (tick 20 ms, memory 100 ms, system 500 ms)" if config == "defaults"
@@ -220,7 +230,7 @@ def main(argv=None):
 
     # rounds of (plain, two plain at once, 1 worker, 2 workers); each time is the fastest of its
     # rounds, the usual filter for interference from other work on shared cores
-    runs = {"plain": [], "halves": [], "one": [], "two": []}
+    runs = {"plain": [], "halves": [], "halves_cpu": [], "one": [], "two": []}
     ab = {(w, c): [] for w in (1, 2) for c in ("defaults", "ours")}
     for r in range(args.rounds):
         # the cause: Dask's default intervals against the sweeps' settings, alternating (the
@@ -239,8 +249,9 @@ def main(argv=None):
         runs["plain"].append(one)
         print(f"round {r + 1}: plain process: load {one['load']:.2f} s, {n} samples {one['run']:.1f} s", flush=True)
         # the machine's own ceiling: two plain processes at once, half of the samples each
-        halves = [plain(work / f"half{k}", f"{k}/2") for k in range(2)]
-        runs["halves"].append(max(h["load"] + h["run"] for h in (json.loads(proc.communicate()[0]) for proc in halves)))
+        halves = [json.loads(proc.communicate()[0]) for proc in [plain(work / f"half{k}", f"{k}/2") for k in range(2)]]
+        runs["halves"].append(max(h["load"] + h["run"] for h in halves))
+        runs["halves_cpu"].append(sum(h["cpu"] for h in halves) / sum(h["n"] for h in halves))
         print(f"two plain processes at once: {runs['halves'][-1]:.1f} s", flush=True)
         runs["one"].append(timed_study("holding-envelope", n, 1, it, fmu))
         print(f"\n1 worker: {runs['one'][-1][0]:.1f} s", flush=True)
@@ -274,9 +285,10 @@ def main(argv=None):
         missed += [] if ok else [name]
         print(f"{what}: {ratios[name]:.3f} (target {'>=' if kind == 'min' else '<='} {limit}) "
               f"{'ok' if ok else 'MISSED'}")
+    print(f"kernel autogroup scheduling: {autogroup()}")
     print(f"two plain processes at once (the machine's ceiling now): {ceiling:.2f}x; "
           f"Dask's speed-up is {ratios['speedup'] / ceiling:.2f} of it")
-    where = where_the_time_goes(one, n, s1, s2)
+    where = where_the_time_goes(one, n, s1, s2, min(runs["halves_cpu"]))
     print(where)
     print(f"sweep part only (without cluster start): speed-up {s1.sweep_seconds / s2.sweep_seconds:.2f}, "
           f"2 workers against the plain process {one['run'] / s2.sweep_seconds:.2f}; "
@@ -346,7 +358,10 @@ def main(argv=None):
             f"run: the speed-up the shared cores allowed then (Dask reached {ratios['speedup'] / ceiling:.2f} of it). "
             f"Time of the 1,000 samples: plain process {plain_work:.1f} s (load {one['loadavg']:.1f}), 1 worker "
             f"{t1:.1f} s (load {s1.loadavg:.1f}), 2 workers {t2:.1f} s (load {s2.loadavg:.1f}), each with the "
-            f"cluster's start ({s1.start_seconds:.1f} s, {s2.start_seconds:.1f} s). "
+            f"cluster's start ({s1.start_seconds:.1f} s, {s2.start_seconds:.1f} s). The kernel's autogroup "
+            f"scheduling is {autogroup()} here: with it on, the cores are shared between sessions, and all "
+            f"processes this benchmark starts are in its session, so while other sessions keep the cores busy "
+            f"two processes get about the CPU one would (the ceiling above). "
             f"Missed: {', '.join(missed) if missed else 'none'}.",
             "",
             where,
