@@ -72,8 +72,8 @@ RUN_SECONDS = {"holding-envelope": 0.0018, "monte-carlo": 0.0042, "lift-off": 0.
 #: default 20 ms) and 12 times (the memory monitor, 100 ms; the system monitor, 500 ms): each FMU
 #: call goes through ctypes, which releases the GIL, so every wake-up of the loop takes the GIL
 #: from the task's thread, which then sleeps until the loop lets go and, on busy cores, until a
-#: core is free again; with Dask's defaults a task's thread slept 10-29 times per sample at load 3-6 (a plain
-#: process: never) and took 1.2-1.5 times its CPU time in wall time. Memory is still checked
+#: core is free again; with Dask's defaults a task's thread slept 4-29 times per sample at load 3-7 (a plain
+#: process: never), and issue 26 measured a worker 1.2-1.5 times as slow. Memory is still checked
 #: every second (spilling, pausing; the nanny restarts a worker over its limit). On another
 #: cluster the same settings go into the workers' environment:
 #: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL=1s
