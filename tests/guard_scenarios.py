@@ -599,11 +599,16 @@ def read_that_cannot_move():
     import gc
 
     def run(fail):
-        s = OpenSlave(start_values=CLIMB, instance_name="move", record=True, logging_on=False)
+        # each run's instance by its own name: the first run's freed slave object may still be
+        # alive (found by gc), and its window never moves again
+        name = "move-failing" if fail else "move-clean"
+        s = OpenSlave(start_values=CLIMB, instance_name=name, record=True, logging_on=False)
         slave = next(o for o in gc.get_objects() if type(o).__name__ == "WallClimbingRobot"
-                     and getattr(o, "instance_name", None) == "move")
+                     and getattr(o, "instance_name", None) == name)
         k = 0
         while not (slave._window[1] >= slave.time + 0.0025 and k >= 100):
+            if k > 5000:                               # 5 s simulated: the window never opened
+                raise RuntimeError(f"the guard's window did not open: {list(slave._window)}")
             s.step(0.001)
             s.get("X")                                 # until the window is open for 2 steps
             k += 1

@@ -274,6 +274,6 @@ def test_a_get_real_that_cannot_move_to_the_guards_time_is_refused_and_the_time_
     r = run("read_that_cannot_move")
     assert r["steps by the guard"] == [True, True], r
     assert r["refused read"] == ERROR, r
-    assert r["logged"] == ["move: getReal refused: made to fail"] and r["clean logged"] == [], r
+    assert r["logged"] == ["move-failing: getReal refused: made to fail"] and r["clean logged"] == [], r
     assert r["message"] == "getReal refused: made to fail", r
     assert r["same"], r
