@@ -176,8 +176,9 @@ def test_a_worker_that_dies_mid_sweep_is_replaced_its_tasks_rerun_and_reported(d
     clean = run_study("monte-carlo", 10, scheduler=dask_cluster, batch=2, progress=None)
 
     def killing_one_worker():
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=50)
+        from wcr.stack_defects import DASK_HTTP_PORT       # not port 8787: other tests' clusters
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, silence_logs=50,
+                               **DASK_HTTP_PORT)
         client = Client(cluster)
 
         class KillAfterFirstResult:
