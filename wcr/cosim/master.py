@@ -442,7 +442,7 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
     from fmpy.fmi2 import FMU2Slave
 
     from .. import stack_defects
-    from ..fmi.runner import logging_callbacks
+    from ..fmi.runner import Interrupts, logging_callbacks
 
     if algorithm not in ("gauss-seidel", "jacobi"):
         raise CosimError(f"algorithm {algorithm!r}: choose 'gauss-seidel' or 'jacobi'")
@@ -667,6 +667,10 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
                     raise CosimError(f"component {c.name!r} refused to give its values at t = {t + step:.9g} s: "
                                      f"{_message(c, exc)}", c.name, t + step, partial()) from None
             sample(k + 1)
+            if Interrupts.seen:
+                # a Ctrl-C that an FMU's callback caught and did not refuse the call over: the
+                # run ends here as an interrupted one, with its rows (wcr cosim watches SIGINT)
+                raise KeyboardInterrupt
             if len(stall_idx) and vectors["Boolean"][stall_idx].any():
                 c = next(c for c, i in zip(stall, stall_idx) if vectors["Boolean"][i])
                 comp = next(x for x in components if x.name == c)
