@@ -254,13 +254,7 @@ def test_turn_in_place_slides_as_the_plan_predicts(psi_a, psi_b):
     (((0.307, 0.0, 1.9), (0.27, 0.035, 0.0), (0.337, 0.014, 0.0)), (0.0, 0.0, 2.911), 1.3, 0.71),
 ])
 def test_a_short_leg_entered_further_round_than_its_turn_is_driven_within_every_limit(waypoints, start, m, mu_r):
-    mission_ = generated.Mission(waypoints, start, m, mu_r)
-    p, adhesion, guide = robot_settings(mission_)
-    assert plan_refusal(list(mission_.waypoints), mission_.start, **guide) is None
-    result = inprocess.run(mission_.waypoints, mission_.stop_time, 0.05, "jacobi", start=mission_.start,
-                           parameters=p, guide=guide, adhesion=adhesion, stop_when_done=0.5)
-    assert result["guide.done"][-1] > 0.5
-    assert _judge(mission_, result, adhesion) == []
+    _planned_and_driven_within_every_limit(waypoints, start, m, mu_r)
 
 
 def test_a_robot_facing_exactly_sideways_may_hold_facing_down_when_that_turn_drifts_forwards():
@@ -318,6 +312,18 @@ def test_held_on_a_leg_up_a_turn_drifts_down_it_while_in_place_its_creep_partly_
     assert off_polyline(path, [(0.0, 0.0), (1.0, 0.0)]) == pytest.approx(math.hypot(*path[-1]), abs=1e-12)
 
 
+def _planned_and_driven_within_every_limit(waypoints, start, m, mu_r):
+    """The mission is planned (not refused) and, driven in process at 50 ms (Jacobi), done
+    within every limit of the mission's check."""
+    mission_ = generated.Mission(waypoints, start, m, mu_r)
+    p, adhesion, guide = robot_settings(mission_)
+    assert plan_refusal(list(mission_.waypoints), mission_.start, **guide) is None
+    result = inprocess.run(mission_.waypoints, mission_.stop_time, 0.05, "jacobi", start=mission_.start,
+                           parameters=p, guide=guide, adhesion=adhesion, stop_when_done=0.5)
+    assert result["guide.done"][-1] > 0.5
+    assert _judge(mission_, result, adhesion) == []
+
+
 @pytest.mark.parametrize("waypoints, start, m, mu_r", [
     # half a radian off a leg up at the start: held on the leg the turn would slide the robot
     # 2.6 cm down it (the plan refused it, 3 cm); the guide turns it in place (the speed that
@@ -328,10 +334,4 @@ def test_held_on_a_leg_up_a_turn_drifts_down_it_while_in_place_its_creep_partly_
     (((0.0, 0.0, 1.0), (0.0, 0.045, 1.0)), (0.0, 0.0, math.pi), 1.09, 0.58),
 ])
 def test_a_turn_the_plan_used_to_over_refuse_is_driven_within_every_limit(waypoints, start, m, mu_r):
-    mission_ = generated.Mission(waypoints, start, m, mu_r)
-    p, adhesion, guide = robot_settings(mission_)
-    assert plan_refusal(list(mission_.waypoints), mission_.start, **guide) is None
-    result = inprocess.run(mission_.waypoints, mission_.stop_time, 0.05, "jacobi", start=mission_.start,
-                           parameters=p, guide=guide, adhesion=adhesion, stop_when_done=0.5)
-    assert result["guide.done"][-1] > 0.5
-    assert _judge(mission_, result, adhesion) == []
+    _planned_and_driven_within_every_limit(waypoints, start, m, mu_r)
