@@ -42,8 +42,9 @@
      of the categories the master named). Text is passed verbatim (FMI 3.0's logger takes no
      format) and always valid UTF-8: the master's own bad bytes quoted as \xNN.
 
-   Shared with fmu_src/fmi2_guard.c in idea, not in code (copied and adapted: the handle table,
-   the UTF-8 checks, the call frames), so that each guard can be changed or dropped on its own.
+   The handle table, the path of pythonfmu3's binary and the UTF-8 checks are fmu_src/guard_common.h,
+   shared with fmu_src/fmi2_guard.c; everything that knows FMI 3.0 or a defect of pythonfmu3 is here,
+   so that each guard can be changed or dropped on its own.
    When pythonfmu3 is fixed, the build step can be dropped: the FMU works without this file. */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -57,6 +58,9 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
+
+#define GUARD_HANDLE_BASE 0x57330000u   /* the first handle handed out (guard_common.h) */
+#include "guard_common.h"
 
 #define INSTANCE_MAGIC 0x57435233u   /* live instance */
 #define STATE_MAGIC 0x57435333u      /* live FMU state */
@@ -106,19 +110,8 @@ static pthread_mutex_t lock = PTHREAD_MUTEX_INITIALIZER;
    failure, a message in `why`. Called with `lock` held. */
 static int load_inner(char *why, size_t size) {
     if (inner.handle) return 1;
-    Dl_info info;
-    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) {
-        snprintf(why, size, "cannot find the FMU's own binary (dladdr failed)");
-        return 0;
-    }
-    char self[PATH_MAX], path[PATH_MAX + 32];
-    if (!realpath(info.dli_fname, self)) snprintf(self, sizeof self, "%s", info.dli_fname);
-    size_t n = strlen(self);
-    if (n < 3 || strcmp(self + n - 3, ".so") != 0) {
-        snprintf(why, size, "the FMU's binary %s does not end in .so", self);
-        return 0;
-    }
-    snprintf(path, sizeof path, "%.*s_pythonfmu.so", (int)(n - 3), self);
+    char path[PATH_MAX + 32];
+    if (!inner_binary_path(path, sizeof path, why, size)) return 0;
     void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!h) {
         snprintf(why, size, "cannot load pythonfmu3's binary: %s", dlerror());
@@ -193,67 +186,6 @@ typedef struct guard_state {
    whose environment is the instance; they are reused. */
 static guard_instance *free_instances = NULL;
 
-typedef struct { uintptr_t handle; void *object; } live_entry;
-static live_entry *live = NULL;
-static size_t live_capacity = 0, live_used = 0;
-static uintptr_t next_handle = 0x57330000u;
-#define TOMBSTONE ((uintptr_t)1)
-
-static size_t slot_of(uintptr_t h, size_t capacity) {
-    uint64_t x = h;
-    x ^= x >> 33; x *= 0xff51afd7ed558ccdULL; x ^= x >> 33;
-    return (size_t)x & (capacity - 1);
-}
-
-static void *live_find(const void *p) {       /* with `lock` held */
-    uintptr_t h = (uintptr_t)p;
-    if (h <= TOMBSTONE || !live) return NULL;
-    for (size_t i = slot_of(h, live_capacity);; i = (i + 1) & (live_capacity - 1)) {
-        if (live[i].handle == h) return live[i].object;
-        if (!live[i].handle) return NULL;
-    }
-}
-
-static uintptr_t live_add(void *object) {     /* with `lock` held; 0 if out of memory */
-    if ((live_used + 1) * 2 > live_capacity) {
-        size_t entries = 0, capacity = 64;
-        for (size_t i = 0; i < live_capacity; i++) entries += live[i].handle > TOMBSTONE;
-        while ((entries + 1) * 4 > capacity) capacity *= 2;
-        live_entry *table = calloc(capacity, sizeof *table);
-        if (!table) return 0;
-        size_t used = 0;
-        for (size_t i = 0; i < live_capacity; i++) {
-            if (live[i].handle > TOMBSTONE) {
-                size_t j = slot_of(live[i].handle, capacity);
-                while (table[j].handle) j = (j + 1) & (capacity - 1);
-                table[j] = live[i];
-                used++;
-            }
-        }
-        free(live);
-        live = table;
-        live_capacity = capacity;
-        live_used = used;
-    }
-    next_handle += 16;
-    if (next_handle <= TOMBSTONE) next_handle = 0x57330000u;
-    uintptr_t h = next_handle;
-    size_t i = slot_of(h, live_capacity);
-    while (live[i].handle > TOMBSTONE) i = (i + 1) & (live_capacity - 1);
-    if (!live[i].handle) live_used++;
-    live[i].handle = h;
-    live[i].object = object;
-    return h;
-}
-
-static void live_remove(uintptr_t h) {        /* with `lock` held */
-    if (h <= TOMBSTONE || !live) return;
-    for (size_t i = slot_of(h, live_capacity);; i = (i + 1) & (live_capacity - 1)) {
-        if (live[i].handle == h) { live[i].handle = TOMBSTONE; live[i].object = NULL; return; }
-        if (!live[i].handle) return;
-    }
-}
-
 static guard_instance *live_instance(fmi3Instance c) {
     pthread_mutex_lock(&lock);
     guard_instance *inst = live_find(c);
@@ -271,51 +203,6 @@ static guard_state *live_state(guard_instance *inst, fmi3FMUState state) {
 }
 
 /* --- text ---------------------------------------------------------------------------------- */
-
-/* Offset of the first byte that breaks UTF-8, or -1 if `text` is valid. */
-static long utf8_error(const char *text) {
-    const unsigned char *s = (const unsigned char *)text, *p = s;
-    while (*p) {
-        unsigned c = *p;
-        int n;
-        unsigned cp;
-        if (c < 0x80) { p++; continue; }
-        else if ((c & 0xE0) == 0xC0) { n = 1; cp = c & 0x1F; }
-        else if ((c & 0xF0) == 0xE0) { n = 2; cp = c & 0x0F; }
-        else if ((c & 0xF8) == 0xF0) { n = 3; cp = c & 0x07; }
-        else return (long)(p - s);
-        for (int k = 1; k <= n; k++) {
-            if ((p[k] & 0xC0) != 0x80) return (long)(p - s);
-            cp = (cp << 6) | (p[k] & 0x3F);
-        }
-        if ((n == 1 && cp < 0x80) || (n == 2 && cp < 0x800) || (n == 3 && cp < 0x10000) ||
-            cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF))
-            return (long)(p - s);
-        p += n + 1;
-    }
-    return -1;
-}
-
-/* `text` with every byte that breaks UTF-8 written as \xNN (malloc'd; NULL if out of memory). */
-static char *sanitized(const char *text) {
-    size_t n = strlen(text);
-    char *out = malloc(4 * n + 1), *q = out;
-    if (!out) return NULL;
-    const char *p = text;
-    while (*p) {
-        long bad = utf8_error(p);
-        size_t good = bad < 0 ? strlen(p) : (size_t)bad;
-        memcpy(q, p, good);
-        q += good;
-        p += good;
-        if (bad >= 0) {
-            q += sprintf(q, "\\x%02x", (unsigned char)*p);
-            p++;
-        }
-    }
-    *q = 0;
-    return out;
-}
 
 /* Log `text` verbatim (valid UTF-8: bad bytes as \xNN) through the master's logger, if any. */
 static void log_to(fmi3LogMessageCallback log_message, fmi3InstanceEnvironment environment,
@@ -469,37 +356,6 @@ static const char *state_name(int state) {
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
-/* The instantiationToken in the modelDescription.xml next to the resources folder `resources`
-   (within its first 64 KB), in `token`; 0 if none can be read. */
-static int model_token(const char *resources, char *token, size_t size) {
-    char file[PATH_MAX + 32];
-    size_t n = strlen(resources);
-    while (n > 1 && resources[n - 1] == '/') n--;
-    const char *end = resources + n;
-    while (end > resources && end[-1] != '/') end--;
-    snprintf(file, sizeof file, "%.*smodelDescription.xml", (int)(end - resources), resources);
-    FILE *f = fopen(file, "rb");
-    if (!f) return 0;
-    static const size_t head_size = 65536;
-    char *head = malloc(head_size + 1);
-    size_t got = head ? fread(head, 1, head_size, f) : 0;
-    fclose(f);
-    if (!head) return 0;
-    head[got] = 0;
-    int found = 0;
-    for (char *p = strstr(head, "instantiationToken=\""); p && !found; p = strstr(p + 1, "instantiationToken=\"")) {
-        if (p > head && (p[-1] == ' ' || p[-1] == '\n' || p[-1] == '\t' || p[-1] == '\r')) {
-            char *value = p + 20, *close = strchr(value, '"');
-            if (close && (size_t)(close - value) < size) {
-                snprintf(token, size, "%.*s", (int)(close - value), value);
-                found = 1;
-            }
-        }
-    }
-    free(head);
-    return found;
-}
-
 /* The resources folder `location` names (a path, as FMI 3.0 passes it, or a file URI, as some
    hosts do), in `out` with one trailing '/'; 0 and a message if it cannot be this FMU's. */
 static int resource_path(const char *location, char *out, size_t size, char *why, size_t why_size) {
@@ -611,7 +467,7 @@ static fmi3Instance instantiate(int model_exchange, fmi3String instanceName, fmi
         return NULL;
     }
     char expected[256];
-    if (model_token(path, expected, sizeof expected) && (!token || strcmp(token, expected) != 0)) {
+    if (model_attribute(path, "instantiationToken", expected, sizeof expected) && (!token || strcmp(token, expected) != 0)) {
         char *shown = token ? sanitized(token) : NULL;
         snprintf(text, sizeof text, "%s refused: instantiationToken %s%s%s is not this FMU's \"%s\" "
                  "(its modelDescription.xml): the master read another FMU's model description", call,

@@ -277,3 +277,24 @@ def test_a_get_real_that_cannot_move_to_the_guards_time_is_refused_and_the_time_
     assert r["logged"] == ["move-failing: getReal refused: made to fail"] and r["clean logged"] == [], r
     assert r["message"] == "getReal refused: made to fail", r
     assert r["same"], r
+
+
+def test_a_change_to_the_header_both_guards_include_changes_both_guards_digests(tmp_path):
+    # The FMUs are rebuilt where the recorded digest differs (build.guard_digest, fmi3_guard_digest):
+    # the shared header (fmu_src/guard_common.h) must count for both, or an edit to it would
+    # leave every built FMU on the old guard.
+    import shutil
+    from wcr import stack_defects
+    from wcr.fmi import build
+    for name in (stack_defects.GUARD_SOURCE, stack_defects.FMI3_GUARD_SOURCE, stack_defects.GUARD_COMMON):
+        shutil.copy(build.slave_scripts_dir() / name, tmp_path / name)
+    before = build.guard_digest(tmp_path), build.fmi3_guard_digest(tmp_path)
+    if None in before:
+        pytest.skip("no C compiler or no FMI headers here: the guards are not built")
+    assert before == (build.guard_digest(), build.fmi3_guard_digest())
+    with open(tmp_path / stack_defects.GUARD_COMMON, "a") as f:
+        f.write("\n")
+    after = build.guard_digest(tmp_path), build.fmi3_guard_digest(tmp_path)
+    assert after[0] != before[0] and after[1] != before[1]
+    (tmp_path / stack_defects.GUARD_COMMON).unlink()
+    assert build.guard_digest(tmp_path) is None and build.fmi3_guard_digest(tmp_path) is None

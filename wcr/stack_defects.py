@@ -209,6 +209,8 @@ def build_in_child_process(script: Path, dest: Path, project_dir: Path, env: dic
 GUARDED_SUFFIX = "_pythonfmu.so"
 #: The C source of the guard (in the slave scripts' folder, fmu_src/).
 GUARD_SOURCE = "fmi2_guard.c"
+#: What both guards include (beside them in fmu_src/): their type-free helpers (handles, UTF-8).
+GUARD_COMMON = "guard_common.h"
 
 _guard_paths: dict = {}        # the guards that instances of this process were made through
 

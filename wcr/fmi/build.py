@@ -602,13 +602,23 @@ GUARD_RECORD = "resources/fmi2_guard.sha256"
 
 
 def guard_digest(source_dir: Path | None = None) -> str | None:
-    """SHA-256 of fmu_src/fmi2_guard.c, or None where the guard cannot be built here (no C
-    compiler or FMI headers, or no source)."""
-    import hashlib
+    """SHA-256 of fmu_src/fmi2_guard.c and the header it includes, or None where the guard cannot
+    be built here (no C compiler or FMI headers, or no source)."""
     source = Path(source_dir or slave_scripts_dir()) / stack_defects.GUARD_SOURCE
     if not source.is_file() or not c_compiler() or fmi2_headers() is None:
         return None
-    return hashlib.sha256(source.read_bytes()).hexdigest()
+    return _guard_sources_digest(source)
+
+
+def _guard_sources_digest(source: Path) -> str | None:
+    """SHA-256 of a guard's C source followed by the header both guards include
+    (stack_defects.GUARD_COMMON, beside it): a change to either rebuilds the guard. None where
+    the header is missing."""
+    import hashlib
+    common = source.parent / stack_defects.GUARD_COMMON
+    if not common.is_file():
+        return None
+    return hashlib.sha256(source.read_bytes() + common.read_bytes()).hexdigest()
 
 
 def add_fmi2_guard(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) -> bool:
@@ -785,13 +795,13 @@ FMI3_GUARD_RECORD = "resources/fmi3_guard.sha256"
 
 
 def fmi3_guard_digest(source_dir: Path | None = None) -> str | None:
-    """SHA-256 of fmu_src/fmi3_guard.c, or None where the guard cannot be built here."""
-    import hashlib
+    """SHA-256 of fmu_src/fmi3_guard.c and the header it includes, or None where the guard cannot
+    be built here."""
     source = Path(source_dir or slave_scripts_dir()) / stack_defects.FMI3_GUARD_SOURCE
     headers = fmi2_headers()
     if not source.is_file() or not c_compiler() or headers is None or not (headers / "fmi3Functions.h").is_file():
         return None
-    return hashlib.sha256(source.read_bytes()).hexdigest()
+    return _guard_sources_digest(source)
 
 
 def _fmi3_guard_options(root) -> list:
