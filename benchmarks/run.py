@@ -9,6 +9,9 @@ overhead floors at 1 ms, the pose recorded: a do-nothing FMU written directly on
 Fmi2Slave with the robot's variables (benchmarks/plain_null_slave.py, built here: the floor of
 any pythonfmu FMU) and the adapter's twin of it (fmu_src/wcr_null_slave.py: the same table on
 TableSlave, the C guard, the self-loading binary); their difference is the adapter's own cost.
+At 10 ms, all outputs recorded, the plain floor and a do-nothing FMU written in C with the robot's
+variables (benchmarks/c_null_fmu.c, compiled here against fmpy's FMI 2.0 headers; skipped, with
+the reason, where there is no C compiler): fmpy's own floor for any FMU of that interface.
 Each controller FMU is measured against a plain floor with its own variables. Times are medians of
 --repeat runs, made in rounds (each run once per round); a ratio is the median of its ratios
 within the rounds. Only ratios measured in this run are compared with the targets.
@@ -59,10 +62,13 @@ TARGETS = {  # name: (description, limit)
 }
 #: Ratios printed with the targets' but without a target of their own: what bounds one. At 10 ms
 #: fmpy's loop (input interpolation, recording all outputs) is most of the FMU's time; the plain
-#: do-nothing FMU under the same loop says how low any pythonfmu FMU can go there.
+#: do-nothing FMU under the same loop says how low any pythonfmu FMU can go there, the C
+#: do-nothing FMU (benchmarks/c_null_fmu.c, the robot's variables) how low any FMU can go.
 INFO = {  # name: description
     "plain10_vs_scipy": "plain pythonfmu do-nothing FMU at 10 ms / idiomatic SciPy (all outputs recorded)",
     "fmu10_vs_plain10": "FMU at 10 ms / plain pythonfmu do-nothing FMU at 10 ms",
+    "c10_vs_scipy": "C do-nothing FMU at 10 ms / idiomatic SciPy (all outputs recorded)",
+    "fmu10_vs_c10": "FMU at 10 ms / C do-nothing FMU at 10 ms",
 }
 CONTROLLER_TARGET = 1.5     # each controller FMU per 1 ms step / plain do-nothing FMU with its variables
 #: The project's master (wcr.cosim.master, Jacobi) / OSP libcosim on the same SSP: the waypoint
@@ -81,6 +87,7 @@ START_TARGETS = {  # name: (description, limit); Case 1 at 10 ms through the fmp
 
 
 PLAIN_SCRIPT = ROOT / "benchmarks" / "plain_null_slave.py"
+C_SOURCE = ROOT / "benchmarks" / "c_null_fmu.c"
 _DEFAULT_START = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
 
 
@@ -103,6 +110,69 @@ def plain_null_fmu(variables, model_name: str, dest: Path) -> Path:
     subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(staged), "-d", str(dest)],
                    check=True, capture_output=True)
     return Path(dest) / f"{model_name}.fmu"
+
+
+def c_null_fmu(spec, dest: Path):
+    """Build the C floor: a do-nothing FMU written in C (benchmarks/c_null_fmu.c) with the
+    variables of ``spec`` (an FmuSpec of wcr/fmi/build.py; value reference = index in its table,
+    as pythonfmu numbers them), named ``<model>C``, compiled with the system's C compiler against
+    fmpy's FMI 2.0 headers into the folder ``dest``. Its modelDescription.xml is written from the
+    same table and completed by the robot's own build step (build.complete_model_description:
+    units, ranges, ModelStructure, DefaultExperiment), so it describes the interface as the
+    robot's does. Returns (the FMU's path, None), or (None, why it could not be built)."""
+    import dataclasses
+    import json
+    import subprocess
+    import zipfile
+    from xml.sax.saxutils import quoteattr
+    from wcr.fmi.build import c_compiler, complete_model_description, fmi2_headers
+    cc, headers = c_compiler(), fmi2_headers()
+    if cc is None or headers is None:
+        return None, "no C compiler (cc or gcc) or no FMI 2.0 headers (fmpy's c-code)"
+    name = f"{spec.model_name}C"
+    work = Path(tempfile.mkdtemp(prefix="wcr_cnull_", dir=dest))
+    variables = spec.variables
+    starts = [v.start if v.start is not None else _DEFAULT_START[v.type] for v in variables]
+    reals = ", ".join(repr(float(s)) if v.type == "Real" else "0.0" for v, s in zip(variables, starts))
+    booleans = ", ".join(str(int(bool(s))) if v.type == "Boolean" else "0" for v, s in zip(variables, starts))
+    # a JSON string of ASCII text is a valid C string literal
+    strings = ", ".join(json.dumps(str(s), ensure_ascii=True) if v.type == "String" else '""'
+                        for v, s in zip(variables, starts))
+    (work / "variables.h").write_text(
+        f"#define N_VARIABLES {len(variables)}\n"
+        f"static const double START_REAL[N_VARIABLES] = {{{reals}}};\n"
+        f"static const int START_BOOLEAN[N_VARIABLES] = {{{booleans}}};\n"
+        f"static const char *const START_STRING[N_VARIABLES] = {{{strings}}};\n")
+    library = work / f"{name}.so"
+    try:
+        subprocess.run([cc, "-shared", "-fPIC", "-O2", f"-I{headers}", f"-I{work}", "-o", str(library),
+                        str(C_SOURCE)], check=True, capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.SubprocessError) as exc:
+        return None, f"{C_SOURCE.name} did not compile: {getattr(exc, 'stderr', '') or exc}"
+
+    def start_attribute(v, s):
+        if v.initial == "calculated":
+            return ""
+        text = ("true" if s else "false") if v.type == "Boolean" else s if v.type == "String" else repr(s)
+        return f" start={quoteattr(str(text))}"
+    scalars = "\n".join(
+        f'    <ScalarVariable name={quoteattr(v.name)} valueReference="{vr}" description={quoteattr(v.description)} '
+        f'causality="{v.causality}" variability="{v.variability}"'
+        + (f' initial="{v.initial}"' if v.initial else "")
+        + f"><{v.type}{start_attribute(v, s)}/></ScalarVariable>"
+        for vr, (v, s) in enumerate(zip(variables, starts)))
+    xml = (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="2.0" modelName="{name}" '
+           f'guid="{{c-null-{name}}}" description="A do-nothing FMU in C with the variables of {spec.model_name}: '
+           f'a benchmark floor" generationTool="wcr benchmarks/run.py" variableNamingConvention="structured" '
+           f'numberOfEventIndicators="0">\n  <CoSimulation modelIdentifier="{name}" '
+           f'canHandleVariableCommunicationStepSize="true"/>\n  <ModelVariables>\n{scalars}\n  </ModelVariables>\n'
+           f'  <ModelStructure/>\n</fmiModelDescription>\n')
+    fmu = Path(dest) / f"{name}.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_STORED) as z:
+        z.writestr("modelDescription.xml", xml)
+        z.write(library, f"binaries/linux64/{name}.so")
+    complete_model_description(fmu, dataclasses.replace(spec, model_name=name))
+    return fmu, None
 
 
 def timed(fn, repeat):
@@ -263,10 +333,15 @@ def _ratio_range(times, a, b):
 
 def floors(folder: Path) -> dict:
     """The do-nothing FMUs, built into ``folder``: the adapter's twin of the robot
-    (fmu_src/wcr_null_slave.py) and the plain pythonfmu floors with the variables of the robot
-    and of each controller (benchmarks/plain_null_slave.py)."""
+    (fmu_src/wcr_null_slave.py), the plain pythonfmu floors with the variables of the robot
+    and of each controller (benchmarks/plain_null_slave.py) and the C floor with the robot's
+    (benchmarks/c_null_fmu.c; "c" is None where it cannot be built, "c_missing" says why)."""
     out = {"null": str(build(NULL_FMU, folder)),
            "plain": str(plain_null_fmu(NULL_FMU.variables, "WallClimbingRobotPlain", folder))}
+    c, out["c_missing"] = c_null_fmu(NULL_FMU, folder)
+    out["c"] = None if c is None else str(c)
+    if c is None:
+        print(f"the C do-nothing FMU is not measured: {out['c_missing']}")
     for spec in FMUS[1:]:
         out[spec.model_name] = str(plain_null_fmu(spec.variables, f"{spec.model_name}Plain", folder))
     return out
@@ -279,8 +354,9 @@ def run(repeat: int, quick: bool, parts=PARTS):
     """The measurements of ``parts`` (all for the docs; fewer to look at one quickly)."""
     robot = str(ensure_robot_fmu())
     built = floors(Path(tempfile.mkdtemp(prefix="wcr_bench_")))
-    null, plain = built["null"], built["plain"]
+    null, plain, c_floor = built["null"], built["plain"], built["c"]
     launch = starts(robot, null, plain, repeat) if "start" in parts else {"ratios": {}, "spread": {}}
+    launch["c_missing"] = built["c_missing"]
     if "controllers" in parts:
         launch["controllers"] = controllers(built, repeat)
     if "masters" in parts:
@@ -295,6 +371,8 @@ def run(repeat: int, quick: bool, parts=PARTS):
         fmpy.simulate_fmu(robot, stop_time=0.1, output_interval=0.1)     # this process's first load
         fmpy.simulate_fmu(null, stop_time=0.1, output_interval=0.1)
         fmpy.simulate_fmu(plain, stop_time=0.1, output_interval=0.1)
+        if c_floor is not None:
+            fmpy.simulate_fmu(c_floor, stop_time=0.1, output_interval=0.1)
         functions = {}
         for h in INTERVALS:
             functions[f"fmu_{h}"] = partial(fmpy.simulate_fmu, robot, stop_time=20, output_interval=h,
@@ -309,6 +387,9 @@ def run(repeat: int, quick: bool, parts=PARTS):
             if h == 0.01:                 # fmpy's own floor at 10 ms, all outputs recorded (INFO)
                 functions["plain_0.01"] = partial(fmpy.simulate_fmu, plain, stop_time=20, output_interval=h,
                                                   input=inp)
+                if c_floor is not None:   # any FMU's floor there: the same inputs and start values
+                    functions["c_0.01"] = partial(fmpy.simulate_fmu, c_floor, stop_time=20, output_interval=h,
+                                                  input=inp, start_values=start)
             functions[f"core_{h}"] = partial(simulate_case, case, h)
         functions["scipy"] = partial(solve_case, case, "Radau", 1e-6)
         times, results = rounds(functions, repeat)
@@ -319,6 +400,8 @@ def run(repeat: int, quick: bool, parts=PARTS):
         row["ratios"] = {k: paired_ratio(times, a, b) for k, (a, b) in pairs.items()}
         row["spread"] = {k: _ratio_range(times, a, b) for k, (a, b) in pairs.items()}
         info = {"plain10_vs_scipy": ("plain_0.01", "scipy"), "fmu10_vs_plain10": ("fmu_0.01", "plain_0.01")}
+        if c_floor is not None:
+            info.update(c10_vs_scipy=("c_0.01", "scipy"), fmu10_vs_c10=("fmu_0.01", "c_0.01"))
         row["info"] = {k: paired_ratio(times, a, b) for k, (a, b) in info.items()}
         row["spread"].update({k: _ratio_range(times, a, b) for k, (a, b) in info.items()})
         row["time_range"] = {k: (min(t), max(t)) for k, t in times.items()}
@@ -435,18 +518,28 @@ def ratios(rows):
     return {n: r["ratios"] for n, r in rows.items()}
 
 
-def table(rows, rat, start, load):
+def table(rows, rat, start, load, repeat):
+    """The text of a full run for docs/performance.md: the cases (between their own markers, which
+    `--only cases --write-docs` rewrites alone) and the other parts."""
+    return ("<!-- benchmark-cases:begin -->\n" + cases_table(rows, rat, start, load, repeat)
+            + "\n<!-- benchmark-cases:end -->\n\n" + other_tables(start))
+
+
+def cases_table(rows, rat, start, load, repeat):
+    """The paper's cases: times, errors, ratios and floors, with the run's load and the case
+    targets missed."""
     lines = [f"Solver: {default_solver()}. Load average before and after the run: {load} (2 cores, "
-             "shared). Times in seconds (median of the rounds, after one run that loads the "
+             f"shared), {repeat} rounds. Times in seconds (median of the rounds, after one run that loads the "
              "compiled model); ratios are medians of the ratios within each round of runs, with "
              "their range over the rounds; pose error in m against SciPy's Radau at rtol 1e-10.", "",
-             "| case | FMU 1 ms | FMU 10 ms | FMU 100 ms | core 1 ms | core 100 ms | FMU 1 ms, pose | adapter twin 1 ms, pose | plain pythonfmu 1 ms, pose | SciPy Radau 1e-6 | paper RK45 1e-4 (steps) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| case | FMU 1 ms | FMU 10 ms | FMU 100 ms | core 1 ms | core 100 ms | FMU 1 ms, pose | adapter twin 1 ms, pose | plain pythonfmu 1 ms, pose | plain pythonfmu 10 ms | C do-nothing 10 ms | SciPy Radau 1e-6 | paper RK45 1e-4 (steps) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for n, r in rows.items():
         paper = f"{r['paper']:.2f} ({r['paper_steps']})" if "paper" in r else "-"
+        c10 = f"{r['c_0.01']:.3f}" if "c_0.01" in r else "-"
         lines.append(f"| {n} | {r['fmu_0.001']:.3f} | {r['fmu_0.01']:.3f} | {r['fmu_0.1']:.3f} | {r['core_0.001']:.3f} | "
                      f"{r['core_0.1']:.3f} | {r['fmu_pose_0.001']:.3f} | {r['floor_0.001']:.3f} | {r['plain_0.001']:.3f} | "
-                     f"{r['scipy']:.3f} ({r['scipy_steps']} steps) | {paper} |")
+                     f"{r['plain_0.01']:.3f} | {c10} | {r['scipy']:.3f} ({r['scipy_steps']} steps) | {paper} |")
     lines += ["", "| case | FMU pose error 1 / 10 / 100 ms | SciPy Radau error | RK45 error |", "|---|---|---|---|"]
     for n, r in rows.items():
         lines.append(f"| {n} | {r['fmu_0.001_err']:.1e} / {r['fmu_0.01_err']:.1e} / {r['fmu_0.1_err']:.1e} | "
@@ -475,7 +568,24 @@ def table(rows, rat, start, load):
               + (f"; in Ecos {start['ecos_adapter_us']:.2f} us" if "ecos_adapter_us" in start else "")
               + ". The robot's cost over the plain floor per 1 ms step: "
               + ", ".join(f"case {n} {r['robot_over_plain_us']:.2f} us" for n, r in rows.items()) + "."]
-    lines += ["", "As a user meets it, Case 1 at 10 ms through the `fmpy simulate` command line, each run "
+    lines += ["", "At 10 ms (all outputs recorded, the same inputs): the *C do-nothing FMU* "
+              "(`benchmarks/c_null_fmu.c`, built by the benchmark) has the robot's variables and "
+              "modelDescription.xml (written from the same table by the robot's build step: units, ranges, "
+              "ModelStructure) and no Python at all: fmpy's own cost per "
+              "run and per step (unpacking, parsing, its loop, ctypes, recording) with any FMU of this "
+              "interface, in any language. *C do-nothing FMU at 10 ms / idiomatic SciPy* is then the "
+              "lowest ratio any FMU can reach under fmpy.simulate_fmu here, and *FMU at 10 ms / C "
+              "do-nothing FMU at 10 ms* what the robot (pythonfmu, its Python, its physics, its "
+              "packaging) costs on top of it."
+              + ("" if start.get("c_missing") is None else f" Not measured in this run: {start['c_missing']}.")]
+    missed = missed_targets(rat, {"ratios": {}})
+    lines += ["", "Case targets missed in this run: " + ("; ".join(missed) if missed else "none") + "."]
+    return "\n".join(lines)
+
+
+def other_tables(start):
+    """The start, the controllers and the masters."""
+    lines = ["As a user meets it, Case 1 at 10 ms through the `fmpy simulate` command line, each run "
               f"a new process (the do-nothing FMU: {start['null_s']:.2f} s; the robot's with warm caches: "
               f"{start['robot_s']:.2f} s; on empty caches: {start['first_s']:.2f} s, "
               f"{start['first_min']:.2f}-{start['first_max']:.2f} s), and per step at 1 ms in Ecos "
@@ -503,6 +613,8 @@ def table(rows, rat, start, load):
         lines.append(f"| {model} | <= {CONTROLLER_TARGET} | {ratio:.3f} {_verdict(ratio, CONTROLLER_TARGET)} "
                      f"({low:.3f}-{high:.3f}) | {us:.1f} | {floor_us:.1f} |")
     lines += ["", *master_lines(start.get("masters"))]
+    missed = missed_targets({}, start)
+    lines += ["", "Other targets missed in this run: " + ("; ".join(missed) if missed else "none") + "."]
     return "\n".join(lines)
 
 
@@ -567,10 +679,12 @@ def readme_blocks(doc: str) -> dict:
     }
 
 
-def write_readme(doc_path: Path, readme: Path) -> None:
-    """Write the README's blocks from docs/performance.md (python benchmarks/run.py --readme)."""
+def write_readme(doc_path: Path, readme: Path, names=None) -> None:
+    """Write the README's blocks (``names``, or all) from docs/performance.md (python
+    benchmarks/run.py --readme)."""
     for name, text in readme_blocks(doc_path.read_text()).items():
-        write_between(readme, name, text)
+        if names is None or name in names:
+            write_between(readme, name, text)
 
 
 def write_between(path: Path, name: str, text: str) -> None:
@@ -670,10 +784,12 @@ def main(argv=None):
     parser.add_argument("--readme", action="store_true",
                         help="only write the README's numbers from the latest run in docs/performance.md")
     parser.add_argument("--only", nargs="+", choices=PARTS, default=PARTS,
-                        help="measure only these parts (printed, not written to the docs)")
+                        help="measure only these parts (printed, not written to the docs, except "
+                             "--only cases: with --write-docs it rewrites the cases' tables alone and "
+                             "the README's speed numbers, not the figure)")
     args = parser.parse_args(argv)
-    if args.write_docs and tuple(args.only) != PARTS:
-        parser.error("--write-docs needs every part (no --only)")
+    if args.write_docs and tuple(args.only) not in (PARTS, ("cases",)):
+        parser.error("--write-docs needs every part (no --only) or --only cases")
     if args.readme:
         write_readme(ROOT / "docs" / "performance.md", ROOT / "README.md")
         return 0
@@ -682,7 +798,9 @@ def main(argv=None):
     load = f"{before} / {loadavg()}"
     rat = ratios(rows)
     if tuple(args.only) == PARTS:
-        text = table(rows, rat, start, load)
+        text = table(rows, rat, start, load, args.repeat)
+    elif tuple(args.only) == ("cases",):
+        text = cases_table(rows, rat, start, load, args.repeat)
     else:                           # a part: its numbers as measured, no tables
         text = f"Load average before and after: {load}; {args.repeat} rounds.\n" + "\n".join(
             [f"case {n}: " + ", ".join(f"{k} {v:.3f}" for k, v in {**r, **rows[n]["info"]}.items())
@@ -692,12 +810,18 @@ def main(argv=None):
                for model, r in start.get("controllers", {}).items()]
             + (master_lines(start["masters"]) if "masters" in start else []))
     missed = missed_targets(rat, start)
-    text += "\n\nMissed in this run: " + ("; ".join(missed) if missed else "none") + "."
+    if tuple(args.only) not in (PARTS, ("cases",)):       # the tables say what they missed
+        text += "\n\nMissed in this run: " + ("; ".join(missed) if missed else "none") + "."
     print(text)
-    if args.write_docs:
+    if args.write_docs and tuple(args.only) == PARTS:
         write_between(ROOT / "docs" / "performance.md", "benchmark", "\n" + text + "\n")
         write_readme(ROOT / "docs" / "performance.md", ROOT / "README.md")
         plot(rows, start, ROOT / "docs" / "performance.png", load, args.repeat)
+    elif args.write_docs:
+        write_between(ROOT / "docs" / "performance.md", "benchmark-cases", "\n" + text + "\n")
+        write_readme(ROOT / "docs" / "performance.md", ROOT / "README.md", ("benchmark-speed",))
+        print("docs/performance.md: the cases' tables rewritten; the other parts and the figure "
+              "are those of the last full run")
     for line in missed:
         print(f"target missed: {line}")
     return 1 if missed else 0
