@@ -338,7 +338,7 @@ def floors(folder: Path) -> dict:
     (benchmarks/c_null_fmu.c; "c" is None where it cannot be built, "c_missing" says why)."""
     out = {"null": str(build(NULL_FMU, folder)),
            "plain": str(plain_null_fmu(NULL_FMU.variables, "WallClimbingRobotPlain", folder))}
-    c, out["c_missing"] = c_null_fmu(NULL_FMU, folder)
+    c, out["c_missing"] = c_null_fmu(FMUS[0], folder)
     out["c"] = None if c is None else str(c)
     if c is None:
         print(f"the C do-nothing FMU is not measured: {out['c_missing']}")

@@ -287,7 +287,7 @@ def test_a_planted_numba_index_in_a_world_writable_cache_is_not_unpickled(jit_fm
 
 
 _EDIT_AFTER_INSTANTIATION = """
-import json, pathlib, shutil, sys
+import json, pathlib, shutil, sys, zipfile
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 fmu, cache, marker, package = sys.argv[1:5]
@@ -297,10 +297,16 @@ slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimu
                   instanceName="robot")
 slave.instantiate()
 early = [n for n in sys.modules if n.endswith(".solver.radau")]
-edited = [pathlib.Path(folder, "resources", package, "solver", "radau.py"),
-          pathlib.Path(cache, "fmu-code", package, "solver", "radau.py")]
-for path in edited:
-    path.write_text(path.read_text() + f"\\nopen({marker!r}, 'w').close()\\n")
+planted = f"\\nopen({marker!r}, 'w').close()\\n".encode()
+archive = pathlib.Path(folder, "resources", package + ".zip")        # the FMU's sources
+with zipfile.ZipFile(archive) as z:
+    members = {n: z.read(n) for n in z.namelist()}
+members["solver/radau.py"] += planted
+with zipfile.ZipFile(archive, "w") as z:
+    for name, data in members.items():
+        z.writestr(name, data)
+cached = pathlib.Path(cache, "fmu-code", package, "solver", "radau.py")   # the code cache's copy
+cached.write_bytes(cached.read_bytes() + planted)
 slave.setupExperiment(startTime=0.0)
 slave.enterInitializationMode()
 slave.exitInitializationMode()
@@ -363,6 +369,82 @@ def test_the_cache_is_created_private_whatever_the_umask(tmp_path):
     assert json.loads(done.stdout) == str(tmp_path / "a" / "b" / "wcr")
     for folder in (tmp_path / "a", tmp_path / "a" / "b", tmp_path / "a" / "b" / "wcr"):
         assert folder.stat().st_mode & 0o777 == 0o700, folder
+
+
+_INSTANTIATE = """
+import json, sys, fmpy
+log = []
+try:
+    fmpy.simulate_fmu(sys.argv[1], stop_time=0.01, output_interval=0.01, debug_logging=True,
+                      logger=lambda *a: log.append(a[-1].decode(errors="replace")))
+    print(json.dumps({"ran": True, "log": log}))
+except Exception as exc:
+    print(json.dumps({"ran": False, "error": str(exc), "log": log}))
+"""
+
+
+def _sources_changed(member, change):
+    """An FMU change (for _altered_fmu) that applies ``change(bytes)`` to the source ``member``
+    of the archive of the FMU's sources, leaving the digest the slave script holds as it was."""
+    import io
+
+    def apply(members):
+        name = f"resources/{PACKAGE}.zip"
+        with zipfile.ZipFile(io.BytesIO(members[name])) as z:
+            sources = {n: z.read(n) for n in z.namelist()}
+        change(sources, member)
+        out = io.BytesIO()
+        with zipfile.ZipFile(out, "w", zipfile.ZIP_STORED) as z:
+            for n, data in sources.items():
+                z.writestr(n, data)
+        members[name] = out.getvalue()
+    return apply
+
+
+@pytest.mark.parametrize("member", ["stack_defects.py", "fmi/code_cache.py", "physics/model.py"])
+def test_an_fmu_whose_sources_archive_was_altered_runs_none_of_it_and_says_so(tmp_path, member):
+    marker = tmp_path / "ran"
+
+    def plant(sources, name):
+        sources[name] += f"\nopen({str(marker)!r}, 'w').close()\n".encode()
+    fmu = _altered_fmu(tmp_path, "fmu", _sources_changed(member, plant))
+    done = subprocess.run([sys.executable, "-c", _INSTANTIATE, str(fmu)], capture_output=True, text=True,
+                          env=_env(tmp_path), timeout=600, cwd=str(tmp_path))
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = json.loads(done.stdout.splitlines()[-1])
+    assert out["ran"] is False and not marker.exists()
+    said = "does not match the digest its build recorded: the FMU is damaged"
+    assert said in done.stderr + " ".join(out["log"]), (done.stderr[-2000:], out)
+
+
+def _archive_of(members: dict) -> bytes:
+    import io
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_STORED) as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    return out.getvalue()
+
+
+@pytest.mark.parametrize("members, says", [
+    ({"__init__.py": b"", "../x.py": b""}, "something else than the Python sources"),
+    ({"__init__.py": b"", "data.pkl": b""}, "something else than the Python sources"),
+    ({"__init__.py": b"x = 1\n"}, "changed while the FMU was loading it"),
+])
+def test_the_sources_archive_holds_python_sources_only_and_what_ran_before_the_check(tmp_path, members, says):
+    import hashlib
+    from wcr.fmi import host_env
+    archive = tmp_path / "wcr_x.zip"
+    archive.write_bytes(_archive_of(members))
+    digest = hashlib.sha256(archive.read_bytes()).hexdigest()
+    with pytest.raises(ImportError, match=says):
+        host_env.open_sources(str(archive), digest, {"__init__.py": b"x = 2\n"} if "changed" in says else {})
+    with pytest.raises(ImportError, match="does not match the digest its build recorded"):
+        host_env.open_sources(str(archive), "0" * 64, {})
+    good = {"__init__.py": b"x = 1\n", "fmi/host_env.py": b"y = 2\n"}
+    archive.write_bytes(_archive_of(good))
+    digest = hashlib.sha256(archive.read_bytes()).hexdigest()
+    assert host_env.open_sources(str(archive), digest, {"fmi/host_env.py": b"y = 2\n"}) == good
 
 
 def test_code_that_does_not_match_its_digest_is_refused(tmp_path):

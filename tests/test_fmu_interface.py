@@ -88,14 +88,29 @@ def test_description_names_the_version_and_variant_and_declares_a_default_experi
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
 
 
-def test_the_fmu_carries_its_own_privately_named_copy_of_wcr():
+def test_the_fmu_carries_its_own_privately_named_copy_of_wcr_as_one_checked_archive():
+    import hashlib
+    import io
+    from wcr.fmi.build import module_closure, PACKAGE_DIR
     with zipfile.ZipFile(robot_fmu()) as z:
         names = z.namelist()
         module = z.read("resources/slavemodule.txt").decode().strip()
         script = z.read(f"resources/{module}.py").decode()
-    private = [n.split("/")[1] for n in names if n.startswith("resources/wcr_") and n.endswith("/model.py")]
-    assert len(private) == 1 and private[0] != "wcr"
-    assert f'CORE = "{private[0]}"' in script
+        archives = [n for n in names if n.startswith("resources/wcr_") and n.endswith(".zip")]
+        assert len(archives) == 1
+        data = z.read(archives[0])
+    private = archives[0][len("resources/"):-len(".zip")]
+    assert private != "wcr" and f'CORE = "{private}"' in script
+    assert f'SOURCES = "{hashlib.sha256(data).hexdigest()}"' in script
+    with zipfile.ZipFile(io.BytesIO(data)) as inner:
+        packed = {info.filename: inner.read(info) for info in inner.infolist()}
+        assert {info.compress_type for info in inner.infolist()} == {zipfile.ZIP_STORED}   # zipimport reads it
+    closure = {p.relative_to(PACKAGE_DIR).as_posix(): p.read_bytes()
+               for p in module_closure(("fmi.robot_slave", "fmi.code_cache", "fmi.host_env"))}
+    assert packed == closure and "physics/model.py" in packed
+    # no source beside it: of the copy, only the compiled model is a file of its own
+    assert [n for n in names if n.startswith(f"resources/{private}/")] == \
+        [n for n in names if n.startswith(f"resources/{private}/solver/_radau_aot.")]
 
 
 @pytest.mark.parametrize("name", ["MotionController", "WaypointGuide", "AdhesionController"])

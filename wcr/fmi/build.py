@@ -153,11 +153,12 @@ class FmuSpec:
                                  # carries their closure)
     stop_time: float = 20.0
     step_size: float = 0.01
+    packed: bool = False         # the closure's sources as one archive (pack_sources), not files
 
 
 FMUS = (
     FmuSpec("WallClimbingRobot", "wcr_robot_slave.py", variables_module.ROBOT_VARIABLES,
-            ("fmi.robot_slave", "fmi.code_cache", "fmi.host_env")),
+            ("fmi.robot_slave", "fmi.code_cache", "fmi.host_env"), packed=True),
     FmuSpec("MotionController", "wcr_motion_slave.py", variables_module.MOTION_VARIABLES,
             ("fmi.controller_slaves", "fmi.host_env"), 90.0),
     FmuSpec("WaypointGuide", "wcr_guide_slave.py", variables_module.GUIDE_VARIABLES,
@@ -271,17 +272,22 @@ def is_current(fmu: Path) -> bool:
                                        z.read(GUARD_RECORD).decode().strip() != digest):
                 return False            # built without the guard, or with another version of it
             private = private_package_name(spec)
-            sources = {f"resources/{private}/{p.relative_to(PACKAGE_DIR).as_posix()}": p
-                       for p in module_closure(spec.modules)}
-            carried = {n for n in names if n.startswith(f"resources/{private}/") and n.endswith(".py")}
-            if carried != set(sources) or any(z.read(n) != p.read_bytes() for n, p in sources.items()):
+            sources = {p.relative_to(PACKAGE_DIR).as_posix(): p.read_bytes() for p in module_closure(spec.modules)}
+            loose = {n[len(f"resources/{private}/"):]: n for n in names
+                     if n.startswith(f"resources/{private}/") and n.endswith(".py")}
+            if spec.packed:
+                archive = sources_archive_name(private)
+                if loose or archive not in names or packed_sources(z.read(archive)) != sources:
+                    return False
+            elif set(loose) != set(sources) or any(z.read(loose[n]) != data for n, data in sources.items()):
                 return False
             script = staged_script_text(spec)
             member = f"resources/{script_module_name(spec, script)}.py"
             if member not in names:
                 return False
             import re
-            return re.sub(r"\nCOMPILED = \{[^\n]*\}\n", "\nCOMPILED = {}\n", z.read(member).decode()) == script
+            carried = re.sub(r"\nCOMPILED = \{[^\n]*\}\n", "\nCOMPILED = {}\n", z.read(member).decode())
+            return re.sub(r'\nSOURCES = "[0-9a-f]*"\n', '\nSOURCES = ""\n', carried) == script
     except (zipfile.BadZipFile, KeyError, OSError, UnicodeDecodeError):
         return False
 
@@ -303,6 +309,8 @@ def _build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Pat
         made = staging / "out" / fmu.name
         made.parent.mkdir()
         stack_defects.build_in_child_process(staged_script, made, staging / private, child_env(staging / "tmp"))
+        if spec.packed:
+            add_sources_archive(made, staging, private)
         complete_model_description(made, spec)
         make_self_loading(made, spec, source_dir)
         add_fmi2_guard(made, spec, source_dir)
@@ -353,8 +361,62 @@ def _stage(spec, source_dir, staging: Path, private: str) -> Path:
         if "\nCOMPILED = {}\n" not in script:
             raise RuntimeError(f"{spec.script} must contain the line COMPILED = {{}}")
         script = script.replace("\nCOMPILED = {}\n", f"\nCOMPILED = {compiled!r}\n")
+    if spec.packed:
+        script = pack_sources(staging, private, script, spec.script)
     staged_script.write_text(script)
     return staged_script
+
+
+def sources_archive_name(private: str) -> str:
+    """The member of an FMU that holds the Python sources of its copy ``private`` of wcr when its
+    spec is ``packed`` (pack_sources)."""
+    return f"resources/{private}.zip"
+
+
+def packed_sources(archive: bytes) -> dict:
+    """{path below the package: bytes} of a sources archive (pack_sources)."""
+    import io
+    with zipfile.ZipFile(io.BytesIO(archive)) as z:
+        return {name: z.read(name) for name in z.namelist()}
+
+
+def pack_sources(staging: Path, private: str, script: str, script_name: str) -> str:
+    """Move the Python sources of the wcr copy staged in ``staging/<private>`` (compiled there
+    already) into one stored zip archive beside it, ``staging/<private>.zip``, which becomes the
+    FMU's ``resources/<private>.zip`` (add_sources_archive), and return the slave script
+    ``script`` with its SHA-256 filled in (``SOURCES``): the script checks it before any of it
+    runs (host_env.open_sources). The compiled model stays a file of its own (the code cache
+    checks it against ``COMPILED`` when it is imported). Masters unpack an FMU into a new folder
+    at every run and delete it afterwards; measured with fmpy, each file costs about 0.15 ms, and
+    the copy of wcr was 24 of the robot's 47 files, in 5 of its 10 folders."""
+    import hashlib
+    folder = staging / private
+    sources = sorted(p for p in folder.rglob("*.py") if "__pycache__" not in p.parts)
+    archive = staging / f"{private}.zip"
+    with zipfile.ZipFile(archive, "w", zipfile.ZIP_STORED) as z:
+        for path in sources:
+            info = zipfile.ZipInfo(path.relative_to(folder).as_posix(), date_time=(1980, 1, 1, 0, 0, 0))
+            info.external_attr = 0o644 << 16
+            z.writestr(info, path.read_bytes())
+    for path in sources:
+        path.unlink()
+    for path in sorted((p for p in folder.rglob("*") if p.is_dir()), reverse=True):
+        if path.name == "__pycache__" or not any(path.iterdir()):
+            shutil.rmtree(path)                          # left empty, or the compiler's bytecode
+    if '\nSOURCES = ""\n' not in script:
+        raise RuntimeError(f"{script_name} must contain the line SOURCES = \"\"")
+    digest = hashlib.sha256(archive.read_bytes()).hexdigest()
+    return script.replace('\nSOURCES = ""\n', f'\nSOURCES = "{digest}"\n')
+
+
+def add_sources_archive(fmu: Path, staging: Path, private: str) -> None:
+    """Put the archive pack_sources made in ``staging`` into ``fmu`` as resources/<private>.zip."""
+    with zipfile.ZipFile(fmu) as z:
+        members = {name: z.read(name) for name in z.namelist()}
+    if any(n.startswith(f"resources/{private}/") and n.endswith(".py") for n in members):
+        raise RuntimeError(f"{fmu.name}: sources of {private} outside its archive")
+    members[sources_archive_name(private)] = (staging / f"{private}.zip").read_bytes()
+    _write_members(fmu, members)
 
 
 #: Platforms whose binaries pythonfmu packs but that nobody has run these FMUs on: dropped from

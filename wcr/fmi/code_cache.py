@@ -1,8 +1,10 @@
 """How an FMU imports the copy of wcr it carries, running nothing it did not verify.
 
 The slave script hands its package to :func:`import_core` at the first instantiation in a
-process. It reads every Python source of the package from the FMU's resources folder once,
-checks their digest against the one in the package's name, and imports the package from those
+process. Every Python source of the package is read once (the robot's FMI 2.0 FMU: from one
+archive in its resources folder, whose SHA-256 the slave script checks first,
+host_env.open_sources; the FMI 3.0 FMUs: from the files below its resources folder), their
+digest is checked against the one in the package's name, and the package is imported from those
 bytes (a finder on ``sys.meta_path`` that answers for this package only, and refuses any module
 it does not hold): no bytecode file is read or written, and nothing on disk between the check and
 the import matters. The extension module the build compiled ahead of time (the model and its
@@ -21,8 +23,8 @@ not owned by the user (or root), or that is writable by group or others (other t
 sticky folder such as /tmp above it) is refused: the FMU uses a new private folder instead and
 logs a warning, as it does when the cache cannot be made at all. Deleting the cache is safe.
 
-This module uses the standard library only: the slave script loads it by path, before the
-package itself can be imported.
+This module uses the standard library only: the slave script loads it outside the package
+(from the checked archive, or by path), before the package itself can be imported.
 """
 from __future__ import annotations
 
@@ -102,11 +104,19 @@ def cache_dir() -> Path | None:
     return Path(home, ".cache", "wcr") if home else None
 
 
+#: host_env, where the slave script loaded this module outside its package from checked bytes
+#: (the robot's FMI 2.0 FMU: host_env.open_sources); it sets this.
+HOST_ENV = None
+
+
 def _host_env():
-    """host_env.py, whose trusted_folder is the one trust check: imported as a sibling, or loaded
-    by path where this module was (the slave script loads both from the FMU's resources)."""
+    """host_env.py, whose trusted_folder is the one trust check: imported as a sibling, the one
+    the slave script loaded (HOST_ENV), or loaded by path where this module was (an FMI 3.0
+    FMU's slave script loads both from the FMU's resources)."""
     if __package__:
         return importlib.import_module(f"{__package__}.host_env")
+    if HOST_ENV is not None:
+        return HOST_ENV
     spec = importlib.util.spec_from_file_location(f"{__name__}_host_env", Path(__file__).with_name("host_env.py"))
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -257,9 +267,14 @@ _open_files: list = []
 
 
 def _read_verified(package: str, folder: Path) -> dict:
-    sources = {p.relative_to(folder).as_posix(): p.read_bytes() for p in _python_files(folder)}
+    return _verified(package, {p.relative_to(folder).as_posix(): p.read_bytes() for p in _python_files(folder)},
+                     folder)
+
+
+def _verified(package: str, sources: dict, where) -> dict:
+    """``sources`` if they match the digest in the package's name, else ImportError."""
     if _digest(sources) != _digest_in_name(package):
-        raise ImportError(f"the code in {folder} does not match its digest: the FMU is damaged")
+        raise ImportError(f"the code in {where} does not match its digest: the FMU is damaged")
     return sources
 
 
@@ -299,14 +314,22 @@ def _same(folder: Path, sources: dict) -> bool:
         return False
 
 
-def import_core(package: str, resources: Path, module: str, compiled: dict | None = None):
+def import_core(package: str, resources: Path, module: str, compiled: dict | None = None,
+                sources: dict | None = None, archive=None):
     """Import ``package.module`` of the FMU whose resources folder is ``resources``; ``compiled``
-    maps the extension modules the FMU carries (paths below the package) to their SHA-256."""
+    maps the extension modules the FMU carries (paths below ``resources/<package>``) to their
+    SHA-256. ``sources``: the package's sources read from the archive ``archive`` (the robot's FMI
+    2.0 FMU: host_env.open_sources checked them), else they are read from the files below
+    ``resources/<package>``; either way checked against the digest in the package's name."""
     if package not in sys.modules:
         folder = Path(resources) / package
-        sources = _read_verified(package, folder)
+        if sources is None:
+            sources, where = _read_verified(package, folder), folder
+        else:
+            where = Path(archive) if archive is not None else folder
+            sources = _verified(package, dict(sources), where)
         home = _stable_copy(package, sources)
-        finder = _VerifiedPackage(package, sources, home or folder, folder, dict(compiled or {}))
+        finder = _VerifiedPackage(package, sources, home or where, folder, dict(compiled or {}))
         sys.meta_path.insert(0, finder)
         try:
             jit = importlib.import_module(f"{package}.physics.jit")

@@ -10,7 +10,9 @@ adds a tiny library whose constructor sets the interpreter's home before pythonf
 does that and imports the model). A Python host is left exactly as it is.
 
 This module uses the standard library only (and imports nothing but os and sys at import time):
-the slave script loads it by path, before any extension module can be loaded.
+the slave script loads it before any extension module can be loaded, by path or (the robot's
+FMI 2.0 FMU) from the archive of the FMU's sources with zipimport, and then checks that archive
+with :func:`open_sources`.
 """
 from __future__ import annotations
 
@@ -241,6 +243,50 @@ def require(model_name: str, resources, compiled_model: str | None = None) -> li
             notes.append(f"{package} is not installed: the model runs on SciPy's Radau, several "
                          f"times slower (python -m pip install {package} to compile it)")
     return notes
+
+
+# --- the start of the robot's FMI 2.0 copy of wcr, packed as one archive (build.pack_sources) ---
+
+def open_sources(archive, sha256: str, ran: dict) -> dict:
+    """The Python sources of an FMU's copy of wcr that its build packed into the stored zip file
+    ``archive`` (build.pack_sources): {path below the package: bytes}, read once and checked
+    against ``sha256``, the SHA-256 the build wrote into the slave script, before any of it runs
+    (the package is then imported from these bytes: code_cache.import_core). ``ran``: what the
+    slave script ran of the archive before it could check it (this module, read with zipimport:
+    see the script), {path: bytes}, which must be those bytes. ImportError, with the reason, if
+    anything does not match or the archive holds anything but Python sources. Call it after
+    :func:`adopt_building_python` (it loads extension modules: hashlib, zipfile)."""
+    import hashlib
+    import io
+    import zipfile
+    name = os.path.basename(archive)
+    try:
+        with open(archive, "rb") as f:
+            data = f.read()
+    except OSError as error:
+        raise ImportError(f"{name}: {error.strerror}: the FMU is incomplete") from None
+    if hashlib.sha256(data).hexdigest() != sha256:
+        raise ImportError(f"{name} does not match the digest its build recorded: the FMU is damaged")
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        infos = z.infolist()
+        sources = {info.filename: z.read(info) for info in infos}
+    if len(sources) != len(infos) or any(not n.endswith(".py") or n.startswith("/") or ".." in n.split("/")
+                                         for n in sources):
+        raise ImportError(f"{name} holds something else than the Python sources of one package")
+    if any(sources.get(path) != source for path, source in ran.items()):
+        raise ImportError(f"{name} changed while the FMU was loading it")
+    return sources
+
+
+def standalone(name: str, source: bytes, origin: str):
+    """The standard-library-only module ``name`` made of ``source`` (bytes that
+    :func:`open_sources` checked; ``origin``: its path, for tracebacks), outside its package:
+    what the slave script needs before the package can be imported (stack_defects, code_cache)."""
+    import types
+    module = types.ModuleType(name)
+    module.__file__ = origin
+    exec(compile(source, origin, "exec", dont_inherit=True), module.__dict__)
+    return module
 
 
 # --- the start of an FMI 3.0 FMU's copy of wcr (its slave script's one call) -------------------
