@@ -101,6 +101,33 @@ def test_a_machine_with_empty_caches_runs_the_fmu_without_compiling_or_importing
     assert not [line for line in out["log"] if "cannot" in line], out["log"]
 
 
+_FIRST_FOLDER_GONE = """
+import json, shutil, sys, fmpy
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+md = read_model_description(sys.argv[1])
+folder = extract(sys.argv[1])
+first = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="first")
+first.instantiate()             # imports the package, not yet the compiled model (its first step does)
+first.freeInstance()
+shutil.rmtree(folder)
+""" + _RUN
+
+
+@needs_numba
+def test_the_compiled_model_is_used_when_the_first_instances_folder_is_gone_before_any_step(tmp_path):
+    # a master that instantiated, freed and deleted its unpacked folder before it ran another
+    # instance: the model was looked for in the first folder, and compiled by Numba instead
+    done = subprocess.run([sys.executable, "-c", _FIRST_FOLDER_GONE, str(ensure_robot_fmu())], capture_output=True,
+                          text=True, env=_env(tmp_path), timeout=600, cwd=str(ROOT))
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = json.loads(done.stdout.splitlines()[-1])
+    assert out["aot"] == [f"{PACKAGE}.solver._radau_aot"] and out["numba"] is False
+    assert not [line for line in out["log"] if "cannot" in line], out["log"]
+    assert max(abs(a - b) for a, b in zip(out["pose"], _reference_pose())) < 1e-7
+
+
 _COMPARE = """
 import importlib.machinery, importlib.util, json, sys
 import numpy as np

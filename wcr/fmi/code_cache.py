@@ -194,8 +194,20 @@ class _VerifiedPackage(importlib.abc.MetaPathFinder, importlib.abc.Loader):
         self.package = package
         self.sources = sources                   # relative path -> verified bytes
         self.origin = origin                     # the folder named in the modules' __file__
-        self.resources = resources               # the FMU's copy (extensions are read there)
         self.compiled = compiled                 # relative path -> sha256 of an extension
+        # The extensions that fit this Python, read now from the FMU's copy ``resources`` (checked
+        # when imported): the model imports its extension at its first step, and by then the
+        # folder of this first instance may be gone (a master that instantiated, freed and
+        # deleted the folder before it ran another instance); relative path -> bytes, or the
+        # reason they could not be read.
+        self.extensions = {}
+        for relative in compiled:
+            name = relative.rpartition("/")[2]
+            if name[name.find("."):] in importlib.machinery.EXTENSION_SUFFIXES:       # as _extension_spec
+                try:
+                    self.extensions[relative] = (Path(resources) / relative).read_bytes()
+                except OSError as error:
+                    self.extensions[relative] = f"{relative}: {error.strerror}"
 
     def find_spec(self, fullname, path=None, target=None):
         if fullname != self.package and not fullname.startswith(self.package + "."):
@@ -222,10 +234,9 @@ class _VerifiedPackage(importlib.abc.MetaPathFinder, importlib.abc.Loader):
             raise ImportError(f"{shipped[0].rpartition('/')[2]} was built for another Python or "
                               f"platform (this one loads {importlib.machinery.EXTENSION_SUFFIXES[0]})")
         relative = fitting[0]
-        try:
-            data = (self.resources / relative).read_bytes()
-        except OSError as error:
-            raise ImportError(f"{relative}: {error.strerror}") from None
+        data = self.extensions[relative]
+        if isinstance(data, str):
+            raise ImportError(data)
         if hashlib.sha256(data).hexdigest() != self.compiled[relative]:
             raise ImportError(f"{relative} does not match the digest its build recorded")
         path = _anonymous_file(data, relative)
