@@ -175,6 +175,106 @@ def c_null_fmu(spec, dest: Path):
     return fmu, None
 
 
+FIXED_PARTS = ("parse", "unpack", "instantiate", "free", "delete")
+
+
+def fixed_costs(fmus: dict, repeat: int) -> dict:
+    """fmpy.simulate_fmu's cost per run that does not depend on the run's length, for each FMU of
+    ``fmus`` ({label: path}), as simulate_fmu makes it: parsing and validating
+    modelDescription.xml, unpacking (resources and binaries), instantiating, freeing the
+    instance, deleting the folder; in ``repeat`` rounds (each FMU once per round, after one run
+    that loads it). {label: {part: best seconds over the rounds, "total": best total}}."""
+    import shutil
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    def once(path):
+        t = [time.perf_counter()]
+        md = read_model_description(path, validate=True)
+        t.append(time.perf_counter())
+        folder = extract(path, include=lambda n: n.startswith(("resources", "binaries/")))
+        t.append(time.perf_counter())
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName="fixed")
+        fmu.instantiate()
+        t.append(time.perf_counter())
+        fmu.freeInstance()
+        t.append(time.perf_counter())
+        shutil.rmtree(folder, ignore_errors=True)
+        t.append(time.perf_counter())
+        return [b - a for a, b in zip(t, t[1:])]
+    for path in fmus.values():
+        once(path)
+    times = {label: [] for label in fmus}
+    for _ in range(repeat):
+        for label, path in fmus.items():
+            times[label].append(once(path))
+    return {label: {**{part: min(run[i] for run in runs) for i, part in enumerate(FIXED_PARTS)},
+                    "total": min(sum(run) for run in runs)} for label, runs in times.items()}
+
+
+CALL_KINDS = ("setReal", "doStep", "getReal", "step")
+
+
+def per_call(fmus: dict, repeat: int, calls: int = 400) -> dict:
+    """CPU time per call through fmpy's FMU2Slave (ctypes), as fmpy.simulate_fmu makes them at a
+    10 ms step, for each FMU of ``fmus`` ({label: path}) after its initialisation: setReal of the
+    five inputs the table sets (Case 1's values, unchanged), doStep of 10 ms, getReal of every Real
+    output (what the recorder reads), and the three in a row ("step": setReal, doStep, getReal,
+    as at each step of a run). ``calls`` of each per round, ``repeat`` rounds, each FMU once per
+    round; the CPU time of this thread (time.thread_time: on shared cores less disturbed than
+    wall time by other processes). {label: {kind: median seconds per call}}."""
+    import shutil
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    u = list(CASES[1].inputs_at(0.0)[:5])
+    slaves = {}
+    for label, path in fmus.items():
+        md = read_model_description(path)
+        folder = extract(path)
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName=label)
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        by_name = {v.name: v.valueReference for v in md.modelVariables}
+        inputs = [by_name[name] for name in ("u_r1", "u_r2", "u_r3", "u_r4", "F_a")]
+        outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        slaves[label] = [fmu, inputs, outputs, 0.0, folder]
+    times = {label: {kind: [] for kind in CALL_KINDS} for label in fmus}
+    try:
+        for _ in range(repeat):
+            for label, entry in slaves.items():
+                fmu, inputs, outputs, t, _ = entry
+                t0 = time.thread_time()
+                for _ in range(calls):
+                    fmu.setReal(inputs, u)
+                t1 = time.thread_time()
+                for _ in range(calls):
+                    fmu.doStep(t, 0.01)
+                    t += 0.01
+                t2 = time.thread_time()
+                for _ in range(calls):
+                    fmu.getReal(outputs)
+                t3 = time.thread_time()
+                for _ in range(calls):
+                    fmu.setReal(inputs, u)
+                    fmu.doStep(t, 0.01)
+                    t += 0.01
+                    fmu.getReal(outputs)
+                t4 = time.thread_time()
+                entry[3] = t
+                for kind, (a, b) in zip(CALL_KINDS, ((t0, t1), (t1, t2), (t2, t3), (t3, t4))):
+                    times[label][kind].append((b - a) / calls)
+    finally:
+        for fmu, _, _, _, folder in slaves.values():
+            fmu.terminate()
+            fmu.freeInstance()
+            shutil.rmtree(folder, ignore_errors=True)
+    return {label: {kind: statistics.median(v) for kind, v in kinds.items()} for label, kinds in times.items()}
+
+
 def timed(fn, repeat):
     times, result = [], None
     for _ in range(repeat):
@@ -361,6 +461,14 @@ def run(repeat: int, quick: bool, parts=PARTS):
         launch["controllers"] = controllers(built, repeat)
     if "masters" in parts:
         launch["masters"] = masters(repeat)
+    if "cases" in parts:            # what a run at 10 ms costs besides its steps, and per step
+        overheads = {"robot": robot, "plain": plain, **({"c": c_floor} if c_floor is not None else {})}
+        launch["fixed"] = fixed_costs(overheads, repeat)
+        launch["calls"] = per_call(overheads, repeat)
+        for label in overheads:
+            print(f"{label}: fixed " + ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in launch["fixed"][label].items())
+                  + "; per call " + ", ".join(f"{k} {v * 1e6:.2f} us" for k, v in launch["calls"][label].items()),
+                  flush=True)
     rows = {}
     for n, case in (CASES.items() if "cases" in parts else ()):
         # The reference comes from SciPy's Radau (not the compiled one being measured).
@@ -578,9 +686,30 @@ def cases_table(rows, rat, start, load, repeat):
               "do-nothing FMU at 10 ms* what the robot (pythonfmu, its Python, its physics, its "
               "packaging) costs on top of it."
               + ("" if start.get("c_missing") is None else f" Not measured in this run: {start['c_missing']}.")]
+    lines += ["", *overhead_lines(start, repeat)]
     missed = missed_targets(rat, {"ratios": {}})
     lines += ["", "Case targets missed in this run: " + ("; ".join(missed) if missed else "none") + "."]
     return "\n".join(lines)
+
+
+def overhead_lines(start, repeat) -> list:
+    """The table of fixed_costs and per_call (in ``start``)."""
+    if "fixed" not in start:
+        return []
+    names = {"robot": "the robot FMU", "plain": "plain pythonfmu do-nothing", "c": "C do-nothing"}
+    lines = ["What fmpy.simulate_fmu costs besides the steps, per run (`fixed_costs`: parsing and validating "
+             "modelDescription.xml, unpacking, instantiating, freeing, deleting the folder; in process, the "
+             f"best of {repeat} alternating rounds, wall time), and per call at a 10 ms step (`per_call`: "
+             "through fmpy's ctypes layer, Case 1's five inputs set unchanged, all Real outputs read; CPU time "
+             f"of the thread, median of {repeat} rounds of 400 calls each):", "",
+             "| FMU | parse [ms] | unpack [ms] | instantiate [ms] | free [ms] | delete [ms] | per run [ms] | "
+             "setReal [us] | doStep [us] | getReal [us] | a step: setReal, doStep, getReal [us] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for label, fixed in start["fixed"].items():
+        calls = start["calls"][label]
+        lines.append(f"| {names[label]} | " + " | ".join(f"{fixed[p] * 1e3:.2f}" for p in (*FIXED_PARTS, "total"))
+                     + " | " + " | ".join(f"{calls[k] * 1e6:.2f}" for k in CALL_KINDS) + " |")
+    return lines
 
 
 def other_tables(start):
