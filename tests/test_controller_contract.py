@@ -3,6 +3,9 @@ judge the robot's signals alone, read the mission from the SSP, and so judge a r
 controller FMU the project did not write; the guide takes its waypoints also as FMI 2 arrays,
 by one rule (issue 24, for masters that cannot set Strings)."""
 import math
+import subprocess
+import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -227,3 +230,148 @@ def test_the_judge_reports_what_a_broken_replacement_misses(tmp_path, minimal_mo
     misses = mission.judge(result, ssp)
     assert any(m.startswith("the robot ends at") for m in misses), misses
     assert any(m.startswith("waypoint 1 (0.4, 0) was") for m in misses), misses
+
+
+# --- a replacement guide of the user's own, put in place of ours as docs/controllers.md says ---
+
+#: A guide written from docs/controllers.md's table alone (inputs X, Y, psi, v_x, v_y; outputs
+#: v_cmd, psi_cmd, manoeuvre; the mission in the String parameter ``waypoints``): legs up and down
+#: one vertical line, facing up all the way (backwards to go down), so no turn and manoeuvre 0;
+#: a hold counted as the sum of its steps. ``hold_share`` < 1 makes it leave its holds early.
+MINIMAL_GUIDE = '''
+import math
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
+
+
+class MinimalGuide(Fmi2Slave):
+    author = "wcr tests"
+    description = "a minimal guide: one vertical line, facing up, holds"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.X = self.Y = self.psi = self.v_x = self.v_y = 0.0
+        self.v_cmd = self.psi_cmd = self.manoeuvre = 0.0
+        self.waypoints = "0.3,0,1"
+        self.v_max, self.k_x, self.hold_share = 0.08, 0.6, 1.0
+        self.points, self.k, self.held = [], 0, 0.0
+        for name in ("X", "Y", "psi", "v_x", "v_y"):
+            self.register_variable(Real(name, causality=Fmi2Causality.input))
+        for name in ("v_cmd", "psi_cmd", "manoeuvre"):
+            self.register_variable(Real(name, causality=Fmi2Causality.output))
+        self.register_variable(String("waypoints", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
+        for name in ("v_max", "k_x", "hold_share"):
+            self.register_variable(Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
+
+    def exit_initialization_mode(self):
+        self.points = [tuple(float(v) for v in w.split(",")) for w in self.waypoints.split(";") if w.strip()]
+
+    def do_step(self, current_time, step_size):
+        X, Y, hold = self.points[self.k]
+        self.v_cmd = max(-self.v_max, min(self.v_max, self.k_x * (X - self.X)))
+        # facing up, body x = (cos psi, -sin psi): a small heading to the right (psi > 0) moves -Y forwards
+        self.psi_cmd = -math.copysign(1.0, self.v_cmd) * math.atan((Y - self.Y) / 0.15) * min(1.0, abs(self.v_cmd) / 0.02)
+        if abs(X - self.X) < 0.002 or self.held > 0.0:
+            self.held += step_size
+            if self.held >= self.hold_share * hold - step_size / 4 and self.k + 1 < len(self.points):
+                self.k, self.held = self.k + 1, 0.0
+        return True
+'''
+
+
+@pytest.fixture(scope="module")
+def minimal_guide(tmp_path_factory):
+    return build_pythonfmu(tmp_path_factory.mktemp("minimal_guide"), "minimal_guide", MINIMAL_GUIDE)
+
+
+def _folder_with(tmp_path, replacements: dict):
+    """A folder of the mission's FMUs as ``wcr build --out DIR`` leaves it (copied, with its
+    manifest, from the build folder) in which the user has copied FMUs of their own over ours
+    (``replacements``: file name -> their FMU)."""
+    import json
+    import shutil
+    from wcr.fmi.build import MANIFEST
+    mission.write(tmp_path / "fresh.ssp")                     # the build folder's FMUs, current
+    folder = tmp_path / "fmus"
+    folder.mkdir(mode=0o755)
+    manifest = json.loads((mission.BUILD_DIR / MANIFEST).read_text())
+    (folder / MANIFEST).write_text(json.dumps({n: manifest[n] for n in mission.FMU_FILES.values()}))
+    for name in mission.FMU_FILES.values():
+        shutil.copyfile(replacements.get(name, mission.BUILD_DIR / name), folder / name)
+    return folder
+
+
+WAYPOINTS_UP_AND_DOWN = "0.3,0,4; 0.45,0,1; 0.2,0,1"
+
+
+def test_a_guide_of_the_users_own_in_a_folder_of_fmus_runs_in_place_of_ours_and_is_judged_from_the_robot(
+        tmp_path, minimal_guide):
+    # docs/controllers.md: copy your FMU over ours in a `wcr build --out DIR` folder and run
+    # `wcr cosim DIR --waypoints ... --check`. Before, wcr cosim rebuilt ours over the user's
+    # file (it was not what wcr had built there) and ran ours.
+    folder = _folder_with(tmp_path, {"WaypointGuide.fmu": minimal_guide})
+    theirs = minimal_guide.read_bytes()
+    out = tmp_path / "run.csv"
+    done = subprocess.run([sys.executable, "-m", "wcr.cli", "cosim", str(folder), "--waypoints", WAYPOINTS_UP_AND_DOWN,
+                           "--set", "robot.m=2.4", "--set", "robot.mu_r=0.4", "--stop-time", "35", "--step", "0.05",
+                           "--check", "--output", str(out)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "check: the mission was met" in done.stderr
+    assert (folder / "WaypointGuide.fmu").read_bytes() == theirs          # never built over
+    with zipfile.ZipFile(folder / mission.SSP_NAME) as z:                 # and it is what ran
+        assert z.read("resources/WaypointGuide.fmu") == theirs
+    rows = np.genfromtxt(out, delimiter=",", names=True, deletechars="")
+    assert math.hypot(rows["robot.X"][-1] - 0.2, rows["robot.Y"][-1]) <= 0.005       # 0.1 mm measured
+    assert np.all(rows["robot.psi"][1:] == rows["robot.psi"][1:])                     # (no NaN)
+    # the same guide leaving its holds after a quarter of their time: the judge says so from the
+    # pose alone (the robot comes within 5 mm about 1.5 s before the guide starts its hold)
+    done = subprocess.run([sys.executable, "-m", "wcr.cli", "cosim", str(folder), "--waypoints", WAYPOINTS_UP_AND_DOWN,
+                           "--set", "guide.hold_share=0.25", "--stop-time", "30", "--step", "0.05", "--check"],
+                          capture_output=True, text=True, timeout=300)
+    misses = [line for line in done.stderr.splitlines() if line.startswith("miss: ")]
+    assert done.returncode == 1, done.stderr[-2000:]
+    assert misses and misses[0].startswith("miss: waypoint 1 (0.3, 0) was not held 4 s within 5 mm"), misses
+
+
+def test_a_users_guide_in_a_mission_written_from_python_meets_it_in_both_masters(tmp_path, minimal_guide):
+    # mission.write_mission with build_dir the user's folder: the mission (waypoints, a 2.4 kg
+    # robot with mu_r = 0.4) bound in the SSP for masters without --set; ours and libcosim agree.
+    folder = _folder_with(tmp_path, {"WaypointGuide.fmu": minimal_guide})
+    ssp = mission.write_mission(tmp_path / "mine.ssp", WAYPOINTS_UP_AND_DOWN, stop_time=35.0, step=0.05,
+                                robot={"m": 2.4, "mu_r": 0.4}, build_dir=folder)
+    result = master.simulate(ssp, 35.0, 0.05, "jacobi", record=list(mission.REQUIRED_SIGNALS))
+    assert mission.judge(result, ssp) == []
+    assert mission.mission_of(ssp)["F_a_bounds"] == (58.86, 235.44)      # the 2.4 kg robot's (holding criterion)
+    libcosim = pytest.importorskip("libcosimpy.CosimExecution", reason="OSP libcosim (pip install libcosimpy) is not installed")
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    log_output_level(CosimLogLevel.ERROR)
+    ex = libcosim.CosimExecution.from_ssp_file(str(ssp), step_size=int(0.05 * 1e9))
+    observer = CosimObserver.create_last_value()
+    ex.add_observer(observer)
+    robot = ex.slave_index_from_instance_name("robot")
+    refs = {v.name.decode(): v.reference for v in ex.slave_variables(robot)}
+    assert ex.simulate_until(int(35.0 * 1e9)), "libcosim stopped early"
+    X, Y = observer.last_real_values(robot, [refs["X"], refs["Y"]])
+    # 0.0000 mm measured between the two Jacobi masters; the limit is issue 23's 5 mm
+    assert math.hypot(X - result["robot.X"][-1], Y - result["robot.Y"][-1]) <= 0.005
+
+
+def test_a_replacement_that_lacks_what_the_contract_needs_is_refused_in_one_line_naming_it(tmp_path, minimal_guide):
+    # a motion controller without u_r4, a guide that takes its waypoints under another name
+    for sub in ("m", "g", "h"):
+        (tmp_path / sub).mkdir()
+    no_u4 = build_pythonfmu(tmp_path / "m", "no_u4", MINIMAL_MOTION.replace('range(1, 5)', 'range(1, 4)')
+                            .replace("self.u_r1, self.u_r2, self.u_r3, self.u_r4 = left, right, left, right",
+                                     "self.u_r1, self.u_r2, self.u_r3 = left, right, left"))
+    folder = _folder_with(tmp_path, {"MotionController.fmu": no_u4})
+    done = subprocess.run([sys.executable, "-m", "wcr.cli", "cosim", str(folder), "--stop-time", "1"],
+                          capture_output=True, text=True, timeout=300)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) <= 2 and "Traceback" not in done.stderr, done.stderr
+    assert lines[-1].endswith("(your own motion) has no output 'u_r4', which the mission connects to robot.u_r4 "
+                              "(what a replacement must provide: docs/controllers.md)"), lines
+    assert not (folder / mission.SSP_NAME).exists()
+    blind = build_pythonfmu(tmp_path / "g", "blind", MINIMAL_GUIDE.replace("waypoints", "route"))
+    with pytest.raises(ValueError, match=r"\(your own guide\) has no parameter 'waypoints'"):
+        mission.write_mission(tmp_path / "x.ssp", "0.3,0,1", build_dir=_folder_with(tmp_path / "h", {"WaypointGuide.fmu": blind}))

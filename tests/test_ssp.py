@@ -331,6 +331,26 @@ def test_wcr_cosim_refuses_a_stop_time_not_after_the_start(probes, tmp_path):
     assert done.stderr.strip() == "wcr cosim: error: stop time -1 s: it must be finite and after the start time (0 s)"
 
 
+def test_wcr_cosim_refuses_a_variable_given_twice_and_a_unit_typed_after_a_number_in_one_line(probes, tmp_path):
+    # found by a user's trial (issue 23): the second value silently won, and '2kg' did not say
+    # which unit the number is in
+    mission_ssp = P.chain(tmp_path, probes)
+    for args, line in (
+            (["--set", "A.gain=2", "--set", "A.gain=3"],
+             "wcr cosim: error: --set A.gain given twice, as '2' and '3': give it once"),
+            (["--set", "A.gain=2 kg"],
+             "error: parameter A.gain: '2 kg' is not a number (the parameter gain is Real)")):
+        done = wcr(mission_ssp, *args, "--stop-time", "0.1")
+        assert done.returncode == 2 and done.stderr.strip() == line, (args, done.stderr)
+    ssp = mission.write()
+    done = wcr(ssp, "--set", "robot.m=2kg", "--stop-time", "0.1")
+    assert done.returncode == 2 and done.stderr.strip() == (
+        "error: parameter robot.m: '2kg' is not a number (the parameter m is Real, in kg: give the number alone)")
+    done = wcr(ssp, "--set", "guide.waypoints=1,0,0", "--waypoints", "2,0,0", "--stop-time", "0.1")
+    assert done.returncode == 2 and done.stderr.strip() == (
+        "wcr cosim: error: --waypoints and --set guide.waypoints both give guide's waypoints: give them once")
+
+
 def test_wcr_cosim_check_exits_non_zero_on_a_missed_mission():
     done = wcr("--stop-time", "1", "--waypoints", "0.5,0,0", "--set", "robot.m=2.0", "--check")
     assert done.returncode == 1, done.stderr

@@ -303,7 +303,10 @@ def _cosim_parameters(args, plan) -> dict:
         name, sep, value = item.partition("=")
         if not sep or "." not in name.strip(".") or not name.strip():
             raise UsageError(f"--set {item}: expected COMPONENT.VARIABLE=VALUE, e.g. robot.m=2.0")
-        parameters[name.strip()] = value
+        name = name.strip()
+        if name in parameters and parameters[name] != value:
+            raise UsageError(f"--set {name} given twice, as {parameters[name]!r} and {value!r}: give it once")
+        parameters[name] = value
     if args.waypoints is not None:
         from .control.controllers import parse_waypoints
         try:
@@ -317,6 +320,8 @@ def _cosim_parameters(args, plan) -> dict:
             raise UsageError("--waypoints: no component of the system has a String parameter 'waypoints' "
                              "(set a guide's own parameters with --set COMPONENT.VARIABLE=VALUE)")
         for name in guides:
+            if f"{name}.waypoints" in parameters:
+                raise UsageError(f"--waypoints and --set {name}.waypoints both give {name}'s waypoints: give them once")
             parameters[f"{name}.waypoints"] = args.waypoints
     return parameters
 
@@ -326,14 +331,24 @@ def _mission_in(folder: Path) -> Path:
     folder/closed_loop.ssp, written from them if missing."""
     from .cosim import mission
     from .fmi.build import FMUS
+    from .fmi.build import built_here
     ssp = folder / mission.SSP_NAME
     if ssp.is_file():
-        return ssp
+        stale = mission.stale_in(ssp, folder)
+        if not stale:
+            return ssp
+        if not built_here(folder, ssp.name, ssp):     # not as wcr wrote it: the user's, kept
+            raise UsageError(f"{ssp} carries another {stale[0]} than {folder / stale[0]}, and wcr did not write "
+                             f"it as it is: remove it (wcr cosim {folder} then writes it from the folder's FMUs) "
+                             "or run it by name")
     missing = [f"{spec.model_name}.fmu" for spec in FMUS if not (folder / f"{spec.model_name}.fmu").is_file()]
     if missing:
         raise UsageError(f"{folder}: a folder without {mission.SSP_NAME} or the FMUs to write it from "
                          f"({', '.join(missing)} missing; wcr build --out {folder} writes them)")
-    return mission.write(build_dir=folder)
+    try:
+        return mission.write(build_dir=folder)
+    except ValueError as exc:             # an FMU of the user's own that lacks what the mission needs
+        raise UsageError(str(exc)) from None
 
 
 def _judge(result, ssp, parameters, plan) -> list:
@@ -442,13 +457,16 @@ def _cosim(args):
         if code:
             print(f"wrote the result up to t = {result['time'][-1]:.6g} s (cut short) to {args.output}", file=sys.stderr)
     names = result.dtype.names
-    print(f"t = {result['time'][-1]:g} s; " + ", ".join(f"{n} = {result[n][-1]:.6g}" for n in names[1:4]))
+    pose = [n for n in ("robot.X", "robot.Y", "robot.psi") if n in names]     # the robot's, where recorded
+    shown = pose if len(pose) == 3 else names[1:4]
+    print(f"t = {result['time'][-1]:g} s; " + ", ".join(f"{n} = {result[n][-1]:.6g}" for n in shown))
     if args.check and code == 0:
         problems = _judge(result, ssp, parameters, plan)
         for problem in problems:
             print(f"miss: {problem}", file=sys.stderr)
         if problems:
             return 1
+        print("check: the mission was met (path, holds, end, torques, normal forces, thrust)", file=sys.stderr)
     return code
 
 

@@ -160,7 +160,9 @@ def _value(text_or_value, variable: Variable, what: str):
         try:
             value = float(text)
         except ValueError:
-            raise CosimError(f"{what}: {text!r} is not a number (the {variable.causality} {variable.name} is Real)") from None
+            unit = f", in {variable.unit}: give the number alone" if variable.unit and variable.unit != "1" else ""
+            raise CosimError(f"{what}: {text!r} is not a number (the {variable.causality} {variable.name} is Real"
+                             f"{unit})") from None
         if not math.isfinite(value):
             raise CosimError(f"{what}: {text!r} is not a finite number")
         return value

@@ -153,8 +153,7 @@ def components(build_dir: Path = BUILD_DIR, waypoints: str = WAYPOINTS, paramete
               **{f"robot.{name}": getattr(p, name) for name in ROBOT_PLANT}}
     values.update(follow_robot(parameters))
     values.update(_waypoint_arrays(values, parameters or {}))
-    fmus = {"guide": "WaypointGuide.fmu", "motion": "MotionController.fmu", "adhesion": "AdhesionController.fmu",
-            "robot": "WallClimbingRobot.fmu"}
+    fmus = FMU_FILES
     unknown = sorted(k for k in values if k.split(".", 1)[0] not in fmus or "." not in k)
     if unknown:
         raise ValueError(f"parameter {unknown[0]!r}: expected 'component.variable' of a component of the mission "
@@ -164,20 +163,129 @@ def components(build_dir: Path = BUILD_DIR, waypoints: str = WAYPOINTS, paramete
             for name, fmu in fmus.items()]
 
 
+#: The mission's components and the files of their FMUs in a build folder.
+FMU_FILES = {"guide": "WaypointGuide.fmu", "motion": "MotionController.fmu", "adhesion": "AdhesionController.fmu",
+             "robot": "WallClimbingRobot.fmu"}
+
+
+def _made_by_wcr(fmu: Path) -> bool:
+    """True if ``fmu`` is an FMU of this project (of any wcr version): it carries its copy of wcr
+    under the private package name of its model (wcr.fmi.build.private_package_name)."""
+    import zipfile
+    suffix = "_" + Path(fmu).stem.lower()
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            return any(n.startswith("resources/wcr_") and n.split("/")[1].endswith(suffix) for n in z.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def users_fmus(build_dir: Path = BUILD_DIR) -> dict:
+    """component -> FMU of the mission's FMUs in ``build_dir`` that are the user's own: a file
+    there that this wcr did not build (not the bytes the folder's manifest records) and that is
+    no FMU of this project at all (say, a guide of one's own copied over WaypointGuide.fmu).
+    Those are never rebuilt over: the mission runs them in place of ours (docs/controllers.md)."""
+    from ..fmi.build import built_here, trusted_build_dir
+    build_dir = Path(build_dir)
+    if trusted_build_dir(build_dir)[1] is not None:
+        return {}               # the build refuses such a folder, saying why
+    out = {}
+    for component, name in FMU_FILES.items():
+        fmu = build_dir / name
+        if fmu.is_file() and not built_here(build_dir, name, fmu) and not _made_by_wcr(fmu):
+            out[component] = fmu
+    return out
+
+
+def _ensure_fmus(build_dir: Path) -> dict:
+    """Build the mission's FMUs in ``build_dir`` where missing or stale, but none the user put
+    there (:func:`users_fmus`, returned)."""
+    from ..fmi.build import FMUS, build, build_lock, ensure_all, is_current
+    users = users_fmus(build_dir)
+    if not users:
+        ensure_all(build_dir)
+        return users
+    with build_lock(build_dir):
+        for spec in FMUS:
+            fmu = Path(build_dir) / f"{spec.model_name}.fmu"
+            if fmu not in users.values() and not is_current(fmu):
+                build(spec, Path(build_dir))
+    return users
+
+
+def _fit_users_fmus(specs: list, users: dict):
+    """The components ``specs`` and the mission's connections, fitted to the user's own FMUs
+    ``users`` (component -> FMU): of such a component only the parameters its FMU has are bound
+    and only the connections to inputs it has are made; an output the mission connects that its
+    FMU lacks, or a guide without the mission's waypoints (``waypoints`` or ``wp_count``), is a
+    ValueError naming it (the contract, docs/controllers.md)."""
+    if not users:
+        return specs, CONNECTIONS
+    from fmpy import read_model_description
+    variables = {}
+    for component, fmu in users.items():
+        try:
+            md = read_model_description(str(fmu), validate=False)   # the master checks what it runs
+        except Exception as exc:           # fmpy's errors have no common base: say what it said
+            raise ValueError(f"{fmu} (your own {component}) is not an FMI 2.0 FMU fmpy can read: "
+                             f"{' '.join(str(exc).split()) or type(exc).__name__}") from None
+        variables[component] = {v.name: v.causality for v in md.modelVariables}
+    connections = []
+    for a, a_c, b, b_c in CONNECTIONS:
+        if a in variables and variables[a].get(a_c) != "output":
+            raise ValueError(f"{users[a]} (your own {a}) has no output {a_c!r}, which the mission connects to "
+                             f"{b}.{b_c} (what a replacement must provide: docs/controllers.md)")
+        if b in variables and variables[b].get(b_c) != "input":
+            continue                       # an input it does not read: not connected
+        connections.append((a, a_c, b, b_c))
+    if "guide" in variables and not {"waypoints", COUNT} & set(variables["guide"]):
+        raise ValueError(f"{users['guide']} (your own guide) has no parameter 'waypoints' (nor wp_count, "
+                         "wp_X[k], ...): the mission's waypoints can be given to it, and judged, only so")
+    fitted = [ComponentSpec(c.name, c.fmu, {k: v for k, v in c.parameters.items()
+                                            if k in variables[c.name] and variables[c.name][k] in ("parameter", "input")})
+              if c.name in variables else c for c in specs]
+    return fitted, connections
+
+
 def write(path: Path | None = None, build_dir: Path = BUILD_DIR, sweep: bool = False,
           parameters: dict | None = None) -> Path:
     """Write the mission's SSP archive (with ``sweep`` the inspection sweep's) to ``path``,
     by default :func:`default_path` for the default ``build_dir`` and ``build_dir/<name>.ssp``
-    for another one, building the FMUs in ``build_dir` first where they are missing or stale.
+    for another one, building the FMUs in ``build_dir` first where they are missing or stale
+    (an FMU of the user's own there is run in place of ours, never built over: :func:`users_fmus`).
     ``parameters`` ('component.variable' -> value) change the mission's values; what follows
     from a changed robot parameter follows it (:func:`follow_robot`)."""
-    from ..fmi.build import ensure_all
     build_dir = Path(build_dir)
     name, waypoints, stop = (SWEEP_NAME, SWEEP_WAYPOINTS, SWEEP_STOP_TIME) if sweep else (SSP_NAME, WAYPOINTS, STOP_TIME)
     if path is None:
         path = default_path(sweep) if build_dir == Path(BUILD_DIR) else build_dir / name
-    ensure_all(build_dir)
-    return write_ssp(path, name[:-4], components(build_dir, waypoints, parameters), CONNECTIONS, stop, STEP)
+    users = _ensure_fmus(build_dir)
+    specs, connections = _fit_users_fmus(components(build_dir, waypoints, parameters), users)
+    written = write_ssp(path, name[:-4], specs, connections, stop, STEP)
+    if Path(written).parent.resolve() == build_dir.resolve():
+        from ..fmi.build import _record_built, build_lock
+        with build_lock(build_dir):       # wcr wrote it: wcr cosim DIR may write it anew (stale_in)
+            _record_built(build_dir, Path(written).name, Path(written))
+    return written
+
+
+def stale_in(ssp: Path, folder: Path) -> list:
+    """The mission's FMU files of ``folder`` that the SSP ``ssp`` (written from them) carries in
+    other bytes than the folder has now, e.g. a guide of one's own copied over the folder's
+    WaypointGuide.fmu after the SSP was written: the SSP would run the old one."""
+    import zipfile
+    out = []
+    try:
+        with zipfile.ZipFile(ssp) as z:
+            names = set(z.namelist())
+            for name in FMU_FILES.values():
+                fmu = Path(folder) / name
+                member = f"resources/{name}"
+                if fmu.is_file() and member in names and z.read(member) != fmu.read_bytes():
+                    out.append(name)
+    except (OSError, zipfile.BadZipFile):
+        return []                 # not an archive: the master says so when it opens it
+    return out
 
 
 
@@ -203,21 +311,22 @@ def write_mission(path: Path, waypoints, start=(0.0, 0.0, 0.0), stop_time: float
     psi_start) and parameter values per component (``robot``: e.g. {"m": 2.5, "mu_r": 0.35};
     ``guide``, ``motion``, ``adhesion``: the controllers' parameters), bound in the SSD over the
     missions' defaults (:func:`components`: the controllers' plant constants and thrust settings
-    follow the robot's values unless bound). Builds the FMUs in ``build_dir`` where missing or stale."""
-    from ..fmi.build import ensure_all
+    follow the robot's values unless bound). Builds the FMUs in ``build_dir`` where missing or stale;
+    an FMU of one's own there (copied over ours: :func:`users_fmus`) is run in place of ours,
+    with the parameters and connections it has (ValueError if it lacks what the contract needs)."""
     text = waypoints if isinstance(waypoints, str) else "; ".join(f"{X!r},{Y!r},{h!r}" for X, Y, h in waypoints)
     parse_waypoints(text)                   # refused here, in the parser's words, if malformed
     build_dir = Path(build_dir)
-    ensure_all(build_dir)
+    users = _ensure_fmus(build_dir)
     parameters = {"robot.X_start": float(start[0]), "robot.Y_start": float(start[1]),
                   "robot.psi_start": float(start[2])}
     for name, values in (("robot", robot), ("guide", guide), ("motion", motion), ("adhesion", adhesion)):
         parameters.update({f"{name}.{k}": v for k, v in (values or {}).items()})
     # through components(): each plant constant written once from the robot's value, the thrust
     # settings of the holding criterion, the waypoints also as arrays
-    specs = components(build_dir, text, parameters)
+    specs, connections = _fit_users_fmus(components(build_dir, text, parameters), users)
     path = Path(path)
-    return write_ssp(path, path.stem, specs, CONNECTIONS, stop_time, step)
+    return write_ssp(path, path.stem, specs, connections, stop_time, step)
 
 
 def _segment_distance(X, Y, a, b):

@@ -50,7 +50,8 @@ def _connectors(fmu: Path):
     rejects String connectors. Parameters need no connectors: the parameter bindings name the
     FMU's variables."""
     from fmpy import read_model_description
-    md = read_model_description(str(fmu))
+    md = read_model_description(str(fmu), validate=False)   # fmpy's schema check refuses pythonfmu 0.7's
+    # continuous Integer/Boolean outputs, which the master and libcosim run; it checks what it runs
     return [(v.name, v.causality, v.type, getattr(v, "unit", None)) for v in md.modelVariables
             if v.causality in ("input", "output") and v.type != "String"]
 
@@ -58,7 +59,7 @@ def _connectors(fmu: Path):
 def _variable_types(fmu: Path) -> dict:
     """name -> type ('Real', 'Integer', 'Boolean', 'String') of an FMU's variables."""
     from fmpy import read_model_description
-    return {v.name: v.type for v in read_model_description(str(fmu)).modelVariables}
+    return {v.name: v.type for v in read_model_description(str(fmu), validate=False).modelVariables}
 
 
 def _parameter_set(parent, name: str, parameters: dict, types: dict | None = None):
