@@ -457,6 +457,9 @@ def _cosim(args):
         if code:
             print(f"wrote the result up to t = {result['time'][-1]:.6g} s (cut short) to {args.output}", file=sys.stderr)
     names = result.dtype.names
+    sliding = _not_held(result)
+    if sliding:
+        print(f"warning: {sliding}", file=sys.stderr)
     pose = [n for n in ("robot.X", "robot.Y", "robot.psi") if n in names]     # the robot's, where recorded
     shown = pose if len(pose) == 3 else names[1:4]
     print(f"t = {result['time'][-1]:g} s; " + ", ".join(f"{n} = {result[n][-1]:.6g}" for n in shown))
@@ -468,6 +471,19 @@ def _cosim(args):
             return 1
         print("check: the mission was met (path, holds, end, torques, normal forces, thrust)", file=sys.stderr)
     return code
+
+
+def _not_held(result) -> str | None:
+    """wcr simulate's not-holding rule (wcr.fmi.runner.not_holding) over a co-simulation's robot,
+    where its X and friction use S_f1..S_f4 were recorded: a robot that slides down the wall (too
+    little thrust for its weight and an external force) is said as such, not only by the error
+    the run ended with (a controller's input range, a guide's no progress)."""
+    names = result.dtype.names
+    columns = ["robot.X"] + [f"robot.S_f{i}" for i in range(1, 5)]
+    if not all(n in names for n in columns):
+        return None
+    from .fmi.runner import not_holding
+    return not_holding({"time": result["time"], **{n.split(".", 1)[1]: result[n] for n in columns}})
 
 
 def _interrupted_with(partial, output):
