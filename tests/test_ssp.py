@@ -371,6 +371,10 @@ def test_wcr_cosim_check_exits_non_zero_on_a_missed_mission():
     done = wcr("--stop-time", "1", "--waypoints", "0.5,0,0", "--set", "robot.m=2.0", "--check")
     assert done.returncode == 1, done.stderr
     assert "miss: the robot ends at" in done.stderr
+    # and, as a hint, that the guide had not finished: a run too short is the likeliest cause
+    assert done.stderr.strip().splitlines()[-1] == (
+        "note: the run ended at t = 1 s, before guide.done reported the mission done: a longer --stop-time may "
+        "be all it needs"), done.stderr
 
 
 SOURCES = ["../ProbeN.fmu", "resources/../../ProbeN.fmu", "/tmp/ProbeN.fmu", "file:///tmp/ProbeN.fmu",

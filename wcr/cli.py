@@ -468,6 +468,11 @@ def _cosim(args):
         for problem in problems:
             print(f"miss: {problem}", file=sys.stderr)
         if problems:
+            unfinished = [n for n in names if n.endswith(".done") and not result[n][-1]]
+            if unfinished:                # a hint only: the judge reads the robot alone
+                origin = "" if args.stop_time is not None else ", the SSP's stop time"
+                print(f"note: the run ended at t = {result['time'][-1]:g} s{origin}, before {unfinished[0]} "
+                      "reported the mission done: a longer --stop-time may be all it needs", file=sys.stderr)
             return 1
         print("check: the mission was met (path, holds, end, torques, normal forces, thrust)", file=sys.stderr)
     return code
