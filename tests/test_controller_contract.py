@@ -74,7 +74,8 @@ def test_the_judge_names_each_miss_in_the_users_terms(ssp):
     misses = mission.judge(run, ssp)
     assert "the thrust F_a the robot received left [39.49, 137.34] N: 80.00..200.00 N" in misses, misses
     assert not any(m.startswith("the torque of wheel") for m in misses), misses
-    assert "a wheel lifted off (smallest normal force -1.00 N)" in misses, misses
+    # (the row is at t = 30 h = 1.5 s)
+    assert "a wheel lifted off (smallest normal force -1.00 N, wheel 2 at t = 1.5 s)" in misses, misses
     run["robot.u_r3"][40:] = 0.15                                    # and back: 40 N m in total
     assert "the torque of wheel 3 varies by 40.0 N m in total (limit 30 N m)" in mission.judge(run, ssp)
 

@@ -351,22 +351,10 @@ def _mission_in(folder: Path) -> Path:
         raise UsageError(str(exc)) from None
 
 
-def _judge(result, ssp, parameters, plan) -> list:
-    """The mission's checks over a run: wcr.cosim.mission.judge where it exists, else (until it is
-    merged) an adapter with its signature over mission.measure and mission.check, which read the
-    signals of mission.RECORD and the waypoints bound to the component that has them."""
+def _judge(result, ssp, parameters) -> list:
+    """The mission's checks over a run (wcr.cosim.mission.judge: the robot's signals alone)."""
     from .cosim import mission
-    judge = getattr(mission, "judge", None)
-    if judge is not None:
-        return judge(result, ssp, parameters)
-    missing = [s for s in mission.RECORD if s not in result.dtype.names]
-    if missing:
-        raise UsageError(f"--check: the run has no {missing[0]!r}, which the mission's checks read")
-    bound = plan.parameters
-    waypoints = next((values["waypoints"] for values in bound.values() if "waypoints" in values), mission.WAYPOINTS)
-    robot = next((values for values in bound.values() if "X_start" in values or "Y_start" in values), {})
-    numbers = mission.measure(result, waypoints, (float(robot.get("X_start", 0.0)), float(robot.get("Y_start", 0.0))))
-    return mission.check(numbers, waypoints)
+    return mission.judge(result, ssp, parameters)
 
 
 def _cosim(args):
@@ -464,7 +452,7 @@ def _cosim(args):
     shown = pose if len(pose) == 3 else names[1:4]
     print(f"t = {result['time'][-1]:g} s; " + ", ".join(f"{n} = {result[n][-1]:.6g}" for n in shown))
     if args.check and code == 0:
-        problems = _judge(result, ssp, parameters, plan)
+        problems = _judge(result, ssp, parameters)
         for problem in problems:
             print(f"miss: {problem}", file=sys.stderr)
         if problems:

@@ -422,12 +422,14 @@ def measure(result, waypoints=WAYPOINTS, start=(0.0, 0.0)) -> dict:
     steps = slice(1, None) if len(t) > 1 else slice(None)   # row 0: before the first step
     F_a = np.asarray(result["robot.F_a"], dtype=float)[steps]
     names = set(result.dtype.names) if hasattr(result, "dtype") else set(result)
+    normal = np.column_stack([np.asarray(result[f"robot.F_N{i}"], dtype=float) for i in range(1, 5)])
     return {"path": float(path.max()), "path_time": float(t[int(path.argmax())]),
             "holds": holds, "hold_starts": hold_starts, "reached": reached,
             "end": end, "end_position": (float(X[-1]), float(Y[-1])),
             "end_heading": float(result["robot.psi"][-1]) if "robot.psi" in names else None,
             "torque_variation": [float(np.abs(np.diff(result[f"robot.u_r{i}"])).sum()) for i in range(1, 5)],
-            "F_N_min": float(min(np.min(result[f"robot.F_N{i}"]) for i in range(1, 5))),
+            "F_N_min": float(normal.min()),
+            "F_N_min_at": (int(normal.argmin()) % 4 + 1, float(t[int(normal.argmin()) // 4])),   # wheel, time
             "F_a": (float(F_a.min()), float(F_a.max())),
             "S_f_max": (float(max(np.max(result[f"robot.S_f{i}"]) for i in range(1, 5)))
                         if all(f"robot.S_f{i}" in names for i in range(1, 5)) else None),
@@ -465,7 +467,9 @@ def check(numbers: dict, waypoints=WAYPOINTS, F_a_bounds=None) -> list:
         problems.append(f"the torque of wheel {wheel} varies by {worst:.1f} N m in total (limit "
                         f"{TORQUE_VARIATION:.0f} N m)")
     if not numbers["F_N_min"] > 0:
-        problems.append(f"a wheel lifted off (smallest normal force {numbers['F_N_min']:.2f} N)")
+        wheel, when = numbers.get("F_N_min_at", (None, None))
+        at = f", wheel {wheel} at t = {when:g} s" if wheel is not None else ""
+        problems.append(f"a wheel lifted off (smallest normal force {numbers['F_N_min']:.2f} N{at})")
     F_low, F_high = numbers["F_a"]
     if F_low < low - 1e-9 or F_high > high + 1e-9 or not F_low > 0:
         problems.append(f"the thrust F_a the robot received left [{low:g}, {high:g}] N: {F_low:.2f}..{F_high:.2f} N")
