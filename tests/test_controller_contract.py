@@ -325,13 +325,16 @@ def test_a_guide_of_the_users_own_in_a_folder_of_fmus_runs_in_place_of_ours_and_
     assert math.hypot(rows["robot.X"][-1] - 0.2, rows["robot.Y"][-1]) <= 0.005       # 0.1 mm measured
     assert np.all(rows["robot.psi"][1:] == rows["robot.psi"][1:])                     # (no NaN)
     # the same guide leaving its holds after a quarter of their time: the judge says so from the
-    # pose alone (the robot comes within 5 mm about 1.5 s before the guide starts its hold)
+    # pose alone (the robot comes within 5 mm about 1.5 s before the guide starts its hold); the
+    # --set and --waypoints of the runs are written into no file
+    written = (folder / mission.SSP_NAME).read_bytes()
     done = subprocess.run([sys.executable, "-m", "wcr.cli", "cosim", str(folder), "--waypoints", WAYPOINTS_UP_AND_DOWN,
                            "--set", "guide.hold_share=0.25", "--stop-time", "30", "--step", "0.05", "--check"],
                           capture_output=True, text=True, timeout=300)
     misses = [line for line in done.stderr.splitlines() if line.startswith("miss: ")]
     assert done.returncode == 1, done.stderr[-2000:]
     assert misses and misses[0].startswith("miss: waypoint 1 (0.3, 0) was not held 4 s within 5 mm"), misses
+    assert (folder / mission.SSP_NAME).read_bytes() == written and (folder / "WaypointGuide.fmu").read_bytes() == theirs
 
 
 def test_a_users_guide_in_a_mission_written_from_python_meets_it_in_both_masters(tmp_path, minimal_guide):

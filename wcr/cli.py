@@ -623,7 +623,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: the mission, %s; it and the inspection sweep's "
                         "inspection_sweep.ssp beside it are written when missing)" % _default_mission())
     p.add_argument("--stop-time", type=float,
-                   help="stop time, s (default: the SSD's DefaultExperiment stopTime, else 90 s)")
+                   help="stop time, s (default: the SSD's DefaultExperiment stopTime, else 90 s; a mission given "
+                        "with --waypoints may need longer, which --check notes)")
     p.add_argument("--step", type=float, default=0.01, help="communication step, s")
     p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="jacobi",
                    help="jacobi (as libcosim) or gauss-seidel (in the order of the SSD)")
