@@ -351,6 +351,16 @@ def test_wcr_cosim_refuses_a_variable_given_twice_and_a_unit_typed_after_a_numbe
         "wcr cosim: error: --waypoints and --set guide.waypoints both give guide's waypoints: give them once")
 
 
+def test_wcr_cosim_takes_a_mission_whose_first_waypoint_lies_below_the_start():
+    # argparse took "-0.3,0,2" for an option and refused: "argument --waypoints: expected one argument"
+    out = []
+    for how in (["--waypoints", "-0.3,0,2"], ["--waypoints=-0.3,0,2"]):
+        done = wcr(*how, "--stop-time", "0.2", "--step", "0.1")
+        assert done.returncode == 0, (how, done.stderr)
+        out.append(done.stdout)
+    assert out[0] == out[1]
+
+
 def test_wcr_cosim_says_when_the_robot_slides_down_the_wall():
     # A 60 N pull down the wall on the paper robot: the friction at F_a_max = 137.34 N holds at
     # most mu_r F_a_max = 68.67 N of m g + 60 N = 77.17 N, so it slides from the first step at

@@ -681,13 +681,34 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+#: Options whose value may begin with '-': a mission whose first waypoint lies below the start
+#: (`--waypoints "-0.3,0,2"`) or a negative value of a variable.
+_DASHED_VALUES = ("--waypoints",)
+
+
+def _values_of_options(argv: list) -> list:
+    """``argv`` with ``--waypoints -0.3,0,2`` given as ``--waypoints=-0.3,0,2``: argparse takes a
+    value that begins with '-' and is not a plain number for an option of its own and refused
+    the mission ("expected one argument"; found by a user's trial)."""
+    import re
+    out, k = [], 0
+    while k < len(argv):
+        if argv[k] in _DASHED_VALUES and k + 1 < len(argv) and re.match(r"-[\d.]", argv[k + 1]):
+            out.append(f"{argv[k]}={argv[k + 1]}")
+            k += 2
+        else:
+            out.append(argv[k])
+            k += 1
+    return out
+
+
 def main(argv=None):
     """The wcr command: every refusal is one line on stderr and exit 2, Ctrl-C one line and exit
     130 (with what was kept), an unexpected error one line and exit 1 (WCR_TRACEBACK=1 shows its
     traceback); never a traceback otherwise."""
     import os
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_values_of_options(sys.argv[1:] if argv is None else list(argv)))
     who = f"wcr {args.command}"
     from .fmi.runner import Interrupts
     try:
