@@ -335,6 +335,16 @@ def test_a_guide_of_the_users_own_in_a_folder_of_fmus_runs_in_place_of_ours_and_
     assert done.returncode == 1, done.stderr[-2000:]
     assert misses and misses[0].startswith("miss: waypoint 1 (0.3, 0) was not held 4 s within 5 mm"), misses
     assert (folder / mission.SSP_NAME).read_bytes() == written and (folder / "WaypointGuide.fmu").read_bytes() == theirs
+    # an SSP there that wcr did not write as it is and that carries another guide (say one the
+    # user wrote with ours): refused in one line, not replaced, not run
+    (folder / mission.SSP_NAME).write_bytes((tmp_path / "fresh.ssp").read_bytes())
+    done = subprocess.run([sys.executable, "-m", "wcr.cli", "cosim", str(folder), "--stop-time", "1"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2 and done.stderr.strip().splitlines()[-1] == (
+        f"wcr cosim: error: {folder / mission.SSP_NAME} carries another WaypointGuide.fmu than "
+        f"{folder / 'WaypointGuide.fmu'}, and wcr did not write it as it is: remove it (wcr cosim {folder} then "
+        "writes it from the folder's FMUs) or run it by name"), done.stderr
+    assert (folder / mission.SSP_NAME).read_bytes() == (tmp_path / "fresh.ssp").read_bytes()
 
 
 def test_a_users_guide_in_a_mission_written_from_python_meets_it_in_both_masters(tmp_path, minimal_guide):
