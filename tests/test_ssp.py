@@ -331,10 +331,60 @@ def test_wcr_cosim_refuses_a_stop_time_not_after_the_start(probes, tmp_path):
     assert done.stderr.strip() == "wcr cosim: error: stop time -1 s: it must be finite and after the start time (0 s)"
 
 
+def test_wcr_cosim_refuses_a_variable_given_twice_and_a_unit_typed_after_a_number_in_one_line(probes, tmp_path):
+    # found by a user's trial (issue 23): the second value silently won, and '2kg' did not say
+    # which unit the number is in
+    mission_ssp = P.chain(tmp_path, probes)
+    for args, line in (
+            (["--set", "A.gain=2", "--set", "A.gain=3"],
+             "wcr cosim: error: --set A.gain given twice, as '2' and '3': give it once"),
+            (["--set", "A.gain=2 kg"],
+             "error: parameter A.gain: '2 kg' is not a number (the parameter gain is Real)")):
+        done = wcr(mission_ssp, *args, "--stop-time", "0.1")
+        assert done.returncode == 2 and done.stderr.strip() == line, (args, done.stderr)
+    ssp = mission.write()
+    done = wcr(ssp, "--set", "robot.m=2kg", "--stop-time", "0.1")
+    assert done.returncode == 2 and done.stderr.strip() == (
+        "error: parameter robot.m: '2kg' is not a number (the parameter m is Real, in kg: give the number alone)")
+    done = wcr(ssp, "--set", "guide.waypoints=1,0,0", "--waypoints", "2,0,0", "--stop-time", "0.1")
+    assert done.returncode == 2 and done.stderr.strip() == (
+        "wcr cosim: error: --waypoints and --set guide.waypoints both give guide's waypoints: give them once")
+
+
+def test_wcr_cosim_takes_a_mission_whose_first_waypoint_lies_below_the_start():
+    # argparse took "-0.3,0,2" for an option and refused: "argument --waypoints: expected one argument"
+    out = []
+    for how in (["--waypoints", "-0.3,0,2"], ["--waypoints=-0.3,0,2"]):
+        done = wcr(*how, "--stop-time", "0.2", "--step", "0.1")
+        assert done.returncode == 0, (how, done.stderr)
+        out.append(done.stdout)
+    assert out[0] == out[1]
+
+
+def test_wcr_cosim_says_when_the_robot_slides_down_the_wall():
+    # A 60 N pull down the wall on the paper robot: the friction at F_a_max = 137.34 N holds at
+    # most mu_r F_a_max = 68.67 N of m g + 60 N = 77.17 N, so it slides from the first step at
+    # least (68.67 - 77.17) / 1.75 = -4.86 m/s2 (hand-derived), faster while the thrust still
+    # rises to F_a_max, at most (9.81 + 60 / 1.75) m/s2 with no friction at all: after 2.95 s of
+    # it between 14.3 and 132 m/s (19.7 m/s measured). Before, a co-simulation said nothing of it
+    # until a controller's input range refused the robot's speed (at t = 19.5 s, 1 km down).
+    done = wcr("--waypoints", "0.6,0,2", "--set", "robot.F_dX=-60", "--stop-time", "3", "--step", "0.05")
+    assert done.returncode == 0, done.stderr
+    line = done.stderr.strip()
+    assert line.startswith("warning: the robot is not holding: from t = 0.05 s every wheel slides at full friction; "
+                           "at t = 3 s it moves at "), line
+    speed = float(line.split("moves at ")[1].split(" m/s")[0])
+    assert "down the wall" in line and 4.86 * 2.95 <= speed <= (9.81 + 60 / 1.75) * 3, line
+
+
 def test_wcr_cosim_check_exits_non_zero_on_a_missed_mission():
     done = wcr("--stop-time", "1", "--waypoints", "0.5,0,0", "--set", "robot.m=2.0", "--check")
     assert done.returncode == 1, done.stderr
     assert "miss: the robot ends at" in done.stderr
+    # and, as a hint, that the guide had not finished: a run too short is the likeliest cause
+    assert done.stderr.strip().splitlines()[-1] == (
+        "note: the run ended at t = 1 s, before guide.done reported the mission done: a longer --stop-time may "
+        "be all it needs"), done.stderr
 
 
 SOURCES = ["../ProbeN.fmu", "resources/../../ProbeN.fmu", "/tmp/ProbeN.fmu", "file:///tmp/ProbeN.fmu",

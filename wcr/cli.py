@@ -303,7 +303,10 @@ def _cosim_parameters(args, plan) -> dict:
         name, sep, value = item.partition("=")
         if not sep or "." not in name.strip(".") or not name.strip():
             raise UsageError(f"--set {item}: expected COMPONENT.VARIABLE=VALUE, e.g. robot.m=2.0")
-        parameters[name.strip()] = value
+        name = name.strip()
+        if name in parameters and parameters[name] != value:
+            raise UsageError(f"--set {name} given twice, as {parameters[name]!r} and {value!r}: give it once")
+        parameters[name] = value
     if args.waypoints is not None:
         from .control.controllers import parse_waypoints
         try:
@@ -317,6 +320,8 @@ def _cosim_parameters(args, plan) -> dict:
             raise UsageError("--waypoints: no component of the system has a String parameter 'waypoints' "
                              "(set a guide's own parameters with --set COMPONENT.VARIABLE=VALUE)")
         for name in guides:
+            if f"{name}.waypoints" in parameters:
+                raise UsageError(f"--waypoints and --set {name}.waypoints both give {name}'s waypoints: give them once")
             parameters[f"{name}.waypoints"] = args.waypoints
     return parameters
 
@@ -326,32 +331,30 @@ def _mission_in(folder: Path) -> Path:
     folder/closed_loop.ssp, written from them if missing."""
     from .cosim import mission
     from .fmi.build import FMUS
+    from .fmi.build import built_here
     ssp = folder / mission.SSP_NAME
     if ssp.is_file():
-        return ssp
+        stale = mission.stale_in(ssp, folder)
+        if not stale:
+            return ssp
+        if not built_here(folder, ssp.name, ssp):     # not as wcr wrote it: the user's, kept
+            raise UsageError(f"{ssp} carries another {stale[0]} than {folder / stale[0]}, and wcr did not write "
+                             f"it as it is: remove it (wcr cosim {folder} then writes it from the folder's FMUs) "
+                             "or run it by name")
     missing = [f"{spec.model_name}.fmu" for spec in FMUS if not (folder / f"{spec.model_name}.fmu").is_file()]
     if missing:
         raise UsageError(f"{folder}: a folder without {mission.SSP_NAME} or the FMUs to write it from "
                          f"({', '.join(missing)} missing; wcr build --out {folder} writes them)")
-    return mission.write(build_dir=folder)
+    try:
+        return mission.write(build_dir=folder)
+    except ValueError as exc:             # an FMU of the user's own that lacks what the mission needs
+        raise UsageError(str(exc)) from None
 
 
-def _judge(result, ssp, parameters, plan) -> list:
-    """The mission's checks over a run: wcr.cosim.mission.judge where it exists, else (until it is
-    merged) an adapter with its signature over mission.measure and mission.check, which read the
-    signals of mission.RECORD and the waypoints bound to the component that has them."""
+def _judge(result, ssp, parameters) -> list:
+    """The mission's checks over a run (wcr.cosim.mission.judge: the robot's signals alone)."""
     from .cosim import mission
-    judge = getattr(mission, "judge", None)
-    if judge is not None:
-        return judge(result, ssp, parameters)
-    missing = [s for s in mission.RECORD if s not in result.dtype.names]
-    if missing:
-        raise UsageError(f"--check: the run has no {missing[0]!r}, which the mission's checks read")
-    bound = plan.parameters
-    waypoints = next((values["waypoints"] for values in bound.values() if "waypoints" in values), mission.WAYPOINTS)
-    robot = next((values for values in bound.values() if "X_start" in values or "Y_start" in values), {})
-    numbers = mission.measure(result, waypoints, (float(robot.get("X_start", 0.0)), float(robot.get("Y_start", 0.0))))
-    return mission.check(numbers, waypoints)
+    return mission.judge(result, ssp, parameters)
 
 
 def _cosim(args):
@@ -442,14 +445,38 @@ def _cosim(args):
         if code:
             print(f"wrote the result up to t = {result['time'][-1]:.6g} s (cut short) to {args.output}", file=sys.stderr)
     names = result.dtype.names
-    print(f"t = {result['time'][-1]:g} s; " + ", ".join(f"{n} = {result[n][-1]:.6g}" for n in names[1:4]))
+    sliding = _not_held(result)
+    if sliding:
+        print(f"warning: {sliding}", file=sys.stderr)
+    pose = [n for n in ("robot.X", "robot.Y", "robot.psi") if n in names]     # the robot's, where recorded
+    shown = pose if len(pose) == 3 else names[1:4]
+    print(f"t = {result['time'][-1]:g} s; " + ", ".join(f"{n} = {result[n][-1]:.6g}" for n in shown))
     if args.check and code == 0:
-        problems = _judge(result, ssp, parameters, plan)
+        problems = _judge(result, ssp, parameters)
         for problem in problems:
             print(f"miss: {problem}", file=sys.stderr)
         if problems:
+            unfinished = [n for n in names if n.endswith(".done") and not result[n][-1]]
+            if unfinished:                # a hint only: the judge reads the robot alone
+                origin = "" if args.stop_time is not None else ", the SSP's stop time"
+                print(f"note: the run ended at t = {result['time'][-1]:g} s{origin}, before {unfinished[0]} "
+                      "reported the mission done: a longer --stop-time may be all it needs", file=sys.stderr)
             return 1
+        print("check: the mission was met (path, holds, end, torques, normal forces, thrust)", file=sys.stderr)
     return code
+
+
+def _not_held(result) -> str | None:
+    """wcr simulate's not-holding rule (wcr.fmi.runner.not_holding) over a co-simulation's robot,
+    where its X and friction use S_f1..S_f4 were recorded: a robot that slides down the wall (too
+    little thrust for its weight and an external force) is said as such, not only by the error
+    the run ended with (a controller's input range, a guide's no progress)."""
+    names = result.dtype.names
+    columns = ["robot.X"] + [f"robot.S_f{i}" for i in range(1, 5)]
+    if not all(n in names for n in columns):
+        return None
+    from .fmi.runner import not_holding
+    return not_holding({"time": result["time"], **{n.split(".", 1)[1]: result[n] for n in columns}})
 
 
 def _interrupted_with(partial, output):
@@ -596,7 +623,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: the mission, %s; it and the inspection sweep's "
                         "inspection_sweep.ssp beside it are written when missing)" % _default_mission())
     p.add_argument("--stop-time", type=float,
-                   help="stop time, s (default: the SSD's DefaultExperiment stopTime, else 90 s)")
+                   help="stop time, s (default: the SSD's DefaultExperiment stopTime, else 90 s; a mission given "
+                        "with --waypoints may need longer, which --check notes)")
     p.add_argument("--step", type=float, default=0.01, help="communication step, s")
     p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="jacobi",
                    help="jacobi (as libcosim) or gauss-seidel (in the order of the SSD)")
@@ -653,13 +681,34 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+#: Options whose value may begin with '-': a mission whose first waypoint lies below the start
+#: (`--waypoints "-0.3,0,2"`) or a negative value of a variable.
+_DASHED_VALUES = ("--waypoints",)
+
+
+def _values_of_options(argv: list) -> list:
+    """``argv`` with ``--waypoints -0.3,0,2`` given as ``--waypoints=-0.3,0,2``: argparse takes a
+    value that begins with '-' and is not a plain number for an option of its own and refused
+    the mission ("expected one argument"; found by a user's trial)."""
+    import re
+    out, k = [], 0
+    while k < len(argv):
+        if argv[k] in _DASHED_VALUES and k + 1 < len(argv) and re.match(r"-[\d.]", argv[k + 1]):
+            out.append(f"{argv[k]}={argv[k + 1]}")
+            k += 2
+        else:
+            out.append(argv[k])
+            k += 1
+    return out
+
+
 def main(argv=None):
     """The wcr command: every refusal is one line on stderr and exit 2, Ctrl-C one line and exit
     130 (with what was kept), an unexpected error one line and exit 1 (WCR_TRACEBACK=1 shows its
     traceback); never a traceback otherwise."""
     import os
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_values_of_options(sys.argv[1:] if argv is None else list(argv)))
     who = f"wcr {args.command}"
     from .fmi.runner import Interrupts
     try:
