@@ -308,3 +308,29 @@ def test_fmpy_s_simulate_ssp_leaves_the_unconnected_external_force_at_0():
                                        initial_exchange=False)
     for name in ("robot.X", "robot.Y"):
         assert abs(result[name][-1] - master[name][-1]) < 1e-9, name
+
+
+# --- a mission against a constant force the robot cannot hold: refused before the run ---------
+
+def test_a_constant_pull_beyond_the_wheels_friction_at_the_largest_thrust_is_refused_before_the_run():
+    # Holding takes the lengthways friction facing along the load: |(F_dX - m g, F_dY)| <= mu_r F_a_max.
+    # The paper robot: m g = 17.1675 N, mu_r F_a_max = 0.5 x 137.34 N = 68.67 N, so a pull of 51.5 N
+    # down the wall is the most it can hold (68.67 - 17.1675 = 51.5025 N).
+    import subprocess
+    import sys
+    from wcr.cosim import mission
+    ssp = mission.write()
+    assert mission.held_against_external_force(ssp, {"robot.F_dX": "-51.5"}) is None
+    why = mission.held_against_external_force(ssp, {"robot.F_dX": "-51.6"})
+    assert why is not None and "68.67 N" in why and "68.77 N" in why, why        # 51.6 + 17.1675
+    # sideways, with a 1 kg robot (its thrust settings follow it: F_a_max = 78.48 N): 39.24 N of
+    # friction holds hypot(9.81, F_dY) up to F_dY = 37.99 N
+    light = mission.follow_robot_in(ssp, {"robot.m": "1"})
+    assert mission.held_against_external_force(ssp, {**light, "robot.F_dY": "37.9"}) is None
+    assert mission.held_against_external_force(ssp, {**light, "robot.F_dY": "38.1"}) is not None
+    done = subprocess.run([sys.executable, "-m", "wcr.cli", "cosim", str(ssp), "--set", "robot.F_dX=-60",
+                           "--stop-time", "1", "--step", "0.05"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    errors = [line for line in done.stderr.splitlines() if "error" in line]
+    assert len(errors) == 1 and "robot.F_dX = -60 N" in errors[0] and "77.17 N" in errors[0], done.stderr
+    assert "Traceback" not in done.stderr

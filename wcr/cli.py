@@ -392,6 +392,10 @@ def _cosim(args):
                 raise UsageError(f"--set: {exc}") from None
         if parameters:
             plan = load(ssp, parameters)
+        from .cosim.mission import held_against_external_force
+        cannot = held_against_external_force(ssp, parameters)
+        if cannot:                        # physics, not the controllers: refused before the run
+            raise UsageError(f"refused before the run: {cannot}")
         system = plan.system
         stop = args.stop_time if args.stop_time is not None else (system.stop_time or 90.0)
         start = system.start_time or 0.0

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control.controllers import parse_waypoints
-from ..control.holding import adhesion_settings, turn_slide
+from ..control.holding import adhesion_settings, friction_thrust, turn_slide
 from ..control.waypoint_arrays import COUNT, WP_ARRAY_MAX, arrays_to_drop, as_arrays
 from ..physics.parameters import PARAMETERS, Parameters
 
@@ -591,6 +591,41 @@ def mission_of(ssp_path, parameters: dict | None = None) -> dict:
         from ..physics.parameters import INPUT_RANGES
         bounds = INPUT_RANGES["F_a"]
     return {"waypoints": points, "start": start, "F_a_bounds": bounds, "guide": guide}
+
+
+def held_against_external_force(ssp_path, parameters: dict | None = None) -> str | None:
+    """Why the robot of the SSP's mission (with ``parameters`` over its bindings) cannot hold on
+    the wall at all against its constant external force (robot.F_dX, robot.F_dY: world frame, N,
+    as bound or set and fed by no connection), or None where it can or nothing is known of it.
+
+    Holding at rest takes the wheels' lengthways friction, facing along the load (the weight
+    m g down the wall, -X, plus the force): the load |(F_dX - m g, F_dY)| must not exceed
+    mu_r F_a_max, the friction at the largest thrust the component feeding robot.F_a gives
+    (friction use S = 1: holding.friction_thrust facing along the load). Beyond it the robot
+    slides whatever the controllers do, so a mission is refused before the run rather than
+    driven into a fall. A force fed by a connection (a gust from an FMU) varies and is not judged."""
+    try:
+        values = parameter_values(ssp_path, parameters)
+        bounds = mission_of(ssp_path, parameters)["F_a_bounds"]
+    except (OSError, ValueError):
+        return None                          # no mission (or an SSP the run refuses by itself)
+    fed = {b_c for _, _, b, b_c in values["<connections>"] if b == "robot"}
+    if {"F_dX", "F_dY"} & fed:
+        return None
+    try:
+        p = robot_of({k: v for k, v in values.items() if k.startswith("robot.")})
+    except (TypeError, ValueError):
+        return None                          # a robot the run refuses by itself, in its own words
+    F_dX, F_dY = (float(values.get(f"robot.{n}", 0.0)) for n in ("F_dX", "F_dY"))
+    load = math.hypot(F_dX - p.m * p.g, F_dY)
+    F_a_max = float(bounds[1])
+    needed = friction_thrust(load / p.g, p.g, p.mu_r, p.mu_s, 1.0, 0.0) if p.g > 0 else load / p.mu_r
+    if not (math.isfinite(F_a_max) and needed > F_a_max):
+        return None
+    return (f"robot.F_dX = {F_dX:g} N, robot.F_dY = {F_dY:g} N: with the weight m g = {p.m * p.g:.4g} N the "
+            f"wheels would have to hold {load:.4g} N, more than their friction at the largest thrust "
+            f"(mu_r F_a_max = {p.mu_r:g} x {F_a_max:g} N = {p.mu_r * F_a_max:.4g} N): the robot cannot "
+            "hold anywhere on the wall, whatever its controllers do")
 
 
 def judge(result, ssp_path, parameters: dict | None = None) -> list:
