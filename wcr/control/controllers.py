@@ -595,6 +595,24 @@ def _profile_drift(profile, psi: float) -> float:
     return profile[i][0] + (profile[i + 1][0] - profile[i][0]) * (k - i)
 
 
+#: rad: on the end of a leg with a profile, the speed drives the robot no nearer the corner than
+#: where the profile's heading is this far round from the heading it has: the heading command
+#: (a function of the distance left, ramped at turn_rate) can then lead the heading by about
+#: twice the heading loop's lag (HEADING_LAG), no more; driven nearer at speed, the robot
+#: outran the command and reached the corner with half its turn to make (a 1.15 m traverse into
+#: a hold with a leg up after it, 2.9 kg: 0.87 rad left at the corner, 4.5 cm below it).
+PROFILE_LEAD = 0.12
+
+
+def _profile_hold_back(profile, psi: float) -> float:
+    """How near the corner (m along the leg) the speed may drive the robot on the end of a leg
+    with ``profile`` at heading psi: the larger of DRIVE_SHARE of the drift still to come there
+    and the drift still to come PROFILE_LEAD further round."""
+    (_, end), (_, begin) = profile[0], profile[-1]
+    ahead = psi + math.copysign(PROFILE_LEAD, end - begin)
+    return max(DRIVE_SHARE * _profile_drift(profile, psi), _profile_drift(profile, ahead))
+
+
 def _paper_slide() -> float:
     """The slide of a turn (m/rad, holding.turn_slide) of the paper robot at its largest thrust."""
     p = Parameters()
@@ -719,7 +737,7 @@ class WaypointGuide:
         if t.kind == DRIVE:
             # the speed stops the robot at the leg's end, or where the drift of the turn on its
             # end still to come at the present heading would carry it to the end
-            d = max(remaining - (DRIVE_SHARE * _profile_drift(t.profile, psi) if t.profile is not None else 0.0), 0.0)
+            d = max(remaining - (_profile_hold_back(t.profile, psi) if t.profile is not None else 0.0), 0.0)
             if t.profile is not None:
                 # within HANDOVER of the turn's end the rest of it slides the robot a few
                 # millimetres at most: it drives on into the corner (the heading command, a
