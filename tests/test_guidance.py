@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
 from wcr.control import generated
-from wcr.control.controllers import (ALONG, PlanError, WaypointGuide, drift, hold_headings, off_polyline, plan,
+from wcr.control.controllers import (PlanError, WaypointGuide, drift, hold_headings, off_polyline, plan,
                                      plan_refusal, slide_path)
 from wcr.cosim import inprocess, master, mission
 
@@ -301,13 +301,11 @@ def test_held_on_a_leg_up_a_turn_drifts_down_it_while_in_place_its_creep_partly_
         assert drift(psi, (1.0, 0.0)) == pytest.approx(-1.0, abs=1e-12)
     # in place the creep (-sin^2 psi, -sin psi cos psi) per radian integrates over a quarter turn
     # from sideways to up to (-pi/4, -1/2), 0.93 of the 1.57 the held turn slides down the leg;
-    # the plan's path stops counting within |sin psi| < ALONG of the leg's heading (there the
-    # robot drives along the leg): from a = asin(ALONG) on, (-(pi/2 - a)/2 - sin(2a)/4,
-    # -cos^2(a)/2), and the plan's 48 midpoint samples (one straddles a) land within 2.5e-3 of it
-    a = math.asin(ALONG)
+    # the plan's path counts it up to the leg's heading (standing at the start, the robot would
+    # have to move backwards along its heading to hold the line there too, so it creeps), and its
+    # 48 midpoint samples land within 1e-4 of it
     path = slide_path(math.pi / 2, 0.0, (1.0, 0.0), 1.0, (0.0, 0.0), safety=1.0)
-    assert path[-1] == pytest.approx((-(math.pi / 2 - a) / 2 - math.sin(2 * a) / 4, -math.cos(a) ** 2 / 2), abs=2.5e-3)
-    assert math.hypot(*path[-1]) == pytest.approx(math.hypot(math.pi / 4, 0.5), abs=0.015)
+    assert path[-1] == pytest.approx((-math.pi / 4, -0.5), abs=1e-4)
     # its distance from the leg (behind the start, below it) is its distance from the start
     assert off_polyline(path, [(0.0, 0.0), (1.0, 0.0)]) == pytest.approx(math.hypot(*path[-1]), abs=1e-12)
 

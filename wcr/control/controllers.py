@@ -303,18 +303,22 @@ def slide_path(psi_a: float, psi_b: float, tangent, slide: float, origin, safety
     (unit ``tangent``) from ``origin`` as the guide drives it: at headings where holding it on
     the line drifts it forwards (:func:`drift`), along the line by that drift; where holding it
     would drift it backwards the speed is 0 and it slides in place with the creep
-    (:func:`creep`, ``safety`` times ``slide`` m/rad). Headings along the line add nothing (the
-    speed drives along it at will)."""
+    (:func:`creep`, ``safety`` times ``slide`` m/rad). Headings along the line count as well,
+    with the drift of a robot that is to stop there (``stopping``): standing at the start, the
+    robot must first move along its heading to hold the line against the creep, and where that
+    is backwards it does not (found by the red team: from psi = 1.99 onto a traverse, 2.38 kg,
+    mu_r 0.34, the last 0.15 rad of the turn slid it another 1.1 cm; the path without them
+    predicted 1.8 cm, measured 2.8 cm at the turn's end, 2.8 cm predicted with them)."""
     X, Y = origin
     points = [(X, Y)]
     step = (psi_b - psi_a) / TURN_SAMPLES
     tX, tY = tangent
     for k in range(TURN_SAMPLES):
         psi = psi_a + (k + 0.5) * step
-        d = drift(psi, tangent)
-        if d is not None and d >= 0:
+        d = drift(psi, tangent, stopping=True)
+        if d >= 0:
             X, Y = X + slide * abs(step) * d * tX, Y + slide * abs(step) * d * tY
-        elif d is not None:
+        else:
             cX, cY = creep(psi)
             X, Y = X + safety * slide * abs(step) * cX, Y + safety * slide * abs(step) * cY
         points.append((X, Y))
