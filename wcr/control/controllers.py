@@ -298,6 +298,15 @@ def turn_on_line(psi_a: float, psi_b: float, tangent, slide: float, safety: floa
 FREE_SAFETY = 1.2
 
 
+#: The creep of a turn made in place at a holding point is predicted this much larger than
+#: holding.turn_slide's (turns in place that start facing up or down slide up to 2.08 times
+#: the model, benchmarks/turn_slide.py), and what it leaves across the vertical through the point
+#: may be at most HOLD_ACROSS (m): facing up or down the robot cannot move across, and the hold
+#: is judged within 5 mm (wcr.cosim.mission.HOLD_RADIUS).
+IN_PLACE_SAFETY = 2.1
+HOLD_ACROSS = 0.0025
+
+
 def slide_path(psi_a: float, psi_b: float, tangent, slide: float, origin, safety: float = FREE_SAFETY):
     """The points (X, Y) (m) the robot passes in a turn from psi_a to psi_b (rad) made on a leg
     (unit ``tangent``) from ``origin`` as the guide drives it: at headings where holding it on
@@ -537,12 +546,26 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
                     options.append((back, rank, heading, (b[0] - t[0], b[1] - t[1]), None, back))
                 if abs(heading - psi) < 1e-9:
                     options.append((0.0, rank, heading, (b[0] - 1.0, b[1]), None, 0.0))
+            if not options or min(o[0] for o in options) > margin:
+                # turned in place at b (no leg to make the turn on, or none within margin): the
+                # creep moves the robot off the point; along the vertical the hold drives it back,
+                # across it the robot facing up or down cannot move, so what the turn leaves
+                # across must stay within HOLD_ACROSS (a start a few hundredths of a radian off
+                # facing up, with a hold where it stands)
+                for rank, heading in enumerate(hold_headings(psi)):
+                    path = slide_path(psi, heading, (1.0, 0.0), slide, b, IN_PLACE_SAFETY)
+                    if abs(path[-1][1] - b[1]) <= HOLD_ACROSS:
+                        off = off_polyline(path, near(i) if math.dist(points[max(0, i - 2)], b) > 0 else [b, b])
+                        options.append((off, rank + 4, heading, (b[0] - 1.0, b[1]), None, off))
             if not options:
                 turn = abs(hold_heading(psi) - psi)
                 back, table = turn_on_line(psi, hold_heading(psi), (1.0, 0.0), slide)
                 s = back + table[-1][0]         # the slide along the vertical, either way
+                across = abs(slide_path(psi, hold_heading(psi), (1.0, 0.0), slide, b, IN_PLACE_SAFETY)[-1][1] - b[1])
                 raise PlanError(f"waypoint {i + 1} {_where(b)}: holding needs the robot to face up or down, a turn of "
-                                f"{turn:.2f} rad there that slides it about {100 * s:.0f} cm downhill (the creep of "
+                                f"{turn:.2f} rad there that slides it about {100 * s:.0f} cm downhill and leaves it "
+                                f"about {1000 * across:.1f} mm across the vertical through the point (at most "
+                                f"{1000 * HOLD_ACROSS:g} mm: facing up or down it cannot move across; the creep of "
                                 f"a turn, {slide:g} m/rad), and there is no leg before it to make the turn on "
                                 "(nor a vertical leg after it to take up the slide)")
             back, _, heading, origin, profile, _ = choose(options, margin)
