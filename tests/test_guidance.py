@@ -333,3 +333,59 @@ def _planned_and_driven_within_every_limit(waypoints, start, m, mu_r):
 ])
 def test_a_turn_the_plan_used_to_over_refuse_is_driven_within_every_limit(waypoints, start, m, mu_r):
     _planned_and_driven_within_every_limit(waypoints, start, m, mu_r)
+
+
+@st.composite
+def shaped_missions(draw):
+    """The red team's shapes (wcr/control/generated.py's shaped: squares, zig-zags, legs straight
+    back, spirals, repeated and close waypoints, starts away from the first waypoint, holds
+    everywhere; the legs of metres are left to benchmarks/missions.py --shapes for the suite's time)."""
+    shapes = tuple(s for s in generated.SHAPES if s != "long")
+    return generated.shaped(lambda low, high: draw(st.floats(low, high, allow_nan=False)), shapes)
+
+
+@settings(max_examples=4, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@given(m=shaped_missions())
+def test_a_mission_of_the_red_teams_shapes_at_50_ms_is_refused_with_its_reason_or_meets_every_number(m):
+    _refused_or_within_every_limit(m, 0.05, "jacobi")
+
+
+@pytest.mark.parametrize("waypoints, start, m, mu_r", [
+    # a closed rectangle with holds: the traverse into the hold at (-0.31, 0), with a leg up after
+    # it, used to reach the corner at 0.08 m/s with 0.87 rad of its turn left and slide 4.5 cm
+    # below it (the speed outran the ramped heading command of the turn's profile)
+    (((0.0, -1.145, 2.4), (-0.31, -1.145, 2.1), (-0.31, 0.0, 3.0), (0.0, 0.0, 1.0)), (0.0, 0.0, 3.142), 2.9, 0.88),
+    # a leg straight back along itself and again, holds at both ends: 4.7 cm below the start
+    (((0.05, 0.365, 1.1), (0.0, 0.0, 1.5), (0.05, 0.365, 0.0), (0.0, 0.0, 0.0)), (0.0, 0.0, 1.881), 1.35, 0.72),
+])
+def test_a_turn_made_on_the_end_of_a_traverse_is_done_before_the_corner(waypoints, start, m, mu_r):
+    _planned_and_driven_within_every_limit(waypoints, start, m, mu_r)
+
+
+def test_a_start_turn_past_sideways_onto_a_traverse_is_refused_with_the_slide_it_has():
+    # from psi = 1.99 (0.42 rad past sideways, facing partly down) onto a traverse along -Y with
+    # holds (2.38 kg, mu_r 0.34): standing, the robot cannot hold the line while it turns (that
+    # would take a speed backwards along the leg), so it creeps in place to the leg's heading;
+    # the plan's path counts that creep to the end of the turn (it used to stop 0.15 rad short:
+    # 1.8 cm predicted, accepted, 3.06 cm measured off the polyline). Driven anyway the robot
+    # leaves the polyline by the predicted amount within 30 %
+    m = generated.Mission(((0.0, -0.807, 2.7), (0.0, -1.233, 2.3)), (0.0, 0.0, 1.99), 2.38, 0.34)
+    p, adhesion, guide = robot_settings(m)
+    refusal = plan_refusal(list(m.waypoints), m.start, **guide)
+    assert refusal is not None and "there is no leg before it to make the turn on" in refusal, refusal
+    predicted = float(refusal.split("about ")[1].split(" cm")[0]) / 100
+    result = inprocess.run(m.waypoints, 20.0, 0.05, "jacobi", start=m.start, parameters=p,
+                           guide={**guide, "slide_margin": 1.0}, adhesion=adhesion)
+    measured = mission.measure(result, m.text, m.start[:2])["path"]
+    assert abs(measured - predicted) < 0.3 * predicted, (measured, predicted)
+
+
+def test_a_hold_where_the_robot_stands_a_little_off_facing_up_is_turned_to_in_place_and_held():
+    # a hold at the start, the robot 0.1 rad off facing up: a turn in place leaves it 0.8 mm
+    # across the vertical through the point (the plan's estimate, 2.1 times the creep), which
+    # facing up it cannot take back; within 2.5 mm the plan accepts it (it used to refuse it,
+    # 'slides it about 0 cm'), and the hold is met within 5 mm (measured 1.0 mm)
+    _planned_and_driven_within_every_limit(((0.0, 0.0, 2.0),), (0.0, 0.0, 0.1), 2.0, 0.6)
+    # 0.3 rad off, it would leave the robot 6.9 mm across: refused, saying so
+    refusal = plan_refusal([(0.0, 0.0, 2.0)], (0.0, 0.0, 0.3))
+    assert refusal is not None and "across the vertical through the point (at most 2.5 mm" in refusal, refusal
