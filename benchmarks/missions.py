@@ -4,6 +4,7 @@ number of the missions, which the guide refuses before the run, and why.
     python benchmarks/missions.py [--count N] [--seed S] [--step H] [--algorithm A] [--all]
                                   [--check-refusals] [--write-docs] [--figure PATH] [--verbose]
     python benchmarks/missions.py --corners [--step H] [--algorithm A] [--write-docs]
+    python benchmarks/missions.py --shapes [--count N] [--seed S] [--all] [--check-refusals] [--write-docs]
 
 Each mission runs in one process with the robot's core and the Python controllers
 (wcr/cosim/inprocess.py: the master's exchange, its initial exchange included, without the FMUs) until the guide reports done
@@ -13,7 +14,10 @@ into docs/cosimulation.md, ``--figure`` draws a few generated missions beside th
 anyway and compares the slide the plan predicted with the distance from the polyline measured.
 ``--corners`` runs the two shipped missions with robots at the corners of the range instead
 (1 and 3 kg, mu_r 0.3 and 0.9) and writes their numbers, the mission's done time as judged and
-as the guide reports it.
+as the guide reports it. ``--shapes`` draws the missions from generated.shaped (the red team's
+shapes: squares, zig-zags, reversals, spirals, repeated and close waypoints, starts away from the
+first waypoint, holds everywhere, legs of metres) instead of generated.generate, and writes its
+summary into its own block of docs/cosimulation.md.
 """
 import argparse
 import math
@@ -27,16 +31,18 @@ sys.path.insert(0, str(ROOT))
 
 from wcr.control import generated  # noqa: E402
 from wcr.cosim import inprocess as loop  # noqa: E402
-from wcr.control.controllers import plan_refusal  # noqa: E402
+from wcr.control.controllers import HOLD_ACROSS, plan_refusal  # noqa: E402
 from wcr.cosim import mission  # noqa: E402
 
 DOC = ROOT / "docs" / "cosimulation.md"
 BEGIN, END = "<!-- generated-missions:begin -->\n", "\n<!-- generated-missions:end -->"
+SHAPES_BEGIN, SHAPES_END = "<!-- shaped-missions:begin -->\n", "\n<!-- shaped-missions:end -->"
 
 
-def missions(count, seed):
+def missions(count, seed, shapes=False):
     rng = random.Random(seed)
-    return [generated.generate(rng.uniform) for _ in range(count)]
+    draw = generated.shaped if shapes else generated.generate
+    return [draw(rng.uniform) for _ in range(count)]
 
 
 def settings(m):
@@ -89,6 +95,10 @@ def driven_anyway(refused, step, algorithm):
     for m, why in refused:
         p, adhesion, guide = settings(m)
         predicted = float(why.split("about ", 1)[1].split(" cm", 1)[0]) / 100
+        if plan_refusal(list(m.waypoints), m.start, **{**guide, "slide_margin": 10.0}) is not None:
+            # a hold with no leg to turn on and more across than the hold allows: no margin lifts it
+            rows.append((m, predicted, None, False))
+            continue
         result = loop.run(m.waypoints, m.stop_time, step, algorithm, start=m.start, parameters=p,
                           guide={**guide, "slide_margin": 10.0}, adhesion=adhesion, stop_when_done=0.5,
                           stop_when_stalled=True)
@@ -157,6 +167,7 @@ def main(argv=None):
     ap.add_argument("--write-docs", action="store_true")
     ap.add_argument("--figure", type=Path)
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--shapes", action="store_true", help="draw from generated.shaped (the red team's shapes)")
     ap.add_argument("--corners", action="store_true",
                     help="only the shipped missions with robots at the corners of the range (at --step, --algorithm)")
     args = ap.parse_args(argv)
@@ -173,7 +184,7 @@ def main(argv=None):
         if args.write_docs:
             write_corners(rows, args.step, args.algorithm)
         return 0
-    ms = missions(args.count, args.seed)
+    ms = missions(args.count, args.seed, args.shapes)
     configs = ([(0.05, "jacobi"), (0.05, "gauss-seidel"), (0.01, "jacobi"), (0.01, "gauss-seidel")] if args.all
                else [(args.step, args.algorithm)])
     outcomes = []
@@ -202,7 +213,7 @@ def main(argv=None):
 
 
 def write_docs(args, outcomes, checked):
-    command = (f"python benchmarks/missions.py --count {args.count} --seed {args.seed} "
+    command = (f"python benchmarks/missions.py {'--shapes ' if args.shapes else ''}--count {args.count} --seed {args.seed} "
                + ("--all" if args.all else f"--step {args.step:g} --algorithm {args.algorithm}")
                + (" --check-refusals" if checked is not None else "") + " --write-docs")
     lines = [f"Written by `{command}`:", ""]
@@ -227,16 +238,20 @@ def write_docs(args, outcomes, checked):
         step, algorithm = outcomes[0][0], outcomes[0][1]
         missed = [row for row in checked if not row[3]]
         wrong = [row for row in checked if row[3]]
-        ratios = sorted(row[2] / row[1] for row in checked if row[1] > 0)
+        ratios = sorted(row[2] / row[1] for row in checked if row[1] > 0 and row[2] is not None)
+        fixed = [row for row in checked if row[2] is None]
         lines += [f"The refused missions driven all the same ({1000 * step:g} ms, {algorithm}, no limit on the slide): "
                   f"{len(missed)} of {len(checked)} missed a number (rightly refused), {len(wrong)} met every number "
-                  f"(refused although they could be driven); the largest distance from the polyline measured over "
-                  f"the slide predicted ranges from {ratios[0]:.2f} to {ratios[-1]:.2f} (median "
-                  f"{ratios[len(ratios) // 2]:.2f}):", "",
+                  f"(refused although they could be driven)"
+                  + (f", {len(fixed)} cannot be driven at any margin (a hold turned in place that leaves the robot "
+                     f"beyond {1000 * HOLD_ACROSS:g} mm across)" if fixed else "")
+                  + (f"; the largest distance from the polyline measured over the slide predicted ranges from "
+                     f"{ratios[0]:.2f} to {ratios[-1]:.2f} (median {ratios[len(ratios) // 2]:.2f})" if ratios else "")
+                  + ":", "",
                   "| refused mission | slide predicted [cm] | measured off the polyline [cm] | every number met |",
                   "|---|---|---|---|"]
-        lines += [f"| {m} | {100 * pred:.0f} | {100 * meas:.1f} | {'yes' if met else 'no'} |"
-                  for m, pred, meas, met in checked]
+        lines += [f"| {m} | {100 * pred:.0f} | {'not driven' if meas is None else f'{100 * meas:.1f}'} | "
+                  f"{'yes' if met else 'no'} |" for m, pred, meas, met in checked]
         lines.append("")
     failed_rows = [(step, algorithm, m, why) for step, algorithm, _, _, failed, _, _ in outcomes for m, why in failed]
     if failed_rows:
@@ -244,7 +259,8 @@ def write_docs(args, outcomes, checked):
                   "|---|---|---|---|"]
         lines += [f"| {1000 * step:g} | {algorithm} | {m} | {'; '.join(why)} |" for step, algorithm, m, why in failed_rows]
     text = DOC.read_text()
-    start, end = text.index(BEGIN) + len(BEGIN), text.index(END)
+    begin, finish = (SHAPES_BEGIN, SHAPES_END) if args.shapes else (BEGIN, END)
+    start, end = text.index(begin) + len(begin), text.index(finish)
     DOC.write_text(text[:start] + "\n".join(lines).rstrip() + text[end:])
     print(f"wrote {DOC}")
 
