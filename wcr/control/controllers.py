@@ -185,6 +185,11 @@ def parse_waypoints(text: str):
 
 
 DRIVE, HOLD = "drive", "hold"
+#: m/s: a hold starts only once the robot is this slow on the point (it comes onto it at
+#: k_station x tolerance = 1.4 mm/s; the shipped missions at 1.2-1.45 mm/s): a robot passing
+#: through the point at 4.4 mm/s started its hold, overshot and ended 5.2 mm off (the red team's
+#: leg straight back to the start with a hold there, 2.53 kg, 50 ms, Gauss-Seidel).
+HOLD_SPEED = 0.0025
 #: A hold ends once its held time is within this fraction of a step of the hold time (the held
 #: time sums the steps h; masters that round the time make h differ from step to step).
 HOLD_SLACK = 0.25
@@ -816,7 +821,7 @@ class WaypointGuide:
                 self._next()
             return self.v_ref, self.psi_ref, manoeuvre
         if self.held > 0 or (self.psi_ref == heading and abs(wrap(heading - psi)) < self.heading_tolerance
-                             and abs(remaining) <= self.tolerance):
+                             and abs(remaining) <= self.tolerance and math.hypot(v_x, v_y) <= HOLD_SPEED):
             self.held += h
         # the hold ends at the end of the step nearest to its time: held time is the sum of the
         # steps, which a master's rounding of time can leave a hair short of or past the hold
