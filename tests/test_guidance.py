@@ -389,3 +389,18 @@ def test_a_hold_where_the_robot_stands_a_little_off_facing_up_is_turned_to_in_pl
     # 0.3 rad off, it would leave the robot 6.9 mm across: refused, saying so
     refusal = plan_refusal([(0.0, 0.0, 2.0)], (0.0, 0.0, 0.3))
     assert refusal is not None and "across the vertical through the point (at most 2.5 mm" in refusal, refusal
+
+
+def test_a_hold_starts_only_once_the_robot_is_slow_on_the_point():
+    # a leg straight back up to the start with a hold there (2.53 kg, mu_r 0.39, 50 ms,
+    # Gauss-Seidel): the robot came through the point at 4.4 mm/s, started its hold there,
+    # overshot and ended 5.2 mm off. The hold now waits until it is slower than HOLD_SPEED on the
+    # point (2.5 mm/s; it comes onto it at about 1.4 mm/s), and the end is within 5 mm
+    m = generated.Mission(((-0.682, 0.0, 0.0), (0.0, 0.0, 1.2)), (0.0, 0.0, -0.273), 2.53, 0.39)
+    p, adhesion, guide = robot_settings(m)
+    assert plan_refusal(list(m.waypoints), m.start, **guide) is None
+    result = inprocess.run(m.waypoints, m.stop_time, 0.05, "gauss-seidel", start=m.start, parameters=p, guide=guide,
+                           adhesion=adhesion, stop_when_done=0.5)
+    assert result["guide.done"][-1] > 0.5 and _judge(m, result, adhesion) == []
+    held = np.nonzero(result["guide.holding"] > 0.5)[0][0]
+    assert math.hypot(result["robot.v_x"][held - 1], result["robot.v_y"][held - 1]) <= 0.0025
