@@ -295,8 +295,8 @@ def turn_on_line(psi_a: float, psi_b: float, tangent, slide: float, safety: floa
 #: leg, WaypointGuide.step stops the speed, so the robot turns in place and slides with the
 #: creep. Measured, the guide's turns at the start onto a leg up slid 1.00-1.13 times the model
 #: (the 9 such starts the old plan refused in benchmarks/missions.py's sample of 100);
-#: benchmarks/start_turns.py finds the largest distance from the polyline 0.85-1.41 times the
-#: plan's path with it (above 1.15 only where the path stays within 1 cm, and the drive onto
+#: benchmarks/start_turns.py finds the largest distance from the polyline 0.81-1.29 times the
+#: plan's path with it (with the path counted to the turn's end; above 1.15 only where the path stays within 1 cm, and the drive onto
 #: the line after the turn sets the distance). Quarter turns in place that start facing up
 #: or down slide more than the model (up to 2.08, benchmarks/turn_slide.py: the scrub, not the
 #: weight, moves the robot sideways there): near those headings the path is an underestimate.
