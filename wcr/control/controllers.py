@@ -310,6 +310,9 @@ FREE_SAFETY = 1.2
 #: is judged within 5 mm (wcr.cosim.mission.HOLD_RADIUS).
 IN_PLACE_SAFETY = 2.1
 HOLD_ACROSS = 0.0025
+#: rad: how much further round than the leg's heading a robot may arrive at a holding point
+#: (the cross-track correction and the crab angle of a short leg; measured 0.09 rad)
+ARRIVAL = 0.1
 
 
 def slide_path(psi_a: float, psi_b: float, tangent, slide: float, origin, safety: float = FREE_SAFETY):
@@ -540,6 +543,16 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
             options = []    # (backward slide, rank, heading, origin of the line held, profile, off the polyline)
             for rank, heading in enumerate(hold_headings(psi)):
                 earlier = on_leg_before(psi, heading, in_place(heading), PROFILE_SAFETY)
+                if earlier is not None and earlier[1][-1][0] <= tolerance:
+                    # no drift to carry the robot along the leg before: the turn is made at b, by
+                    # the hold, which holds the robot on the vertical through b (pinned: slide per
+                    # radian), from the heading it arrives with, the cross-track correction and
+                    # the crab angle up to ARRIVAL further round (the red team's hold at the end
+                    # of a 14 cm leg nearly down: planned from 0.25 rad, 1.5 cm; it arrived at
+                    # 0.34 rad and slid 2.5 cm)
+                    pinned = slide * (abs(psi - heading) + ARRIVAL)     # the drift is -1 per radian there
+                    earlier = (max(earlier[0], pinned), earlier[1],
+                               max(earlier[0], pinned) if not callable(earlier[2]) else earlier[2])
                 if earlier is not None:     # turned on the approach: held on the vertical through b
                     options.append((earlier[0], rank + 2, heading, (b[0] - 1.0, b[1]), earlier[1], earlier[2]))
                 if nxt is not None and abs(_unit(*nxt)[1]) < 0.02:
