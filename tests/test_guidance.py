@@ -404,3 +404,15 @@ def test_a_hold_starts_only_once_the_robot_is_slow_on_the_point():
     assert result["guide.done"][-1] > 0.5 and _judge(m, result, adhesion) == []
     held = np.nonzero(result["guide.holding"] > 0.5)[0][0]
     assert math.hypot(result["robot.v_x"][held - 1], result["robot.v_y"][held - 1]) <= 0.0025
+
+
+def test_a_hold_turned_at_the_end_of_a_leg_nearly_down_is_judged_on_the_vertical_from_the_heading_it_arrives_with():
+    # a hold facing up at the end of a 14 cm leg nearly down (driven backwards at heading 0.25):
+    # no drift carries the robot along that leg as it turns, so the hold makes the turn, holding
+    # it on the vertical through the point, where the drift is -1 per radian (by hand: slide x
+    # (0.25 + ARRIVAL) = 0.0748 x 0.35 = 2.6 cm > 2 cm). The red team's robot arrived at 0.34 rad
+    # and slid 2.5 cm (3.1 cm off the polyline); the leg's drift had predicted 1.5 cm, accepted
+    waypoints = [(0.04, 0.129, 0.0), (0.074, 0.242, 0.0), (-0.063, 0.277, 0.6), (-0.011, 0.4, 1.8)]
+    refusal = plan_refusal(waypoints, (0.0, 0.0, -0.885), slide=0.0748)
+    assert refusal is not None and refusal.startswith("waypoint 3 (-0.063, 0.277): turning to face up or down"), refusal
+    assert float(refusal.split("about ")[1].split(" cm")[0]) == pytest.approx(100 * 0.0748 * (0.25 + 0.1), abs=0.5)
