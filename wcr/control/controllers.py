@@ -541,18 +541,19 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
             if nxt is not None and math.hypot(nxt[1][0] - nxt[0][0], nxt[1][1] - nxt[0][1]) <= tolerance:
                 nxt = None
             options = []    # (backward slide, rank, heading, origin of the line held, profile, off the polyline)
+            pinned_of = {}  # rank of an option turned by the hold itself -> its slide pinned on the vertical
             for rank, heading in enumerate(hold_headings(psi)):
                 earlier = on_leg_before(psi, heading, in_place(heading), PROFILE_SAFETY)
                 if earlier is not None and earlier[1][-1][0] <= tolerance:
                     # no drift to carry the robot along the leg before: the turn is made at b, by
-                    # the hold, which holds the robot on the vertical through b (pinned: slide per
-                    # radian), from the heading it arrives with, the cross-track correction and
-                    # the crab angle up to ARRIVAL further round (the red team's hold at the end
-                    # of a 14 cm leg nearly down: planned from 0.25 rad, 1.5 cm; it arrived at
-                    # 0.34 rad and slid 2.5 cm)
-                    pinned = slide * (abs(psi - heading) + ARRIVAL)     # the drift is -1 per radian there
-                    earlier = (max(earlier[0], pinned), earlier[1],
-                               max(earlier[0], pinned) if not callable(earlier[2]) else earlier[2])
+                    # the hold, which holds the robot on the vertical through b (the drift is -1
+                    # per radian there), from the heading it arrives with, the cross-track
+                    # correction and the crab angle up to ARRIVAL further round (the red team's
+                    # hold at the end of a 14 cm leg nearly down: planned from 0.25 rad, 1.5 cm;
+                    # it arrived at 0.34 rad and slid 2.5 cm). A veto on this option once
+                    # chosen, not a rank among the others (as a rank it moved a plan onto a
+                    # worse option)
+                    pinned_of[rank + 2] = slide * (abs(psi - heading) + ARRIVAL)
                 if earlier is not None:     # turned on the approach: held on the vertical through b
                     options.append((earlier[0], rank + 2, heading, (b[0] - 1.0, b[1]), earlier[1], earlier[2]))
                 if nxt is not None and abs(_unit(*nxt)[1]) < 0.02:
@@ -586,7 +587,9 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
                                 f"{1000 * HOLD_ACROSS:g} mm: facing up or down it cannot move across; the creep of "
                                 f"a turn, {slide:g} m/rad), and there is no leg before it to make the turn on "
                                 "(nor a vertical leg after it to take up the slide)")
-            back, _, heading, origin, profile, _ = choose(options, margin)
+            back, chosen, heading, origin, profile, _ = choose(options, margin)
+            if back <= margin < pinned_of.get(chosen, 0.0):
+                back = pinned_of[chosen]
             if back > margin:
                 raise PlanError(f"waypoint {i + 1} {_where(b)}: turning to face up or down for the hold slides the "
                                 f"robot about {100 * back:.0f} cm off the polyline (the downhill creep of a "
