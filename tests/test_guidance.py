@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
 from wcr.control import generated
-from wcr.control.controllers import (ALONG, PlanError, WaypointGuide, drift, hold_headings, off_polyline, plan,
+from wcr.control.controllers import (PlanError, WaypointGuide, drift, hold_headings, off_polyline, plan,
                                      plan_refusal, slide_path)
 from wcr.cosim import inprocess, master, mission
 
@@ -301,13 +301,11 @@ def test_held_on_a_leg_up_a_turn_drifts_down_it_while_in_place_its_creep_partly_
         assert drift(psi, (1.0, 0.0)) == pytest.approx(-1.0, abs=1e-12)
     # in place the creep (-sin^2 psi, -sin psi cos psi) per radian integrates over a quarter turn
     # from sideways to up to (-pi/4, -1/2), 0.93 of the 1.57 the held turn slides down the leg;
-    # the plan's path stops counting within |sin psi| < ALONG of the leg's heading (there the
-    # robot drives along the leg): from a = asin(ALONG) on, (-(pi/2 - a)/2 - sin(2a)/4,
-    # -cos^2(a)/2), and the plan's 48 midpoint samples (one straddles a) land within 2.5e-3 of it
-    a = math.asin(ALONG)
+    # the plan's path counts it up to the leg's heading (standing at the start, the robot would
+    # have to move backwards along its heading to hold the line there too, so it creeps), and its
+    # 48 midpoint samples land within 1e-4 of it
     path = slide_path(math.pi / 2, 0.0, (1.0, 0.0), 1.0, (0.0, 0.0), safety=1.0)
-    assert path[-1] == pytest.approx((-(math.pi / 2 - a) / 2 - math.sin(2 * a) / 4, -math.cos(a) ** 2 / 2), abs=2.5e-3)
-    assert math.hypot(*path[-1]) == pytest.approx(math.hypot(math.pi / 4, 0.5), abs=0.015)
+    assert path[-1] == pytest.approx((-math.pi / 4, -0.5), abs=1e-4)
     # its distance from the leg (behind the start, below it) is its distance from the start
     assert off_polyline(path, [(0.0, 0.0), (1.0, 0.0)]) == pytest.approx(math.hypot(*path[-1]), abs=1e-12)
 
@@ -335,3 +333,86 @@ def _planned_and_driven_within_every_limit(waypoints, start, m, mu_r):
 ])
 def test_a_turn_the_plan_used_to_over_refuse_is_driven_within_every_limit(waypoints, start, m, mu_r):
     _planned_and_driven_within_every_limit(waypoints, start, m, mu_r)
+
+
+@st.composite
+def shaped_missions(draw):
+    """The red team's shapes (wcr/control/generated.py's shaped: squares, zig-zags, legs straight
+    back, spirals, repeated and close waypoints, starts away from the first waypoint, holds
+    everywhere; the legs of metres are left to benchmarks/missions.py --shapes for the suite's time)."""
+    shapes = tuple(s for s in generated.SHAPES if s != "long")
+    return generated.shaped(lambda low, high: draw(st.floats(low, high, allow_nan=False)), shapes)
+
+
+@settings(max_examples=4, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@given(m=shaped_missions())
+def test_a_mission_of_the_red_teams_shapes_at_50_ms_is_refused_with_its_reason_or_meets_every_number(m):
+    _refused_or_within_every_limit(m, 0.05, "jacobi")
+
+
+@pytest.mark.parametrize("waypoints, start, m, mu_r", [
+    # a closed rectangle with holds: the traverse into the hold at (-0.31, 0), with a leg up after
+    # it, used to reach the corner at 0.08 m/s with 0.87 rad of its turn left and slide 4.5 cm
+    # below it (the speed outran the ramped heading command of the turn's profile)
+    (((0.0, -1.145, 2.4), (-0.31, -1.145, 2.1), (-0.31, 0.0, 3.0), (0.0, 0.0, 1.0)), (0.0, 0.0, 3.142), 2.9, 0.88),
+    # a leg straight back along itself and again, holds at both ends: 4.7 cm below the start
+    (((0.05, 0.365, 1.1), (0.0, 0.0, 1.5), (0.05, 0.365, 0.0), (0.0, 0.0, 0.0)), (0.0, 0.0, 1.881), 1.35, 0.72),
+])
+def test_a_turn_made_on_the_end_of_a_traverse_is_done_before_the_corner(waypoints, start, m, mu_r):
+    _planned_and_driven_within_every_limit(waypoints, start, m, mu_r)
+
+
+def test_a_start_turn_past_sideways_onto_a_traverse_is_refused_with_the_slide_it_has():
+    # from psi = 1.99 (0.42 rad past sideways, facing partly down) onto a traverse along -Y with
+    # holds (2.38 kg, mu_r 0.34): standing, the robot cannot hold the line while it turns (that
+    # would take a speed backwards along the leg), so it creeps in place to the leg's heading;
+    # the plan's path counts that creep to the end of the turn (it used to stop 0.15 rad short:
+    # 1.8 cm predicted, accepted, 3.06 cm measured off the polyline). Driven anyway the robot
+    # leaves the polyline by the predicted amount within 30 %
+    m = generated.Mission(((0.0, -0.807, 2.7), (0.0, -1.233, 2.3)), (0.0, 0.0, 1.99), 2.38, 0.34)
+    p, adhesion, guide = robot_settings(m)
+    refusal = plan_refusal(list(m.waypoints), m.start, **guide)
+    assert refusal is not None and "there is no leg before it to make the turn on" in refusal, refusal
+    predicted = float(refusal.split("about ")[1].split(" cm")[0]) / 100
+    result = inprocess.run(m.waypoints, 20.0, 0.05, "jacobi", start=m.start, parameters=p,
+                           guide={**guide, "slide_margin": 1.0}, adhesion=adhesion)
+    measured = mission.measure(result, m.text, m.start[:2])["path"]
+    assert abs(measured - predicted) < 0.3 * predicted, (measured, predicted)
+
+
+def test_a_hold_where_the_robot_stands_a_little_off_facing_up_is_turned_to_in_place_and_held():
+    # a hold at the start, the robot 0.1 rad off facing up: a turn in place leaves it 0.8 mm
+    # across the vertical through the point (the plan's estimate, 2.1 times the creep), which
+    # facing up it cannot take back; within 2.5 mm the plan accepts it (it used to refuse it,
+    # 'slides it about 0 cm'), and the hold is met within 5 mm (measured 1.0 mm)
+    _planned_and_driven_within_every_limit(((0.0, 0.0, 2.0),), (0.0, 0.0, 0.1), 2.0, 0.6)
+    # 0.3 rad off, it would leave the robot 6.9 mm across: refused, saying so
+    refusal = plan_refusal([(0.0, 0.0, 2.0)], (0.0, 0.0, 0.3))
+    assert refusal is not None and "across the vertical through the point (at most 2.5 mm" in refusal, refusal
+
+
+def test_a_hold_starts_only_once_the_robot_is_slow_on_the_point():
+    # a leg straight back up to the start with a hold there (2.53 kg, mu_r 0.39, 50 ms,
+    # Gauss-Seidel): the robot came through the point at 4.4 mm/s, started its hold there,
+    # overshot and ended 5.2 mm off. The hold now waits until it is slower than HOLD_SPEED on the
+    # point (2.5 mm/s; it comes onto it at about 1.4 mm/s), and the end is within 5 mm
+    m = generated.Mission(((-0.682, 0.0, 0.0), (0.0, 0.0, 1.2)), (0.0, 0.0, -0.273), 2.53, 0.39)
+    p, adhesion, guide = robot_settings(m)
+    assert plan_refusal(list(m.waypoints), m.start, **guide) is None
+    result = inprocess.run(m.waypoints, m.stop_time, 0.05, "gauss-seidel", start=m.start, parameters=p, guide=guide,
+                           adhesion=adhesion, stop_when_done=0.5)
+    assert result["guide.done"][-1] > 0.5 and _judge(m, result, adhesion) == []
+    held = np.nonzero(result["guide.holding"] > 0.5)[0][0]
+    assert math.hypot(result["robot.v_x"][held - 1], result["robot.v_y"][held - 1]) <= 0.0025
+
+
+def test_a_hold_turned_at_the_end_of_a_leg_nearly_down_is_judged_on_the_vertical_from_the_heading_it_arrives_with():
+    # a hold facing up at the end of a 14 cm leg nearly down (driven backwards at heading 0.25):
+    # no drift carries the robot along that leg as it turns, so the hold makes the turn, holding
+    # it on the vertical through the point, where the drift is -1 per radian (by hand: slide x
+    # (0.25 + ARRIVAL) = 0.0748 x 0.35 = 2.6 cm > 2 cm). The red team's robot arrived at 0.34 rad
+    # and slid 2.5 cm (3.1 cm off the polyline); the leg's drift had predicted 1.5 cm, accepted
+    waypoints = [(0.04, 0.129, 0.0), (0.074, 0.242, 0.0), (-0.063, 0.277, 0.6), (-0.011, 0.4, 1.8)]
+    refusal = plan_refusal(waypoints, (0.0, 0.0, -0.885), slide=0.0748)
+    assert refusal is not None and refusal.startswith("waypoint 3 (-0.063, 0.277): turning to face up or down"), refusal
+    assert float(refusal.split("about ")[1].split(" cm")[0]) == pytest.approx(100 * 0.0748 * (0.25 + 0.1), abs=0.5)

@@ -185,6 +185,11 @@ def parse_waypoints(text: str):
 
 
 DRIVE, HOLD = "drive", "hold"
+#: m/s: a hold starts only once the robot is this slow on the point (it comes onto it at
+#: k_station x tolerance = 1.4 mm/s; the shipped missions at 1.2-1.45 mm/s): a robot passing
+#: through the point at 4.4 mm/s started its hold, overshot and ended 5.2 mm off (the red team's
+#: leg straight back to the start with a hold there, 2.53 kg, 50 ms, Gauss-Seidel).
+HOLD_SPEED = 0.0025
 #: A hold ends once its held time is within this fraction of a step of the hold time (the held
 #: time sums the steps h; masters that round the time make h differ from step to step).
 HOLD_SLACK = 0.25
@@ -290,12 +295,24 @@ def turn_on_line(psi_a: float, psi_b: float, tangent, slide: float, safety: floa
 #: leg, WaypointGuide.step stops the speed, so the robot turns in place and slides with the
 #: creep. Measured, the guide's turns at the start onto a leg up slid 1.00-1.13 times the model
 #: (the 9 such starts the old plan refused in benchmarks/missions.py's sample of 100);
-#: benchmarks/start_turns.py finds the largest distance from the polyline 0.85-1.41 times the
-#: plan's path with it (above 1.15 only where the path stays within 1 cm, and the drive onto
+#: benchmarks/start_turns.py finds the largest distance from the polyline 0.81-1.29 times the
+#: plan's path with it (with the path counted to the turn's end; above 1.15 only where the path stays within 1 cm, and the drive onto
 #: the line after the turn sets the distance). Quarter turns in place that start facing up
 #: or down slide more than the model (up to 2.08, benchmarks/turn_slide.py: the scrub, not the
 #: weight, moves the robot sideways there): near those headings the path is an underestimate.
 FREE_SAFETY = 1.2
+
+
+#: The creep of a turn made in place at a holding point is predicted this much larger than
+#: holding.turn_slide's (turns in place that start facing up or down slide up to 2.08 times
+#: the model, benchmarks/turn_slide.py), and what it leaves across the vertical through the point
+#: may be at most HOLD_ACROSS (m): facing up or down the robot cannot move across, and the hold
+#: is judged within 5 mm (wcr.cosim.mission.HOLD_RADIUS).
+IN_PLACE_SAFETY = 2.1
+HOLD_ACROSS = 0.0025
+#: rad: how much further round than the leg's heading a robot may arrive at a holding point
+#: (the cross-track correction and the crab angle of a short leg; measured 0.09 rad)
+ARRIVAL = 0.1
 
 
 def slide_path(psi_a: float, psi_b: float, tangent, slide: float, origin, safety: float = FREE_SAFETY):
@@ -303,18 +320,22 @@ def slide_path(psi_a: float, psi_b: float, tangent, slide: float, origin, safety
     (unit ``tangent``) from ``origin`` as the guide drives it: at headings where holding it on
     the line drifts it forwards (:func:`drift`), along the line by that drift; where holding it
     would drift it backwards the speed is 0 and it slides in place with the creep
-    (:func:`creep`, ``safety`` times ``slide`` m/rad). Headings along the line add nothing (the
-    speed drives along it at will)."""
+    (:func:`creep`, ``safety`` times ``slide`` m/rad). Headings along the line count as well,
+    with the drift of a robot that is to stop there (``stopping``): standing at the start, the
+    robot must first move along its heading to hold the line against the creep, and where that
+    is backwards it does not (found by the red team: from psi = 1.99 onto a traverse, 2.38 kg,
+    mu_r 0.34, the last 0.15 rad of the turn slid it another 1.1 cm; the path without them
+    predicted 1.8 cm, measured 2.8 cm at the turn's end, 2.8 cm predicted with them)."""
     X, Y = origin
     points = [(X, Y)]
     step = (psi_b - psi_a) / TURN_SAMPLES
     tX, tY = tangent
     for k in range(TURN_SAMPLES):
         psi = psi_a + (k + 0.5) * step
-        d = drift(psi, tangent)
-        if d is not None and d >= 0:
+        d = drift(psi, tangent, stopping=True)
+        if d >= 0:
             X, Y = X + slide * abs(step) * d * tX, Y + slide * abs(step) * d * tY
-        elif d is not None:
+        else:
             cX, cY = creep(psi)
             X, Y = X + safety * slide * abs(step) * cX, Y + safety * slide * abs(step) * cY
         points.append((X, Y))
@@ -520,8 +541,19 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
             if nxt is not None and math.hypot(nxt[1][0] - nxt[0][0], nxt[1][1] - nxt[0][1]) <= tolerance:
                 nxt = None
             options = []    # (backward slide, rank, heading, origin of the line held, profile, off the polyline)
+            pinned_of = {}  # rank of an option turned by the hold itself -> its slide pinned on the vertical
             for rank, heading in enumerate(hold_headings(psi)):
                 earlier = on_leg_before(psi, heading, in_place(heading), PROFILE_SAFETY)
+                if earlier is not None and earlier[1][-1][0] <= tolerance:
+                    # no drift to carry the robot along the leg before: the turn is made at b, by
+                    # the hold, which holds the robot on the vertical through b (the drift is -1
+                    # per radian there), from the heading it arrives with, the cross-track
+                    # correction and the crab angle up to ARRIVAL further round (the red team's
+                    # hold at the end of a 14 cm leg nearly down: planned from 0.25 rad, 1.5 cm;
+                    # it arrived at 0.34 rad and slid 2.5 cm). A veto on this option once
+                    # chosen, not a rank among the others (as a rank it moved a plan onto a
+                    # worse option)
+                    pinned_of[rank + 2] = slide * (abs(psi - heading) + ARRIVAL)
                 if earlier is not None:     # turned on the approach: held on the vertical through b
                     options.append((earlier[0], rank + 2, heading, (b[0] - 1.0, b[1]), earlier[1], earlier[2]))
                 if nxt is not None and abs(_unit(*nxt)[1]) < 0.02:
@@ -533,15 +565,31 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
                     options.append((back, rank, heading, (b[0] - t[0], b[1] - t[1]), None, back))
                 if abs(heading - psi) < 1e-9:
                     options.append((0.0, rank, heading, (b[0] - 1.0, b[1]), None, 0.0))
+            if not options or min(o[0] for o in options) > margin:
+                # turned in place at b (no leg to make the turn on, or none within margin): the
+                # creep moves the robot off the point; along the vertical the hold drives it back,
+                # across it the robot facing up or down cannot move, so what the turn leaves
+                # across must stay within HOLD_ACROSS (a start a few hundredths of a radian off
+                # facing up, with a hold where it stands)
+                for rank, heading in enumerate(hold_headings(psi)):
+                    path = slide_path(psi, heading, (1.0, 0.0), slide, b, IN_PLACE_SAFETY)
+                    if abs(path[-1][1] - b[1]) <= HOLD_ACROSS:
+                        off = off_polyline(path, near(i) if math.dist(points[max(0, i - 2)], b) > 0 else [b, b])
+                        options.append((off, rank + 4, heading, (b[0] - 1.0, b[1]), None, off))
             if not options:
                 turn = abs(hold_heading(psi) - psi)
                 back, table = turn_on_line(psi, hold_heading(psi), (1.0, 0.0), slide)
                 s = back + table[-1][0]         # the slide along the vertical, either way
+                across = abs(slide_path(psi, hold_heading(psi), (1.0, 0.0), slide, b, IN_PLACE_SAFETY)[-1][1] - b[1])
                 raise PlanError(f"waypoint {i + 1} {_where(b)}: holding needs the robot to face up or down, a turn of "
-                                f"{turn:.2f} rad there that slides it about {100 * s:.0f} cm downhill (the creep of "
+                                f"{turn:.2f} rad there that slides it about {100 * s:.0f} cm downhill and leaves it "
+                                f"about {1000 * across:.1f} mm across the vertical through the point (at most "
+                                f"{1000 * HOLD_ACROSS:g} mm: facing up or down it cannot move across; the creep of "
                                 f"a turn, {slide:g} m/rad), and there is no leg before it to make the turn on "
                                 "(nor a vertical leg after it to take up the slide)")
-            back, _, heading, origin, profile, _ = choose(options, margin)
+            back, chosen, heading, origin, profile, _ = choose(options, margin)
+            if back <= margin < pinned_of.get(chosen, 0.0):
+                back = pinned_of[chosen]
             if back > margin:
                 raise PlanError(f"waypoint {i + 1} {_where(b)}: turning to face up or down for the hold slides the "
                                 f"robot about {100 * back:.0f} cm off the polyline (the downhill creep of a "
@@ -593,6 +641,24 @@ def _profile_drift(profile, psi: float) -> float:
     k = (1.0 - u) * (len(profile) - 1)           # the samples are even in heading
     i = min(int(k), len(profile) - 2)
     return profile[i][0] + (profile[i + 1][0] - profile[i][0]) * (k - i)
+
+
+#: rad: on the end of a leg with a profile, the speed drives the robot no nearer the corner than
+#: where the profile's heading is this far round from the heading it has: the heading command
+#: (a function of the distance left, ramped at turn_rate) can then lead the heading by about
+#: twice the heading loop's lag (HEADING_LAG), no more; driven nearer at speed, the robot
+#: outran the command and reached the corner with half its turn to make (a 1.15 m traverse into
+#: a hold with a leg up after it, 2.9 kg: 0.87 rad left at the corner, 4.5 cm below it).
+PROFILE_LEAD = 0.12
+
+
+def _profile_hold_back(profile, psi: float) -> float:
+    """How near the corner (m along the leg) the speed may drive the robot on the end of a leg
+    with ``profile`` at heading psi: the larger of DRIVE_SHARE of the drift still to come there
+    and the drift still to come PROFILE_LEAD further round."""
+    (_, end), (_, begin) = profile[0], profile[-1]
+    ahead = psi + math.copysign(PROFILE_LEAD, end - begin)
+    return max(DRIVE_SHARE * _profile_drift(profile, psi), _profile_drift(profile, ahead))
 
 
 def _paper_slide() -> float:
@@ -719,7 +785,7 @@ class WaypointGuide:
         if t.kind == DRIVE:
             # the speed stops the robot at the leg's end, or where the drift of the turn on its
             # end still to come at the present heading would carry it to the end
-            d = max(remaining - (DRIVE_SHARE * _profile_drift(t.profile, psi) if t.profile is not None else 0.0), 0.0)
+            d = max(remaining - (_profile_hold_back(t.profile, psi) if t.profile is not None else 0.0), 0.0)
             if t.profile is not None:
                 # within HANDOVER of the turn's end the rest of it slides the robot a few
                 # millimetres at most: it drives on into the corner (the heading command, a
@@ -771,7 +837,7 @@ class WaypointGuide:
                 self._next()
             return self.v_ref, self.psi_ref, manoeuvre
         if self.held > 0 or (self.psi_ref == heading and abs(wrap(heading - psi)) < self.heading_tolerance
-                             and abs(remaining) <= self.tolerance):
+                             and abs(remaining) <= self.tolerance and math.hypot(v_x, v_y) <= HOLD_SPEED):
             self.held += h
         # the hold ends at the end of the step nearest to its time: held time is the sum of the
         # steps, which a master's rounding of time can leave a hair short of or past the hold
