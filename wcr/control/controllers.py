@@ -54,8 +54,9 @@ class MotionController:
     Speed: feed-forward of the torque that holds gravity and the wheel damping at ``v_cmd``, plus
     a PI on the speed error (the plant is static: k_v r / c_r = 0.35 per step at most, so no
     limit cycle from the one-step delay). Heading: a rate command psi_dot_ref = e_psi / T_psi,
-    limited to ``rate_max``, followed by a PI on the yaw-rate error. Both integrators stop while
-    their torque is at its limit (anti-windup).
+    limited to ``rate_max``, followed by a PI on the yaw-rate error whose proportional gain grows
+    with the commanded speed (``k_r_speed``, ``v_full``). Both integrators stop while their torque
+    is at its limit (anti-windup).
     """
     k_v: float = 0.5          # N m per (m/s), speed proportional gain (per wheel)
     k_i: float = 6.0          # N m per m, speed integral gain (per wheel)
@@ -63,6 +64,13 @@ class MotionController:
     rate_max: float = 0.1     # rad/s, largest yaw rate the heading loop asks for
     k_r: float = 0.5          # N m per (rad/s), yaw-rate proportional gain
     k_ri: float = 4.0         # N m per rad, yaw-rate integral gain
+    # the yaw-rate gain grows with the speed commanded, by k_r_speed at v_full and beyond: driving,
+    # the heading lags the guide's cross-track correction, and a robot whose thrust makes its
+    # wheels scrub hard turns slowly enough for the heading to weave (a 2.3 kg robot at 270 N on a
+    # 9 m leg down at 0.15 m/s: +-0.04 rad, 7 s period, 35 N m of torque variation per wheel;
+    # 22 N m with it); at a hold (v_cmd -> 0) the gain is k_r, as the holds were tuned with
+    k_r_speed: float = 1.0    # 1, share by which k_r grows at v_full
+    v_full: float = 0.15      # m/s, commanded speed at which that growth is whole
     u_max: float = 2.0        # N m, torque limit per wheel
     turn_max: float = 1.0     # N m, limit of the differential (turning) torque
     # the plant constants of the feed-forward: the robot's own values, bound from the same SSP
@@ -87,7 +95,8 @@ class MotionController:
         """Advance the integrators by h (s) and return (u_r1, u_r2, u_r3, u_r4) in N m."""
         rate_ref = clamp(wrap(psi_cmd - psi) / self.T_psi, -self.rate_max, self.rate_max)
         rate_error = rate_ref + omega                 # psi_dot = -omega
-        turn = self.k_r * rate_error + self.turn_integral
+        k_r = self.k_r * (1 + self.k_r_speed * min(1.0, abs(v_cmd) / self.v_full))
+        turn = k_r * rate_error + self.turn_integral
         if abs(turn) < self.turn_max or turn * rate_error < 0:
             self.turn_integral += self.k_ri * rate_error * h
         turn = clamp(turn, -self.turn_max, self.turn_max)

@@ -116,7 +116,8 @@ class _ControllerSlave(TableSlave):
 class MotionSlave(_ControllerSlave):
     variables = MOTION_VARIABLES
     description = "Speed and heading controller for WallClimbingRobot (wcr)"
-    _GAINS = ("k_v", "k_i", "T_psi", "rate_max", "k_r", "k_ri", "u_max", "turn_max", "mass", "r", "c_r", "g")
+    _GAINS = ("k_v", "k_i", "T_psi", "rate_max", "k_r", "k_ri", "k_r_speed", "v_full", "u_max", "turn_max", "mass",
+              "r", "c_r", "g")
     _PARAMETERS, _INPUTS = _reals(MOTION_VARIABLES, "parameter"), _reals(MOTION_VARIABLES, "input")
 
     def initialize(self):

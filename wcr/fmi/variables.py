@@ -219,6 +219,10 @@ def motion_variables() -> tuple:
                         ("rate_max", "rad/s", "Largest yaw rate the heading loop asks for", (1e-3, 100.0)),
                         ("k_r", "N.m.s/rad", "Yaw-rate proportional gain (differential torque)", GAIN),
                         ("k_ri", "N.m/rad", "Yaw-rate integral gain (differential torque)", GAIN),
+                        ("k_r_speed", "1", "Share by which the yaw-rate gain k_r grows with the commanded speed, "
+                         "whole at v_full", GAIN),
+                        ("v_full", "m/s", "Commanded speed at which the yaw-rate gain's growth k_r_speed is whole",
+                         (1e-3, 100.0)),
                         ("u_max", "N.m", "Torque limit per wheel",
                          TORQUE_LIMIT),
                         ("turn_max", "N.m", "Limit of the differential (turning) torque", TORQUE_LIMIT),
