@@ -362,19 +362,19 @@ def test_wcr_cosim_takes_a_mission_whose_first_waypoint_lies_below_the_start():
 
 
 def test_wcr_cosim_says_when_the_robot_slides_down_the_wall():
-    # A 60 N pull down the wall on the paper robot: the friction at F_a_max = 137.34 N holds at
-    # most mu_r F_a_max = 68.67 N of m g + 60 N = 77.17 N, so it slides from the first step at
-    # least (68.67 - 77.17) / 1.75 = -4.86 m/s2 (hand-derived), faster while the thrust still
-    # rises to F_a_max, at most (9.81 + 60 / 1.75) m/s2 with no friction at all: after 2.95 s of
-    # it between 14.3 and 132 m/s (19.7 m/s measured). Before, a co-simulation said nothing of it
-    # until a controller's input range refused the robot's speed (at t = 19.5 s, 1 km down).
-    done = wcr("--waypoints", "0.6,0,2", "--set", "robot.F_dX=-60", "--stop-time", "3", "--step", "0.05")
+    # A 50 N pull down the wall on the paper robot: at F_a_max = 137.34 N the friction would hold
+    # mu_r F_a_max = 68.67 N of m g + 50 N = 67.17 N (so the run is not refused before it starts:
+    # a 60 N pull is, tests/test_external_force.py), but the thrust starts at F_a_start and the
+    # robot slides before it has risen, and then has 1.5 N to stop with: it slides on, at most at
+    # (9.81 + 50 / 1.75) m/s2 with no friction at all (2.82 m/s at 3 s measured). Before, a
+    # co-simulation said nothing of it until a controller's input range refused the robot's speed.
+    done = wcr("--waypoints", "0.6,0,2", "--set", "robot.F_dX=-50", "--stop-time", "3", "--step", "0.05")
     assert done.returncode == 0, done.stderr
     line = done.stderr.strip()
-    assert line.startswith("warning: the robot is not holding: from t = 0.05 s every wheel slides at full friction; "
+    assert line.startswith("warning: the robot is not holding: from t = 0.1 s every wheel slides at full friction; "
                            "at t = 3 s it moves at "), line
     speed = float(line.split("moves at ")[1].split(" m/s")[0])
-    assert "down the wall" in line and 4.86 * 2.95 <= speed <= (9.81 + 60 / 1.75) * 3, line
+    assert "down the wall" in line and 0 < speed <= (9.81 + 50 / 1.75) * 3, line
 
 
 def test_wcr_cosim_check_exits_non_zero_on_a_missed_mission():
