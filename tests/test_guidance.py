@@ -37,29 +37,8 @@ def _judge(m, result, adhesion):
     return mission.check(n, m.text, (adhesion["F_a_min"], adhesion["F_a_max"]))
 
 
-#: Generated missions the plan accepts that miss a number: a known defect each, pinned so that the
-#: property stays checked on every other mission and so that a fix shows here (the miss must be
-#: the one described, or the entry removed).
-KNOWN_MISSES = {
-    # a turn onto a 3.2 cm leg across outlasts it (the creep carries the robot along it, 0.84 of
-    # 1.57 rad turned at its end), and the rest is made in place at the start of the leg straight
-    # back, the speed stopped, creeping 4.9 cm down and 2.5 cm past the corner: 5.8-5.9 cm off at
-    # 10 and 50 ms in both algorithms (the plan counts the rest of the turn as drifting along the
-    # reversed leg); found by a fresh-clone run of this test on 2026-12-21, not yet fixed
-    (((1.0, 0.0, 0.0), (1.0, 0.032, 0.0), (1.0, -0.968, 1.0)), (0.0, 0.0, 0.0), 1.0, 0.5): (0.055, 0.062),
-}
-
-
 def _refused_or_within_every_limit(m, step, algorithm):
     p, adhesion, guide = robot_settings(m)
-    known = KNOWN_MISSES.get((tuple(map(tuple, m.waypoints)), tuple(m.start), m.m, m.mu_r))
-    if known is not None:
-        result = inprocess.run(m.waypoints, m.stop_time, step, algorithm, start=m.start, parameters=p, guide=guide,
-                               adhesion=adhesion, stop_when_done=0.5, stop_when_stalled=True)
-        path = mission.measure(result, m.text, m.start[:2])["path"]
-        assert known[0] <= path <= known[1], f"{m}: the known miss changed ({100 * path:.2f} cm off the polyline)"
-        event("a known miss")
-        return
     refusal = plan_refusal(list(m.waypoints), m.start, **guide)
     if refusal is not None:
         # refused before the run: the reason names the waypoint and the slide it would cost
@@ -437,3 +416,14 @@ def test_a_hold_turned_at_the_end_of_a_leg_nearly_down_is_judged_on_the_vertical
     refusal = plan_refusal(waypoints, (0.0, 0.0, -0.885), slide=0.0748)
     assert refusal is not None and refusal.startswith("waypoint 3 (-0.063, 0.277): turning to face up or down"), refusal
     assert float(refusal.split("about ")[1].split(" cm")[0]) == pytest.approx(100 * 0.0748 * (0.25 + 0.1), abs=0.5)
+
+
+def test_a_turn_onto_a_leg_shorter_than_its_drift_then_a_leg_straight_back_is_planned_from_the_heading_the_robot_has():
+    # Found by a fresh-clone run of the hypothesis test above: up 1 m, 3.2 cm across, 1 m straight
+    # back. The turn onto the 3.2 cm leg outlasts it (0.84 of 1.57 rad at its end); the turn on
+    # the end of that leg onto the leg back was judged from the leg's planned heading, i.e. as no
+    # turn at all, and the robot made the rest in place at the corner: 5.8-5.9 cm off the
+    # polyline. Judged from the heading it has there, the plan puts that rest on the short leg's
+    # end, where its drift carries the robot into the corner: 0.83 cm off, every number met.
+    _planned_and_driven_within_every_limit(((1.0, 0.0, 0.0), (1.0, 0.032, 0.0), (1.0, -0.968, 1.0)),
+                                           (0.0, 0.0, 0.0), 1.0, 0.5)

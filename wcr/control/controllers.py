@@ -516,7 +516,10 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
                 off = held if tasks else \
                     (lambda h=heading, t=tangent, a=a, i=i: off_polyline(slide_path(entering, h, t, slide, a), near(i)))
                 options.append((held, rank, heading, direction, None, off))
-                earlier = on_leg_before(psi, heading, lambda p, h=heading, t=tangent: turn_on_line(p, h, t, slide)[0],
+                # (from the heading the robot has on the end of the leg before, still turning onto
+                # it where it lags: from that leg's planned heading, a turn onto a reversed leg
+                # after a 3.2 cm leg looked like no turn at all and slid 5.9 cm when driven)
+                earlier = on_leg_before(entering, heading, lambda p, h=heading, t=tangent: turn_on_line(p, h, t, slide)[0],
                                         PROFILE_SAFETY)
                 if earlier is not None:
                     options.append((earlier[0], rank + 2, heading, direction, earlier[1], earlier[2]))
