@@ -505,7 +505,8 @@ def plan(waypoints, start, psi: float, tolerance: float = 0.002, slide: float | 
             # (backward slide, rank, heading, direction, profile, off the polyline)
             options = []
             # still turning onto the leg before, the robot makes the rest of that turn and this
-            # one at the corner, from the heading it has there (none on the end of that leg)
+            # one from the heading it has on reaching the corner: at the corner, or on the end of
+            # that leg (both options below start from it)
             entering = psi if lagging is None else lagging
             for rank, (heading, direction) in enumerate(leg_headings(a, b, psi)):
                 # at the start the robot stands, its heading known: the turn onto the first leg is
