@@ -45,6 +45,12 @@
      solver step instead of once per step; results are the same to the bit. fmi2GetReal does
      not close the window: the slave's getReal moves to the time of the steps made here itself
      (window[0]), so a master that reads after every step pays one call into Python per step.
+   * Speed, not a defect: fmi2GetReal of published outputs at a time such steps reach is
+     answered here from values the slave computed ahead (wcr_guard_ahead: at the step that
+     opened the window, the slave's own compiled evaluation at each time the next steps of the
+     same size reach within it, the numbers its getReal would return, bit for bit), once the
+     master was seen to read (the slave computes rows only then). Any value reference the slave
+     did not publish there, any other time, a closed window: the slave's own getReal as before.
    * Speed, not a defect: an fmi2SetReal that sets every value reference to the value it was
      last set to, bit for bit, by an fmi2SetReal the slave accepted (fmi2OK), with no call in
      between that may change a variable (anything but a getter, fmi2SetReal and an accepted
@@ -168,6 +174,15 @@ typedef struct guard_instance {
        to the slave in [0]). */
     double window[2];
     double deferred_to;                   /* time reached by steps done here, not yet told (NAN) */
+    /* Published values computed ahead (see fmi2GetReal), a block the slave's Python writes
+       through wcr_guard_ahead: AHEAD_HEADER doubles (AHEAD_VALID: the rows valid, 0 whenever the
+       window closes; AHEAD_READS: getReal calls since the slave last filled it; AHEAD_REACH:
+       1 + the last row read since then; AHEAD_FROM, AHEAD_STEP: the last step made here), the
+       ahead_rows rows' times, then the rows of ahead_width values; ahead_column[vr] (vr <
+       ahead_columns) is vr's column, -1 for none. NULL: none (a slave that publishes none). */
+    double *ahead;
+    size_t ahead_rows, ahead_width, ahead_columns, ahead_cursor;
+    int *ahead_column;
     double caught_up_to;                  /* the time those steps reached, told (NAN: none since) */
     /* The Real values the slave accepted (fmi2SetReal): set[vr] is the slave's value of vr if
        set_mark[vr] == set_epoch; forget_set moves the epoch. Allocated at the first accepted
@@ -361,6 +376,86 @@ __attribute__((visibility("default"))) double wcr_guard_catch_up(void) {
     return call ? call->catch_up : NAN;
 }
 
+enum { AHEAD_VALID, AHEAD_READS, AHEAD_REACH, AHEAD_FROM, AHEAD_STEP, AHEAD_HEADER };
+
+/* The slave's block of published values computed ahead (see fmi2GetReal and the instance's
+   `ahead`): rows of `width` values, value reference vrs[j] in column j, `rows` rows at most.
+   Asked once, at the slave's construction inside fmi2Instantiate; NULL outside a call of this
+   library, for sizes out of range, repeated value references or no memory. The memory lives
+   until fmi2FreeInstance (after the slave is gone). */
+__attribute__((visibility("default"))) double *wcr_guard_ahead(const unsigned *vrs, size_t width,
+                                                               size_t rows) {
+    call_frame *call = current;
+    if (!call || !vrs || width == 0 || width > 4096 || rows == 0 || rows > 4096) return NULL;
+    guard_instance *inst = call->inst;
+    size_t columns = 0;
+    for (size_t j = 0; j < width; j++) {
+        if (vrs[j] >= MAX_REMEMBERED) return NULL;
+        if (vrs[j] >= columns) columns = (size_t)vrs[j] + 1;
+    }
+    double *block = calloc(AHEAD_HEADER + rows + rows * width, sizeof *block);
+    int *column = malloc(columns * sizeof *column);
+    if (!block || !column) {
+        free(block);
+        free(column);
+        return NULL;
+    }
+    for (size_t i = 0; i < columns; i++) column[i] = -1;
+    for (size_t j = 0; j < width; j++) {
+        if (column[vrs[j]] != -1) {
+            free(block);
+            free(column);
+            return NULL;
+        }
+        column[vrs[j]] = (int)j;
+    }
+    pthread_mutex_lock(&lock);
+    free(inst->ahead);
+    free(inst->ahead_column);
+    inst->ahead = block;
+    inst->ahead_column = column;
+    inst->ahead_rows = rows;
+    inst->ahead_width = width;
+    inst->ahead_columns = columns;
+    inst->ahead_cursor = 0;
+    pthread_mutex_unlock(&lock);
+    return block;
+}
+
+/* fmi2GetReal from the values computed ahead: 1 if every value reference is published there
+   and a row is for the time the master is at (the steps made here, or the slave's own time),
+   the window open; then `value` holds them. Counts the read either way. With `lock` held. */
+static int read_ahead(guard_instance *inst, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    double *block = inst->ahead;
+    if (!block) return 0;
+    block[AHEAD_READS] += 1.0;
+    if (inst->window[1] == -INFINITY || inst->cannot_go_on) return 0;
+    double now = isnan(inst->deferred_to) ? inst->window[0] : inst->deferred_to;
+    double valid = block[AHEAD_VALID];
+    if (!(valid >= 1 && valid <= (double)inst->ahead_rows)) return 0;
+    size_t rows = (size_t)valid, r = inst->ahead_cursor < rows ? inst->ahead_cursor : 0;
+    const double *times = block + AHEAD_HEADER;
+    if (!(times[r] == now)) {
+        for (r = 0; r < rows && !(times[r] == now); r++) {}
+        if (r == rows) return 0;
+    }
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] >= inst->ahead_columns || inst->ahead_column[vr[i]] < 0) return 0;
+    const double *row = block + AHEAD_HEADER + inst->ahead_rows + r * inst->ahead_width;
+    for (size_t i = 0; i < nvr; i++) value[i] = row[inst->ahead_column[vr[i]]];
+    inst->ahead_cursor = r + 1 < rows ? r + 1 : r;
+    if (block[AHEAD_REACH] < (double)(r + 1)) block[AHEAD_REACH] = (double)(r + 1);
+    return 1;
+}
+
+static void free_ahead(guard_instance *inst) {
+    free(inst->ahead);
+    free(inst->ahead_column);
+    inst->ahead = NULL;
+    inst->ahead_column = NULL;
+    inst->ahead_rows = inst->ahead_width = inst->ahead_columns = inst->ahead_cursor = 0;
+}
+
 /* --- Real values the slave accepted (see fmi2SetReal) -------------------------------------- */
 
 /* Forget them: none is known to be the slave's any more. With `lock` held. */
@@ -433,6 +528,7 @@ static void settle(guard_instance *inst, call_frame *frame) {
     inst->deferred_to = NAN;
     inst->window[0] = NAN;
     inst->window[1] = -INFINITY;
+    if (inst->ahead) inst->ahead[AHEAD_VALID] = 0.0;     /* the rows were for this window */
     pthread_mutex_unlock(&lock);
     if (isnan(to)) return;
     frame->catch_up = to;
@@ -676,6 +772,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         inst->magic = 0;
         free(inst->name);
         pthread_mutex_lock(&lock);
+        free_ahead(inst);
         inst->next_free = free_instances;
         free_instances = inst;
         pthread_mutex_unlock(&lock);
@@ -726,6 +823,7 @@ void fmi2FreeInstance(fmi2Component c) {
     inst->set = NULL;
     inst->set_mark = NULL;
     inst->set_size = 0;
+    free_ahead(inst);
     inst->next_free = free_instances;
     free_instances = inst;
     pthread_mutex_unlock(&lock);
@@ -795,6 +893,10 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     double to = NAN, from = NAN;
     if (nvr > 0 && vr && value) {
         pthread_mutex_lock(&lock);
+        if (read_ahead(inst, vr, nvr, value)) {
+            pthread_mutex_unlock(&lock);
+            return fmi2OK;
+        }
         if (!isnan(inst->deferred_to) && inst->deferred_to <= inst->window[1]) {
             to = inst->deferred_to;
             from = inst->window[0];
@@ -1037,7 +1139,13 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     int here = currentCommunicationPoint == from && communicationStepSize > 0 &&
                communicationStepSize < INFINITY && end != currentCommunicationPoint &&
                end <= inst->window[1];
-    if (here) inst->deferred_to = end;
+    if (here) {
+        inst->deferred_to = end;
+        if (inst->ahead) {                   /* for the slave's guess of the next steps */
+            inst->ahead[AHEAD_FROM] = currentCommunicationPoint;
+            inst->ahead[AHEAD_STEP] = communicationStepSize;
+        }
+    }
     pthread_mutex_unlock(&lock);
     if (here) {
         inst->last_step_refused = 0;

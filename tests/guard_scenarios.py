@@ -626,7 +626,9 @@ def read_that_cannot_move():
             get_real = raw(s, "fmi2GetReal", c_void_p, ctypes.POINTER(c_uint), ctypes.c_size_t,
                            ctypes.POINTER(c_double))
             values = (c_double * 1)()
-            out["refused read"] = get_real(s.fmu.component, (c_uint * 1)(s.vr["X"]), 1, values)
+            # an input: the guard answers reads of published outputs at its steps' times from
+            # the values the slave computed ahead (reads_ahead), this one only the slave can
+            out["refused read"] = get_real(s.fmu.component, (c_uint * 1)(s.vr["F_a"]), 1, values)
             out["message"] = s.message()               # a getString: the guard tells the time first
         out["outputs"] = list(s.get(*OUTPUTS))
         out["logged"] = [t for st, t in s.logged if st >= ERROR]
@@ -637,6 +639,150 @@ def read_that_cannot_move():
             "refused read": failed["refused read"], "message": failed["message"],
             "same": failed["outputs"] == clean["outputs"], "logged": failed["logged"],
             "clean logged": clean["logged"]}
+
+PUBLISHED = ("X", "Y", "psi", "v_x", "v_y", "omega", "omega_r1", "omega_r2", "omega_r3", "omega_r4",
+             "F_N1", "F_N2", "F_N3", "F_N4", "s_x1", "s_y3", "a_x", "S_f2")
+INPUTS = ("u_r1", "u_r2", "u_r3", "u_r4", "F_a")
+
+
+def _bits(values):
+    import struct
+    return [struct.pack("<d", v).hex() for v in values]
+
+
+class _TimedMaster:
+    """Steps an OpenSlave as a master of ``style`` computes its times: "grid" counts steps from
+    the start (t_n = n * h, the step t_{n+1} - t_n: fmpy's loop), "add" adds its step size up."""
+
+    def __init__(self, s):
+        self.s, self.t, self.n, self.h = s, 0.0, 0, None
+
+    def step(self, h, style):
+        if style == "grid":
+            if h != self.h:                     # a new grid from here
+                self.origin, self.n, self.h = self.t, 0, h
+            nxt = self.origin + (self.n + 1) * h
+            size = nxt - self.t
+        else:
+            self.h = None
+            nxt, size = self.t + h, h
+        status = raw(self.s, "fmi2DoStep", c_void_p, c_double, c_double, c_int)(self.s.fmu.component,
+                                                                              self.t, size, 1)
+        if status == OK:
+            self.t, self.n = nxt, self.n + 1
+        return status
+
+
+def _python_reads(name):
+    """A counter of the reads of the instance ``name`` that reach the slave's Python (get_real)."""
+    import gc
+    slave = next(o for o in gc.get_objects() if type(o).__name__ == "WallClimbingRobot"
+                 and getattr(o, "instance_name", None) == name)
+    count = [0]
+    get_real = slave.get_real
+
+    def counting(vrs):
+        count[0] += 1
+        return get_real(vrs)
+    slave.get_real = counting
+    return count
+
+
+def reads_ahead():
+    """fmi2GetReal answered by the guard from the values the slave computed ahead, against the
+    same calls whose every read also asks an input (F_a, which the guard never answers: each of
+    them reaches the slave's Python): generated call sequences (hypothesis) of steps of several
+    sizes by masters that count or add their steps, reads of any published outputs, inputs set
+    to the same, new or last-bit-different values, FMU states got and set, getString. Every
+    status and every value read must be the same, bit for bit. Then the reads that reach Python
+    for fmpy's loop (2000 steps of 10 ms, all outputs read after each) and for one that adds
+    its steps up (1 ms)."""
+    import os
+    from hypothesis import HealthCheck, given, settings, strategies as st
+    examples = int(os.environ.get("WCR_READS_AHEAD_EXAMPLES", "60"))
+    op = st.one_of(
+        st.tuples(st.just("step"), st.integers(1, 40), st.sampled_from([0.001, 0.01, 0.0037, 0.05]),
+                  st.sampled_from(["grid", "add"])),
+        st.tuples(st.just("read"), st.lists(st.sampled_from(PUBLISHED), min_size=1, max_size=6)),
+        st.tuples(st.just("read all")),
+        st.tuples(st.just("set"), st.sampled_from(INPUTS), st.sampled_from(["same", "new", "last bit"])),
+        st.tuples(st.just("get state")), st.tuples(st.just("set state")), st.tuples(st.just("message")))
+    differences, counted = [], {"examples": 0}
+
+    @settings(max_examples=examples, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    @given(st.lists(op, min_size=1, max_size=30))
+    def check(ops):
+        import math
+        counted["examples"] += 1
+        a = OpenSlave(start_values=CLIMB, instance_name="ahead")
+        b = OpenSlave(start_values=CLIMB, instance_name="through-python")
+        ma, mb = _TimedMaster(a), _TimedMaster(b)
+        states, saved_time = [None, None], 0.0
+        try:
+            for o in ops:
+                if o[0] == "step":
+                    for _ in range(o[1]):
+                        ra, rb = ma.step(o[2], o[3]), mb.step(o[2], o[3])
+                        if ra != rb:
+                            raise AssertionError(f"doStep statuses {ra} and {rb}")
+                        if o[3] == "grid" or o[1] % 3:  # read after most steps, as masters do
+                            names = PUBLISHED[:3]
+                            got_a = a.fmu.getReal([a.vr[n] for n in names])
+                            got_b = b.fmu.getReal([b.vr[n] for n in names + ("F_a",)])[:3]
+                            if _bits(got_a) != _bits(got_b):
+                                raise AssertionError(f"read at t = {ma.t!r}: {got_a} against {got_b}")
+                elif o[0] in ("read", "read all"):
+                    names = tuple(o[1]) if o[0] == "read" else PUBLISHED
+                    got_a = a.fmu.getReal([a.vr[n] for n in names])
+                    got_b = b.fmu.getReal([b.vr[n] for n in names + ("F_a",)])[:len(names)]
+                    if _bits(got_a) != _bits(got_b):
+                        raise AssertionError(f"read {names} at t = {ma.t!r}: {got_a} against {got_b}")
+                elif o[0] == "set":
+                    now = a.get(o[1])
+                    value = {"same": now, "new": 0.3 if now != 0.3 else 0.4,
+                             "last bit": math.nextafter(now, math.inf)}[o[2]]
+                    for s in (a, b):
+                        s.set(o[1], value)
+                elif o[0] == "get state":
+                    for i, s in enumerate((a, b)):
+                        if states[i] is not None:
+                            s.fmu.freeFMUstate(states[i])
+                        states[i] = s.fmu.getFMUstate()
+                    saved_time = ma.t
+                elif o[0] == "set state" and states[0] is not None:
+                    for i, (s, m) in enumerate(((a, ma), (b, mb))):
+                        s.fmu.setFMUstate(states[i])
+                        m.t, m.h = saved_time, None        # the master goes on from the state's time
+                elif o[0] == "message":
+                    if a.message() != b.message():
+                        raise AssertionError(f"messages {a.message()!r} and {b.message()!r}")
+        except AssertionError as exc:
+            differences.append(f"{ops}: {exc}")
+            raise
+        finally:
+            for i, s in enumerate((a, b)):
+                if states[i] is not None:
+                    s.fmu.freeFMUstate(states[i])
+                s.close()
+
+    try:
+        check()
+    except AssertionError:
+        pass
+    out = {"examples": counted["examples"], "differences": differences[-1:]}
+    for style, h, steps in (("grid", 0.01, 2000), ("add", 0.001, 2000)):
+        s = OpenSlave(start_values=CLIMB, instance_name=f"count-{style}")
+        reads = _python_reads(f"count-{style}")
+        master = _TimedMaster(s)
+        outputs = [v.valueReference for v in s.md.modelVariables if v.causality == "output" and v.type == "Real"]
+        for _ in range(steps):
+            master.step(h, style)
+            s.fmu.getReal(outputs)
+        out[f"python reads, {style} {h} s"] = [reads[0], steps]
+        s.close()
+    return out
+
 
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]]()))

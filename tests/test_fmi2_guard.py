@@ -279,6 +279,23 @@ def test_a_get_real_that_cannot_move_to_the_guards_time_is_refused_and_the_time_
     assert r["same"], r
 
 
+def test_reads_the_guard_answers_from_values_computed_ahead_are_those_of_the_slave_to_the_bit():
+    # fmi2GetReal of published outputs at the times of the guard's own steps is answered in C from
+    # rows the slave computed at the step that opened the window (issue 26: fmpy's loop reads all
+    # outputs after every step). Generated call sequences (steps of 1, 3.7, 10 and 50 ms by masters
+    # that count or add their steps, reads of any outputs, inputs set to the same, new or
+    # last-bit-different values, FMU states got and set, getString) against the same calls whose
+    # reads each also ask an input, which only the slave answers: every read the same to the bit.
+    # (With the guard's row index off by one, hypothesis finds a 6-step sequence that differs.)
+    r = run("reads_ahead")
+    assert r["examples"] >= 60 and r["differences"] == [], r
+    # fmpy's loop (2000 steps of 10 ms, 36 outputs read after each): 15 reads reached Python
+    # measured (the first, before any read was seen, then one each time the master went past the
+    # 256 rows computed ahead: the solver's steps are seconds long here), 2000 before
+    assert r["python reads, grid 0.01 s"][0] < 2000 / 20, r
+    assert r["python reads, add 0.001 s"][0] < 2000 / 20, r
+
+
 def test_a_change_to_the_header_both_guards_include_changes_both_guards_digests(tmp_path):
     # The FMUs are rebuilt where the recorded digest differs (build.guard_digest, fmi3_guard_digest):
     # the shared header (fmu_src/guard_common.h) must count for both, or an edit to it would

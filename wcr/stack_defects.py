@@ -213,6 +213,8 @@ GUARD_SOURCE = "fmi2_guard.c"
 GUARD_COMMON = "guard_common.h"
 
 _guard_paths: dict = {}        # the guards that instances of this process were made through
+#: The block of Guard.ahead: its header's doubles, as fmu_src/fmi2_guard.c's enum numbers them.
+AHEAD_VALID, AHEAD_READS, AHEAD_REACH, AHEAD_FROM, AHEAD_STEP, AHEAD_HEADER = range(6)
 
 
 class Guard:
@@ -237,6 +239,10 @@ class Guard:
         self._catch_up = getattr(library, "wcr_guard_catch_up", None)
         if self._catch_up is not None:
             self._catch_up.argtypes, self._catch_up.restype = (), ctypes.c_double
+        self._ahead = getattr(library, "wcr_guard_ahead", None)
+        if self._ahead is not None:
+            self._ahead.argtypes = (ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t, ctypes.c_size_t)
+            self._ahead.restype = ctypes.POINTER(ctypes.c_double)
 
     # Called only from inside an FMI call of this instance: the guard is loaded then.
     def refuse(self, status: int, text: str) -> bool:
@@ -255,6 +261,25 @@ class Guard:
         if not pointer:
             return None
         return memoryview((ctypes.c_double * 2).from_address(ctypes.addressof(pointer.contents))).cast("B").cast("d")
+
+    def ahead(self, vrs, rows: int):
+        """The block of doubles in which the slave leaves the published values of ``vrs`` (in
+        that order) computed ahead, for up to ``rows`` times the guard's steps reach (fmi2GetReal
+        in fmu_src/fmi2_guard.c answers those reads without Python): a memoryview of format 'd',
+        AHEAD_HEADER doubles (the rows valid, which the guard sets 0 when the window closes; the
+        reads since the slave last filled it; 1 + the last row read since; the start and size of
+        the last step the guard made), then ``rows`` times, then ``rows`` rows of len(vrs)
+        values. None outside a call through the guard or from a guard without it. Asked at the
+        slave's construction; the memory lives until fmi2FreeInstance."""
+        if self._ahead is None or not vrs:
+            return None
+        refs = (ctypes.c_uint * len(vrs))(*vrs)
+        pointer = self._ahead(refs, len(vrs), int(rows))
+        if not pointer:
+            return None
+        size = AHEAD_HEADER + rows + rows * len(vrs)
+        block = (ctypes.c_double * size).from_address(ctypes.addressof(pointer.contents))
+        return memoryview(block).cast("B").cast("d")
 
     def catch_up(self) -> float:
         """In a doStep with a NaN step: the time to which the guard's own steps moved the FMU

@@ -8,6 +8,7 @@ import operator
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
+from .. import stack_defects
 from .._version import __version__
 from ..solver.integrator import Integrator, check_input, input_bounds
 from ..physics import jit
@@ -28,6 +29,12 @@ _read_inputs = operator.attrgetter(*INPUT_NAMES)          # slave -> tuple of th
 _held_inputs = operator.itemgetter(*INPUT_NAMES)
 _PUBLISHED_INDEX = {name: i for i, name in enumerate(_PUBLISHED)}
 _INF = math.inf
+#: Rows of published values computed ahead for the guard (see RobotSlave._fill_ahead): at most
+#: this many at once (256 x 36 values, 74 KB per instance). A row costs one compiled evaluation
+#: (about 0.2 us), a read the guard cannot answer a call into Python (about 3 us).
+AHEAD_ROWS = 256
+AHEAD_FIRST = 8                  # rows computed at first; doubled while the master reads them all
+_H = stack_defects.AHEAD_HEADER
 _notes_logged = 0                   # how many of jit.NOTES were logged in this process
 
 
@@ -63,6 +70,17 @@ class RobotSlave(TableSlave):
         self._message_after_move = ""   # see _catch_up
         # where do_step tells the guard that the next steps may only move time (None: no guard)
         self._window = self._guard.window() if self._guard is not None else None
+        # where do_step leaves the published values at the times the guard's next steps reach
+        # (None: no guard, or one that answers no read itself; see _fill_ahead)
+        self._ahead = self._ahead_times = self._ahead_values = None
+        self._ahead_rows = AHEAD_FIRST  # how many rows the next fill computes
+        self._ahead_filled = 0          # how many the last one did
+        self._grid_origin = 0.0         # the start time (initialize)
+        block = self._guard.ahead(self._published_vrs, AHEAD_ROWS) if self._window is not None else None
+        if block is not None:
+            self._ahead = np.frombuffer(block, dtype=np.float64)
+            self._ahead_times = self._ahead[_H:_H + AHEAD_ROWS]
+            self._ahead_values = self._ahead[_H + AHEAD_ROWS:]
         self.initial_outputs()          # outputs of the start values from the start
         self._log_notes()
 
@@ -104,6 +122,8 @@ class RobotSlave(TableSlave):
             window = self._window
             if window is not None and window[0] > self.time:
                 self._catch_up(window[0])
+                if self._ahead is not None:         # the master went past the rows computed ahead
+                    self._refill_ahead()
             values = self._list
             if values is None:              # stepped since they were last read
                 values = self._list = self.integrator.published()
@@ -113,6 +133,8 @@ class RobotSlave(TableSlave):
             if read is not None:
                 return read(values)
         except BaseException as exc:
+            if self._ahead is not None:
+                self._ahead[stack_defects.AHEAD_VALID] = 0.0    # nothing answered from them any more
             if self._window is not None and self._window[0] > self.time:
                 self._window[0] = self.time         # not moved: the guard tells it later
                 self._failed("getReal", exc)
@@ -178,6 +200,7 @@ class RobotSlave(TableSlave):
                     for i in lifted) + " would not touch the wall (with F_a = "
                     f"{held[4]:g} N): the model assumes all four wheels touch the wall")
         self.integrator, self._inputs_held, self._values = integrator, held, values
+        self._grid_origin = self.time           # where a master counting its steps starts
         self.rtol = integrator.rtol
         self._log_notes()
 
@@ -196,13 +219,18 @@ class RobotSlave(TableSlave):
                     if integrator._lazy and s is not None and t_end <= s.t and u == integrator.u:
                         integrator._published = None    # Integrator.advance_lazily's first case
                         integrator.t = integrator._pending = t_end
-                        window = self._window
-                        if window is not None:
-                            # the next steps up to s.t would only move time as this one did: the
-                            # guard makes them in C, telling the time before any other call
-                            window[0], window[1] = t_end, s.t
                     else:
                         integrator.advance_lazily(t_end, u)
+                        s = integrator._solver
+                    window = self._window
+                    if (window is not None and integrator._lazy and s is not None and t_end <= s.t
+                            and u == integrator.u):
+                        # the state at t_end pending within the solver's last step: the next
+                        # steps up to s.t, the inputs unchanged, would only move time: the guard
+                        # makes them in C, telling the time before any other call
+                        if self._ahead is not None:
+                            self._fill_ahead(s, current_time, t_end, step_size)
+                        window[0], window[1] = t_end, s.t
                     self._inputs_held, self.time, self._list = integrator.u, t_end, None
                     self.message = ""
                     return True
@@ -214,6 +242,44 @@ class RobotSlave(TableSlave):
         except BaseException as exc:
             self._step_failed(current_time, exc)
             return False
+
+    def _fill_ahead(self, s, t, t_end, h):
+        """After a step from t to t_end = t + h, the FMU at t_end within the solver's last step
+        s: leave in the guard's block (Guard.ahead) the published values at t_end and at the
+        times the master's next steps will likely reach up to s.t (:func:`_next_times`), by the
+        compiled evaluation a read there would make (observe), the same numbers: the guard
+        answers reads at those times itself (it compares times exactly, so a wrong guess only
+        leaves a read to Python). Only for a master that read since the last fill; as many
+        rows as it read of the last one's, doubled while it read them all (AHEAD_ROWS at most)."""
+        ahead = self._ahead
+        reads, reach, filled = ahead[stack_defects.AHEAD_READS], ahead[stack_defects.AHEAD_REACH], self._ahead_filled
+        ahead[stack_defects.AHEAD_READS] = ahead[stack_defects.AHEAD_REACH] = 0.0
+        self._ahead_filled = 0
+        if filled:
+            if reach >= filled:
+                self._ahead_rows = min(2 * self._ahead_rows, AHEAD_ROWS)
+            elif reach * 2 < filled:
+                self._ahead_rows = max(self._ahead_rows // 2, 1)
+        if not reads:
+            return
+        times = _next_times(self._grid_origin, t, t_end, h, s.t, self._ahead_rows)
+        n = len(times)
+        try:
+            self._ahead_times[:n] = times
+            s.observe_many(self._ahead_times[:n], self._ahead_values[:n * len(_PUBLISHED)])
+        except (AttributeError, ValueError, TypeError):     # a solver without it: reads as before
+            return
+        ahead[stack_defects.AHEAD_VALID] = n
+        self._ahead_filled = n
+
+    def _refill_ahead(self):
+        """In a read the guard could not answer, the FMU moved to the guard's time: the rows
+        from here (_fill_ahead), guessed from the guard's last step where it ended here."""
+        ahead = self._ahead
+        t, h = ahead[stack_defects.AHEAD_FROM], ahead[stack_defects.AHEAD_STEP]
+        s = self.integrator._solver
+        if h > 0 and t + h == self.time and s is not None and self.time <= s.t:
+            self._fill_ahead(s, float(t), self.time, float(h))
 
     def _catch_up(self, end):
         """Move to ``end``, as the guard's steps since the last one here did (each from the
@@ -314,6 +380,39 @@ class RobotSlave(TableSlave):
         for name, value in saved.items():
             if name not in _PUBLISHED_INDEX:
                 setattr(self, name, value)
+
+
+def _next_times(origin, t, t_end, h, t_max, count):
+    """t_end and the ends of the master's next steps up to t_max as its own arithmetic will
+    likely give them (sorted, ``count`` at most), judged from its last step, from t to
+    t_end = t + h: those of a master that adds its step size up (t_end + h + h ...) and, where
+    t and t_end are two points n - 1 and n of one step H counted from the start ``origin``, those
+    of a master that counts its steps (origin + n * H, ...: fmpy's loop, whose step sizes then
+    differ from H in their last bits). Both where they differ: a step cannot tell them apart."""
+    times = []
+    point = t_end
+    while point <= t_max and len(times) < count:
+        times.append(point)
+        point = point + h
+    n = round((t_end - origin) / h)
+    if not 1 <= n < 2 ** 52:
+        return times
+    H = (t_end - origin) / n
+    for candidate in (H, math.nextafter(H, _INF), math.nextafter(H, -_INF)):
+        if origin + n * candidate == t_end and origin + (n - 1) * candidate == t:
+            break
+    else:
+        return times
+    counted = []
+    while len(counted) < count:
+        point = origin + n * candidate
+        if not point <= t_max:
+            break
+        counted.append(point)
+        n += 1
+    if counted == times:
+        return times
+    return sorted(set(times).union(counted))[:count]
 
 
 def _list_reader(names):

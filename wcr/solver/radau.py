@@ -445,6 +445,22 @@ def interpolate(w, t, out):
 def observe(w, t, out):
     """The state and every published output at t within the last step: out[:10] is the state
     (X, Y, psi, ...), out[10:] the values of model.OUTPUT_NAMES."""
+    _observe(w, t, out)
+
+
+@kernel("void(f8[::1], f8[::1], f8[::1])")
+def observe_many(w, times, out):
+    """:func:`observe` at each of ``times`` (within the last step): row k of ``out`` (its
+    out.size // times.size values from k times that many on) for times[k], the same numbers."""
+    if times.size == 0:
+        return
+    width = out.size // times.size
+    for k in range(times.size):
+        _observe(w, times[k], out[k * width:(k + 1) * width])
+
+
+@helper
+def _observe(w, t, out):
     _interpolate(w, t, out)
     x = from_modal(out)
     u = (w[_U], w[_U + 1], w[_U + 2], w[_U + 3], w[_U + 4], w[_U + 5], w[_U + 6])
@@ -470,7 +486,7 @@ def valid_at_end(w, sliding_limit):
 
 
 #: The entry points, compiled together with everything they call.
-ENTRY_POINTS = ("start", "restart", "step", "interpolate", "observe", "valid_at_end")
+ENTRY_POINTS = ("start", "restart", "step", "interpolate", "observe", "observe_many", "valid_at_end")
 #: The extension module the FMU's build compiles them into (jit.compile_ahead_of_time).
 EXTENSION = "_radau_aot"
 

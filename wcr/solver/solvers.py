@@ -134,6 +134,12 @@ class CompiledRadauSolver:
         self._observe(self.w, t, self._out)
         return self._out.tolist()
 
+    def observe_many(self, times, out):
+        """:meth:`observe` at each of ``times`` (a C-contiguous float64 array, each within the
+        last step) into the rows of ``out`` (float64, C-contiguous, len(times) rows of the width
+        of :meth:`observe`'s list, flat), the same numbers bit for bit."""
+        self._k.observe_many(self.w, times, out)
+
     def valid_at_end(self, sliding_limit):
         """See radau.valid_at_end."""
         return self._k.valid_at_end(self.w, sliding_limit)
