@@ -177,7 +177,8 @@ typedef struct guard_instance {
     /* Published values computed ahead (see fmi2GetReal), a block the slave's Python writes
        through wcr_guard_ahead: AHEAD_HEADER doubles (AHEAD_VALID: the rows valid, 0 whenever the
        window closes; AHEAD_READS: getReal calls since the slave last filled it; AHEAD_REACH:
-       1 + the last row read since then; AHEAD_FROM, AHEAD_STEP: the last step made here), the
+       1 + the last row read since then, AHEAD_LAST its time; AHEAD_FROM, AHEAD_STEP: the last
+       step made here), the
        ahead_rows rows' times, then the rows of ahead_width values; ahead_column[vr] (vr <
        ahead_columns) is vr's column, -1 for none. NULL: none (a slave that publishes none). */
     double *ahead;
@@ -376,7 +377,7 @@ __attribute__((visibility("default"))) double wcr_guard_catch_up(void) {
     return call ? call->catch_up : NAN;
 }
 
-enum { AHEAD_VALID, AHEAD_READS, AHEAD_REACH, AHEAD_FROM, AHEAD_STEP, AHEAD_HEADER };
+enum { AHEAD_VALID, AHEAD_READS, AHEAD_REACH, AHEAD_LAST, AHEAD_FROM, AHEAD_STEP, AHEAD_HEADER };
 
 /* The slave's block of published values computed ahead (see fmi2GetReal and the instance's
    `ahead`): rows of `width` values, value reference vrs[j] in column j, `rows` rows at most.
@@ -445,6 +446,7 @@ static int read_ahead(guard_instance *inst, const fmi2ValueReference vr[], size_
     for (size_t i = 0; i < nvr; i++) value[i] = row[inst->ahead_column[vr[i]]];
     inst->ahead_cursor = r + 1 < rows ? r + 1 : r;
     if (block[AHEAD_REACH] < (double)(r + 1)) block[AHEAD_REACH] = (double)(r + 1);
+    block[AHEAD_LAST] = now;
     return 1;
 }
 

@@ -214,7 +214,7 @@ GUARD_COMMON = "guard_common.h"
 
 _guard_paths: dict = {}        # the guards that instances of this process were made through
 #: The block of Guard.ahead: its header's doubles, as fmu_src/fmi2_guard.c's enum numbers them.
-AHEAD_VALID, AHEAD_READS, AHEAD_REACH, AHEAD_FROM, AHEAD_STEP, AHEAD_HEADER = range(6)
+AHEAD_VALID, AHEAD_READS, AHEAD_REACH, AHEAD_LAST, AHEAD_FROM, AHEAD_STEP, AHEAD_HEADER = range(7)
 
 
 class Guard:
@@ -267,8 +267,8 @@ class Guard:
         that order) computed ahead, for up to ``rows`` times the guard's steps reach (fmi2GetReal
         in fmu_src/fmi2_guard.c answers those reads without Python): a memoryview of format 'd',
         AHEAD_HEADER doubles (the rows valid, which the guard sets 0 when the window closes; the
-        reads since the slave last filled it; 1 + the last row read since; the start and size of
-        the last step the guard made), then ``rows`` times, then ``rows`` rows of len(vrs)
+        reads since the slave last filled it; 1 + the last row read since, and its time; the
+        start and size of the last step the guard made), then ``rows`` times, then ``rows`` rows of len(vrs)
         values. None outside a call through the guard or from a guard without it. Asked at the
         slave's construction; the memory lives until fmi2FreeInstance."""
         if self._ahead is None or not vrs:

@@ -35,6 +35,9 @@ _INF = math.inf
 AHEAD_ROWS = 256
 AHEAD_FIRST = 8                  # rows computed at first; doubled while the master reads them all
 _H = stack_defects.AHEAD_HEADER
+_VALID, _READS, _REACH, _LAST, _FROM, _STEP = (stack_defects.AHEAD_VALID, stack_defects.AHEAD_READS,
+                                               stack_defects.AHEAD_REACH, stack_defects.AHEAD_LAST,
+                                               stack_defects.AHEAD_FROM, stack_defects.AHEAD_STEP)
 _notes_logged = 0                   # how many of jit.NOTES were logged in this process
 
 
@@ -75,6 +78,8 @@ class RobotSlave(TableSlave):
         self._ahead = self._ahead_times = self._ahead_values = None
         self._ahead_rows = AHEAD_FIRST  # how many rows the next fill computes
         self._ahead_filled = 0          # how many the last one did
+        self._ahead_guesses = (None, None)  # its guesses of the times (_next_times)
+        self._ahead_kind = None         # of master, once known: "added" or "counted"
         self._grid_origin = 0.0         # the start time (initialize)
         block = self._guard.ahead(self._published_vrs, AHEAD_ROWS) if self._window is not None else None
         if block is not None:
@@ -134,7 +139,7 @@ class RobotSlave(TableSlave):
                 return read(values)
         except BaseException as exc:
             if self._ahead is not None:
-                self._ahead[stack_defects.AHEAD_VALID] = 0.0    # nothing answered from them any more
+                self._ahead[_VALID] = 0.0           # nothing answered from them any more
             if self._window is not None and self._window[0] > self.time:
                 self._window[0] = self.time         # not moved: the guard tells it later
                 self._failed("getReal", exc)
@@ -250,33 +255,48 @@ class RobotSlave(TableSlave):
         compiled evaluation a read there would make (observe), the same numbers: the guard
         answers reads at those times itself (it compares times exactly, so a wrong guess only
         leaves a read to Python). Only for a master that read since the last fill; as many
-        rows as it read of the last one's, doubled while it read them all (AHEAD_ROWS at most)."""
+        rows as it read of the last one's, doubled while it read them all (AHEAD_ROWS at most);
+        the times of one kind of master once the last row it read was of that kind alone."""
         ahead = self._ahead
-        reads, reach, filled = ahead[stack_defects.AHEAD_READS], ahead[stack_defects.AHEAD_REACH], self._ahead_filled
-        ahead[stack_defects.AHEAD_READS] = ahead[stack_defects.AHEAD_REACH] = 0.0
-        self._ahead_filled = 0
+        ahead[_VALID] = 0.0
+        reads, reach, last = ahead[_READS], ahead[_REACH], ahead[_LAST]
+        ahead[_READS] = ahead[_REACH] = 0.0
+        filled, self._ahead_filled = self._ahead_filled, 0
         if filled:
             if reach >= filled:
                 self._ahead_rows = min(2 * self._ahead_rows, AHEAD_ROWS)
             elif reach * 2 < filled:
                 self._ahead_rows = max(self._ahead_rows // 2, 1)
+                self._ahead_kind = None
+            added, counted = self._ahead_guesses
+            if reach and counted is not None:
+                in_added, in_counted = last in added, last in counted
+                if in_added != in_counted:
+                    self._ahead_kind = "counted" if in_counted else "added"
         if not reads:
             return
-        times = _next_times(self._grid_origin, t, t_end, h, s.t, self._ahead_rows)
+        added, counted = self._ahead_guesses = _next_times(self._grid_origin, t, t_end, h, s.t, self._ahead_rows)
+        kind = self._ahead_kind
+        if counted is None or kind == "added":
+            times = added
+        elif kind == "counted":
+            times = counted
+        else:
+            times = added if added == counted else sorted(set(added).union(counted))[:self._ahead_rows]
         n = len(times)
         try:
             self._ahead_times[:n] = times
             s.observe_many(self._ahead_times[:n], self._ahead_values[:n * len(_PUBLISHED)])
         except (AttributeError, ValueError, TypeError):     # a solver without it: reads as before
             return
-        ahead[stack_defects.AHEAD_VALID] = n
+        ahead[_VALID] = n
         self._ahead_filled = n
 
     def _refill_ahead(self):
         """In a read the guard could not answer, the FMU moved to the guard's time: the rows
         from here (_fill_ahead), guessed from the guard's last step where it ended here."""
         ahead = self._ahead
-        t, h = ahead[stack_defects.AHEAD_FROM], ahead[stack_defects.AHEAD_STEP]
+        t, h = ahead[_FROM], ahead[_STEP]
         s = self.integrator._solver
         if h > 0 and t + h == self.time and s is not None and self.time <= s.t:
             self._fill_ahead(s, float(t), self.time, float(h))
@@ -383,36 +403,34 @@ class RobotSlave(TableSlave):
 
 
 def _next_times(origin, t, t_end, h, t_max, count):
-    """t_end and the ends of the master's next steps up to t_max as its own arithmetic will
-    likely give them (sorted, ``count`` at most), judged from its last step, from t to
-    t_end = t + h: those of a master that adds its step size up (t_end + h + h ...) and, where
-    t and t_end are two points n - 1 and n of one step H counted from the start ``origin``, those
-    of a master that counts its steps (origin + n * H, ...: fmpy's loop, whose step sizes then
-    differ from H in their last bits). Both where they differ: a step cannot tell them apart."""
-    times = []
+    """The ends of the master's next steps from t_end on, up to t_max, as its own arithmetic will
+    likely give them, judged from its last step from t to t_end = t + h: (added, counted), lists
+    of ``count`` at most, t_end first. ``added``: those of a master that adds its step size up
+    (t_end + h, + h, ...); ``counted``: where t and t_end are points n - 1 and n of one step H
+    counted from the start ``origin``, those of a master that counts its steps (origin + k * H:
+    fmpy's loop, whose step sizes then differ from H in their last bits), else None. A step
+    cannot tell the two apart."""
+    added = []
     point = t_end
-    while point <= t_max and len(times) < count:
-        times.append(point)
+    while point <= t_max and len(added) < count:
+        added.append(point)
         point = point + h
     n = round((t_end - origin) / h)
     if not 1 <= n < 2 ** 52:
-        return times
+        return added, None
     H = (t_end - origin) / n
     for candidate in (H, math.nextafter(H, _INF), math.nextafter(H, -_INF)):
         if origin + n * candidate == t_end and origin + (n - 1) * candidate == t:
             break
     else:
-        return times
+        return added, None
     counted = []
-    while len(counted) < count:
-        point = origin + n * candidate
-        if not point <= t_max:
-            break
+    point = t_end
+    while point <= t_max and len(counted) < count:
         counted.append(point)
         n += 1
-    if counted == times:
-        return times
-    return sorted(set(times).union(counted))[:count]
+        point = origin + n * candidate
+    return added, counted
 
 
 def _list_reader(names):
