@@ -269,20 +269,20 @@ class RobotSlave(TableSlave):
                 self._ahead_rows = max(self._ahead_rows // 2, 1)
                 self._ahead_kind = None
             added, counted = self._ahead_guesses
-            if reach and counted is not None:
+            if reach and added is not None and counted is not None:
                 in_added, in_counted = last in added, last in counted
                 if in_added != in_counted:
                     self._ahead_kind = "counted" if in_counted else "added"
         if not reads:
             return
-        added, counted = self._ahead_guesses = _next_times(self._grid_origin, t, t_end, h, s.t, self._ahead_rows)
-        kind = self._ahead_kind
-        if counted is None or kind == "added":
+        added, counted = self._ahead_guesses = _next_times(self._grid_origin, t, t_end, h, s.t,
+                                                           self._ahead_rows, self._ahead_kind)
+        if counted is None or counted == added:
             times = added
-        elif kind == "counted":
+        elif added is None:
             times = counted
         else:
-            times = added if added == counted else sorted(set(added).union(counted))[:self._ahead_rows]
+            times = sorted(set(added).union(counted))[:self._ahead_rows]
         n = len(times)
         try:
             self._ahead_times[:n] = times
@@ -402,34 +402,36 @@ class RobotSlave(TableSlave):
                 setattr(self, name, value)
 
 
-def _next_times(origin, t, t_end, h, t_max, count):
+def _next_times(origin, t, t_end, h, t_max, count, kind=None):
     """The ends of the master's next steps from t_end on, up to t_max, as its own arithmetic will
     likely give them, judged from its last step from t to t_end = t + h: (added, counted), lists
     of ``count`` at most, t_end first. ``added``: those of a master that adds its step size up
     (t_end + h, + h, ...); ``counted``: where t and t_end are points n - 1 and n of one step H
     counted from the start ``origin``, those of a master that counts its steps (origin + k * H:
-    fmpy's loop, whose step sizes then differ from H in their last bits), else None. A step
-    cannot tell the two apart."""
+    fmpy's loop, whose step sizes then differ from H in their last bits). A step cannot tell the
+    two apart; where the ``kind`` of master is known ("added", "counted"), only its times are
+    made, the other None (``counted`` also where no H fits)."""
+    counted = None
+    if kind != "added":
+        n = round((t_end - origin) / h)
+        if 1 <= n < 2 ** 52:
+            H = (t_end - origin) / n
+            for candidate in (H, math.nextafter(H, _INF), math.nextafter(H, -_INF)):
+                if origin + n * candidate == t_end and origin + (n - 1) * candidate == t:
+                    counted = []
+                    point = t_end
+                    while point <= t_max and len(counted) < count:
+                        counted.append(point)
+                        n += 1
+                        point = origin + n * candidate
+                    break
+    if kind == "counted" and counted is not None:
+        return None, counted
     added = []
     point = t_end
     while point <= t_max and len(added) < count:
         added.append(point)
         point = point + h
-    n = round((t_end - origin) / h)
-    if not 1 <= n < 2 ** 52:
-        return added, None
-    H = (t_end - origin) / n
-    for candidate in (H, math.nextafter(H, _INF), math.nextafter(H, -_INF)):
-        if origin + n * candidate == t_end and origin + (n - 1) * candidate == t:
-            break
-    else:
-        return added, None
-    counted = []
-    point = t_end
-    while point <= t_max and len(counted) < count:
-        counted.append(point)
-        n += 1
-        point = origin + n * candidate
     return added, counted
 
 
