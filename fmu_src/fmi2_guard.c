@@ -1134,7 +1134,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
        ending within the window, only moves time too: the slave's own first test of a doStep
        (TableSlave.do_step), made here. Any other call closes the window and tells the slave
        the time first (settle), so every other call, and any other step, finds it as the master
-       left it. */
+       left it; the slave may open it again in that call where the call left the model as it was
+       (an fmi2SetReal of inputs within its integrator's rounding noise of those it holds:
+       RobotSlave._reopen_window). */
     pthread_mutex_lock(&lock);
     double from = isnan(inst->deferred_to) ? inst->window[0] : inst->deferred_to;
     double end = currentCommunicationPoint + communicationStepSize;

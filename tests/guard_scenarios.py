@@ -784,5 +784,47 @@ def reads_ahead():
     return out
 
 
+def shortcuts_against_pythonfmu_alone():
+    """fmpy.simulate_fmu of the paper's three cases (their input tables: fmpy's interpolation
+    between two equal values flips a last bit now and then) at 1, 10 and 100 ms, all outputs
+    recorded, through the guard (steps, unchanged sets and reads answered in C, the window
+    opened again after a set that changes nothing for the model) and through pythonfmu's binary
+    alone (every call in Python): every value the same to the bit. Counts the calls that
+    reached the slave's Python through the guard at 10 ms."""
+    import struct
+    import sys as _sys
+    import tempfile
+    import fmpy
+    from fmu_helpers import unguarded_copy
+    from wcr.fmi.runner import case_input
+    from wcr.physics.cases import CASES
+    guarded = str(robot_fmu())
+    alone = str(unguarded_copy(guarded, Path(tempfile.mkdtemp()) / "WallClimbingRobot.fmu"))
+    out = {"differences": [], "python calls at 10 ms": {}}
+    for n, case in CASES.items():
+        for h in (0.001, 0.01, 0.1):
+            calls = {}
+
+            def profile(frame, event, arg):
+                name = frame.f_code.co_name
+                if event == "call" and name in ("do_step", "get_real", "set_real") and "/fmi/" in frame.f_code.co_filename:
+                    calls[name] = calls.get(name, 0) + 1
+            runs = []
+            for path, counted in ((guarded, h == 0.01), (alone, False)):
+                if counted:
+                    _sys.setprofile(profile)
+                runs.append(fmpy.simulate_fmu(path, stop_time=20, output_interval=h, input=case_input(case),
+                                              start_values={"psi_start": case.psi0}))
+                _sys.setprofile(None)
+            a, b = runs
+            for name in a.dtype.names:
+                if any(struct.pack("<d", x) != struct.pack("<d", y) for x, y in zip(a[name], b[name])) \
+                        or len(a) != len(b):
+                    out["differences"].append(f"case {n} at {h} s: {name}")
+            if h == 0.01:
+                out["python calls at 10 ms"][str(n)] = calls
+    return out
+
+
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]]()))

@@ -296,6 +296,20 @@ def test_reads_the_guard_answers_from_values_computed_ahead_are_those_of_the_sla
     assert r["python reads, add 0.001 s"][0] < 2000 / 20, r
 
 
+def test_fmpy_runs_of_the_cases_through_the_guards_shortcuts_equal_pythonfmus_binary_alone_to_the_bit():
+    # The paper's cases through fmpy.simulate_fmu at 1, 10 and 100 ms, all outputs recorded:
+    # through the guard (steps, unchanged sets and reads answered in C; the window opened again
+    # after a set within the integrator's rounding noise: fmpy's interpolation between two equal
+    # table values flips a last bit, 142-192 of 2000 sets at 10 ms) and through pythonfmu's binary
+    # alone, where every call is Python's: every recorded value the same to the bit.
+    r = run("shortcuts_against_pythonfmu_alone")
+    assert r["differences"] == [], r
+    for case, calls in r["python calls at 10 ms"].items():
+        # 2000 steps, 2000 reads, 2000 sets each: measured 204-381 doSteps (solver steps and the
+        # times told before a set), 1-5 reads, the 142-192 sets that changed a bit
+        assert calls.get("get_real", 0) < 2000 / 20 and calls.get("do_step", 0) < 2000 / 4, (case, calls)
+
+
 def test_a_change_to_the_header_both_guards_include_changes_both_guards_digests(tmp_path):
     # The FMUs are rebuilt where the recorded digest differs (build.guard_digest, fmi3_guard_digest):
     # the shared header (fmu_src/guard_common.h) must count for both, or an edit to it would

@@ -10,7 +10,7 @@ from pythonfmu.enums import Fmi2Status
 
 from .. import stack_defects
 from .._version import __version__
-from ..solver.integrator import Integrator, check_input, input_bounds
+from ..solver.integrator import Integrator, check_input, input_bounds, same_inputs
 from ..physics import jit
 from ..physics.model import OUTPUT_NAMES, Model
 from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES, WHEELS
@@ -29,6 +29,7 @@ _read_inputs = operator.attrgetter(*INPUT_NAMES)          # slave -> tuple of th
 _held_inputs = operator.itemgetter(*INPUT_NAMES)
 _PUBLISHED_INDEX = {name: i for i, name in enumerate(_PUBLISHED)}
 _INF = math.inf
+_INPUT_SET = frozenset(INPUT_NAMES)
 #: Rows of published values computed ahead for the guard (see RobotSlave._fill_ahead): at most
 #: this many at once (256 x 36 values, 74 KB per instance). A row costs one compiled evaluation
 #: (about 0.2 us), a read the guard cannot answer a call into Python (about 3 us).
@@ -80,6 +81,7 @@ class RobotSlave(TableSlave):
         self._ahead_filled = 0          # how many the last one did
         self._ahead_guesses = (None, None)  # its guesses of the times (_next_times)
         self._ahead_kind = None         # of master, once known: "added" or "counted"
+        self._ahead_for = None          # (solver, its time, the inputs) the rows were made for
         self._grid_origin = 0.0         # the start time (initialize)
         block = self._guard.ahead(self._published_vrs, AHEAD_ROWS) if self._window is not None else None
         if block is not None:
@@ -221,15 +223,18 @@ class RobotSlave(TableSlave):
                     integrator = self.integrator
                     u = _held_inputs(self.__dict__)
                     s = integrator._solver
-                    if integrator._lazy and s is not None and t_end <= s.t and u == integrator.u:
-                        integrator._published = None    # Integrator.advance_lazily's first case
+                    held = _holds(u, integrator.u)
+                    if integrator._lazy and s is not None and t_end <= s.t and held:
+                        # Integrator.advance_lazily's first case (inputs within its rounding noise
+                        # of those it holds: its general path, which ends the same)
+                        integrator._published = None
                         integrator.t = integrator._pending = t_end
                     else:
                         integrator.advance_lazily(t_end, u)
                         s = integrator._solver
+                        held = _holds(u, integrator.u)
                     window = self._window
-                    if (window is not None and integrator._lazy and s is not None and t_end <= s.t
-                            and u == integrator.u):
+                    if window is not None and integrator._lazy and s is not None and t_end <= s.t and held:
                         # the state at t_end pending within the solver's last step: the next
                         # steps up to s.t, the inputs unchanged, would only move time: the guard
                         # makes them in C, telling the time before any other call
@@ -291,6 +296,31 @@ class RobotSlave(TableSlave):
             return
         ahead[_VALID] = n
         self._ahead_filled = n
+        self._ahead_for = (s, s.t, self.integrator.u)
+
+    def set_real(self, vrs, values):
+        message = self.message
+        self._set(vrs, values, float)
+        if self._window is not None and self.message is message:      # accepted
+            self._reopen_window(vrs)
+
+    def _reopen_window(self, vrs):
+        """After an accepted fmi2SetReal of inputs, which the guard forwarded (it closed the
+        window and the rows ahead first): where the values set are the inputs the integrator holds
+        or within its rounding noise of them (same_inputs: fmpy's interpolation between two equal
+        table values flips a last bit now and then), the model is as before, so the window opens
+        again, and the rows computed ahead for this solver step and these inputs are valid again."""
+        integrator = self.integrator
+        if integrator is None or self._phase is not STEPPING or self._pending is not None:
+            return
+        s = integrator._solver
+        if not (integrator._lazy and s is not None and integrator.t == self.time <= s.t
+                and all(self._names.get(vr) in _INPUT_SET for vr in vrs)
+                and _holds(_held_inputs(self.__dict__), integrator.u)):
+            return
+        if self._ahead is not None and self._ahead_filled and self._ahead_for == (s, s.t, integrator.u):
+            self._ahead[_VALID] = self._ahead_filled
+        self._window[0], self._window[1] = self.time, s.t
 
     def _refill_ahead(self):
         """In a read the guard could not answer, the FMU moved to the guard's time: the rows
@@ -307,7 +337,7 @@ class RobotSlave(TableSlave):
         integrator = self.integrator
         s = integrator._solver
         if not (self._phase is STEPPING and self._pending is None and integrator._lazy and s is not None
-                and self.time < end <= s.t and _held_inputs(self.__dict__) == integrator.u):
+                and self.time < end <= s.t and _holds(_held_inputs(self.__dict__), integrator.u)):
             raise RuntimeError(f"the FMU's binary moved the time to {end!r} s, which the model cannot "
                                f"reach from t = {self.time!r} s by moving time alone")
         integrator._published = None
@@ -400,6 +430,12 @@ class RobotSlave(TableSlave):
         for name, value in saved.items():
             if name not in _PUBLISHED_INDEX:
                 setattr(self, name, value)
+
+
+def _holds(u, held) -> bool:
+    """True if inputs ``u`` are those the integrator holds (``held``; None before its first
+    step) or within its rounding noise of them (same_inputs)."""
+    return u == held or (held is not None and same_inputs(u, held))
 
 
 def _next_times(origin, t, t_end, h, t_max, count, kind=None):

@@ -145,7 +145,9 @@ _LE = operator.le
 _LOWS, _HIGHS = (tuple(input_bounds(name)[i] for name in INPUT_NAMES) for i in (0, 1))
 
 
-def _same_inputs(a: tuple, b: tuple) -> bool:
+def same_inputs(a: tuple, b: tuple) -> bool:
+    """True if the integrator takes inputs ``a`` as ``b``: equal, or apart by rounding noise only
+    (INPUT_NOISE; :meth:`Integrator.advance_lazily` then keeps its solver and ``b``)."""
     if a == b:
         return True
     return all(abs(x - y) <= INPUT_NOISE * max(1.0, abs(x)) for x, y in zip(a, b))
@@ -319,7 +321,7 @@ class Integrator:
             u = check_inputs(u)
         held = self.u
         try:
-            if self._solver is None or not _same_inputs(u, self.u):
+            if self._solver is None or not same_inputs(u, self.u):
                 self._start(u)          # also for a zero-length advance: the new inputs hold from now
             s = self._solver
             if s.t == self.t:
