@@ -51,6 +51,13 @@
      same size reach within it, the numbers its getReal would return, bit for bit), once the
      master was seen to read (the slave computes rows only then). Any value reference the slave
      did not publish there, any other time, a closed window: the slave's own getReal as before.
+   * Speed, not a defect: an fmi2SetReal, while the window is open, of inputs the slave named
+     (wcr_guard_noise), each within their bounds and within the slave's rounding noise of the
+     value its integrator holds (the integrator takes such inputs as the ones it has: fmpy's
+     interpolation between two equal table values flips a last bit now and then), is answered
+     fmi2OK here and kept: the window stays open, and before any forwarded call (settle), or a
+     read of such an input, the values are handed to the slave, after the time. The slave's own
+     setter accepts every value within those bounds while stepping (TableSlave._write_plan).
    * Speed, not a defect: an fmi2SetReal that sets every value reference to the value it was
      last set to, bit for bit, by an fmi2SetReal the slave accepted (fmi2OK), with no call in
      between that may change a variable (anything but a getter, fmi2SetReal and an accepted
@@ -184,6 +191,19 @@ typedef struct guard_instance {
     double *ahead;
     size_t ahead_rows, ahead_width, ahead_columns, ahead_cursor;
     int *ahead_column;
+    /* Inputs set within the slave's rounding noise (see fmi2SetReal), a block the slave's Python
+       writes through wcr_guard_noise: [0] valid (1 while the window is open with the values
+       below; 0 whenever it closes), then the value the integrator holds of each of the
+       noise_inputs inputs noise_vr[j], whose sets are accepted within [noise_low[j],
+       noise_high[j]] and |v - held| <= noise_level * max(1, |v|); kept[j] the value set and not
+       yet handed to the slave where is_kept[j]. */
+    double *noise;
+    size_t noise_inputs;
+    unsigned *noise_vr;
+    double *noise_low, *noise_high, *kept;
+    unsigned char *is_kept;
+    double noise_level;
+    int any_kept;
     double caught_up_to;                  /* the time those steps reached, told (NAN: none since) */
     /* The Real values the slave accepted (fmi2SetReal): set[vr] is the slave's value of vr if
        set_mark[vr] == set_epoch; forget_set moves the epoch. Allocated at the first accepted
@@ -322,6 +342,7 @@ typedef struct call_frame {
     fmi2Status status;                    /* raised by wcr_guard_refuse during the call */
     int interrupted;                      /* doStep re-forwarded after an interrupt (C12) */
     double catch_up;                      /* the time a catching-up doStep tells (NAN: none) */
+    int settle_interrupted;               /* settle's catching-up doStep was interrupted (C12) */
 } call_frame;
 
 static __thread call_frame *current = NULL;
@@ -456,6 +477,89 @@ static void free_ahead(guard_instance *inst) {
     inst->ahead = NULL;
     inst->ahead_column = NULL;
     inst->ahead_rows = inst->ahead_width = inst->ahead_columns = inst->ahead_cursor = 0;
+    free(inst->noise);
+    free(inst->noise_vr);
+    free(inst->noise_low);
+    free(inst->noise_high);
+    free(inst->kept);
+    free(inst->is_kept);
+    inst->noise = inst->noise_low = inst->noise_high = inst->kept = NULL;
+    inst->noise_vr = NULL;
+    inst->is_kept = NULL;
+    inst->noise_inputs = 0;
+    inst->any_kept = 0;
+}
+
+/* The slave's block for inputs set within its rounding noise (see fmi2SetReal and the
+   instance's `noise`): inputs vrs[j] (n of them, distinct), accepted while stepping within
+   [low[j], high[j]], the same input for the integrator within `level` (relative). Asked once, at
+   the slave's construction inside fmi2Instantiate; NULL outside a call of this library, for odd
+   arguments or no memory. The memory lives until fmi2FreeInstance. */
+__attribute__((visibility("default"))) double *wcr_guard_noise(const unsigned *vrs, const double *low,
+                                                                const double *high, size_t n, double level) {
+    call_frame *call = current;
+    if (!call || !vrs || !low || !high || n == 0 || n > 64 || !(level >= 0 && level < 1)) return NULL;
+    for (size_t j = 0; j < n; j++) {
+        if (!(low[j] <= high[j])) return NULL;
+        for (size_t k = 0; k < j; k++)
+            if (vrs[k] == vrs[j]) return NULL;
+    }
+    guard_instance *inst = call->inst;
+    double *block = calloc(1 + n, sizeof *block), *lo = malloc(n * sizeof *lo), *hi = malloc(n * sizeof *hi);
+    double *kept = calloc(n, sizeof *kept);
+    unsigned *vr = malloc(n * sizeof *vr);
+    unsigned char *is_kept = calloc(n, 1);
+    if (!block || !lo || !hi || !kept || !vr || !is_kept) {
+        free(block); free(lo); free(hi); free(kept); free(vr); free(is_kept);
+        return NULL;
+    }
+    memcpy(lo, low, n * sizeof *lo);
+    memcpy(hi, high, n * sizeof *hi);
+    memcpy(vr, vrs, n * sizeof *vr);
+    pthread_mutex_lock(&lock);
+    free(inst->noise); free(inst->noise_low); free(inst->noise_high); free(inst->kept);
+    free(inst->noise_vr); free(inst->is_kept);
+    inst->noise = block;
+    inst->noise_low = lo;
+    inst->noise_high = hi;
+    inst->kept = kept;
+    inst->noise_vr = vr;
+    inst->is_kept = is_kept;
+    inst->noise_inputs = n;
+    inst->noise_level = level;
+    inst->any_kept = 0;
+    pthread_mutex_unlock(&lock);
+    return block;
+}
+
+static int holds_set(guard_instance *inst, fmi2ValueReference vr, double value);
+
+/* fmi2SetReal of inputs within the slave's rounding noise while the window is open: kept here
+   (1), the call answered fmi2OK; 0: the slave must judge it. With `lock` held. */
+static int keep_set(guard_instance *inst, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    double *block = inst->noise;
+    if (!block || !(block[0] == 1.0) || inst->window[1] == -INFINITY || inst->cannot_go_on) return 0;
+    size_t n = inst->noise_inputs;
+    for (size_t i = 0; i < nvr; i++) {
+        size_t j = 0;
+        while (j < n && inst->noise_vr[j] != vr[i]) j++;
+        double v = value[i];
+        if (j == n || !(inst->noise_low[j] <= v && v <= inst->noise_high[j]))
+            return 0;
+        /* |v - held| <= level * max(1, |v|), as same_inputs (in C only: no libm here) */
+        double d = v - block[1 + j], size = v < 0 ? -v : v;
+        if (d < 0) d = -d;
+        if (!(d <= inst->noise_level * (size > 1.0 ? size : 1.0))) return 0;
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        size_t j = 0;
+        while (inst->noise_vr[j] != vr[i]) j++;
+        if (!inst->is_kept[j] && holds_set(inst, vr[i], value[i])) continue;   /* the slave's own */
+        inst->kept[j] = value[i];
+        inst->is_kept[j] = 1;
+        inst->any_kept = 1;
+    }
+    return 1;
 }
 
 /* --- Real values the slave accepted (see fmi2SetReal) -------------------------------------- */
@@ -473,12 +577,19 @@ static void forget_set(guard_instance *inst) {
 static int unchanged_set(guard_instance *inst, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2Real value[]) {
     pthread_mutex_lock(&lock);
-    int same = inst->set_mark != NULL && !inst->cannot_go_on;
+    /* (none while inputs are kept here: the set must come after them, which settle makes) */
+    int same = inst->set_mark != NULL && !inst->cannot_go_on && !inst->any_kept;
     for (size_t i = 0; same && i < nvr; i++)
         same = vr[i] < inst->set_size && inst->set_mark[vr[i]] == inst->set_epoch &&
                memcmp(&inst->set[vr[i]], &value[i], sizeof value[i]) == 0;
     pthread_mutex_unlock(&lock);
     return same;
+}
+
+/* 1 if the slave holds `value` (bit for bit) as the value of vr. With `lock` held. */
+static int holds_set(guard_instance *inst, fmi2ValueReference vr, double value) {
+    return inst->set_mark != NULL && vr < inst->set_size && inst->set_mark[vr] == inst->set_epoch &&
+           memcmp(&inst->set[vr], &value, sizeof value) == 0;
 }
 
 /* After a forwarded fmi2SetReal: the values are the slave's if it accepted them (`accepted`),
@@ -524,30 +635,73 @@ static void forget_set_locked(guard_instance *inst) {
 /* Before any forwarded call: the window closes, and steps done here are told to the slave
    first (a doStep with a NaN step, wcr_guard_catch_up giving the time), so that the call finds
    the slave where the master put it. */
+static void close_window(guard_instance *inst) {          /* with `lock` held */
+    inst->window[0] = NAN;
+    inst->window[1] = -INFINITY;
+    if (inst->ahead) inst->ahead[AHEAD_VALID] = 0.0;     /* the rows were for this window */
+    if (inst->noise) inst->noise[0] = 0.0;               /* and the inputs it held */
+}
+
 static void settle(guard_instance *inst, call_frame *frame) {
     pthread_mutex_lock(&lock);
     double to = inst->deferred_to, from = inst->window[0];
     inst->deferred_to = NAN;
-    inst->window[0] = NAN;
-    inst->window[1] = -INFINITY;
-    if (inst->ahead) inst->ahead[AHEAD_VALID] = 0.0;     /* the rows were for this window */
+    close_window(inst);
     pthread_mutex_unlock(&lock);
-    if (isnan(to)) return;
-    frame->catch_up = to;
-    fmi2Status s = inner.DoStep(inst->inner, from, (fmi2Real)NAN, fmi2False);
-    frame->catch_up = NAN;
-    frame->status = fmi2OK;                  /* the catching-up is no part of the call's status */
-    if (s == fmi2OK) inst->caught_up_to = to;
-    else forget_set_locked(inst);
-    if (s != fmi2OK) guard_logf(inst, fmi2Error, "the steps to t = %.17g s, done by the FMU's binary, could not "
-                    "be told to the model (doStep status %d): it stays at t = %.17g s", to, (int)s, from);
+    if (!isnan(to)) {
+        frame->catch_up = to;
+        fmi2Status s = inner.DoStep(inst->inner, from, (fmi2Real)NAN, fmi2False);
+        if (s == fmi2Fatal) {
+            /* C12 (fmi2DoStep): an exception at the slave's very first instruction (a Ctrl-C's
+               KeyboardInterrupt), nothing of it ran: told again; a doStep being settled for is
+               then refused as interrupted */
+            frame->settle_interrupted = 1;
+            s = inner.DoStep(inst->inner, from, (fmi2Real)NAN, fmi2False);
+        }
+        frame->catch_up = NAN;
+        frame->status = fmi2OK;              /* the catching-up is no part of the call's status */
+        if (s == fmi2OK) inst->caught_up_to = to;
+        else forget_set_locked(inst);
+        if (s != fmi2OK) guard_logf(inst, fmi2Error, "the steps to t = %.17g s, done by the FMU's binary, could not "
+                        "be told to the model (doStep status %d): it stays at t = %.17g s", to, (int)s, from);
+    }
+    /* then the inputs kept here (fmi2SetReal), as the master set them */
+    fmi2ValueReference vrs[64];
+    double values[64];
+    size_t n = 0;
+    pthread_mutex_lock(&lock);
+    if (inst->any_kept) {
+        for (size_t j = 0; j < inst->noise_inputs; j++) {
+            if (inst->is_kept[j]) {
+                vrs[n] = inst->noise_vr[j];
+                values[n++] = inst->kept[j];
+                inst->is_kept[j] = 0;
+            }
+        }
+        inst->any_kept = 0;
+    }
+    pthread_mutex_unlock(&lock);
+    if (n == 0) return;
+    fmi2Status s = inner.SetReal(inst->inner, vrs, n, values);
+    if (s != fmi2OK) {                       /* interrupted, as above (a refused set changes nothing) */
+        frame->status = fmi2OK;
+        s = inner.SetReal(inst->inner, vrs, n, values);
+    }
+    frame->status = fmi2OK;                  /* no part of the call's status either */
+    remember_set(inst, vrs, n, values, s == fmi2OK);
+    if (s != fmi2OK) guard_logf(inst, fmi2Error, "%zu input value(s) set before t = %.17g s (the first: value "
+                    "reference %u = %.17g), which the FMU's binary kept, could not be handed to the model "
+                    "(setReal status %d)", n, isnan(to) ? from : to, (unsigned)vrs[0], values[0], (int)s);
+    pthread_mutex_lock(&lock);
+    close_window(inst);                      /* the slave may have opened it again for itself */
+    pthread_mutex_unlock(&lock);
 }
 
 /* the call's frame, without telling the slave the time (fmi2GetReal) */
 #define OPEN_AS_IS(call)                                                                  \
     const char *call_name = call;                                                         \
     (void)call_name;                                                                      \
-    call_frame frame = {inst, fmi2OK, 0, NAN};                                            \
+    call_frame frame = {inst, fmi2OK, 0, NAN, 0};                                         \
     call_frame *previous = current;                                                       \
     current = &frame;
 
@@ -753,7 +907,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->deferred_to = inst->caught_up_to = NAN;
     inst->magic = INSTANCE_MAGIC;
 
-    call_frame frame = {inst, fmi2OK, 0, NAN}, *previous = current;
+    call_frame frame = {inst, fmi2OK, 0, NAN, 0}, *previous = current;
     current = &frame;
     /* pythonfmu logs only with logging on: it always gets it on, and guard_log filters */
     inst->inner = inner.Instantiate(inst->name, fmuType, fmuGUID, location, &inst->callbacks,
@@ -792,7 +946,7 @@ void fmi2FreeInstance(fmi2Component c) {
     else inst = NULL;
     pthread_mutex_unlock(&lock);
     if (!inst) return;
-    call_frame frame = {inst, fmi2OK, 0, NAN}, *previous = current;
+    call_frame frame = {inst, fmi2OK, 0, NAN, 0}, *previous = current;
     current = &frame;
     /* the states the master did not free */
     for (;;) {
@@ -893,13 +1047,15 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
        reads outputs after every step pays one call into Python per step, not two. A slave that
        could not move writes its time back there, and is told later (settle). */
     double to = NAN, from = NAN;
+    int hand_over = 0;                   /* inputs kept here (fmi2SetReal): settle first */
     if (nvr > 0 && vr && value) {
         pthread_mutex_lock(&lock);
         if (read_ahead(inst, vr, nvr, value)) {
             pthread_mutex_unlock(&lock);
             return fmi2OK;
         }
-        if (!isnan(inst->deferred_to) && inst->deferred_to <= inst->window[1]) {
+        hand_over = inst->any_kept;
+        if (!hand_over && !isnan(inst->deferred_to) && inst->deferred_to <= inst->window[1]) {
             to = inst->deferred_to;
             from = inst->window[0];
             inst->window[0] = to;
@@ -908,6 +1064,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         pthread_mutex_unlock(&lock);
     }
     OPEN_AS_IS("fmi2GetReal")
+    if (hand_over) settle(inst, &frame);
     ARRAYS("fmi2GetReal", value)
     fmi2Status s = END(inner.GetReal(inst->inner, vr, nvr, value));
     if (!isnan(to)) {
@@ -946,6 +1103,12 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (!inst) return fmi2Error;
     /* the values the slave holds already (accepted by the last fmi2SetReal of each, nothing that
        may change a variable since): storing them again would change nothing */
+    if (nvr > 0 && vr && value) {
+        pthread_mutex_lock(&lock);
+        int kept = keep_set(inst, vr, nvr, value);
+        pthread_mutex_unlock(&lock);
+        if (kept) return fmi2OK;
+    }
     if (nvr > 0 && vr && value && unchanged_set(inst, vr, nvr, value)) return fmi2OK;
     OPEN("fmi2SetReal")
     ARRAYS("fmi2SetReal", value)
@@ -1157,8 +1320,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     }
     OPEN("fmi2DoStep")
     inst->caught_up_to = NAN;
-    fmi2Status forwarded = inner.DoStep(inst->inner, currentCommunicationPoint, communicationStepSize,
-                                        noSetFMUStatePriorToCurrentPoint);
+    fmi2Status forwarded = frame.settle_interrupted ? fmi2Fatal :
+        inner.DoStep(inst->inner, currentCommunicationPoint, communicationStepSize,
+                     noSetFMUStatePriorToCurrentPoint);
     if (forwarded == fmi2Fatal) {
         /* C12: the slave's do_step catches every exception (BaseException) but one raised at its
            very first instruction, before its `try`: the interpreter runs a pending signal

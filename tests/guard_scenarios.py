@@ -693,8 +693,8 @@ def reads_ahead():
     same calls whose every read also asks an input (F_a, which the guard never answers: each of
     them reaches the slave's Python): generated call sequences (hypothesis) of steps of several
     sizes by masters that count or add their steps, reads of any published outputs, inputs set
-    to the same, new or last-bit-different values, FMU states got and set, getString. Every
-    status and every value read must be the same, bit for bit. Then the reads that reach Python
+    to the same, new or last-bit-different values (which read back as set), FMU states got and
+    set, getString. Every status and every value read must be the same, bit for bit. Then the reads that reach Python
     for fmpy's loop (2000 steps of 10 ms, all outputs read after each) and for one that adds
     its steps up (1 ms)."""
     import os
@@ -744,6 +744,9 @@ def reads_ahead():
                              "last bit": math.nextafter(now, math.inf)}[o[2]]
                     for s in (a, b):
                         s.set(o[1], value)
+                    # a set the guard keeps (within the integrator's rounding noise) reads back
+                    if o[2] == "last bit" and _bits([a.get(o[1])]) != _bits([value]):
+                        raise AssertionError(f"{o[1]} set to {value!r} reads back {a.get(o[1])!r}")
                 elif o[0] == "get state":
                     for i, s in enumerate((a, b)):
                         if states[i] is not None:

@@ -385,6 +385,50 @@ def interrupted_as_do_step_begins():
     return out
 
 
+def interrupted_catch_up():
+    """The interrupt of interrupted_as_do_step_begins, made to arrive deterministically at the
+    first instruction of the doStep by which the guard tells the slave the time of the steps it
+    made itself (a catching-up doStep before a forwarded call: pythonfmu makes it fmi2Fatal),
+    in a master that reads the pose after every 1 ms step: that master's doStep is refused as
+    interrupted, nothing of it applied, and the run then goes on, to the outputs of a run never
+    interrupted, to the bit."""
+    import gc
+    import math
+
+    def run(interrupt):
+        name = "catch-up-" + ("interrupted" if interrupt else "clean")
+        s = OpenSlave(start_values={"u_r1": 1.0, "u_r2": 0.2, "u_r3": 1.0, "u_r4": 0.2}, instance_name=name)
+        slave = next(o for o in gc.get_objects() if type(o).__name__ == "WallClimbingRobot"
+                     and getattr(o, "instance_name", None) == name)
+        do_step, seen = slave.do_step, []
+
+        def entry(t, h):
+            if interrupt and not seen and math.isnan(h) and t > 0.05:
+                seen.append(t)
+                raise KeyboardInterrupt            # before any of the slave's code, as a signal would
+            return do_step(t, h)
+        slave.do_step = entry
+        out = {"refused": [], "outputs": None}
+        k = 0
+        while k < 800:
+            before = list(s.get(*OUTPUTS))
+            result = status(lambda: s.fmu.doStep(s.time, 0.001))
+            if result:
+                out["refused"].append([k, result, s.message(), list(s.get(*OUTPUTS)) == before])
+                if len(out["refused"]) > 3:
+                    break
+                continue                           # the master tries the same step again
+            s.time += 0.001
+            k += 1
+        out["outputs"] = list(s.get(*OUTPUTS))
+        out["seen"] = len(seen)
+        s.close()
+        return out
+    hit, clean = run(True), run(False)
+    return {"seen": hit["seen"], "refused": hit["refused"], "clean refused": clean["refused"],
+            "same": hit["outputs"] == clean["outputs"]}
+
+
 def wrong_type_access():
     s = OpenSlave()
     vr = s.vr

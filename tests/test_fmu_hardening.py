@@ -173,6 +173,22 @@ def test_c12_an_interrupt_before_do_steps_first_line_is_a_refused_step_not_fatal
     assert r["kept"] and r["then"] == OK
 
 
+def test_c12_an_interrupt_as_the_guard_tells_the_slave_its_own_steps_refuses_that_doStep_and_changes_nothing():
+    # the catching-up doStep (the time of the steps the guard made in C, told before a forwarded
+    # call) interrupted at its first instruction: pythonfmu's fmi2Fatal there is told again and
+    # the master's doStep refused as interrupted (Discard), the outputs kept; retried, the run
+    # ends where a run never interrupted ends, to the bit
+    if not guarded(robot_fmu()):
+        pytest.skip("without the guard no step is made in C")
+    r = run("interrupted_catch_up")
+    assert r["seen"] == 1 and r["clean refused"] == [], r
+    assert len(r["refused"]) == 1, r
+    k, status, message, kept = r["refused"][0]
+    assert status == DISCARD and kept, r
+    assert "interrupted (" in message and "nothing of it was applied" in message, message
+    assert r["same"], r
+
+
 def test_c13_wrong_type_access_is_refused_without_a_python_error():
     r = run("wrong_type_access")
     call, step = at_the_call()

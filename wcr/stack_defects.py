@@ -239,6 +239,11 @@ class Guard:
         self._catch_up = getattr(library, "wcr_guard_catch_up", None)
         if self._catch_up is not None:
             self._catch_up.argtypes, self._catch_up.restype = (), ctypes.c_double
+        self._noise = getattr(library, "wcr_guard_noise", None)
+        if self._noise is not None:
+            self._noise.argtypes = (ctypes.POINTER(ctypes.c_uint), ctypes.POINTER(ctypes.c_double),
+                                    ctypes.POINTER(ctypes.c_double), ctypes.c_size_t, ctypes.c_double)
+            self._noise.restype = ctypes.POINTER(ctypes.c_double)
         self._ahead = getattr(library, "wcr_guard_ahead", None)
         if self._ahead is not None:
             self._ahead.argtypes = (ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t, ctypes.c_size_t)
@@ -279,6 +284,25 @@ class Guard:
             return None
         size = AHEAD_HEADER + rows + rows * len(vrs)
         block = (ctypes.c_double * size).from_address(ctypes.addressof(pointer.contents))
+        return memoryview(block).cast("B").cast("d")
+
+    def noise(self, vrs, lows, highs, level: float):
+        """The block of doubles in which the slave leaves, whenever it opens the window, 1 and the
+        values its integrator holds of the inputs ``vrs`` (in that order): while the window is
+        open, the guard keeps an fmi2SetReal of those inputs with every value v within
+        [lows[j], highs[j]] (what the slave's setter accepts while stepping) and within ``level``
+        * max(1, |v|) of the value held (the integrator takes it as that one), and hands the values
+        to the slave before any other call (fmi2SetReal in fmu_src/fmi2_guard.c): a memoryview of
+        format 'd', [0] valid (the guard sets 0 when the window closes), then one value per input.
+        None outside a call through the guard or from a guard without it."""
+        if self._noise is None or not vrs:
+            return None
+        n = len(vrs)
+        pointer = self._noise((ctypes.c_uint * n)(*vrs), (ctypes.c_double * n)(*lows),
+                              (ctypes.c_double * n)(*highs), n, float(level))
+        if not pointer:
+            return None
+        block = (ctypes.c_double * (1 + n)).from_address(ctypes.addressof(pointer.contents))
         return memoryview(block).cast("B").cast("d")
 
     def catch_up(self) -> float:

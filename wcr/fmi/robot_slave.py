@@ -10,7 +10,7 @@ from pythonfmu.enums import Fmi2Status
 
 from .. import stack_defects
 from .._version import __version__
-from ..solver.integrator import Integrator, check_input, input_bounds, same_inputs
+from ..solver.integrator import INPUT_NOISE, Integrator, check_input, input_bounds, same_inputs
 from ..physics import jit
 from ..physics.model import OUTPUT_NAMES, Model
 from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES, WHEELS
@@ -83,6 +83,14 @@ class RobotSlave(TableSlave):
         self._ahead_kind = None         # of master, once known: "added" or "counted"
         self._ahead_for = None          # (solver, its time, the inputs) the rows were made for
         self._grid_origin = 0.0         # the start time (initialize)
+        # where the slave leaves the inputs its integrator holds, whose sets within its rounding
+        # noise the guard keeps while the window is open (see _open_window)
+        self._noise = None
+        if self._window is not None:
+            vrs = {name: vr for vr, name in self._names.items()}
+            block = self._guard.noise([vrs[n] for n in INPUT_NAMES], [input_bounds(n)[0] for n in INPUT_NAMES],
+                                      [input_bounds(n)[1] for n in INPUT_NAMES], INPUT_NOISE)
+            self._noise = np.frombuffer(block, dtype=np.float64) if block is not None else None
         block = self._guard.ahead(self._published_vrs, AHEAD_ROWS) if self._window is not None else None
         if block is not None:
             self._ahead = np.frombuffer(block, dtype=np.float64)
@@ -240,7 +248,7 @@ class RobotSlave(TableSlave):
                         # makes them in C, telling the time before any other call
                         if self._ahead is not None:
                             self._fill_ahead(s, current_time, t_end, step_size)
-                        window[0], window[1] = t_end, s.t
+                        self._open_window(t_end, s.t)
                     self._inputs_held, self.time, self._list = integrator.u, t_end, None
                     self.message = ""
                     return True
@@ -320,7 +328,16 @@ class RobotSlave(TableSlave):
             return
         if self._ahead is not None and self._ahead_filled and self._ahead_for == (s, s.t, integrator.u):
             self._ahead[_VALID] = self._ahead_filled
-        self._window[0], self._window[1] = self.time, s.t
+        self._open_window(self.time, s.t)
+
+    def _open_window(self, t, end):
+        """Tell the guard that the steps from t up to ``end`` only move time (fmi2DoStep), and
+        which inputs its integrator holds (Guard.noise)."""
+        noise = self._noise
+        if noise is not None:
+            noise[1:] = self.integrator.u
+            noise[0] = 1.0
+        self._window[0], self._window[1] = t, end
 
     def _refill_ahead(self):
         """In a read the guard could not answer, the FMU moved to the guard's time: the rows

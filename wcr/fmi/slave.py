@@ -151,6 +151,14 @@ class TableSlave(Fmi2Slave):
         self._outputs = set()
         for vr, v in enumerate(self.variables):
             setattr(self, v.name, v.start if v.start is not None else 0.0)
+            options = {"causality": getattr(Fmi2Causality, v.causality),
+                       "variability": getattr(Fmi2Variability, v.variability),
+                       "description": v.description}
+            if v.initial is not None:
+                options["initial"] = getattr(Fmi2Initial, v.initial)
+            if v.start is not None and v.initial != "calculated":
+                options["start"] = v.start
+            self.register_variable(_TYPES[v.type](v.name, **options))
             self._names[vr] = v.name
             self._kinds[vr] = _KIND[v.type]
             if v.variability in ("fixed", "constant"):
@@ -171,23 +179,6 @@ class TableSlave(Fmi2Slave):
         # setReal...) and empties the list it returns in place: a C callable returning that same
         # list spares a Python call each time (0.05-0.1 us a call measured).
         self._get_log_queue = itertools.repeat(self.log_queue).__next__
-
-    def to_xml(self, *args, **kwargs):
-        """modelDescription.xml (pythonfmu's builder asks it): pythonfmu's variable objects are
-        made here, the only place pythonfmu reads them; an instance in an FMI call needs none (its
-        getters, setters and FMU states are this class's own), which spares them at each
-        fmi2Instantiate (0.7 ms of the 1.5 ms a robot slave took to construct)."""
-        if not self.vars:
-            for v in self.variables:
-                options = {"causality": getattr(Fmi2Causality, v.causality),
-                           "variability": getattr(Fmi2Variability, v.variability),
-                           "description": v.description}
-                if v.initial is not None:
-                    options["initial"] = getattr(Fmi2Initial, v.initial)
-                if v.start is not None and v.initial != "calculated":
-                    options["start"] = v.start
-                self.register_variable(_TYPES[v.type](v.name, **options))
-        return super().to_xml(*args, **kwargs)
 
     # --- the state machine and refusals ----------------------------------------------------
 
