@@ -158,6 +158,9 @@ class TableSlave(Fmi2Slave):
                 options["initial"] = getattr(Fmi2Initial, v.initial)
             if v.start is not None and v.initial != "calculated":
                 options["start"] = v.start
+            # made here, not only for to_xml: with none registered (tried for speed: 0.7 ms of the
+            # 1.5 ms a robot slave takes to construct), pythonfmu 0.7.0's binary segfaulted after an
+            # exception left do_step before its try (tests: the C12 interrupt scenarios)
             self.register_variable(_TYPES[v.type](v.name, **options))
             self._names[vr] = v.name
             self._kinds[vr] = _KIND[v.type]
