@@ -254,10 +254,11 @@ class Integrator:
             return Divergence, e
         return None
 
-    def _check_validity(self, t_lo: float, x_lo: list) -> None:
+    def _check_validity(self, t_lo: float, x_lo: list | None, y_lo: list | None = None) -> None:
         """Raise LiftOff or Divergence if the model is void at the solver's new point.
 
-        The first violation inside the last step is located by bisection on its interpolant.
+        The first violation inside the last step (from t_lo, where the state was x_lo, or
+        modally y_lo) is located by bisection on its interpolant.
         """
         s = self._solver
         t_hi = s.t
@@ -267,6 +268,8 @@ class Integrator:
         found = self._violation(from_modal(s.y))
         if found is None:
             return
+        if x_lo is None:
+            x_lo = from_modal(y_lo)
         for _ in range(200):
             if t_hi - t_lo <= 4 * math.ulp(t_hi):
                 break
@@ -330,9 +333,9 @@ class Integrator:
             while s.t < t_end:
                 if self.steps - first >= self.max_steps:     # the work bound (cheap test first)
                     self._check_work(t_end, self.steps - first)
-                t_lo, x_lo = s.t, from_modal(s.y)
+                t_lo, y_lo = s.t, s.y          # modal: made physical only for a violation
                 self._step()
-                self._check_validity(t_lo, x_lo)
+                self._check_validity(t_lo, None, y_lo)
         except BaseException:
             if self._solver is None:    # refused: (t, x, u) as before, so that a saved state's
                 self.u = held           # outputs are those shown (the next call starts afresh)
