@@ -408,7 +408,8 @@ enum { AHEAD_VALID, AHEAD_READS, AHEAD_REACH, AHEAD_LAST, AHEAD_FROM, AHEAD_STEP
 __attribute__((visibility("default"))) double *wcr_guard_ahead(const unsigned *vrs, size_t width,
                                                                size_t rows) {
     call_frame *call = current;
-    if (!call || !vrs || width == 0 || width > 4096 || rows == 0 || rows > 4096) return NULL;
+    if (!call || !vrs || width == 0 || width > 4096 || rows == 0 || rows > 4096 || rows * width > (1u << 20))
+        return NULL;                         /* at most 8 MB of values */
     guard_instance *inst = call->inst;
     size_t columns = 0;
     for (size_t j = 0; j < width; j++) {
