@@ -185,9 +185,9 @@ typedef struct guard_instance {
        through wcr_guard_ahead: AHEAD_HEADER doubles (AHEAD_VALID: the rows valid, 0 whenever the
        window closes; AHEAD_READS: getReal calls since the slave last filled it; AHEAD_REACH:
        1 + the last row read since then, AHEAD_LAST its time; AHEAD_FROM, AHEAD_STEP: the last
-       step made here), the
-       ahead_rows rows' times, then the rows of ahead_width values; ahead_column[vr] (vr <
-       ahead_columns) is vr's column, -1 for none. NULL: none (a slave that publishes none). */
+       step made here), the ahead_rows rows' times, then the rows of ahead_width values;
+       ahead_column[vr] (vr < ahead_columns) is vr's column, -1 for none. NULL: none (a slave
+       that publishes none). */
     double *ahead;
     size_t ahead_rows, ahead_width, ahead_columns, ahead_cursor;
     int *ahead_column;
@@ -472,7 +472,8 @@ static int read_ahead(guard_instance *inst, const fmi2ValueReference vr[], size_
     return 1;
 }
 
-static void free_ahead(guard_instance *inst) {
+/* The blocks the slave asked for (wcr_guard_ahead, wcr_guard_noise), freed. With `lock` held. */
+static void free_blocks(guard_instance *inst) {
     free(inst->ahead);
     free(inst->ahead_column);
     inst->ahead = NULL;
@@ -535,17 +536,22 @@ __attribute__((visibility("default"))) double *wcr_guard_noise(const unsigned *v
 
 static int holds_set(guard_instance *inst, fmi2ValueReference vr, double value);
 
+/* The index of input vr in the noise block, noise_inputs for none. */
+static size_t noise_input(const guard_instance *inst, fmi2ValueReference vr) {
+    size_t j = 0;
+    while (j < inst->noise_inputs && inst->noise_vr[j] != vr) j++;
+    return j;
+}
+
 /* fmi2SetReal of inputs within the slave's rounding noise while the window is open: kept here
    (1), the call answered fmi2OK; 0: the slave must judge it. With `lock` held. */
 static int keep_set(guard_instance *inst, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
     double *block = inst->noise;
     if (!block || !(block[0] == 1.0) || inst->window[1] == -INFINITY || inst->cannot_go_on) return 0;
-    size_t n = inst->noise_inputs;
     for (size_t i = 0; i < nvr; i++) {
-        size_t j = 0;
-        while (j < n && inst->noise_vr[j] != vr[i]) j++;
+        size_t j = noise_input(inst, vr[i]);
         double v = value[i];
-        if (j == n || !(inst->noise_low[j] <= v && v <= inst->noise_high[j]))
+        if (j == inst->noise_inputs || !(inst->noise_low[j] <= v && v <= inst->noise_high[j]))
             return 0;
         /* |v - held| <= level * max(1, |v|), as same_inputs (in C only: no libm here) */
         double d = v - block[1 + j], size = v < 0 ? -v : v;
@@ -553,8 +559,7 @@ static int keep_set(guard_instance *inst, const fmi2ValueReference vr[], size_t 
         if (!(d <= inst->noise_level * (size > 1.0 ? size : 1.0))) return 0;
     }
     for (size_t i = 0; i < nvr; i++) {
-        size_t j = 0;
-        while (inst->noise_vr[j] != vr[i]) j++;
+        size_t j = noise_input(inst, vr[i]);
         if (!inst->is_kept[j] && holds_set(inst, vr[i], value[i])) continue;   /* the slave's own */
         inst->kept[j] = value[i];
         inst->is_kept[j] = 1;
@@ -573,6 +578,12 @@ static void forget_set(guard_instance *inst) {
     }
 }
 
+/* 1 if the slave holds `value` (bit for bit) as the value of vr. With `lock` held. */
+static int holds_set(guard_instance *inst, fmi2ValueReference vr, double value) {
+    return inst->set_mark != NULL && vr < inst->set_size && inst->set_mark[vr] == inst->set_epoch &&
+           memcmp(&inst->set[vr], &value, sizeof value) == 0;
+}
+
 /* 1 if the slave holds value[i] (bit for bit) as the value of vr[i] for every i: setting them
    again would change nothing. */
 static int unchanged_set(guard_instance *inst, const fmi2ValueReference vr[], size_t nvr,
@@ -581,16 +592,9 @@ static int unchanged_set(guard_instance *inst, const fmi2ValueReference vr[], si
     /* (none while inputs are kept here: the set must come after them, which settle makes) */
     int same = inst->set_mark != NULL && !inst->cannot_go_on && !inst->any_kept;
     for (size_t i = 0; same && i < nvr; i++)
-        same = vr[i] < inst->set_size && inst->set_mark[vr[i]] == inst->set_epoch &&
-               memcmp(&inst->set[vr[i]], &value[i], sizeof value[i]) == 0;
+        same = holds_set(inst, vr[i], value[i]);
     pthread_mutex_unlock(&lock);
     return same;
-}
-
-/* 1 if the slave holds `value` (bit for bit) as the value of vr. With `lock` held. */
-static int holds_set(guard_instance *inst, fmi2ValueReference vr, double value) {
-    return inst->set_mark != NULL && vr < inst->set_size && inst->set_mark[vr] == inst->set_epoch &&
-           memcmp(&inst->set[vr], &value, sizeof value) == 0;
 }
 
 /* After a forwarded fmi2SetReal: the values are the slave's if it accepted them (`accepted`),
@@ -633,16 +637,17 @@ static void forget_set_locked(guard_instance *inst) {
     pthread_mutex_unlock(&lock);
 }
 
-/* Before any forwarded call: the window closes, and steps done here are told to the slave
-   first (a doStep with a NaN step, wcr_guard_catch_up giving the time), so that the call finds
-   the slave where the master put it. */
-static void close_window(guard_instance *inst) {          /* with `lock` held */
+/* The window closes, with the rows and inputs it held. With `lock` held. */
+static void close_window(guard_instance *inst) {
     inst->window[0] = NAN;
     inst->window[1] = -INFINITY;
     if (inst->ahead) inst->ahead[AHEAD_VALID] = 0.0;     /* the rows were for this window */
     if (inst->noise) inst->noise[0] = 0.0;               /* and the inputs it held */
 }
 
+/* Before any forwarded call: the window closes, and steps done here are told to the slave
+   first (a doStep with a NaN step, wcr_guard_catch_up giving the time), then the inputs kept
+   here (keep_set), so that the call finds the slave where the master put it. */
 static void settle(guard_instance *inst, call_frame *frame) {
     pthread_mutex_lock(&lock);
     double to = inst->deferred_to, from = inst->window[0];
@@ -929,7 +934,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         inst->magic = 0;
         free(inst->name);
         pthread_mutex_lock(&lock);
-        free_ahead(inst);
+        free_blocks(inst);
         inst->next_free = free_instances;
         free_instances = inst;
         pthread_mutex_unlock(&lock);
@@ -980,7 +985,7 @@ void fmi2FreeInstance(fmi2Component c) {
     inst->set = NULL;
     inst->set_mark = NULL;
     inst->set_size = 0;
-    free_ahead(inst);
+    free_blocks(inst);
     inst->next_free = free_instances;
     free_instances = inst;
     pthread_mutex_unlock(&lock);

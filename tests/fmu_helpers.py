@@ -44,6 +44,15 @@ def unguarded_copy(fmu, dest) -> Path:
     return dest
 
 
+def slave_object(instance_name: str):
+    """The robot's slave object (in this process: pythonfmu runs it in the host's interpreter) of
+    the live instance ``instance_name``; give each instance its own name, as a freed one may
+    still be alive until the garbage collector runs."""
+    import gc
+    return next(o for o in gc.get_objects() if type(o).__name__ == "WallClimbingRobot"
+                and getattr(o, "instance_name", None) == instance_name)
+
+
 _kept_callbacks = []      # pythonfmu may call an instance's logger after it was freed
 
 

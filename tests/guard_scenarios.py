@@ -11,7 +11,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from fmu_helpers import OpenSlave, recording_callbacks, robot_fmu  # noqa: E402
+from fmu_helpers import OpenSlave, recording_callbacks, robot_fmu, slave_object  # noqa: E402
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 CLIMB = {"u_r1": 0.5, "u_r2": 0.5, "u_r3": 0.5, "u_r4": 0.5}
@@ -596,15 +596,13 @@ def read_that_cannot_move():
     """After steps the guard made, a getReal whose move to their time fails (the slave's
     _catch_up made to raise once) is refused, and the time is told later (the next call's
     catching-up doStep): the outputs then equal those of a master that read after every step."""
-    import gc
 
     def run(fail):
         # each run's instance by its own name: the first run's freed slave object may still be
         # alive (found by gc), and its window never moves again
         name = "move-failing" if fail else "move-clean"
         s = OpenSlave(start_values=CLIMB, instance_name=name, record=True, logging_on=False)
-        slave = next(o for o in gc.get_objects() if type(o).__name__ == "WallClimbingRobot"
-                     and getattr(o, "instance_name", None) == name)
+        slave = slave_object(name)
         k = 0
         while not (slave._window[1] >= slave.time + 0.0025 and k >= 100):
             if k > 5000:                               # 5 s simulated: the window never opened
@@ -675,9 +673,7 @@ class _TimedMaster:
 
 def _python_reads(name):
     """A counter of the reads of the instance ``name`` that reach the slave's Python (get_real)."""
-    import gc
-    slave = next(o for o in gc.get_objects() if type(o).__name__ == "WallClimbingRobot"
-                 and getattr(o, "instance_name", None) == name)
+    slave = slave_object(name)
     count = [0]
     get_real = slave.get_real
 

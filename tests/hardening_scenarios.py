@@ -13,7 +13,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from fmpy.fmi1 import FMICallException  # noqa: E402
 
-from fmu_helpers import OpenSlave, guarded, robot_fmu  # noqa: E402
+from fmu_helpers import OpenSlave, guarded, robot_fmu, slave_object  # noqa: E402
 
 #: The FMU's binary is the FMI 2.0 guard: refusals are returned at the call (fmi2Error) and not
 #: kept for the next doStep; without it (pythonfmu's binary alone) the call returns OK and the
@@ -392,14 +392,12 @@ def interrupted_catch_up():
     in a master that reads the pose after every 1 ms step: that master's doStep is refused as
     interrupted, nothing of it applied, and the run then goes on, to the outputs of a run never
     interrupted, to the bit."""
-    import gc
     import math
 
     def run(interrupt):
         name = "catch-up-" + ("interrupted" if interrupt else "clean")
         s = OpenSlave(start_values={"u_r1": 1.0, "u_r2": 0.2, "u_r3": 1.0, "u_r4": 0.2}, instance_name=name)
-        slave = next(o for o in gc.get_objects() if type(o).__name__ == "WallClimbingRobot"
-                     and getattr(o, "instance_name", None) == name)
+        slave = slave_object(name)
         do_step, seen = slave.do_step, []
 
         def entry(t, h):

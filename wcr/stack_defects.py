@@ -217,6 +217,15 @@ _guard_paths: dict = {}        # the guards that instances of this process were 
 AHEAD_VALID, AHEAD_READS, AHEAD_REACH, AHEAD_LAST, AHEAD_FROM, AHEAD_STEP, AHEAD_HEADER = range(7)
 
 
+def _doubles(pointer, count: int):
+    """The ``count`` doubles the guard's ``pointer`` (a ctypes POINTER(c_double)) points at, as a
+    writable memoryview of format 'd'; None for a NULL pointer."""
+    if not pointer:
+        return None
+    block = (ctypes.c_double * count).from_address(ctypes.addressof(pointer.contents))
+    return memoryview(block).cast("B").cast("d")
+
+
 class Guard:
     """The FMU's own binary in front of pythonfmu's (fmu_src/fmi2_guard.c), as the slave sees it:
     ``refuse(status, text)`` makes the current FMI call return ``status`` and logs ``text``;
@@ -263,9 +272,7 @@ class Guard:
         memoryview of format 'd'; None outside a call through the guard. Asked at the slave's
         construction (inside fmi2Instantiate); the memory lives as long as the library."""
         pointer = self._window() if self._window is not None else None
-        if not pointer:
-            return None
-        return memoryview((ctypes.c_double * 2).from_address(ctypes.addressof(pointer.contents))).cast("B").cast("d")
+        return _doubles(pointer, 2)
 
     def ahead(self, vrs, rows: int):
         """The block of doubles in which the slave leaves the published values of ``vrs`` (in
@@ -280,11 +287,7 @@ class Guard:
             return None
         refs = (ctypes.c_uint * len(vrs))(*vrs)
         pointer = self._ahead(refs, len(vrs), int(rows))
-        if not pointer:
-            return None
-        size = AHEAD_HEADER + rows + rows * len(vrs)
-        block = (ctypes.c_double * size).from_address(ctypes.addressof(pointer.contents))
-        return memoryview(block).cast("B").cast("d")
+        return _doubles(pointer, AHEAD_HEADER + rows + rows * len(vrs))
 
     def noise(self, vrs, lows, highs, level: float):
         """The block of doubles in which the slave leaves, whenever it opens the window, 1 and the
@@ -300,10 +303,7 @@ class Guard:
         n = len(vrs)
         pointer = self._noise((ctypes.c_uint * n)(*vrs), (ctypes.c_double * n)(*lows),
                               (ctypes.c_double * n)(*highs), n, float(level))
-        if not pointer:
-            return None
-        block = (ctypes.c_double * (1 + n)).from_address(ctypes.addressof(pointer.contents))
-        return memoryview(block).cast("B").cast("d")
+        return _doubles(pointer, 1 + n)
 
     def catch_up(self) -> float:
         """In a doStep with a NaN step: the time to which the guard's own steps moved the FMU

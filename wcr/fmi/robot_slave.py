@@ -88,14 +88,14 @@ class RobotSlave(TableSlave):
         self._noise = None
         if self._window is not None:
             vrs = {name: vr for vr, name in self._names.items()}
-            block = self._guard.noise([vrs[n] for n in INPUT_NAMES], [input_bounds(n)[0] for n in INPUT_NAMES],
-                                      [input_bounds(n)[1] for n in INPUT_NAMES], INPUT_NOISE)
+            lows, highs = zip(*(input_bounds(n) for n in INPUT_NAMES))
+            block = self._guard.noise([vrs[n] for n in INPUT_NAMES], lows, highs, INPUT_NOISE)
             self._noise = np.frombuffer(block, dtype=np.float64) if block is not None else None
-        block = self._guard.ahead(self._published_vrs, AHEAD_ROWS) if self._window is not None else None
-        if block is not None:
-            self._ahead = np.frombuffer(block, dtype=np.float64)
-            self._ahead_times = self._ahead[_H:_H + AHEAD_ROWS]
-            self._ahead_values = self._ahead[_H + AHEAD_ROWS:]
+            block = self._guard.ahead(self._published_vrs, AHEAD_ROWS)
+            if block is not None:
+                self._ahead = np.frombuffer(block, dtype=np.float64)
+                self._ahead_times = self._ahead[_H:_H + AHEAD_ROWS]
+                self._ahead_values = self._ahead[_H + AHEAD_ROWS:]
         self.initial_outputs()          # outputs of the start values from the start
         self._log_notes()
 
@@ -452,7 +452,7 @@ class RobotSlave(TableSlave):
 def _holds(u, held) -> bool:
     """True if inputs ``u`` are those the integrator holds (``held``; None before its first
     step) or within its rounding noise of them (same_inputs)."""
-    return u == held or (held is not None and same_inputs(u, held))
+    return held is not None and same_inputs(u, held)
 
 
 def _next_times(origin, t, t_end, h, t_max, count, kind=None):
