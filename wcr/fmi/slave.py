@@ -113,6 +113,47 @@ def _model_guid(resources) -> str:
     return _guids[key]
 
 
+class _TablePlan:
+    """What constructing a slave of one variable table repeats (TableSlave.__init__), worked out
+    once per table: the start values to set, the pythonfmu variables to register (class and
+    options), and the lookups by value reference and name (0.3 ms of a robot slave's 1.3 ms
+    construction measured before)."""
+    __slots__ = ("variables", "starts", "registered", "names", "kinds", "fixed", "outputs", "by_name")
+
+    def __init__(self, variables):
+        self.variables = variables              # kept: the cache is keyed by its id
+        self.starts, self.registered = [], []
+        self.names, self.kinds, fixed, outputs = {}, {}, set(), set()
+        for vr, v in enumerate(variables):
+            self.starts.append((v.name, v.start if v.start is not None else 0.0))
+            options = {"causality": getattr(Fmi2Causality, v.causality),
+                       "variability": getattr(Fmi2Variability, v.variability),
+                       "description": v.description}
+            if v.initial is not None:
+                options["initial"] = getattr(Fmi2Initial, v.initial)
+            if v.start is not None and v.initial != "calculated":
+                options["start"] = v.start
+            self.registered.append((_TYPES[v.type], v.name, options))
+            self.names[vr] = v.name
+            self.kinds[vr] = _KIND[v.type]
+            if v.variability in ("fixed", "constant"):
+                fixed.add(vr)
+            if v.causality == "output":
+                outputs.add(vr)
+        self.fixed, self.outputs = frozenset(fixed), frozenset(outputs)
+        self.by_name = {v.name: v for v in variables}
+
+
+_plans: dict = {}
+
+
+def _table_plan(variables) -> _TablePlan:
+    plan = _plans.get(id(variables))
+    if plan is None or plan.variables is not variables:
+        plan = _plans[id(variables)] = _TablePlan(variables)
+    return plan
+
+
 class Refusal(Exception):
     """A request the FMU refuses; the message is for the user."""
 
@@ -145,30 +186,17 @@ class TableSlave(Fmi2Slave):
         self._guard = stack_defects.fmi2_guard(self.resources, self.modelName)
         if not stack_defects.release_static_interpreter_reference(self.resources, self.modelName):
             stack_defects.end_interpreter_before_extensions(self.resources, self.modelName)
-        self._names = {}
-        self._kinds = {}
-        self._fixed = set()
-        self._outputs = set()
-        for vr, v in enumerate(self.variables):
-            setattr(self, v.name, v.start if v.start is not None else 0.0)
-            options = {"causality": getattr(Fmi2Causality, v.causality),
-                       "variability": getattr(Fmi2Variability, v.variability),
-                       "description": v.description}
-            if v.initial is not None:
-                options["initial"] = getattr(Fmi2Initial, v.initial)
-            if v.start is not None and v.initial != "calculated":
-                options["start"] = v.start
+        plan = _table_plan(self.variables)
+        for name, value in plan.starts:
+            setattr(self, name, value)
+        for make, name, options in plan.registered:
             # made here, not only for to_xml: with none registered (tried for speed: 0.7 ms of the
             # 1.5 ms a robot slave takes to construct), pythonfmu 0.7.0's binary segfaulted after an
             # exception left do_step before its try (tests: the C12 interrupt scenarios)
-            self.register_variable(_TYPES[v.type](v.name, **options))
-            self._names[vr] = v.name
-            self._kinds[vr] = _KIND[v.type]
-            if v.variability in ("fixed", "constant"):
-                self._fixed.add(vr)
-            if v.causality == "output":
-                self._outputs.add(vr)
-        self._by_name = {v.name: v for v in self.variables}
+            self.register_variable(make(name, **options))
+        # the table's facts, shared by the instances of one table (never changed)
+        self._names, self._kinds, self._fixed, self._outputs, self._by_name = (
+            plan.names, plan.kinds, plan.fixed, plan.outputs, plan.by_name)
         self._readers = {}              # (type, value references) -> function reading their values
         self._writers = {}              # (type, value references) -> their write plan, or None
         self._set_phase(INSTANTIATED)
