@@ -1319,12 +1319,26 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
             inst->ahead[AHEAD_STEP] = communicationStepSize;
         }
     }
+    /* A step that does not only move time, after steps made here and with no inputs kept: their
+       time is handed to the slave's doStep in window[0] (greater than its time), as fmi2GetReal
+       does, instead of by a catching-up doStep of its own (settle): the slave moves there first
+       (RobotSlave.do_step) and says so by setting window[0] to NaN. One call into Python per
+       solver step less. */
+    double handed = NAN, handed_from = NAN;
+    if (!here && !inst->any_kept && !isnan(inst->deferred_to)) {
+        handed = inst->deferred_to;
+        handed_from = inst->window[0];
+        inst->deferred_to = NAN;
+        close_window(inst);
+        inst->window[0] = handed;
+    }
     pthread_mutex_unlock(&lock);
     if (here) {
         inst->last_step_refused = 0;
         return fmi2OK;
     }
-    OPEN("fmi2DoStep")
+    OPEN_AS_IS("fmi2DoStep")
+    if (isnan(handed)) settle(inst, &frame);
     inst->caught_up_to = NAN;
     fmi2Status forwarded = frame.settle_interrupted ? fmi2Fatal :
         inner.DoStep(inst->inner, currentCommunicationPoint, communicationStepSize,
@@ -1348,6 +1362,17 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         }
     }
     fmi2Status s = END(forwarded);
+    if (!isnan(handed)) {
+        pthread_mutex_lock(&lock);
+        if (s != fmi2OK && inst->window[0] == handed) {
+            /* the slave did not move there (interrupted twice, or refused before): told later */
+            inst->window[0] = handed_from;
+            inst->deferred_to = handed;
+        } else if (s != fmi2OK) {
+            inst->caught_up_to = handed;             /* fmi2LastSuccessfulTime */
+        }
+        pthread_mutex_unlock(&lock);
+    }
     if (s == fmi2OK) inst->last_step_refused = 0;
     else if (s == fmi2Discard) inst->last_step_refused = 1;
     if (s != fmi2OK) forget_set_locked(inst);     /* a refused step: what it changed is unknown */

@@ -388,10 +388,10 @@ def interrupted_as_do_step_begins():
 def interrupted_catch_up():
     """The interrupt of interrupted_as_do_step_begins, made to arrive deterministically at the
     first instruction of the doStep by which the guard tells the slave the time of the steps it
-    made itself (a catching-up doStep before a forwarded call: pythonfmu makes it fmi2Fatal),
-    in a master that reads the pose after every 1 ms step: that master's doStep is refused as
-    interrupted, nothing of it applied, and the run then goes on, to the outputs of a run never
-    interrupted, to the bit."""
+    made itself (the master's own doStep, the time handed over in window[0], or a catching-up
+    doStep before another forwarded call: pythonfmu makes it fmi2Fatal), in a master that reads
+    the pose after every 1 ms step: that master's doStep is refused as interrupted, nothing of
+    it applied, and the run then goes on, to the outputs of a run never interrupted, to the bit."""
     import math
 
     def run(interrupt):
@@ -401,7 +401,8 @@ def interrupted_catch_up():
         do_step, seen = slave.do_step, []
 
         def entry(t, h):
-            if interrupt and not seen and math.isnan(h) and t > 0.05:
+            if (interrupt and not seen and t > 0.05
+                    and (math.isnan(h) or slave._window[0] > slave.time)):     # time handed over
                 seen.append(t)
                 raise KeyboardInterrupt            # before any of the slave's code, as a signal would
             return do_step(t, h)

@@ -174,10 +174,11 @@ def test_c12_an_interrupt_before_do_steps_first_line_is_a_refused_step_not_fatal
 
 
 def test_c12_an_interrupt_as_the_guard_tells_the_slave_its_own_steps_refuses_that_doStep_and_changes_nothing():
-    # the catching-up doStep (the time of the steps the guard made in C, told before a forwarded
-    # call) interrupted at its first instruction: pythonfmu's fmi2Fatal there is told again and
-    # the master's doStep refused as interrupted (Discard), the outputs kept; retried, the run
-    # ends where a run never interrupted ends, to the bit
+    # the doStep that tells the slave the time of the steps the guard made in C (the master's
+    # next forwarded doStep, the time handed over in window[0]) interrupted at its first
+    # instruction: pythonfmu's fmi2Fatal there is told again and the master's doStep refused as
+    # interrupted (Discard), the outputs kept; retried, the run ends where a run never
+    # interrupted ends, to the bit
     if not guarded(robot_fmu()):
         pytest.skip("without the guard no step is made in C")
     r = run("interrupted_catch_up")

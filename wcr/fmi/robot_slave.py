@@ -221,6 +221,13 @@ class RobotSlave(TableSlave):
 
     def do_step(self, current_time, step_size):
         try:
+            window = self._window
+            if window is not None and window[0] > self.time:
+                # the guard's steps that only moved time, handed to this doStep (fmi2DoStep in
+                # fmu_src/fmi2_guard.c): moved there first, as its catching-up doStep would have
+                # (an exception leaves window[0] as it is: the guard tells the time later)
+                self._catch_up(window[0])
+                window[0] = math.nan
             # The usual step, from the FMU's own time forward: TableSlave.do_step's checks for it,
             # and step's work, in one call (each Python call level costs about 0.1 us a step).
             # Anything else takes the general path.
@@ -241,7 +248,6 @@ class RobotSlave(TableSlave):
                         integrator.advance_lazily(t_end, u)
                         s = integrator._solver
                         held = _holds(u, integrator.u)
-                    window = self._window
                     if window is not None and integrator._lazy and s is not None and t_end <= s.t and held:
                         # the state at t_end pending within the solver's last step: the next
                         # steps up to s.t, the inputs unchanged, would only move time: the guard
