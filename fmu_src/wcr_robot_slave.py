@@ -6,11 +6,12 @@ import sys
 # build_fmu.py rewrites this to the private name of the wcr copy packed into the FMU's resources,
 # so that the FMU never picks up (or clashes with) another wcr loaded in the same process.
 CORE = "wcr"
-# ... and this to the SHA-256 of the model compiled ahead of time that the FMU carries, by path
-# below the package (the code cache loads nothing that does not match).
+# ... and this to the SHA-256 of the model compiled ahead of time that the FMU carries (in the
+# archive below), by path below the package (the code cache loads nothing that does not match).
 COMPILED = {}
-# ... and this to the SHA-256 of resources/<CORE>.zip, the archive of the copy's Python sources
-# (wcr/fmi/build.py, pack_sources): none of it is imported unless the archive matches.
+# ... and this to the SHA-256 of resources/<CORE>.zip, the archive of the copy's Python sources,
+# its compiled model and pythonfmu's package (wcr/fmi/build.py, pack_sources): none of it is
+# imported unless the archive matches.
 SOURCES = ""
 
 
@@ -25,9 +26,9 @@ else:
     _resources = os.path.dirname(os.path.abspath(__file__))
     _archive = os.path.join(_resources, CORE + ".zip")
     # host_env.py (standard library only, nothing but os and sys at import time) comes first, read
-    # with zipimport, which needs no extension module for a stored archive: in a host that is not
-    # Python, no extension module may load before adopt_building_python has made libpython's
-    # symbols global. Its bytes are checked with the whole archive right after (open_sources).
+    # with zipimport, which needs no extension module for a member stored uncompressed (the build
+    # stores this one so, and deflates the others): in a host that is not Python, no extension
+    # module may load before adopt_building_python has made libpython's symbols global. Its bytes are checked with the whole archive right after (open_sources).
     _ran = {"fmi/host_env.py": zipimport.zipimporter(_archive).get_data("fmi/host_env.py")}
     _host_env = types.ModuleType(f"{CORE}_host_env")
     _host_env.__file__ = os.path.join(_archive, "fmi", "host_env.py")
@@ -35,7 +36,7 @@ else:
     # In a host that is not Python: bring up the interpreter that built the FMU; then check what
     # the model needs, so that a missing package fails fmi2Instantiate with its name (host_env.py).
     _host_env.adopt_building_python(_resources)
-    _sources = _host_env.open_sources(_archive, SOURCES, _ran)
+    _sources = _host_env.open_sources(_archive, SOURCES, _ran, COMPILED)
 
     def _standalone(relative):
         """A standard-library-only module of the copy, from the checked sources."""
@@ -44,7 +45,8 @@ else:
 
     # ... and end it cleanly at exit even if this instantiation fails below (wcr/stack_defects.py)
     _standalone("stack_defects.py").end_interpreter_before_extensions(_resources, "WallClimbingRobot")
-    _notes = _host_env.require("WallClimbingRobot", _resources, f"{CORE}/solver/_radau_aot")
+    _notes = _host_env.require("WallClimbingRobot", _resources, f"{CORE}/solver/_radau_aot",
+                               {f"{CORE}/{relative}" for relative in _sources})
     # The copy is imported through its code_cache module (it decides where the package is
     # imported from), so that compiled code is cached across runs (see there).
     _code_cache = _standalone("fmi/code_cache.py")

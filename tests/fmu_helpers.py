@@ -134,3 +134,43 @@ class OpenSlave:
         finally:
             self.fmu.freeInstance()
             shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+
+def with_archive_changed(fmu, dest, change) -> Path:
+    """A copy of the robot FMU ``fmu`` at ``dest`` in which ``change(inner, script)`` changed its
+    sources archive: ``inner`` its members ({path below the package: bytes}: the sources, the
+    compiled model, pythonfmu's package), ``script`` the slave script's text (the new text is
+    returned, or None to keep it); the archive is then packed as the build packs it and its new
+    SHA-256 written into the script, as a build would: the copy is consistent, only what the
+    change did differs (the compiled model missing, altered or for another Python)."""
+    import hashlib
+    import io
+    import zipfile
+    from wcr.fmi.build import STORED_MEMBER
+    with zipfile.ZipFile(fmu) as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    archive = next(n for n in members if n.startswith("resources/wcr_") and n.endswith(".zip"))
+    script_name = f"resources/{members['resources/slavemodule.txt'].decode().strip()}.py"
+    with zipfile.ZipFile(io.BytesIO(members[archive])) as z:
+        inner = {n: z.read(n) for n in z.namelist()}
+    script = members[script_name].decode()
+    script = change(inner, script) or script
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w") as z:
+        for name, data in inner.items():
+            z.writestr(name, data, zipfile.ZIP_STORED if name == STORED_MEMBER else zipfile.ZIP_DEFLATED)
+    old, new = (hashlib.sha256(d).hexdigest() for d in (members[archive], out.getvalue()))
+    assert old in script
+    members[archive], members[script_name] = out.getvalue(), script.replace(old, new).encode()
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(dest, "w", zipfile.ZIP_STORED) as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    return dest
+
+
+def compiled_member(inner) -> str:
+    """The compiled model's path among a sources archive's members (with_archive_changed)."""
+    from wcr.solver import radau
+    return next(n for n in inner if n.startswith(f"solver/{radau.EXTENSION}."))

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from fmu_helpers import compiled_member, with_archive_changed
 from wcr.fmi import code_cache
 from wcr.fmi.build import private_package_name
 from wcr.fmi.runner import ensure_robot_fmu
@@ -28,7 +29,6 @@ from wcr.solver import radau
 ROOT = Path(__file__).resolve().parent.parent
 needs_numba = pytest.mark.skipif(not jit.available(), reason="needs Numba (and a C compiler) to build")
 PACKAGE = private_package_name()
-EXTENSION = f"resources/{PACKAGE}/solver/{radau.EXTENSION}"
 
 # One run of the robot FMU in a new interpreter: Case 3's torques for 1 s at 10 ms; prints the final
 # pose, the log, and what the run imported.
@@ -83,12 +83,14 @@ def _altered_fmu(tmp_path, name, change):
     return out
 
 
-def _extension_member(members):
-    return next(n for n in members if n.startswith(EXTENSION))
+def _compiled_changed(tmp_path, name, change):
+    """A copy of the robot FMU whose compiled model (in its sources archive) ``change(inner,
+    script)`` changed, consistent otherwise (fmu_helpers.with_archive_changed)."""
+    return with_archive_changed(ensure_robot_fmu(), tmp_path / name / "WallClimbingRobot.fmu", change)
 
 
-def _without_extension(members):
-    del members[_extension_member(members)]
+def _without_extension(inner, script):
+    del inner[compiled_member(inner)]
 
 
 # --- the compiled model the FMU carries -----------------------------------------------------
@@ -165,10 +167,12 @@ print(json.dumps({n: [bool(np.array_equal(a, b)), float(np.max(np.abs(a - b))), 
 
 @needs_numba
 def test_the_model_compiled_ahead_of_time_gives_numbas_numbers_bit_for_bit(tmp_path):
-    with zipfile.ZipFile(ensure_robot_fmu()) as z:
-        name = _extension_member(z.namelist())
-        extension = tmp_path / Path(name).name
-        extension.write_bytes(z.read(name))
+    def keep(inner, script):
+        name = compiled_member(inner)
+        (tmp_path / Path(name).name).write_bytes(inner[name])
+        return script
+    with_archive_changed(ensure_robot_fmu(), tmp_path / "copy" / "WallClimbingRobot.fmu", keep)
+    extension = next(tmp_path.glob(f"{radau.EXTENSION}.*"))
     done = subprocess.run([sys.executable, "-c", _COMPARE, str(extension)], capture_output=True,
                           text=True, timeout=600, cwd=str(ROOT))
     assert done.returncode == 0, done.stderr[-3000:]
@@ -176,26 +180,25 @@ def test_the_model_compiled_ahead_of_time_gives_numbas_numbers_bit_for_bit(tmp_p
         assert equal and difference == 0.0 and size > 1000, (case, difference)
 
 
-def _other_python(members):
-    name = _extension_member(members)
+def _other_python(inner, script):
+    name = compiled_member(inner)
     this, other = importlib.machinery.EXTENSION_SUFFIXES[0], ".cpython-399-x86_64-linux-gnu.so"
-    members[name.replace(this, other)] = members.pop(name)
-    script = f"resources/{members['resources/slavemodule.txt'].decode().strip()}.py"   # the script module
-    members[script] = members[script].replace(this.encode(), other.encode())
+    inner[name.replace(this, other)] = inner.pop(name)
+    return script.replace(this, other)                  # its digest, listed under the other name
 
 
-def _altered(members):
-    name = _extension_member(members)
-    members[name] = members[name][:-1] + bytes([members[name][-1] ^ 1])
+def _altered(inner, script):
+    name = compiled_member(inner)
+    inner[name] = inner[name][:-1] + bytes([inner[name][-1] ^ 1])
 
 
 @needs_numba
-@pytest.mark.parametrize("change, says", [(_without_extension, "No such file"),
+@pytest.mark.parametrize("change, says", [(_without_extension, "not in the FMU's archive"),
                                           (_altered, "does not match the digest"),
                                           (_other_python, "built for another Python")])
 def test_a_compiled_model_that_does_not_fit_falls_back_to_scipy_without_numba_and_says_why(
         tmp_path, change, says):
-    out = _run(_altered_fmu(tmp_path, "fmu", change), _env(tmp_path), prefix=_NO_NUMBA)
+    out = _run(_compiled_changed(tmp_path, "fmu", change), _env(tmp_path), prefix=_NO_NUMBA)
     assert out["aot"] == [] and out["numba"] is False
     assert max(abs(a - b) for a, b in zip(out["pose"], _reference_pose())) < 1e-7
     notes = [line for line in out["log"] if says in line and "SciPy's Radau" in line]
@@ -207,7 +210,7 @@ def test_a_compiled_model_that_does_not_fit_falls_back_to_scipy_without_numba_an
 @pytest.fixture(scope="module")
 def jit_fmu_and_cache(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("jit")
-    fmu = _altered_fmu(tmp, "fmu", _without_extension)
+    fmu = _compiled_changed(tmp, "fmu", _without_extension)
     cache = tmp / "private"
     out = _run(fmu, _env(tmp, WCR_CACHE_DIR=str(cache)))
     return fmu, cache, out, tmp

@@ -2,6 +2,7 @@
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
@@ -104,13 +105,21 @@ def test_the_fmu_carries_its_own_privately_named_copy_of_wcr_as_one_checked_arch
     assert f'SOURCES = "{hashlib.sha256(data).hexdigest()}"' in script
     with zipfile.ZipFile(io.BytesIO(data)) as inner:
         packed = {info.filename: inner.read(info) for info in inner.infolist()}
-        assert {info.compress_type for info in inner.infolist()} == {zipfile.ZIP_STORED}   # zipimport reads it
+        kinds = {info.filename: info.compress_type for info in inner.infolist()}
+    # zipimport reads host_env.py before zlib may be loaded: stored; the rest deflated
+    assert kinds.pop("fmi/host_env.py") == zipfile.ZIP_STORED
+    assert set(kinds.values()) == {zipfile.ZIP_DEFLATED}
     closure = {p.relative_to(PACKAGE_DIR).as_posix(): p.read_bytes()
                for p in module_closure(("fmi.robot_slave", "fmi.code_cache", "fmi.host_env"))}
-    assert packed == closure and "physics/model.py" in packed
-    # no source beside it: of the copy, only the compiled model is a file of its own
-    assert [n for n in names if n.startswith(f"resources/{private}/")] == \
-        [n for n in names if n.startswith(f"resources/{private}/solver/_radau_aot.")]
+    import pythonfmu
+    bundled = {f"pythonfmu/{p.name}": p.read_bytes() for p in Path(pythonfmu.__file__).parent.glob("*.py")}
+    compiled = {n: d for n, d in packed.items() if n.startswith("solver/_radau_aot.")}
+    assert {n: d for n, d in packed.items() if n not in compiled} == {**closure, **bundled}
+    assert "physics/model.py" in packed and "pythonfmu/fmi2slave.py" in packed
+    # the compiled model inside it, with the digest the script checks it against
+    assert len(compiled) == 1 and all(hashlib.sha256(d).hexdigest() in script for d in compiled.values())
+    # nothing of the copy or of pythonfmu's package beside it
+    assert [n for n in names if n.startswith((f"resources/{private}/", "resources/pythonfmu/"))] == []
 
 
 @pytest.mark.parametrize("name", ["MotionController", "WaypointGuide", "AdhesionController"])

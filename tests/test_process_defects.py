@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import host_runs
-from fmu_helpers import robot_fmu
+from fmu_helpers import compiled_member, robot_fmu, with_archive_changed
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -196,11 +196,9 @@ def python_without(tmp_path, *packages) -> str:
 
 def test_without_numba_or_a_fitting_compiled_model_the_fmu_runs_and_logs_a_note(tmp_path):
     from fmpy import read_model_description  # noqa: F401  (fmpy is what runs it below)
-    stripped = tmp_path / "WallClimbingRobot.fmu"
-    with zipfile.ZipFile(robot_fmu()) as source, zipfile.ZipFile(stripped, "w") as target:
-        for name in source.namelist():
-            if "/solver/_radau_aot." not in name:
-                target.writestr(name, source.read(name))
+    def strip(inner, script):
+        del inner[compiled_member(inner)]
+    stripped = with_archive_changed(robot_fmu(), tmp_path / "WallClimbingRobot.fmu", strip)
     code = """
         import sys
         sys.path.insert(0, {root!r})

@@ -174,8 +174,9 @@ def _end_at_exit(library) -> None:
         libc.__cxa_atexit(ctypes.cast(owner.library.finalizePythonInterpreter, ctypes.c_void_p), None, None)
 
 
-def build_in_child_process(script: Path, dest: Path, project_dir: Path, env: dict | None = None) -> None:
-    """Run pythonfmu's builder in a child process.
+def build_in_child_process(script: Path, dest: Path, project_dir: Path | None, env: dict | None = None) -> None:
+    """Run pythonfmu's builder in a child process (``project_dir``: the folder it copies into the
+    FMU's resources, if any).
 
     Symptom: building an FMU in a process that has loaded one of them fails: "pythonfmu" is the
     FMU's embedded copy, which has no binaries to pack.
@@ -187,9 +188,10 @@ def build_in_child_process(script: Path, dest: Path, project_dir: Path, env: dic
     """
     import subprocess
     code = ("import sys; from pythonfmu.builder import FmuBuilder; "
-            "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=[sys.argv[3]], "
+            "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=sys.argv[3:], "
             "canGetAndSetFMUstate=True, canSerializeFMUstate=True)")
-    done = subprocess.run([sys.executable, "-c", code, str(script), str(dest), str(project_dir)],
+    project = [str(project_dir)] if project_dir is not None else []
+    done = subprocess.run([sys.executable, "-c", code, str(script), str(dest), *project],
                           capture_output=True, text=True, env=env)
     if done.returncode != 0:
         raise RuntimeError(f"pythonfmu could not build {Path(dest).name}:\n{done.stderr[-3000:]}")

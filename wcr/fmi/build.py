@@ -308,7 +308,9 @@ def _build(spec: FmuSpec, dest_dir: Path, source_dir: Path | None = None) -> Pat
         staged_script = _stage(spec, source_dir, staging, private)
         made = staging / "out" / fmu.name
         made.parent.mkdir()
-        stack_defects.build_in_child_process(staged_script, made, staging / private, child_env(staging / "tmp"))
+        project = staging / private                     # gone where pack_sources packed all of it
+        stack_defects.build_in_child_process(staged_script, made, project if project.is_dir() else None,
+                                             child_env(staging / "tmp"))
         if spec.packed:
             add_sources_archive(made, staging, private)
         complete_model_description(made, spec)
@@ -362,7 +364,7 @@ def _stage(spec, source_dir, staging: Path, private: str) -> Path:
             raise RuntimeError(f"{spec.script} must contain the line COMPILED = {{}}")
         script = script.replace("\nCOMPILED = {}\n", f"\nCOMPILED = {compiled!r}\n")
     if spec.packed:
-        script = pack_sources(staging, private, script, spec.script)
+        script = pack_sources(staging, private, script, spec.script, compiled)
     staged_script.write_text(script)
     return staged_script
 
@@ -373,36 +375,66 @@ def sources_archive_name(private: str) -> str:
     return f"resources/{private}.zip"
 
 
-def packed_sources(archive: bytes) -> dict:
-    """{path below the package: bytes} of a sources archive (pack_sources)."""
+def packed_members(archive: bytes) -> dict:
+    """{path: bytes} of everything a sources archive holds (pack_sources)."""
     import io
     with zipfile.ZipFile(io.BytesIO(archive)) as z:
         return {name: z.read(name) for name in z.namelist()}
 
 
-def pack_sources(staging: Path, private: str, script: str, script_name: str) -> str:
-    """Move the Python sources of the wcr copy staged in ``staging/<private>`` (compiled there
-    already) into one stored zip archive beside it, ``staging/<private>.zip``, which becomes the
-    FMU's ``resources/<private>.zip`` (add_sources_archive), and return the slave script
-    ``script`` with its SHA-256 filled in (``SOURCES``): the script checks it before any of it
-    runs (host_env.open_sources). The compiled model stays a file of its own (the code cache
-    checks it against ``COMPILED`` when it is imported). Masters unpack an FMU into a new folder
-    at every run and delete it afterwards; measured with fmpy, each file costs about 0.15 ms, and
-    the copy of wcr was 24 of the robot's 47 files, in 5 of its 10 folders."""
+def packed_sources(archive: bytes) -> dict:
+    """{path below the package: bytes} of the package's Python sources in a sources archive
+    (pack_sources), without pythonfmu's package and the extension modules beside them."""
+    from .host_env import BUNDLED_PYTHONFMU
+    return {name: data for name, data in packed_members(archive).items()
+            if name.endswith(".py") and not name.startswith(BUNDLED_PYTHONFMU)}
+
+
+#: The member of a sources archive read before zlib may be loaded (the slave script reads it with
+#: zipimport): stored uncompressed; every other member is deflated.
+STORED_MEMBER = "fmi/host_env.py"
+
+
+def pythonfmu_sources() -> dict:
+    """{file name: bytes} of pythonfmu's package as its builder copies it into an FMU's resources
+    (the Python files beside its builder.py)."""
+    import pythonfmu
+    return {p.name: p.read_bytes() for p in sorted(Path(pythonfmu.__file__).parent.glob("*.py"))}
+
+
+def pack_sources(staging: Path, private: str, script: str, script_name: str, compiled: dict = ()) -> str:
+    """Move the Python sources of the wcr copy staged in ``staging/<private>`` and the extension
+    modules ``compiled`` names (paths below the package: the model compiled there already) into
+    one zip archive beside it, ``staging/<private>.zip``, with pythonfmu's package below
+    host_env.BUNDLED_PYTHONFMU (add_sources_archive then drops pythonfmu's loose copy), which
+    becomes the FMU's ``resources/<private>.zip`` (add_sources_archive), and return the slave
+    script ``script`` with its SHA-256 filled in (``SOURCES``): the script checks it before any
+    of it runs (host_env.open_sources). Masters unpack an FMU into a new folder at every run and
+    delete it afterwards, paying per file and per byte (fmpy: about 0.1 ms a file, 1.3 ms a MB
+    with the CRC it checks): the robot's 47 files in 10 folders were 23 in 6 with the sources
+    alone in a stored archive, and are 10 in 3 with everything of the copy and of pythonfmu
+    in one deflated archive (1.39 MB -> 0.8 MB)."""
     import hashlib
+    from .host_env import BUNDLED_PYTHONFMU
     folder = staging / private
     sources = sorted(p for p in folder.rglob("*.py") if "__pycache__" not in p.parts)
+    extensions = [folder / relative for relative in compiled]
+    members = [(path.relative_to(folder).as_posix(), path.read_bytes()) for path in sources + extensions]
+    members += [(BUNDLED_PYTHONFMU + name, data) for name, data in pythonfmu_sources().items()]
     archive = staging / f"{private}.zip"
-    with zipfile.ZipFile(archive, "w", zipfile.ZIP_STORED) as z:
-        for path in sources:
-            info = zipfile.ZipInfo(path.relative_to(folder).as_posix(), date_time=(1980, 1, 1, 0, 0, 0))
+    with zipfile.ZipFile(archive, "w") as z:
+        for name, data in members:
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
             info.external_attr = 0o644 << 16
-            z.writestr(info, path.read_bytes())
-    for path in sources:
+            info.compress_type = zipfile.ZIP_STORED if name == STORED_MEMBER else zipfile.ZIP_DEFLATED
+            z.writestr(info, data, compresslevel=9)
+    for path in sources + extensions:
         path.unlink()
     for path in sorted((p for p in folder.rglob("*") if p.is_dir()), reverse=True):
         if path.name == "__pycache__" or not any(path.iterdir()):
             shutil.rmtree(path)                          # left empty, or the compiler's bytecode
+    if not any(folder.iterdir()):
+        folder.rmdir()                                   # nothing of the copy is a file of its own
     if '\nSOURCES = ""\n' not in script:
         raise RuntimeError(f"{script_name} must contain the line SOURCES = \"\"")
     digest = hashlib.sha256(archive.read_bytes()).hexdigest()
@@ -410,12 +442,23 @@ def pack_sources(staging: Path, private: str, script: str, script_name: str) -> 
 
 
 def add_sources_archive(fmu: Path, staging: Path, private: str) -> None:
-    """Put the archive pack_sources made in ``staging`` into ``fmu`` as resources/<private>.zip."""
+    """Put the archive pack_sources made in ``staging`` into ``fmu`` as resources/<private>.zip,
+    in place of pythonfmu's loose copy of its package (the same bytes, checked)."""
+    from .host_env import BUNDLED_PYTHONFMU
     with zipfile.ZipFile(fmu) as z:
         members = {name: z.read(name) for name in z.namelist()}
-    if any(n.startswith(f"resources/{private}/") and n.endswith(".py") for n in members):
-        raise RuntimeError(f"{fmu.name}: sources of {private} outside its archive")
-    members[sources_archive_name(private)] = (staging / f"{private}.zip").read_bytes()
+    if any(n.startswith(f"resources/{private}/") for n in members):
+        raise RuntimeError(f"{fmu.name}: files of {private} outside its archive")
+    archive = (staging / f"{private}.zip").read_bytes()
+    loose = {n[len("resources/pythonfmu/"):]: n for n in members if n.startswith("resources/pythonfmu/")}
+    bundled = {n[len(BUNDLED_PYTHONFMU):]: data for n, data in packed_members(archive).items()
+               if n.startswith(BUNDLED_PYTHONFMU)}
+    if set(loose) != set(bundled) or any(members[loose[n]] != data for n, data in bundled.items()):
+        raise RuntimeError(f"{fmu.name}: pythonfmu's builder packed another pythonfmu than the "
+                           f"archive holds ({sorted(loose)} against {sorted(bundled)})")
+    for name in loose.values():
+        del members[name]
+    members[sources_archive_name(private)] = archive
     _write_members(fmu, members)
 
 
@@ -581,7 +624,11 @@ def carries_compiled_model(fmu: Path) -> bool:
     if not Path(fmu).is_file():
         return False
     with zipfile.ZipFile(fmu) as z:
-        return any(f"/solver/{radau.EXTENSION}." in name for name in z.namelist())
+        names = z.namelist()
+        if any(f"/solver/{radau.EXTENSION}." in name for name in names):
+            return True
+        return any(f"solver/{radau.EXTENSION}." in name for archive in names if archive.endswith(".zip")
+                   and archive.startswith("resources/") for name in packed_members(z.read(archive)))
 
 
 HOME_LIBRARY = "libwcr_python_home.so"

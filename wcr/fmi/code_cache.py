@@ -190,20 +190,25 @@ class _VerifiedPackage(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     """Finder and loader of one package whose sources were read and verified once, and of the
     extension modules listed with their SHA-256 (read, checked and loaded when imported)."""
 
-    def __init__(self, package: str, sources: dict, origin: Path, resources: Path, compiled: dict):
+    def __init__(self, package: str, sources: dict, origin: Path, resources: Path, compiled: dict,
+                 carried: dict | None = None):
         self.package = package
         self.sources = sources                   # relative path -> verified bytes
         self.origin = origin                     # the folder named in the modules' __file__
         self.compiled = compiled                 # relative path -> sha256 of an extension
-        # The extensions that fit this Python, read now from the FMU's copy ``resources`` (checked
-        # when imported): the model imports its extension at its first step, and by then the
-        # folder of this first instance may be gone (a master that instantiated, freed and
-        # deleted the folder before it ran another instance); relative path -> bytes, or the
-        # reason they could not be read.
+        # The extensions that fit this Python, as ``carried`` holds them (read from the sources
+        # archive) or read now from the FMU's copy ``resources`` (checked when imported either
+        # way): the model imports its extension at its first step, and by then the folder of
+        # this first instance may be gone (a master that instantiated, freed and deleted the
+        # folder before it ran another instance); relative path -> bytes, or the reason they
+        # could not be read.
         self.extensions = {}
         for relative in compiled:
             name = relative.rpartition("/")[2]
             if name[name.find("."):] in importlib.machinery.EXTENSION_SUFFIXES:       # as _extension_spec
+                if carried is not None:
+                    self.extensions[relative] = carried.get(relative, f"{relative}: not in the FMU's archive")
+                    continue
                 try:
                     self.extensions[relative] = (Path(resources) / relative).read_bytes()
                 except OSError as error:
@@ -325,22 +330,48 @@ def _same(folder: Path, sources: dict) -> bool:
         return False
 
 
+#: Where a sources archive holds pythonfmu's package (host_env.BUNDLED_PYTHONFMU).
+BUNDLED_PYTHONFMU = "pythonfmu/"
+
+
+def _provide_pythonfmu(bundled: dict, archive) -> None:
+    """Make pythonfmu importable from ``bundled`` ({path below the package: bytes}, part of the
+    checked archive ``archive``), the copy of pythonfmu's package the FMU's build packed (the
+    version its binary was built with), where no pythonfmu is loaded in the process yet. One
+    already loaded (by another pythonfmu FMU, or the host) is used as before; the FMU's own
+    finder comes before the folders on sys.path, as its resources folder did."""
+    if "pythonfmu" in sys.modules or any(isinstance(f, _VerifiedPackage) and f.package == "pythonfmu"
+                                        for f in sys.meta_path):
+        return
+    sys.meta_path.insert(0, _VerifiedPackage("pythonfmu", bundled, Path(archive) / "pythonfmu", Path(archive), {}))
+
+
 def import_core(package: str, resources: Path, module: str, compiled: dict | None = None,
                 sources: dict | None = None, archive=None):
     """Import ``package.module`` of the FMU whose resources folder is ``resources``; ``compiled``
-    maps the extension modules the FMU carries (paths below ``resources/<package>``) to their
-    SHA-256. ``sources``: the package's sources read from the archive ``archive`` (the robot's FMI
-    2.0 FMU: host_env.open_sources checked them), else they are read from the files below
-    ``resources/<package>``; either way checked against the digest in the package's name."""
+    maps the extension modules the FMU carries (paths below the package) to their SHA-256.
+    ``sources``: what the archive ``archive`` holds (the robot's FMI 2.0 FMU: host_env.open_sources
+    checked it): the package's sources, its extension modules and pythonfmu's package (below
+    BUNDLED_PYTHONFMU; imported from there where no pythonfmu is loaded yet); else the sources
+    are read from the files below ``resources/<package>``, and the extension modules from beside
+    them; either way the sources are checked against the digest in the package's name."""
     if package not in sys.modules:
         folder = Path(resources) / package
+        carried = None
         if sources is None:
             sources, where = _read_verified(package, folder), folder
         else:
             where = Path(archive) if archive is not None else folder
-            sources = _verified(package, dict(sources), where)
+            sources = dict(sources)
+            # the archive's extension modules and pythonfmu's package are no part of the digest
+            carried = {r: sources.pop(r) for r in list(sources) if not r.endswith(".py")}
+            bundled = {r[len(BUNDLED_PYTHONFMU):]: sources.pop(r) for r in list(sources)
+                       if r.startswith(BUNDLED_PYTHONFMU)}
+            sources = _verified(package, sources, where)
+            if bundled:
+                _provide_pythonfmu(bundled, where)
         home = _stable_copy(package, sources)
-        finder = _VerifiedPackage(package, sources, home or where, folder, dict(compiled or {}))
+        finder = _VerifiedPackage(package, sources, home or where, folder, dict(compiled or {}), carried)
         sys.meta_path.insert(0, finder)
         try:
             jit = importlib.import_module(f"{package}.physics.jit")

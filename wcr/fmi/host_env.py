@@ -200,11 +200,13 @@ def adopt_building_python(resources) -> None:
         sys.path.extend(usable_site_packages(record.get("site_packages", [])))
 
 
-def require(model_name: str, resources, compiled_model: str | None = None) -> list:
+def require(model_name: str, resources, compiled_model: str | None = None, carried=None) -> list:
     """Import what the model needs; raise ImportError naming what is missing and how to install
     it (fmi2Instantiate then returns NULL). Returns the notes about missing optional packages.
     ``compiled_model``: the path (below ``resources``, no suffix) of the model compiled ahead of
-    time that the FMU may carry; one that fits this Python makes Numba unnecessary."""
+    time that the FMU may carry, as a file there or, where ``carried`` is given (the paths below
+    ``resources`` its sources archive holds), in its archive; one that fits this Python makes
+    Numba unnecessary."""
     import importlib
     import importlib.util
     missing, notes = [], []
@@ -236,7 +238,10 @@ def require(model_name: str, resources, compiled_model: str | None = None) -> li
         raise ImportError(text)
     if compiled_model:
         from importlib.machinery import EXTENSION_SUFFIXES
-        if any(os.path.isfile(os.path.join(resources, compiled_model + suffix)) for suffix in EXTENSION_SUFFIXES):
+        if carried is not None:
+            if any(compiled_model + suffix in carried for suffix in EXTENSION_SUFFIXES):
+                return notes
+        elif any(os.path.isfile(os.path.join(resources, compiled_model + suffix)) for suffix in EXTENSION_SUFFIXES):
             return notes
     for module, package in OPTIONAL.items():  # only looked for: imported when first used
         if importlib.util.find_spec(module) is None:
@@ -247,15 +252,22 @@ def require(model_name: str, resources, compiled_model: str | None = None) -> li
 
 # --- the start of the robot's FMI 2.0 copy of wcr, packed as one archive (build.pack_sources) ---
 
-def open_sources(archive, sha256: str, ran: dict) -> dict:
-    """The Python sources of an FMU's copy of wcr that its build packed into the stored zip file
+#: The folder of a sources archive (build.pack_sources) that holds pythonfmu's own Python package,
+#: which pythonfmu's builder would otherwise leave as 12 loose files in the FMU's resources.
+BUNDLED_PYTHONFMU = "pythonfmu/"
+
+
+def open_sources(archive, sha256: str, ran: dict, compiled=()) -> dict:
+    """The Python sources of an FMU's copy of wcr that its build packed into the zip file
     ``archive`` (build.pack_sources): {path below the package: bytes}, read once and checked
     against ``sha256``, the SHA-256 the build wrote into the slave script, before any of it runs
-    (the package is then imported from these bytes: code_cache.import_core). ``ran``: what the
-    slave script ran of the archive before it could check it (this module, read with zipimport:
-    see the script), {path: bytes}, which must be those bytes. ImportError, with the reason, if
-    anything does not match or the archive holds anything but Python sources. Call it after
-    :func:`adopt_building_python` (it loads extension modules: hashlib, zipfile)."""
+    (the package is then imported from these bytes: code_cache.import_core). The archive also
+    holds the extension modules ``compiled`` names (paths below the package: the model compiled
+    ahead of time) and pythonfmu's package below BUNDLED_PYTHONFMU. ``ran``: what the slave
+    script ran of the archive before it could check it (this module, read with zipimport: see
+    the script), {path: bytes}, which must be those bytes. ImportError, with the reason, if
+    anything does not match or the archive holds anything else. Call it after
+    :func:`adopt_building_python` (it loads extension modules: hashlib, zipfile, zlib)."""
     import hashlib
     import io
     import zipfile
@@ -270,8 +282,8 @@ def open_sources(archive, sha256: str, ran: dict) -> dict:
     with zipfile.ZipFile(io.BytesIO(data)) as z:
         infos = z.infolist()
         sources = {info.filename: z.read(info) for info in infos}
-    if len(sources) != len(infos) or any(not n.endswith(".py") or n.startswith("/") or ".." in n.split("/")
-                                         for n in sources):
+    if len(sources) != len(infos) or any(not (n.endswith(".py") or n in compiled) or n.startswith("/")
+                                         or ".." in n.split("/") for n in sources):
         raise ImportError(f"{name} holds something else than the Python sources of one package")
     if any(sources.get(path) != source for path, source in ran.items()):
         raise ImportError(f"{name} changed while the FMU was loading it")
