@@ -193,10 +193,11 @@ typedef struct guard_instance {
     int *ahead_column;
     /* Inputs set within the slave's rounding noise (see fmi2SetReal), a block the slave's Python
        writes through wcr_guard_noise: [0] valid (1 while the window is open with the values
-       below; 0 whenever it closes), then the value the integrator holds of each of the
-       noise_inputs inputs noise_vr[j], whose sets are accepted within [noise_low[j],
-       noise_high[j]] and |v - held| <= noise_level * max(1, |v|); kept[j] the value set and not
-       yet handed to the slave where is_kept[j]. */
+       below; 0 whenever it closes; -1 while values are handed over, below), then the value the
+       integrator holds of each of the noise_inputs inputs noise_vr[j], whose sets are accepted
+       within [noise_low[j], noise_high[j]] and |v - held| <= noise_level * max(1, |v|); then,
+       for each, the value kept here that a forwarded doStep hands to the slave (NAN: none; see
+       fmi2DoStep). kept[j] the value set and not yet handed to the slave where is_kept[j]. */
     double *noise;
     size_t noise_inputs;
     unsigned *noise_vr;
@@ -205,6 +206,10 @@ typedef struct guard_instance {
     double noise_level;
     int any_kept;
     double caught_up_to;                  /* the time those steps reached, told (NAN: none since) */
+    /* The Python objects pythonfmu's binary holds one reference each to (the slave's class, the
+       slave, its log queue), as the slave named them (wcr_guard_python_objects): each fmi2Fatal
+       of pythonfmu's released all three once too often (rebalance). NULL: not named. */
+    void *py_objects[3];
     /* The Real values the slave accepted (fmi2SetReal): set[vr] is the slave's value of vr if
        set_mark[vr] == set_epoch; forget_set moves the epoch. Allocated at the first accepted
        fmi2SetReal, for value references below MAX_REMEMBERED. */
@@ -507,7 +512,7 @@ __attribute__((visibility("default"))) double *wcr_guard_noise(const unsigned *v
             if (vrs[k] == vrs[j]) return NULL;
     }
     guard_instance *inst = call->inst;
-    double *block = calloc(1 + n, sizeof *block), *lo = malloc(n * sizeof *lo), *hi = malloc(n * sizeof *hi);
+    double *block = calloc(1 + 2 * n, sizeof *block), *lo = malloc(n * sizeof *lo), *hi = malloc(n * sizeof *hi);
     double *kept = calloc(n, sizeof *kept);
     unsigned *vr = malloc(n * sizeof *vr);
     unsigned char *is_kept = calloc(n, 1);
@@ -518,6 +523,7 @@ __attribute__((visibility("default"))) double *wcr_guard_noise(const unsigned *v
     memcpy(lo, low, n * sizeof *lo);
     memcpy(hi, high, n * sizeof *hi);
     memcpy(vr, vrs, n * sizeof *vr);
+    for (size_t j = 0; j < n; j++) block[1 + n + j] = NAN;      /* nothing handed over */
     pthread_mutex_lock(&lock);
     free(inst->noise); free(inst->noise_low); free(inst->noise_high); free(inst->kept);
     free(inst->noise_vr); free(inst->is_kept);
@@ -637,6 +643,50 @@ static void forget_set_locked(guard_instance *inst) {
     pthread_mutex_unlock(&lock);
 }
 
+/* pythonfmu 0.7.0's handle_py_exception, behind every fmi2Fatal of its binary once the slave
+   exists (a Python exception out of a callback: C12's interrupt at the slave's first
+   instruction), runs cleanPyObject, which releases the slave's class, the slave and its log queue
+   and leaves the pointers as they were: the binary goes on using them and releases them again at
+   fmi2FreeInstance. One such call leaves each one reference short, two free the log queue while
+   the slave still holds it (a segfault when the collector meets it, seen at exit). Each fmi2Fatal
+   of pythonfmu's is answered here by taking those references back, under the GIL (libpython's
+   functions found at run time: this library links none), so that a refused call changes nothing
+   here either. */
+static int (*py_gil_ensure)(void);
+static void (*py_gil_release)(int);
+static void (*py_incref)(void *);
+
+static void rebalance(guard_instance *inst) {
+    if (!inst->py_objects[0]) return;
+    if (!py_incref) {
+        py_gil_ensure = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+        py_gil_release = (void (*)(int))dlsym(RTLD_DEFAULT, "PyGILState_Release");
+        py_incref = (void (*)(void *))dlsym(RTLD_DEFAULT, "Py_IncRef");
+    }
+    if (!py_gil_ensure || !py_gil_release || !py_incref) return;
+    int gil = py_gil_ensure();
+    for (int i = 0; i < 3; i++)
+        if (inst->py_objects[i]) py_incref(inst->py_objects[i]);
+    py_gil_release(gil);
+}
+
+/* An inner call's status, the references pythonfmu released with an fmi2Fatal taken back. */
+static fmi2Status counted(guard_instance *inst, fmi2Status s) {
+    if (s == fmi2Fatal) rebalance(inst);
+    return s;
+}
+
+/* Named by the slave at its construction (inside fmi2Instantiate or fmi2Reset): the objects
+   pythonfmu's binary holds (see rebalance). 0 outside a call of this library. */
+__attribute__((visibility("default"))) int wcr_guard_python_objects(void *cls, void *slave, void *queue) {
+    call_frame *call = current;
+    if (!call || !cls || !slave || !queue) return 0;
+    call->inst->py_objects[0] = cls;
+    call->inst->py_objects[1] = slave;
+    call->inst->py_objects[2] = queue;
+    return 1;
+}
+
 /* The window closes, with the rows and inputs it held. With `lock` held. */
 static void close_window(guard_instance *inst) {
     inst->window[0] = NAN;
@@ -656,13 +706,13 @@ static void settle(guard_instance *inst, call_frame *frame) {
     pthread_mutex_unlock(&lock);
     if (!isnan(to)) {
         frame->catch_up = to;
-        fmi2Status s = inner.DoStep(inst->inner, from, (fmi2Real)NAN, fmi2False);
+        fmi2Status s = counted(inst, inner.DoStep(inst->inner, from, (fmi2Real)NAN, fmi2False));
         if (s == fmi2Fatal) {
             /* C12 (fmi2DoStep): an exception at the slave's very first instruction (a Ctrl-C's
                KeyboardInterrupt), nothing of it ran: told again; a doStep being settled for is
                then refused as interrupted */
             frame->settle_interrupted = 1;
-            s = inner.DoStep(inst->inner, from, (fmi2Real)NAN, fmi2False);
+            s = counted(inst, inner.DoStep(inst->inner, from, (fmi2Real)NAN, fmi2False));
         }
         frame->catch_up = NAN;
         frame->status = fmi2OK;              /* the catching-up is no part of the call's status */
@@ -688,10 +738,10 @@ static void settle(guard_instance *inst, call_frame *frame) {
     }
     pthread_mutex_unlock(&lock);
     if (n == 0) return;
-    fmi2Status s = inner.SetReal(inst->inner, vrs, n, values);
+    fmi2Status s = counted(inst, inner.SetReal(inst->inner, vrs, n, values));
     if (s != fmi2OK) {                       /* interrupted, as above (a refused set changes nothing) */
         frame->status = fmi2OK;
-        s = inner.SetReal(inst->inner, vrs, n, values);
+        s = counted(inst, inner.SetReal(inst->inner, vrs, n, values));
     }
     frame->status = fmi2OK;                  /* no part of the call's status either */
     remember_set(inst, vrs, n, values, s == fmi2OK);
@@ -731,7 +781,7 @@ static void settle(guard_instance *inst, call_frame *frame) {
 /* the forwarded call's status, or worse if the slave refused the call (GNU C statement
    expression: `status` is evaluated, i.e. the call made, before `current` is restored) */
 #define END(forwarded)                                                                    \
-    ({ fmi2Status status_ = (forwarded); current = previous; worst(status_, frame.status); })
+    ({ fmi2Status status_ = counted(inst, (forwarded)); current = previous; worst(status_, frame.status); })
 
 #define NEED(condition, ...)                                                              \
     if (!(condition)) {                                                                   \
@@ -1033,6 +1083,8 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 
 fmi2Status fmi2Reset(fmi2Component c) {
     BEGIN("fmi2Reset")
+    /* pythonfmu releases the slave and its queue and makes new ones, which name themselves */
+    memset(inst->py_objects, 0, sizeof inst->py_objects);
     fmi2Status s = END(inner.Reset(inst->inner));
     if (s == fmi2OK) inst->cannot_go_on = inst->last_step_refused = 0;
     return s;
@@ -1235,7 +1287,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte b
     NEED(s, "serializeFMUstate refused: not a live FMU state of this instance")
     NEED(bytes || size == 0, "fmi2SerializeFMUstate refused: %zu bytes but a NULL array", size)
     size_t needed = 0;
-    fmi2Status status = inner.SerializedFMUstateSize(inst->inner, s->inner, &needed);
+    fmi2Status status = counted(inst, inner.SerializedFMUstateSize(inst->inner, s->inner, &needed));
     NEED(status <= fmi2Warning && frame.status <= fmi2Warning,
          "serializeFMUstate refused: its size could not be determined")
     NEED(size >= needed, "serializeFMUstate refused: the state needs %zu bytes, the array has %zu "
@@ -1325,12 +1377,22 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
        (RobotSlave.do_step) and says so by setting window[0] to NaN. One call into Python per
        solver step less. */
     double handed = NAN, handed_from = NAN;
-    if (!here && !inst->any_kept && !isnan(inst->deferred_to)) {
+    int handing = !here && (inst->any_kept || !isnan(inst->deferred_to));
+    if (handing) {
         handed = inst->deferred_to;
         handed_from = inst->window[0];
         inst->deferred_to = NAN;
         close_window(inst);
         inst->window[0] = handed;
+        if (inst->any_kept) {                /* and the inputs kept here, after the time */
+            size_t n = inst->noise_inputs;
+            for (size_t j = 0; j < n; j++) {
+                inst->noise[1 + n + j] = inst->is_kept[j] ? inst->kept[j] : NAN;
+                inst->is_kept[j] = 0;
+            }
+            inst->any_kept = 0;
+            inst->noise[0] = -1.0;
+        }
     }
     pthread_mutex_unlock(&lock);
     if (here) {
@@ -1338,11 +1400,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         return fmi2OK;
     }
     OPEN_AS_IS("fmi2DoStep")
-    if (isnan(handed)) settle(inst, &frame);
+    if (!handing) settle(inst, &frame);
     inst->caught_up_to = NAN;
     fmi2Status forwarded = frame.settle_interrupted ? fmi2Fatal :
-        inner.DoStep(inst->inner, currentCommunicationPoint, communicationStepSize,
-                     noSetFMUStatePriorToCurrentPoint);
+        counted(inst, inner.DoStep(inst->inner, currentCommunicationPoint, communicationStepSize,
+                                   noSetFMUStatePriorToCurrentPoint));
     if (forwarded == fmi2Fatal) {
         /* C12: the slave's do_step catches every exception (BaseException) but one raised at its
            very first instruction, before its `try`: the interpreter runs a pending signal
@@ -1352,8 +1414,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
            forwarded once more with a NaN step, which the slave refuses (changing nothing), and
            the slave, asking wcr_guard_interrupted, words the refusal as an interrupt. */
         frame.interrupted = 1;
-        forwarded = inner.DoStep(inst->inner, currentCommunicationPoint, (fmi2Real)NAN,
-                                 noSetFMUStatePriorToCurrentPoint);
+        forwarded = counted(inst, inner.DoStep(inst->inner, currentCommunicationPoint, (fmi2Real)NAN,
+                                               noSetFMUStatePriorToCurrentPoint));
         frame.interrupted = 0;
         if (forwarded != fmi2Discard) {      /* interrupted again: refused all the same */
             guard_logf(inst, fmi2Error, "doStep at t = %.9g s refused: interrupted before the "
@@ -1362,16 +1424,40 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         }
     }
     fmi2Status s = END(forwarded);
-    if (!isnan(handed)) {
+    if (handing) {
+        fmi2ValueReference vrs[64];
+        double values[64];
+        size_t n_handed = 0;
         pthread_mutex_lock(&lock);
-        if (s != fmi2OK && inst->window[0] == handed) {
-            /* the slave did not move there (interrupted twice, or refused before): told later */
-            inst->window[0] = handed_from;
-            inst->deferred_to = handed;
-        } else if (s != fmi2OK) {
-            inst->caught_up_to = handed;             /* fmi2LastSuccessfulTime */
+        if (!isnan(handed)) {
+            if (s != fmi2OK && inst->window[0] == handed) {
+                /* the slave did not move there (interrupted twice, or refused before): told later */
+                inst->window[0] = handed_from;
+                inst->deferred_to = handed;
+            } else if (s != fmi2OK) {
+                inst->caught_up_to = handed;         /* fmi2LastSuccessfulTime */
+            }
+        }
+        if (inst->noise) {
+            size_t n = inst->noise_inputs;
+            int taken = inst->noise[0] != -1.0;      /* the slave took them (it wrote 0) */
+            for (size_t j = 0; j < n; j++) {
+                double v = inst->noise[1 + n + j];
+                if (isnan(v)) continue;
+                inst->noise[1 + n + j] = NAN;
+                if (taken) {
+                    vrs[n_handed] = inst->noise_vr[j];
+                    values[n_handed++] = v;
+                } else {                             /* not taken: kept again, handed later */
+                    inst->kept[j] = v;
+                    inst->is_kept[j] = 1;
+                    inst->any_kept = 1;
+                }
+            }
+            if (!taken) inst->noise[0] = 0.0;
         }
         pthread_mutex_unlock(&lock);
+        if (n_handed && s == fmi2OK) remember_set(inst, vrs, n_handed, values, 1);
     }
     if (s == fmi2OK) inst->last_step_refused = 0;
     else if (s == fmi2Discard) inst->last_step_refused = 1;

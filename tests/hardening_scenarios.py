@@ -385,6 +385,13 @@ def interrupted_as_do_step_begins():
     return out
 
 
+def _references(slave):
+    """The reference counts of the objects pythonfmu's binary holds: the slave's class, the slave,
+    its log queue (each fmi2Fatal of pythonfmu's released them once too often: C14)."""
+    import sys
+    return [sys.getrefcount(type(slave)), sys.getrefcount(slave), sys.getrefcount(slave.log_queue)]
+
+
 def interrupted_catch_up():
     """The interrupt of interrupted_as_do_step_begins, made to arrive deterministically at the
     first instruction of the doStep by which the guard tells the slave the time of the steps it
@@ -407,7 +414,7 @@ def interrupted_catch_up():
                 raise KeyboardInterrupt            # before any of the slave's code, as a signal would
             return do_step(t, h)
         slave.do_step = entry
-        out = {"refused": [], "outputs": None}
+        out = {"refused": [], "outputs": None, "references": [_references(slave)]}
         k = 0
         while k < 800:
             before = list(s.get(*OUTPUTS))
@@ -421,11 +428,60 @@ def interrupted_catch_up():
             k += 1
         out["outputs"] = list(s.get(*OUTPUTS))
         out["seen"] = len(seen)
+        out["references"].append(_references(slave))
         s.close()
         return out
     hit, clean = run(True), run(False)
     return {"seen": hit["seen"], "refused": hit["refused"], "clean refused": clean["refused"],
-            "same": hit["outputs"] == clean["outputs"]}
+            "same": hit["outputs"] == clean["outputs"], "references": hit["references"]}
+
+
+def interrupted_twice_with_kept_inputs():
+    """interrupted_catch_up with a master that also sets u_r1 to 1.0 or to the next double at
+    every step (noise only: the guard keeps those sets and hands them, with the time, to the next
+    forwarded doStep) and an interrupt that arrives at the first instruction of that doStep and
+    again at the guard's second forwarding of it: the doStep is refused as interrupted, the time
+    and the kept input stay with the guard, handed over at the master's retry; the run ends
+    where a run never interrupted ends, to the bit, with u_r1 read back as last set."""
+    import math
+    up = math.nextafter(1.0, 2.0)
+
+    def run(interrupt):
+        name = "kept-" + ("interrupted" if interrupt else "clean")
+        s = OpenSlave(start_values={"u_r1": 1.0, "u_r2": 0.2, "u_r3": 1.0, "u_r4": 0.2}, instance_name=name)
+        slave = slave_object(name)
+        do_step, seen = slave.do_step, []
+
+        def entry(t, h):
+            handing = math.isnan(h) or slave._window[0] > slave.time or slave._noise[0] < 0
+            if interrupt and len(seen) < 2 and t > 0.05 and handing and slave._noise[0] < 0:
+                seen.append(t)
+                raise KeyboardInterrupt            # before any of the slave's code, as a signal would
+            return do_step(t, h)
+        slave.do_step = entry
+        out = {"refused": [], "references": [_references(slave)]}
+        k = 0
+        while k < 800:
+            s.set("u_r1", up if k % 2 else 1.0)
+            before = list(s.get(*OUTPUTS))
+            result = status(lambda: s.fmu.doStep(s.time, 0.001))
+            if result:
+                out["refused"].append([k, result, s.message(), list(s.get(*OUTPUTS)) == before])
+                if len(out["refused"]) > 3:
+                    break
+                continue
+            s.time += 0.001
+            k += 1
+        out["outputs"] = list(s.get(*OUTPUTS))
+        out["u_r1"] = s.get("u_r1")
+        out["seen"] = len(seen)
+        out["references"].append(_references(slave))
+        s.close()
+        return out
+    hit, clean = run(True), run(False)
+    return {"seen": hit["seen"], "refused": hit["refused"], "clean refused": clean["refused"],
+            "same": hit["outputs"] == clean["outputs"], "u_r1": [hit["u_r1"], clean["u_r1"]],
+            "references": hit["references"]}
 
 
 def wrong_type_access():

@@ -188,6 +188,29 @@ def test_c12_an_interrupt_as_the_guard_tells_the_slave_its_own_steps_refuses_tha
     assert status == DISCARD and kept, r
     assert "interrupted (" in message and "nothing of it was applied" in message, message
     assert r["same"], r
+    before, after = r["references"]                # C14: what pythonfmu released was taken back
+    assert after == before, r
+
+
+def test_c12_an_interrupt_twice_as_the_guard_hands_its_time_and_kept_inputs_to_a_doStep_loses_neither():
+    # the interrupt arrives at the doStep to which the guard hands the time of its own steps and
+    # an input set within the integrator's rounding noise that it kept, and again at its second
+    # forwarding: refused as interrupted (Discard), nothing applied; both stay with the guard and
+    # reach the slave at the master's retry: the run ends where a run never interrupted ends, to
+    # the bit, the input reads back as the master last set it, and the host survives the
+    # references pythonfmu released at each fmi2Fatal (C14; a segfault at exit 1 in 5 before)
+    if not guarded(robot_fmu()):
+        pytest.skip("without the guard no step is made in C")
+    r = run("interrupted_twice_with_kept_inputs")
+    assert r["seen"] == 2 and r["clean refused"] == [], r
+    assert len(r["refused"]) == 1, r
+    k, status, message, kept = r["refused"][0]
+    assert status == DISCARD and kept, r           # (the guard logs why: the slave never ran)
+    assert r["same"], r
+    import math
+    assert r["u_r1"] == [math.nextafter(1.0, 2.0)] * 2, r     # step 799 set the next double
+    before, after = r["references"]                # C14: two fmi2Fatal, each taken back
+    assert after == before, r
 
 
 def test_c13_wrong_type_access_is_refused_without_a_python_error():

@@ -255,6 +255,10 @@ class Guard:
             self._noise.argtypes = (ctypes.POINTER(ctypes.c_uint), ctypes.POINTER(ctypes.c_double),
                                     ctypes.POINTER(ctypes.c_double), ctypes.c_size_t, ctypes.c_double)
             self._noise.restype = ctypes.POINTER(ctypes.c_double)
+        self._objects = getattr(library, "wcr_guard_python_objects", None)
+        if self._objects is not None:
+            self._objects.argtypes = (ctypes.py_object,) * 3
+            self._objects.restype = ctypes.c_int
         self._ahead = getattr(library, "wcr_guard_ahead", None)
         if self._ahead is not None:
             self._ahead.argtypes = (ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t, ctypes.c_size_t)
@@ -298,14 +302,23 @@ class Guard:
         [lows[j], highs[j]] (what the slave's setter accepts while stepping) and within ``level``
         * max(1, |v|) of the value held (the integrator takes it as that one), and hands the values
         to the slave before any other call (fmi2SetReal in fmu_src/fmi2_guard.c): a memoryview of
-        format 'd', [0] valid (the guard sets 0 when the window closes), then one value per input.
-        None outside a call through the guard or from a guard without it."""
+        format 'd', [0] valid (the guard sets 0 when the window closes), then one value per input,
+        then one per input that a forwarded doStep hands to the slave (NaN: none; [0] is -1 then,
+        and the slave sets it 0 once it took them). None outside a call through the guard or
+        from a guard without it."""
         if self._noise is None or not vrs:
             return None
         n = len(vrs)
         pointer = self._noise((ctypes.c_uint * n)(*vrs), (ctypes.c_double * n)(*lows),
                               (ctypes.c_double * n)(*highs), n, float(level))
-        return _doubles(pointer, 1 + n)
+        return _doubles(pointer, 1 + 2 * n)
+
+    def python_objects(self, slave) -> bool:
+        """Name to the guard the objects pythonfmu's binary holds a reference to: the slave's
+        class, the slave and its log queue (what its ``_get_log_queue`` returns), so that it can
+        take back what pythonfmu releases too often at each fmi2Fatal (C14 in :func:`fmi2_guard`).
+        At the slave's construction (inside fmi2Instantiate or fmi2Reset)."""
+        return self._objects is not None and bool(self._objects(type(slave), slave, slave._get_log_queue()))
 
     def catch_up(self) -> float:
         """In a doStep with a NaN step: the time to which the guard's own steps moved the FMU
@@ -385,6 +398,18 @@ def fmi2_guard(resources, model_identifier: str):
       doStep calls (the first step is fmi2Fatal). Guard: nothing of the step ran, so it forwards
       the doStep once more with a NaN step, which the slave refuses (fmi2Discard, nothing
       changed) in the words of an interrupt (it asks ``wcr_guard_interrupted``).
+    * C14. Symptom: after a second fmi2Fatal of one instance (C12's interrupt twice, the
+      guard's forwarding again included) the process segfaults later, in the garbage collector
+      (seen at exit in 1 of 5 runs); each fmi2Fatal leaves the slave's class, the slave and its
+      log queue one reference short. Cause: ``handle_py_exception`` runs ``cleanPyObject``,
+      which releases pythonfmu's references to those three and keeps the pointers, which the
+      binary goes on using and releases again at fmi2FreeInstance. Reproduction: the sys.getrefcount
+      of ``type(slave)``, ``slave`` and ``slave.log_queue`` before and after a doStep made fmi2Fatal
+      by a KeyboardInterrupt at do_step's first instruction: 6, 73, 4 -> 5, 72, 3 (two: 4, 71,
+      2). Upstream: not reported yet (fix: clear the pointers, or do not release them there).
+      Guard: the slave names the three objects at its construction (``Guard.python_objects``)
+      and every fmi2Fatal of pythonfmu's binary is answered by taking one reference to each
+      back, under the GIL (``rebalance`` in fmu_src/fmi2_guard.c).
     * Statuses. Symptom: a refused setter, fmi2SetupExperiment, fmi2Enter/ExitInitializationMode,
       fmi2Terminate or FMU-state call returns fmi2OK. Cause: pythonfmu maps only doStep's
       result to a status (any exception becomes fmi2Fatal). Guard: the slave reports the refusal

@@ -222,12 +222,17 @@ class RobotSlave(TableSlave):
     def do_step(self, current_time, step_size):
         try:
             window = self._window
-            if window is not None and window[0] > self.time:
-                # the guard's steps that only moved time, handed to this doStep (fmi2DoStep in
-                # fmu_src/fmi2_guard.c): moved there first, as its catching-up doStep would have
-                # (an exception leaves window[0] as it is: the guard tells the time later)
-                self._catch_up(window[0])
-                window[0] = math.nan
+            if window is not None:
+                # what the guard did since the slave's last call, handed to this doStep (fmi2DoStep
+                # in fmu_src/fmi2_guard.c) instead of calls of its own: the time of its steps that
+                # only moved time, then the inputs it kept (an exception leaves both where they
+                # are: the guard tells them later)
+                if window[0] > self.time:
+                    self._catch_up(window[0])
+                    window[0] = math.nan
+                noise = self._noise
+                if noise is not None and noise[0] < 0.0:
+                    self._take_kept(noise)
             # The usual step, from the FMU's own time forward: TableSlave.do_step's checks for it,
             # and step's work, in one call (each Python call level costs about 0.1 us a step).
             # Anything else takes the general path.
@@ -341,9 +346,21 @@ class RobotSlave(TableSlave):
         which inputs its integrator holds (Guard.noise)."""
         noise = self._noise
         if noise is not None:
-            noise[1:] = self.integrator.u
+            noise[1:1 + len(INPUT_NAMES)] = self.integrator.u
             noise[0] = 1.0
         self._window[0], self._window[1] = t, end
+
+    def _take_kept(self, noise):
+        """Take the inputs the guard kept (sets within the integrator's rounding noise, each
+        within the bounds the setter accepts while stepping: Guard.noise) and hands to this
+        doStep, as its fmi2SetReal of them would have, then tell it so (noise[0] = 0)."""
+        n = len(INPUT_NAMES)
+        values = self.__dict__
+        for j, name in enumerate(INPUT_NAMES):
+            v = noise[1 + n + j]
+            if v == v:
+                values[name] = v
+        noise[0] = 0.0
 
     def _refill_ahead(self):
         """In a read the guard could not answer, the FMU moved to the guard's time: the rows

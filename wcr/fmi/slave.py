@@ -210,6 +210,8 @@ class TableSlave(Fmi2Slave):
         # setReal...) and empties the list it returns in place: a C callable returning that same
         # list spares a Python call each time (0.05-0.1 us a call measured).
         self._get_log_queue = itertools.repeat(self.log_queue).__next__
+        if self._guard is not None:
+            self._guard.python_objects(self)
 
     # --- the state machine and refusals ----------------------------------------------------
 
