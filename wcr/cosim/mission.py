@@ -86,6 +86,25 @@ def robot_of(parameters: dict | None = None) -> Parameters:
     return Parameters().replace(**changes)
 
 
+class NotHeld(ValueError):
+    """A robot (a valid one) that no finite thrust holds as the adhesion controller must: its
+    thrust settings (wcr.control.holding) would be infinite."""
+
+
+def not_held_reason(p: Parameters) -> str:
+    """Why no finite thrust holds the robot ``p`` on the wall with a normal force on every wheel,
+    in the terms of its parameters (SI units)."""
+    if min(p.mu_r, p.mu_s) * 1e300 < p.m * p.g:       # friction_thrust: m g / (S min(mu_r, mu_s))
+        return (f"robot.mu_r = {p.mu_r:g}, robot.mu_s = {p.mu_s:g}: with a friction coefficient of (about) 0 no "
+                f"thrust lets the wheels' friction hold the weight m g = {p.m * p.g:.4g} N in every heading, so "
+                "the adhesion controller has no thrust settings")
+    if min(p.l_f, p.l_r) * 1e300 < p.l_f + p.l_r:     # normal_thrust: 2 L / min(l_f, l_r) (...)
+        return (f"robot.l_f = {p.l_f:g} m, robot.l_r = {p.l_r:g} m: with the centre of mass (about) over an "
+                "axle no thrust keeps a normal force on every wheel, so the adhesion controller has no thrust "
+                "settings")
+    return "no finite thrust holds this robot on the wall, so the adhesion controller has no thrust settings"
+
+
 def follow_robot(parameters: dict | None = None) -> dict:
     """``parameters`` (hierarchical names -> values, e.g. {'robot.m': 2.5}) completed with what
     follows from the robot's values and is not given itself: the controllers' copies of the plant
@@ -95,7 +114,10 @@ def follow_robot(parameters: dict | None = None) -> dict:
     given = dict(parameters or {})
     p = robot_of(given)
     follows = {copy: getattr(p, source.split(".", 1)[1]) for copy, source in PLANT_CONSTANTS.items()}
-    thrust = adhesion_settings(p)
+    try:
+        thrust = adhesion_settings(p)
+    except OverflowError:                 # an infinite thrust setting (math.ceil of inf)
+        raise NotHeld(not_held_reason(p)) from None
     follows.update({f"adhesion.{k}": v for k, v in thrust.items()})
     # the guide's slide of a turn, at the largest thrust (wcr.control.holding.turn_slide)
     follows["guide.slide"] = round(turn_slide(p.m, p.g, p.mu_r, p.mu_s, given.get("adhesion.F_a_max", thrust["F_a_max"])), 4)
@@ -113,10 +135,15 @@ def follow_robot_in(ssp_path, parameters: dict) -> dict:
     names = {p.name for p in PARAMETERS}
     robot_now = {k: v for k, v in values.items() if k.startswith("robot.") and k.split(".", 1)[1] in names}
     given = {k: v for k, v in parameters.items()}
+    changed = {**robot_now, **{k: v for k, v in given.items() if k in robot_now or
+                               (k.startswith("robot.") and k.split(".", 1)[1] in names)}}
     try:
+        after = follow_robot(changed)
         before = follow_robot(robot_now)
-        after = follow_robot({**robot_now, **{k: v for k, v in given.items() if k in robot_now or
-                                              (k.startswith("robot.") and k.split(".", 1)[1] in names)}})
+    except NotHeld:
+        if changed != robot_now and _holds(robot_now):
+            raise                   # the values given make the robot one no thrust holds: say so
+        return given                # the SSP's own robot: the SSP's settings are kept
     except (TypeError, ValueError):
         return given        # a robot value the robot refuses: the run says so, in its words
     out = dict(given)
@@ -128,6 +155,19 @@ def follow_robot_in(ssp_path, parameters: dict) -> dict:
             if not math.isclose(value, current, rel_tol=1e-12, abs_tol=1e-12):
                 out[name] = value
     return out
+
+
+def _holds(robot: dict) -> bool:
+    """Whether the robot values ``robot`` ('robot.name' -> value) are a robot that finite thrust
+    settings hold (not :class:`NotHeld`); a robot the robot refuses counts as holding (the run
+    refuses it by itself)."""
+    try:
+        follow_robot(robot)
+    except NotHeld:
+        return False
+    except (TypeError, ValueError):
+        pass
+    return True
 
 
 def _waypoint_arrays(values: dict, given: dict) -> dict:

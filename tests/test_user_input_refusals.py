@@ -1,0 +1,44 @@
+"""Input a user brings (a --set of a robot no thrust holds, ...) refused by the wcr command in one
+line in the user's terms with exit 2, never an unexpected Python error (exit 1). Each test runs
+the command in a child process (python -m wcr.cli), as tests/test_user_mistakes.py does."""
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from fmu_helpers import robot_fmu
+from test_user_mistakes import BATCH, _env, assert_refused
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    """A folder of the four FMUs, as `wcr build --out fmus` writes it (the suite's build, copied)."""
+    folder = tmp_path_factory.mktemp("fmus")
+    for fmu in robot_fmu().parent.glob("*.fmu"):
+        if not fmu.stem.endswith("-fmi3"):
+            shutil.copy2(fmu, folder / fmu.name)
+    return folder
+
+
+def batch(tmp_path, cases: list) -> list:
+    """[(exit status, stderr)] of the wcr command's main() over each argv of ``cases``, in one child."""
+    work = tmp_path / "work"
+    work.mkdir(exist_ok=True)
+    done = subprocess.run([sys.executable, "-c", BATCH, json.dumps([list(map(str, c)) for c in cases])], cwd=work,
+                          env=_env(tmp_path), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return [subprocess.CompletedProcess(c, code, "", err) for c, (code, err) in zip(cases, json.loads(done.stdout))]
+
+
+def test_a_robot_set_with_no_friction_or_its_mass_over_an_axle_is_refused_as_one_no_thrust_holds(tmp_path, fmus):
+    # the robot FMU takes l_f = 0 and mu_r = 0 (within their ranges), but no finite thrust holds
+    # such a robot as the adhesion controller must (wcr.control.holding: F_a_max would be
+    # infinite); it was an OverflowError with exit 1
+    runs = batch(tmp_path, [("cosim", fmus, "--set", "robot.l_f=0", "--stop-time", "0.1"),
+                            ("cosim", fmus, "--set", "robot.mu_r=0", "--stop-time", "0.1")])
+    assert_refused(runs[0], "--set: robot.l_f = 0 m, robot.l_r = 0.17501 m: with the centre of mass (about) over "
+                            "an axle no thrust keeps a normal force on every wheel")
+    assert_refused(runs[1], "--set: robot.mu_r = 0, robot.mu_s = 0.9: with a friction coefficient of (about) 0 no "
+                            "thrust lets the wheels' friction hold the weight m g = 17.17 N")
