@@ -42,3 +42,20 @@ def test_a_robot_set_with_no_friction_or_its_mass_over_an_axle_is_refused_as_one
                             "an axle no thrust keeps a normal force on every wheel")
     assert_refused(runs[1], "--set: robot.mu_r = 0, robot.mu_s = 0.9: with a friction coefficient of (about) 0 no "
                             "thrust lets the wheels' friction hold the weight m g = 17.17 N")
+
+
+def test_a_start_pose_a_hair_from_the_first_waypoint_leaves_the_path_check_seeing_a_robot_off_the_path():
+    # a start 1e-170 m from the first waypoint makes that leg's squared length underflow to 0; its
+    # distance was 0/0 = NaN at the first sample, and the NaN made the path's maximum NaN, so
+    # `wcr cosim --check` let a robot 0.4 m off the path pass
+    import numpy as np
+
+    from wcr.cosim import mission
+    t = np.linspace(0.0, 10.0, 101)
+    X = np.clip(t / 5.0, 0.0, 1.0) * 0.5           # up to X = 0.5 m ...
+    Y = np.where(t > 5.0, 0.4, 0.0)                 # ... then 0.4 m across, off the path up the wall
+    result = {"time": t, "robot.X": X, "robot.Y": Y, "robot.F_a": np.full_like(t, 60.0),
+              **{f"robot.u_r{i}": np.zeros_like(t) for i in range(1, 5)},
+              **{f"robot.F_N{i}": np.full_like(t, 15.0) for i in range(1, 5)}}
+    numbers = mission.measure(result, "1e-170,0,0; 0.5,0,0", start=(0.0, 0.0))
+    assert numbers["path"] == pytest.approx(0.4, abs=1e-12)     # hand-derived: Y off the X axis

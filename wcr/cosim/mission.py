@@ -377,7 +377,9 @@ def _segment_distance(X, Y, a, b):
 
 def _polyline_distance(X, Y, points):
     """Distance (m) of each (X, Y) from the polyline through ``points`` (a single point: from it)."""
-    legs = [(a, b) for a, b in zip(points, points[1:]) if a != b]
+    # a leg whose squared length underflows to 0 (points 1e-170 m apart) is a point: its distance
+    # would be 0/0 = NaN, and a NaN hid every miss of the path band from max()
+    legs = [(a, b) for a, b in zip(points, points[1:]) if (b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 > 0]
     if not legs:
         return np.hypot(X - points[0][0], Y - points[0][1])
     return np.min([_segment_distance(X, Y, a, b) for a, b in legs], axis=0)
