@@ -59,3 +59,17 @@ def test_a_start_pose_a_hair_from_the_first_waypoint_leaves_the_path_check_seein
               **{f"robot.F_N{i}": np.full_like(t, 15.0) for i in range(1, 5)}}
     numbers = mission.measure(result, "1e-170,0,0; 0.5,0,0", start=(0.0, 0.0))
     assert numbers["path"] == pytest.approx(0.4, abs=1e-12)     # hand-derived: Y off the X axis
+
+
+def test_a_sweep_of_a_billion_samples_or_a_thousand_local_workers_is_refused_before_anything_runs(tmp_path):
+    # --samples 1000000000 (a typo of 1000) built a list of a billion samples for minutes, until
+    # the machine ran out of memory; --workers 1000 started a thousand Python processes
+    pytest.importorskip("dask.distributed")
+    import os
+    cores = os.cpu_count() or 1
+    runs = batch(tmp_path, [("sweep", "lift-off", "--samples", "1000000000", "--out", "out"),
+                            ("sweep", "lift-off", "--samples", "4", "--workers", 4 * cores + 1, "--out", "out")])
+    assert_refused(runs[0], "--samples 1000000000: a study takes at most 1000000 samples")
+    assert_refused(runs[1], f"--workers {4 * cores + 1}: a local cluster on this machine takes at most "
+                            f"{4 * cores} worker processes")
+    assert not (tmp_path / "work" / "out").exists()

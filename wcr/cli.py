@@ -257,6 +257,14 @@ def _sweep(args):
         raise UsageError(f"--workers {args.workers}: a local cluster needs at least 1 worker process")
     if args.samples < 1:
         raise UsageError(f"--samples {args.samples}: a study needs at least 1 sample")
+    from .studies.sweep import MAX_SAMPLES, max_local_workers
+    if args.samples > MAX_SAMPLES:
+        raise UsageError(f"--samples {args.samples}: a study takes at most {MAX_SAMPLES} samples (its samples "
+                         "and results are held in memory; a million take days on a few cores)")
+    if not args.scheduler and args.workers > max_local_workers():
+        raise UsageError(f"--workers {args.workers}: a local cluster on this machine takes at most "
+                         f"{max_local_workers()} worker processes (4 per core, each about 150 MB; more make a "
+                         "study no faster); --scheduler ADDRESS runs on a bigger cluster")
     if args.iterations < 1:
         raise UsageError(f"--iterations {args.iterations}: a bisection needs at least 1 step")
     if args.batch is not None and args.batch < 1:

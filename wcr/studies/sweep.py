@@ -325,6 +325,18 @@ class Sample:
     values: dict
 
 
+#: The most samples a study takes: its samples and rows are held in memory (about 1 kB each), and
+#: 10^9 (a typo of 10^3) made `wcr sweep` build a list of a billion samples for minutes until the
+#: machine ran out of memory; a million already takes days at the studies' rates.
+MAX_SAMPLES = 1_000_000
+
+
+def max_local_workers() -> int:
+    """The most worker processes of a LocalCluster: 4 per core (each imports NumPy and SciPy and
+    holds an FMU, about 150 MB; more processes than cores make a study no faster)."""
+    return 4 * (os.cpu_count() or 1)
+
+
 def holding_envelope_samples(n: int) -> list:
     n_mass = max(1, int(round(math.sqrt(n / 2.5))))
     n_psi = max(1, n // n_mass)
@@ -552,6 +564,11 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
         raise ValueError(f"unknown study {study!r}: choose one of {sorted(STUDIES)}")
     if samples < 1:
         raise ValueError(f"samples = {samples}: a study needs at least 1 sample")
+    if samples > MAX_SAMPLES:
+        raise ValueError(f"samples = {samples}: a study takes at most {MAX_SAMPLES} samples")
+    if scheduler is None and workers > max_local_workers():
+        raise ValueError(f"workers = {workers}: a local cluster on this machine takes at most {max_local_workers()} "
+                         "worker processes (4 per core; a bigger cluster: scheduler)")
     if batch is not None and batch < 1:
         raise ValueError(f"batch = {batch}: the samples per task must be at least 1")
     if scheduler is None and workers < 1:
