@@ -153,6 +153,8 @@ def _start_values(pairs) -> dict:
         raise UsageError(f"--start-values takes name value pairs; {pairs[-1]!r} has no value")
     values = {}
     for name, text in zip(pairs[::2], pairs[1::2]):
+        if name in values:
+            raise UsageError(f"--start-values {name} given twice: give it once")
         if text.lower() in ("true", "false"):
             values[name] = text.lower() == "true"
             continue
@@ -161,6 +163,38 @@ def _start_values(pairs) -> dict:
         except ValueError:
             raise UsageError(f"--start-values {name} {text}: not a number, true or false") from None
     return values
+
+
+def _check_start_types(md, start_values: dict) -> None:
+    """UsageError where a --start-values value is not of its variable's type: a number for a
+    Boolean (fmpy took 2 for true without a word) or true/false for a Real or an Integer."""
+    variables = {v.name: v for v in md.modelVariables}
+    for name, value in start_values.items():
+        v = variables.get(name)
+        if v is None or v.type == "String":
+            continue
+        if (v.type == "Boolean") != isinstance(value, bool):
+            wanted = "true or false" if v.type == "Boolean" else "a number" + (f" in {v.unit}" if getattr(v, "unit", None) else "")
+            given = str(value).lower() if isinstance(value, bool) else f"{value:g}"
+            raise UsageError(f"--start-values {name} {given}: {name} is a {v.type} {v.causality} of {md.modelName}: "
+                             f"give {wanted}")
+        if v.type in ("Integer", "Enumeration") and value != int(value):
+            raise UsageError(f"--start-values {name} {value:g}: {name} is an {v.type} {v.causality} of "
+                             f"{md.modelName}: give a whole number")
+
+
+def _check_rows(md, stop: float, interval: float) -> None:
+    """UsageError where the run would record more values than it can hold (the result's rows
+    times its columns, at most wcr.cosim.master.MAX_VALUES): fmpy allocated for minutes, or
+    forever, for --stop-time 1e308 or --output-interval 1e-300 instead of saying so."""
+    from .cosim.master import MAX_VALUES
+    columns = 1 + sum(1 for v in md.modelVariables if v.causality == "output")
+    rows = stop / interval + 1
+    if not rows * columns <= MAX_VALUES:
+        shown = f"{rows:.3g}" if rows != float("inf") else "more than 1e+308"
+        raise UsageError(f"--stop-time {stop:g} s at --output-interval {interval:g} s: {shown} rows of "
+                         f"{columns} values, more than a result holds ({MAX_VALUES}; a longer "
+                         "--output-interval or a shorter run)")
 
 
 def _input_table(path, fmu):
@@ -215,10 +249,13 @@ def _simulate(args):
                 "edit the input table (--input FILE)"
             raise UsageError(f"--start-values {name}: {name} is an input, and {source} sets it "
                              f"(the start value would be replaced at t = 0); {hint}")
+    md = unpack(fmu)[1]
     try:
-        check_request(unpack(fmu)[1], stop, args.output_interval, start_values)
+        check_request(md, stop, args.output_interval, start_values)
     except ValueError as exc:             # a request fmpy cannot do as asked
         raise UsageError(str(exc)) from None
+    _check_start_types(md, start_values)
+    _check_rows(md, stop, args.output_interval)
     _say_running("simulate", fmu)
     notice = compile_notice(fmu)
     if notice:
