@@ -75,20 +75,23 @@ def test_a_sweep_of_a_billion_samples_or_a_thousand_local_workers_is_refused_bef
     assert not (tmp_path / "work" / "out").exists()
 
 
-def test_simulate_refuses_a_run_too_long_to_record_a_start_value_of_the_wrong_type_or_one_given_twice(tmp_path):
-    # --stop-time 1e308 and --output-interval 1e-300 hung in fmpy (rows without end); a number for
+def test_simulate_and_paper_refuse_a_run_too_long_to_record_and_simulate_a_start_value_of_the_wrong_type_or_one_given_twice(tmp_path):
+    # --stop-time 1e308 and --output-interval 1e-300 (wcr paper --interval 1e-300) hung in fmpy (rows without end); a number for
     # the Boolean paper_signs ran as if it were true or false; a start value given twice took the last
     fmu = robot_fmu()
     runs = batch(tmp_path, [("simulate", "--fmu", fmu, "--stop-time", "1e308"),
                             ("simulate", "--fmu", fmu, "--stop-time", "1", "--output-interval", "1e-300"),
                             ("simulate", "--fmu", fmu, "--start-values", "paper_signs", "2"),
                             ("simulate", "--fmu", fmu, "--start-values", "m", "true"),
-                            ("simulate", "--fmu", fmu, "--start-values", "rtol", "1e-3", "rtol", "1e-4")])
+                            ("simulate", "--fmu", fmu, "--start-values", "rtol", "1e-3", "rtol", "1e-4"),
+                            ("paper", "--interval", "1e-300", "--cases", "1", "--out", "out")])
     assert_refused(runs[0], "--stop-time 1e+308 s at --output-interval 0.01 s: more than 1e+308 rows of")
     assert_refused(runs[1], "--stop-time 1 s at --output-interval 1e-300 s: 1e+300 rows of")
     assert_refused(runs[2], "--start-values paper_signs 2: paper_signs is a Boolean parameter of WallClimbingRobot: "
                             "give true or false")
     assert_refused(runs[3], "--start-values m true: m is a Real parameter of WallClimbingRobot: give a number in kg")
     assert_refused(runs[4], "--start-values rtol given twice: give it once")
+    assert_refused(runs[5], "case 1: its stop time 20 s at --interval 1e-300 s: 2e+301 rows of")
+    assert not (tmp_path / "work" / "out").exists()
     for run in runs:                       # refused before the FMU ran
         assert "running" not in run.stderr

@@ -142,6 +142,13 @@ def _paper(args):
     out = _output_folder(args.out)
     if not args.interval > 0 or args.interval != args.interval or args.interval == float("inf"):
         raise UsageError(f"--interval {args.interval:g}: the communication step must be finite and positive")
+    from .fmi.variables import ROBOT_VARIABLES
+    from .physics.cases import CASES
+    for n in args.cases:
+        try:
+            _check_rows(ROBOT_VARIABLES, CASES[n].stop_time, args.interval, "--interval")
+        except UsageError as exc:
+            raise UsageError(f"case {n}: {str(exc).replace('--stop-time ', 'its stop time ')}") from None
     run_paper_cases(out, args.interval, args.variant == "paper", args.cases)
     print(f"figures and CSVs in {out.resolve()}")
 
@@ -183,18 +190,19 @@ def _check_start_types(md, start_values: dict) -> None:
                              f"{md.modelName}: give a whole number")
 
 
-def _check_rows(md, stop: float, interval: float) -> None:
-    """UsageError where the run would record more values than it can hold (the result's rows
-    times its columns, at most wcr.cosim.master.MAX_VALUES): fmpy allocated for minutes, or
-    forever, for --stop-time 1e308 or --output-interval 1e-300 instead of saying so."""
+def _check_rows(variables, stop: float, interval: float, option: str = "--output-interval") -> None:
+    """UsageError where a run of the FMU with these ``variables`` (its model variables; fmpy
+    records every output) would record more values than it can hold (rows times columns, at
+    most wcr.cosim.master.MAX_VALUES): fmpy allocated for minutes, or forever, for --stop-time
+    1e308 or an output interval of 1e-300 s instead of saying so."""
     from .cosim.master import MAX_VALUES
-    columns = 1 + sum(1 for v in md.modelVariables if v.causality == "output")
+    columns = 1 + sum(1 for v in variables if v.causality == "output")
     rows = stop / interval + 1
     if not rows * columns <= MAX_VALUES:
         shown = f"{rows:.3g}" if rows != float("inf") else "more than 1e+308"
-        raise UsageError(f"--stop-time {stop:g} s at --output-interval {interval:g} s: {shown} rows of "
+        raise UsageError(f"--stop-time {stop:g} s at {option} {interval:g} s: {shown} rows of "
                          f"{columns} values, more than a result holds ({MAX_VALUES}; a longer "
-                         "--output-interval or a shorter run)")
+                         f"{option} or a shorter run)")
 
 
 def _input_table(path, fmu):
@@ -255,7 +263,7 @@ def _simulate(args):
     except ValueError as exc:             # a request fmpy cannot do as asked
         raise UsageError(str(exc)) from None
     _check_start_types(md, start_values)
-    _check_rows(md, stop, args.output_interval)
+    _check_rows(md.modelVariables, stop, args.output_interval)
     _say_running("simulate", fmu)
     notice = compile_notice(fmu)
     if notice:
