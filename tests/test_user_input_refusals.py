@@ -95,3 +95,28 @@ def test_simulate_and_paper_refuse_a_run_too_long_to_record_and_simulate_a_start
     assert not (tmp_path / "work" / "out").exists()
     for run in runs:                       # refused before the FMU ran
         assert "running" not in run.stderr
+
+
+def test_cosim_check_refuses_before_the_run_an_ssp_without_a_robot_or_a_record_without_its_signals(tmp_path, fmus):
+    # the checks read robot.X, robot.Y, ... of a component 'robot'; an SSP of the user's whose
+    # robot is called 'plant', or a --record without those signals, ran the whole mission first
+    # and then ended in a 'miss: the run did not record robot.X, ...' with exit 1
+    import zipfile
+
+    from wcr.cosim import mission
+    ssp = mission.write(build_dir=fmus)
+    plant = tmp_path / "plant.ssp"
+    with zipfile.ZipFile(ssp) as z, zipfile.ZipFile(plant, "w") as out:
+        for name in z.namelist():
+            data = z.read(name)
+            if name == "SystemStructure.ssd":
+                data = data.replace(b'name="robot"', b'name="plant"').replace(b'Element="robot"', b'Element="plant"')
+            elif name.endswith(".ssv"):
+                data = data.replace(b'name="robot.', b'name="plant.')
+            out.writestr(name, data)
+    runs = batch(tmp_path, [("cosim", plant, "--stop-time", "0.1", "--check"),
+                            ("cosim", ssp, "--stop-time", "0.1", "--record", "robot.X,robot.Y", "--check")])
+    assert_refused(runs[0], "--check: the SSP has no component 'robot' (components: guide, motion, adhesion, plant)")
+    assert_refused(runs[1], "--check: --record leaves out robot.psi, robot.u_r1,", "robot.F_N4, which the "
+                            "mission's checks read")
+    assert not any("miss:" in run.stderr for run in runs)

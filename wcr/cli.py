@@ -404,6 +404,21 @@ def _mission_in(folder: Path) -> Path:
         raise UsageError(str(exc)) from None
 
 
+def _can_judge(ssp, parameters, record) -> None:
+    """UsageError, before the run, where --check could not judge it: the SSP is no mission the
+    checks know (no component 'robot', no guide with waypoints: wcr.cosim.mission.mission_of) or
+    --record leaves out a signal they read (it was a 'miss' with exit 1 after the whole run)."""
+    from .cosim import mission
+    try:
+        mission.mission_of(ssp, parameters)
+    except ValueError as exc:
+        raise UsageError(f"--check: {exc}") from None
+    missing = [s for s in mission.REQUIRED_SIGNALS if s not in record]
+    if missing:
+        raise UsageError(f"--check: --record leaves out {', '.join(missing)}, which the mission's checks read "
+                         "(record them too, or leave --record out)")
+
+
 def _judge(result, ssp, parameters) -> list:
     """The mission's checks over a run (wcr.cosim.mission.judge: the robot's signals alone)."""
     from .cosim import mission
@@ -462,6 +477,8 @@ def _cosim(args):
             record += [s for s in every if s not in record]
         check_record(plan, record)
         steps(start, stop, args.step, len(record))
+        if args.check:
+            _can_judge(ssp, parameters, record)
         if args.master == "fmpy":
             from .cosim import fmpy_ssp
             try:
