@@ -120,3 +120,18 @@ def test_cosim_check_refuses_before_the_run_an_ssp_without_a_robot_or_a_record_w
     assert_refused(runs[1], "--check: --record leaves out robot.psi, robot.u_r1,", "robot.F_N4, which the "
                             "mission's checks read")
     assert not any("miss:" in run.stderr for run in runs)
+
+
+def test_a_hold_never_made_is_said_with_the_time_the_run_ended_also_for_a_run_that_starts_before_zero():
+    # an SSP of the user's with DefaultExperiment startTime = -10 s: the miss said "the run ended
+    # -9.8 s before such a hold", a time read as a duration
+    import numpy as np
+
+    from wcr.cosim import mission
+    t = np.linspace(-10.0, -9.8, 3)
+    result = {"time": t, "robot.X": np.zeros_like(t), "robot.Y": np.zeros_like(t), "robot.F_a": np.full_like(t, 60.0),
+              **{f"robot.u_r{i}": np.zeros_like(t) for i in range(1, 5)},
+              **{f"robot.F_N{i}": np.full_like(t, 15.0) for i in range(1, 5)}}
+    misses = mission.check(mission.measure(result, "0.5,0,2"), "0.5,0,2", (39.49, 137.34))
+    assert "waypoint 1 (0.5, 0) was never held 2 s: the run ended at t = -9.8 s, before such a hold after the " \
+           "waypoints before it" in misses, misses

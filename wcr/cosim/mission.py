@@ -490,7 +490,7 @@ def check(numbers: dict, waypoints=WAYPOINTS, F_a_bounds=None) -> list:
     for i, (wX, wY, hold) in enumerate(_points(waypoints), start=1):
         where = f"waypoint {i} ({wX:g}, {wY:g})"
         if hold > 0 and numbers["hold_starts"].get(i) is None:
-            problems.append(f"{where} was never held {hold:g} s: the run ended {numbers['stop_time']:g} s "
+            problems.append(f"{where} was never held {hold:g} s: the run ended at t = {numbers['stop_time']:g} s, "
                             "before such a hold after the waypoints before it")
         elif hold > 0 and numbers["holds"][i] > HOLD_RADIUS:
             problems.append(f"{where} was not held {hold:g} s within {1000 * HOLD_RADIUS:.0f} mm: the tightest "
