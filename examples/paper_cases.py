@@ -13,7 +13,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from wcr.studies.reproduction import DOC, run_paper_cases, write_docs  # noqa: E402
+from wcr import cli  # noqa: E402
+from wcr.studies.reproduction import DOC, write_docs  # noqa: E402
 
 
 def main(argv=None):
@@ -33,10 +34,11 @@ def main(argv=None):
         write_docs()
         print(f"figures in docs/figures, summary in {DOC}")
         return
-    run_paper_cases(Path(args.out), args.interval, args.variant == "paper", args.cases,
-                    write_csv=not args.figures_only)
-    print(f"figures and CSVs in {Path(args.out).resolve()}")
+    # as `wcr paper` runs them: the output folder and the interval checked first, a mistake one line
+    # with exit 2, Ctrl-C one line with exit 130 (it was a traceback)
+    args.csv = not args.figures_only
+    return cli.run_guarded(Path(__file__).name, lambda: cli._paper(args), argv)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -135,3 +135,19 @@ def test_a_hold_never_made_is_said_with_the_time_the_run_ended_also_for_a_run_th
     misses = mission.check(mission.measure(result, "0.5,0,2"), "0.5,0,2", (39.49, 137.34))
     assert "waypoint 1 (0.5, 0) was never held 2 s: the run ended at t = -9.8 s, before such a hold after the " \
            "waypoints before it" in misses, misses
+
+
+def test_the_quick_start_script_refuses_a_mistake_in_one_line_as_wcr_paper_does(tmp_path):
+    # `python3 examples/paper_cases.py --out results` (the README's quick start): an --out that is
+    # a file, an --interval of 0 ended in a Python traceback (FileExistsError, ValueError), Ctrl-C too
+    from test_user_mistakes import ROOT
+    (tmp_path / "afile").write_text("keep me\n")
+    script = ROOT / "examples" / "paper_cases.py"
+    env = _env(tmp_path)
+    for args, text in ((["--out", "afile"], "paper_cases.py: error: --out afile: a file, not a folder"),
+                       (["--interval", "0", "--out", "out"],
+                        "paper_cases.py: error: --interval 0: the communication step must be finite and positive")):
+        done = subprocess.run([sys.executable, str(script), *args], cwd=tmp_path, env=env, capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 2 and done.stderr.strip() == text, (done.returncode, done.stderr[-2000:])
+    assert (tmp_path / "afile").read_text() == "keep me\n" and not (tmp_path / "out").exists()

@@ -149,8 +149,9 @@ def _paper(args):
             _check_rows(ROBOT_VARIABLES, CASES[n].stop_time, args.interval, "--interval")
         except UsageError as exc:
             raise UsageError(f"case {n}: {str(exc).replace('--stop-time ', 'its stop time ')}") from None
-    run_paper_cases(out, args.interval, args.variant == "paper", args.cases)
-    print(f"figures and CSVs in {out.resolve()}")
+    csv = getattr(args, "csv", True)      # examples/paper_cases.py --figures-only: the PNGs alone
+    run_paper_cases(out, args.interval, args.variant == "paper", args.cases, write_csv=csv)
+    print(f"figures and CSVs in {out.resolve()}" if csv else f"figures in {out.resolve()}")
 
 
 def _start_values(pairs) -> dict:
@@ -780,14 +781,21 @@ def main(argv=None):
     """The wcr command: every refusal is one line on stderr and exit 2, Ctrl-C one line and exit
     130 (with what was kept), an unexpected error one line and exit 1 (WCR_TRACEBACK=1 shows its
     traceback); never a traceback otherwise."""
-    import os
     parser = build_parser()
     args = parser.parse_args(_values_of_options(sys.argv[1:] if argv is None else list(argv)))
-    who = f"wcr {args.command}"
+    return run_guarded(f"wcr {args.command}", lambda: args.run(args), argv)
+
+
+def run_guarded(who: str, run, argv=None) -> int:
+    """``run()``'s exit status, as the wcr command ends (main): a refusal (UsageError) one line
+    on stderr and exit 2, Ctrl-C one line and exit 130, an unexpected error one line and exit 1
+    (WCR_TRACEBACK=1 shows its traceback). ``who`` starts each line (``wcr paper``, or a script's
+    name: examples/paper_cases.py runs through it); ``argv`` None: run as the process itself."""
+    import os
     from .fmi.runner import Interrupts
     try:
         Interrupts.watch()
-        code = args.run(args) or 0
+        code = run() or 0
         Interrupts.check()                # an interrupt something swallowed
         return code
     except KeyboardInterrupt as exc:
