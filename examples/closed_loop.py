@@ -24,6 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from wcr import cli  # noqa: E402
 from wcr.cosim import master as cosim, mission  # noqa: E402
 
 DOC = ROOT / "docs" / "cosimulation.md"
@@ -255,6 +256,15 @@ def main(argv=None):
     parser.add_argument("--write-docs", action="store_true", help="write the table into docs/cosimulation.md")
     parser.add_argument("--fmpy", action="store_true", help="fmpy's simulate_ssp against the project's master")
     args = parser.parse_args(argv)
+    # a mistake one line with exit 2 before anything runs, Ctrl-C one line with exit 130, as the
+    # wcr command ends (an --out that is a file was a traceback after the whole missions had run)
+    return cli.run_guarded(Path(__file__).name, lambda: _main(args), argv)
+
+
+def _main(args):
+    if not (math.isfinite(args.step) and args.step > 0):
+        raise cli.UsageError(f"--step {args.step:g}: the communication step must be finite and positive")
+    cli._output_folder(args.out)
     if args.fmpy:
         table = fmpy_table()
         print(table)

@@ -137,7 +137,7 @@ def test_a_hold_never_made_is_said_with_the_time_the_run_ended_also_for_a_run_th
            "waypoints before it" in misses, misses
 
 
-def test_the_quick_start_script_refuses_a_mistake_in_one_line_as_wcr_paper_does(tmp_path):
+def test_the_example_scripts_refuse_a_mistake_in_one_line_before_anything_runs(tmp_path):
     # `python3 examples/paper_cases.py --out results` (the README's quick start): an --out that is
     # a file, an --interval of 0 ended in a Python traceback (FileExistsError, ValueError), Ctrl-C too
     from test_user_mistakes import ROOT
@@ -147,6 +147,14 @@ def test_the_quick_start_script_refuses_a_mistake_in_one_line_as_wcr_paper_does(
     for args, text in ((["--out", "afile"], "paper_cases.py: error: --out afile: a file, not a folder"),
                        (["--interval", "0", "--out", "out"],
                         "paper_cases.py: error: --interval 0: the communication step must be finite and positive")):
+        done = subprocess.run([sys.executable, str(script), *args], cwd=tmp_path, env=env, capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 2 and done.stderr.strip() == text, (done.returncode, done.stderr[-2000:])
+    # examples/closed_loop.py: an --out that is a file was a traceback after both missions had run
+    script = ROOT / "examples" / "closed_loop.py"
+    for args, text in ((["--out", "afile", "--no-libcosim"], "closed_loop.py: error: --out afile: a file, not a folder"),
+                       (["--step", "0", "--out", "out"],
+                        "closed_loop.py: error: --step 0: the communication step must be finite and positive")):
         done = subprocess.run([sys.executable, str(script), *args], cwd=tmp_path, env=env, capture_output=True,
                               text=True, timeout=300)
         assert done.returncode == 2 and done.stderr.strip() == text, (done.returncode, done.stderr[-2000:])
