@@ -159,3 +159,15 @@ def test_the_example_scripts_refuse_a_mistake_in_one_line_before_anything_runs(t
                               text=True, timeout=300)
         assert done.returncode == 2 and done.stderr.strip() == text, (done.returncode, done.stderr[-2000:])
     assert (tmp_path / "afile").read_text() == "keep me\n" and not (tmp_path / "out").exists()
+
+
+def test_ctrl_c_in_cosim_with_fmpys_master_says_fmpy_keeps_no_rows_not_before_the_first_step(tmp_path, fmus):
+    # fmpy's simulate_ssp returns nothing of a run it did not finish: the line said "before the
+    # first step" of a run interrupted seconds into its stepping
+    from test_user_mistakes import assert_interrupted, interrupt
+    done = interrupt(tmp_path, ["cosim", fmus, "--master", "fmpy", "--stop-time", "60", "--output", "m.csv"],
+                     "wcr cosim: running", after=2.0)
+    line = assert_interrupted(done, "cosim")
+    assert line == "wcr cosim: interrupted (Ctrl-C): fmpy's simulate_ssp keeps no rows of a run it did not finish: " \
+                   "m.csv not written", line
+    assert not (tmp_path / "work" / "m.csv").exists()

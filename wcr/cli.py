@@ -508,13 +508,13 @@ def _cosim(args):
                     show.end()
     except CosimError as exc:
         if Interrupts.seen:               # Ctrl-C caught by an FMU's callback: no error
-            _interrupted_with(exc.result, args.output)
+            _interrupted_with(exc.result, args.output, args.master)
         print(f"error: {exc}", file=sys.stderr)
         if exc.result is None or not len(exc.result):
             return 2
         result, code = exc.result, 2
     except KeyboardInterrupt as exc:      # keep the rows finished so far, then end as main() ends
-        _interrupted_with(getattr(exc, "result", None), args.output)
+        _interrupted_with(getattr(exc, "result", None), args.output, args.master)
     if args.output:
         _write_result(result, args.output)
         if code:
@@ -554,12 +554,15 @@ def _not_held(result) -> str | None:
     return not_holding({"time": result["time"], **{n.split(".", 1)[1]: result[n] for n in columns}})
 
 
-def _interrupted_with(partial, output):
+def _interrupted_with(partial, output, master="wcr"):
     """End an interrupted run as main() ends one (KeyboardInterrupt), keeping the rows finished so
     far in ``output`` and saying so in its one line."""
     if output and partial is not None and len(partial):
         _write_result(partial, output)
         raise KeyboardInterrupt(f"the result up to t = {partial['time'][-1]:.6g} s written to {output}") from None
+    if master == "fmpy":                  # not "before the first step": fmpy returns no rows of a cut run
+        where = f": {output} not written" if output else ""
+        raise KeyboardInterrupt(f"fmpy's simulate_ssp keeps no rows of a run it did not finish{where}") from None
     if output:
         raise KeyboardInterrupt(f"before the first step: {output} not written") from None
     raise KeyboardInterrupt() from None
