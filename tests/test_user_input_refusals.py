@@ -171,3 +171,18 @@ def test_ctrl_c_in_cosim_with_fmpys_master_says_fmpy_keeps_no_rows_not_before_th
     assert line == "wcr cosim: interrupted (Ctrl-C): fmpy's simulate_ssp keeps no rows of a run it did not finish: " \
                    "m.csv not written", line
     assert not (tmp_path / "work" / "m.csv").exists()
+
+
+def test_an_input_table_separated_by_semicolons_or_tabs_is_refused_saying_so(tmp_path):
+    # a spreadsheet's export (time;u_r1;F_a): it was "line 2, column 'time;u_r1;F_a': '0;0;51.5' is
+    # not a number", a table of one column named by the whole header line
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "semi.csv").write_text("time;u_r1;F_a\n0;0;51.5\n1;0;51.5\n")
+    (work / "tab.csv").write_text("time\tu_r1\tF_a\n0\t0\t51.5\n")
+    fmu = robot_fmu()
+    runs = batch(tmp_path, [("simulate", "--fmu", fmu, "--input", "semi.csv"),
+                            ("simulate", "--fmu", fmu, "--input", "tab.csv")])
+    assert_refused(runs[0], "semi.csv: the header line separates its columns by ';': an input table is "
+                            "comma-separated, as fmpy reads it")
+    assert_refused(runs[1], "tab.csv: the header line separates its columns by tabs")
