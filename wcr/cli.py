@@ -142,8 +142,16 @@ def _paper(args):
     out = _output_folder(args.out)
     if not args.interval > 0 or args.interval != args.interval or args.interval == float("inf"):
         raise UsageError(f"--interval {args.interval:g}: the communication step must be finite and positive")
-    run_paper_cases(out, args.interval, args.variant == "paper", args.cases)
-    print(f"figures and CSVs in {out.resolve()}")
+    from .fmi.variables import ROBOT_VARIABLES
+    from .physics.cases import CASES
+    for n in args.cases:
+        try:
+            _check_rows(ROBOT_VARIABLES, CASES[n].stop_time, args.interval, "--interval")
+        except UsageError as exc:
+            raise UsageError(f"case {n}: {str(exc).replace('--stop-time ', 'its stop time ')}") from None
+    csv = getattr(args, "csv", True)      # examples/paper_cases.py --figures-only: the PNGs alone
+    run_paper_cases(out, args.interval, args.variant == "paper", args.cases, write_csv=csv)
+    print(f"figures and CSVs in {out.resolve()}" if csv else f"figures in {out.resolve()}")
 
 
 def _start_values(pairs) -> dict:
@@ -153,6 +161,8 @@ def _start_values(pairs) -> dict:
         raise UsageError(f"--start-values takes name value pairs; {pairs[-1]!r} has no value")
     values = {}
     for name, text in zip(pairs[::2], pairs[1::2]):
+        if name in values:
+            raise UsageError(f"--start-values {name} given twice: give it once")
         if text.lower() in ("true", "false"):
             values[name] = text.lower() == "true"
             continue
@@ -163,10 +173,52 @@ def _start_values(pairs) -> dict:
     return values
 
 
+def _check_start_types(md, start_values: dict) -> None:
+    """UsageError where a --start-values value is not of its variable's type: a number for a
+    Boolean (fmpy took 2 for true without a word) or true/false for a Real or an Integer."""
+    variables = {v.name: v for v in md.modelVariables}
+    for name, value in start_values.items():
+        v = variables.get(name)
+        if v is None or v.type == "String":
+            continue
+        if (v.type == "Boolean") != isinstance(value, bool):
+            wanted = "true or false" if v.type == "Boolean" else "a number" + (f" in {v.unit}" if getattr(v, "unit", None) else "")
+            given = str(value).lower() if isinstance(value, bool) else f"{value:g}"
+            raise UsageError(f"--start-values {name} {given}: {name} is a {v.type} {v.causality} of {md.modelName}: "
+                             f"give {wanted}")
+        if v.type in ("Integer", "Enumeration") and value != int(value):
+            raise UsageError(f"--start-values {name} {value:g}: {name} is an {v.type} {v.causality} of "
+                             f"{md.modelName}: give a whole number")
+
+
+def _check_rows(variables, stop: float, interval: float, option: str = "--output-interval") -> None:
+    """UsageError where a run of the FMU with these ``variables`` (its model variables; fmpy
+    records every output) would record more values than it can hold (rows times columns, at
+    most wcr.cosim.master.MAX_VALUES): fmpy allocated for minutes, or forever, for --stop-time
+    1e308 or an output interval of 1e-300 s instead of saying so."""
+    from .cosim.master import MAX_VALUES
+    columns = 1 + sum(1 for v in variables if v.causality == "output")
+    rows = stop / interval + 1
+    if not rows * columns <= MAX_VALUES:
+        shown = f"{rows:.3g}" if rows != float("inf") else "more than 1e+308"
+        raise UsageError(f"--stop-time {stop:g} s at {option} {interval:g} s: {shown} rows of "
+                         f"{columns} values, more than a result holds ({MAX_VALUES}; a longer "
+                         f"{option} or a shorter run)")
+
+
 def _input_table(path, fmu):
     """The input table in the CSV file ``path`` for ``fmu``, checked, or a one-line UsageError."""
     from .fmi.runner import read_input_table, unpack
     file = _existing(path, "input file")
+    try:
+        with open(file, "rb") as f:
+            header = f.readline(65536).decode("utf-8-sig", "replace")
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    for sep, name in ((";", "';'"), ("\t", "tabs")):
+        if "," not in header and sep in header:   # a spreadsheet's export: one column named 'time;u_r1;...'
+            raise UsageError(f"{path}: the header line separates its columns by {name}: an input table is "
+                             "comma-separated, as fmpy reads it (time,u_r1,...)")
     try:
         return read_input_table(file, unpack(fmu)[1])
     except ValueError as exc:
@@ -215,10 +267,13 @@ def _simulate(args):
                 "edit the input table (--input FILE)"
             raise UsageError(f"--start-values {name}: {name} is an input, and {source} sets it "
                              f"(the start value would be replaced at t = 0); {hint}")
+    md = unpack(fmu)[1]
     try:
-        check_request(unpack(fmu)[1], stop, args.output_interval, start_values)
+        check_request(md, stop, args.output_interval, start_values)
     except ValueError as exc:             # a request fmpy cannot do as asked
         raise UsageError(str(exc)) from None
+    _check_start_types(md, start_values)
+    _check_rows(md.modelVariables, stop, args.output_interval)
     _say_running("simulate", fmu)
     notice = compile_notice(fmu)
     if notice:
@@ -257,6 +312,14 @@ def _sweep(args):
         raise UsageError(f"--workers {args.workers}: a local cluster needs at least 1 worker process")
     if args.samples < 1:
         raise UsageError(f"--samples {args.samples}: a study needs at least 1 sample")
+    from .studies.sweep import MAX_SAMPLES, max_local_workers
+    if args.samples > MAX_SAMPLES:
+        raise UsageError(f"--samples {args.samples}: a study takes at most {MAX_SAMPLES} samples (its samples "
+                         "and results are held in memory; a million take days on a few cores)")
+    if not args.scheduler and args.workers > max_local_workers():
+        raise UsageError(f"--workers {args.workers}: a local cluster on this machine takes at most "
+                         f"{max_local_workers()} worker processes (4 per core, each about 150 MB; more make a "
+                         "study no faster); --scheduler ADDRESS runs on a bigger cluster")
     if args.iterations < 1:
         raise UsageError(f"--iterations {args.iterations}: a bisection needs at least 1 step")
     if args.batch is not None and args.batch < 1:
@@ -351,6 +414,21 @@ def _mission_in(folder: Path) -> Path:
         raise UsageError(str(exc)) from None
 
 
+def _can_judge(ssp, parameters, record) -> None:
+    """UsageError, before the run, where --check could not judge it: the SSP is no mission the
+    checks know (no component 'robot', no guide with waypoints: wcr.cosim.mission.mission_of) or
+    --record leaves out a signal they read (it was a 'miss' with exit 1 after the whole run)."""
+    from .cosim import mission
+    try:
+        mission.mission_of(ssp, parameters)
+    except ValueError as exc:
+        raise UsageError(f"--check: {exc}") from None
+    missing = [s for s in mission.REQUIRED_SIGNALS if s not in record]
+    if missing:
+        raise UsageError(f"--check: --record leaves out {', '.join(missing)}, which the mission's checks read "
+                         "(record them too, or leave --record out)")
+
+
 def _judge(result, ssp, parameters) -> list:
     """The mission's checks over a run (wcr.cosim.mission.judge: the robot's signals alone)."""
     from .cosim import mission
@@ -409,6 +487,8 @@ def _cosim(args):
             record += [s for s in every if s not in record]
         check_record(plan, record)
         steps(start, stop, args.step, len(record))
+        if args.check:
+            _can_judge(ssp, parameters, record)
         if args.master == "fmpy":
             from .cosim import fmpy_ssp
             try:
@@ -437,13 +517,13 @@ def _cosim(args):
                     show.end()
     except CosimError as exc:
         if Interrupts.seen:               # Ctrl-C caught by an FMU's callback: no error
-            _interrupted_with(exc.result, args.output)
+            _interrupted_with(exc.result, args.output, args.master)
         print(f"error: {exc}", file=sys.stderr)
         if exc.result is None or not len(exc.result):
             return 2
         result, code = exc.result, 2
     except KeyboardInterrupt as exc:      # keep the rows finished so far, then end as main() ends
-        _interrupted_with(getattr(exc, "result", None), args.output)
+        _interrupted_with(getattr(exc, "result", None), args.output, args.master)
     if args.output:
         _write_result(result, args.output)
         if code:
@@ -483,12 +563,15 @@ def _not_held(result) -> str | None:
     return not_holding({"time": result["time"], **{n.split(".", 1)[1]: result[n] for n in columns}})
 
 
-def _interrupted_with(partial, output):
+def _interrupted_with(partial, output, master="wcr"):
     """End an interrupted run as main() ends one (KeyboardInterrupt), keeping the rows finished so
     far in ``output`` and saying so in its one line."""
     if output and partial is not None and len(partial):
         _write_result(partial, output)
         raise KeyboardInterrupt(f"the result up to t = {partial['time'][-1]:.6g} s written to {output}") from None
+    if master == "fmpy":                  # not "before the first step": fmpy returns no rows of a cut run
+        where = f": {output} not written" if output else ""
+        raise KeyboardInterrupt(f"fmpy's simulate_ssp keeps no rows of a run it did not finish{where}") from None
     if output:
         raise KeyboardInterrupt(f"before the first step: {output} not written") from None
     raise KeyboardInterrupt() from None
@@ -710,14 +793,21 @@ def main(argv=None):
     """The wcr command: every refusal is one line on stderr and exit 2, Ctrl-C one line and exit
     130 (with what was kept), an unexpected error one line and exit 1 (WCR_TRACEBACK=1 shows its
     traceback); never a traceback otherwise."""
-    import os
     parser = build_parser()
     args = parser.parse_args(_values_of_options(sys.argv[1:] if argv is None else list(argv)))
-    who = f"wcr {args.command}"
+    return run_guarded(f"wcr {args.command}", lambda: args.run(args), argv)
+
+
+def run_guarded(who: str, run, argv=None) -> int:
+    """``run()``'s exit status, as the wcr command ends (main): a refusal (UsageError) one line
+    on stderr and exit 2, Ctrl-C one line and exit 130, an unexpected error one line and exit 1
+    (WCR_TRACEBACK=1 shows its traceback). ``who`` starts each line (``wcr paper``, or a script's
+    name: examples/paper_cases.py runs through it); ``argv`` None: run as the process itself."""
+    import os
     from .fmi.runner import Interrupts
     try:
         Interrupts.watch()
-        code = args.run(args) or 0
+        code = run() or 0
         Interrupts.check()                # an interrupt something swallowed
         return code
     except KeyboardInterrupt as exc:
