@@ -254,7 +254,7 @@ def assert_interrupted(done, who):
 
 def test_ctrl_c_in_simulate_ends_in_one_line_with_exit_130_and_writes_nothing(tmp_path):
     robot_fmu()
-    done = interrupt(tmp_path, ["simulate", "--case", "1", "--stop-time", "5000", "--output-interval", "0.001",
+    done = interrupt(tmp_path, ["simulate", "--case", "1", "--stop-time", "5000", "--output-interval", "0.01",
                                 "--output", "long.csv"], "wcr simulate: running")
     assert assert_interrupted(done, "simulate") == "wcr simulate: interrupted (Ctrl-C)"
     assert not (tmp_path / "work" / "long.csv").exists() and left_behind(tmp_path) == []
