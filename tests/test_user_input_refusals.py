@@ -186,3 +186,22 @@ def test_an_input_table_separated_by_semicolons_or_tabs_is_refused_saying_so(tmp
     assert_refused(runs[0], "semi.csv: the header line separates its columns by ';': an input table is "
                             "comma-separated, as fmpy reads it")
     assert_refused(runs[1], "tab.csv: the header line separates its columns by tabs")
+
+
+def test_an_input_table_with_a_number_python_alone_would_take_or_a_comment_line_is_refused_naming_it(tmp_path):
+    # float() takes '1_5' as 15 and full-width digits as digits: F_a = 15 N ran without a word
+    # (the robot slid 0.71 m in 0.5 s); a comment line was "line 2 has 3 values and the header 1 names"
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "underscore.csv").write_text("time,F_a\n0,1_5\n")
+    (work / "wide.csv").write_text("time,F_a\n0,\uff15\uff11.5\n", encoding="utf-8")
+    (work / "comment.csv").write_text("# my thrust table\ntime,u_r1,F_a\n0,0,51.5\n")
+    (work / "good.csv").write_text("time,F_a\n0,51.5\n0.1,+5.15E1\n")
+    fmu = robot_fmu()
+    runs = batch(tmp_path, [("simulate", "--fmu", fmu, "--input", name, "--stop-time", "0.2")
+                            for name in ("underscore.csv", "wide.csv", "comment.csv", "good.csv")])
+    assert_refused(runs[0], "underscore.csv: not an input table: line 2, column 'F_a': '1_5' is not a number")
+    assert_refused(runs[1], "wide.csv: not an input table: line 2, column 'F_a': '\uff15\uff11.5' is not a number")
+    assert_refused(runs[2], "comment.csv: line 1 is a comment ('# my thrust table'): an input table has "
+                            "none (a header line, then a line of numbers per row): remove it")
+    assert runs[3].returncode == 0, runs[3].stderr

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import difflib
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -291,6 +292,13 @@ def check_input_table(md, table: np.ndarray, source: str = "the input table", fi
                                  f"{_number(float(v.max))}{unit}")
 
 
+#: A number as an input table writes it (ASCII digits, an optional exponent; inf and nan, which
+#: check_input_table refuses by name): float() alone also takes '1_5' (15) and digits of other
+#: scripts ('１５').
+_NUMBER = re.compile(r"\s*[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|inf|infinity|nan)\s*",
+                     re.IGNORECASE | re.ASCII)
+
+
 def read_input_table(path: Path, md) -> np.ndarray:
     """The input table in the CSV file ``path`` (fmpy's format: a header line naming time and
     the inputs, a line of numbers per row), checked by :func:`check_input_table`; ValueError in
@@ -309,6 +317,11 @@ def read_input_table(path: Path, md) -> np.ndarray:
     if not lines:
         raise ValueError(f"{source}: empty (an input table needs a header line, e.g. "
                          f"time,{','.join(n for n in INPUT_NAMES)}, and a line of numbers per row)")
+    for number, line in enumerate(lines, start=1):
+        if line.lstrip().startswith("#"):
+            shown = line.strip() if len(line.strip()) <= 30 else line.strip()[:30] + "..."
+            raise ValueError(f"{source}: line {number} is a comment ({shown!r}): an input table has "
+                             "none (a header line, then a line of numbers per row): remove it")
     names = [n.strip('"') for n in lines[0].rstrip().split(",")]
     if len(lines) < 2:
         raise ValueError(f"{source}: a header and no rows (at least one line of numbers is needed)")
@@ -327,6 +340,8 @@ def read_input_table(path: Path, md) -> np.ndarray:
         row = []
         for name, literal in zip(names, fields):
             try:
+                if not _NUMBER.fullmatch(literal):      # float() also takes 1_5 and other digits
+                    raise ValueError(literal)
                 row.append(float(literal))
             except ValueError:
                 shown = literal if len(literal) <= 20 else literal[:20] + "..."
