@@ -70,3 +70,61 @@ def test_paper_signs_variant_runs_compiled_and_diverges_as_in_python():
             it.advance(1.0, CASES[3].inputs_at(0.0))
         times[solver] = e.value.time
     assert times["radau"] == pytest.approx(times["scipy-radau"], abs=1e-4)
+
+
+def _outcome(make, drive, stepwise, monkeypatch):
+    """What ``drive(integrator)`` leaves (its state, steps and outputs, or the exception it raised
+    with its time and state), with the solver's steps made one Python call each (``stepwise``:
+    the solver's compiled ``advance`` hidden) or by ``advance``."""
+    from wcr.solver.solvers import CompiledRadauSolver
+    with monkeypatch.context() as m:
+        if stepwise:
+            m.setattr(CompiledRadauSolver, "advance", None)
+        it = make()
+        try:
+            drive(it)
+            return ("ran", it.t, it.x, it.steps, it.published())
+        except Exception as exc:                   # LiftOff, Divergence, TooStiff
+            return (type(exc).__name__, str(exc), exc.time, tuple(exc.state), it.t, it.x, it.steps)
+
+
+def _bits(value):
+    return repr(value)                             # repr of floats is exact
+
+
+@pytest.mark.skipif(not jit.available() and radau.compiled() is None, reason="needs the compiled Radau")
+@pytest.mark.parametrize("scenario", ["case 1 at 10 ms", "case 3 at 37 ms", "lift-off", "paper signs",
+                                      "work bound", "new inputs each step"])
+def test_the_solvers_steps_in_one_compiled_call_are_the_step_by_step_loops_to_the_bit(scenario, monkeypatch):
+    # Integrator.advance_lazily takes the solver's steps up to the next communication point in one
+    # compiled call (radau.advance: step, then valid_at_end, each time); the loop it replaces made
+    # one Python call per step. Both, from the same start: the same state, step count and outputs,
+    # bit for bit, and the same violation located at the same time, or the same work bound hit.
+    from wcr.physics.parameters import Parameters
+    P = Parameters()
+    if scenario == "case 1 at 10 ms":
+        make = lambda: Integrator(Model(), CASES[1].initial_state(), solver="radau")
+        drive = lambda it: [it.advance_lazily(0.01 * k, CASES[1].inputs_at(0.01 * k - 0.005)) for k in range(1, 2001)]
+    elif scenario == "case 3 at 37 ms":
+        make = lambda: Integrator(Model(), CASES[3].initial_state(), solver="radau")
+        drive = lambda it: [it.advance(0.037 * k, CASES[3].inputs_at(0.0)) for k in range(1, 541)]
+    elif scenario == "lift-off":
+        make = lambda: Integrator(Model(P.replace(H=0.5)), [0.0] * 10, solver="radau")
+        drive = lambda it: it.advance(1.0, (2.0, 2.0, 2.0, 2.0, 51.5))
+    elif scenario == "paper signs":
+        make = lambda: Integrator(Model(paper_signs=True), CASES[3].initial_state(), solver="radau")
+        drive = lambda it: it.advance(1.0, CASES[3].inputs_at(0.0))
+    elif scenario == "work bound":
+        def make():
+            it = Integrator(Model(), CASES[3].initial_state(), solver="radau")
+            it.max_steps, it.max_step_rate = 7, 0.0
+            return it
+        drive = lambda it: it.advance(20.0, CASES[3].inputs_at(0.0))
+    else:
+        make = lambda: Integrator(Model(), CASES[3].initial_state(), solver="radau")
+        drive = lambda it: [it.advance(0.05 * k, (2.0 + 0.01 * (k % 3), 0.5, 2.0, 0.5, 51.5)) for k in range(1, 201)]
+    stepwise = _outcome(make, drive, True, monkeypatch)
+    at_once = _outcome(make, drive, False, monkeypatch)
+    assert _bits(at_once) == _bits(stepwise)
+    expected = {"lift-off": "LiftOff", "paper signs": "Divergence", "work bound": "TooStiff"}.get(scenario, "ran")
+    assert at_once[0] == expected, at_once[:2]

@@ -193,6 +193,14 @@ class Integrator:
         self._pending = None
         self._x = value
 
+    def _read_pending_state(self) -> None:
+        """The state at the pending time (not the outputs: the solver is about to move on)."""
+        state = getattr(self._solver, "state", None)
+        if state is None:
+            self._read_pending()
+            return
+        self._x, self._pending = tuple(state(self._pending)), None
+
     def _read_pending(self) -> None:
         """The state and outputs at the pending time, from the solver's last step (which nothing
         has changed since: every change of the solver reads a pending state first)."""
@@ -235,11 +243,18 @@ class Integrator:
         try:
             s.step()
         except SolverFailure as exc:
-            self._solver = None
-            state = from_modal(y_before)
-            raise Divergence(f"the solution diverged at t = {t_before:.9g} s ({exc}); "
-                             "last finite state: " + _describe_state(state), t_before, state)
+            self._diverged(t_before, y_before, exc)
         self.steps += 1
+
+    def _diverged(self, t_before: float, y_before: list, exc: SolverFailure):
+        """Raise Divergence for the step from (t_before, modal y_before) that failed."""
+        self._solver = None
+        state = from_modal(y_before)
+        raise Divergence(f"the solution diverged at t = {t_before:.9g} s ({exc}); "
+                         "last finite state: " + _describe_state(state), t_before, state)
+
+    def _sliding_limit(self) -> float:
+        return PAPER_SLIDING_LIMIT if self.model.paper_signs else math.inf
 
     def _interpolate(self, t: float) -> list:
         """The state at t within the last solver step."""
@@ -263,7 +278,7 @@ class Integrator:
         s = self._solver
         t_hi = s.t
         quick = getattr(s, "valid_at_end", None)
-        if quick is not None and quick(PAPER_SLIDING_LIMIT if self.model.paper_signs else math.inf):
+        if quick is not None and quick(self._sliding_limit()):
             return
         found = self._violation(from_modal(s.y))
         if found is None:
@@ -315,7 +330,7 @@ class Integrator:
                 self._move(s, t_end)
             return
         if self._pending is not None:
-            self._read_pending()        # before anything changes the solver
+            self._read_pending_state()  # before anything changes the solver
         t_end = float(t_end)
         if not math.isfinite(t_end) or t_end < self.t:
             raise InputError(f"cannot advance from t = {self.t:.9g} s to t = {t_end} s: "
@@ -330,9 +345,22 @@ class Integrator:
             if s.t == self.t:
                 self._check_validity(self.t, list(self.x))
             first = self.steps
+            advance = getattr(s, "advance", None)
             while s.t < t_end:
-                if self.steps - first >= self.max_steps:     # the work bound (cheap test first)
-                    self._check_work(t_end, self.steps - first)
+                taken = self.steps - first
+                if taken >= self.max_steps:     # the work bound (cheap test first)
+                    self._check_work(t_end, taken)
+                elif advance is not None:
+                    # the loop below in one compiled call, up to the work bound: back here only
+                    # to locate a violation, to test the bound, or for a step that failed
+                    ended, n = advance(t_end, self._sliding_limit(), self.max_steps - taken)
+                    self.steps += n
+                    if isinstance(ended, SolverFailure):
+                        self._diverged(s.t, s.y, ended)
+                    if ended == "invalid end":
+                        t_lo, y_lo = s.last_step_start()
+                        self._check_validity(t_lo, None, y_lo)
+                    continue
                 t_lo, y_lo = s.t, s.y          # modal: made physical only for a violation
                 self._step()
                 self._check_validity(t_lo, None, y_lo)

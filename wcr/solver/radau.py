@@ -296,6 +296,12 @@ def restart(w, t0, z0):
 @kernel("i8(f8[::1], c16[:, ::1], i8[:, ::1])")
 def step(w, LUc, piv):
     """One accepted step of Radau IIA (or a status code saying why there is none)."""
+    return _one_step(w, LUc, piv)
+
+
+@helper
+def _one_step(w, LUc, piv):
+    """:func:`step` (callable from compiled code: :func:`advance`)."""
     k, u, s, y, f, y_old, Q, J, LU = _views(w)
     t = s[S_T]
     rtol = s[S_RTOL]
@@ -476,6 +482,12 @@ def valid_at_end(w, sliding_limit):
     """False if at the last step's end a normal force is not positive or a contact slides sideways
     faster than ``sliding_limit`` (m/s): the cheap test the integrator makes at every step before
     it locates a violation with the Python model."""
+    return _valid_at_end(w, sliding_limit)
+
+
+@helper
+def _valid_at_end(w, sliding_limit):
+    """:func:`valid_at_end` (callable from compiled code: :func:`advance`)."""
     x = from_modal(w[_Z:_F])
     u = (w[_U], w[_U + 1], w[_U + 2], w[_U + 3], w[_U + 4], w[_U + 5], w[_U + 6])
     _, s_y, F_N, _, _, _, _, _ = forces(w, x, u)
@@ -485,8 +497,45 @@ def valid_at_end(w, sliding_limit):
     return True
 
 
+#: What advance returns besides the steps it took (advance's result is 8 * steps + one of them):
+#: t_end reached; the last step's end failed valid_at_end; ``limit`` steps taken short of t_end.
+REACHED, INVALID_END, AT_LIMIT = 0, 1, 2
+_FAILED = 3                     # + step's status: that step was not taken
+
+
+@kernel("i8(f8[::1], c16[:, ::1], i8[:, ::1], f8, f8, i8)")
+def advance(w, LUc, piv, t_end, sliding_limit, limit):
+    """Steps of :func:`step`, each followed by :func:`valid_at_end`, until the solver's time
+    reaches t_end, at most ``limit`` of them: what the integrator's loop does step by step, in
+    one call (the same numbers). Returns 8 * (steps taken) + REACHED, INVALID_END (the last
+    step taken ended where valid_at_end is false: the integrator locates the violation),
+    AT_LIMIT, or _FAILED + step's status (a step that was not taken, w as step left it)."""
+    taken = 0
+    while w[_S + S_T] < t_end:
+        if taken >= limit:
+            return 8 * taken + AT_LIMIT
+        status = _one_step(w, LUc, piv)
+        if status != OK:
+            return 8 * taken + _FAILED + status
+        taken += 1
+        if not _valid_at_end(w, sliding_limit):
+            return 8 * taken + INVALID_END
+    return 8 * taken + REACHED
+
+
+@kernel("void(f8[::1], f8, f8[::1])")
+def state_at(w, t, out):
+    """out[:10] = the state (X, Y, psi, ...) at t within the last step, as :func:`observe` gives
+    it (without the outputs)."""
+    _interpolate(w, t, out)
+    x = from_modal(out)
+    for j in range(N):
+        out[j] = x[j]
+
+
 #: The entry points, compiled together with everything they call.
-ENTRY_POINTS = ("start", "restart", "step", "interpolate", "observe", "observe_many", "valid_at_end")
+ENTRY_POINTS = ("start", "restart", "step", "interpolate", "observe", "observe_many", "valid_at_end",
+                "advance", "state_at")
 #: The extension module the FMU's build compiles them into (jit.compile_ahead_of_time).
 EXTENSION = "_radau_aot"
 

@@ -83,6 +83,9 @@ def modal_rhs(model, inputs):
     return f
 
 
+_ENDED = ("reached", "invalid end", "at limit")        # radau.REACHED, INVALID_END, AT_LIMIT
+
+
 class CompiledRadauSolver:
     """Radau IIA compiled with the model (radau.py); its whole state is three arrays."""
     name = "radau"
@@ -116,12 +119,39 @@ class CompiledRadauSolver:
 
     def step(self):
         status = self._k.step(self.w, self.LUc, self.piv)
-        if status == self._radau.STEP_TOO_SMALL:
-            raise SolverFailure("the step size fell below the resolution of time")
-        if status == self._radau.NOT_FINITE:
-            raise SolverFailure("non-finite state")
+        if status != self._radau.OK:
+            raise self._failure(status)
         self.t = float(self._scalars[self._radau.S_T])
         self.y = self._z.tolist()
+
+    def advance(self, t_end, sliding_limit, limit):
+        """Steps (and the cheap validity test after each) until t_end, at most ``limit``, in one
+        compiled call (radau.advance): (what ended them: "reached", "invalid end" (the last
+        step's end failed valid_at_end), "at limit", or the SolverFailure of a step that was not
+        taken; the number of steps taken)."""
+        result = self._k.advance(self.w, self.LUc, self.piv, float(t_end), float(sliding_limit), int(limit))
+        taken, code = divmod(int(result), 8)
+        if taken:
+            self.t = float(self._scalars[self._radau.S_T])
+            self.y = self._z.tolist()
+        if code >= self._radau._FAILED:
+            return self._failure(code - self._radau._FAILED), taken
+        return _ENDED[code], taken
+
+    def _failure(self, status):
+        if status == self._radau.STEP_TOO_SMALL:
+            return SolverFailure("the step size fell below the resolution of time")
+        return SolverFailure("non-finite state")
+
+    def last_step_start(self):
+        """(time, modal state) where the last step began."""
+        r = self._radau
+        return float(self._scalars[r.S_T_OLD]), self.w[r._ZOLD:r._ZOLD + r.N].tolist()
+
+    def state(self, t):
+        """The state (X, Y, psi, ...) at t within the last step, as :meth:`observe` gives it."""
+        self._k.state_at(self.w, t, self._buffer)
+        return self._buffer.tolist()
 
     def interpolate(self, t):
         if t == self.t:
