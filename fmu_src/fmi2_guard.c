@@ -647,27 +647,42 @@ static void forget_set_locked(guard_instance *inst) {
    exists (a Python exception out of a callback: C12's interrupt at the slave's first
    instruction), runs cleanPyObject, which releases the slave's class, the slave and its log queue
    and leaves the pointers as they were: the binary goes on using them and releases them again at
-   fmi2FreeInstance. One such call leaves each one reference short, two free the log queue while
-   the slave still holds it (a segfault when the collector meets it, seen at exit). Each fmi2Fatal
-   of pythonfmu's is answered here by taking those references back, under the GIL (libpython's
-   functions found at run time: this library links none), so that a refused call changes nothing
-   here either. */
+   fmi2FreeInstance. A slave that nothing else holds is freed inside that call; one that is held
+   elsewhere is left a reference short, and after two the log queue is freed while the slave
+   still holds it (a segfault when the collector meets it, seen at exit). So the guard holds one
+   reference to each of the three from the slave's construction (wcr_guard_python_objects) to
+   fmi2FreeInstance or fmi2Reset, which carries them through cleanPyObject, and takes one back
+   after every fmi2Fatal of pythonfmu's (rebalance), under the GIL (libpython's functions found
+   at run time: this library links none). */
 static int (*py_gil_ensure)(void);
 static void (*py_gil_release)(int);
 static void (*py_incref)(void *);
+static void (*py_decref)(void *);
+static int (*py_is_initialized)(void);
 
-static void rebalance(guard_instance *inst) {
-    if (!inst->py_objects[0]) return;
+static int python_functions(void) {
     if (!py_incref) {
         py_gil_ensure = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
         py_gil_release = (void (*)(int))dlsym(RTLD_DEFAULT, "PyGILState_Release");
+        py_decref = (void (*)(void *))dlsym(RTLD_DEFAULT, "Py_DecRef");
+        py_is_initialized = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
         py_incref = (void (*)(void *))dlsym(RTLD_DEFAULT, "Py_IncRef");
     }
-    if (!py_gil_ensure || !py_gil_release || !py_incref) return;
+    return py_gil_ensure && py_gil_release && py_incref && py_decref && py_is_initialized &&
+           py_is_initialized();
+}
+
+/* Take (1) or give back (0) one reference to each object of `objects`, under the GIL. */
+static void python_references(void *const objects[3], int take) {
+    if (!objects[0] || !python_functions()) return;
     int gil = py_gil_ensure();
     for (int i = 0; i < 3; i++)
-        if (inst->py_objects[i]) py_incref(inst->py_objects[i]);
+        if (objects[i]) (take ? py_incref : py_decref)(objects[i]);
     py_gil_release(gil);
+}
+
+static void rebalance(guard_instance *inst) {
+    python_references(inst->py_objects, 1);
 }
 
 /* An inner call's status, the references pythonfmu released with an fmi2Fatal taken back. */
@@ -677,13 +692,14 @@ static fmi2Status counted(guard_instance *inst, fmi2Status s) {
 }
 
 /* Named by the slave at its construction (inside fmi2Instantiate or fmi2Reset): the objects
-   pythonfmu's binary holds (see rebalance). 0 outside a call of this library. */
+   pythonfmu's binary holds, of which the guard holds one reference each from now on (see
+   rebalance). 0 outside a call of this library, or where they were named already. */
 __attribute__((visibility("default"))) int wcr_guard_python_objects(void *cls, void *slave, void *queue) {
     call_frame *call = current;
-    if (!call || !cls || !slave || !queue) return 0;
-    call->inst->py_objects[0] = cls;
-    call->inst->py_objects[1] = slave;
-    call->inst->py_objects[2] = queue;
+    if (!call || !cls || !slave || !queue || call->inst->py_objects[0] || !python_functions()) return 0;
+    void *objects[3] = {cls, slave, queue};
+    python_references(objects, 1);
+    memcpy(call->inst->py_objects, objects, sizeof objects);
     return 1;
 }
 
@@ -981,6 +997,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
             log_with(functions, instanceName, fmi2Error, NULL, "fmi2Instantiate failed: pythonfmu "
                      "could not make the Python slave (and said nothing)");
         }
+        python_references(inst->py_objects, 0);     /* a slave made, then failed: let it go */
+        memset(inst->py_objects, 0, sizeof inst->py_objects);
         inst->magic = 0;
         free(inst->name);
         pthread_mutex_lock(&lock);
@@ -1022,6 +1040,8 @@ void fmi2FreeInstance(fmi2Component c) {
         free(left);
     }
     inner.FreeInstance(inst->inner);
+    python_references(inst->py_objects, 0);         /* after pythonfmu let go of them */
+    memset(inst->py_objects, 0, sizeof inst->py_objects);
     current = previous;
     pthread_mutex_lock(&lock);
     inst->magic = 0;
@@ -1083,9 +1103,13 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 
 fmi2Status fmi2Reset(fmi2Component c) {
     BEGIN("fmi2Reset")
-    /* pythonfmu releases the slave and its queue and makes new ones, which name themselves */
+    /* pythonfmu releases the slave and its queue and makes new ones, which name themselves: the
+       guard's references to the old ones are given back once it has */
+    void *old[3];
+    memcpy(old, inst->py_objects, sizeof old);
     memset(inst->py_objects, 0, sizeof inst->py_objects);
     fmi2Status s = END(inner.Reset(inst->inner));
+    python_references(old, 0);
     if (s == fmi2OK) inst->cannot_go_on = inst->last_step_refused = 0;
     return s;
 }

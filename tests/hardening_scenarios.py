@@ -484,6 +484,40 @@ def interrupted_twice_with_kept_inputs():
             "references": hit["references"]}
 
 
+def slaves_freed_after_fatal():
+    """Three instances, one never interrupted, one interrupted once and one twice at do_step's
+    first instruction (fmi2Fatal from pythonfmu), each freed afterwards: is each slave object
+    gone (the guard's references to it given back, none lost: C14), and how many steps each made."""
+    import gc
+    import math
+    import weakref
+    out = {}
+    for fatals in (0, 1, 2):
+        name = f"freed-{fatals}"
+        s = OpenSlave(start_values={"u_r1": 1.0}, instance_name=name)
+        slave = slave_object(name)
+        do_step, seen = slave.do_step, []
+
+        def entry(t, h, seen=seen, do_step=do_step, fatals=fatals):
+            if len(seen) < fatals and t > 0.02 and not math.isnan(h):
+                seen.append(t)
+                raise KeyboardInterrupt
+            return do_step(t, h)
+        slave.do_step = entry
+        steps = 0
+        for k in range(200):
+            if status(lambda: s.fmu.doStep(s.time, 0.001)) == 0:
+                s.time += 0.001
+                steps += 1
+        gone = weakref.ref(slave)
+        slave.do_step = do_step
+        del slave, entry, do_step
+        s.close()
+        gc.collect()
+        out[str(fatals)] = {"gone": gone() is None, "steps": steps, "seen": len(seen)}
+    return out
+
+
 def wrong_type_access():
     s = OpenSlave()
     vr = s.vr

@@ -213,6 +213,18 @@ def test_c12_an_interrupt_twice_as_the_guard_hands_its_time_and_kept_inputs_to_a
     assert after == before, r
 
 
+def test_c14_a_slave_interrupted_into_fmi2fatal_once_or_twice_is_freed_with_its_instance_and_not_before():
+    # pythonfmu releases its references to the slave at each fmi2Fatal; the guard holds one of
+    # its own from construction to fmi2FreeInstance and takes back what pythonfmu released: the
+    # slave lives through its interrupts (all 200 steps made, the interrupted ones retried) and
+    # is gone once freed (no reference kept for ever either)
+    if not guarded(robot_fmu()):
+        pytest.skip("the guard holds the references")
+    r = run("slaves_freed_after_fatal")
+    for fatals in ("0", "1", "2"):
+        assert r[fatals] == {"gone": True, "steps": 200 - int(fatals), "seen": int(fatals)}, r
+
+
 def test_c13_wrong_type_access_is_refused_without_a_python_error():
     r = run("wrong_type_access")
     call, step = at_the_call()

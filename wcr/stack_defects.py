@@ -315,9 +315,10 @@ class Guard:
 
     def python_objects(self, slave) -> bool:
         """Name to the guard the objects pythonfmu's binary holds a reference to: the slave's
-        class, the slave and its log queue (what its ``_get_log_queue`` returns), so that it can
-        take back what pythonfmu releases too often at each fmi2Fatal (C14 in :func:`fmi2_guard`).
-        At the slave's construction (inside fmi2Instantiate or fmi2Reset)."""
+        class, the slave and its log queue (what its ``_get_log_queue`` returns); the guard holds
+        one of its own to each until the instance is freed and takes back what pythonfmu releases
+        too often at each fmi2Fatal (C14 in :func:`fmi2_guard`). At the slave's construction
+        (inside fmi2Instantiate or fmi2Reset)."""
         return self._objects is not None and bool(self._objects(type(slave), slave, slave._get_log_queue()))
 
     def catch_up(self) -> float:
@@ -398,18 +399,20 @@ def fmi2_guard(resources, model_identifier: str):
       doStep calls (the first step is fmi2Fatal). Guard: nothing of the step ran, so it forwards
       the doStep once more with a NaN step, which the slave refuses (fmi2Discard, nothing
       changed) in the words of an interrupt (it asks ``wcr_guard_interrupted``).
-    * C14. Symptom: after a second fmi2Fatal of one instance (C12's interrupt twice, the
-      guard's forwarding again included) the process segfaults later, in the garbage collector
-      (seen at exit in 1 of 5 runs); each fmi2Fatal leaves the slave's class, the slave and its
-      log queue one reference short. Cause: ``handle_py_exception`` runs ``cleanPyObject``,
-      which releases pythonfmu's references to those three and keeps the pointers, which the
-      binary goes on using and releases again at fmi2FreeInstance. Reproduction: the sys.getrefcount
-      of ``type(slave)``, ``slave`` and ``slave.log_queue`` before and after a doStep made fmi2Fatal
+    * C14. Symptom: after an fmi2Fatal of one instance (C12's interrupt; the guard forwards the
+      doStep again) a slave that nothing else holds is freed inside that call and the next one
+      segfaults (a slave whose pythonfmu variables' accessors referred to it survived one: after
+      two, a segfault in the garbage collector, seen at exit in 1 of 5 runs). Cause:
+      ``handle_py_exception`` runs ``cleanPyObject``, which releases pythonfmu's references to
+      the slave's class, the slave and its log queue and keeps the pointers, which the binary
+      goes on using and releases again at fmi2FreeInstance. Reproduction: the sys.getrefcount of
+      ``type(slave)``, ``slave`` and ``slave.log_queue`` before and after a doStep made fmi2Fatal
       by a KeyboardInterrupt at do_step's first instruction: 6, 73, 4 -> 5, 72, 3 (two: 4, 71,
       2). Upstream: not reported yet (fix: clear the pointers, or do not release them there).
-      Guard: the slave names the three objects at its construction (``Guard.python_objects``)
-      and every fmi2Fatal of pythonfmu's binary is answered by taking one reference to each
-      back, under the GIL (``rebalance`` in fmu_src/fmi2_guard.c).
+      Guard: the slave names the three objects at its construction (``Guard.python_objects``);
+      the guard holds one reference to each until fmi2FreeInstance (or fmi2Reset), which
+      carries them through cleanPyObject, and takes back what every fmi2Fatal of pythonfmu's
+      binary released, under the GIL (``rebalance`` in fmu_src/fmi2_guard.c).
     * Statuses. Symptom: a refused setter, fmi2SetupExperiment, fmi2Enter/ExitInitializationMode,
       fmi2Terminate or FMU-state call returns fmi2OK. Cause: pythonfmu maps only doStep's
       result to a status (any exception becomes fmi2Fatal). Guard: the slave reports the refusal

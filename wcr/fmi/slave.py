@@ -115,9 +115,9 @@ def _model_guid(resources) -> str:
 
 class _TablePlan:
     """What constructing a slave of one variable table repeats (TableSlave.__init__), worked out
-    once per table: the start values to set, the pythonfmu variables to register (class and
-    options), and the lookups by value reference and name (0.3 ms of a robot slave's 1.3 ms
-    construction measured before)."""
+    once per table: the start values to set, pythonfmu's variable objects (shared: see there),
+    and the lookups by value reference and name (1.25 -> 0.5 ms of a robot slave's construction
+    measured)."""
     __slots__ = ("variables", "starts", "registered", "names", "kinds", "fixed", "outputs", "by_name")
 
     def __init__(self, variables):
@@ -133,7 +133,9 @@ class _TablePlan:
                 options["initial"] = getattr(Fmi2Initial, v.initial)
             if v.start is not None and v.initial != "calculated":
                 options["start"] = v.start
-            self.registered.append((_TYPES[v.type], v.name, options))
+            var = _TYPES[v.type](v.name, getter=_no_accessor, setter=_no_accessor, **options)
+            var.value_reference = vr                # as Fmi2Slave.register_variable numbers them
+            self.registered.append((vr, var))
             self.names[vr] = v.name
             self.kinds[vr] = _KIND[v.type]
             if v.variability in ("fixed", "constant"):
@@ -142,6 +144,11 @@ class _TablePlan:
                 outputs.add(vr)
         self.fixed, self.outputs = frozenset(fixed), frozenset(outputs)
         self.by_name = {v.name: v for v in variables}
+
+
+def _no_accessor(*args):
+    raise RuntimeError("pythonfmu's variable accessors are not used: TableSlave answers every "
+                       "getter, setter and FMU state itself")
 
 
 _plans: dict = {}
@@ -189,11 +196,12 @@ class TableSlave(Fmi2Slave):
         plan = _table_plan(self.variables)
         for name, value in plan.starts:
             setattr(self, name, value)
-        for make, name, options in plan.registered:
-            # made here, not only for to_xml: with none registered (tried for speed: 0.7 ms of the
-            # 1.5 ms a robot slave takes to construct), pythonfmu 0.7.0's binary segfaulted after an
-            # exception left do_step before its try (tests: the C12 interrupt scenarios)
-            self.register_variable(make(name, **options))
+        # pythonfmu's variable objects, registered (not only for to_xml: with none registered,
+        # tried for speed, pythonfmu 0.7.0's binary segfaulted after an exception left do_step
+        # before its try; tests: the C12 interrupt scenarios), shared by the instances of the
+        # table: their accessors are never used (this class answers every getter and setter,
+        # and the FMU states, itself), so none refers to an instance
+        self.vars.update(plan.registered)
         # the table's facts, shared by the instances of one table (never changed)
         self._names, self._kinds, self._fixed, self._outputs, self._by_name = (
             plan.names, plan.kinds, plan.fixed, plan.outputs, plan.by_name)
