@@ -299,8 +299,27 @@ class RobotSlave(TableSlave):
                     self._ahead_kind = "counted" if in_counted else "added"
         if not reads:
             return
+        kind = self._ahead_kind
+        fill = getattr(s, "observe_ahead", None) if kind is not None else None
+        if fill is not None:
+            # the kind of master known: its times (as _next_times makes them) and their rows in
+            # one compiled call
+            grid = _grid(self._grid_origin, t, t_end, h) if kind == "counted" else None
+            self._ahead_guesses = (None, None)
+            try:
+                if grid is not None:
+                    n = fill(True, self._grid_origin, grid[1], grid[0], self._ahead_rows,
+                             self._ahead_times, self._ahead_values)
+                else:
+                    n = fill(False, 0.0, h, t_end, self._ahead_rows, self._ahead_times, self._ahead_values)
+            except (ValueError, TypeError):
+                return
+            ahead[_VALID] = n
+            self._ahead_filled = n
+            self._ahead_for = (s, s.t, self.integrator.u)
+            return
         added, counted = self._ahead_guesses = _next_times(self._grid_origin, t, t_end, h, s.t,
-                                                           self._ahead_rows, self._ahead_kind)
+                                                           self._ahead_rows, kind)
         if counted is None or counted == added:
             times = added
         elif added is None:
@@ -488,19 +507,15 @@ def _next_times(origin, t, t_end, h, t_max, count, kind=None):
     two apart; where the ``kind`` of master is known ("added", "counted"), only its times are
     made, the other None (``counted`` also where no H fits)."""
     counted = None
-    if kind != "added":
-        n = round((t_end - origin) / h)
-        if 1 <= n < 2 ** 52:
-            H = (t_end - origin) / n
-            for candidate in (H, math.nextafter(H, _INF), math.nextafter(H, -_INF)):
-                if origin + n * candidate == t_end and origin + (n - 1) * candidate == t:
-                    counted = []
-                    point = t_end
-                    while point <= t_max and len(counted) < count:
-                        counted.append(point)
-                        n += 1
-                        point = origin + n * candidate
-                    break
+    grid = _grid(origin, t, t_end, h) if kind != "added" else None
+    if grid is not None:
+        n, candidate = grid
+        counted = []
+        point = t_end
+        while point <= t_max and len(counted) < count:
+            counted.append(point)
+            n += 1
+            point = origin + n * candidate
     if kind == "counted" and counted is not None:
         return None, counted
     added = []
@@ -509,6 +524,18 @@ def _next_times(origin, t, t_end, h, t_max, count, kind=None):
         added.append(point)
         point = point + h
     return added, counted
+
+
+def _grid(origin, t, t_end, h):
+    """(n, H) where t and t_end = t + h are points n - 1 and n of a grid origin + k * H (a master
+    that counts its steps from ``origin``: fmpy's loop), else None (see _next_times)."""
+    n = round((t_end - origin) / h)
+    if 1 <= n < 2 ** 52:
+        H = (t_end - origin) / n
+        for candidate in (H, math.nextafter(H, _INF), math.nextafter(H, -_INF)):
+            if origin + n * candidate == t_end and origin + (n - 1) * candidate == t:
+                return n, candidate
+    return None
 
 
 def _list_reader(names):

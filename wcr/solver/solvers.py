@@ -170,6 +170,12 @@ class CompiledRadauSolver:
         of :meth:`observe`'s list, flat), the same numbers bit for bit."""
         self._k.observe_many(self.w, times, out)
 
+    def observe_ahead(self, counted, start, size, first, count, times, out):
+        """radau.observe_ahead: the published rows at the times a master's next steps reach
+        within the last step (``times`` and ``out`` the whole blocks they go to); how many."""
+        return self._k.observe_ahead(self.w, bool(counted), float(start), float(size), float(first),
+                                     int(count), times, out)
+
     def valid_at_end(self, sliding_limit):
         """See radau.valid_at_end."""
         return self._k.valid_at_end(self.w, sliding_limit)
