@@ -145,5 +145,23 @@ def bit_flips(count="300"):
             "last message": last, "good state": [good_back["deserialize"], good_back["set"]]}
 
 
+def terminated_from_error():
+    """An FMU whose initialisation was refused (m = 0 kg: the error state), then terminated: its
+    own state, got, serialized and deserialized, set again (the reason it keeps and the refused
+    mass included); and a state of an initialised FMU in which only fmu.error was written."""
+    s = OpenSlave(start_values={"m": 0.0})
+    out = {"init": s.init_status, "terminate": status(s.fmu.terminate), "message": s.message()}
+    data = s.fmu.serializeFMUstate(s.fmu.getFMUstate())
+    out["own"] = _attempt(s, data, ["m"])
+    out["message after"] = s.message()
+    s.close()
+    s = OpenSlave(start_values=CLIMB)
+    fields, encode = codec(s.fmu.serializeFMUstate(s.fmu.getFMUstate()))
+    fields["fmu.error"] = "planted"
+    out["stepping with a reason"] = _attempt(s, encode(fields), ["X"])
+    s.close()
+    return out
+
+
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]](*sys.argv[2:])))

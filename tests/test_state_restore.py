@@ -40,6 +40,20 @@ def test_edited_outputs_parameters_and_controller_internals_are_refused_and_noth
     assert 0.01 < robot[0] < 0.1 and robot[1] > 0 and 0 <= robot[2] <= 1 and robot[3] == 1e-6
 
 
+def test_the_state_of_an_fmu_terminated_from_the_error_state_is_its_own_and_is_set_again():
+    # found by the state machine (2,027 sequences): initialisation refused (m = 0 kg), then
+    # fmi2Terminate, then its own state was refused at setFMUstate ("fields fmu.phase and
+    # fmu.error disagree", then "m = 0 kg ... an initialised FMU cannot hold it")
+    r = _run("terminated_from_error")
+    assert r["init"] == ERROR and r["terminate"] == OK, r
+    assert r["own"]["deserialize"] == OK and r["own"]["set"] == OK, r
+    assert r["own"]["after"] == r["own"]["before"] == [0.0], r
+    assert "m = 0" in r["message after"], r
+    # a reason in a state of a stepping FMU is still refused, the instance unchanged
+    planted = r["stepping with a reason"]
+    assert planted["set"] == ERROR and planted["after"] == planted["before"], r
+
+
 def test_an_integrator_state_moved_against_its_solvers_is_refused_and_the_robot_does_not_jump():
     r = _run("moved_integrator_state")
     assert r["set"] == ERROR and r["after"] == r["before"]

@@ -593,7 +593,9 @@ class TableSlave(Fmi2Slave):
             text = f.require(fields, name, (str, type(None)), "text or none")
             if text is not None and len(text) > MAX_STRING:
                 raise StateError(f"field {name}: a text of {len(text)} characters")
-        if (phase == ERROR) != (fields["fmu.error"] is not None):
+        # the reason is kept in the error state and after an fmi2Terminate from there
+        if (phase == ERROR and fields["fmu.error"] is None) or \
+                (fields["fmu.error"] is not None and phase not in (ERROR, TERMINATED)):
             raise StateError("fields fmu.phase and fmu.error disagree")
         for v in self.variables:
             name = f"var.{v.name}"
@@ -607,9 +609,10 @@ class TableSlave(Fmi2Slave):
                 text = f.require(fields, name, str, "text")
                 if len(text) > MAX_STRING:
                     raise StateError(f"field {name}: a text of {len(text)} characters")
-        if phase in (STEPPING, TERMINATED):
+        if phase == STEPPING or (phase == TERMINATED and fields["fmu.error"] is None):
             # past initialisation every parameter passed the checks of exitInitializationMode:
-            # the same range checks (the subclass's set_core_state repeats its own rules)
+            # the same range checks (the subclass's set_core_state repeats its own rules); an FMU
+            # terminated from the error state keeps the reason, and may hold what was refused
             for v in self.variables:
                 if v.causality == "parameter" and v.range is not None:
                     reason = range_refusal(v, fields[f"var.{v.name}"])
