@@ -218,8 +218,11 @@ class TableSlave(Fmi2Slave):
         # setReal...) and empties the list it returns in place: a C callable returning that same
         # list spares a Python call each time (0.05-0.1 us a call measured).
         self._get_log_queue = itertools.repeat(self.log_queue).__next__
-        if self._guard is not None:
-            self._guard.python_objects(self)
+        if self._guard is None or not self._guard.python_objects(self):
+            # without the guard's references an fmi2Fatal of pythonfmu's frees a slave nothing
+            # else holds inside the call (C14 in stack_defects.fmi2_guard): one of its own (a
+            # cycle the collector frees after fmi2FreeInstance), as pythonfmu's accessors gave it
+            self._itself = self
 
     # --- the state machine and refusals ----------------------------------------------------
 
