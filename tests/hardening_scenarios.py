@@ -392,6 +392,53 @@ def _references(slave):
     return [sys.getrefcount(type(slave)), sys.getrefcount(slave), sys.getrefcount(slave.log_queue)]
 
 
+def _interrupted_run(name, interrupt, set_u_r1=None):
+    """A master that reads the pose after every 1 ms step (800 steps, setting u_r1 to
+    ``set_u_r1(k)`` before step k where given), trying a refused step again; a KeyboardInterrupt
+    raised at the first instruction of each do_step call for which ``interrupt(t, h, slave,
+    interrupts so far)`` is true. The steps refused, the outputs and u_r1 at the end, the
+    interrupts raised and the references pythonfmu holds before and after (_references)."""
+    s = OpenSlave(start_values={"u_r1": 1.0, "u_r2": 0.2, "u_r3": 1.0, "u_r4": 0.2}, instance_name=name)
+    slave = slave_object(name)
+    do_step, seen = slave.do_step, []
+
+    def entry(t, h):
+        if interrupt(t, h, slave, len(seen)):
+            seen.append(t)
+            raise KeyboardInterrupt            # before any of the slave's code, as a signal would
+        return do_step(t, h)
+    slave.do_step = entry
+    out = {"refused": [], "references": [_references(slave)]}
+    k = 0
+    while k < 800:
+        if set_u_r1 is not None:
+            s.set("u_r1", set_u_r1(k))
+        before = list(s.get(*OUTPUTS))
+        result = status(lambda: s.fmu.doStep(s.time, 0.001))
+        if result:
+            out["refused"].append([k, result, s.message(), list(s.get(*OUTPUTS)) == before])
+            if len(out["refused"]) > 3:
+                break
+            continue                           # the master tries the same step again
+        s.time += 0.001
+        k += 1
+    out["outputs"] = list(s.get(*OUTPUTS))
+    out["u_r1"] = s.get("u_r1")
+    out["seen"] = len(seen)
+    out["references"].append(_references(slave))
+    s.close()
+    return out
+
+
+def _against_clean(name, interrupt, set_u_r1=None):
+    """_interrupted_run with ``interrupt`` and without any, compared."""
+    hit = _interrupted_run(f"{name}-interrupted", interrupt, set_u_r1)
+    clean = _interrupted_run(f"{name}-clean", lambda *args: False, set_u_r1)
+    return {"seen": hit["seen"], "refused": hit["refused"], "clean refused": clean["refused"],
+            "same": hit["outputs"] == clean["outputs"], "u_r1": [hit["u_r1"], clean["u_r1"]],
+            "references": hit["references"]}
+
+
 def interrupted_catch_up():
     """The interrupt of interrupted_as_do_step_begins, made to arrive deterministically at the
     first instruction of the doStep by which the guard tells the slave the time of the steps it
@@ -401,39 +448,9 @@ def interrupted_catch_up():
     it applied, and the run then goes on, to the outputs of a run never interrupted, to the bit."""
     import math
 
-    def run(interrupt):
-        name = "catch-up-" + ("interrupted" if interrupt else "clean")
-        s = OpenSlave(start_values={"u_r1": 1.0, "u_r2": 0.2, "u_r3": 1.0, "u_r4": 0.2}, instance_name=name)
-        slave = slave_object(name)
-        do_step, seen = slave.do_step, []
-
-        def entry(t, h):
-            if (interrupt and not seen and t > 0.05
-                    and (math.isnan(h) or slave._window[0] > slave.time)):     # time handed over
-                seen.append(t)
-                raise KeyboardInterrupt            # before any of the slave's code, as a signal would
-            return do_step(t, h)
-        slave.do_step = entry
-        out = {"refused": [], "outputs": None, "references": [_references(slave)]}
-        k = 0
-        while k < 800:
-            before = list(s.get(*OUTPUTS))
-            result = status(lambda: s.fmu.doStep(s.time, 0.001))
-            if result:
-                out["refused"].append([k, result, s.message(), list(s.get(*OUTPUTS)) == before])
-                if len(out["refused"]) > 3:
-                    break
-                continue                           # the master tries the same step again
-            s.time += 0.001
-            k += 1
-        out["outputs"] = list(s.get(*OUTPUTS))
-        out["seen"] = len(seen)
-        out["references"].append(_references(slave))
-        s.close()
-        return out
-    hit, clean = run(True), run(False)
-    return {"seen": hit["seen"], "refused": hit["refused"], "clean refused": clean["refused"],
-            "same": hit["outputs"] == clean["outputs"], "references": hit["references"]}
+    def interrupt(t, h, slave, seen):                  # time handed over
+        return not seen and t > 0.05 and (math.isnan(h) or slave._window[0] > slave.time)
+    return _against_clean("catch-up", interrupt)
 
 
 def interrupted_twice_with_kept_inputs():
@@ -446,42 +463,9 @@ def interrupted_twice_with_kept_inputs():
     import math
     up = math.nextafter(1.0, 2.0)
 
-    def run(interrupt):
-        name = "kept-" + ("interrupted" if interrupt else "clean")
-        s = OpenSlave(start_values={"u_r1": 1.0, "u_r2": 0.2, "u_r3": 1.0, "u_r4": 0.2}, instance_name=name)
-        slave = slave_object(name)
-        do_step, seen = slave.do_step, []
-
-        def entry(t, h):
-            handing = math.isnan(h) or slave._window[0] > slave.time or slave._noise[0] < 0
-            if interrupt and len(seen) < 2 and t > 0.05 and handing and slave._noise[0] < 0:
-                seen.append(t)
-                raise KeyboardInterrupt            # before any of the slave's code, as a signal would
-            return do_step(t, h)
-        slave.do_step = entry
-        out = {"refused": [], "references": [_references(slave)]}
-        k = 0
-        while k < 800:
-            s.set("u_r1", up if k % 2 else 1.0)
-            before = list(s.get(*OUTPUTS))
-            result = status(lambda: s.fmu.doStep(s.time, 0.001))
-            if result:
-                out["refused"].append([k, result, s.message(), list(s.get(*OUTPUTS)) == before])
-                if len(out["refused"]) > 3:
-                    break
-                continue
-            s.time += 0.001
-            k += 1
-        out["outputs"] = list(s.get(*OUTPUTS))
-        out["u_r1"] = s.get("u_r1")
-        out["seen"] = len(seen)
-        out["references"].append(_references(slave))
-        s.close()
-        return out
-    hit, clean = run(True), run(False)
-    return {"seen": hit["seen"], "refused": hit["refused"], "clean refused": clean["refused"],
-            "same": hit["outputs"] == clean["outputs"], "u_r1": [hit["u_r1"], clean["u_r1"]],
-            "references": hit["references"]}
+    def interrupt(t, h, slave, seen):                  # kept inputs handed over
+        return seen < 2 and t > 0.05 and slave._noise[0] < 0
+    return _against_clean("kept", interrupt, lambda k: up if k % 2 else 1.0)
 
 
 def slaves_freed_after_fatal():

@@ -330,10 +330,6 @@ def _same(folder: Path, sources: dict) -> bool:
         return False
 
 
-#: Where a sources archive holds pythonfmu's package (host_env.BUNDLED_PYTHONFMU).
-BUNDLED_PYTHONFMU = "pythonfmu/"
-
-
 def _provide_pythonfmu(bundled: dict, archive) -> None:
     """Make pythonfmu importable from ``bundled`` ({path below the package: bytes}, part of the
     checked archive ``archive``), the copy of pythonfmu's package the FMU's build packed (the
@@ -352,9 +348,9 @@ def import_core(package: str, resources: Path, module: str, compiled: dict | Non
     maps the extension modules the FMU carries (paths below the package) to their SHA-256.
     ``sources``: what the archive ``archive`` holds (the robot's FMI 2.0 FMU: host_env.open_sources
     checked it): the package's sources, its extension modules and pythonfmu's package (below
-    BUNDLED_PYTHONFMU; imported from there where no pythonfmu is loaded yet); else the sources
-    are read from the files below ``resources/<package>``, and the extension modules from beside
-    them; either way the sources are checked against the digest in the package's name."""
+    host_env.BUNDLED_PYTHONFMU; imported from there where no pythonfmu is loaded yet); else the
+    sources are read from the files below ``resources/<package>``, and the extension modules from
+    beside them; either way the sources are checked against the digest in the package's name."""
     if package not in sys.modules:
         folder = Path(resources) / package
         carried = None
@@ -365,8 +361,8 @@ def import_core(package: str, resources: Path, module: str, compiled: dict | Non
             sources = dict(sources)
             # the archive's extension modules and pythonfmu's package are no part of the digest
             carried = {r: sources.pop(r) for r in list(sources) if not r.endswith(".py")}
-            bundled = {r[len(BUNDLED_PYTHONFMU):]: sources.pop(r) for r in list(sources)
-                       if r.startswith(BUNDLED_PYTHONFMU)}
+            prefix = _host_env().BUNDLED_PYTHONFMU
+            bundled = {r[len(prefix):]: sources.pop(r) for r in list(sources) if r.startswith(prefix)}
             sources = _verified(package, sources, where)
             if bundled:
                 _provide_pythonfmu(bundled, where)

@@ -301,36 +301,28 @@ class RobotSlave(TableSlave):
             return
         kind = self._ahead_kind
         fill = getattr(s, "observe_ahead", None) if kind is not None else None
-        if fill is not None:
-            # the kind of master known: its times (as _next_times makes them) and their rows in
-            # one compiled call
-            grid = _grid(self._grid_origin, t, t_end, h) if kind == "counted" else None
-            self._ahead_guesses = (None, None)
-            try:
-                if grid is not None:
-                    n = fill(True, self._grid_origin, grid[1], grid[0], self._ahead_rows,
-                             self._ahead_times, self._ahead_values)
-                else:
-                    n = fill(False, 0.0, h, t_end, self._ahead_rows, self._ahead_times, self._ahead_values)
-            except (ValueError, TypeError):
-                return
-            ahead[_VALID] = n
-            self._ahead_filled = n
-            self._ahead_for = (s, s.t, self.integrator.u)
-            return
-        added, counted = self._ahead_guesses = _next_times(self._grid_origin, t, t_end, h, s.t,
-                                                           self._ahead_rows, kind)
-        if counted is None or counted == added:
-            times = added
-        elif added is None:
-            times = counted
-        else:
-            times = sorted(set(added).union(counted))[:self._ahead_rows]
-        n = len(times)
         try:
-            self._ahead_times[:n] = times
-            s.observe_many(self._ahead_times[:n], self._ahead_values[:n * len(_PUBLISHED)])
-        except (AttributeError, ValueError, TypeError):     # a solver without it: reads as before
+            if fill is not None:
+                # the kind of master known: its times (as _next_times makes them) and their rows
+                # in one compiled call
+                grid = _grid(self._grid_origin, t, t_end, h) if kind == "counted" else None
+                self._ahead_guesses = (None, None)
+                counted, start, size, first = (True, self._grid_origin, grid[1], grid[0]) if grid \
+                    else (False, 0.0, h, t_end)
+                n = fill(counted, start, size, first, self._ahead_rows, self._ahead_times, self._ahead_values)
+            else:
+                added, counted = self._ahead_guesses = _next_times(self._grid_origin, t, t_end, h, s.t,
+                                                                   self._ahead_rows, kind)
+                if counted is None or counted == added:
+                    times = added
+                elif added is None:
+                    times = counted
+                else:
+                    times = sorted(set(added).union(counted))[:self._ahead_rows]
+                n = len(times)
+                self._ahead_times[:n] = times
+                s.observe_many(self._ahead_times[:n], self._ahead_values[:n * len(_PUBLISHED)])
+        except (AttributeError, ValueError, TypeError):     # a solver without them: reads as before
             return
         ahead[_VALID] = n
         self._ahead_filled = n

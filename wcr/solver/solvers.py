@@ -83,9 +83,6 @@ def modal_rhs(model, inputs):
     return f
 
 
-_ENDED = ("reached", "invalid end", "at limit")        # radau.REACHED, INVALID_END, AT_LIMIT
-
-
 class CompiledRadauSolver:
     """Radau IIA compiled with the model (radau.py); its whole state is three arrays."""
     name = "radau"
@@ -129,14 +126,15 @@ class CompiledRadauSolver:
         compiled call (radau.advance): (what ended them: "reached", "invalid end" (the last
         step's end failed valid_at_end), "at limit", or the SolverFailure of a step that was not
         taken; the number of steps taken)."""
+        r = self._radau
         result = self._k.advance(self.w, self.LUc, self.piv, float(t_end), float(sliding_limit), int(limit))
         taken, code = divmod(int(result), 8)
         if taken:
-            self.t = float(self._scalars[self._radau.S_T])
+            self.t = float(self._scalars[r.S_T])
             self.y = self._z.tolist()
-        if code >= self._radau._FAILED:
-            return self._failure(code - self._radau._FAILED), taken
-        return _ENDED[code], taken
+        if code >= r._FAILED:
+            return self._failure(code - r._FAILED), taken
+        return {r.REACHED: "reached", r.INVALID_END: "invalid end", r.AT_LIMIT: "at limit"}[code], taken
 
     def _failure(self, status):
         if status == self._radau.STEP_TOO_SMALL:
