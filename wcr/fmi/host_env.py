@@ -301,6 +301,41 @@ def standalone(name: str, source: bytes, origin: str):
     return module
 
 
+def start_fmi2(this, package: str, resources, model_name: str, module: str, sources_sha256: str,
+               ran: dict, compiled: dict):
+    """``package.module`` of the robot's FMI 2.0 FMU, imported at its first instantiation in a
+    process, and the notes to log about optional packages: the rest of its slave script, which
+    loaded this module (``this``) from the stored member fmi/host_env.py of
+    ``resources/<package>.zip`` with zipimport (no extension module may load before
+    :func:`adopt_building_python` in a host that is not Python) and ran it; ``ran`` holds those
+    bytes. Here, in order: the interpreter that
+    built the FMU is adopted (a host that is not Python); the archive is read once and checked
+    against ``sources_sha256`` with what was ran of it (:func:`open_sources`); that interpreter
+    is ended cleanly at exit, also if this instantiation fails below
+    (stack_defects.end_interpreter_before_extensions); what the model needs is checked
+    (:func:`require`: a missing package fails fmi2Instantiate with its name); the package is
+    imported from the checked bytes through its code_cache (compiled code cached across runs;
+    ``compiled``: the SHA-256 of its extension modules by path below the package).
+
+    pythonfmu 0.7.0 compiles the whole slave script again at every instantiation (findClass), so
+    the script keeps only what a later instantiation runs; this is its first one's work."""
+    archive = os.path.join(resources, package + ".zip")
+    adopt_building_python(resources)
+    sources = open_sources(archive, sources_sha256, ran, compiled)
+
+    def part(relative):
+        """A standard-library-only module of the copy, from the checked sources."""
+        return standalone(f"{package}_{os.path.basename(relative)[:-3]}", sources[relative],
+                          os.path.join(archive, relative))
+
+    part("stack_defects.py").end_interpreter_before_extensions(resources, model_name)
+    notes = require(model_name, resources, f"{package}/solver/_radau_aot",
+                    {f"{package}/{relative}" for relative in sources})
+    code_cache = part("fmi/code_cache.py")
+    code_cache.HOST_ENV = this
+    return code_cache.import_core(package, resources, module, compiled, sources, archive), notes
+
+
 # --- the start of an FMI 3.0 FMU's copy of wcr (its slave script's one call) -------------------
 
 def _load(package: str, resources, relative: str):
