@@ -203,6 +203,15 @@ def build_in_child_process(script: Path, dest: Path, project_dir: Path | None, e
 # the FMU's package can be imported, so it is the `if CORE in sys.modules` branch at the top of
 # fmu_src/wcr_robot_slave.py, which touches its folder only on the first import. Reproduction:
 # two fmpy.simulate_fmu runs of the robot FMU in one process. Upstream: not reported yet.
+#
+# Not a function either: pythonfmu 0.7.0's findClass reads the slave script and compiles all of it
+# again (Py_CompileString, then runs it in the module's namespace) at every instantiation, to find
+# the class. Symptom: the compile was 2.6 M of fmi2Instantiate's 5.1 M instructions for the robot
+# (callgrind, 30 instantiations in one process), most of it the first-instantiation branch that a
+# later instantiation never runs. Workaround: the script keeps only that branch's call
+# (host_env.start_fmi2 does its work). Reproduction: fmi2Instantiate the robot FMU twice in one
+# process under callgrind, toggled on fmi2Instantiate. Upstream: not reported yet (fix: take the
+# class from the imported module).
 
 
 # --- pythonfmu 0.7.0: what only C can fix -------------------------------------------------
