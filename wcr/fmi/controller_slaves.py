@@ -57,20 +57,23 @@ def _check_ranges(slave, variables):
         _check_range(v, getattr(slave, v.name))
 
 
-def _finite_after_step(h, values, rollback):
-    """Refuse a step whose results (name -> value) are not all finite, after ``rollback()``: the
-    controllers' laws are bounded for values within the ranges, so only a communication step of
-    astronomical length can overflow them."""
-    if all(map(math.isfinite, values.values())):
+def _finite_after_step(h, names, values, rollback):
+    """Refuse a step whose results ``values`` (named by ``names``) are not all finite, after
+    ``rollback()``: the controllers' laws are bounded for values within the ranges, so only a
+    communication step of astronomical length can overflow them."""
+    if all(map(math.isfinite, values)):
         return
-    bad = next((name for name, value in values.items() if not math.isfinite(value)), None)
-    if bad is not None:
-        rollback()
-        raise Refusal(f"a step of {h:g} s makes the controller's {bad} overflow to {values[bad]}: "
-                      "nothing of it was applied; use shorter communication steps")
+    for name, value in zip(names, values):
+        if not math.isfinite(value):
+            rollback()
+            raise Refusal(f"a step of {h:g} s makes the controller's {name} overflow to {value}: "
+                          "nothing of it was applied; use shorter communication steps")
 
 
 _TORQUES = ("u_r1", "u_r2", "u_r3", "u_r4")
+#: What each controller's step makes, by the names its refusal of a non-finite one uses.
+_MOTION_RESULTS = ("speed integral", "turn integral", *_TORQUES)
+_GUIDE_RESULTS = ("v_cmd", "psi_cmd", "manoeuvre", "hold time", "heading command", "speed command", "crab angle")
 
 
 class _ControllerSlave(TableSlave):
@@ -149,8 +152,7 @@ class MotionSlave(_ControllerSlave):
             c.integral, c.turn_integral = before
 
         u = c.step(h, self.v_cmd, self.psi_cmd, self.v_x, self.psi, self.omega)
-        _finite_after_step(h, {"speed integral": c.integral, "turn integral": c.turn_integral,
-                               **dict(zip(_TORQUES, u))}, rollback)
+        _finite_after_step(h, _MOTION_RESULTS, (c.integral, c.turn_integral, *u), rollback)
         self._output(u)
         self.time = t + h
 
@@ -229,8 +231,7 @@ class GuideSlave(_ControllerSlave):
             g.set_state(before)
             raise Refusal(f"the mission cannot be driven from the start ({self.X:g}, {self.Y:g}) m, "
                           f"psi = {self.psi:g} rad: {exc}") from None
-        _finite_after_step(h, {"v_cmd": out[0], "psi_cmd": out[1], "manoeuvre": out[2], "hold time": g.held,
-                               "heading command": g.psi_ref, "speed command": g.v_ref, "crab angle": g.crab},
+        _finite_after_step(h, _GUIDE_RESULTS, (*out, g.held, g.psi_ref, g.v_ref, g.crab),
                            lambda: g.set_state(before))
         self.v_cmd, self.psi_cmd, self.manoeuvre = out
         self.waypoint, self.holding, self.done, self.stalled = g.index + 1, g.holding, g.done, g.stalled
@@ -337,7 +338,7 @@ class AdhesionSlave(_ControllerSlave):
         c = self.controller
         before = c.F_a
         F_a = c.step(h, values[:4], values[4:8], values[8])
-        _finite_after_step(h, {"F_a": F_a}, lambda: setattr(c, "F_a", before))
+        _finite_after_step(h, ("F_a",), (F_a,), lambda: setattr(c, "F_a", before))
         self.F_a = F_a
         self.time = t + h
 
