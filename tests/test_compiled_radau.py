@@ -128,3 +128,65 @@ def test_the_solvers_steps_in_one_compiled_call_are_the_step_by_step_loops_to_th
     assert _bits(at_once) == _bits(stepwise)
     expected = {"lift-off": "LiftOff", "paper signs": "Divergence", "work bound": "TooStiff"}.get(scenario, "ran")
     assert at_once[0] == expected, at_once[:2]
+
+
+def _drive_with_looks(model, h, changes, looks, saves, look):
+    """What an integrator gives at each of 400 communication points h apart, inputs switched at
+    ``changes`` ({point: inputs}), its state saved and restored into a new integrator at
+    ``saves``, with the solver asked to take its next steps ahead (``look``) where ``looks``
+    says so: the published values at each point and the step count, or the exception raised."""
+    from wcr.solver.integrator import Integrator as I
+    it = I(model, CASES[3].initial_state(), solver="radau")
+    u = changes.get(0, CASES[3].inputs_at(0.0))
+    rows = []
+    try:
+        for k in range(1, 401):
+            u = changes.get(k, u)
+            it.advance_lazily(h * k, u)
+            if look and looks[k % len(looks)]:
+                it._solver.look_ahead(it._sliding_limit())
+            if k in saves:
+                state = it.get_state()
+                it = I(model, CASES[3].initial_state(), solver="radau")
+                it.set_state(state)
+            rows.append((it.t, tuple(it.published()), it.steps))
+        return ("ran", rows)
+    except Exception as exc:                       # LiftOff, Divergence
+        return (type(exc).__name__, str(exc), exc.time, tuple(exc.state), rows)
+
+
+@pytest.mark.skipif(not jit.available() and radau.compiled() is None, reason="needs the compiled Radau")
+def test_the_steps_the_solver_takes_ahead_change_nothing_the_integrator_gives():
+    # CompiledRadauSolver.look_ahead takes the solver's next steps before they are asked for (the
+    # robot FMU then answers more steps of the master in its C guard); advance takes them from
+    # there. Generated schedules (communication step, input switches, where it looks ahead, FMU
+    # states saved and restored, a model that lifts off): every published value, the time and
+    # the step count at every point, or the violation and where it was found, are those of the
+    # same run without looking ahead, bit for bit.
+    from hypothesis import HealthCheck, given, settings, strategies as st
+    from wcr.physics.parameters import Parameters
+    torques = st.sampled_from([(0.5, 0.5, 0.5, 0.5, 51.5), (-0.5, -0.5, -0.5, -0.5, 51.5),
+                               (1.0, -0.2, 1.0, -0.2, 51.5), (0.0, 0.0, 0.0, 0.0, 60.0)])
+    lifting = Model(Parameters().replace(H=0.5))
+
+    @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(h=st.sampled_from([0.004, 0.01, 0.037, 0.1]),
+           changes=st.dictionaries(st.integers(0, 400), torques, max_size=4),
+           looks=st.lists(st.booleans(), min_size=1, max_size=40),
+           saves=st.sets(st.integers(1, 400), max_size=3), lift=st.booleans())
+    def check(h, changes, looks, saves, lift):
+        model = lifting if lift else Model()
+        if lift:
+            changes = {**changes, 0: (2.0, 2.0, 2.0, 2.0, 51.5)}
+        ahead = _drive_with_looks(model, h, changes, looks, saves, True)
+        plain = _drive_with_looks(model, h, changes, looks, saves, False)
+        assert _bits(ahead) == _bits(plain)
+
+    check()
+    # and the solver did take steps ahead that advance then took (not a test that cannot fail)
+    it = Integrator(Model(), CASES[3].initial_state(), solver="radau")
+    for k in range(1, 60):
+        it.advance_lazily(0.01 * k, CASES[3].inputs_at(0.0))
+        it._solver.look_ahead(it._sliding_limit())
+    s = it._solver
+    assert s.horizon > s.t and s._have - s._at - 1 >= 2

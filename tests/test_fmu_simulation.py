@@ -95,3 +95,52 @@ def test_a_restored_fmu_state_reproduces_the_continuation_exactly():
         s.fmu.freeFMUstate(state)
     finally:
         s.close()
+
+
+_AHEAD_RUN = r'''
+import json, sys
+import numpy as np, fmpy
+from wcr.fmi.runner import case_input, ensure_robot_fmu
+from wcr.physics.cases import CASES
+path = str(ensure_robot_fmu())
+fmpy.simulate_fmu(path, stop_time=0.1, output_interval=0.1)          # loads the FMU's copy of wcr
+def private(suffix):
+    return next(m for n, m in sys.modules.items() if n.endswith(suffix) and "wallclimbingrobot" in n)
+slaves, solvers = private("fmi.robot_slave"), private("solver.solvers")
+entries = [0]
+do_step = slaves.RobotSlave.do_step
+def counted(self, *args):
+    entries[0] += 1
+    return do_step(self, *args)
+slaves.RobotSlave.do_step = counted
+out = {}
+for ahead in (solvers.AHEAD_STEPS, 0):
+    solvers.AHEAD_STEPS = ahead
+    entries[0] = 0
+    runs = []
+    for number, h in ((3, 0.01), (1, 0.1), (2, 0.001)):
+        case = CASES[number]
+        r = fmpy.simulate_fmu(path, stop_time=case.stop_time, output_interval=h, input=case_input(case),
+                              start_values={"psi_start": case.psi0})
+        runs.append(np.concatenate([r[k].view(np.uint64) for k in r.dtype.names]).tolist())
+    out[str(ahead)] = {"entries": entries[0], "bits": runs}
+print(json.dumps(out))
+'''
+
+
+def test_the_steps_the_robot_fmu_takes_ahead_change_no_bit_of_an_fmpy_run():
+    # The robot FMU takes the solver's next steps ahead while its inputs stay held, so that its C
+    # guard answers more of the master's steps and reads (robot_slave.do_step, look_ahead). fmpy
+    # runs of the paper's cases at 10, 100 and 1 ms, in a child process: every recorded value is
+    # the run's without it (AHEAD_STEPS = 0 in the FMU's copy of wcr) to the bit, with far fewer
+    # steps reaching the slave's Python.
+    import json
+    import subprocess
+    import sys
+    done = subprocess.run([sys.executable, "-c", _AHEAD_RUN], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    without = out.pop("0")
+    ahead = next(iter(out.values()))
+    assert ahead["bits"] == without["bits"] and len(ahead["bits"]) == 3
+    assert ahead["entries"] < 0.6 * without["entries"], (ahead["entries"], without["entries"])

@@ -15,6 +15,7 @@ from ..physics import jit
 from ..physics.model import OUTPUT_NAMES, Model
 from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAMES, WHEELS
 from ..solver import state_fields
+from ..solver.solvers import AHEAD_STEPS
 from ..solver.state_fields import StateError
 from .slave import STEPPING, Refusal, TableSlave, require_derived
 from .variables import ROBOT_VARIABLES
@@ -83,6 +84,7 @@ class RobotSlave(TableSlave):
         self._ahead_kind = None         # of master, once known: "added" or "counted"
         self._ahead_for = None          # (solver, its time, the inputs) the rows were made for
         self._grid_origin = 0.0         # the start time (initialize)
+        self._window_end = 0.0          # where do_step last opened the window to
         # where the slave leaves the inputs its integrator holds, whose sets within its rounding
         # noise the guard keeps while the window is open (see _open_window)
         self._noise = None
@@ -255,11 +257,22 @@ class RobotSlave(TableSlave):
                         held = _holds(u, integrator.u)
                     if window is not None and integrator._lazy and s is not None and t_end <= s.t and held:
                         # the state at t_end pending within the solver's last step: the next
-                        # steps up to s.t, the inputs unchanged, would only move time: the guard
-                        # makes them in C, telling the time before any other call
+                        # steps up to the end of the solver's steps taken ahead (look_ahead:
+                        # those the inputs held will take, in one compiled call), the inputs
+                        # unchanged, would only move time: the guard makes them in C, telling
+                        # the time before any other call
+                        look = getattr(s, "look_ahead", None)
+                        if look is not None and integrator.max_steps > AHEAD_STEPS:
+                            look(integrator._sliding_limit())
+                        end = getattr(s, "horizon", s.t)
                         if self._ahead is not None:
-                            self._fill_ahead(s, current_time, t_end, step_size)
-                        self._open_window(t_end, s.t)
+                            # for a master that reads: beyond the solver's last step only as far
+                            # as the rows answer its reads (a read beyond them is Python's)
+                            last = self._fill_ahead(s, current_time, t_end, step_size)
+                            if last is not None and last < end:
+                                end = max(s.t, last)
+                        self._window_end = end
+                        self._open_window(t_end, end)
                     self._inputs_held, self.time, self._list = integrator.u, t_end, None
                     self.message = ""
                     return True
@@ -326,7 +339,8 @@ class RobotSlave(TableSlave):
             return
         ahead[_VALID] = n
         self._ahead_filled = n
-        self._ahead_for = (s, s.t, self.integrator.u)
+        self._ahead_for = (s, getattr(s, "horizon", s.t), self.integrator.u)
+        return self._ahead_times[n - 1] if n else None
 
     def set_real(self, vrs, values):
         message = self.message
@@ -348,9 +362,13 @@ class RobotSlave(TableSlave):
                 and all(self._names.get(vr) in _INPUT_SET for vr in vrs)
                 and _holds(_held_inputs(self.__dict__), integrator.u)):
             return
-        if self._ahead is not None and self._ahead_filled and self._ahead_for == (s, s.t, integrator.u):
+        end = s.t
+        horizon = getattr(s, "horizon", end)
+        if self._ahead is not None and self._ahead_filled and self._ahead_for == (s, horizon, integrator.u):
             self._ahead[_VALID] = self._ahead_filled
-        self._open_window(self.time, s.t)
+            # as far as do_step opened it (within the steps the solver has taken ahead)
+            end = min(max(end, self._window_end), horizon)
+        self._open_window(self.time, end)
 
     def _open_window(self, t, end):
         """Tell the guard that the steps from t up to ``end`` only move time (fmi2DoStep), and
@@ -384,15 +402,20 @@ class RobotSlave(TableSlave):
 
     def _catch_up(self, end):
         """Move to ``end``, as the guard's steps since the last one here did (each from the
-        FMU's time, within the solver's last step, the inputs unchanged: only time moved)."""
+        FMU's time, within the solver's last step or the steps it took ahead, the inputs
+        unchanged: only time moved, and the solver through the steps taken ahead)."""
         integrator = self.integrator
         s = integrator._solver
         if not (self._phase is STEPPING and self._pending is None and integrator._lazy and s is not None
-                and self.time < end <= s.t and _holds(_held_inputs(self.__dict__), integrator.u)):
+                and self.time < end <= getattr(s, "horizon", s.t)
+                and _holds(_held_inputs(self.__dict__), integrator.u)):
             raise RuntimeError(f"the FMU's binary moved the time to {end!r} s, which the model cannot "
                                f"reach from t = {self.time!r} s by moving time alone")
-        integrator._published = None
-        integrator.t = integrator._pending = end
+        if end > s.t:                   # the steps taken ahead up to there (valid, each checked)
+            integrator.advance_lazily(end, integrator.u)
+        else:
+            integrator._published = None
+            integrator.t = integrator._pending = end
         self.time, self._list = end, None
         # those steps came before any call since, but a getReal refused because it could not
         # move here (get_real) came after them: its message stays

@@ -548,6 +548,48 @@ def advance(w, LUc, piv, t_end, sliding_limit, limit):
     return 8 * taken + REACHED
 
 
+@kernel("i8(f8[:, ::1], c16[:, :, ::1], i8[:, :, ::1], i8, i8, f8)")
+def look_ahead(W, LUC, PIV, have, count, sliding_limit):
+    """The solver's next steps taken ahead, the inputs held: row j of W, LUC, PIV is its whole
+    state after the step from row j - 1 (row 0 its state now), for j = have, ..., count - 1.
+    Each step is :func:`advance`'s, with its valid_at_end test; the first that fails or ends
+    where the test fails is not kept (row j left as it came), so the rows hold only steps that
+    advance would take and go on from. Returns how many rows hold a state."""
+    j = have
+    while j < count:
+        W[j, :] = W[j - 1]
+        LUC[j, :, :] = LUC[j - 1]
+        PIV[j, :, :] = PIV[j - 1]
+        if _one_step(W[j], LUC[j], PIV[j]) != OK or not _valid_at_end(W[j], sliding_limit):
+            return j
+        j += 1
+    return j
+
+
+@kernel("i8(f8[:, ::1], i8, i8, b1, f8, f8, f8, i8, f8[::1], f8[::1])")
+def observe_ahead_steps(W, lo, hi, counted, start, size, first, count, times, out):
+    """:func:`observe_ahead` over the steps in rows lo, ..., hi - 1 of W (look_ahead), each time
+    within the first of them that reaches it, from that row's interpolant: the times and numbers
+    observe_ahead gives in each step, as one sequence. Returns how many."""
+    width = out.size // times.size
+    k = first
+    point = start + k * size if counted else first
+    n = 0
+    for j in range(lo, hi):
+        w = W[j]
+        t_max = w[_S + S_T]
+        while point <= t_max and n < count:
+            times[n] = point
+            _observe(w, point, out[n * width:(n + 1) * width])
+            n += 1
+            if counted:
+                k += 1.0
+                point = start + k * size
+            else:
+                point = point + size
+    return n
+
+
 @kernel("void(f8[::1], f8, f8[::1])")
 def state_at(w, t, out):
     """out[:10] = the state (X, Y, psi, ...) at t within the last step, as :func:`observe` gives
@@ -560,7 +602,7 @@ def state_at(w, t, out):
 
 #: The entry points, compiled together with everything they call.
 ENTRY_POINTS = ("start", "restart", "step", "interpolate", "observe", "observe_many", "valid_at_end",
-                "advance", "state_at", "observe_ahead")
+                "advance", "state_at", "observe_ahead", "look_ahead", "observe_ahead_steps")
 #: The extension module the FMU's build compiles them into (jit.compile_ahead_of_time).
 EXTENSION = "_radau_aot"
 

@@ -47,6 +47,11 @@ LSODA_TOLERANCE_FACTOR = 0.1
 LSODA_FIRST_STEP = 1e-6
 
 
+#: At most this many steps the compiled Radau takes ahead in one call (look_ahead): doubled from 1
+#: while the inputs stay held over the solver's steps, none after a change of inputs.
+AHEAD_STEPS = 16
+
+
 def lsoda_is_reentrant() -> bool:
     from scipy.integrate._ode import lsoda
     return hasattr(lsoda(), "state_doubles")
@@ -107,14 +112,31 @@ class CompiledRadauSolver:
         kernels.start(self.w, float(t0), np.array(z0, dtype=float), float(rtol))
         self.t = float(t0)
         self.y = list(z0)
+        # The steps taken ahead (look_ahead): row j of _W, _LUC, _PIV the whole state after a step
+        # (made on first use); rows _at (the state now, a copy of w) to _have - 1 hold states.
+        self._W = self._LUC = self._PIV = None
+        self._at = self._have = 0
+        self._want = 0              # steps the next look_ahead takes ahead
+        self._held = 0              # advances in a row that moved the solver, the inputs held
+        self.horizon = self.t       # the end of the last step taken ahead (t: none)
+
+    def _forget(self, inputs_changed=True):
+        """Drop the steps taken ahead (the state stays); after a change of inputs (or of the
+        state) take none ahead until the inputs have been held over two advances again."""
+        self._at = self._have = 0
+        self.horizon = self.t
+        if inputs_changed:
+            self._want = self._held = 0
 
     def restart(self, t0, z0, u):
         self.w[self._radau._U:self._radau._S] = u
         self._k.restart(self.w, float(t0), np.array(z0, dtype=float))
         self.t = float(t0)
         self.y = list(z0)
+        self._forget()
 
     def step(self):
+        self._forget(inputs_changed=False)
         status = self._k.step(self.w, self.LUc, self.piv)
         if status != self._radau.OK:
             raise self._failure(status)
@@ -125,16 +147,76 @@ class CompiledRadauSolver:
         """Steps (and the cheap validity test after each) until t_end, at most ``limit``, in one
         compiled call (radau.advance): (what ended them: "reached", "invalid end" (the last
         step's end failed valid_at_end), "at limit", or the SolverFailure of a step that was not
-        taken; the number of steps taken)."""
+        taken; the number of steps taken). Steps taken ahead (look_ahead) are taken first, by
+        copying the state after the last of them needed: the same steps and numbers."""
         r = self._radau
-        result = self._k.advance(self.w, self.LUc, self.piv, float(t_end), float(sliding_limit), int(limit))
-        taken, code = divmod(int(result), 8)
+        taken = self._take_ahead(float(t_end), int(limit)) if self._have > self._at + 1 else 0
+        if self.t >= t_end or taken >= limit:
+            ended = "reached" if self.t >= t_end else "at limit"
+        else:
+            self._forget(inputs_changed=False)
+            result = self._k.advance(self.w, self.LUc, self.piv, float(t_end), float(sliding_limit),
+                                     int(limit) - taken)
+            n, code = divmod(int(result), 8)
+            if n:
+                self.t = float(self._scalars[r.S_T])
+                self.y = self._z.tolist()
+                self.horizon = self.t
+            taken += n
+            ended = self._failure(code - r._FAILED) if code >= r._FAILED else \
+                {r.REACHED: "reached", r.INVALID_END: "invalid end", r.AT_LIMIT: "at limit"}[code]
         if taken:
-            self.t = float(self._scalars[r.S_T])
-            self.y = self._z.tolist()
-        if code >= r._FAILED:
-            return self._failure(code - r._FAILED), taken
-        return {r.REACHED: "reached", r.INVALID_END: "invalid end", r.AT_LIMIT: "at limit"}[code], taken
+            self._held += 1
+            if self._held >= 2:
+                self._want = min(max(1, 2 * self._want), AHEAD_STEPS)
+        return ended, taken
+
+    def _take_ahead(self, t_end, limit):
+        """Move to the first step taken ahead that reaches t_end (or the last of them, or the
+        ``limit``-th): its state copied in; how many steps that was."""
+        r = self._radau
+        ends = self._W[self._at + 1:self._have, r._S + r.S_T]
+        steps = min(int(np.searchsorted(ends, t_end)) + 1, len(ends), limit)
+        if steps <= 0:
+            return 0
+        self._at += steps
+        np.copyto(self.w, self._W[self._at])
+        np.copyto(self.LUc, self._LUC[self._at])
+        np.copyto(self.piv, self._PIV[self._at])
+        self.t = float(self._scalars[r.S_T])
+        self.y = self._z.tolist()
+        if self._at == self._have - 1:      # all of them taken
+            self._forget(inputs_changed=False)
+        return steps
+
+    def look_ahead(self, sliding_limit):
+        """Take the solver's next steps ahead, the inputs held, in one compiled call
+        (radau.look_ahead): as many as the inputs have earned (up to AHEAD_STEPS), stopping
+        before one that fails or ends where valid_at_end fails (advance takes and reports that
+        one when it is reached). Nothing changes what the solver is (its state, its t, its
+        steps): advance takes them when asked to, the same steps. ``horizon`` is then the end
+        of the last one; observe_ahead reaches that far."""
+        want = self._want
+        if want <= 0 or self._have - 1 - self._at >= want:
+            return
+        r = self._radau
+        if self._W is None:
+            rows = AHEAD_STEPS + 1
+            self._W = np.zeros((rows, r.W_SIZE))
+            self._LUC = np.zeros((rows,) + self.LUc.shape, dtype=complex)
+            self._PIV = np.zeros((rows,) + self.piv.shape, dtype=np.int64)
+        if self._have == 0:
+            self._W[0], self._LUC[0], self._PIV[0] = self.w, self.LUc, self.piv
+            self._at, self._have = 0, 1
+        elif self._at:
+            kept = self._have - self._at
+            self._W[:kept], self._LUC[:kept], self._PIV[:kept] = (
+                self._W[self._at:self._have].copy(), self._LUC[self._at:self._have].copy(),
+                self._PIV[self._at:self._have].copy())
+            self._at, self._have = 0, kept
+        self._have = int(self._k.look_ahead(self._W, self._LUC, self._PIV, self._have, want + 1,
+                                            float(sliding_limit)))
+        self.horizon = float(self._W[self._have - 1, r._S + r.S_T])
 
     def _failure(self, status):
         if status == self._radau.STEP_TOO_SMALL:
@@ -170,7 +252,11 @@ class CompiledRadauSolver:
 
     def observe_ahead(self, counted, start, size, first, count, times, out):
         """radau.observe_ahead: the published rows at the times a master's next steps reach
-        within the last step (``times`` and ``out`` the whole blocks they go to); how many."""
+        within the last step and the steps taken ahead (radau.observe_ahead_steps: up to
+        ``horizon``) (``times`` and ``out`` the whole blocks they go to); how many."""
+        if self._have > self._at + 1:
+            return self._k.observe_ahead_steps(self._W, self._at, self._have, bool(counted), float(start),
+                                               float(size), float(first), int(count), times, out)
         return self._k.observe_ahead(self.w, bool(counted), float(start), float(size), float(first),
                                      int(count), times, out)
 
@@ -188,6 +274,7 @@ class CompiledRadauSolver:
         np.copyto(self.piv, state["piv"])
         self.t = float(self._scalars[self._radau.S_T])
         self.y = self._z.tolist()
+        self._forget()
 
     @staticmethod
     def check_state(fields, prefix, constants, u, rtol, t):
