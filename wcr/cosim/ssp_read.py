@@ -380,6 +380,9 @@ def _parameter_set(pset, origin, units) -> dict:
         if kind not in ("Real", "Integer", "Boolean", "String"):
             raise CosimError(f"{origin}: parameter {name!r}: ssv:{kind} values are not supported (Real, Integer, "
                              f"Boolean and String are)")
+        if name in values:      # one of the two values would be dropped without a word
+            raise CosimError(f"{origin}: parameter {name!r} is given twice in one parameter set "
+                             f"({values[name].text!r} and {kinds[0].get('value')!r}): give it once")
         values[name] = Value(kind, kinds[0].get("value"), kinds[0].get("unit"), origin)
     return values
 
