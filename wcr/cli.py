@@ -475,10 +475,15 @@ def _cosim(args):
         if cannot:                        # physics, not the controllers: refused before the run
             raise UsageError(f"refused before the run: {cannot}")
         system = plan.system
-        stop = args.stop_time if args.stop_time is not None else (system.stop_time or 90.0)
-        start = system.start_time or 0.0
+        start = system.start_time if system.start_time is not None else 0.0
+        if args.stop_time is not None:
+            stop, origin = args.stop_time, ""
+        elif system.stop_time is not None:      # stopTime="0" is the SSD's, not "none" (it ran to 90 s)
+            stop, origin = system.stop_time, " (the SSD's DefaultExperiment stopTime; --stop-time gives another)"
+        else:
+            stop, origin = 90.0, ""
         if not (math.isfinite(stop) and stop > start):
-            raise UsageError(f"stop time {stop:g} s: it must be finite and after the start time ({start:g} s)")
+            raise UsageError(f"stop time {stop:g} s{origin}: it must be finite and after the start time ({start:g} s)")
         if args.record:
             record = [s.strip() for s in args.record.split(",")]
         else:                             # every input and output, the mission's signals first
