@@ -98,7 +98,27 @@ def _fmu_file(path: str, name: str = "WallClimbingRobot.fmu") -> Path:
                 raise UsageError(f"{fmu}: not an FMU (a zip archive without modelDescription.xml)")
     except (zipfile.BadZipFile, OSError):
         raise UsageError(f"{fmu}: not an FMU (an FMU is a zip archive with a modelDescription.xml)") from None
+    from .fmi.runner import check_fmu
+    try:                 # before fmpy reads or loads any of it: XML, version, its own binary
+        check_fmu(fmu)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     return fmu
+
+
+#: The robot's outputs that wcr simulate reads after a run (the pose it prints, the friction use
+#: its not-holding warning reads).
+ROBOT_OUTPUTS = ("X", "Y", "psi", "S_f1", "S_f2", "S_f3", "S_f4")
+
+
+def _check_robot(md, fmu) -> None:
+    """UsageError unless the FMU ``md`` describes has the robot's outputs ROBOT_OUTPUTS: another FMU
+    ran to its end and then failed with "no field of name S_f1"."""
+    outputs = {v.name for v in md.modelVariables if v.causality == "output"}
+    missing = [n for n in ROBOT_OUTPUTS if n not in outputs]
+    if missing:
+        raise UsageError(f"{fmu}: not a robot FMU: it has no output {', '.join(missing)} (wcr simulate runs "
+                         f"WallClimbingRobot.fmu; run other FMUs in an SSP with wcr cosim)")
 
 
 def _say_running(command: str, path: Path) -> None:
@@ -267,11 +287,12 @@ def _simulate(args):
                 "edit the input table (--input FILE)"
             raise UsageError(f"--start-values {name}: {name} is an input, and {source} sets it "
                              f"(the start value would be replaced at t = 0); {hint}")
-    md = unpack(fmu)[1]
     try:
+        md = unpack(fmu)[1]
         check_request(md, stop, args.output_interval, start_values)
     except ValueError as exc:             # a request fmpy cannot do as asked
         raise UsageError(str(exc)) from None
+    _check_robot(md, fmu)
     _check_start_types(md, start_values)
     _check_rows(md.modelVariables, stop, args.output_interval)
     _say_running("simulate", fmu)

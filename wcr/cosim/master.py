@@ -121,6 +121,7 @@ def split_name(name: str, components: dict):
 def _model(archive, member, what) -> Model:
     from fmpy import read_model_description
     data = archive.read(member, what)
+    from ..fmi.runner import model_identifier_problem
     fmu = ssp_read.Archive(data, member, archive.budget)
     try:
         root = ssp_read.parse_xml(fmu.read("modelDescription.xml", member, ssp_read.MAX_XML),
@@ -130,6 +131,11 @@ def _model(archive, member, what) -> Model:
     if root.tag != "fmiModelDescription" or root.get("fmiVersion") != "2.0":
         raise CosimError(f"{what}: {member} is not an FMI 2.0 FMU (its modelDescription.xml: <{root.tag}> with "
                          f"fmiVersion {root.get('fmiVersion')!r})")
+    cs = root.find("CoSimulation")
+    problem = model_identifier_problem(cs.get("modelIdentifier")) if cs is not None else None
+    if problem:       # fmpy loads binaries/<platform>/<modelIdentifier>.so joined as written (a missing
+        #               binary is said when the component is loaded)
+        raise CosimError(f"{what}: {member}: {problem}")
     try:         # parsed by fmpy only once checked above (no DTD, no entities, size bounded)
         md = read_model_description(io.BytesIO(data), validate=False)
     except Exception as exc:   # fmpy's own messages: several lines of schema errors, KeyErrors

@@ -120,10 +120,78 @@ def logging_callbacks():
     return stack_defects.process_wide_callbacks(_log)
 
 
+#: An FMI 2.0 modelIdentifier: a C name (fmpy loads binaries/<platform>/<modelIdentifier>.so, and
+#: joins an absolute or '../' identifier to that folder as written).
+_C_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*", re.ASCII)
+#: bytes of a modelDescription.xml read from an FMU one did not build (as wcr.cosim.ssp_read.MAX_XML)
+MAX_MODEL_DESCRIPTION = 16 * 2 ** 20
+
+
+def model_identifier_problem(identifier, members=None) -> str | None:
+    """Why the co-simulation ``identifier`` of a model description names no binary of the FMU,
+    or None: it must be a C name (FMI 2.0), so that the library loaded is
+    binaries/<platform>/<identifier>.so of the FMU itself, never a file elsewhere that an absolute
+    or '../' identifier would name; with ``members`` (the FMU's member names) that binary must be
+    one of them."""
+    import fmpy
+    from fmpy import sharedLibraryExtension
+    if not isinstance(identifier, str) or not _C_NAME.fullmatch(identifier):
+        return (f"its modelIdentifier {identifier!r} is not a C name (FMI 2.0), so it names no binary inside "
+                f"the FMU: refused")
+    library = f"binaries/{fmpy.platform}/{identifier}{sharedLibraryExtension}"
+    if members is not None and library not in members:
+        return f"it has no binary for this platform ({library})"
+    return None
+
+
+def check_fmu(fmu: Path) -> None:
+    """ValueError, in one line, unless ``fmu`` is an FMI 2.0 co-simulation FMU with a binary for
+    this platform whose modelDescription.xml parses without a DTD (no entities): what a user
+    brings to ``wcr simulate --fmu`` is checked before fmpy reads or loads any of it."""
+    import zipfile
+
+    from lxml import etree
+    where = f"{fmu}"
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            names = set(z.namelist())
+            info = z.getinfo("modelDescription.xml")
+            if info.file_size > MAX_MODEL_DESCRIPTION:
+                raise ValueError(f"{where}: its modelDescription.xml is larger than "
+                                 f"{MAX_MODEL_DESCRIPTION // 2 ** 20} MiB: refused")
+            with z.open(info) as f:
+                data = f.read(MAX_MODEL_DESCRIPTION + 1)
+    except KeyError:
+        raise ValueError(f"{where}: not an FMU (a zip archive without modelDescription.xml)") from None
+    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, NotImplementedError) as exc:
+        raise ValueError(f"{where}: not an FMU that can be read ({' '.join(str(exc).split())})") from None
+    if len(data) > MAX_MODEL_DESCRIPTION:
+        raise ValueError(f"{where}: its modelDescription.xml is larger than {MAX_MODEL_DESCRIPTION // 2 ** 20} MiB")
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False)
+    try:
+        root = etree.fromstring(data, parser)
+    except (etree.XMLSyntaxError, ValueError) as exc:
+        raise ValueError(f"{where}: its modelDescription.xml is not well-formed XML "
+                         f"({' '.join(str(exc).split())})") from None
+    docinfo = root.getroottree().docinfo
+    if docinfo.doctype or docinfo.internalDTD is not None:
+        raise ValueError(f"{where}: its modelDescription.xml has a document type declaration (<!DOCTYPE ...>, "
+                         f"which entity bombs and external entities need and FMI files do not use): refused")
+    if root.tag != "fmiModelDescription" or root.get("fmiVersion") != "2.0":
+        raise ValueError(f"{where}: not an FMI 2.0 FMU (its modelDescription.xml: <{root.tag}> with fmiVersion "
+                         f"{root.get('fmiVersion')!r})")
+    cs = root.find("CoSimulation")
+    if cs is None:
+        raise ValueError(f"{where}: not a co-simulation FMU (its modelDescription.xml has no <CoSimulation>)")
+    problem = model_identifier_problem(cs.get("modelIdentifier"), names)
+    if problem:
+        raise ValueError(f"{where}: {problem}")
+
+
 def unpack(fmu: Path):
-    """(folder, model description) of an FMU, unpacked once per file version and reused, so
-    repeated runs load one copy of its binary; the folder's path is one pythonfmu can read from
-    its file URI (stack_defects.uri_safe_temporary_folder)."""
+    """(folder, model description) of an FMU, checked (:func:`check_fmu`, ValueError), unpacked once
+    per file version and reused, so repeated runs load one copy of its binary; the folder's path
+    is one pythonfmu can read from its file URI (stack_defects.uri_safe_temporary_folder)."""
     import atexit
     import shutil
 
@@ -133,9 +201,15 @@ def unpack(fmu: Path):
     mtime = Path(fmu).stat().st_mtime_ns
     cached = _unpacked.get(key)
     if cached is None or cached[0] != mtime:
+        check_fmu(Path(key))
+        try:
+            md = read_model_description(key)
+        except Exception as exc:   # fmpy's own: schema errors over several lines, KeyErrors
+            said = " ".join(str(exc).split()) or type(exc).__name__
+            raise ValueError(f"{fmu}: its modelDescription.xml cannot be read ({said[:300]})") from None
         folder = extract(key, stack_defects.uri_safe_temporary_folder("wcr_fmu_"))
         atexit.register(shutil.rmtree, folder, True)
-        cached = _unpacked[key] = (mtime, folder, read_model_description(key))
+        cached = _unpacked[key] = (mtime, folder, md)
     return cached[1], cached[2]
 
 
