@@ -113,6 +113,34 @@ def counted(self, *args):
     entries[0] += 1
     return do_step(self, *args)
 slaves.RobotSlave.do_step = counted
+def saved_and_restored():
+    """A C master's loop at 10 ms, inputs held, reading X and psi at each step: its FMU state
+    saved at 1.5 s (inside the steps taken ahead), stepped on to 3 s, restored and stepped to 4 s."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="saved")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([vr[n] for n in ("u_r1", "u_r2", "u_r3", "u_r4", "F_a")], list(CASES[3].inputs_at(0.0)[:5]))
+    rows, state = [], None
+    for k in list(range(400)) + list(range(150, 400)):
+        if k == 150 and state is not None and len(rows) > 300:
+            fmu.setFMUstate(state)
+        fmu.doStep(k * 0.01, (k + 1) * 0.01 - k * 0.01)      # fmpy's arithmetic: counted steps
+        rows += fmu.getReal([vr["X"], vr["psi"]])
+        if k == 149 and state is None:
+            state = fmu.getFMUstate()
+    fmu.freeFMUstate(state)
+    fmu.terminate()
+    fmu.freeInstance()
+    return np.array(rows).view(np.uint64).tolist()
+
+
 out = {}
 for ahead in (solvers.AHEAD_STEPS, 0):
     solvers.AHEAD_STEPS = ahead
@@ -123,7 +151,7 @@ for ahead in (solvers.AHEAD_STEPS, 0):
         r = fmpy.simulate_fmu(path, stop_time=case.stop_time, output_interval=h, input=case_input(case),
                               start_values={"psi_start": case.psi0})
         runs.append(np.concatenate([r[k].view(np.uint64) for k in r.dtype.names]).tolist())
-    out[str(ahead)] = {"entries": entries[0], "bits": runs}
+    out[str(ahead)] = {"entries": entries[0], "bits": runs + [saved_and_restored()]}
 print(json.dumps(out))
 '''
 
@@ -131,9 +159,10 @@ print(json.dumps(out))
 def test_the_steps_the_robot_fmu_takes_ahead_change_no_bit_of_an_fmpy_run():
     # The robot FMU takes the solver's next steps ahead while its inputs stay held, so that its C
     # guard answers more of the master's steps and reads (robot_slave.do_step, look_ahead). fmpy
-    # runs of the paper's cases at 10, 100 and 1 ms, in a child process: every recorded value is
-    # the run's without it (AHEAD_STEPS = 0 in the FMU's copy of wcr) to the bit, with far fewer
-    # steps reaching the slave's Python.
+    # runs of the paper's cases at 10, 100 and 1 ms, and a master that saves the FMU's state inside
+    # the steps taken ahead and restores it later, in a child process: every value is the run's
+    # without it (AHEAD_STEPS = 0 in the FMU's copy of wcr) to the bit, with far fewer steps
+    # reaching the slave's Python.
     import json
     import subprocess
     import sys
@@ -142,5 +171,5 @@ def test_the_steps_the_robot_fmu_takes_ahead_change_no_bit_of_an_fmpy_run():
     out = json.loads(done.stdout.strip().splitlines()[-1])
     without = out.pop("0")
     ahead = next(iter(out.values()))
-    assert ahead["bits"] == without["bits"] and len(ahead["bits"]) == 3
+    assert ahead["bits"] == without["bits"] and len(ahead["bits"]) == 4
     assert ahead["entries"] < 0.6 * without["entries"], (ahead["entries"], without["entries"])
