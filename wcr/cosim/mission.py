@@ -262,8 +262,15 @@ def _fit_users_fmus(specs: list, users: dict):
     if not users:
         return specs, CONNECTIONS
     from fmpy import read_model_description
+
+    from ..fmi.runner import check_fmu
     variables = {}
     for component, fmu in users.items():
+        try:            # before fmpy's parser (lxml's defaults: an internal DTD's entities resolved)
+            check_fmu(Path(fmu))
+        except ValueError as exc:       # "<fmu>: why"
+            why = str(exc).split(": ", 1)[-1]
+            raise ValueError(f"{fmu} (your own {component}): {why}") from None
         try:
             md = read_model_description(str(fmu), validate=False)   # the master checks what it runs
         except Exception as exc:           # fmpy's errors have no common base: say what it said
