@@ -176,8 +176,8 @@ def needed(name: str) -> bool:
     return name == "modelDescription.xml" or name.startswith(("resources/", f"binaries/{fmpy.platform}/"))
 
 
-def unpack_fmu(data: bytes, where: str, folder: Path, budget: _Budget) -> bytes:
-    """Write what the FMU ``data`` needs to run here (:func:`needed`) member by member into
+def unpack_fmu(data, where: str, folder: Path, budget: _Budget) -> bytes:
+    """Write what the FMU ``data`` (its bytes, or its file) needs to run here (:func:`needed`) member by member into
     ``folder`` (new, private); return its modelDescription.xml."""
     fmu = Archive(data, where, budget)
     try:
@@ -203,6 +203,16 @@ def unpack_fmu(data: bytes, where: str, folder: Path, budget: _Budget) -> bytes:
         return (folder / "modelDescription.xml").read_bytes()
     finally:
         fmu.close()
+
+
+def unpack_fmu_file(fmu: Path, folder: Path) -> None:
+    """:func:`unpack_fmu` for an FMU file a user brings outside an SSP (``wcr simulate --fmu``:
+    wcr.fmi.runner.unpack's write_members), under a budget of its own (MAX_TOTAL); ValueError in
+    one line for an FMU refused."""
+    try:
+        unpack_fmu(str(fmu), str(fmu), Path(folder), _Budget(MAX_TOTAL))
+    except CosimError as exc:
+        raise ValueError(str(exc)) from None
 
 
 # --- XML ---------------------------------------------------------------------------------

@@ -104,6 +104,7 @@ def ensure_robot_fmu(path: Path = ROBOT_FMU) -> Path:
 
 _messages: list = []          # error messages logged by the FMU during the current run
 _unpacked: dict = {}          # FMU file -> (modification time, unpacked folder, model description)
+_writers: dict = {}            # FMU file -> how its members are written (unpack's write_members)
 
 
 def _log(component, instance_name, status, category, message):
@@ -188,16 +189,27 @@ def check_fmu(fmu: Path) -> None:
         raise ValueError(f"{where}: {problem}")
 
 
-def unpack(fmu: Path):
+def unpack(fmu: Path, write_members=None):
     """(folder, model description) of an FMU, checked (:func:`check_fmu`, ValueError), unpacked once
     per file version and reused, so repeated runs load one copy of its binary; the folder's path
-    is one pythonfmu can read from its file URI (stack_defects.uri_safe_temporary_folder)."""
+    is one pythonfmu can read from its file URI (stack_defects.uri_safe_temporary_folder).
+
+    ``write_members(fmu, folder)`` writes the members the FMU needs into the new ``folder`` (or
+    raises ValueError, in one line, and nothing runs): an FMU a user brings is unpacked by the SSP
+    reader's rule (wcr simulate --fmu passes wcr.cosim.ssp_read.unpack_fmu_file: only its
+    modelDescription.xml, this platform's binaries and its resources, each member under caps on
+    its inflated size and compression ratio). It is kept for the file: a later unpack of a new
+    version of it uses it too. Without one, fmpy's extract writes every member, uncapped: for the
+    FMUs this project builds (ensure_robot_fmu)."""
     import atexit
     import shutil
 
     from fmpy import extract, read_model_description
 
     key = str(Path(fmu).resolve())
+    if write_members is not None:
+        _writers[key] = write_members
+    write_members = _writers.get(key)
     mtime = Path(fmu).stat().st_mtime_ns
     cached = _unpacked.get(key)
     if cached is None or cached[0] != mtime:
@@ -207,8 +219,16 @@ def unpack(fmu: Path):
         except Exception as exc:   # fmpy's own: schema errors over several lines, KeyErrors
             said = " ".join(str(exc).split()) or type(exc).__name__
             raise ValueError(f"{fmu}: its modelDescription.xml cannot be read ({said[:300]})") from None
-        folder = extract(key, stack_defects.uri_safe_temporary_folder("wcr_fmu_"))
+        folder = stack_defects.uri_safe_temporary_folder("wcr_fmu_")
         atexit.register(shutil.rmtree, folder, True)
+        if write_members is None:
+            extract(key, folder)
+        else:
+            try:
+                write_members(Path(key), Path(folder))
+            except BaseException:
+                shutil.rmtree(folder, True)
+                raise
         cached = _unpacked[key] = (mtime, folder, md)
     return cached[1], cached[2]
 

@@ -1,0 +1,122 @@
+"""FMU archives a user brings outside an SSP, read by the rules the SSP reader applies to an SSP's
+FMUs (wcr.cosim.ssp_read): ``wcr simulate --fmu F`` unpacks only what F needs to run here, each
+member under the caps on its inflated size and compression ratio; ``wcr cosim DIR`` checks a
+user's own FMU in DIR (no DTD) before fmpy's parser, which resolves an internal DTD's entities,
+reads it. Both were found by the red team's round 11 and fixed in round 11b."""
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from fmu_helpers import robot_fmu
+from test_user_mistakes import assert_refused, left_behind, wcr
+from wcr import cli
+from wcr.cosim import ssp_read
+from wcr.fmi import runner
+
+MiB = 2 ** 20
+
+
+def _robot_with(path, member: str, zeros: int):
+    """The robot FMU with one more member ``member`` of ``zeros`` zero bytes, deflated."""
+    with zipfile.ZipFile(robot_fmu()) as src, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as out:
+        for info in src.infolist():
+            out.writestr(info, src.read(info.filename))
+        with out.open(member, "w", force_zip64=True) as f:
+            for _ in range(zeros // MiB):
+                f.write(bytes(MiB))
+    return path
+
+
+def _sizes(folder) -> dict:
+    return {str(p.relative_to(folder)): p.stat().st_size for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_wcr_simulate_unpacks_of_a_users_fmu_only_what_it_runs_and_nothing_of_a_huge_documentation_member(tmp_path):
+    # before: fmpy's extract wrote every member: 1 GiB of zeros under documentation/ (1.9 MB
+    # compressed) filled the temporary folder (842 MB seen there while the run started)
+    fmu = _robot_with(tmp_path / "robot_with_docs.fmu", "documentation/zeros.bin", 64 * MiB)
+    checked = cli._fmu_file(str(fmu))
+    written = _sizes(Path(runner.unpack(checked)[0]))
+    with zipfile.ZipFile(fmu) as z:
+        expected = {i.filename: i.file_size for i in z.infolist() if not i.is_dir() and ssp_read.needed(i.filename)}
+    assert written == expected
+    assert not any(name.startswith("documentation/") for name in written)
+    assert sum(written.values()) < 16 * MiB        # the robot FMU's members: about 3 MB
+
+
+def test_wcr_simulate_refuses_a_users_fmu_with_a_zip_bomb_among_its_resources_in_one_line_leaving_nothing(tmp_path):
+    # 8 MiB of zeros in resources/ (which the FMU's binary may read) compress about 1000 times:
+    # the SSP reader's MAX_RATIO (200) refuses it before more than RATIO_FLOOR bytes are written
+    fmu = _robot_with(tmp_path / "bomb.fmu", "resources/zeros.bin", 8 * MiB)
+    with zipfile.ZipFile(fmu) as z:
+        compressed = z.getinfo("resources/zeros.bin").compress_size
+    done = wcr(tmp_path, "simulate", "--fmu", fmu, "--stop-time", "0.1")
+    assert_refused(done)
+    assert done.stderr.strip().splitlines()[-1] == (
+        f"wcr simulate: error: {fmu}: 'resources/zeros.bin' inflates more than 200 times ({compressed} bytes "
+        "compressed): refused as a zip bomb")
+    assert left_behind(tmp_path) == []
+
+
+def test_the_users_fmu_as_unpacked_by_the_ssp_readers_rule_runs_as_the_robot_fmu_does(tmp_path):
+    # the rule keeps what the FMU runs with: the same pose, bitwise, as the robot FMU unpacked by
+    # fmpy's extract (the suite's build)
+    fmu = _robot_with(tmp_path / "robot_with_docs.fmu", "documentation/zeros.bin", 2 * MiB)
+    done = wcr(tmp_path, "simulate", "--fmu", fmu, "--case", "1", "--stop-time", "0.2")
+    ours = wcr(tmp_path, "simulate", "--fmu", robot_fmu(), "--case", "1", "--stop-time", "0.2")
+    assert done.returncode == 0 and ours.returncode == 0, done.stderr + ours.stderr
+    assert done.stdout == ours.stdout and done.stdout.startswith("time = 0.2  X = ")
+
+
+# --- wcr cosim DIR with a user's own FMU in DIR ---------------------------------------------------
+
+DOCTYPES = ['<!DOCTYPE fmiModelDescription SYSTEM "file:///etc/passwd">',
+            '<!DOCTYPE fmiModelDescription [<!ENTITY secret SYSTEM "file:///etc/passwd">]>',
+            '<!DOCTYPE fmiModelDescription [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;">]>']
+
+
+def _guide_with_doctype(path, doctype: str):
+    """Our guide's model description with ``doctype``, as an FMU of the user's own (without our
+    private wcr copy, so not one of this project's FMUs)."""
+    guide = robot_fmu().parent / "WaypointGuide.fmu"
+    with zipfile.ZipFile(guide) as src, zipfile.ZipFile(path, "w") as out:
+        md = src.read("modelDescription.xml").decode()
+        at = md.index("<fmiModelDescription")
+        md = md[:at] + doctype + "\n" + md[at:]
+        out.writestr("modelDescription.xml", md)
+        for info in src.infolist():
+            if info.filename != "modelDescription.xml" and not info.filename.startswith("resources/wcr_"):
+                out.writestr(info, src.read(info.filename))
+    return path
+
+
+@pytest.fixture
+def folder_with(tmp_path):
+    from test_controller_contract import _folder_with
+    return lambda replacements: _folder_with(tmp_path, replacements)
+
+
+@pytest.mark.parametrize("doctype", DOCTYPES, ids=["external-dtd", "external-entity", "entity-expansion"])
+def test_wcr_cosim_refuses_a_users_fmu_with_a_dtd_in_one_line_before_fmpy_parses_it(tmp_path, folder_with,
+                                                                                     monkeypatch, doctype):
+    # before: mission._fit_users_fmus read it with fmpy's read_model_description (lxml's defaults),
+    # wrote closed_loop.ssp, and only the master refused its DTD
+    import fmpy
+
+    from wcr.cosim import mission
+    folder = folder_with({"WaypointGuide.fmu": _guide_with_doctype(tmp_path / "mine.fmu", doctype)})
+    guide = folder / "WaypointGuide.fmu"
+    expected = (f"{guide} (your own guide): its modelDescription.xml has a document type declaration "
+                "(<!DOCTYPE ...>, which entity bombs and external entities need and FMI files do not use): refused")
+    parsed = []
+    monkeypatch.setattr(fmpy, "read_model_description", lambda *a, **k: parsed.append(a) or pytest.fail("parsed"))
+    with pytest.raises(ValueError) as info:
+        mission.write(build_dir=folder)
+    assert str(info.value) == expected and parsed == []
+    assert not (folder / mission.SSP_NAME).exists()
+    monkeypatch.undo()
+    done = wcr(tmp_path, "cosim", folder, "--stop-time", "0.1")
+    assert_refused(done)
+    assert done.stderr.strip().splitlines()[-1] == f"wcr cosim: error: {expected}"
+    assert not (folder / mission.SSP_NAME).exists()
