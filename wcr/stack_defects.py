@@ -528,6 +528,26 @@ def process_wide_callbacks(log):
     return _callbacks
 
 
+# Not a function (the check runs where the project reads an FMU's model description, before fmpy
+# is handed the FMU): fmpy 0.3.32 loads a library from outside the FMU when the FMU names one.
+# Symptom: an FMU whose <CoSimulation modelIdentifier="/tmp/x/outside"> (or "../../../x/outside")
+# runs /tmp/x/outside.so: simulate_fmu, FMU2Slave and the SSP runner load a library that is not in
+# the archive, with the master's rights.
+# Cause: fmpy.fmi1._FMU.__init__ (FMU2Slave's base) joins modelIdentifier to
+# <unzipDirectory>/binaries/<platform> with os.path.join, unchecked: an absolute identifier
+# replaces the folder, '..' leaves it. FMI 2.0 says the identifier is a C name.
+# Reproduction: copy any FMI 2.0 binary (the robot's) to /tmp/x/outside.so; write an FMU of a
+# modelDescription.xml with modelIdentifier="/tmp/x/outside" and one file under binaries/linux64/
+# (fmpy changes into that folder); ``FMU2Slave(guid=..., unzipDirectory=fmpy.extract(fmu),
+# modelIdentifier=md.coSimulation.modelIdentifier)``: /proc/self/maps lists /tmp/x/outside.so.
+# Upstream: not reported yet (fix: refuse an identifier that is no C name before the join).
+# Workaround: ``wcr.fmi.runner.model_identifier_problem`` refuses an identifier that is no C name,
+# and one whose binaries/<platform>/<identifier>.so the FMU lacks; it is called by
+# ``wcr.fmi.runner.check_fmu`` (wcr simulate --fmu, a user's own FMU of a wcr cosim DIR folder:
+# wcr.cosim.mission) and by ``wcr.cosim.master`` for every component of an SSP (both masters),
+# before fmpy is given the FMU. Tests: tests/test_user_inputs_generated.py.
+
+
 # --- fmpy 0.3.32: simulate_ssp ----------------------------------------------------------
 # The four below are used together by ``wcr.cosim.fmpy_ssp.simulate``. The three context
 # managers replace a function of fmpy.ssp.simulation (which simulate_ssp looks up at each call)

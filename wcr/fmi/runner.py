@@ -133,7 +133,7 @@ def model_identifier_problem(identifier, members=None) -> str | None:
     or None: it must be a C name (FMI 2.0), so that the library loaded is
     binaries/<platform>/<identifier>.so of the FMU itself, never a file elsewhere that an absolute
     or '../' identifier would name; with ``members`` (the FMU's member names) that binary must be
-    one of them."""
+    one of them. The workaround of fmpy's unchecked join (wcr.stack_defects, fmpy section)."""
     import fmpy
     from fmpy import sharedLibraryExtension
     if not isinstance(identifier, str) or not _C_NAME.fullmatch(identifier):
