@@ -125,7 +125,9 @@ class _TablePlan:
         self.starts, self.registered = [], []
         self.names, self.kinds, fixed, outputs = {}, {}, set(), set()
         for vr, v in enumerate(variables):
-            self.starts.append((v.name, v.start if v.start is not None else 0.0))
+            # without a start value: the type's zero (an Integer or Boolean output kept as 0.0 made
+            # the FMU's own state before initialisation one that setFMUstate refused)
+            self.starts.append((v.name, v.start if v.start is not None else _KIND[v.type]()))
             options = {"causality": getattr(Fmi2Causality, v.causality),
                        "variability": getattr(Fmi2Variability, v.variability),
                        "description": v.description}
