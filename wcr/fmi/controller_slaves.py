@@ -10,7 +10,7 @@ from ..control.controllers import AdhesionController, MotionController, PlanErro
 from ..control.waypoint_arrays import COUNT, waypoints_of
 from ..solver import state_fields
 from ..solver.state_fields import StateError
-from .slave import ERROR, STEPPING, TERMINATED, Refusal, TableSlave, require_derived
+from .slave import STEPPING, TERMINATED, Refusal, TableSlave, require_derived
 from .variables import ADHESION_VARIABLES, GUIDE_VARIABLES, MOTION_VARIABLES, range_refusal
 
 
@@ -370,14 +370,18 @@ class AdhesionSlave(_ControllerSlave):
 
 
 def _check_core(core, fields, kinds):
-    """A controller's fields: all of ``kinds`` (name -> type), all set (finite) once the FMU is
-    initialised, or all None before."""
+    """A controller's fields: all of ``kinds`` (name -> type), all set (finite) where a live
+    instance has its controller, all None where it has none. It has one while stepping and once
+    terminated from there; none before initialisation, in the error state (only a refused
+    exitInitializationMode leads there, and the controller is made last) and once terminated from
+    it (the FMU keeps the reason)."""
     state_fields.require_names(core, kinds)
     initialised = core[next(iter(kinds))] is not None
     phase = fields["fmu.phase"]
-    if initialised != (phase == STEPPING) and phase not in (TERMINATED, ERROR):
+    if initialised != (phase == STEPPING or (phase == TERMINATED and fields["fmu.error"] is None)):
+        after_error = " (terminated from the error state)" if phase == TERMINATED else ""
         raise StateError("the controller's fields do not match the FMU's phase "
-                         f"{fields['fmu.phase']!r}")
+                         f"{fields['fmu.phase']!r}{after_error}")
     for name, kind in kinds.items():
         if not initialised:
             if core[name] is not None:
