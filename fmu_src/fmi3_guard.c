@@ -60,6 +60,9 @@
 #include "fmi3Functions.h"
 
 #define GUARD_HANDLE_BASE 0x57330000u   /* the first handle handed out (guard_common.h) */
+#ifndef WCR_MAX_STATE_BYTES
+#error "compile with -DWCR_MAX_STATE_BYTES=<wcr.fmi.state_format.MAX_BYTES> (wcr/fmi/build.py, guard_defines)"
+#endif
 #include "guard_common.h"
 
 #define INSTANCE_MAGIC 0x57435233u   /* live instance */
@@ -1043,6 +1046,10 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedStat
     NEED(state, "fmi3DeserializeFMUState refused: the address of the state is NULL")
     NEED(serializedState || size == 0, "fmi3DeserializeFMUState refused: %zu bytes but a NULL array",
          size)
+    /* pythonfmu copies `size` bytes into a Python bytes object first: a size no state of this FMU
+       has (a master's mistake) read past the array or failed there with fmi3Fatal */
+    NEED(size <= WCR_MAX_STATE_BYTES, "fmi3DeserializeFMUState refused: %zu bytes, more than any state of "
+         "this FMU holds (%lu at most): nothing was read", size, (unsigned long)WCR_MAX_STATE_BYTES)
     NEED(!*state || live_state(inst, *state), "fmi3DeserializeFMUState refused: the state passed "
          "in for re-use is not a live FMU state of this instance (pass NULL for a new one)")
     static const fmi3Byte nothing[1] = {0};

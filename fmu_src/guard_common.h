@@ -82,14 +82,29 @@ static int model_attribute(const char *resources, const char *name, char *value,
 /* --- handles -------------------------------------------------------------------------------- */
 
 /* The handles handed out and still live (instances and states): a number -> object table,
-   open addressing. A handle is a new number each time (next_handle grows by 16 and is never
-   re-used), so that a master's stale or made-up handle is found in no entry and nothing is
-   read through it. */
+   open addressing. A handle is a new number each time, so that a master's stale or made-up
+   handle is found in no entry and nothing is read through it, and one that no other copy of
+   this library in the process hands out either: a master that unpacks an FMU for each run loads
+   a copy per run, each with its own table, and a handle of one copy passed to another must be
+   found in none of its entries (it named that copy's own instance or state before). So the high
+   bits of a handle are this copy's (the page of its own next_count, distinct for distinct copies;
+   none on 32 bits, where there is no room), the low HANDLE_LOW_BITS count by 16 from
+   GUARD_HANDLE_BASE's, re-used only after 2^24 handles. */
 typedef struct { uintptr_t handle; void *object; } live_entry;
 static live_entry *live = NULL;
 static size_t live_capacity = 0, live_used = 0;   /* used: entries and tombstones */
-static uintptr_t next_handle = GUARD_HANDLE_BASE;
+#define HANDLE_LOW_BITS 28
+#define HANDLE_LOW_MASK (((uintptr_t)1 << HANDLE_LOW_BITS) - 1)
+static uintptr_t next_count = GUARD_HANDLE_BASE & HANDLE_LOW_MASK;
 #define TOMBSTONE ((uintptr_t)1)
+
+static uintptr_t copy_tag(void) {
+#if UINTPTR_MAX > 0xffffffffu
+    return ((uintptr_t)&next_count >> 12) << HANDLE_LOW_BITS;     /* user addresses < 2^47 */
+#else
+    return 0;
+#endif
+}
 
 static size_t slot_of(uintptr_t h, size_t capacity) {
     uint64_t x = h;
@@ -130,9 +145,9 @@ static uintptr_t live_add(void *object) {
         live_capacity = capacity;
         live_used = used;
     }
-    next_handle += 16;
-    if (next_handle <= TOMBSTONE) next_handle = GUARD_HANDLE_BASE;   /* 32-bit: after 2^28 handles */
-    uintptr_t h = next_handle;
+    next_count = (next_count + 16) & HANDLE_LOW_MASK;
+    if (next_count <= TOMBSTONE) next_count = 16;                    /* after 2^24 handles */
+    uintptr_t h = copy_tag() | next_count;
     size_t i = slot_of(h, live_capacity);
     while (live[i].handle > TOMBSTONE) i = (i + 1) & (live_capacity - 1);
     if (!live[i].handle) live_used++;

@@ -5,9 +5,10 @@ fields; here any field of any of the four FMUs takes a generated value (NaN, inf
 type, another shape, another phase), and the property is on the FMU's whole state: refused
 leaves it as it was, accepted holds exactly the bytes restored.
 
-Three defects found here sit in files this round could not change; their tests are strict
-xfails that state the correct behaviour (each reason names the file; the scenario is the
-reproduction)."""
+The scenarios are the reproductions of what they found: a declared size beyond any state
+(fmi2Fatal, a segfault), state handles equal across unpacked copies of the FMU (another
+instance's handle applied with OK), the robot's running state under a phase without one
+(accepted)."""
 import json
 import os
 import subprocess
@@ -72,23 +73,31 @@ def test_every_fmus_own_state_before_initialisation_and_after_terminate_is_set_a
         assert got.get("init", ERROR) == ERROR, (label, got)   # the second of each: initialisation refused
 
 
-@pytest.mark.xfail(strict=True, reason="wcr/fmi/robot_slave.py check_core_state does not compare core.running "
-                                       "with fmu.phase (not editable in round 11b)")
 def test_the_robots_running_state_relabelled_as_one_without_an_integrator_is_refused(relabelled):
+    # a live robot has its integrator while stepping and once terminated from there only
+    # (robot_slave.check_core_state); before, these were accepted with OK
     for label, got in relabelled["WallClimbingRobot"].items():
         assert got["accepted"] is False and got["unchanged"] is True, (label, got)
+        phase = "terminated' (terminated from the error state)" if label == "terminated after an error" else f"{label}'"
+        assert got["message"] == (f"robot: setFMUstate refused: field core.running = True: the FMU's phase "
+                                  f"'{phase} has no running integrator"), (label, got)
 
 
-@pytest.mark.xfail(strict=True, reason="fmu_src/fmi2_guard.c passes any size to pythonfmu, whose "
-                                       "PyBytes_FromStringAndSize fails: fmi2Fatal (not editable in round 11b)")
 def test_a_declared_state_size_beyond_any_state_is_refused_with_error_before_a_byte_is_read():
-    r = _run("declared_size", 2 ** 40)                # the array holds about 6 KB
-    assert r["status"] == ERROR and r["state"] is False, r
-    assert any("deSerializeFMUstate refused" in m for m in r["messages"]), r
+    # before: fmi2Fatal (pythonfmu's PyBytes_FromStringAndSize of 2^40 bytes), a segfault at 1e8
+    from wcr.fmi.state_format import MAX_BYTES
+    for size in (2 ** 40, 10 ** 8, MAX_BYTES + 1):
+        r = _run("declared_size", size)               # the array holds about 6 KB
+        assert r["status"] == ERROR and r["state"] is False, (size, r)
+        assert r["messages"] == [f"fmi2DeSerializeFMUstate refused: {size} bytes, more than any state of this "
+                                 f"FMU holds ({MAX_BYTES} at most): nothing was read"], (size, r)
 
 
-@pytest.mark.xfail(strict=True, reason="fmu_src/guard_common.h numbers handles from the same base in every "
-                                       "unpacked copy of the FMU (not editable in round 11b)")
 def test_a_state_handle_of_another_instance_is_refused_and_changes_nothing():
+    # two instances from two unpacked copies of the FMU (fmpy unpacks one per run): their state
+    # handles were the same numbers, so B took A's handle for its own older state and applied it
+    # with OK; the handles of each copy are now its own (guard_common.h, copy_tag)
     r = _run("state_of_another_copy")
-    assert r["status"] == ERROR and r["X after"] == r["X before"], r
+    assert r["handles equal"] is False, r
+    assert r["status"] == ERROR and r["X after"] == r["X before"] != r["A's X"], r
+    assert r["messages"] == ["setFMUstate refused: not a live FMU state of this instance (never got from it, or freed)"], r

@@ -389,6 +389,12 @@ def fmi2_guard(resources, model_identifier: str):
       fmi2CoSimulation, b"not-the-guid", resources, byref(callbacks), 0, 1)`` returns an
       instance. Guard: compared with the guid of the FMU's modelDescription.xml (next to
       resources/); another one, an empty one or NULL is refused (NULL) naming both.
+    * SIZE. Symptom: fmi2DeSerializeFMUstate with a size no state has (a master's mistake:
+      2^40 bytes declared on a 6 KB array) returns fmi2Fatal, and 1e8 segfaults. Cause:
+      ``PySlaveInstance::DeSerializeFMUstate`` copies ``size`` bytes into a Python bytes object
+      before the slave sees any. Reproduction: ``tests/state_bytes_scenarios.py declared_size
+      1099511627776``. Guard: a size above state_format.MAX_BYTES (compiled in:
+      build.guard_defines) is refused with fmi2Error before a byte is read.
     * E (resource URI). Symptom: fmi2Instantiate segfaults when the FMU is unpacked under a path
       that a file URI percent-encodes (``ü # % = , @``). Cause: it undoes only ``%20`` and cuts
       ``file://``. Reproduction: ``TMPDIR=$(mktemp -d)/ü python -c "import fmpy;

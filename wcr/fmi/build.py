@@ -719,15 +719,25 @@ def guard_digest(source_dir: Path | None = None) -> str | None:
     return _guard_sources_digest(source)
 
 
+def guard_defines() -> list:
+    """What both guards take from the Python side when they are compiled (one source for each
+    fact): the largest serialized FMU state the slaves read (state_format.MAX_BYTES), beyond
+    which the guard refuses fmi2DeSerializeFMUstate before a byte is read."""
+    from .state_format import MAX_BYTES
+    return [f"-DWCR_MAX_STATE_BYTES={MAX_BYTES}"]
+
+
 def _guard_sources_digest(source: Path) -> str | None:
     """SHA-256 of a guard's C source followed by the header both guards include
-    (stack_defects.GUARD_COMMON, beside it): a change to either rebuilds the guard. None where
-    the header is missing."""
+    (stack_defects.GUARD_COMMON, beside it) and the definitions it is compiled with
+    (:func:`guard_defines`): a change to any rebuilds the guard. None where the header is
+    missing."""
     import hashlib
     common = source.parent / stack_defects.GUARD_COMMON
     if not common.is_file():
         return None
-    return hashlib.sha256(source.read_bytes() + common.read_bytes()).hexdigest()
+    return hashlib.sha256(source.read_bytes() + common.read_bytes()
+                          + " ".join(guard_defines()).encode()).hexdigest()
 
 
 def add_fmi2_guard(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) -> bool:
@@ -742,7 +752,7 @@ def add_fmi2_guard(fmu: Path, spec: FmuSpec, source_dir: Path | None = None) -> 
         compiler, headers = c_compiler(), fmi2_headers()
         if not compiler or headers is None:
             raise RuntimeError("no C compiler (cc or gcc) or no FMI 2.0 headers (fmpy's c-code)")
-        subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", "-o", str(guard),
+        subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", *guard_defines(), "-o", str(guard),
                         str(Path(source_dir or slave_scripts_dir()) / stack_defects.GUARD_SOURCE),
                         "-ldl", "-lpthread"], check=True, capture_output=True, text=True)
         return guard_digest(source_dir)
@@ -946,7 +956,8 @@ def add_fmi3_guard(fmu: Path, source_dir: Path | None = None, spec: FmuSpec = FM
         if digest is None:
             raise RuntimeError("no C compiler (cc or gcc) or no FMI 3.0 headers (fmpy's c-code)")
         options = _fmi3_guard_options(ET.fromstring(members["modelDescription.xml"]))
-        subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", *options, "-o", str(guard),
+        subprocess.run([compiler, "-shared", "-fPIC", "-O2", f"-I{headers}", *guard_defines(), *options,
+                        "-o", str(guard),
                         str(Path(source_dir or slave_scripts_dir()) / stack_defects.FMI3_GUARD_SOURCE),
                         "-ldl", "-lpthread", "-lm"], check=True, capture_output=True, text=True)
         return digest

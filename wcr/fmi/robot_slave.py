@@ -17,7 +17,7 @@ from ..physics.parameters import INPUT_NAMES, PARAMETERS, Parameters, STATE_NAME
 from ..solver import state_fields
 from ..solver.solvers import AHEAD_STEPS
 from ..solver.state_fields import StateError
-from .slave import STEPPING, Refusal, TableSlave, require_derived
+from .slave import STEPPING, TERMINATED, Refusal, TableSlave, require_derived
 from .variables import ROBOT_VARIABLES
 
 _STATES = STATE_NAMES
@@ -444,10 +444,18 @@ class RobotSlave(TableSlave):
 
     def check_core_state(self, core, values, fields):
         running = state_fields.require(core, "running", bool, "a boolean")
+        # a live instance has its integrator while stepping and once terminated from there; none
+        # before initialisation, in the error state (only a refused exitInitializationMode leads
+        # there, and initialize makes the integrator last) and once terminated from it
+        phase = fields["fmu.phase"]
+        if running != (phase == STEPPING or (phase == TERMINATED and fields["fmu.error"] is None)):
+            if phase == STEPPING:
+                raise StateError("field core.running: a stepping FMU has a running integrator")
+            after_error = " (terminated from the error state)" if phase == TERMINATED else ""
+            raise StateError(f"field core.running = {running}: the FMU's phase {phase!r}{after_error} "
+                             f"has {'no' if running else 'a'} running integrator")
         if not running:
             state_fields.require_names(core, ["running"])
-            if fields["fmu.phase"] == STEPPING:
-                raise StateError("field core.running: a stepping FMU has a running integrator")
             return
         try:
             model = self._model(values)
