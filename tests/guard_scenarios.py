@@ -825,5 +825,222 @@ def shortcuts_against_pythonfmu_alone():
     return out
 
 
+def _fmus_own(suffix):
+    """The FMU's private copy of the wcr module whose name ends in ``suffix`` (pythonfmu loads the
+    FMU's sources under a package name of their own)."""
+    return next(m for n, m in sys.modules.items() if n.endswith(suffix) and "wallclimbingrobot" in n)
+
+
+LIFTING = {"H": 0.37, "F_a": 30.0, **CLIMB}          # a wheel leaves the wall at t = 23.6 ms
+PAPER_SIGNS = {"paper_signs": True, "u_r1": 2.0, "u_r2": 0.5, "u_r3": 2.0, "u_r4": 0.5}   # diverges at 78 ms
+
+
+class _Recorded:
+    """An OpenSlave driven by raw FMI calls (statuses, not exceptions), each call's status and the
+    bits of what it gave recorded in ``trace``; doSteps by a master that counts (``grid``) or
+    adds (``add``) its steps (_TimedMaster), and the doSteps that reached the slave's Python."""
+
+    def __init__(self, name, start):
+        import math
+        self.math = math
+        self.s = s = OpenSlave(start_values=start, instance_name=name, record=True, logging_on=False)
+        self.start, self.trace, self.state, self.blob = start, [], None, None
+        self.master = _TimedMaster(s)
+        self.c = s.fmu.component
+        vrs = ctypes.POINTER(c_uint)
+        self._get = raw(s, "fmi2GetReal", c_void_p, vrs, ctypes.c_size_t, ctypes.POINTER(c_double))
+        self._set = raw(s, "fmi2SetReal", c_void_p, vrs, ctypes.c_size_t, ctypes.POINTER(c_double))
+        self._real_status = raw(s, "fmi2GetRealStatus", c_void_p, c_int, ctypes.POINTER(c_double))
+        self.python_steps = [0]
+        slave = slave_object(name)
+        do_step, count = slave.do_step, self.python_steps
+
+        def counted(t, h):
+            count[0] += 1
+            return do_step(t, h)
+        slave.do_step = counted
+
+    def read(self, names):
+        vr = (c_uint * len(names))(*(self.s.vr[n] for n in names))
+        values = (c_double * len(names))()
+        status = self._get(self.c, vr, len(names), values)
+        self.trace.append(("read", names, status, _bits(values) if status == OK else None))
+        return values
+
+    def call(self, op):
+        s, m, math = self.s, self.master, self.math
+        kind = op[0]
+        if kind == "steps":
+            _, n, h, style, read_every = op
+            for k in range(n):
+                status = m.step(h, style)
+                self.trace.append(("doStep", m.t, status))
+                if read_every and k % read_every == 0:
+                    self.read(PUBLISHED[:3])
+                if status != OK:
+                    m.h = None
+                    break
+        elif kind == "read":
+            self.read(op[1])
+        elif kind == "set":
+            now = self.read([op[1]])[0]
+            value = {"same": now, "last bit": math.nextafter(now, math.inf),
+                     "new": (60.0 if now != 60.0 else 51.5) if op[1] == "F_a" else (0.3 if now != 0.3 else 0.4)}[op[2]]
+            status = self._set(self.c, (c_uint * 1)(s.vr[op[1]]), 1, (c_double * 1)(value))
+            self.trace.append(("setReal", op[1], status))
+        elif kind == "last successful time":
+            from fmpy.fmi2 import fmi2LastSuccessfulTime
+            last = c_double(-1.0)
+            status = self._real_status(self.c, fmi2LastSuccessfulTime, byref(last))
+            self.trace.append(("lastSuccessfulTime", status, _bits([last.value])))
+        elif kind == "message":
+            self.trace.append(("message", s.message()))
+        elif kind == "get state":
+            if self.state is not None:
+                s.fmu.freeFMUstate(self.state)
+            self.state, self.state_time = s.fmu.getFMUstate(), m.t
+        elif kind == "set state" and self.state is not None:
+            s.fmu.setFMUstate(self.state)
+            m.t, m.h = self.state_time, None
+        elif kind == "serialize":
+            state = s.fmu.getFMUstate()
+            self.blob = (bytes(s.fmu.serializeFMUstate(state)), m.t)
+            s.fmu.freeFMUstate(state)
+            self.trace.append(("serialized", self.blob[0].hex()))
+        elif kind == "deserialize" and self.blob is not None:
+            state = s.fmu.deSerializeFMUstate(self.blob[0])
+            s.fmu.setFMUstate(state)
+            s.fmu.freeFMUstate(state)
+            m.t, m.h = self.blob[1], None
+        elif kind == "odd step":                   # not from the FMU's time, or of no valid size
+            status = raw(s, "fmi2DoStep", c_void_p, c_double, c_double, c_int)(
+                self.c, m.t + op[1] * math.ulp(m.t or 1.0), op[2], 1)
+            self.trace.append(("odd doStep", op[1:], status))
+            m.h = None
+        elif kind == "reset":
+            status = raw(s, "fmi2Reset", c_void_p)(self.c)
+            s.fmu.setupExperiment(startTime=0.0)
+            s.fmu.enterInitializationMode()
+            for name, value in self.start.items():
+                s.set(name, value)
+            s.fmu.exitInitializationMode()
+            m.t, m.h = 0.0, None
+            self.trace.append(("reset", status))
+        elif kind == "terminate":
+            self.trace.append(("terminate", raw(s, "fmi2Terminate", c_void_p)(self.c)))
+
+    def close(self):
+        for op in (("last successful time",), ("read", PUBLISHED), ("serialize",)):
+            self.call(op)
+        if self.state is not None:
+            self.s.fmu.freeFMUstate(self.state)
+        self.s.close()
+
+
+def steps_taken_ahead_against_none():
+    """The robot FMU with its solver's steps taken ahead (CompiledRadauSolver.look_ahead: the
+    guard's window reaches over them) against the same FMU with none (AHEAD_STEPS = 0 in its
+    private copy of wcr.solver.solvers), through fmpy's FMU2Slave: generated call sequences
+    (hypothesis) of doSteps of many sizes (0.1 ms to 0.2 s, hundreds in a row) by masters that
+    count or add their steps, reading after each, some or none; reads of any outputs and inputs;
+    inputs set to the same, new or last-bit-different values; FMU states got, set, serialized
+    and deserialized; fmi2LastSuccessfulTime; getString; doSteps not from the FMU's time or of
+    no valid size; reset and terminate; from start values that climb, that lift a wheel off the
+    wall (t = 23.6 ms) and of the paper's signs (diverging at 78 ms). Every status, every value
+    read and every serialized FMU state must be the same, bit for bit. Counts the doSteps that
+    reached the slave's Python each way."""
+    import math
+    import os
+    from hypothesis import HealthCheck, given, settings, strategies as st
+    examples = int(os.environ.get("WCR_AHEAD_EXAMPLES", "150"))
+    solvers = None
+    names = list(PUBLISHED) + list(INPUTS)
+    op = st.one_of(
+        st.tuples(st.just("steps"), st.integers(1, 60), st.sampled_from([0.0005, 0.001, 0.0037, 0.01, 0.05, 0.2]),
+                  st.sampled_from(["grid", "add"]), st.sampled_from([0, 1, 3])),
+        st.tuples(st.just("steps"), st.integers(100, 400), st.sampled_from([0.0001, 0.0005, 0.001]),
+                  st.sampled_from(["grid", "add"]), st.sampled_from([0, 7])),
+        st.tuples(st.just("read"), st.lists(st.sampled_from(names), min_size=1, max_size=5)),
+        st.tuples(st.just("set"), st.sampled_from(INPUTS), st.sampled_from(["same", "new", "last bit"])),
+        st.tuples(st.sampled_from(["last successful time", "message", "get state", "set state", "serialize",
+                                   "deserialize", "reset", "terminate"])),
+        st.tuples(st.just("odd step"), st.sampled_from([-1, 0, 1]), st.sampled_from([0.0, 0.001, -0.001, math.inf])))
+    counts = {"examples": 0, "python doSteps with": 0, "python doSteps without": 0}
+    differences = []
+
+    def play(ops, start, ahead):
+        old = solvers.AHEAD_STEPS
+        solvers.AHEAD_STEPS = old if ahead else 0
+        counts["instances"] = counts.get("instances", 0) + 1
+        r = _Recorded(f"ahead-{counts['instances']}", start)
+        try:
+            for o in ops:
+                r.call(o)
+            r.close()
+        finally:
+            solvers.AHEAD_STEPS = old
+        counts["python doSteps with" if ahead else "python doSteps without"] += r.python_steps[0]
+        return r.trace
+
+    @settings(max_examples=examples, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+    @given(st.lists(op, min_size=1, max_size=40), st.sampled_from(["climb", "lift-off", "paper signs"]))
+    def check(ops, start):
+        start = {"climb": CLIMB, "lift-off": LIFTING, "paper signs": PAPER_SIGNS}[start]
+        counts["examples"] += 1
+        with_, without = play(ops, start, True), play(ops, start, False)
+        if with_ != without:
+            i = next((i for i, (a, b) in enumerate(zip(with_, without)) if a != b), min(len(with_), len(without)))
+            differences.append(f"{start} {ops}: call {i}: {with_[i:i + 1]} against {without[i:i + 1]}")
+            raise AssertionError(differences[-1])
+
+    OpenSlave(instance_name="loads-the-fmu").close()
+    solvers = _fmus_own("solver.solvers")
+    counts["AHEAD_STEPS"] = solvers.AHEAD_STEPS
+    try:
+        check()
+    except AssertionError:
+        pass
+    return {**counts, "differences": differences[-1:]}
+
+
+def read_interrupted_in_steps_taken_ahead():
+    """A master that reads the pose and an input (only the slave's Python answers that) after
+    every 1 ms step: after steps the guard made over the solver's steps taken ahead, the read
+    moves the slave there (_catch_up), through those steps. An interrupt (KeyboardInterrupt)
+    arriving just after the solver took them (CompiledRadauSolver._take_ahead made to raise
+    once, as a signal delivered there would) refuses that read, and the time is told later:
+    the run must then end where a run never interrupted ends, to the bit (outputs, serialized
+    FMU state, fmi2LastSuccessfulTime), as it does without steps taken ahead, where that move
+    only sets the time."""
+    def run(name, interrupt):
+        r = _Recorded(name, CLIMB)
+        cls = _fmus_own("solver.solvers").CompiledRadauSolver
+        take, fired = cls._take_ahead, []
+
+        def interrupted(solver, *args):
+            steps = take(solver, *args)
+            frame = sys._getframe(1)
+            while frame is not None and frame.f_code.co_name != "get_real":
+                frame = frame.f_back
+            if interrupt and frame is not None and not fired:
+                fired.append(solver.t)
+                raise KeyboardInterrupt
+            return steps
+        cls._take_ahead = interrupted
+        try:
+            for _ in range(600):
+                r.call(("steps", 1, 0.001, "grid", 0))
+                r.read(PUBLISHED[:3] + ("F_a",))
+            refused = [t for t in r.trace if t[0] == "read" and t[2] != OK]
+            r.close()
+        finally:
+            cls._take_ahead = take
+        return {"interrupts": len(fired), "refused reads": len(refused), "end": r.trace[-3:]}
+    hit, clean = run("interrupted-ahead", True), run("clean-ahead", False)
+    return {"interrupts": hit["interrupts"], "refused reads": [hit["refused reads"], clean["refused reads"]],
+            "same end": hit["end"] == clean["end"],
+            "differing": [a[0] for a, b in zip(hit["end"], clean["end"]) if a != b]}
+
+
 if __name__ == "__main__":
     print(json.dumps(globals()[sys.argv[1]]()))

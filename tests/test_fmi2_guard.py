@@ -329,3 +329,27 @@ def test_a_change_to_the_header_both_guards_include_changes_both_guards_digests(
     assert after[0] != before[0] and after[1] != before[1]
     (tmp_path / stack_defects.GUARD_COMMON).unlink()
     assert build.guard_digest(tmp_path) is None and build.fmi3_guard_digest(tmp_path) is None
+
+
+def test_the_steps_the_solver_takes_ahead_change_no_status_value_or_fmu_state_of_any_call_sequence():
+    # The robot FMU takes its solver's next steps ahead while the inputs stay held, and the guard's
+    # window reaches over them (CompiledRadauSolver.look_ahead, RobotSlave.do_step). Generated call
+    # sequences through fmpy's FMU2Slave (steps of 0.1 ms to 0.2 s, reads, sets of the same, new
+    # or last-bit-different inputs, FMU states got, set, serialized and restored, reset,
+    # terminate, steps not from the FMU's time; climbing, lifting off, diverging) with them and
+    # with none (AHEAD_STEPS = 0 in the FMU's copy of wcr): every status, value read and
+    # serialized FMU state the same, bit for bit; and fewer doSteps reached Python with them.
+    r = run("steps_taken_ahead_against_none")
+    assert r["AHEAD_STEPS"] > 0 and r["examples"] >= 150 and r["differences"] == [], r
+    assert r["python doSteps with"] < 0.8 * r["python doSteps without"], r
+
+
+def test_a_read_interrupted_while_moving_through_the_steps_taken_ahead_leaves_the_run_as_if_never_interrupted():
+    # A getReal after steps the guard made over the solver's steps taken ahead moves the slave
+    # through them (RobotSlave._catch_up); a KeyboardInterrupt just after the solver took them
+    # refuses the read, the time told later. Before: the solver had moved, the integrator had not
+    # counted its steps: the run ended with one step fewer in its FMU state than a run never
+    # interrupted (its outputs the same). Now the move goes back where it began.
+    r = run("read_interrupted_in_steps_taken_ahead")
+    assert r["interrupts"] == 1 and r["refused reads"] == [1, 0], r
+    assert r["same end"], r

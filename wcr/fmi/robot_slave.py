@@ -411,8 +411,19 @@ class RobotSlave(TableSlave):
                 and _holds(_held_inputs(self.__dict__), integrator.u)):
             raise RuntimeError(f"the FMU's binary moved the time to {end!r} s, which the model cannot "
                                f"reach from t = {self.time!r} s by moving time alone")
-        if end > s.t:                   # the steps taken ahead up to there (valid, each checked)
-            integrator.advance_lazily(end, integrator.u)
+        if end > s.t:
+            # the steps taken ahead up to there (valid, each checked), as advance takes them; a
+            # move interrupted half-way (a KeyboardInterrupt in getReal, which then refuses the
+            # read, the time told later) goes back to where it began, steps counted and all
+            began = (s.mark(), integrator.t, integrator._pending, integrator._x, integrator._published,
+                     integrator.steps)
+            try:
+                integrator.advance_lazily(end, integrator.u)
+            except BaseException:
+                (mark, integrator.t, integrator._pending, integrator._x, integrator._published,
+                 integrator.steps) = began
+                s.rewind(mark)
+                raise
         else:
             integrator._published = None
             integrator.t = integrator._pending = end

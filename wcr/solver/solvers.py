@@ -218,6 +218,18 @@ class CompiledRadauSolver:
                                             float(sliding_limit)))
         self.horizon = float(self._W[self._have - 1, r._S + r.S_T])
 
+    def mark(self):
+        """Where the solver is, for :meth:`rewind`: its state and its place among the steps taken
+        ahead."""
+        return self.get_state(), self._at, self._have, self.horizon, self._want, self._held
+
+    def rewind(self, mark):
+        """Back to where :meth:`mark` was taken, with the steps taken ahead then (their rows, which
+        only look_ahead writes): after a move through them that was interrupted half-way."""
+        state, at, have, horizon, want, held = mark
+        self.set_state(state)
+        self._at, self._have, self.horizon, self._want, self._held = at, have, horizon, want, held
+
     def _failure(self, status):
         if status == self._radau.STEP_TOO_SMALL:
             return SolverFailure("the step size fell below the resolution of time")
