@@ -82,7 +82,7 @@ class RobotSlave(TableSlave):
         self._ahead_filled = 0          # how many the last one did
         self._ahead_guesses = (None, None)  # its guesses of the times (_next_times)
         self._ahead_kind = None         # of master, once known: "added" or "counted"
-        self._ahead_for = None          # (solver, its time, the inputs) the rows were made for
+        self._ahead_for = None          # (solver, its horizon, the inputs) the rows were made for
         self._grid_origin = 0.0         # the start time (initialize)
         self._window_end = 0.0          # where do_step last opened the window to
         # where the slave leaves the inputs its integrator holds, whose sets within its rounding
@@ -293,7 +293,9 @@ class RobotSlave(TableSlave):
         answers reads at those times itself (it compares times exactly, so a wrong guess only
         leaves a read to Python). Only for a master that read since the last fill; as many
         rows as it read of the last one's, doubled while it read them all (AHEAD_ROWS at most);
-        the times of one kind of master once the last row it read was of that kind alone."""
+        the times of one kind of master once the last row it read was of that kind alone, then
+        also over the solver's steps taken ahead (its horizon). Returns the last row's time, or
+        None where no rows were made."""
         ahead = self._ahead
         ahead[_VALID] = 0.0
         reads, reach, last = ahead[_READS], ahead[_REACH], ahead[_LAST]

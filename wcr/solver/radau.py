@@ -553,8 +553,9 @@ def look_ahead(W, LUC, PIV, have, count, sliding_limit):
     """The solver's next steps taken ahead, the inputs held: row j of W, LUC, PIV is its whole
     state after the step from row j - 1 (row 0 its state now), for j = have, ..., count - 1.
     Each step is :func:`advance`'s, with its valid_at_end test; the first that fails or ends
-    where the test fails is not kept (row j left as it came), so the rows hold only steps that
-    advance would take and go on from. Returns how many rows hold a state."""
+    where the test fails is not kept (its row holds the failed attempt and is not counted), so
+    the rows hold only steps that advance would take and go on from. Returns how many rows hold
+    a state."""
     j = have
     while j < count:
         W[j, :] = W[j - 1]

@@ -150,7 +150,7 @@ class CompiledRadauSolver:
         taken; the number of steps taken). Steps taken ahead (look_ahead) are taken first, by
         copying the state after the last of them needed: the same steps and numbers."""
         r = self._radau
-        taken = self._take_ahead(float(t_end), int(limit)) if self._have > self._at + 1 else 0
+        taken = self._take_ahead(float(t_end), int(limit)) if self._have > self._at + 1 and self.t < t_end else 0
         if self.t >= t_end or taken >= limit:
             ended = "reached" if self.t >= t_end else "at limit"
         else:
@@ -173,7 +173,8 @@ class CompiledRadauSolver:
 
     def _take_ahead(self, t_end, limit):
         """Move to the first step taken ahead that reaches t_end (or the last of them, or the
-        ``limit``-th): its state copied in; how many steps that was."""
+        ``limit``-th): its state copied in; how many steps that was. Only for t_end beyond the
+        solver's time (advance asks for no step otherwise)."""
         r = self._radau
         ends = self._W[self._at + 1:self._have, r._S + r.S_T]
         steps = min(int(np.searchsorted(ends, t_end)) + 1, len(ends), limit)
