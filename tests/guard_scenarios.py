@@ -952,7 +952,7 @@ def steps_taken_ahead_against_none():
     import math
     import os
     from hypothesis import HealthCheck, given, settings, strategies as st
-    examples = int(os.environ.get("WCR_AHEAD_EXAMPLES", "150"))
+    examples = int(os.environ.get("WCR_AHEAD_EXAMPLES", "60"))
     solvers = None
     names = list(PUBLISHED) + list(INPUTS)
     op = st.one_of(

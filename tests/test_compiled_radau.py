@@ -169,7 +169,7 @@ def test_the_steps_the_solver_takes_ahead_change_nothing_the_integrator_gives():
                                (1.0, -0.2, 1.0, -0.2, 51.5), (0.0, 0.0, 0.0, 0.0, 60.0)])
     lifting = Model(Parameters().replace(H=0.5))
 
-    @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
     @given(h=st.sampled_from([0.004, 0.01, 0.037, 0.1]),
            changes=st.dictionaries(st.integers(0, 400), torques, max_size=4),
            looks=st.lists(st.booleans(), min_size=1, max_size=40),

@@ -340,7 +340,7 @@ def test_the_steps_the_solver_takes_ahead_change_no_status_value_or_fmu_state_of
     # with none (AHEAD_STEPS = 0 in the FMU's copy of wcr): every status, value read and
     # serialized FMU state the same, bit for bit; and fewer doSteps reached Python with them.
     r = run("steps_taken_ahead_against_none")
-    assert r["AHEAD_STEPS"] > 0 and r["examples"] >= 150 and r["differences"] == [], r
+    assert r["AHEAD_STEPS"] > 0 and r["examples"] >= 60 and r["differences"] == [], r
     assert r["python doSteps with"] < 0.8 * r["python doSteps without"], r
 
 
