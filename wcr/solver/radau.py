@@ -465,31 +465,6 @@ def observe_many(w, times, out):
         _observe(w, times[k], out[k * width:(k + 1) * width])
 
 
-@kernel("i8(f8[::1], b1, f8, f8, f8, i8, f8[::1], f8[::1])")
-def observe_ahead(w, counted, start, size, first, count, times, out):
-    """:func:`observe` at the times a master's next steps will reach within the last step, at
-    most ``count`` of them, into times[k] and row k of ``out`` (its out.size // times.size values
-    from k times that many on); returns how many. ``counted``: a master that counts its steps,
-    start + k * size for k = first, first + 1, ... (``first`` a whole number); else one that adds
-    them up: first, first + size, first + size + size, ... The same times as the robot slave's
-    _next_times makes in Python, the same numbers as observe."""
-    t_max = w[_S + S_T]
-    width = out.size // times.size
-    k = first
-    point = start + k * size if counted else first
-    n = 0
-    while point <= t_max and n < count:
-        times[n] = point
-        _observe(w, point, out[n * width:(n + 1) * width])
-        n += 1
-        if counted:
-            k += 1.0
-            point = start + k * size
-        else:
-            point = point + size
-    return n
-
-
 @helper
 def _observe(w, t, out):
     _interpolate(w, t, out)
@@ -568,10 +543,15 @@ def look_ahead(W, LUC, PIV, have, count, sliding_limit):
 
 
 @kernel("i8(f8[:, ::1], i8, i8, b1, f8, f8, f8, i8, f8[::1], f8[::1])")
-def observe_ahead_steps(W, lo, hi, counted, start, size, first, count, times, out):
-    """:func:`observe_ahead` over the steps in rows lo, ..., hi - 1 of W (look_ahead), each time
-    within the first of them that reaches it, from that row's interpolant: the times and numbers
-    observe_ahead gives in each step, as one sequence. Returns how many."""
+def observe_ahead(W, lo, hi, counted, start, size, first, count, times, out):
+    """:func:`observe` at the times a master's next steps will reach within the steps in rows lo,
+    ..., hi - 1 of W (the solver's state now, then its steps taken ahead: look_ahead), each time
+    from the interpolant of the first of them that reaches it, at most ``count`` times, into
+    times[k] and row k of ``out`` (its out.size // times.size values from k times that many on);
+    returns how many. ``counted``: a master that counts its steps, start + k * size for k =
+    first, first + 1, ... (``first`` a whole number); else one that adds them up: first, first +
+    size, first + size + size, ... The same times as the robot slave's _next_times makes in
+    Python, the same numbers as observe."""
     width = out.size // times.size
     k = first
     point = start + k * size if counted else first
@@ -603,7 +583,7 @@ def state_at(w, t, out):
 
 #: The entry points, compiled together with everything they call.
 ENTRY_POINTS = ("start", "restart", "step", "interpolate", "observe", "observe_many", "valid_at_end",
-                "advance", "state_at", "observe_ahead", "look_ahead", "observe_ahead_steps")
+                "advance", "state_at", "observe_ahead", "look_ahead")
 #: The extension module the FMU's build compiles them into (jit.compile_ahead_of_time).
 EXTENSION = "_radau_aot"
 

@@ -107,6 +107,7 @@ class CompiledRadauSolver:
         self.w[radau._U:radau._S] = u
         self._scalars = self.w[radau._S:radau._Z]
         self._z = self.w[radau._Z:radau._F]
+        self._w_row = self.w.reshape(1, -1)         # w as the one row of radau.observe_ahead
         self._buffer = np.zeros(n)
         self._out = np.zeros(n + len(OUTPUT_NAMES))
         kernels.start(self.w, float(t0), np.array(z0, dtype=float), float(rtol))
@@ -210,10 +211,10 @@ class CompiledRadauSolver:
             self._W[0], self._LUC[0], self._PIV[0] = self.w, self.LUc, self.piv
             self._at, self._have = 0, 1
         elif self._at:
-            kept = self._have - self._at
-            self._W[:kept], self._LUC[:kept], self._PIV[:kept] = (
-                self._W[self._at:self._have].copy(), self._LUC[self._at:self._have].copy(),
-                self._PIV[self._at:self._have].copy())
+            kept = self._have - self._at       # (NumPy copies overlapping rows as if buffered)
+            self._W[:kept] = self._W[self._at:self._have]
+            self._LUC[:kept] = self._LUC[self._at:self._have]
+            self._PIV[:kept] = self._PIV[self._at:self._have]
             self._at, self._have = 0, kept
         self._have = int(self._k.look_ahead(self._W, self._LUC, self._PIV, self._have, want + 1,
                                             float(sliding_limit)))
@@ -265,12 +266,10 @@ class CompiledRadauSolver:
 
     def observe_ahead(self, counted, start, size, first, count, times, out):
         """radau.observe_ahead: the published rows at the times a master's next steps reach
-        within the last step and the steps taken ahead (radau.observe_ahead_steps: up to
-        ``horizon``) (``times`` and ``out`` the whole blocks they go to); how many."""
-        if self._have > self._at + 1:
-            return self._k.observe_ahead_steps(self._W, self._at, self._have, bool(counted), float(start),
-                                               float(size), float(first), int(count), times, out)
-        return self._k.observe_ahead(self.w, bool(counted), float(start), float(size), float(first),
+        within the last step and the steps taken ahead (up to ``horizon``) (``times`` and ``out``
+        the whole blocks they go to); how many."""
+        W, lo, hi = (self._W, self._at, self._have) if self._have > self._at + 1 else (self._w_row, 0, 1)
+        return self._k.observe_ahead(W, lo, hi, bool(counted), float(start), float(size), float(first),
                                      int(count), times, out)
 
     def valid_at_end(self, sliding_limit):
