@@ -169,6 +169,48 @@ def test_a_batch_size_below_one_is_refused_naming_it():
         run_study("monte-carlo", 4, batch=0, progress=None)
 
 
+def test_the_workers_holding_the_fmu_dying_mid_sweep_lose_no_sample(dask_cluster):
+    """Every worker that holds the study's FMU is killed once the first batch is in. Dask's Active
+    Memory Manager keeps one copy of data (a broadcast scatter is reduced within 2 s); scattered
+    bytes died with their holder and every later batch came back "cancelled: already forgotten"
+    (CI, 2026-12-21). The FMU is a task's result now: Dask makes it again and the rows are those of
+    a run without deaths."""
+    from dask.distributed import Client, LocalCluster
+
+    from wcr.stack_defects import DASK_HTTP_PORT
+    from wcr.studies.sweep import fmu_key
+
+    clean = run_study("monte-carlo", 8, scheduler=dask_cluster, batch=2, progress=None)
+    key = fmu_key(robot_fmu().read_bytes())
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, silence_logs=50, **DASK_HTTP_PORT)
+    client = Client(cluster)
+
+    class KillTheHolders:
+        killed = []
+
+        def write(self, text):
+            if not self.killed:
+                holders = client.who_has().get(key, ())      # (who_has takes futures, not keys)
+                pids = client.run(os.getpid, workers=list(holders))
+                self.killed = sorted(pids)
+                for pid in pids.values():
+                    os.kill(pid, signal.SIGKILL)
+
+        def flush(self):
+            pass
+
+    try:
+        progress = KillTheHolders()
+        rows = run_study("monte-carlo", 8, scheduler=cluster.scheduler_address, batch=2, progress=progress)
+    finally:
+        client.close()
+        cluster.close()
+    assert len(progress.killed) >= 1                       # the FMU's holders were found and killed
+    strip = [{k: v for k, v in r.items() if k != "reruns"} for r in rows]
+    assert strip == [{k: v for k, v in r.items() if k != "reruns"} for r in clean]
+    assert all(r["outcome"] == "ok" for r in rows), [r["outcome"] for r in rows]
+
+
 def test_a_worker_that_dies_mid_sweep_is_replaced_its_tasks_rerun_and_reported(dask_cluster):
     from dask.distributed import Client, LocalCluster
 

@@ -790,6 +790,35 @@ def uri_safe_temporary_folder(prefix: str) -> str:
 DASK_HTTP_PORT = {"dashboard_address": None, "scheduler_kwargs": {"dashboard_address": ":0"}}
 
 
+def _the_data(data):
+    """A task that gives back its argument (see :func:`dask_data_that_survives_its_holder`)."""
+    return data
+
+
+def dask_data_that_survives_its_holder(client, data, key: str):
+    """A future for ``data`` on the workers that Dask makes again when every worker holding it dies.
+
+    Symptom: in a sweep whose worker was killed (the CI of 2026-12-21, on a LocalCluster with
+    Dask's defaults), every batch still to run came back as ``FutureCancelledError:
+    monte-carlo-4-5-... cancelled for reason: already forgotten``.
+    Cause: the FMU was ``Client.scatter(data, broadcast=True)``. The Active Memory Manager (on by
+    default) runs ReduceReplicas every 2 s and keeps one copy of data nobody waits on; scattered
+    data has no task that could make it again, so it is "forgotten" with the worker holding that
+    copy, and so is every task that needs it.
+    Reproduction: ``LocalCluster(n_workers=2)``, ``f = client.scatter(b"x" * 800000,
+    broadcast=True)``: ``client.who_has(f)`` lists 2 workers, one 1-2 s later; kill that worker's
+    process and a task on ``f`` is cancelled (tests/test_sweeps.py kills the FMU's holders).
+    Workaround: the data is the argument of a task (its bytes travel in the task, which the
+    scheduler keeps), so a lost result is computed again on a live worker. Tasks that need it
+    fetch it from a worker that holds it, as they fetched the scattered copy.
+    Upstream: documented in ``Client.scatter`` (broadcast needs ReduceReplicas off, and a
+    cluster a user runs may have it on); dask/distributed #3149 (scatter is not resilient to a
+    worker's death) and PR #8796 (to warn) are open.
+    Used by ``wcr.studies.sweep.run_study``.
+    """
+    return client.submit(_the_data, data, key=key, pure=False)
+
+
 # --- SciPy ---------------------------------------------------------------------------------
 
 

@@ -4,7 +4,7 @@ Each run is one short FMU simulation with constant inputs. A study is a list of 
 deterministic and independent of the others; samples are grouped into batches (one Dask task
 each, about :data:`TASK_SECONDS` of work) so that Dask's fixed cost per task stays a small share
 of the sweep. Results do not depend on the batching, the number of workers or the order in which
-tasks finish. The FMU travels to the workers once (scattered as bytes); each worker process
+tasks finish. The FMU travels to the workers as the bytes of one task; each worker process
 unpacks it once and reuses one instance, reset between runs (fmi2Reset), never reloaded.
 
 Built-in studies:
@@ -154,7 +154,7 @@ class _WorkerFmu:
 
 
 #: The bytes object last seen and its FMU: the tasks of a study hand every sample the same object
-#: (the worker's copy of the scattered FMU), which is hashed once, not per sample (SHA-256 of the
+#: (the worker's copy of the FMU task's result), which is hashed once, not per sample (SHA-256 of the
 #: 1.4 MB FMU takes 2 ms, 3 % of a holding-envelope sample). Bytes are immutable, and holding the
 #: object keeps its identity from being reused.
 _last_fmu: list = [None, None]
@@ -168,6 +168,11 @@ def _fmu_on_worker(data: bytes) -> _WorkerFmu:
         _worker_fmus[key] = _WorkerFmu(data)
     _last_fmu[:] = [data, _worker_fmus[key]]
     return _worker_fmus[key]
+
+
+def fmu_key(data: bytes) -> str:
+    """The Dask key of a study's FMU: the same bytes, the same key on a shared scheduler."""
+    return "wcr-fmu-" + hashlib.sha256(data).hexdigest()[:16]
 
 
 # --- judging runs -----------------------------------------------------------------------------
@@ -456,7 +461,7 @@ class SweepStats:
     batch: int = 0                   # samples per task
     tasks: int = 0
     threads: int = 0                 # worker threads of the cluster
-    start_seconds: float = 0.0       # cluster start (or connection) and scattering the FMU
+    start_seconds: float = 0.0       # cluster start (or connection) and submitting the FMU
     sweep_seconds: float = 0.0       # first submission to last result
     busy_seconds: float = 0.0        # sum over tasks of the time spent in run_batch
     busy_cpu_seconds: float = 0.0    # ... and the CPU time of the threads that ran them
@@ -558,7 +563,7 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
     from dask.distributed import Client, LocalCluster, as_completed
 
     from ..fmi.runner import ensure_robot_fmu
-    from ..stack_defects import DASK_HTTP_PORT
+    from ..stack_defects import DASK_HTTP_PORT, dask_data_that_survives_its_holder
 
     if study not in STUDIES:
         raise ValueError(f"unknown study {study!r}: choose one of {sorted(STUDIES)}")
@@ -613,7 +618,8 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
         stats.batch = batch or batch_size(study, len(todo), stats.threads, iterations)
         batches = [todo[i:i + stats.batch] for i in range(0, len(todo), stats.batch)]
         stats.tasks = len(batches)
-        shared = client.scatter(data, broadcast=True)
+        # not scattered: scattered bytes die with their one holder (stack_defects)
+        shared = dask_data_that_survives_its_holder(client, data, fmu_key(data))
         started, cpu_started = time.perf_counter(), time.process_time()
         stats.start_seconds = started - t0
         digest = hashlib.sha1(repr((study, iterations, sorted(overrides.items()))).encode()).hexdigest()[:8]
