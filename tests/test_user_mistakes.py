@@ -422,6 +422,28 @@ def test_bytes_that_are_no_table_are_refused_in_one_line(tmp_path, data):
     assert table.dtype.names[0] == "time" and set(table.dtype.names[1:]) <= set(INPUTS)
 
 
+def test_an_input_table_over_64_MiB_or_not_a_file_is_refused_in_one_line_without_reading_it(tmp_path):
+    """A sparse file of 64 MiB + 1 byte (its size is read, not its bytes) and a FIFO nobody writes
+    (opened without waiting for a writer), through the command: exit 2 and one line each, within
+    the timeout."""
+    from wcr.fmi.runner import MAX_INPUT_TABLE_BYTES
+    work = tmp_path / "work"
+    work.mkdir()
+    with open(work / "huge.csv", "wb") as f:
+        f.write(b"time,F_a\n0,40\n")
+        f.truncate(MAX_INPUT_TABLE_BYTES + 1)
+    assert_refused(wcr(tmp_path, "simulate", "--input", "huge.csv", "--stop-time", "0.1", timeout=120),
+                   f"huge.csv: {MAX_INPUT_TABLE_BYTES + 1} bytes, more than an input table may take "
+                   f"({MAX_INPUT_TABLE_BYTES}): resample it to fewer rows")
+    os.mkfifo(work / "fifo.csv")
+    code = ("import sys\nfrom wcr.fmi.runner import read_input_table\n"
+            "try:\n    read_input_table(sys.argv[1], None)\nexcept ValueError as exc:\n    print(exc)\n    sys.exit(2)\n")
+    done = subprocess.run([sys.executable, "-c", code, str(work / "fifo.csv")], env=_env(tmp_path),
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, (done.returncode, done.stderr[-2000:])
+    assert done.stdout.strip() == f"{work / 'fifo.csv'}: not a regular file (an input table is a CSV file)"
+
+
 def test_generated_tables_that_are_accepted_run_through_the_command(tmp_path):
     # the valid tables the generated test accepted (or, run alone, one of its kind) run to the end
     texts = ACCEPTED or ["time,u_r1,F_a\n0,0.1,40\n0.5,-0.2,60\n"]

@@ -393,13 +393,42 @@ _NUMBER = re.compile(r"\s*[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|inf|infin
                      re.IGNORECASE | re.ASCII)
 
 
+#: The largest input table read (bytes of its CSV file): about 460,000 rows of time and the
+#: seven inputs written with repr (7.7 minutes at 1 ms); a table is held as text, then as rows.
+MAX_INPUT_TABLE_BYTES = 64 << 20
+
+
+def _table_bytes(path: Path, source: str) -> bytes:
+    """The bytes of the regular file ``path``, at most :data:`MAX_INPUT_TABLE_BYTES`, from one
+    open file (the one checked is the one read): a FIFO, a device or a folder is refused, never
+    waited on or read without end."""
+    import os
+    import stat
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise ValueError(f"{source}: cannot be read ({exc.strerror or exc})") from None
+    with os.fdopen(fd, "rb") as f:
+        info = os.fstat(f.fileno())
+        if not stat.S_ISREG(info.st_mode):
+            raise ValueError(f"{source}: not a regular file (an input table is a CSV file)")
+        if info.st_size > MAX_INPUT_TABLE_BYTES:
+            raise ValueError(f"{source}: {info.st_size} bytes, more than an input table may take "
+                             f"({MAX_INPUT_TABLE_BYTES}): resample it to fewer rows")
+        data = f.read(MAX_INPUT_TABLE_BYTES + 1)
+    if len(data) > MAX_INPUT_TABLE_BYTES:      # grew after its size was read
+        raise ValueError(f"{source}: more than {MAX_INPUT_TABLE_BYTES} bytes, more than an input table "
+                         "may take: resample it to fewer rows")
+    return data
+
+
 def read_input_table(path: Path, md) -> np.ndarray:
     """The input table in the CSV file ``path`` (fmpy's format: a header line naming time and
     the inputs, a line of numbers per row), checked by :func:`check_input_table`; ValueError in
-    one line for a file that is not such a table."""
+    one line for a file that is not such a table (or larger than :data:`MAX_INPUT_TABLE_BYTES`)."""
     path = Path(path)
     source = str(path)
-    data = path.read_bytes()
+    data = _table_bytes(path, source)
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
