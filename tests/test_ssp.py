@@ -208,7 +208,8 @@ def test_an_fmu_that_inflates_beyond_the_ratio_cap_is_refused_and_nothing_unrefe
 
 
 def test_the_total_size_cap_refuses_a_system_whose_files_exceed_it(probes, tmp_path, monkeypatch):
-    monkeypatch.setattr(ssp_read, "MAX_TOTAL", 20_000)
+    from wcr.fmi import archive
+    monkeypatch.setattr(archive, "MAX_TOTAL", 20_000)       # the caps' one source
     ssp = P.write(tmp_path / "big.ssp", _two(), {"resources/ProbeN.fmu": probes["ProbeN"]})
     with pytest.raises(CosimError, match="exceed 0 MiB unpacked: refused"):
         master.simulate(ssp, 0.05, 0.01)

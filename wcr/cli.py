@@ -98,13 +98,11 @@ def _fmu_file(path: str, name: str = "WallClimbingRobot.fmu") -> Path:
                 raise UsageError(f"{fmu}: not an FMU (a zip archive without modelDescription.xml)")
     except (zipfile.BadZipFile, OSError):
         raise UsageError(f"{fmu}: not an FMU (an FMU is a zip archive with a modelDescription.xml)") from None
-    from .cosim.ssp_read import unpack_fmu_file
     from .fmi.runner import check_fmu, unpack
     try:                 # before fmpy reads or loads any of it: XML, version, its own binary
         check_fmu(fmu)
-        # unpacked as the SSP reader unpacks an SSP's FMU: what it needs to run here, under caps
-        # on sizes and compression ratios (fmpy's extract wrote every member, uncapped)
-        unpack(fmu, write_members=unpack_fmu_file)
+        # what it needs to run here, under caps on sizes and compression ratios (wcr.fmi.archive)
+        unpack(fmu)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     return fmu

@@ -27,14 +27,14 @@ without BaseUnit. Every refusal here is a CosimError of one line naming the memb
 """
 from __future__ import annotations
 
-import io
-import os
-import stat
-import zipfile
 from dataclasses import dataclass, field
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
+# the archive's caps and rules, one source for the SSP reader and wcr.fmi.runner (re-exported)
+from ..fmi.archive import (MAX_MEMBERS, MAX_RATIO, MAX_TOTAL, MAX_XML, RATIO_FLOOR,  # noqa: F401
+                           Archive as _Archive, Budget, check_member_info as _check_member_info, needed,
+                           unpack_fmu as _unpack_fmu)
 from .errors import CosimError
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -43,11 +43,6 @@ NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
       "ssb": "http://ssp-standard.org/SSP1/SystemStructureSignalDictionary"}
 
-MAX_XML = 16 * 2 ** 20          # bytes of one XML document
-MAX_TOTAL = 512 * 2 ** 20       # bytes read from the archive and written to disk, together
-MAX_RATIO = 200.0               # inflated / compressed size of one member ...
-RATIO_FLOOR = 2 ** 20           # ... above this many inflated bytes
-MAX_MEMBERS = 10_000            # members of the archive or of one FMU
 
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
 
@@ -77,142 +72,25 @@ def member_name(reference: str, what: str) -> str:
     return "/".join(pieces)
 
 
-def check_member_info(info: zipfile.ZipInfo, where: str) -> None:
-    """A member's own name and kind: relative, no '..', a regular file or a folder (no link)."""
-    name = info.filename
-    if "\\" in name or "\0" in name or name.startswith("/") or (len(name) > 1 and name[1] == ":") \
-            or ".." in PurePosixPath(name).parts:
-        raise CosimError(f"{where}: member {name!r} is not a relative name inside the archive: refused")
-    if info.flag_bits & 0x1:
-        raise CosimError(f"{where}: member {name!r} is encrypted: refused (SSP and FMU archives are not)")
-    mode = info.external_attr >> 16
-    if mode and stat.S_ISLNK(mode):
-        raise CosimError(f"{where}: member {name!r} is a symbolic link: refused")
-    if stat.S_IFMT(mode) and not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
-        raise CosimError(f"{where}: member {name!r} is not a regular file: refused")
+class _Budget(Budget):
+    """A Budget whose refusals are CosimErrors (the co-simulation layer's one error)."""
+    error = CosimError
 
 
-class _Budget:
-    """Bytes left to read and write from one archive (MAX_TOTAL)."""
-
-    def __init__(self, total):
-        self.left = total
-
-    def take(self, n, where):
-        self.left -= n
-        if self.left < 0:
-            raise CosimError(f"{where}: the system's files exceed {MAX_TOTAL // 2 ** 20} MiB unpacked: refused")
+class Archive(_Archive):
+    """An SSP (or FMU) archive opened for reading single members under the caps (wcr.fmi.archive),
+    refusing in CosimErrors."""
+    budget_class = _Budget
 
 
-def _read_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, where: str, limit: int, budget: _Budget, sink=None):
-    """The member's bytes (or, with ``sink``, written to it), inflated in chunks under the caps."""
-    chunks, total = [], 0
-    with z.open(info) as f:
-        while True:
-            chunk = f.read(1 << 16)
-            if not chunk:
-                break
-            total += len(chunk)
-            if total > limit:
-                raise CosimError(f"{where}: {info.filename!r} is larger than {limit // 2 ** 20} MiB unpacked: refused")
-            if total > RATIO_FLOOR and total > MAX_RATIO * max(info.compress_size, 1):
-                raise CosimError(f"{where}: {info.filename!r} inflates more than {MAX_RATIO:g} times "
-                                 f"({info.compress_size} bytes compressed): refused as a zip bomb")
-            budget.take(len(chunk), where)
-            if sink is None:
-                chunks.append(chunk)
-            else:
-                sink.write(chunk)
-    return b"".join(chunks) if sink is None else None
+def check_member_info(info, where: str) -> None:
+    """wcr.fmi.archive.check_member_info, refusing in a CosimError."""
+    _check_member_info(info, where, CosimError)
 
 
-class Archive:
-    """An SSP (or FMU) archive opened for reading single members under the caps."""
-
-    def __init__(self, path_or_bytes, where: str, budget: _Budget | None = None):
-        self.where = where
-        self.budget = budget or _Budget(MAX_TOTAL)
-        try:
-            self.zip = zipfile.ZipFile(path_or_bytes if not isinstance(path_or_bytes, bytes)
-                                       else io.BytesIO(path_or_bytes))
-            infos = self.zip.infolist()
-        except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError) as exc:
-            raise CosimError(f"{where}: not a zip archive ({exc})") from None
-        if len(infos) > MAX_MEMBERS:
-            raise CosimError(f"{where}: {len(infos)} members (more than {MAX_MEMBERS}): refused")
-        self.members, self.used = {}, set()
-        for info in infos:
-            check_member_info(info, where)
-            name = "/".join(p for p in info.filename.split("/") if p not in ("", "."))
-            if name in self.members and not (info.is_dir() and self.members[name].is_dir()):
-                raise CosimError(f"{where}: member {name!r} appears twice: refused")
-            self.members[name] = info
-        folders = {"/".join(name.split("/")[:i]) for name in self.members for i in range(1, name.count("/") + 1)}
-        for name in sorted(folders):
-            if name in self.members and not self.members[name].is_dir():
-                raise CosimError(f"{where}: member {name!r} is both a file and a folder of other members: refused")
-
-    def info(self, name: str, what: str) -> zipfile.ZipInfo:
-        info = self.members.get(name)
-        if info is None or info.is_dir():
-            raise CosimError(f"{what}: {self.where} has no member {name!r}")
-        return info
-
-    def read(self, name: str, what: str, limit: int = MAX_TOTAL) -> bytes:
-        self.used.add(name)
-        try:
-            return _read_member(self.zip, self.info(name, what), f"{self.where}", limit, self.budget)
-        except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError, RuntimeError) as exc:
-            raise CosimError(f"{self.where}: member {name!r} cannot be read ({exc})") from None
-
-    def close(self):
-        self.zip.close()
-
-
-def needed(name: str) -> bool:
-    """Whether an FMU member is needed to run it here: its modelDescription.xml, its binaries for
-    this platform and its resources (not its sources, documentation or other platforms' binaries)."""
-    import fmpy
-    return name == "modelDescription.xml" or name.startswith(("resources/", f"binaries/{fmpy.platform}/"))
-
-
-def unpack_fmu(data, where: str, folder: Path, budget: _Budget) -> bytes:
-    """Write what the FMU ``data`` (its bytes, or its file) needs to run here (:func:`needed`) member by member into
-    ``folder`` (new, private); return its modelDescription.xml."""
-    fmu = Archive(data, where, budget)
-    try:
-        if "modelDescription.xml" not in fmu.members:
-            raise CosimError(f"{where}: not an FMU (no modelDescription.xml)")
-        for name, info in fmu.members.items():
-            if not needed(name):
-                continue
-            target = folder.joinpath(*name.split("/"))
-            try:
-                if info.is_dir():
-                    target.mkdir(parents=True, exist_ok=True)
-                    continue
-                target.parent.mkdir(parents=True, exist_ok=True)
-                with open(target, "xb") as sink:
-                    _read_member(fmu.zip, info, where, MAX_TOTAL, budget, sink)
-            except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError, RuntimeError) as exc:
-                if isinstance(exc, CosimError):
-                    raise
-                raise CosimError(f"{where}: member {name!r} cannot be unpacked ({exc})") from None
-            mode = info.external_attr >> 16
-            os.chmod(target, 0o700 if mode & 0o111 else 0o600)
-        return (folder / "modelDescription.xml").read_bytes()
-    finally:
-        fmu.close()
-
-
-def unpack_fmu_file(fmu: Path, folder: Path) -> None:
-    """:func:`unpack_fmu` for an FMU file a user brings outside an SSP (``wcr simulate --fmu``:
-    wcr.fmi.runner.unpack's write_members), under a budget of its own (MAX_TOTAL); ValueError in
-    one line for an FMU refused."""
-    try:
-        unpack_fmu(str(fmu), str(fmu), Path(folder), _Budget(MAX_TOTAL))
-    except CosimError as exc:
-        raise ValueError(str(exc)) from None
+#: What the FMU ``data`` needs to run here written into ``folder`` (wcr.fmi.archive.unpack_fmu),
+#: refusing in CosimErrors when given a budget of :class:`_Budget` (an archive's).
+unpack_fmu = _unpack_fmu
 
 
 # --- XML ---------------------------------------------------------------------------------

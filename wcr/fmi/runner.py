@@ -19,6 +19,7 @@ from .. import stack_defects
 from ..physics.cases import Case
 from ..physics.parameters import INPUT_NAMES
 
+from .archive import MAX_XML, unpack_fmu_file
 from .build import BUILD_DIR
 
 ROBOT_FMU = BUILD_DIR / "WallClimbingRobot.fmu"
@@ -104,7 +105,6 @@ def ensure_robot_fmu(path: Path = ROBOT_FMU) -> Path:
 
 _messages: list = []          # error messages logged by the FMU during the current run
 _unpacked: dict = {}          # FMU file -> (modification time, unpacked folder, model description)
-_writers: dict = {}            # FMU file -> how its members are written (unpack's write_members)
 
 
 def _log(component, instance_name, status, category, message):
@@ -124,8 +124,6 @@ def logging_callbacks():
 #: An FMI 2.0 modelIdentifier: a C name (fmpy loads binaries/<platform>/<modelIdentifier>.so, and
 #: joins an absolute or '../' identifier to that folder as written).
 _C_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*", re.ASCII)
-#: bytes of a modelDescription.xml read from an FMU one did not build (as wcr.cosim.ssp_read.MAX_XML)
-MAX_MODEL_DESCRIPTION = 16 * 2 ** 20
 
 
 def model_identifier_problem(identifier, members=None) -> str | None:
@@ -157,17 +155,17 @@ def check_fmu(fmu: Path) -> None:
         with zipfile.ZipFile(fmu) as z:
             names = set(z.namelist())
             info = z.getinfo("modelDescription.xml")
-            if info.file_size > MAX_MODEL_DESCRIPTION:
+            if info.file_size > MAX_XML:
                 raise ValueError(f"{where}: its modelDescription.xml is larger than "
-                                 f"{MAX_MODEL_DESCRIPTION // 2 ** 20} MiB: refused")
+                                 f"{MAX_XML // 2 ** 20} MiB: refused")
             with z.open(info) as f:
-                data = f.read(MAX_MODEL_DESCRIPTION + 1)
+                data = f.read(MAX_XML + 1)
     except KeyError:
         raise ValueError(f"{where}: not an FMU (a zip archive without modelDescription.xml)") from None
     except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, NotImplementedError) as exc:
         raise ValueError(f"{where}: not an FMU that can be read ({' '.join(str(exc).split())})") from None
-    if len(data) > MAX_MODEL_DESCRIPTION:
-        raise ValueError(f"{where}: its modelDescription.xml is larger than {MAX_MODEL_DESCRIPTION // 2 ** 20} MiB")
+    if len(data) > MAX_XML:
+        raise ValueError(f"{where}: its modelDescription.xml is larger than {MAX_XML // 2 ** 20} MiB")
     parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False)
     try:
         root = etree.fromstring(data, parser)
@@ -189,27 +187,21 @@ def check_fmu(fmu: Path) -> None:
         raise ValueError(f"{where}: {problem}")
 
 
-def unpack(fmu: Path, write_members=None):
+def unpack(fmu: Path):
     """(folder, model description) of an FMU, checked (:func:`check_fmu`, ValueError), unpacked once
     per file version and reused, so repeated runs load one copy of its binary; the folder's path
     is one pythonfmu can read from its file URI (stack_defects.uri_safe_temporary_folder).
 
-    ``write_members(fmu, folder)`` writes the members the FMU needs into the new ``folder`` (or
-    raises ValueError, in one line, and nothing runs): an FMU a user brings is unpacked by the SSP
-    reader's rule (wcr simulate --fmu passes wcr.cosim.ssp_read.unpack_fmu_file: only its
-    modelDescription.xml, this platform's binaries and its resources, each member under caps on
-    its inflated size and compression ratio). It is kept for the file: a later unpack of a new
-    version of it uses it too. Without one, fmpy's extract writes every member, uncapped: for the
-    FMUs this project builds (ensure_robot_fmu)."""
+    Every FMU, ours or a user's, is unpacked by the rule of wcr.fmi.archive (as an SSP's FMUs are):
+    only its modelDescription.xml, this platform's binaries and its resources, each member checked
+    (relative name, no link) and inflated under caps on its size and compression ratio; a refusal
+    is a ValueError in one line, and nothing runs (fmpy's extract wrote every member, uncapped)."""
     import atexit
     import shutil
 
-    from fmpy import extract, read_model_description
+    from fmpy import read_model_description
 
     key = str(Path(fmu).resolve())
-    if write_members is not None:
-        _writers[key] = write_members
-    write_members = _writers.get(key)
     mtime = Path(fmu).stat().st_mtime_ns
     cached = _unpacked.get(key)
     if cached is None or cached[0] != mtime:
@@ -221,14 +213,11 @@ def unpack(fmu: Path, write_members=None):
             raise ValueError(f"{fmu}: its modelDescription.xml cannot be read ({said[:300]})") from None
         folder = stack_defects.uri_safe_temporary_folder("wcr_fmu_")
         atexit.register(shutil.rmtree, folder, True)
-        if write_members is None:
-            extract(key, folder)
-        else:
-            try:
-                write_members(Path(key), Path(folder))
-            except BaseException:
-                shutil.rmtree(folder, True)
-                raise
+        try:
+            unpack_fmu_file(Path(key), Path(folder))
+        except BaseException:
+            shutil.rmtree(folder, True)
+            raise
         cached = _unpacked[key] = (mtime, folder, md)
     return cached[1], cached[2]
 
