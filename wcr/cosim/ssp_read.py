@@ -13,7 +13,8 @@ Nothing here trusts the archive:
   temporary folder. Every member is read with a cap on its size (MAX_XML for XML,
   MAX_TOTAL for everything written together) and a cap on its compression ratio (MAX_RATIO for
   members above RATIO_FLOOR bytes), counted on the bytes actually inflated, not on what the zip
-  directory claims.
+  directory claims. The caps and the members' rules live in wcr.fmi.archive, which unpacks
+  every FMU outside an SSP too.
 * **XML.** Every XML file (the SSD, .ssv files, each FMU's modelDescription.xml before fmpy reads
   it) is parsed by lxml with entities left unresolved, no network, no DTD loading and no huge
   trees; a document with a DTD (``<!DOCTYPE``: entity bombs and external entities need one) is
