@@ -9,7 +9,7 @@ worker memory.
    Then two such processes at once, half of the samples each: what the machine's cores allow
    right now (they may be shared).
 2. The same study on a LocalCluster of 1 worker, then of 2 workers (wall time of
-   wcr.studies.sweep.run_study: cluster start, FMU scatter and sweep). Rows of 1 worker, 2 workers
+   wcr.studies.sweep.run_study: cluster start, the FMU's task and sweep). Rows of 1 worker, 2 workers
    and the plain process must be identical.
 3. A Monte-Carlo study of --mc-samples samples on 2 workers, the workers' resident memory
    sampled every second.
@@ -21,7 +21,9 @@ worker memory.
    per sample the wall time and the CPU time of the thread that ran it, and how often that
    thread slept (voluntary context switches: waits for the GIL; a plain process never sleeps).
 
-The runs of 1. and 2. are made in --rounds rounds (default 2), and each keeps its fastest.
+The runs of 1. and 2. are made in --rounds rounds (default 3), and each keeps its fastest; the
+plain process and the 1-worker run are made back to back (their order swapped every round), and a
+worker against a plain process is the median over the rounds of the ratio of each such pair.
 Every time is stated with the 1-minute load average at its end (the cores may be shared).
 Prints the ratios against their targets (exit status 1 if one is missed). With --write-docs it
 writes the numbers into docs/sweeps.md and docs/performance.md (between markers) and the
@@ -31,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import os
 import subprocess
 import sys
@@ -52,7 +55,7 @@ TARGETS = {  # name: (description, limit, "max" or "min")
     "vs_plain": ("2 workers against a plain process without Dask: plain time / time on 2 workers "
                  "(per-worker efficiency x 2)", 1.5, "min"),
     "one_worker": ("a worker against a plain process: time per sample on 1 worker (sweep, without "
-                   "the cluster's start) / plain process", 1.1, "max"),
+                   "the cluster's start) / plain process, the two back to back; median of the rounds", 1.1, "max"),
     "dask_share": ("share of the 2 workers' time not spent in the runs (scheduler, transfers, idle)", 0.05, "max"),
     "client_share": ("CPU of the client and scheduler per second of the runs' work, 2 workers", 0.05, "max"),
     "memory_growth": ("10,000-sample Monte-Carlo: worker memory growth, last quarter / second quarter - 1",
@@ -208,7 +211,9 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=12)
     ap.add_argument("--mc-samples", type=int, default=10000, help="Monte-Carlo samples")
     ap.add_argument("--lift-off-samples", type=int, default=400)
-    ap.add_argument("--rounds", type=int, default=2, help="rounds of the speed-up runs (fastest of each kept)")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="rounds of the speed-up runs (fastest of each kept; a worker against a plain process: "
+                         "the median of the rounds' back-to-back ratios)")
     ap.add_argument("--ab-samples", type=int, default=200,
                     help="samples of the A/B of Dask's default intervals against the sweeps' settings")
     ap.add_argument("--write-docs", action="store_true", help="write the numbers into docs/sweeps.md")
@@ -232,6 +237,7 @@ def main(argv=None):
     # rounds, the usual filter for interference from other work on shared cores
     runs = {"plain": [], "halves": [], "halves_cpu": [], "one": [], "two": []}
     ab = {(w, c): [] for w in (1, 2) for c in ("defaults", "ours")}
+    pairs = []          # per round: a worker against the plain process run just before or after it
     for r in range(args.rounds):
         # the cause: Dask's default intervals against the sweeps' settings, alternating (the
         # order swapped every round, so that a drift of the load does not favour one)
@@ -245,16 +251,27 @@ def main(argv=None):
                                               "n": args.ab_samples, "loadavg": st.loadavg})
                 print(f"A/B {workers} worker(s), {config}: {st.sweep_seconds:.1f} s, "
                       f"{st.busy_sleeps / args.ab_samples:.2f} sleeps per sample, load {st.loadavg:.1f}", flush=True)
-        one = json.loads(plain(work / "plain").communicate()[0])
-        runs["plain"].append(one)
-        print(f"round {r + 1}: plain process: load {one['load']:.2f} s, {n} samples {one['run']:.1f} s", flush=True)
+        # a worker against a plain process: the two back to back, in the order swapped every
+        # round, their ratio taken per round (the machine's speed drifts by up to 2x within
+        # minutes: times of different rounds are not compared)
+        for what in (("plain", "one") if r % 2 == 0 else ("one", "plain")):
+            if what == "plain":
+                one = json.loads(plain(work / "plain").communicate()[0])
+                runs["plain"].append(one)
+                print(f"round {r + 1}: plain process: load {one['load']:.2f} s, {n} samples {one['run']:.1f} s",
+                      flush=True)
+            else:
+                runs["one"].append(timed_study("holding-envelope", n, 1, it, fmu))
+                print(f"\n1 worker: {runs['one'][-1][0]:.1f} s", flush=True)
+        pairs.append({"ratio": (runs["one"][-1][2].sweep_seconds / n) / (one["run"] / one["n"]),
+                      "loads": (one["loadavg"], runs["one"][-1][2].loadavg)})
+        print(f"round {r + 1}: a worker's time per sample / the plain process's, back to back: "
+              f"{pairs[-1]['ratio']:.3f}", flush=True)
         # the machine's own ceiling: two plain processes at once, half of the samples each
         halves = [json.loads(proc.communicate()[0]) for proc in [plain(work / f"half{k}", f"{k}/2") for k in range(2)]]
         runs["halves"].append(max(h["load"] + h["run"] for h in halves))
         runs["halves_cpu"].append(sum(h["cpu"] for h in halves) / sum(h["n"] for h in halves))
         print(f"two plain processes at once: {runs['halves'][-1]:.1f} s", flush=True)
-        runs["one"].append(timed_study("holding-envelope", n, 1, it, fmu))
-        print(f"\n1 worker: {runs['one'][-1][0]:.1f} s", flush=True)
         runs["two"].append(timed_study("holding-envelope", n, 2, it, fmu))
         print(f"\n2 workers: {runs['two'][-1][0]:.1f} s", flush=True)
     one = min(runs["plain"], key=lambda o: o["load"] + o["run"])
@@ -274,9 +291,10 @@ def main(argv=None):
     load_after = loadavg()
 
     ratios = {"speedup": t1 / t2, "vs_plain": plain_work / t2,
-              "one_worker": (s1.sweep_seconds / n) / (one["run"] / one["n"]), "dask_share": s2.dask_share,
+              "one_worker": statistics.median(p["ratio"] for p in pairs), "dask_share": s2.dask_share,
               "client_share": s2.client_share,
               "memory_growth": mem["growth"]}
+    pair_text = ", ".join(f"{p['ratio']:.3f} (loads {p['loads'][0]:.1f}, {p['loads'][1]:.1f})" for p in pairs)
     print(f"\nload average after: {load_after}")
     print(f"rows of the plain process, 1 worker and 2 workers identical: {identical}")
     missed = []
@@ -319,7 +337,8 @@ def main(argv=None):
             f"ran {ceiling:.2f}x as fast as one in the same run (what the shared cores allowed). 2 workers "
             f"against a plain process: {ratios['vs_plain']:.2f}x (target at least 1.5; per-worker efficiency "
             f"{ratios['vs_plain'] / 2:.2f}). A worker's time per sample / the plain process's: "
-            f"{ratios['one_worker']:.2f} (target at most 1.1). Share of the "
+            f"{ratios['one_worker']:.2f} (target at most 1.1; the median over the rounds of the two run back to back, "
+            f"each round: {pair_text}). Share of the "
             f"workers' time not spent in the runs: {100 * ratios['dask_share']:.1f} % (target below 5 %); CPU of "
             f"the client and scheduler: {100 * ratios['client_share']:.1f} % of the runs' work. "
             f"Rows of the plain process, 1 and 2 workers identical: {identical}.",
