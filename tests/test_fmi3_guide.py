@@ -126,6 +126,18 @@ def test_fmi3_guide_passes_validation_with_the_tables_variables_and_one_float64_
         assert "binaries/x86_64-linux/WaypointGuide_pythonfmu.so" in z.namelist()
 
 
+def test_the_fmi3_guide_carries_neither_the_robots_model_nor_its_solver(guide3):
+    # it shared the robot's FMI 3.0 adapter module, which imports the Integrator: the guide's FMU
+    # carried the solver and its compiled model (0.5 MB, a 35 s compile at its build); now the
+    # adapter lives in fmi3_adapter.py, which imports neither
+    with zipfile.ZipFile(guide3) as z:
+        names = z.namelist()
+    code = [n.split("/", 2)[2] for n in names if n.startswith("resources/wcr_") and n.count("/") >= 2]
+    assert "fmi/fmi3_guide.py" in code and "fmi/fmi3_adapter.py" in code
+    assert not [n for n in code if n.startswith("solver/") and n not in ("solver/__init__.py", "solver/state_fields.py")]
+    assert "physics/modal.py" not in code and "fmi/fmi3_slave.py" not in code
+
+
 def test_waypoint_table_drives_the_same_commands_as_the_fmi2_guides_string(guide2, guide3):
     r = run_child(LOOP, guide2, guide3, json.dumps(POINTS))
     rows2, rows3 = r["fmi2"], r["fmi3"]

@@ -31,7 +31,7 @@ from .._version import __version__
 from ..control.controllers import WAYPOINT_RANGES, parse_waypoints
 from ..control.waypoint_arrays import COUNT, FIELDS, WP_ARRAY_MAX, array_name
 from .controller_slaves import GuideSlave
-from .fmi3_slave import Table3Adapter, typed_accessors
+from .fmi3_adapter import Table3Adapter, typed_accessors
 from .variables import GUIDE_VARIABLES, range_refusal
 
 TABLE = "waypoint_table"
