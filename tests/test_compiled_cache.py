@@ -496,8 +496,8 @@ from wcr.physics import jit
 from wcr.physics.cases import CASES
 from wcr.solver.solvers import default_solver
 it = Integrator(Model(), CASES[3].initial_state())
-it.advance(2.0, CASES[3].inputs_at(0.0))
-r = fmpy.simulate_fmu(sys.argv[1], stop_time=2.0, output_interval=0.1,
+it.advance(0.5, CASES[3].inputs_at(0.0))
+r = fmpy.simulate_fmu(sys.argv[1], stop_time=0.5, output_interval=0.1,
                       start_values={"u_r1": 2.0, "u_r2": 0.5, "u_r3": 2.0, "u_r4": 0.5})
 print(json.dumps({"numba": jit.available(), "solver": default_solver(), "x": it.x[:3],
                   "fmu": [float(r["X"][-1]), float(r["Y"][-1]), float(r["psi"][-1])]}))
@@ -511,6 +511,6 @@ print(json.dumps({"numba": jit.available(), "solver": default_solver(), "x": it.
     from wcr import Integrator, Model
     from wcr.physics.cases import CASES
     here = Integrator(Model(), CASES[3].initial_state())
-    here.advance(2.0, CASES[3].inputs_at(0.0))
+    here.advance(0.5, CASES[3].inputs_at(0.0))       # 0.5 s: SciPy's Radau without Numba is slow
     assert max(abs(a - b) for a, b in zip(out["x"], here.x[:3])) < 1e-7
     assert max(abs(a - b) for a, b in zip(out["fmu"], here.x[:3])) < 1e-7
