@@ -169,6 +169,20 @@ def test_a_batch_size_below_one_is_refused_naming_it():
         run_study("monte-carlo", 4, batch=0, progress=None)
 
 
+def test_batches_of_studies_that_differ_only_in_their_fmu_have_other_dask_keys():
+    # the key named study, samples and settings: a second study on the same scheduler with
+    # another FMU would have been given the first one's rows
+    from wcr.studies.sweep import STUDIES, batch_key
+    batch = STUDIES["monte-carlo"](4)[:2]
+    data = robot_fmu().read_bytes()
+    same = batch_key("monte-carlo", batch, 12, {}, data)
+    assert same == batch_key("monte-carlo", batch, 12, {}, bytes(data))
+    assert same.startswith("monte-carlo-0-1-")
+    others = {batch_key("monte-carlo", batch, 12, {}, data + b"\0"), batch_key("monte-carlo", batch, 11, {}, data),
+              batch_key("monte-carlo", batch, 12, {"F_a": 40.0}, data)}
+    assert same not in others and len(others) == 3
+
+
 def test_the_workers_holding_the_fmu_dying_mid_sweep_lose_no_sample(dask_cluster):
     """Every worker that holds the study's FMU is killed once the first batch is in. Dask's Active
     Memory Manager keeps one copy of data (a broadcast scatter is reduced within 2 s); scattered

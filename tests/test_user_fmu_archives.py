@@ -75,6 +75,43 @@ def test_the_python_api_refuses_a_zip_bomb_in_a_users_fmu_as_the_command_does(tm
     assert set(Path(tempfile.gettempdir()).glob("wcr_fmu_*")) == before
 
 
+def _robot_with_members(path, extra):
+    """The robot FMU with the members ``extra``: (name, bytes, unix mode or None) each."""
+    import warnings
+    with zipfile.ZipFile(robot_fmu()) as src, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as out:
+        for info in src.infolist():
+            out.writestr(info, src.read(info.filename))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")          # zipfile warns of a name given twice
+            for name, data, mode in extra:
+                info = zipfile.ZipInfo(name)
+                if mode is not None:
+                    info.external_attr = mode << 16
+                out.writestr(info, data)
+    return path
+
+
+def test_members_an_fmu_never_writes_here_are_not_refused_for_their_kind_but_those_it_runs_with_are(tmp_path):
+    # fmpy's extract accepted an FMU with a macOS framework's symbolic link and a source file twice;
+    # so does the unpack of every FMU (they are never written); in binaries/<this platform>/ the
+    # same link is refused, and a name leaving the archive is refused wherever it is
+    import stat
+    kept = _robot_with_members(tmp_path / "mac.fmu", [
+        ("binaries/darwin64/Lib.framework/Lib", b"Versions/Current/Lib", stat.S_IFLNK | 0o777),
+        ("sources/a.c", b"int a;", None), ("sources/a.c", b"int b;", None)])
+    start = runner.simulate_fmu(robot_fmu(), stop_time=0.1, output_interval=0.05)
+    again = runner.simulate_fmu(kept, stop_time=0.1, output_interval=0.05)
+    assert start.tobytes() == again.tobytes()
+    import fmpy
+    link = f"binaries/{fmpy.platform}/libextra.so"
+    refused = _robot_with_members(tmp_path / "link.fmu", [(link, b"libextra.so.1", stat.S_IFLNK | 0o777)])
+    with pytest.raises(ValueError, match=f"{refused}: member '{link}' is a symbolic link: refused"):
+        runner.simulate_fmu(refused, stop_time=0.1, output_interval=0.05)
+    outside = _robot_with_members(tmp_path / "dots.fmu", [("documentation/../../evil.txt", b"x", None)])
+    with pytest.raises(ValueError, match="is not a relative name inside the archive: refused"):
+        runner.simulate_fmu(outside, stop_time=0.1, output_interval=0.05)
+
+
 def test_the_users_fmu_as_unpacked_by_the_ssp_readers_rule_runs_as_the_robot_fmu_does(tmp_path):
     # the rule keeps what the FMU runs with: the same pose, bitwise, as the robot FMU unpacked by
     # fmpy's extract (the suite's build)

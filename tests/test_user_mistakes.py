@@ -424,8 +424,8 @@ def test_bytes_that_are_no_table_are_refused_in_one_line(tmp_path, data):
 
 def test_an_input_table_over_64_MiB_or_not_a_file_is_refused_in_one_line_without_reading_it(tmp_path):
     """A sparse file of 64 MiB + 1 byte (its size is read, not its bytes) and a FIFO nobody writes
-    (opened without waiting for a writer), through the command: exit 2 and one line each, within
-    the timeout."""
+    through the command: exit 2 and one line each, within the timeout; the FIFO (opened without
+    waiting for a writer) and a folder through the Python API: one line each, no descriptor left."""
     from wcr.fmi.runner import MAX_INPUT_TABLE_BYTES
     work = tmp_path / "work"
     work.mkdir()
@@ -436,12 +436,20 @@ def test_an_input_table_over_64_MiB_or_not_a_file_is_refused_in_one_line_without
                    f"huge.csv: {MAX_INPUT_TABLE_BYTES + 1} bytes, more than an input table may take "
                    f"({MAX_INPUT_TABLE_BYTES}): resample it to fewer rows")
     os.mkfifo(work / "fifo.csv")
-    code = ("import sys\nfrom wcr.fmi.runner import read_input_table\n"
-            "try:\n    read_input_table(sys.argv[1], None)\nexcept ValueError as exc:\n    print(exc)\n    sys.exit(2)\n")
-    done = subprocess.run([sys.executable, "-c", code, str(work / "fifo.csv")], env=_env(tmp_path),
-                          capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2, (done.returncode, done.stderr[-2000:])
-    assert done.stdout.strip() == f"{work / 'fifo.csv'}: not a regular file (an input table is a CSV file)"
+    assert_refused(wcr(tmp_path, "simulate", "--input", "fifo.csv", "--stop-time", "0.1", timeout=120),
+                   "fifo.csv: not a file")
+    # the Python API: the FIFO and a folder refused from the one open descriptor, which is closed
+    code = ("import os, sys\nfrom wcr.fmi.runner import read_input_table\n"
+            "said, before = [], len(os.listdir('/proc/self/fd'))\n"
+            "for path in sys.argv[1:] * 3:\n"
+            "    try:\n        read_input_table(path, None)\n    except ValueError as exc:\n        said.append(str(exc))\n"
+            "print(len(os.listdir('/proc/self/fd')) - before)\nprint('\\n'.join(sorted(set(said))))\n")
+    (work / "folder.csv").mkdir()
+    done = subprocess.run([sys.executable, "-c", code, str(work / "fifo.csv"), str(work / "folder.csv")],
+                          env=_env(tmp_path), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, (done.returncode, done.stderr[-2000:])
+    assert done.stdout.splitlines() == ["0", f"{work / 'fifo.csv'}: not a regular file (an input table is a CSV file)",
+                                        f"{work / 'folder.csv'}: not a regular file (an input table is a CSV file)"]
 
 
 def test_generated_tables_that_are_accepted_run_through_the_command(tmp_path):

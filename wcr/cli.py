@@ -232,16 +232,7 @@ def _input_table(path, fmu):
     """The input table in the CSV file ``path`` for ``fmu``, checked, or a one-line UsageError."""
     from .fmi.runner import read_input_table, unpack
     file = _existing(path, "input file")
-    try:
-        with open(file, "rb") as f:
-            header = f.readline(65536).decode("utf-8-sig", "replace")
-    except OSError as exc:
-        raise UsageError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    for sep, name in ((";", "';'"), ("\t", "tabs")):
-        if "," not in header and sep in header:   # a spreadsheet's export: one column named 'time;u_r1;...'
-            raise UsageError(f"{path}: the header line separates its columns by {name}: an input table is "
-                             "comma-separated, as fmpy reads it (time,u_r1,...)")
-    try:
+    try:          # one open file, checked (a regular file, its size) and read: read_input_table
         return read_input_table(file, unpack(fmu)[1])
     except ValueError as exc:
         raise UsageError(str(exc)) from None

@@ -814,9 +814,14 @@ def dask_data_that_survives_its_holder(client, data, key: str):
     Upstream: documented in ``Client.scatter`` (broadcast needs ReduceReplicas off, and a
     cluster a user runs may have it on); dask/distributed #3149 (scatter is not resilient to a
     worker's death) and PR #8796 (to warn) are open.
+    The scheduler holds the bytes (in the task) for as long as the future lives: one FMU per
+    study. Dask's client warns of a "large graph" above 10 MB; the bytes are meant to travel so,
+    and a user's large FMU says nothing on stderr: the threshold is raised for this submission.
     Used by ``wcr.studies.sweep.run_study``.
     """
-    return client.submit(_the_data, data, key=key, pure=False)
+    import dask
+    with dask.config.set({"distributed.admin.large-graph-warning-threshold": f"{len(data) + (10 << 20)}B"}):
+        return client.submit(_the_data, data, key=key, pure=False)
 
 
 # --- SciPy ---------------------------------------------------------------------------------

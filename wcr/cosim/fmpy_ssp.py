@@ -109,7 +109,7 @@ def _needed_fmu(model, budget) -> bytes:
     binaries for this platform, resources), each inflated under the caps: fmpy's extract unpacks
     every member of an FMU."""
     import io
-    fmu = ssp_read.Archive(model.data, model.member, budget)
+    fmu = ssp_read.Archive(model.data, model.member, budget, checked=ssp_read.needed)
     out = io.BytesIO()
     try:
         with zipfile.ZipFile(out, "w", zipfile.ZIP_STORED) as z:
@@ -125,7 +125,7 @@ def _used_copy(ssp: Path, plan: Plan, folder: Path) -> Path:
     """A copy of the archive with only the members the system uses (the SSD, .ssv files, FMUs,
     each read and checked by master.load) and of each FMU only what it needs to run."""
     copy = folder / "system.ssp"
-    budget = ssp_read._Budget(ssp_read.MAX_TOTAL)
+    budget = ssp_read._Budget()
     with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(copy, "w", zipfile.ZIP_STORED) as out:
         for member in plan.members:
             out.writestr(member, _needed_fmu(plan.models[member], budget) if member in plan.models else src.read(member))

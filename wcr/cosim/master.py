@@ -122,7 +122,7 @@ def _model(archive, member, what) -> Model:
     from fmpy import read_model_description
     data = archive.read(member, what)
     from ..fmi.runner import model_identifier_problem
-    fmu = ssp_read.Archive(data, member, archive.budget)
+    fmu = ssp_read.Archive(data, member, archive.budget, checked=ssp_read.needed)
     try:
         root = ssp_read.parse_xml(fmu.read("modelDescription.xml", member, ssp_read.MAX_XML),
                                   f"{member}: modelDescription.xml")

@@ -34,12 +34,19 @@ class ArchiveError(ValueError):
     """An archive refused, in one line."""
 
 
-def check_member_info(info: zipfile.ZipInfo, where: str, error=ArchiveError) -> None:
-    """A member's own name and kind: relative, no '..', a regular file or a folder (no link)."""
+def check_member_name(info: zipfile.ZipInfo, where: str, error=ArchiveError) -> None:
+    """A member's own name: relative, no '..', no backslash or NUL (every member of an archive)."""
     name = info.filename
     if "\\" in name or "\0" in name or name.startswith("/") or (len(name) > 1 and name[1] == ":") \
             or ".." in PurePosixPath(name).parts:
         raise error(f"{where}: member {name!r} is not a relative name inside the archive: refused")
+
+
+def check_member_info(info: zipfile.ZipInfo, where: str, error=ArchiveError) -> None:
+    """A member's own name and kind: relative, no '..', a regular file or a folder (no link), not
+    encrypted (a member that is read or written)."""
+    check_member_name(info, where, error)
+    name = info.filename
     if info.flag_bits & 0x1:
         raise error(f"{where}: member {name!r} is encrypted: refused (SSP and FMU archives are not)")
     mode = info.external_attr >> 16
@@ -54,8 +61,8 @@ class Budget:
     refusals of everything read under it."""
     error = ArchiveError
 
-    def __init__(self, total=MAX_TOTAL):
-        self.left = total
+    def __init__(self, total=None):
+        self.left = MAX_TOTAL if total is None else total
 
     def take(self, n, where):
         self.left -= n
@@ -87,43 +94,68 @@ def read_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, where: str, limit: in
 
 class Archive:
     """A zip archive (an SSP or an FMU: a path or its bytes) opened for reading single members
-    under the caps; its refusals are ``budget.error``'s."""
+    under the caps; its refusals are ``budget.error``'s.
+
+    Every member's name is checked. ``checked`` (a predicate on the member's name; default: every
+    member) says which members are checked whole at once, their kind (no link, no device, not
+    encrypted) and that no name is given twice or as both a file and a folder: an FMU's members
+    that are never read or written (its sources, documentation, other platforms' binaries) are
+    only checked when read, as fmpy's extract accepted them."""
     budget_class = Budget
 
-    def __init__(self, path_or_bytes, where: str, budget: Budget | None = None):
+    def __init__(self, path_or_bytes, where: str, budget: Budget | None = None, checked=None):
         self.where = where
         self.budget = budget or self.budget_class(MAX_TOTAL)
+        self.checked = checked or (lambda name: True)
         error = self.budget.error
         try:
             self.zip = zipfile.ZipFile(path_or_bytes if not isinstance(path_or_bytes, bytes)
                                        else io.BytesIO(path_or_bytes))
-            infos = self.zip.infolist()
         except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError) as exc:
             raise error(f"{where}: not a zip archive ({exc})") from None
+        try:
+            self._index(self.zip.infolist(), where, error)
+        except BaseException:
+            self.zip.close()
+            raise
+
+    def _index(self, infos, where, error):
         if len(infos) > MAX_MEMBERS:
             raise error(f"{where}: {len(infos)} members (more than {MAX_MEMBERS}): refused")
-        self.members, self.used = {}, set()
+        self.members, self.used, self.twice = {}, set(), set()
         for info in infos:
-            check_member_info(info, where, error)
             name = "/".join(p for p in info.filename.split("/") if p not in ("", "."))
+            if self.checked(name):
+                check_member_info(info, where, error)
+            else:
+                check_member_name(info, where, error)
             if name in self.members and not (info.is_dir() and self.members[name].is_dir()):
-                raise error(f"{where}: member {name!r} appears twice: refused")
+                if self.checked(name):
+                    raise error(f"{where}: member {name!r} appears twice: refused")
+                self.twice.add(name)
             self.members[name] = info
         folders = {"/".join(name.split("/")[:i]) for name in self.members for i in range(1, name.count("/") + 1)}
         for name in sorted(folders):
             if name in self.members and not self.members[name].is_dir():
-                raise error(f"{where}: member {name!r} is both a file and a folder of other members: refused")
+                if self.checked(name):
+                    raise error(f"{where}: member {name!r} is both a file and a folder of other members: refused")
+                self.twice.add(name)
 
     def info(self, name: str, what: str) -> zipfile.ZipInfo:
         info = self.members.get(name)
         if info is None or info.is_dir():
             raise self.budget.error(f"{what}: {self.where} has no member {name!r}")
+        if not self.checked(name):            # checked whole when it is read
+            check_member_info(info, self.where, self.budget.error)
+            if name in self.twice:
+                raise self.budget.error(f"{self.where}: member {name!r} appears twice: refused")
         return info
 
     def read(self, name: str, what: str, limit: int = MAX_TOTAL) -> bytes:
         self.used.add(name)
+        info = self.info(name, what)
         try:
-            return read_member(self.zip, self.info(name, what), f"{self.where}", limit, self.budget)
+            return read_member(self.zip, info, f"{self.where}", limit, self.budget)
         except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError, RuntimeError) as exc:
             if isinstance(exc, self.budget.error):
                 raise
@@ -145,7 +177,7 @@ def unpack_fmu(data, where: str, folder: Path, budget: Budget) -> bytes:
     member by member into ``folder`` (new, private); return its modelDescription.xml. Refusals are
     ``budget.error``'s."""
     error = budget.error
-    fmu = Archive(data, where, budget)
+    fmu = Archive(data, where, budget, checked=needed)
     try:
         if "modelDescription.xml" not in fmu.members:
             raise error(f"{where}: not an FMU (no modelDescription.xml)")

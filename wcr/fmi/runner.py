@@ -397,14 +397,22 @@ def _table_bytes(path: Path, source: str) -> bytes:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as exc:
         raise ValueError(f"{source}: cannot be read ({exc.strerror or exc})") from None
-    with os.fdopen(fd, "rb") as f:
-        info = os.fstat(f.fileno())
-        if not stat.S_ISREG(info.st_mode):
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):      # a folder too: before a file object is made of it
             raise ValueError(f"{source}: not a regular file (an input table is a CSV file)")
         if info.st_size > MAX_INPUT_TABLE_BYTES:
             raise ValueError(f"{source}: {info.st_size} bytes, more than an input table may take "
                              f"({MAX_INPUT_TABLE_BYTES}): resample it to fewer rows")
-        data = f.read(MAX_INPUT_TABLE_BYTES + 1)
+        f = os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+    with f:
+        try:
+            data = f.read(MAX_INPUT_TABLE_BYTES + 1)
+        except OSError as exc:
+            raise ValueError(f"{source}: cannot be read ({exc.strerror or exc})") from None
     if len(data) > MAX_INPUT_TABLE_BYTES:      # grew after its size was read
         raise ValueError(f"{source}: more than {MAX_INPUT_TABLE_BYTES} bytes, more than an input table "
                          "may take: resample it to fewer rows")
@@ -434,6 +442,10 @@ def read_input_table(path: Path, md) -> np.ndarray:
             shown = line.strip() if len(line.strip()) <= 30 else line.strip()[:30] + "..."
             raise ValueError(f"{source}: line {number} is a comment ({shown!r}): an input table has "
                              "none (a header line, then a line of numbers per row): remove it")
+    for sep, name in ((";", "';'"), ("\t", "tabs")):
+        if "," not in lines[0] and sep in lines[0]:   # a spreadsheet's export: one column 'time;u_r1;...'
+            raise ValueError(f"{source}: the header line separates its columns by {name}: an input table is "
+                             "comma-separated, as fmpy reads it (time,u_r1,...)")
     names = [n.strip('"') for n in lines[0].rstrip().split(",")]
     if len(lines) < 2:
         raise ValueError(f"{source}: a header and no rows (at least one line of numbers is needed)")

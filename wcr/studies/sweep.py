@@ -170,6 +170,14 @@ def _fmu_on_worker(data: bytes) -> _WorkerFmu:
     return _worker_fmus[key]
 
 
+def batch_key(study: str, batch: list, iterations: int, overrides: dict, data: bytes) -> str:
+    """The Dask key of a batch: its study, samples, settings and FMU. Two studies on one scheduler
+    that differ in any of them never share a task (Dask gives a key's first task to every later
+    submission of the key)."""
+    digest = hashlib.sha1(repr((study, iterations, sorted(overrides.items()), fmu_key(data))).encode()).hexdigest()
+    return f"{study}-{batch[0].index}-{batch[-1].index}-{digest[:8]}"
+
+
 def fmu_key(data: bytes) -> str:
     """The Dask key of a study's FMU: the same bytes, the same key on a shared scheduler."""
     return "wcr-fmu-" + hashlib.sha256(data).hexdigest()[:16]
@@ -622,10 +630,8 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
         shared = dask_data_that_survives_its_holder(client, data, fmu_key(data))
         started, cpu_started = time.perf_counter(), time.process_time()
         stats.start_seconds = started - t0
-        digest = hashlib.sha1(repr((study, iterations, sorted(overrides.items()))).encode()).hexdigest()[:8]
-
         def submit(b):
-            key = f"{study}-{b[0].index}-{b[-1].index}-{digest}"
+            key = batch_key(study, b, iterations, overrides, data)
             return client.submit(run_batch, study, b, shared, iterations, overrides, key=key,
                                  retries=2, pure=False)
 
