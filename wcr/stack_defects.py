@@ -821,7 +821,7 @@ def dask_data_that_survives_its_holder(client, data, key: str):
     """
     import dask
     with dask.config.set({"distributed.admin.large-graph-warning-threshold": f"{len(data) + (10 << 20)}B"}):
-        return client.submit(_the_data, data, key=key, pure=False)
+        return client.submit(_the_data, data, key=key, pure=False)       # (checked in the call)
 
 
 # --- SciPy ---------------------------------------------------------------------------------
