@@ -468,16 +468,28 @@ def add_sources_archive(fmu: Path, staging: Path, private: str) -> None:
 UNTESTED_PLATFORMS = ("win64",)
 
 
-def kept_compiled_model(package_name: str) -> Path:
-    """Where :func:`compile_model` keeps the compiled model of the wcr copy ``package_name``
-    (needs Numba): present when the build will not compile it again."""
+#: The module the compiled model is made from (with all it imports).
+COMPILED_FROM = ("solver.radau",)
+
+
+def compiled_model_key() -> str:
+    """A digest of the sources the compiled model is made from (solver/radau.py and what it
+    imports: the model, its parameters), the same in every FMU that carries it: the FMI 2.0 and
+    FMI 3.0 robots' private packages differ (their slaves), their compiled models do not (the
+    extension names no package: it is loaded by file, under whatever package carries it)."""
+    return content_digest(PACKAGE_DIR, module_closure(COMPILED_FROM))[:16]
+
+
+def kept_compiled_model() -> Path:
+    """Where :func:`compile_model` keeps the compiled model of this wcr code (needs Numba):
+    present when the build will not compile it again."""
     import importlib.machinery
 
     import numba
 
     from ..solver import radau
     name = radau.EXTENSION + importlib.machinery.EXTENSION_SUFFIXES[0]
-    return BUILD_DIR / "compiled" / f"{package_name}-numba{numba.__version__}" / name
+    return BUILD_DIR / "compiled" / f"radau-{compiled_model_key()}-numba{numba.__version__}" / name
 
 
 def compile_model(package: Path) -> dict:
@@ -486,8 +498,9 @@ def compile_model(package: Path) -> dict:
     returns {path below the package: SHA-256} for the slave script ({} if there is nothing to
     compile, or no Numba or C compiler: the FMU then compiles at its first run, with a warning).
 
-    Compiling takes about 20 s, so the result is kept in BUILD_DIR/compiled per package (the name
-    carries the digest of the code), Python ABI and Numba version."""
+    Compiling takes about 20 s, so the result is kept in BUILD_DIR/compiled per version of the code
+    it is made from (compiled_model_key: one for the FMI 2.0 and the FMI 3.0 robot), Python ABI
+    and Numba version."""
     import hashlib
     import subprocess
     import sys
@@ -498,7 +511,7 @@ def compile_model(package: Path) -> dict:
     import importlib.util
     if importlib.util.find_spec("numba") is None:
         return {}
-    kept = kept_compiled_model(package.name)
+    kept = kept_compiled_model()
     name = kept.name
     relative = kept.relative_to(BUILD_DIR).as_posix()
     # only an extension this wcr compiled into the (trusted) build folder is shipped; compiled

@@ -521,10 +521,10 @@ def build_notice() -> str | None:
     is not kept from an earlier build of the same code: build.compile_model); None otherwise."""
     import importlib.util
 
-    from .build import c_compiler, kept_compiled_model, private_package_name
+    from .build import c_compiler, kept_compiled_model
     if importlib.util.find_spec("numba") is None or c_compiler() is None:
         return None
-    if kept_compiled_model(private_package_name()).is_file():
+    if kept_compiled_model().is_file():
         return None
     return ("compiling the robot's model ahead of time into its FMU (once per version of the code; "
             "about 20 s on a quiet machine, minutes on a busy one)")
