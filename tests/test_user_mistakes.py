@@ -109,6 +109,15 @@ def test_each_mistake_on_the_command_line_is_refused_in_one_line_before_anything
         ("sweep", "lift-off", "--workers", "0"): ["--workers 0: a local cluster needs at least 1 worker"],
         ("sweep", "lift-off", "--out", "afile"): ["--out afile: a file, not a folder"],
         ("sweep", "lift-off", "--samples", "0"): ["--samples 0: a study needs at least 1 sample"],
+        # float() alone takes '5_1.5' (51.5) and digits of other scripts (the red team's round 12)
+        ("simulate", "--case", "1", "--F-a", "5_1.5"): ["argument --F-a: invalid number value: '5_1.5'"],
+        ("simulate", "--case", "1", "--start-values", "m", "1_0"): ["--start-values m 1_0: not a number"],
+        ("simulate", "--case", "1", "--stop-time", "\uff12"): ["argument --stop-time: invalid number value"],
+        # argparse's own refusals, one line too (it printed its usage first, up to 12 lines)
+        ("simulate", "--case", "4"): ["argument --case: invalid choice: 4 (choose from 1, 2, 3)"],
+        ("cosim", "--step"): ["argument --step: expected one argument"],
+        # 100,000 digits and an 'x': the number rule backtracked quadratically (26 s for 30,000)
+        ("cosim", "--waypoints", "1" * 100000 + "x,0,0"): ["--waypoints: waypoint 1", "is not a number"],
     }
     before = sorted(p.name for p in work.iterdir())
     done = subprocess.run([sys.executable, "-c", BATCH, json.dumps([list(c) for c in cases])], cwd=work,

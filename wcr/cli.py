@@ -31,6 +31,13 @@ def require_extra(feature: str, who: str) -> None:
         raise UsageError(f"{who} needs {name}: pip install 'wcr[{extra}]'")
 
 
+def number(text: str) -> float:
+    """A number as the user wrote it (wcr.control.controllers.number: ASCII digits, no '1_0',
+    no digits of other scripts); the type of every numeric option."""
+    from .control.controllers import number as strict
+    return strict(text)
+
+
 def _existing(path: str, what: str) -> Path:
     if not Path(path).is_file():
         raise UsageError(f"{path}: no such {what}" if not Path(path).exists() else f"{path}: not a file")
@@ -189,7 +196,7 @@ def _start_values(pairs) -> dict:
             values[name] = text.lower() == "true"
             continue
         try:
-            values[name] = float(text)
+            values[name] = number(text)
         except ValueError:
             raise UsageError(f"--start-values {name} {text}: not a number, true or false") from None
     return values
@@ -638,11 +645,19 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, but a mistake is one line and exit 2, as every refusal of the command
+    (argparse printed its usage, up to 12 lines, before the error)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())} (--help lists the options)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .fmi.build import BUILD_DIR
 
     fmt = _HelpFormatter
-    parser = argparse.ArgumentParser(prog="wcr", description=__doc__, formatter_class=fmt)
+    parser = _Parser(prog="wcr", description=__doc__, formatter_class=fmt)
     parser.add_argument("--version", action="version", version=f"wcr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -665,7 +680,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run the paper's Cases 1-3 through the robot FMU with fmpy; write "
                                    "OUT/caseN.csv and OUT/caseN.png and print a summary.")
     p.add_argument("--out", default="results", help="output folder")
-    p.add_argument("--interval", type=float, default=0.01, help="communication step, s")
+    p.add_argument("--interval", type=number, default=0.01, help="communication step, s")
     p.add_argument("--variant", choices=("consistent", "paper"), default="consistent",
                    help="'paper' uses the printed signs, which diverge")
     p.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3], choices=[1, 2, 3],
@@ -685,11 +700,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--input", help="input CSV: time [s], u_r1..u_r4 [N m], F_a [N], and optionally the "
                                    "external force F_dX, F_dY [N, world frame] (default: none: the "
                                    "inputs' start values, all torques and the external force 0)")
-    p.add_argument("--F-a", dest="F_a", type=float,
+    p.add_argument("--F-a", dest="F_a", type=number,
                    help="adhesion force F_a, N, for the whole run: replaces the F_a of the case's or "
                         "the input file's table (default: the table's; 51.5 N without one)")
-    p.add_argument("--stop-time", type=float, help="stop time, s (default: the case's, else 20 s)")
-    p.add_argument("--output-interval", type=float, default=0.01, help="communication step, s")
+    p.add_argument("--stop-time", type=number, help="stop time, s (default: the case's, else 20 s)")
+    p.add_argument("--output-interval", type=number, default=0.01, help="communication step, s")
     p.add_argument("--start-values", nargs="+", metavar="NAME VALUE",
                    help="parameters (SI units, as in the README's table) as name value pairs, "
                         "e.g. m 2.0 paper_signs true (default: none: the README table's start values)")
@@ -728,10 +743,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="SSP file, or a folder of FMUs (wcr build --out DIR) whose closed_loop.ssp runs "
                         "(default: the mission, %s; it and the inspection sweep's "
                         "inspection_sweep.ssp beside it are written when missing)" % _default_mission())
-    p.add_argument("--stop-time", type=float,
+    p.add_argument("--stop-time", type=number,
                    help="stop time, s (default: the SSD's DefaultExperiment stopTime, else 90 s; a mission given "
                         "with --waypoints may need longer, which --check notes)")
-    p.add_argument("--step", type=float, default=0.01, help="communication step, s")
+    p.add_argument("--step", type=number, default=0.01, help="communication step, s")
     p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="jacobi",
                    help="jacobi (as libcosim) or gauss-seidel (in the order of the SSD)")
     p.add_argument("--master", choices=["wcr", "fmpy"], default="wcr",

@@ -135,9 +135,30 @@ WAYPOINT_RANGES = {"X": (STATE_RANGES["X"], "m", "position up the wall"),
                    "Y": (STATE_RANGES["Y"], "m", "position across the wall"),
                    "hold": ((0.0, 1e7), "s", "hold time")}
 MAX_WAYPOINTS = 1000
-_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+#: (one way to match each digit: '[0-9]+\.?[0-9]*' split a run of digits between its two parts
+#: in every way before failing, and 30,000 digits and an 'x' took 26 s to be refused)
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _NOT_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 _UNEXPECTED = re.compile(r"[^\x20-\x7e\t\r\n]")
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+
+
+def number(text) -> float:
+    """The number a user wrote, as float(): ASCII digits, a point, an exponent, or inf / nan (the
+    caller refuses what is not finite by name), spaces around it; ValueError for what float()
+    alone would also take: '1_000', digits of other scripts ('２', '٣'), hexadecimal."""
+    word = str(text).strip()
+    if not (_NUMBER.fullmatch(word) or _NOT_FINITE.fullmatch(word)):
+        raise ValueError(f"not a number: {text!r}")
+    return float(word)
+
+
+def integer(text) -> int:
+    """The integer a user wrote, as int(): ASCII digits only (no '1_000', no other scripts)."""
+    word = str(text).strip()
+    if not _INTEGER.fullmatch(word):
+        raise ValueError(f"not an integer: {text!r}")
+    return int(word)
 _FORMAT = "X,Y,hold (three numbers separated by commas, in m, m and s)"
 
 

@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control import waypoint_arrays
+from ..control.controllers import integer, number
 from . import ssp_read, transforms
 from .errors import CosimError
 
@@ -164,7 +165,7 @@ def _value(text_or_value, variable: Variable, what: str):
     text = str(text_or_value)
     if t == "Real":
         try:
-            value = float(text)
+            value = number(text)
         except ValueError:
             unit = f", in {variable.unit}: give the number alone" if variable.unit and variable.unit != "1" else ""
             raise CosimError(f"{what}: {text!r} is not a number (the {variable.causality} {variable.name} is Real"
@@ -174,7 +175,7 @@ def _value(text_or_value, variable: Variable, what: str):
         return value
     if t in ("Integer", "Enumeration"):
         try:
-            value = int(text)
+            value = integer(text)
         except ValueError:
             raise CosimError(f"{what}: {text!r} is not an integer (the {variable.causality} {variable.name} is "
                              f"{t})") from None

@@ -378,7 +378,7 @@ def check_input_table(md, table: np.ndarray, source: str = "the input table", fi
 #: A number as an input table writes it (ASCII digits, an optional exponent; inf and nan, which
 #: check_input_table refuses by name): float() alone also takes '1_5' (15) and digits of other
 #: scripts ('１５').
-_NUMBER = re.compile(r"\s*[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|inf|infinity|nan)\s*",
+_NUMBER = re.compile(r"\s*[+-]?(?:(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?|inf|infinity|nan)\s*",
                      re.IGNORECASE | re.ASCII)
 
 
