@@ -517,3 +517,26 @@ def test_waypoints_given_over_the_missions_arrays_are_the_ones_driven_and_judged
         assert done.returncode == 0, done.stderr[-2000:]
         last = (tmp_path / "r.csv").read_text().splitlines()[-1].split(",")
         assert abs(float(last[1]) - 0.3) <= 0.005, (how, last[:3])
+
+
+def test_an_fmus_own_unit_with_factor_0_is_refused_in_one_line_not_a_division_by_zero(tmp_path):
+    # red team 12: an FMU whose UnitDefinitions give m a factor of 0, bound in m, ended in
+    # "ZeroDivisionError: float division by zero" (the SSD's own units were checked, not the FMU's)
+    import io
+    from fmu_helpers import robot_fmu
+    out = io.BytesIO()
+    with zipfile.ZipFile(robot_fmu()) as src, zipfile.ZipFile(out, "w") as fmu:
+        for info in src.infolist():
+            data = src.read(info.filename)
+            if info.filename == "modelDescription.xml":
+                data = data.replace(b'<BaseUnit m="1"/>', b'<BaseUnit m="1" factor="0"/>', 1)
+                assert b'factor="0"' in data
+            fmu.writestr(info, data)
+    ssp = io.BytesIO()
+    with zipfile.ZipFile(ssp, "w") as z:
+        z.writestr("resources/robot.fmu", out.getvalue())
+    archive = ssp_read.Archive(ssp.getvalue(), "mine.ssp")
+    with pytest.raises(CosimError) as refused:
+        master._model(archive, "resources/robot.fmu", "component robot")
+    assert str(refused.value) == ("component robot: resources/robot.fmu: its unit 'm' has factor 0.0: a unit's "
+                                  "factor must be a finite number other than 0")

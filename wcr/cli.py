@@ -84,9 +84,17 @@ def _output_file(path: str | None, option: str = "--output") -> Path | None:
 
 
 def _write_csv(path: Path, write) -> None:
-    """Call write(path) after making the folder it goes into."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write(path)
+    """Call write(path) after making the folder it goes into; a write that fails (a full disk,
+    /dev/full) is a UsageError of one line, and a file it began is removed."""
+    path = Path(path)
+    existed = path.exists()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write(path)
+    except OSError as exc:
+        if not existed and path.is_file():
+            path.unlink()
+        raise UsageError(f"--output {path}: cannot be written ({exc.strerror or exc})") from None
 
 
 def _fmu_file(path: str, name: str = "WallClimbingRobot.fmu") -> Path:

@@ -150,6 +150,11 @@ def _model(archive, member, what) -> Model:
                                                                if v.declaredType is not None else None))
                  for v in md.modelVariables}
     units = {u.name: u.baseUnit for u in md.unitDefinitions if u.baseUnit is not None}
+    for name, base in units.items():    # a factor of 0 converts nothing: refused as in the SSD's units
+        factor = getattr(base, "factor", 1.0)
+        if not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor != 0):
+            raise CosimError(f"{what}: {member}: its unit {name!r} has factor {factor!r}: a unit's factor "
+                             "must be a finite number other than 0")
     return Model(member, data, md, variables, units)
 
 
