@@ -173,3 +173,18 @@ def test_wcr_cosim_refuses_a_users_fmu_with_a_dtd_in_one_line_before_fmpy_parses
     assert_refused(done)
     assert done.stderr.strip().splitlines()[-1] == f"wcr cosim: error: {expected}"
     assert not (folder / mission.SSP_NAME).exists()
+
+
+def test_an_fmu_whose_binary_cannot_load_is_refused_with_the_guards_reason_in_one_line(tmp_path):
+    # red team 12: the robot FMU without pythonfmu's binary behind the guard ended in
+    # "error: Exception: Failed to instantiate model" and exit 1 (the unexpected-error path): the
+    # guard's own reason reached the log and was dropped
+    with zipfile.ZipFile(robot_fmu()) as src, zipfile.ZipFile(tmp_path / "nolib.fmu", "w") as out:
+        for info in src.infolist():
+            if not info.filename.endswith("_pythonfmu.so"):
+                out.writestr(info, src.read(info.filename))
+    done = wcr(tmp_path, "simulate", "--fmu", tmp_path / "nolib.fmu", "--case", "1", "--stop-time", "0.1")
+    assert_refused(done, f"{tmp_path / 'nolib.fmu'}: could not be instantiated: fmi2Instantiate failed: cannot load "
+                         "pythonfmu's binary:", "WallClimbingRobot_pythonfmu.so: cannot open shared object file")
+    with pytest.raises(ValueError, match="could not be instantiated: fmi2Instantiate failed: cannot load pythonfmu's"):
+        runner.simulate_fmu(tmp_path / "nolib.fmu", stop_time=0.1, output_interval=0.05)

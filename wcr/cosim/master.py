@@ -453,10 +453,9 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
     with a CosimError giving the component's ``message`` (the recorded rows in its result).
     ``progress``: called with the simulated time t (s) when stepping starts and then at most
     once per second of wall time."""
-    from fmpy.fmi2 import FMU2Slave
 
     from .. import stack_defects
-    from ..fmi.runner import Interrupts, logging_callbacks
+    from ..fmi.runner import Interrupts, load_and_instantiate
 
     if algorithm not in ("gauss-seidel", "jacobi"):
         raise CosimError(f"algorithm {algorithm!r}: choose 'gauss-seidel' or 'jacobi'")
@@ -506,15 +505,10 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
         vectors = {k: np.zeros(sizes[k], dtype=_KINDS[k][0]) for k in _KINDS}
         for c in system.components:
             model = plan.model(c.name)
-            try:       # a missing or foreign binary: fmpy's OSError or Exception, in one line
-                fmu = FMU2Slave(guid=model.md.guid, unzipDirectory=str(unpacked[model.member]),
-                                modelIdentifier=model.md.coSimulation.modelIdentifier, instanceName=c.name)
-            except Exception as exc:
-                raise CosimError(f"component {c.name!r} ({model.member}) cannot be loaded: {exc}", c.name) from None
-            try:
-                fmu.instantiate(callbacks=logging_callbacks(), loggingOn=True)
-            except Exception as exc:
-                raise CosimError(f"component {c.name!r} ({model.member}) could not be instantiated: {exc}", c.name) from None
+            try:       # a missing or foreign binary, a NULL instance: in one line, with the FMU's reason
+                fmu = load_and_instantiate(unpacked[model.member], model.md, c.name)
+            except ValueError as exc:
+                raise CosimError(f"component {c.name!r} ({model.member}) {exc}", c.name) from None
             reads, writes = {}, {}
             for kind, (_, ctype) in _KINDS.items():
                 names = need[c.name][kind]

@@ -222,15 +222,40 @@ def unpack(fmu: Path):
     return cached[1], cached[2]
 
 
+def load_and_instantiate(folder, md, instance_name: str, logging: bool = True):
+    """fmpy's FMU2Slave of the unpacked FMU in ``folder``, loaded and instantiated with the
+    process-wide callbacks; a binary that cannot be loaded or an fmi2Instantiate that returns NULL
+    is a ValueError of one line with the FMU's own reason where it logged one (the guard says why
+    it could not load pythonfmu's binary; fmpy only "Failed to instantiate model")."""
+    from fmpy.fmi2 import FMU2Slave
+    start = len(_messages)
+    try:
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=str(folder),
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+    except Exception as exc:        # fmpy's OSError or Exception for a missing or foreign binary
+        raise ValueError(f"cannot be loaded: {' '.join(str(exc).split()) or type(exc).__name__}") from None
+    try:
+        slave.instantiate(callbacks=logging_callbacks(), loggingOn=logging)
+    except Exception as exc:
+        said = [" ".join(m.split()) for m in _messages[start:] if m.strip()]
+        reason = said[-1] if said else (" ".join(str(exc).split()) or type(exc).__name__)
+        try:
+            slave.freeLibrary()
+        except Exception:
+            pass
+        raise ValueError(f"could not be instantiated: {reason}") from None
+    return slave
+
+
 def instantiate(fmu: Path, instance_name: str = "instance", logging: bool = True):
     """An fmpy FMU2Slave of ``fmu`` (unpacked once, see unpack) with the process-wide callbacks
-    (see logging_callbacks); with ``logging`` its error messages are collected."""
-    from fmpy.fmi2 import FMU2Slave
-
+    (see logging_callbacks); with ``logging`` its error messages are collected. ValueError of one
+    line (naming the FMU and its reason) where it cannot be loaded or instantiated."""
     folder, md = unpack(fmu)
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=folder,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
-    slave.instantiate(callbacks=logging_callbacks(), loggingOn=logging)
+    try:
+        slave = load_and_instantiate(folder, md, instance_name, logging)
+    except ValueError as exc:
+        raise ValueError(f"{fmu}: {exc}") from None
     return slave, folder, md
 
 
