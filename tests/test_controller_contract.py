@@ -389,3 +389,26 @@ def test_a_replacement_that_lacks_what_the_contract_needs_is_refused_in_one_line
     blind = build_pythonfmu(tmp_path / "g", "blind", MINIMAL_GUIDE.replace("waypoints", "route"))
     with pytest.raises(ValueError, match=r"\(your own guide\) has no parameter 'waypoints'"):
         mission.write_mission(tmp_path / "x.ssp", "0.3,0,1", build_dir=_folder_with(tmp_path / "h", {"WaypointGuide.fmu": blind}))
+
+
+def test_an_fmu_of_ours_the_user_edited_in_a_folder_of_fmus_is_run_as_theirs_never_built_over(tmp_path):
+    # red team 12: the motion controller with its modelDescription.xml edited (another start of
+    # k_v there; here a comment), in a `wcr build --out DIR` folder: wcr cosim DIR rebuilt ours over it (it carried our code)
+    # and reported the mission met with FMUs the user had not given
+    with zipfile.ZipFile(mission.BUILD_DIR / "MotionController.fmu") as src:
+        infos = [(info, src.read(info.filename)) for info in src.infolist()]
+    edited = tmp_path / "edited.fmu"
+    with zipfile.ZipFile(edited, "w", zipfile.ZIP_DEFLATED) as out:
+        for info, data in infos:
+            if info.filename == "modelDescription.xml":
+                data = data.replace(b"<ModelVariables>", b"<!-- the user's edit --><ModelVariables>", 1)
+                assert b"the user's edit" in data
+            out.writestr(info, data)
+    folder = _folder_with(tmp_path, {"MotionController.fmu": edited})
+    theirs = edited.read_bytes()
+    done = subprocess.run([sys.executable, "-m", "wcr.cli", "cosim", str(folder), "--waypoints", "0.3,0,1",
+                           "--stop-time", "0.5", "--step", "0.05"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (folder / "MotionController.fmu").read_bytes() == theirs                  # never built over
+    with zipfile.ZipFile(folder / mission.SSP_NAME) as z:                            # and it is what ran
+        assert z.read("resources/MotionController.fmu") == theirs

@@ -208,23 +208,14 @@ FMU_FILES = {"guide": "WaypointGuide.fmu", "motion": "MotionController.fmu", "ad
              "robot": "WallClimbingRobot.fmu"}
 
 
-def _made_by_wcr(fmu: Path) -> bool:
-    """True if ``fmu`` is an FMU of this project (of any wcr version): it carries its copy of wcr
-    under the private package name of its model (wcr.fmi.build.private_package_name)."""
-    import zipfile
-    suffix = "_" + Path(fmu).stem.lower()
-    try:
-        with zipfile.ZipFile(fmu) as z:
-            return any(n.startswith("resources/wcr_") and n.split("/")[1].endswith(suffix) for n in z.namelist())
-    except (OSError, zipfile.BadZipFile):
-        return False
-
-
 def users_fmus(build_dir: Path = BUILD_DIR) -> dict:
     """component -> FMU of the mission's FMUs in ``build_dir`` that are the user's own: a file
-    there that this wcr did not build (not the bytes the folder's manifest records) and that is
-    no FMU of this project at all (say, a guide of one's own copied over WaypointGuide.fmu).
-    Those are never rebuilt over: the mission runs them in place of ours (docs/controllers.md)."""
+    there that this wcr did not build (not the bytes the folder's manifest records): a guide of
+    one's own copied over WaypointGuide.fmu, or one of ours the user edited (its start values in
+    modelDescription.xml, say). Those are never rebuilt over: the mission runs them in place of
+    ours (docs/controllers.md). Only a file whose bytes the manifest records as built there is
+    ours to rebuild when its code is stale (red team 12: an edited FMU of ours was rebuilt
+    silently, and the run reported a mission met with FMUs the user had not given)."""
     from ..fmi.build import built_here, trusted_build_dir
     build_dir = Path(build_dir)
     if trusted_build_dir(build_dir)[1] is not None:
@@ -232,7 +223,7 @@ def users_fmus(build_dir: Path = BUILD_DIR) -> dict:
     out = {}
     for component, name in FMU_FILES.items():
         fmu = build_dir / name
-        if fmu.is_file() and not built_here(build_dir, name, fmu) and not _made_by_wcr(fmu):
+        if fmu.is_file() and not built_here(build_dir, name, fmu):
             out[component] = fmu
     return out
 
