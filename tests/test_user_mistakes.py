@@ -602,3 +602,13 @@ def test_ctrl_c_in_paper_keeps_the_finished_cases_and_removes_the_interrupted_on
     assert sorted(p.name for p in tmp_path.iterdir()) == ["case1.csv", "case1.png"]
     rows = (tmp_path / "case1.csv").read_text().splitlines()
     assert float(rows[-1].split(",")[0]) == pytest.approx(20.0, abs=1e-9)      # Case 1 complete
+
+
+def test_a_failed_run_with_fmpys_master_leaves_nothing_in_the_temporary_folder(tmp_path):
+    # red team 12: fmpy's simulate_ssp removes its unpacked SSP and FMUs only after a run that
+    # succeeded: every failed --master fmpy run left five folders (about 7 MB) in $TMPDIR
+    robot_fmu()
+    done = wcr(tmp_path, "cosim", "--master", "fmpy", "--set", "robot.psi_start=2", "--stop-time", "0.2")
+    assert done.returncode != 0 and "Traceback" not in done.stderr, done.stderr[-2000:]
+    assert "simulate_ssp stopped" in done.stderr.strip().splitlines()[-1]
+    assert left_behind(tmp_path) == []

@@ -712,6 +712,33 @@ def fmpy_ssp_parameter_text():
         simulation.set_value = original
 
 
+@contextmanager
+def fmpy_ssp_temporary_folders(folder):
+    """While fmpy's simulate_ssp runs, every temporary folder it makes lands in ``folder`` (the
+    caller's own, removed by it whatever happens).
+
+    Symptom: every ``wcr cosim --master fmpy`` run that failed (a parameter the robot refuses,
+    ``--set robot.psi_start=2``) or was interrupted (Ctrl-C) left five folders in $TMPDIR,
+    about 7 MB: the unpacked SSP and its four FMUs (red team 12).
+    Cause: simulate_ssp extracts the SSP and each FMU with ``fmpy.extract`` into
+    ``tempfile.mkdtemp()`` folders and removes them only at the end of a run that succeeded.
+    Reproduction: ``simulate_ssp`` of an SSP whose FMU refuses its initialisation; list $TMPDIR.
+    Workaround: ``tempfile.tempdir`` points into ``folder`` for the call (process-wide: the
+    co-simulation runs in the main thread, and nothing else of wcr makes temporary files then).
+    Upstream: not reported yet; fix: ``try``/``finally`` around its run.
+    Used by ``wcr.cosim.fmpy_ssp.simulate``.
+    """
+    import tempfile
+    inside = os.path.join(str(folder), "fmpy")
+    os.makedirs(inside, mode=0o700, exist_ok=True)
+    previous = tempfile.tempdir
+    tempfile.tempdir = inside
+    try:
+        yield inside
+    finally:
+        tempfile.tempdir = previous
+
+
 def fmpy_ssp_on_the_step_grid(simulate_ssp, ssp: str, start_time: float, stop_time: float, step: float, **kwargs):
     """fmpy's simulate_ssp over exactly round((stop - start) / step) steps, each row labelled with
     the time its values belong to.

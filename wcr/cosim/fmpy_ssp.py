@@ -146,7 +146,7 @@ def simulate(ssp: Path, stop_time: float, step: float, record: list | None = Non
     try:
         copy = _used_copy(Path(ssp), plan, folder)
         with stack_defects.fmpy_ssp_exchange_after_initialisation(), stack_defects.fmpy_ssp_parameter_text(), \
-                stack_defects.fmpy_ssp_unconnected_inputs():
+                stack_defects.fmpy_ssp_unconnected_inputs(), stack_defects.fmpy_ssp_temporary_folders(folder):
             result = stack_defects.fmpy_ssp_on_the_step_grid(simulate_ssp, str(copy), start_time, stop_time, step,
                                                              parameter_set=parameter_set(plan))
     finally:
