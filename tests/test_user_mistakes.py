@@ -113,6 +113,12 @@ def test_each_mistake_on_the_command_line_is_refused_in_one_line_before_anything
         ("simulate", "--case", "1", "--F-a", "5_1.5"): ["argument --F-a: invalid number value: '5_1.5'"],
         ("simulate", "--case", "1", "--start-values", "m", "1_0"): ["--start-values m 1_0: not a number"],
         ("simulate", "--case", "1", "--stop-time", "\uff12"): ["argument --stop-time: invalid number value"],
+        # a robot the controllers cannot hold, said in the values given (red team 12: in numbers
+        # the tool derived, 'F_a_max = 6867 N: upper thrust limit must lie within [0.01, 5000] N')
+        ("cosim", "--set", "robot.mu_r=0.01"): ["--set: robot.mu_r = 0.01: holding this robot takes the adhesion "
+                                                "controller's F_a_max = 6867 N, beyond its range [0.01, 5000] N"],
+        ("cosim", "--set", "robot.m=12"): ["--set: robot.m = 12: holding this robot against gravity takes r m g / 4 = "
+                                           "1.03 N.m per wheel, more than the motion controller's u_max - turn_max = 1 N.m"],
         # argparse's own refusals, one line too (it printed its usage first, up to 12 lines)
         ("simulate", "--case", "4"): ["argument --case: invalid choice: 4 (choose from 1, 2, 3)"],
         ("cosim", "--step"): ["argument --step: expected one argument"],

@@ -154,7 +154,33 @@ def follow_robot_in(ssp_path, parameters: dict) -> dict:
         if isinstance(current, (int, float)) and math.isclose(current, before[name], rel_tol=1e-12, abs_tol=1e-12):
             if not math.isclose(value, current, rel_tol=1e-12, abs_tol=1e-12):
                 out[name] = value
+    if changed != robot_now:
+        _reachable(changed, {k: v for k, v in given.items() if k in changed}, {**values, **out}, set(out) - set(given))
     return out
+
+
+def _reachable(robot: dict, told: dict, values: dict, followed: set) -> None:
+    """NotHeld, in the terms of the robot's values the user gave (``told``), where a controller value that
+    follows from them (``followed``) lies outside the controller's range, or the motion
+    controller's torque cannot hold the robot: the controller would refuse a number the user
+    never wrote (red team 12: mu_r = 0.01 was refused as 'F_a_max = 6867 N: upper thrust limit
+    must lie within [0.01, 5000] N')."""
+    from ..fmi.variables import ADHESION_VARIABLES
+    said = ", ".join(f"{k} = {v}" for k, v in told.items()) or "the robot's values"
+    for v in ADHESION_VARIABLES:
+        name = f"adhesion.{v.name}"
+        value = values.get(name)
+        if name in followed and isinstance(value, (int, float)) and not v.range[0] <= value <= v.range[1]:
+            raise NotHeld(f"{said}: holding this robot takes the adhesion controller's {v.name} = {value:.4g} {v.unit}, "
+                          f"beyond its range [{v.range[0]:g}, {v.range[1]:g}] {v.unit} (more friction, less mass, or "
+                          f"--set {name}=... within the range)")
+    p = robot_of(robot)
+    hold = p.r * p.m * p.g / 4
+    u_max, turn_max = values.get("motion.u_max"), values.get("motion.turn_max")
+    if isinstance(u_max, (int, float)) and isinstance(turn_max, (int, float)) and not u_max - turn_max > hold:
+        raise NotHeld(f"{said}: holding this robot against gravity takes r m g / 4 = {hold:.3g} N.m per wheel, more "
+                      f"than the motion controller's u_max - turn_max = {u_max - turn_max:g} N.m leaves (a lighter "
+                      "robot, or --set motion.u_max=... and motion.turn_max=...)")
 
 
 def _holds(robot: dict) -> bool:
