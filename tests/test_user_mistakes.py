@@ -618,3 +618,18 @@ def test_a_failed_run_with_fmpys_master_leaves_nothing_in_the_temporary_folder(t
     assert done.returncode != 0 and "Traceback" not in done.stderr, done.stderr[-2000:]
     assert "simulate_ssp stopped" in done.stderr.strip().splitlines()[-1]
     assert left_behind(tmp_path) == []
+
+
+def test_a_table_without_the_optional_force_columns_runs_as_with_them_at_zero_and_says_nothing_of_them(tmp_path):
+    # red team 12: fmpy printed "Warning: missing input for variable "F_dX"" (and F_dY) on stdout
+    # for a table of time, the four torques and F_a, which the --input help calls complete
+    work = tmp_path / "work"
+    work.mkdir()
+    rows = ["0,0.1,0.1,0.1,0.1,51.5", "1,0.1,0.1,0.1,0.1,51.5"]
+    (work / "six.csv").write_text("time,u_r1,u_r2,u_r3,u_r4,F_a\n" + "\n".join(rows) + "\n")
+    (work / "all.csv").write_text("time,u_r1,u_r2,u_r3,u_r4,F_a,F_dX,F_dY\n" + "\n".join(r + ",0,0" for r in rows) + "\n")
+    six = wcr(tmp_path, "simulate", "--input", "six.csv", "--stop-time", "0.5")
+    full = wcr(tmp_path, "simulate", "--input", "all.csv", "--stop-time", "0.5")
+    assert six.returncode == 0 and full.returncode == 0, six.stderr + full.stderr
+    assert "Warning" not in six.stdout + six.stderr and six.stdout == full.stdout
+    assert six.stdout.startswith("time = 0.5  X = ")

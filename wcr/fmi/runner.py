@@ -259,6 +259,24 @@ def instantiate(fmu: Path, instance_name: str = "instance", logging: bool = True
     return slave, folder, md
 
 
+def _completed_table(md, table: np.ndarray, start_values: dict) -> np.ndarray:
+    """``table`` with a constant column for each Real input it leaves out, at its start value
+    (given, else the model description's): fmpy sets the same, but printed "Warning: missing input
+    for variable ..." on stdout for each, although such columns are optional (the external force
+    F_dX, F_dY of the robot)."""
+    missing = [v for v in md.modelVariables if v.causality == "input" and v.type == "Real"
+               and v.name not in table.dtype.names]
+    if not missing:
+        return table
+    out = np.zeros(len(table), dtype=table.dtype.descr + [(v.name, np.float64) for v in missing])
+    for name in table.dtype.names:
+        out[name] = table[name]
+    for v in missing:
+        given = start_values.get(v.name)
+        out[v.name] = float(given) if given is not None else float(v.start or 0.0)
+    return out
+
+
 def simulate_fmu(fmu: Path, stop_time: float, output_interval: float, input: np.ndarray | None = None,
              start_values: dict | None = None, start_time: float = 0.0, **options) -> np.ndarray:
     """fmpy.simulate_fmu, but an early end raises EarlyEnd with the FMU's message, and a request
@@ -272,6 +290,7 @@ def simulate_fmu(fmu: Path, stop_time: float, output_interval: float, input: np.
     check_request(md, stop_time, output_interval, start_values or {}, start_time)
     if input is not None:
         check_input_table(md, input)
+        input = _completed_table(md, input, start_values or {})
     slave, folder, md = instantiate(fmu, Path(fmu).stem)
     del _messages[:]
     recorders, step_finished = [], options.pop("step_finished", None)
