@@ -119,6 +119,7 @@ def test_each_mistake_on_the_command_line_is_refused_in_one_line_before_anything
                                                 "controller's F_a_max = 6867 N, beyond its range [0.01, 5000] N"],
         ("cosim", "--set", "robot.m=12"): ["--set: robot.m = 12: holding this robot against gravity takes r m g / 4 = "
                                            "1.03 N.m per wheel, more than the motion controller's u_max - turn_max = 1 N.m"],
+        ("cosim", "--waypoints", "0.3,0,1", "--waypoints", "0.5,0,1"): ["--waypoints given twice: give it once"],
         # argparse's own refusals, one line too (it printed its usage first, up to 12 lines)
         ("simulate", "--case", "4"): ["argument --case: invalid choice: 4 (choose from 1, 2, 3)"],
         ("cosim", "--step"): ["argument --step: expected one argument"],

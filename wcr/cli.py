@@ -653,6 +653,16 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+class _Once(argparse.Action):
+    """An option that may be given once: a second one is refused, not silently taken over the
+    first (two --waypoints: which mission was meant?)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if getattr(namespace, self.dest, None) is not None:
+            parser.error(f"{option_string} given twice: give it once")
+        setattr(namespace, self.dest, values)
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse's parser, but a mistake is one line and exit 2, as every refusal of the command
     (argparse printed its usage, up to 12 lines, before the error)."""
@@ -766,7 +776,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a parameter (or input start value) of a component, in the variable's unit, taking "
                         "precedence over the SSD's bindings; repeatable; nothing is written into the SSP "
                         "(default: none)")
-    p.add_argument("--waypoints", metavar="'X,Y,hold; ...'",
+    p.add_argument("--waypoints", metavar="'X,Y,hold; ...'", action=_Once,
                    help="the mission's waypoints (m, m, s): set as the 'waypoints' parameter of the "
                         "component(s) that have one (default: the SSP's)")
     p.add_argument("--check", action="store_true",
