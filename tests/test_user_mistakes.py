@@ -634,3 +634,38 @@ def test_a_table_without_the_optional_force_columns_runs_as_with_them_at_zero_an
     assert six.returncode == 0 and full.returncode == 0, six.stderr + full.stderr
     assert "Warning" not in six.stdout + six.stderr and six.stdout == full.stdout
     assert six.stdout.startswith("time = 0.5  X = ")
+
+
+def _counter_model():
+    """A model description of another maker's FMU: Integer, Boolean and Real inputs, an Integer
+    parameter (fmpy's own classes, as read_model_description makes them)."""
+    from fmpy.model_description import ModelDescription, ScalarVariable
+    md = ModelDescription()
+    md.modelName = "Counter"
+    for name, kind, causality in (("n", "Integer", "input"), ("on", "Boolean", "input"), ("x", "Real", "input"),
+                                  ("k", "Integer", "parameter")):
+        v = ScalarVariable(name=name, valueReference=len(md.modelVariables) + 1)
+        v.type, v.causality = kind, causality
+        md.modelVariables.append(v)
+    return md
+
+
+def test_the_python_api_refuses_what_fmpy_would_round_for_integer_and_boolean_variables():
+    # red team 12: runner.simulate_fmu passed 2.7 for an Int32 input or start value (fmpy
+    # truncates it to 2) and 2 for a Boolean (true), without a word
+    import numpy as np
+    from wcr.fmi import runner
+    md = _counter_model()
+    table = np.array([(0.0, 2.0, 1.0, 0.5), (1.0, 2.7, 0.0, 0.5)],
+                     dtype=[("time", float), ("n", float), ("on", float), ("x", float)])
+    with pytest.raises(ValueError, match=r"^the input table: n = 2.7 at row 2: n is an Integer input of Counter: "
+                                         r"give a whole number$"):
+        runner.check_input_table(md, table)
+    table["n"][1], table["on"][0] = 3.0, 2.0
+    with pytest.raises(ValueError, match=r"on = 2 at row 1: on is a Boolean input of Counter: give 0 or 1$"):
+        runner.check_input_table(md, table)
+    with pytest.raises(ValueError, match=r"^start value k = 2.7: k is an Integer parameter of Counter: give a whole number$"):
+        runner.check_request(md, 1.0, 0.1, {"k": 2.7})
+    with pytest.raises(ValueError, match=r"^start value on = 2.0: on is a Boolean input of Counter: give true or false$"):
+        runner.check_request(md, 1.0, 0.1, {"on": 2.0})
+    runner.check_request(md, 1.0, 0.1, {"k": 3.0, "on": True, "x": 0.2})       # whole, Boolean, Real: taken

@@ -211,21 +211,15 @@ def _start_values(pairs) -> dict:
 
 
 def _check_start_types(md, start_values: dict) -> None:
-    """UsageError where a --start-values value is not of its variable's type: a number for a
-    Boolean (fmpy took 2 for true without a word) or true/false for a Real or an Integer."""
-    variables = {v.name: v for v in md.modelVariables}
+    """UsageError where a --start-values value is not of its variable's type
+    (runner.start_value_type_problem: a number for a Boolean, true/false for a Real, 2.7 for an
+    Integer)."""
+    from .fmi.runner import start_value_type_problem
     for name, value in start_values.items():
-        v = variables.get(name)
-        if v is None or v.type == "String":
-            continue
-        if (v.type == "Boolean") != isinstance(value, bool):
-            wanted = "true or false" if v.type == "Boolean" else "a number" + (f" in {v.unit}" if getattr(v, "unit", None) else "")
+        problem = start_value_type_problem(md, name, value)
+        if problem:
             given = str(value).lower() if isinstance(value, bool) else f"{value:g}"
-            raise UsageError(f"--start-values {name} {given}: {name} is a {v.type} {v.causality} of {md.modelName}: "
-                             f"give {wanted}")
-        if v.type in ("Integer", "Enumeration") and value != int(value):
-            raise UsageError(f"--start-values {name} {value:g}: {name} is an {v.type} {v.causality} of "
-                             f"{md.modelName}: give a whole number")
+            raise UsageError(f"--start-values {name} {given}: {problem}")
 
 
 def _check_rows(variables, stop: float, interval: float, option: str = "--output-interval") -> None:
@@ -297,11 +291,14 @@ def _simulate(args):
                              f"(the start value would be replaced at t = 0); {hint}")
     try:
         md = unpack(fmu)[1]
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    _check_start_types(md, start_values)  # in the option's words, before check_request's
+    try:
         check_request(md, stop, args.output_interval, start_values)
     except ValueError as exc:             # a request fmpy cannot do as asked
         raise UsageError(str(exc)) from None
     _check_robot(md, fmu)
-    _check_start_types(md, start_values)
     _check_rows(md.modelVariables, stop, args.output_interval)
     _say_running("simulate", fmu)
     notice = compile_notice(fmu)

@@ -351,6 +351,26 @@ def check_request(md, stop_time: float, output_interval: float, start_values: di
             raise ValueError(f"{name} is an {variables[name].causality} of {md.modelName}: only "
                              f"parameters and inputs take start values{hint}")
         raise ValueError(f"{md.modelName} has no variable {name!r}{hint}")
+    for name, value in start_values.items():
+        problem = start_value_type_problem(md, name, value)
+        if problem:
+            raise ValueError(f"start value {name} = {value!r}: {problem}")
+
+
+def start_value_type_problem(md, name: str, value) -> str | None:
+    """Why ``value`` is no start value of the variable ``name`` of its type, or None: a number for
+    a Boolean (fmpy takes 2 as true without a word), true/false for a Real or an Integer, a number
+    that is not whole for an Integer (fmpy truncates 2.7 to 2)."""
+    v = next((v for v in md.modelVariables if v.name == name), None)
+    if v is None or v.type == "String":
+        return None
+    if (v.type == "Boolean") != isinstance(value, bool):
+        wanted = "true or false" if v.type == "Boolean" else "a number" + (f" in {v.unit}" if getattr(v, "unit", None) else "")
+        return f"{name} is a {v.type} {v.causality} of {md.modelName}: give {wanted}"
+    if v.type in ("Integer", "Enumeration") and not (isinstance(value, (int, float)) and math.isfinite(value)
+                                                     and value == int(value)):
+        return f"{name} is an {v.type} {v.causality} of {md.modelName}: give a whole number"
+    return None
 
 
 def _number(value: float) -> str:
@@ -400,6 +420,17 @@ def check_input_table(md, table: np.ndarray, source: str = "the input table", fi
         if len(bad):
             raise ValueError(f"{source}: {name} = {column[bad[0]]} at {_row(int(bad[0]), file)}: "
                              "every value must be a finite number")
+    for name in names[1:]:           # fmpy truncates 2.7 to 2 for an Integer, takes 2 as true
+        v = variables[name]
+        column = np.asarray(table[name], dtype=float)
+        wrong = (np.flatnonzero(column != np.trunc(column)) if v.type in ("Integer", "Enumeration") else
+                 np.flatnonzero((column != 0) & (column != 1)) if v.type == "Boolean" else ())
+        if len(wrong):
+            k = int(wrong[0])
+            wanted = "a whole number" if v.type != "Boolean" else "0 or 1"
+            article = "an" if v.type[0] in "AEIOU" else "a"
+            raise ValueError(f"{source}: {name} = {_number(column[k])} at {_row(k, file)}: {name} is {article} "
+                             f"{v.type} input of {md.modelName}: give {wanted}")
     back = np.flatnonzero(np.diff(time) < 0)
     if len(back):
         k = int(back[0]) + 1
