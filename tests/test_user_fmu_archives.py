@@ -188,3 +188,15 @@ def test_an_fmu_whose_binary_cannot_load_is_refused_with_the_guards_reason_in_on
                          "pythonfmu's binary:", "WallClimbingRobot_pythonfmu.so: cannot open shared object file")
     with pytest.raises(ValueError, match="could not be instantiated: fmi2Instantiate failed: cannot load pythonfmu's"):
         runner.simulate_fmu(tmp_path / "nolib.fmu", stop_time=0.1, output_interval=0.05)
+
+
+def test_an_fmu_without_its_code_says_no_compile_is_coming_before_its_refusal(tmp_path):
+    # red team 12: with its resources' code archive removed, wcr simulate first said "compiling the
+    # model for this machine, once: about 15 s", then refused the FMU
+    with zipfile.ZipFile(robot_fmu()) as src, zipfile.ZipFile(tmp_path / "nocode.fmu", "w") as out:
+        for info in src.infolist():
+            if not (info.filename.startswith("resources/wcr_") and info.filename.endswith(".zip")):
+                out.writestr(info, src.read(info.filename))
+    done = wcr(tmp_path, "simulate", "--fmu", tmp_path / "nocode.fmu", "--case", "1", "--stop-time", "0.1")
+    assert_refused(done, "nocode.fmu: could not be instantiated:")
+    assert "compiling" not in done.stderr

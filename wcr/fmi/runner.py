@@ -572,7 +572,7 @@ def compile_notice(fmu: Path) -> str | None:
     import importlib.util
     import os
 
-    from .build import _spec_named, carries_compiled_model, private_package_name
+    from .build import _spec_named, carries_compiled_model, private_package_name, sources_archive_name
     from .code_cache import cache_dir
     if os.environ.get("WCR_NO_NUMBA") or importlib.util.find_spec("numba") is None:
         return None
@@ -581,6 +581,14 @@ def compile_notice(fmu: Path) -> str | None:
     except KeyError:                      # not one of this project's FMUs
         return None
     if carries_compiled_model(fmu):
+        return None
+    import zipfile
+    try:             # an FMU without its code (its package, packed or not) runs nothing: it is refused
+        with zipfile.ZipFile(fmu) as z:
+            names = z.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return None
+    if sources_archive_name(package) not in names and not any(n.startswith(f"resources/{package}/") for n in names):
         return None
     cache = cache_dir()
     if cache is not None:
