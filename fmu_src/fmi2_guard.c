@@ -209,6 +209,8 @@ typedef struct guard_instance {
     double noise_level;
     int any_kept;
     double caught_up_to;                  /* the time those steps reached, told (NAN: none since) */
+    int time_unknown;                     /* fmi2Reset or fmi2SetFMUstate since the last OK step:
+                                             pythonfmu's fmi2LastSuccessfulTime is stale then */
     /* The Python objects pythonfmu's binary holds one reference each to (the slave's class, the
        slave, its log queue), as the slave named them (wcr_guard_python_objects): each fmi2Fatal
        of pythonfmu's released all three once too often (rebalance). NULL: not named. */
@@ -735,7 +737,7 @@ static void settle(guard_instance *inst, call_frame *frame) {
         }
         frame->catch_up = NAN;
         frame->status = fmi2OK;              /* the catching-up is no part of the call's status */
-        if (s == fmi2OK) inst->caught_up_to = to;
+        if (s == fmi2OK) inst->caught_up_to = to, inst->time_unknown = 0;
         else forget_set_locked(inst);
         if (s != fmi2OK) guard_logf(inst, fmi2Error, "the steps to t = %.17g s, done by the FMU's binary, could not "
                         "be told to the model (doStep status %d): it stays at t = %.17g s", to, (int)s, from);
@@ -1113,7 +1115,11 @@ fmi2Status fmi2Reset(fmi2Component c) {
     memset(inst->py_objects, 0, sizeof inst->py_objects);
     fmi2Status s = END(inner.Reset(inst->inner));
     python_references(old, 0);
-    if (s == fmi2OK) inst->cannot_go_on = inst->last_step_refused = 0;
+    if (s == fmi2OK) {
+        inst->cannot_go_on = inst->last_step_refused = 0;
+        inst->caught_up_to = NAN;
+        inst->time_unknown = 1;
+    }
     return s;
 }
 
@@ -1122,6 +1128,12 @@ fmi2Status fmi2Reset(fmi2Component c) {
 #define ARRAYS(call, values)                                                               \
     NEED(nvr == 0 || (vr && values), call " refused: %zu value references but a NULL array", nvr) \
     if (nvr == 0) return END(fmi2OK);
+
+/* A getter's array holds the declared kind's "unknown" (NaN, 0, false, "") before the slave
+   writes it: a refused getter whose values pythonfmu does not copy back (an exception on its
+   way, red team 12) leaves no stale memory of the master's in it */
+#define PREFILL(values, unknown)                                                           \
+    for (size_t i_ = 0; i_ < nvr; i_++) (values)[i_] = (unknown);
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     guard_instance *inst = live_instance(c);
@@ -1151,6 +1163,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     OPEN_AS_IS("fmi2GetReal")
     if (hand_over) settle(inst, &frame);
     ARRAYS("fmi2GetReal", value)
+    PREFILL(value, (fmi2Real)NAN)
     fmi2Status s = END(inner.GetReal(inst->inner, vr, nvr, value));
     if (!isnan(to)) {
         pthread_mutex_lock(&lock);
@@ -1168,18 +1181,21 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
     BEGIN_KEEP("fmi2GetInteger")
     ARRAYS("fmi2GetInteger", value)
+    PREFILL(value, 0)
     return END(inner.GetInteger(inst->inner, vr, nvr, value));
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
     BEGIN_KEEP("fmi2GetBoolean")
     ARRAYS("fmi2GetBoolean", value)
+    PREFILL(value, fmi2False)
     return END(inner.GetBoolean(inst->inner, vr, nvr, value));
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
     BEGIN_KEEP("fmi2GetString")
     ARRAYS("fmi2GetString", value)
+    PREFILL(value, "")
     return END(inner.GetString(inst->inner, vr, nvr, value));
 }
 
@@ -1279,7 +1295,11 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     NEED(s, "setFMUstate refused: %s", state ? "not a live FMU state of this instance (never got "
          "from it, or freed)" : "the state is NULL")
     fmi2Status status = END(inner.SetFMUstate(inst->inner, s->inner));
-    if (status == fmi2OK) inst->last_step_refused = 0;
+    if (status == fmi2OK) {
+        inst->last_step_refused = 0;
+        inst->caught_up_to = NAN;            /* the steps done here were before the state's time */
+        inst->time_unknown = 1;
+    }
     return status;
 }
 
@@ -1428,6 +1448,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     pthread_mutex_unlock(&lock);
     if (here) {
         inst->last_step_refused = 0;
+        inst->time_unknown = 0;
         return fmi2OK;
     }
     OPEN_AS_IS("fmi2DoStep")
@@ -1455,6 +1476,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         }
     }
     fmi2Status s = END(forwarded);
+    if (s == fmi2OK) inst->time_unknown = 0;
     if (handing) {
         fmi2ValueReference vrs[64];
         double values[64];
@@ -1514,6 +1536,13 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     BEGIN_KEEP("fmi2GetRealStatus")
     NEED(value, "fmi2GetRealStatus refused: the address of the value is NULL")
     if (s != fmi2LastSuccessfulTime) return END(fmi2Discard);
+    if (inst->time_unknown && isnan(inst->caught_up_to)) {
+        /* pythonfmu keeps the end of the last doStep it made through fmi2Reset and fmi2SetFMUstate
+           (red team 12: OK with 0.02 s for an FMU restored to t = 0): not answered with it */
+        guard_logf(inst, fmi2Warning, "fmi2GetRealStatus(fmi2LastSuccessfulTime): no step since the instance "
+                   "was reset or its FMU state set, so no last successful time is known here (ask after a doStep)");
+        return END(fmi2Discard);
+    }
     if (!isnan(inst->caught_up_to)) {        /* steps done here last (pythonfmu saw none of them) */
         *value = inst->caught_up_to;
         return END(fmi2OK);

@@ -353,3 +353,50 @@ def test_a_read_interrupted_while_moving_through_the_steps_taken_ahead_leaves_th
     r = run("read_interrupted_in_steps_taken_ahead")
     assert r["interrupts"] == 1 and r["refused reads"] == [1, 0], r
     assert r["same end"], r
+
+
+_LAST_TIME = """
+import ctypes, json, sys
+from fmpy.fmi2 import FMU2Slave
+from wcr.fmi.runner import logging_callbacks, unpack
+folder, md = unpack(sys.argv[1])
+f = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="a")
+f.instantiate(callbacks=logging_callbacks(), loggingOn=False)
+status = f.dll.fmi2GetRealStatus
+status.argtypes, status.restype = [ctypes.c_void_p, ctypes.c_int, ctypes.POINTER(ctypes.c_double)], ctypes.c_int
+real = f.dll.fmi2GetReal
+real.argtypes, real.restype = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t,
+                               ctypes.POINTER(ctypes.c_double)], ctypes.c_int
+def last():
+    v = ctypes.c_double(-1.0)
+    return [status(f.component, 2, ctypes.byref(v)), v.value]        # 2: fmi2LastSuccessfulTime
+out = {}
+f.setupExperiment(startTime=0); f.enterInitializationMode(); f.exitInitializationMode()
+s0, t = f.getFMUstate(), 0.0
+for k in range(20):
+    f.doStep(t, 1e-3); t += 1e-3
+out["stepped"] = last()
+f.setFMUstate(s0); out["restored"] = last()
+f.doStep(0.0, 1e-3); out["stepped_again"] = last()
+f.reset(); out["reset"] = last()
+refs = (ctypes.c_uint * 2)(0, 4294967295)
+values = (ctypes.c_double * 2)(123.0, 123.0)
+out["refused_get"] = [real(f.component, refs, 2, values), [repr(v) for v in values]]
+print(json.dumps(out))
+"""
+
+
+def test_the_last_successful_time_is_never_a_stale_ok_after_a_restore_or_a_reset():
+    # red team 12: pythonfmu keeps the end of its last doStep through fmi2SetFMUstate and
+    # fmi2Reset: fmi2LastSuccessfulTime answered OK with 0.02 s for an FMU restored to t = 0, and
+    # 0.001 s after a reset. Now: Discard (not known) until the next step, then its end
+    done = subprocess.run([sys.executable, "-c", _LAST_TIME, str(robot_fmu())], capture_output=True, text=True,
+                          timeout=120, cwd=Path(__file__).resolve().parent.parent)
+    assert done.returncode == 0, done.stderr[-2000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["stepped"][0] == 0 and abs(out["stepped"][1] - 0.02) < 1e-12
+    assert out["restored"][0] == 2                                   # fmi2Discard
+    assert out["stepped_again"] == [0, 0.001]
+    assert out["reset"][0] == 2
+    # a refused getter leaves the declared kind's value, never the master's memory
+    assert out["refused_get"][0] == 3 and out["refused_get"][1][1] == "nan"
