@@ -172,14 +172,15 @@ def test_a_batch_size_below_one_is_refused_naming_it():
 def test_batches_of_studies_that_differ_only_in_their_fmu_have_other_dask_keys():
     # the key named study, samples and settings: a second study on the same scheduler with
     # another FMU would have been given the first one's rows
-    from wcr.studies.sweep import STUDIES, batch_key
+    from wcr.studies.sweep import STUDIES, batch_key, fmu_key
     batch = STUDIES["monte-carlo"](4)[:2]
     data = robot_fmu().read_bytes()
-    same = batch_key("monte-carlo", batch, 12, {}, data)
-    assert same == batch_key("monte-carlo", batch, 12, {}, bytes(data))
+    fmu = fmu_key(data)
+    same = batch_key("monte-carlo", batch, 12, {}, fmu)
+    assert same == batch_key("monte-carlo", batch, 12, {}, fmu_key(bytes(data)))
     assert same.startswith("monte-carlo-0-1-")
-    others = {batch_key("monte-carlo", batch, 12, {}, data + b"\0"), batch_key("monte-carlo", batch, 11, {}, data),
-              batch_key("monte-carlo", batch, 12, {"F_a": 40.0}, data)}
+    others = {batch_key("monte-carlo", batch, 12, {}, fmu_key(data + b"\0")), batch_key("monte-carlo", batch, 11, {}, fmu),
+              batch_key("monte-carlo", batch, 12, {"F_a": 40.0}, fmu)}
     assert same not in others and len(others) == 3
 
 

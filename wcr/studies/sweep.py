@@ -170,11 +170,11 @@ def _fmu_on_worker(data: bytes) -> _WorkerFmu:
     return _worker_fmus[key]
 
 
-def batch_key(study: str, batch: list, iterations: int, overrides: dict, data: bytes) -> str:
-    """The Dask key of a batch: its study, samples, settings and FMU. Two studies on one scheduler
-    that differ in any of them never share a task (Dask gives a key's first task to every later
-    submission of the key)."""
-    digest = hashlib.sha1(repr((study, iterations, sorted(overrides.items()), fmu_key(data))).encode()).hexdigest()
+def batch_key(study: str, batch: list, iterations: int, overrides: dict, fmu: str) -> str:
+    """The Dask key of a batch: its study, samples, settings and FMU (``fmu``: its
+    :func:`fmu_key`, hashed once per study). Two studies on one scheduler that differ in any of
+    them never share a task (Dask gives a key's first task to every later submission of the key)."""
+    digest = hashlib.sha1(repr((study, iterations, sorted(overrides.items()), fmu)).encode()).hexdigest()
     return f"{study}-{batch[0].index}-{batch[-1].index}-{digest[:8]}"
 
 
@@ -627,11 +627,12 @@ def run_study(study: str, samples: int, workers: int = 2, scheduler: str | None 
         batches = [todo[i:i + stats.batch] for i in range(0, len(todo), stats.batch)]
         stats.tasks = len(batches)
         # not scattered: scattered bytes die with their one holder (stack_defects)
-        shared = dask_data_that_survives_its_holder(client, data, fmu_key(data))
+        fmu_id = fmu_key(data)
+        shared = dask_data_that_survives_its_holder(client, data, fmu_id)
         started, cpu_started = time.perf_counter(), time.process_time()
         stats.start_seconds = started - t0
         def submit(b):
-            key = batch_key(study, b, iterations, overrides, data)
+            key = batch_key(study, b, iterations, overrides, fmu_id)
             return client.submit(run_batch, study, b, shared, iterations, overrides, key=key,
                                  retries=2, pure=False)
 
