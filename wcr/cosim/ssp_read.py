@@ -34,7 +34,7 @@ from urllib.parse import unquote, urlsplit
 
 # the archive's caps and rules, one source for the SSP reader and wcr.fmi.runner (re-exported)
 from ..fmi.archive import (MAX_MEMBERS, MAX_RATIO, MAX_TOTAL, MAX_XML, RATIO_FLOOR,  # noqa: F401
-                           Archive as _Archive, Budget, check_member_info as _check_member_info, needed,
+                           Archive as _Archive, Budget, needed,
                            unpack_fmu as _unpack_fmu)
 from .errors import CosimError
 
@@ -82,11 +82,6 @@ class Archive(_Archive):
     """An SSP (or FMU) archive opened for reading single members under the caps (wcr.fmi.archive),
     refusing in CosimErrors."""
     budget_class = _Budget
-
-
-def check_member_info(info, where: str) -> None:
-    """wcr.fmi.archive.check_member_info, refusing in a CosimError."""
-    _check_member_info(info, where, CosimError)
 
 
 #: What the FMU ``data`` needs to run here written into ``folder`` (wcr.fmi.archive.unpack_fmu),
