@@ -135,10 +135,15 @@ WAYPOINT_RANGES = {"X": (STATE_RANGES["X"], "m", "position up the wall"),
                    "Y": (STATE_RANGES["Y"], "m", "position across the wall"),
                    "hold": ((0.0, 1e7), "s", "hold time")}
 MAX_WAYPOINTS = 1000
-#: (one way to match each digit: '[0-9]+\.?[0-9]*' split a run of digits between its two parts
-#: in every way before failing, and 30,000 digits and an 'x' took 26 s to be refused)
-_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-_NOT_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+#: A number as a user writes it: ASCII digits, a point, an exponent (one source: the waypoints,
+#: number() and wcr.fmi.runner's input tables). One way to match each digit: '[0-9]+\.?[0-9]*'
+#: split a run of digits between its two parts in every way before failing, and 30,000 digits and
+#: an 'x' took 26 s to be refused.
+NUMBER_PATTERN = r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+#: The words of what is not finite (matched ignoring case), refused by name where a number must be.
+NOT_FINITE_PATTERN = r"[+-]?(?:nan|inf|infinity)"
+_NUMBER = re.compile(NUMBER_PATTERN)
+_NOT_FINITE = re.compile(NOT_FINITE_PATTERN, re.IGNORECASE)
 _UNEXPECTED = re.compile(r"[^\x20-\x7e\t\r\n]")
 _INTEGER = re.compile(r"[+-]?[0-9]+")
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import stack_defects
+from ..control.controllers import NOT_FINITE_PATTERN, NUMBER_PATTERN
 from ..physics.cases import Case
 from ..physics.parameters import INPUT_NAMES
 
@@ -453,8 +454,7 @@ def check_input_table(md, table: np.ndarray, source: str = "the input table", fi
 #: A number as an input table writes it (ASCII digits, an optional exponent; inf and nan, which
 #: check_input_table refuses by name): float() alone also takes '1_5' (15) and digits of other
 #: scripts ('１５').
-_NUMBER = re.compile(r"\s*[+-]?(?:(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?|inf|infinity|nan)\s*",
-                     re.IGNORECASE | re.ASCII)
+_NUMBER = re.compile(rf"\s*(?:{NUMBER_PATTERN}|{NOT_FINITE_PATTERN})\s*", re.IGNORECASE | re.ASCII)
 
 
 #: The largest input table read (bytes of its CSV file): about 460,000 rows of time and the
