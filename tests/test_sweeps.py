@@ -184,30 +184,23 @@ def test_batches_of_studies_that_differ_only_in_their_fmu_have_other_dask_keys()
     assert same not in others and len(others) == 3
 
 
-def test_the_workers_holding_the_fmu_dying_mid_sweep_lose_no_sample(dask_cluster):
-    """Every worker that holds the study's FMU is killed once the first batch is in. Dask's Active
-    Memory Manager keeps one copy of data (a broadcast scatter is reduced within 2 s); scattered
-    bytes died with their holder and every later batch came back "cancelled: already forgotten"
-    (CI, 2026-12-21). The FMU is a task's result now: Dask makes it again and the rows are those of
-    a run without deaths."""
+def _study_killing_workers(samples: int, choose):
+    """The Monte-Carlo study of ``samples`` samples (batches of 2) on a new LocalCluster of 2
+    workers, killing (SIGKILL) the workers ``choose(client)`` names at the first progress report
+    at which it names any; (rows, the pids killed)."""
     from dask.distributed import Client, LocalCluster
 
-    from wcr.stack_defects import DASK_HTTP_PORT
-    from wcr.studies.sweep import fmu_key
-
-    clean = run_study("monte-carlo", 8, scheduler=dask_cluster, batch=2, progress=None)
-    key = fmu_key(robot_fmu().read_bytes())
+    from wcr.stack_defects import DASK_HTTP_PORT          # not port 8787: other tests' clusters
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, silence_logs=50, **DASK_HTTP_PORT)
     client = Client(cluster)
+    killed = []
 
-    class KillTheHolders:
-        killed = []
-
+    class Killer:
         def write(self, text):
-            if not self.killed:
-                holders = client.who_has().get(key, ())      # (who_has takes futures, not keys)
-                pids = client.run(os.getpid, workers=list(holders))
-                self.killed = sorted(pids)
+            if not killed:
+                workers = list(choose(client))
+                pids = client.run(os.getpid, workers=workers) if workers else {}
+                killed.extend(sorted(pids.values()))
                 for pid in pids.values():
                     os.kill(pid, signal.SIGKILL)
 
@@ -215,51 +208,43 @@ def test_the_workers_holding_the_fmu_dying_mid_sweep_lose_no_sample(dask_cluster
             pass
 
     try:
-        progress = KillTheHolders()
-        rows = run_study("monte-carlo", 8, scheduler=cluster.scheduler_address, batch=2, progress=progress)
+        rows = run_study("monte-carlo", samples, scheduler=cluster.scheduler_address, batch=2, progress=Killer())
     finally:
         client.close()
         cluster.close()
-    assert len(progress.killed) >= 1                       # the FMU's holders were found and killed
-    strip = [{k: v for k, v in r.items() if k != "reruns"} for r in rows]
-    assert strip == [{k: v for k, v in r.items() if k != "reruns"} for r in clean]
+    return rows, killed
+
+
+def _without_reruns(rows):
+    return [{k: v for k, v in r.items() if k != "reruns"} for r in rows]
+
+
+def test_the_workers_holding_the_fmu_dying_mid_sweep_lose_no_sample(dask_cluster):
+    """Every worker that holds the study's FMU is killed once the first batch is in. Dask's Active
+    Memory Manager keeps one copy of data (a broadcast scatter is reduced within 2 s); scattered
+    bytes died with their holder and every later batch came back "cancelled: already forgotten"
+    (CI, 2026-12-21). The FMU is a task's result now: Dask makes it again and the rows are those of
+    a run without deaths."""
+    from wcr.studies.sweep import fmu_key
+
+    clean = run_study("monte-carlo", 8, scheduler=dask_cluster, batch=2, progress=None)
+    key = fmu_key(robot_fmu().read_bytes())
+    # (who_has takes futures, not keys)
+    rows, killed = _study_killing_workers(8, lambda client: client.who_has().get(key, ()))
+    assert len(killed) >= 1                                # the FMU's holders were found and killed
+    assert _without_reruns(rows) == _without_reruns(clean)
     assert all(r["outcome"] == "ok" for r in rows), [r["outcome"] for r in rows]
 
 
 def test_a_worker_that_dies_mid_sweep_is_replaced_its_tasks_rerun_and_reported(dask_cluster):
-    from dask.distributed import Client, LocalCluster
-
     robot_fmu()
     clean = run_study("monte-carlo", 10, scheduler=dask_cluster, batch=2, progress=None)
 
     def killing_one_worker():
-        from wcr.stack_defects import DASK_HTTP_PORT       # not port 8787: other tests' clusters
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, silence_logs=50,
-                               **DASK_HTTP_PORT)
-        client = Client(cluster)
-
-        class KillAfterFirstResult:
-            """A progress stream that kills a worker busy with a batch once the first one is done."""
-            killed = False
-
-            def write(self, text):
-                if self.killed:
-                    return
-                busy = [worker for worker, keys in client.processing().items() if keys]
-                if busy:
-                    self.killed = True
-                    os.kill(client.run(os.getpid, workers=busy[:1])[busy[0]], signal.SIGKILL)
-
-            def flush(self):
-                pass
-
-        try:
-            progress = KillAfterFirstResult()
-            rows = run_study("monte-carlo", 10, scheduler=cluster.scheduler_address, batch=2, progress=progress)
-        finally:
-            client.close()
-            cluster.close()
-        assert progress.killed
+        # a worker busy with a batch, once the first one is done
+        rows, killed = _study_killing_workers(
+            10, lambda client: [worker for worker, keys in client.processing().items() if keys][:1])
+        assert len(killed) == 1
         return rows
 
     # The worker is killed while the scheduler lists a batch on it; that batch may have finished
@@ -267,8 +252,7 @@ def test_a_worker_that_dies_mid_sweep_is_replaced_its_tasks_rerun_and_reported(d
     # the kill proved nothing about reruns and is made again, at most three times in all.
     for attempt in range(3):
         rows = killing_one_worker()
-        strip = [{k: v for k, v in r.items() if k != "reruns"} for r in rows]
-        assert strip == [{k: v for k, v in r.items() if k != "reruns"} for r in clean]     # every time
+        assert _without_reruns(rows) == _without_reruns(clean)                            # every time
         if sum(r["reruns"] for r in rows) >= 1:
             break
     assert sum(r["reruns"] for r in rows) >= 1
