@@ -216,3 +216,46 @@ def test_without_numba_or_a_fitting_compiled_model_the_fmu_runs_and_logs_a_note(
     # the shipped FMU carries its compiled model: no Numba needed, no note
     shipped = child(code.format(root=str(ROOT), fmu=str(robot_fmu())), python=python)
     assert shipped.returncode == 0 and shipped.stdout.split() == ["0.1", "False"], shipped.stderr[-3000:]
+
+
+_AFTER_THE_ROBOT_RAN = """
+    import sys, tempfile
+    from pathlib import Path
+    sys.path.insert(0, {root!r})
+    import fmpy
+    r = fmpy.simulate_fmu({fmu!r}, stop_time=0.05, output_interval=0.05)
+    import pythonfmu
+    own = Path(pythonfmu.__file__).parent
+    print(own, (own / "resources").is_dir())
+    from wcr.fmi.build import FMUS, build
+    built = build(FMUS[0], Path(tempfile.mkdtemp()))
+    print(built.is_file(), r["time"][-1])
+    """
+
+
+def test_after_the_robot_ran_the_host_imports_its_own_pythonfmu_and_can_build_fmus(tmp_path):
+    # A fresh Python with no pythonfmu loaded yet: the robot's first instance finds the installed
+    # pythonfmu identical to the copy it carries and imports that one, so the pythonfmu the host
+    # imports afterwards is the installed package (its builder's binaries beside it), not a copy
+    # inside the FMU's folder that fmpy deleted at the end of the run; building works there.
+    from wcr.fmi.code_cache import installed_pythonfmu
+    done = child(_AFTER_THE_ROBOT_RAN.format(root=str(ROOT), fmu=str(robot_fmu())))
+    assert done.returncode == 0, done.stderr[-3000:]
+    first, second = done.stdout.split("\n")[:2]
+    assert first == f"{installed_pythonfmu()} True"
+    assert second == "True 0.05"
+
+
+def test_a_robot_fmu_carrying_another_pythonfmu_uses_its_own_and_building_still_finds_the_installed(tmp_path):
+    # The carried copy differs from the installed package (built with another pythonfmu): the FMU
+    # imports its own copy (the one its binary was built with), and a build in the same process
+    # still packs the installed pythonfmu (it failed: "pythonfmu's builder packed another
+    # pythonfmu than the archive holds ... against []").
+    def other(inner, script):
+        inner["pythonfmu/_version.py"] += b"# another build of the same version\n"
+    fmu = with_archive_changed(robot_fmu(), tmp_path / "WallClimbingRobot.fmu", other)
+    done = child(_AFTER_THE_ROBOT_RAN.format(root=str(ROOT), fmu=str(fmu)))
+    assert done.returncode == 0, done.stderr[-3000:]
+    first, second = done.stdout.split("\n")[:2]
+    assert ".zip/pythonfmu" in first and first.endswith(" False"), first
+    assert second == "True 0.05"

@@ -397,9 +397,13 @@ STORED_MEMBER = "fmi/host_env.py"
 
 def pythonfmu_sources() -> dict:
     """{file name: bytes} of pythonfmu's package as its builder copies it into an FMU's resources
-    (the Python files beside its builder.py)."""
-    import pythonfmu
-    return {p.name: p.read_bytes() for p in sorted(Path(pythonfmu.__file__).parent.glob("*.py"))}
+    (the Python files beside its builder.py): of the installed package, also in a process where
+    a robot FMU that ran before loaded its own copy as ``pythonfmu``."""
+    from .code_cache import installed_pythonfmu
+    folder = installed_pythonfmu()
+    if folder is None:
+        raise RuntimeError("pythonfmu is not installed for this Python (pip install pythonfmu)")
+    return {p.name: p.read_bytes() for p in sorted(folder.glob("*.py"))}
 
 
 def pack_sources(staging: Path, private: str, script: str, script_name: str, compiled: dict = ()) -> str:
@@ -688,7 +692,10 @@ def make_self_loading(fmu: Path, spec: FmuSpec, source_dir: Path | None = None,
         with tempfile.TemporaryDirectory(prefix="wcr_elf_") as tmp:
             binary, home_library = Path(tmp) / "model.so", Path(tmp) / HOME_LIBRARY
             binary.write_bytes(members[binary_name])
-            subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-o", str(home_library),
+            if shutil.which("strip"):   # pythonfmu's symbol tables: 104 of its 440 KB, which
+                # masters unpack at every run (before patchelf, which strip may not preserve)
+                subprocess.run(["strip", "--strip-unneeded", str(binary)], check=True, capture_output=True)
+            subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-s", "-o", str(home_library),
                             f"-DWCR_BUILT_HOME={json.dumps(record['home'])}",
                             f"-DWCR_BUILT_STDLIB_OS={json.dumps(record['stdlib'] + '/os.py')}",
                             str(Path(source_dir or slave_scripts_dir()) / "python_home.c")],

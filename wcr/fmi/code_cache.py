@@ -330,15 +330,37 @@ def _same(folder: Path, sources: dict) -> bool:
         return False
 
 
+def installed_pythonfmu() -> Path | None:
+    """The folder of the pythonfmu package installed for this Python (found on sys.path, outside
+    any pythonfmu FMU's resources folder, which pythonfmu puts first on sys.path with a loose
+    copy of its package that the master deletes with the folder), whatever module is loaded as
+    ``pythonfmu`` now; None where there is none."""
+    paths = [p for p in sys.path if not os.path.isfile(os.path.join(p or os.curdir, "slavemodule.txt"))]
+    spec = importlib.machinery.PathFinder.find_spec("pythonfmu", paths)
+    locations = list(spec.submodule_search_locations or ()) if spec is not None else []
+    return Path(locations[0]) if locations else None
+
+
 def _provide_pythonfmu(bundled: dict, archive) -> None:
-    """Make pythonfmu importable from ``bundled`` ({path below the package: bytes}, part of the
-    checked archive ``archive``), the copy of pythonfmu's package the FMU's build packed (the
-    version its binary was built with), where no pythonfmu is loaded in the process yet. One
-    already loaded (by another pythonfmu FMU, or the host) is used as before; the FMU's own
-    finder comes before the folders on sys.path, as its resources folder did."""
+    """Make pythonfmu importable from ``bundled`` ({file name: bytes}, part of the checked
+    archive ``archive``), the copy of pythonfmu's package the FMU's build packed (the version its
+    binary was built with), where no pythonfmu is loaded in the process yet and the installed one
+    (installed_pythonfmu) is not that copy to the byte. One already loaded (by another pythonfmu
+    FMU, or the host) is used as before; an installed one with the same bytes is imported as the
+    host would import it, so that the ``pythonfmu`` the host imports after this FMU ran is its
+    own, whose builder finds its binaries (the bundled copy's files lie in an archive that the
+    master deletes with the FMU's folder). Otherwise the FMU's own finder comes before the
+    folders on sys.path, as its resources folder did."""
     if "pythonfmu" in sys.modules or any(isinstance(f, _VerifiedPackage) and f.package == "pythonfmu"
                                         for f in sys.meta_path):
         return
+    installed = installed_pythonfmu()
+    try:
+        if installed is not None and {p.name for p in installed.glob("*.py")} == set(bundled) and \
+                all((installed / name).read_bytes() == data for name, data in bundled.items()):
+            return
+    except OSError:
+        pass
     sys.meta_path.insert(0, _VerifiedPackage("pythonfmu", bundled, Path(archive) / "pythonfmu", Path(archive), {}))
 
 
