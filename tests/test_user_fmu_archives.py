@@ -59,20 +59,23 @@ def test_wcr_simulate_refuses_a_users_fmu_with_a_zip_bomb_among_its_resources_in
     assert left_behind(tmp_path) == []
 
 
-def test_the_python_api_refuses_a_zip_bomb_in_a_users_fmu_as_the_command_does(tmp_path):
+def test_the_python_api_refuses_a_zip_bomb_in_a_users_fmu_as_the_command_does(tmp_path, monkeypatch):
     # wcr.fmi.runner.simulate_fmu called from a user's script unpacked with fmpy's extract (every
     # member, uncapped) until every FMU went through wcr.fmi.archive: the same one-line refusal as
-    # wcr simulate's, a ValueError, and no folder of it left in the temporary folder
+    # wcr simulate's, a ValueError, and nothing of it left in the temporary folder (a private one
+    # for this call: builds in other processes make wcr_fmu_* folders in the shared one)
     import tempfile
     fmu = _robot_with(tmp_path / "bomb.fmu", "resources/zeros.bin", 8 * MiB)
     with zipfile.ZipFile(fmu) as z:
         compressed = z.getinfo("resources/zeros.bin").compress_size
-    before = set(Path(tempfile.gettempdir()).glob("wcr_fmu_*"))
+    private = tmp_path / "tmp"
+    private.mkdir(mode=0o700)
+    monkeypatch.setattr(tempfile, "tempdir", str(private))
     with pytest.raises(ValueError) as refused:
         runner.simulate_fmu(fmu, stop_time=0.1, output_interval=0.01)
     assert str(refused.value) == (f"{fmu}: 'resources/zeros.bin' inflates more than 200 times ({compressed} "
                                   "bytes compressed): refused as a zip bomb")
-    assert set(Path(tempfile.gettempdir()).glob("wcr_fmu_*")) == before
+    assert list(private.iterdir()) == []
 
 
 def _robot_with_members(path, extra):
