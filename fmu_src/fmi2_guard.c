@@ -211,6 +211,13 @@ typedef struct guard_instance {
     double caught_up_to;                  /* the time those steps reached, told (NAN: none since) */
     int time_unknown;                     /* fmi2Reset or fmi2SetFMUstate since the last OK step:
                                              pythonfmu's fmi2LastSuccessfulTime is stale then */
+    double last_ok_end;                   /* currentCommunicationPoint + communicationStepSize of the
+                                             last doStep that returned OK (NAN: none since the
+                                             instance was made, reset or its state set):
+                                             fmi2LastSuccessfulTime. pythonfmu's own answer is the
+                                             start of its last doStep, also of a refused one (red
+                                             team 13: OK with 7.5 s after a refused doStep(7.5, ..)
+                                             of an FMU at 0.01 s) */
     /* The Python objects pythonfmu's binary holds one reference each to (the slave's class, the
        slave, its log queue), as the slave named them (wcr_guard_python_objects): each fmi2Fatal
        of pythonfmu's released all three once too often (rebalance). NULL: not named. */
@@ -738,7 +745,7 @@ static void settle(guard_instance *inst, call_frame *frame) {
         frame->catch_up = NAN;
         frame->status = fmi2OK;              /* the catching-up is no part of the call's status */
         if (s == fmi2OK) inst->caught_up_to = to, inst->time_unknown = 0;
-        else forget_set_locked(inst);
+        else forget_set_locked(inst), inst->last_ok_end = from;   /* the model stayed there */
         if (s != fmi2OK) guard_logf(inst, fmi2Error, "the steps to t = %.17g s, done by the FMU's binary, could not "
                         "be told to the model (doStep status %d): it stays at t = %.17g s", to, (int)s, from);
     }
@@ -981,7 +988,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->logging_on = loggingOn != fmi2False;
     inst->window[0] = NAN;
     inst->window[1] = -INFINITY;
-    inst->deferred_to = inst->caught_up_to = NAN;
+    inst->deferred_to = inst->caught_up_to = inst->last_ok_end = NAN;
     inst->magic = INSTANCE_MAGIC;
 
     call_frame frame = {inst, fmi2OK, 0, NAN, 0}, *previous = current;
@@ -1117,7 +1124,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     python_references(old, 0);
     if (s == fmi2OK) {
         inst->cannot_go_on = inst->last_step_refused = 0;
-        inst->caught_up_to = NAN;
+        inst->caught_up_to = inst->last_ok_end = NAN;
         inst->time_unknown = 1;
     }
     return s;
@@ -1298,6 +1305,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     if (status == fmi2OK) {
         inst->last_step_refused = 0;
         inst->caught_up_to = NAN;            /* the steps done here were before the state's time */
+        inst->last_ok_end = NAN;
         inst->time_unknown = 1;
     }
     return status;
@@ -1449,6 +1457,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     if (here) {
         inst->last_step_refused = 0;
         inst->time_unknown = 0;
+        inst->last_ok_end = end;
         return fmi2OK;
     }
     OPEN_AS_IS("fmi2DoStep")
@@ -1512,7 +1521,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         pthread_mutex_unlock(&lock);
         if (n_handed && s == fmi2OK) remember_set(inst, vrs, n_handed, values, 1);
     }
-    if (s == fmi2OK) inst->last_step_refused = 0;
+    if (s == fmi2OK) inst->last_step_refused = 0, inst->last_ok_end = end;
     else if (s == fmi2Discard) inst->last_step_refused = 1;
     if (s != fmi2OK) forget_set_locked(inst);     /* a refused step: what it changed is unknown */
     return s;
@@ -1536,6 +1545,10 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     BEGIN_KEEP("fmi2GetRealStatus")
     NEED(value, "fmi2GetRealStatus refused: the address of the value is NULL")
     if (s != fmi2LastSuccessfulTime) return END(fmi2Discard);
+    if (!isnan(inst->last_ok_end)) {          /* the end of the last step answered OK */
+        *value = inst->last_ok_end;
+        return END(fmi2OK);
+    }
     if (inst->time_unknown && isnan(inst->caught_up_to)) {
         /* pythonfmu keeps the end of the last doStep it made through fmi2Reset and fmi2SetFMUstate
            (red team 12: OK with 0.02 s for an FMU restored to t = 0): not answered with it */

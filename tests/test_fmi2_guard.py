@@ -378,6 +378,11 @@ for k in range(20):
 out["stepped"] = last()
 f.setFMUstate(s0); out["restored"] = last()
 f.doStep(0.0, 1e-3); out["stepped_again"] = last()
+step = f.dll.fmi2DoStep
+step.argtypes, step.restype = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int], ctypes.c_int
+out["out_of_order"] = [step(f.component, 7.5, 0.01, 1)] + last()
+out["nan_point"] = [step(f.component, float("nan"), 0.01, 1)] + last()
+out["next"] = [step(f.component, 0.001, 0.002, 1)] + last()
 f.reset(); out["reset"] = last()
 refs = (ctypes.c_uint * 2)(0, 4294967295)
 values = (ctypes.c_double * 2)(123.0, 123.0)
@@ -386,7 +391,7 @@ print(json.dumps(out))
 """
 
 
-def test_the_last_successful_time_is_never_a_stale_ok_after_a_restore_or_a_reset():
+def test_the_last_successful_time_is_never_a_stale_ok_after_a_restore_a_reset_or_a_refused_step():
     # red team 12: pythonfmu keeps the end of its last doStep through fmi2SetFMUstate and
     # fmi2Reset: fmi2LastSuccessfulTime answered OK with 0.02 s for an FMU restored to t = 0, and
     # 0.001 s after a reset. Now: Discard (not known) until the next step, then its end
@@ -397,6 +402,10 @@ def test_the_last_successful_time_is_never_a_stale_ok_after_a_restore_or_a_reset
     assert out["stepped"][0] == 0 and abs(out["stepped"][1] - 0.02) < 1e-12
     assert out["restored"][0] == 2                                   # fmi2Discard
     assert out["stepped_again"] == [0, 0.001]
+    # red team 13: a refused doStep (from 7.5 s, or NaN, of an FMU at 0.001 s) left pythonfmu's
+    # answer at that refused step's start, with OK; it is the end of the last step answered OK
+    assert out["out_of_order"] == [2, 0, 0.001] and out["nan_point"] == [2, 0, 0.001]
+    assert out["next"] == [0, 0, 0.003]
     assert out["reset"][0] == 2
     # a refused getter leaves the declared kind's value, never the master's memory
     assert out["refused_get"][0] == 3 and out["refused_get"][1][1] == "nan"

@@ -312,3 +312,74 @@ def test_kept_reset_is_a_fresh_instance_threads_equal_sequential_runs_and_1e5_s_
     assert r["threads_equal_sequential"] and r["distinct"] > 100     # 200 runs, 8 threads, bit for bit
     assert r["long_step"] == OK
     assert r["long_X"] == pytest.approx(0.10298 * 1e5, rel=1e-3)     # climbing at 0.103 m/s
+
+
+_HUGE_STEPS = """
+import ctypes, json, sys
+from fmpy.fmi2 import FMU2Slave
+from wcr.fmi.runner import unpack
+folder, md = unpack(sys.argv[1])
+vr = {v.name: v.valueReference for v in md.modelVariables}
+def made():
+    f = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="a")
+    f.instantiate(loggingOn=False)
+    f.setupExperiment(startTime=0); f.enterInitializationMode()
+    # the robot spinning on the spot: about 6 solver steps per simulated second, for ever
+    f.setReal([vr[n] for n in ("u_r1", "u_r2", "u_r3", "u_r4", "F_a")], [0.3, -0.3, 0.3, -0.3, 51.5])
+    f.exitInitializationMode()
+    step = f.dll.fmi2DoStep
+    step.argtypes, step.restype = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int], ctypes.c_int
+    return f, lambda t, h: step(f.component, t, h, 1)
+pose = [vr[n] for n in ("X", "Y", "psi", "v_x", "omega", "omega_r1")]
+f, step = made()
+out = {"from_0": step(0.0, 1e308), "then": step(0.0, 0.01), "after_a_step": step(0.01, 5e306),
+       "beyond_max_time": step(0.01, 2e12), "day": step(0.01, 1e6)}
+out["message"] = f.getString([vr["message"]])[0].decode()
+out["next"] = step(0.01, 0.01)
+out["pose"] = f.getReal(pose)
+g, replay = made()
+replay(0.0, 0.01); replay(0.01, 0.01)
+out["replayed"] = g.getReal(pose)
+print(json.dumps(out))
+"""
+
+
+def test_huge_communication_steps_are_refused_in_bounded_work_and_change_nothing():
+    # red team 13: doStep(0, 1e308) never returned (the solver's step grew until time overflowed,
+    # then halved inf for ever), and the work of one doStep grew with its size (1e6 s: 69 s of
+    # CPU). Now a step beyond 1e12 s is refused at once, one needing more than MAX_CALL_STEPS
+    # solver steps (a million seconds of spinning: about 6 million) is refused after that many,
+    # and either leaves the FMU as it was: the next step equals, bit for bit, that of an instance
+    # that never saw them.
+    from wcr.solver.integrator import MAX_CALL_STEPS
+    done = subprocess.run([sys.executable, "-c", _HUGE_STEPS, str(robot_fmu())], capture_output=True,
+                          text=True, timeout=300, cwd=SCENARIOS.parent.parent)
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert [out[k] for k in ("from_0", "then", "after_a_step", "beyond_max_time", "day", "next")] == \
+        [DISCARD, OK, DISCARD, DISCARD, DISCARD, OK]
+    assert out["message"] == (f"doStep at t = 0.01 s refused: the advance from t = 0.01 s to t = 1000000.01 s "
+                              f"needs more than {MAX_CALL_STEPS} internal steps (the work of one call is "
+                              "bounded): nothing of it was applied; take shorter steps")
+    assert out["pose"] == out["replayed"]
+    assert abs(out["pose"][5]) > 0.5                    # the wheels do spin (rad/s), so the steps count
+
+
+def test_one_advance_takes_at_most_the_call_bound_of_solver_steps_and_is_refused_unapplied():
+    from wcr import Integrator, Model
+    from wcr.solver.integrator import InputError, TooStiff
+    u = (0.3, -0.3, 0.3, -0.3, 51.5)                     # spinning: about 6 steps per second
+    it, twin = Integrator(Model(), [0.0] * 10), Integrator(Model(), [0.0] * 10)
+    for i in (it, twin):
+        i.advance(0.01, u)
+    it.max_call_steps = 50
+    steps = it.steps
+    with pytest.raises(TooStiff, match=r"^the advance from t = 0.01 s to t = 1000.01 s needs more than 50 "
+                                       r"internal steps \(the work of one call is bounded\): nothing of it "
+                                       r"was applied; take shorter steps$"):
+        it.advance(1000.01, u)
+    assert (it.t, it.x, it.steps) == (0.01, twin.x, steps)
+    assert it.advance(0.02, u) == twin.advance(0.02, u)  # the solver as it was: the same numbers
+    with pytest.raises(InputError, match=r"the model's time is kept at or below 1e\+12 s"):
+        it.advance(1e13, u)

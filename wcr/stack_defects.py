@@ -379,6 +379,15 @@ def fmi2_guard(resources, model_identifier: str):
       0.3.32 repeats a Discarded step for ever if the flag is false) and in the error state or
       after fmi2Terminate; false once the FMU went on (an accepted step, a restored state,
       fmi2Reset).
+    * H3b. Symptom: ``fmi2GetRealStatus(fmi2LastSuccessfulTime)`` answers fmi2OK with the start
+      of the last doStep, also of a refused one: 7.5 s after a refused ``doStep(7.5, 0.01)`` of
+      an FMU at 0.01 s, NaN after one from NaN; 0.02 s for an FMU restored to t = 0 or reset.
+      Cause: its C layer stores ``currentCommunicationPoint`` at every doStep, whatever its
+      outcome, and keeps it through fmi2Reset and fmi2SetFMUstate. Reproduction: a doStep that
+      succeeds, one from another time (Discard), then ``fmi2GetRealStatus(c, 2, byref(t))``.
+      Upstream: not reported yet. Guard: answered from its own record, the end of the last
+      doStep it returned OK (``last_ok_end``); fmi2Discard with a warning before any step since
+      the instance was made, reset or its state set.
     * H4. Symptom: a non-UTF-8 instance name segfaults ``fmi2Instantiate``. Cause:
       ``Py_BuildValue("{ss,...}")`` fails unchecked before the slave exists. Reproduction:
       ``fmu.fmi2Instantiate(b"rob\xe9t", fmi2CoSimulation, guid, resources, byref(callbacks),

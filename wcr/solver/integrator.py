@@ -42,6 +42,16 @@ INPUT_NOISE = 1e-12
 #: too stiff to follow, and a doStep refuses rather than hangs (a compiled step costs 5-10 us).
 MAX_STEPS = 5_000
 MAX_STEP_RATE = 100_000.0
+#: However long the advance, one call takes at most this many internal steps (0.5-2.5 s of work at
+#: 5-25 us a step): a doStep of 1e5 s took 4 s and one of 1e6 s 69 s before (red team 13), with
+#: the robot spinning at about 6 steps per simulated second. A longer advance is refused,
+#: nothing changed: the caller takes shorter steps.
+MAX_CALL_STEPS = 100_000
+#: The integrator's time stays at or below this (about 31,700 years; a double still resolves
+#: 0.12 ms there, and epoch-based start times of about 1.7e9 s are far below it): an advance
+#: beyond it is refused before anything changes. (A doStep to 1e308 s made the solver's step size
+#: grow until time overflowed, and the step never returned.)
+MAX_TIME = 1e12
 
 
 class ModelInvalid(RuntimeError):
@@ -74,7 +84,8 @@ class Divergence(ModelInvalid):
 
 
 class TooStiff(ModelInvalid):
-    """The solver needed more steps than the work bound allows (MAX_STEPS, MAX_STEP_RATE)."""
+    """The solver needed more steps than the work bound allows (MAX_STEPS, MAX_STEP_RATE,
+    MAX_CALL_STEPS)."""
 
 
 class InputError(ValueError):
@@ -178,6 +189,7 @@ class Integrator:
         self._published = None          # state and outputs at (t, x, u), once computed
         self.steps = 0                  # solver steps taken, for diagnostics and benchmarks
         self.max_steps, self.max_step_rate = MAX_STEPS, MAX_STEP_RATE      # the work bound
+        self.max_call_steps = MAX_CALL_STEPS
         self.restarts = 0               # solver (re)starts: the first, then one per input change
 
     @property
@@ -335,6 +347,9 @@ class Integrator:
         if not math.isfinite(t_end) or t_end < self.t:
             raise InputError(f"cannot advance from t = {self.t:.9g} s to t = {t_end} s: "
                              "time must be finite and must not go backwards")
+        if t_end > MAX_TIME:
+            raise InputError(f"cannot advance from t = {self.t:.9g} s to t = {t_end:.9g} s: the model's "
+                             f"time is kept at or below {MAX_TIME:g} s")
         if u != self.u:                 # the same inputs as the last step were checked then
             u = check_inputs(u)
         held = self.u
@@ -346,14 +361,22 @@ class Integrator:
                 self._check_validity(self.t, list(self.x))
             first = self.steps
             advance = getattr(s, "advance", None)
+            limit = self._work_limit(t_end)
+            # an advance the call bound may cut short: where the solver was, to go back there if
+            # it does (the refused call then changes nothing, the solver's history included)
+            mark = getattr(s, "mark", None)
+            saved = mark() if mark is not None and limit >= self.max_call_steps else None
             while s.t < t_end:
                 taken = self.steps - first
-                if taken >= self.max_steps:     # the work bound (cheap test first)
-                    self._check_work(t_end, taken)
+                if taken >= limit:              # the work bound
+                    if saved is not None:
+                        s.rewind(saved)
+                        self.steps = first
+                    self._check_work(t_end, taken, keep=saved is not None)
                 elif advance is not None:
                     # the loop below in one compiled call, up to the work bound: back here only
                     # to locate a violation, to test the bound, or for a step that failed
-                    ended, n = advance(t_end, self._sliding_limit(), self.max_steps - taken)
+                    ended, n = advance(t_end, self._sliding_limit(), limit - taken)
                     self.steps += n
                     if isinstance(ended, SolverFailure):
                         self._diverged(s.t, s.y, ended)
@@ -370,12 +393,25 @@ class Integrator:
             raise
         self._move(s, t_end)
 
-    def _check_work(self, t_end: float, taken: int) -> None:
-        """Raise TooStiff if ``taken`` solver steps exceed the bound for advancing to t_end."""
-        bound = self.max_steps + min(self.max_step_rate * (t_end - self.t), 2.0 ** 62)
-        if taken < bound:
+    def _work_limit(self, t_end: float) -> int:
+        """How many solver steps an advance from t to t_end may take: the stiffness bound
+        (max_steps plus max_step_rate per simulated second), at most max_call_steps."""
+        rate = self.max_steps + min(self.max_step_rate * (t_end - self.t), 2.0 ** 62)
+        return int(min(math.ceil(rate), self.max_call_steps))
+
+    def _check_work(self, t_end: float, taken: int, keep: bool = False) -> None:
+        """Raise TooStiff if ``taken`` solver steps exceed the bound for advancing to t_end
+        (``keep``: the solver was put back where the advance began; else it starts afresh)."""
+        if taken < self._work_limit(t_end):
             return
         s = self._solver
+        if self.max_steps + self.max_step_rate * (t_end - self.t) > self.max_call_steps:
+            if not keep:
+                self._solver = None
+            raise TooStiff(
+                f"the advance from t = {self.t:.9g} s to t = {t_end:.9g} s needs more than "
+                f"{self.max_call_steps} internal steps (the work of one call is bounded): nothing "
+                "of it was applied; take shorter steps", self.t, self.x)
         self._solver = None
         raise TooStiff(
             f"the model became too stiff to follow: the solver took {taken} internal steps from "

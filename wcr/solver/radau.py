@@ -326,9 +326,11 @@ def _one_step(w, LUc, piv):
     error_norm = 0.0
     safety = 0.0
     while True:
-        if h_abs < min_step:
+        if not h_abs >= min_step:       # (NaN included: no step size, no step)
             return STEP_TOO_SMALL
         t_new = t + h_abs
+        if not math.isfinite(t_new):    # beyond the largest time: no step (it looped for ever)
+            return NOT_FINITE
         h = t_new - t
         h_abs = abs(h)
         if s[S_HAVE_DENSE] != 0:
