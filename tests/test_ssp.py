@@ -79,6 +79,12 @@ def test_a_unit_conversion_gives_what_libcosim_gives_with_the_conversion_written
     assert r["B.u"][0] == pytest.approx(float(factor) * r["A.y"][0] + float(offset), rel=1e-15)
     assert np.abs(mine - libcosim(explicit, 20, 0.01)).max() <= 1e-9
     assert np.abs(mine - ours(explicit, 20, 0.01)[0]).max() <= 1e-9
+    # suppressUnitConversion is an xs:boolean: "1" is true as "true" is (red team 13: "1" was
+    # taken for false and the connection refused as a unit mismatch)
+    (tmp_path / "one").mkdir()
+    one = P.chain(tmp_path / "one", probes, a=a, b=b, c=b, extra_ab=' suppressUnitConversion="1"',
+                  transformation=f'<ssc:LinearTransformation factor="{factor}" offset="{offset}"/>')
+    assert np.array_equal(ours(one, 20, 0.01)[0], ours(explicit, 20, 0.01)[0])
 
 
 def _refusal(tmp_path, probes, text):

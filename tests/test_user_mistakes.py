@@ -126,6 +126,34 @@ def test_each_mistake_on_the_command_line_is_refused_in_one_line_before_anything
         # 100,000 digits and an 'x': the number rule backtracked quadratically (26 s for 30,000)
         ("cosim", "--waypoints", "1" * 100000 + "x,0,0"): ["--waypoints: waypoint 1", "is not a number"],
     }
+    # red team 13: the run's own files as its output (each was replaced by the result), names the
+    # file system does not take, folders nothing can be made in, empty values (an unset shell
+    # variable ran the default), numbers in exponent form after a '-', values outside the range
+    import shutil
+    shutil.copy(ROOT / "examples" / "closed_loop.ssp", work / "my.ssp")
+    ssp_bytes = (work / "my.ssp").read_bytes()
+    shutil.copy(robot_fmu(), work / "robot.fmu")
+    (work / "in.csv").write_text("time,F_a\n0,40\n1,40\n")
+    long = "a" * 300
+    cases.update({
+        ("cosim", "my.ssp", "--output", "my.ssp"): ["--output my.ssp: it is the SSP of this run"],
+        ("simulate", "--input", "in.csv", "--output", "in.csv"): ["--output in.csv: it is the input table of this run"],
+        ("simulate", "--fmu", "robot.fmu", "--output", "./robot.fmu"): ["--output ./robot.fmu: it is the FMU of this run"],
+        ("simulate", "--case", "1", "--output", f"{long}.csv"): [f"--output {long}.csv: cannot be written (a name of 304 bytes"],
+        ("cosim", "--output", f"sub/{long}/x.csv"): ["cannot be written (a name of 300 bytes"],
+        ("paper", "--out", long): [f"--out {long}: cannot be made (a name of 300 bytes"],
+        ("build", "--out", "/proc/wcr-out"): ["--out /proc/wcr-out: cannot be made"],
+        ("cosim", "--output", "/proc/wcr.csv"): ["--output /proc/wcr.csv: cannot be written"],
+        ("simulate", "--input", ""): ["--input '': an empty value"],
+        ("cosim", "--record", ""): ["--record '': an empty value"],
+        ("simulate", "--fmu="): ["--fmu '': an empty value"],
+        ("cosim", "--stop-time", "-1e1"): ["stop time -10 s: it must be finite and after the start time"],
+        ("simulate", "--case", "1", "--F-a", "nan"): ["--F-a nan: it must be a finite number"],
+        ("simulate", "--case", "1", "--F-a", "-1e3"): ["--F-a -1000: outside the range of F_a, [0, 5000] N"],
+        ("simulate", "--start-values", "u_r1", "100"): ["start value u_r1 = 100.0: outside the range of u_r1, [-50, 50] N.m"],
+        ("cosim", "--step", "0", "--master", "fmpy", "--algorithm", "gauss-seidel", "--output", "x.csv"):
+            ["--master fmpy: fmpy's simulate_ssp has one algorithm"],
+    })
     before = sorted(p.name for p in work.iterdir())
     done = subprocess.run([sys.executable, "-c", BATCH, json.dumps([list(c) for c in cases])], cwd=work,
                           env=_env(tmp_path), capture_output=True, text=True, timeout=300)
@@ -136,6 +164,9 @@ def test_each_mistake_on_the_command_line_is_refused_in_one_line_before_anything
         assert_refused(subprocess.CompletedProcess(argv, code, "", err), *texts)
     assert sorted(p.name for p in work.iterdir()) == before          # nothing written
     assert (work / "afile").read_text() == "keep me\n"
+    assert (work / "in.csv").read_text() == "time,F_a\n0,40\n1,40\n"
+    assert (work / "my.ssp").read_bytes() == ssp_bytes
+    assert (work / "robot.fmu").read_bytes() == robot_fmu().read_bytes()
     assert left_behind(tmp_path) == []
 
 
@@ -198,8 +229,14 @@ def test_a_refused_run_says_what_it_wrote_and_the_refusal_names_an_accepted_valu
     done = wcr(tmp_path, "simulate", "--input", "zero.csv", "--stop-time", "1", "--output", "zero_out.csv")
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr[-2000:]
     assert "stays" not in done.stderr and "(the value was ignored)" in done.stderr, done.stderr
-    assert done.stderr.strip().splitlines()[-1] == "nothing written to zero_out.csv (no result)"
+    assert done.stderr.strip().splitlines()[-1].endswith(" (nothing written to zero_out.csv)")
     assert not (work / "zero_out.csv").exists()
+    # refused at its start, a run leaves a file of the user's as it was (red team 13: replaced by
+    # a header and the row at t = 0)
+    (work / "prev.csv").write_text("keep me\n")
+    done = wcr(tmp_path, "simulate", "--input", "zero.csv", "--stop-time", "1", "--output", "prev.csv")
+    assert done.returncode == 2 and done.stderr.strip().splitlines()[-1].endswith(" (nothing written to prev.csv)")
+    assert (work / "prev.csv").read_text() == "keep me\n"
     assert left_behind(tmp_path) == []
 
 
@@ -669,3 +706,35 @@ def test_the_python_api_refuses_what_fmpy_would_round_for_integer_and_boolean_va
     with pytest.raises(ValueError, match=r"^start value on = 2.0: on is a Boolean input of Counter: give true or false$"):
         runner.check_request(md, 1.0, 0.1, {"on": 2.0})
     runner.check_request(md, 1.0, 0.1, {"k": 3.0, "on": True, "x": 0.2})       # whole, Boolean, Real: taken
+
+
+def test_a_result_file_is_whole_or_the_old_one_a_header_with_commas_stays_one_column(tmp_path):
+    # red team 13: Ctrl-C while the CSV was written left a truncated file that looked complete
+    # (653 of 90,000 lines); a component named "mo,tion" gave a header of 84 fields over rows of 75
+    import csv
+    import numpy as np
+    from wcr.cli import _write_csv, _write_result
+    path = tmp_path / "out.csv"
+    path.write_text("the old result\n")
+
+    def interrupted(part):
+        part.write_text("time,X\n0,")
+        raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt, match="it was left as it was"):
+        _write_csv(path, interrupted)
+    assert path.read_text() == "the old result\n" and sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
+    result = np.zeros(3, dtype=[("time", float), ("mo,tion.u_r1", float), ('say "hi".y', float)])
+    result["time"] = [0.0, 0.1, 0.2]
+    result["mo,tion.u_r1"] = [1.0, 2.0, 3.0]
+    _write_result(result, path)
+    rows = list(csv.reader(path.read_text().splitlines()))
+    assert rows[0] == ["time", "mo,tion.u_r1", 'say "hi".y']
+    assert all(len(row) == 3 for row in rows) and [float(r[1]) for r in rows[1:]] == [1.0, 2.0, 3.0]
+    assert oct(path.stat().st_mode & 0o777) == oct(0o666 & ~_umask())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

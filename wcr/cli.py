@@ -59,42 +59,139 @@ def _writable_folder(path) -> None:
 
 
 def _output_folder(path: str, option: str = "--out") -> Path:
-    """The output folder ``path`` of ``option``, checked before the run (it is made when written)."""
-    if Path(path).exists() and not Path(path).is_dir():
-        raise UsageError(f"{option} {path}: a file, not a folder")
+    """The output folder ``path`` of ``option``, checked before the run (it is made when written):
+    a name the file system takes, not a file, below a folder in which a folder can be made
+    (tried: /proc passes os.access for root, and refuses)."""
+    import os
+    import tempfile
+    out = Path(path)
+    problem = _name_problem(out / "x")
+    if problem:
+        raise UsageError(f"{option} {path}: cannot be made ({problem})")
     try:
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"{path}: a file, not a folder")
         _writable_folder(path)
+        existing = out
+        while not existing.exists() and existing != existing.parent:
+            existing = existing.parent
+        os.rmdir(tempfile.mkdtemp(dir=existing, prefix=".wcr-probe-"))
     except UsageError as exc:
         raise UsageError(f"{option} {exc}") from None
-    return Path(path)
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot be made ({exc.strerror or exc})") from None
+    return out
 
 
-def _output_file(path: str | None, option: str = "--output") -> Path | None:
-    """The output file ``path`` of ``option``, checked before the run: not a folder, in a folder
-    that exists or can be made."""
+def _name_problem(path: Path) -> str | None:
+    """Why the file system cannot hold a file at ``path`` (a name or path too long for it), or
+    None: asked of its nearest existing folder before a run, so a result is never lost at the end
+    to "File name too long"."""
+    import os
+    existing = path.absolute().parent
+    while existing != existing.parent:
+        try:
+            if existing.exists():
+                break
+        except OSError:               # a name too long to look up
+            pass
+        existing = existing.parent
+    try:
+        longest = os.pathconf(existing, "PC_NAME_MAX")
+        whole = os.pathconf(existing, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        longest, whole = 255, 4096
+    for part in path.parts:
+        if len(os.fsencode(part)) > longest:
+            return f"a name of {len(os.fsencode(part))} bytes (the file system takes {longest} at most)"
+    if len(os.fsencode(str(path.absolute()))) >= whole:
+        return f"a path of {len(os.fsencode(str(path.absolute())))} bytes (the file system takes {whole - 1} at most)"
+    return None
+
+
+def _same_file(a: Path, b) -> bool:
+    try:
+        return Path(b).exists() and a.exists() and a.samefile(b)
+    except OSError:
+        return False
+
+
+def _output_file(path: str | None, option: str = "--output", inputs: dict | None = None) -> Path | None:
+    """The output file ``path`` of ``option``, checked before the run: not a folder, not one of
+    the run's own ``inputs`` ({what: path}: the SSP, the FMU, the input table, which the result
+    would replace), a name the file system takes, in a folder that exists or can be made and in
+    which a file can be made (tried: root may write where os.access says it can but the file
+    system refuses, /sys)."""
+    import os
+    import tempfile
     if path is None:
         return None
-    if Path(path).is_dir():
-        raise UsageError(f"{option} {path}: a folder, not a file (name the CSV file to write)")
+    out = Path(path)
+    problem = _name_problem(out)
+    if problem:
+        raise UsageError(f"{option} {path}: cannot be written ({problem})")
     try:
-        _writable_folder(Path(path).parent)
+        folder = out.is_dir()
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot be written ({exc.strerror or exc})") from None
+    if folder:
+        raise UsageError(f"{option} {path}: a folder, not a file (name the CSV file to write)")
+    for what, given in (inputs or {}).items():
+        if given is not None and _same_file(out, given):
+            raise UsageError(f"{option} {path}: it is {what} of this run, which the result would replace "
+                             "(name another file)")
+    try:
+        _writable_folder(out.parent)
     except UsageError as exc:
         raise UsageError(f"{option} {path}: {str(exc).split(': ', 1)[1]}") from None
-    return Path(path)
+    if out.parent.is_dir():
+        try:
+            fd, probe = tempfile.mkstemp(dir=out.parent, prefix=".wcr-probe-")
+            os.close(fd)
+            os.unlink(probe)
+        except OSError as exc:
+            raise UsageError(f"{option} {path}: cannot be written ({exc.strerror or exc})") from None
+    return out
 
 
-def _write_csv(path: Path, write) -> None:
-    """Call write(path) after making the folder it goes into; a write that fails (a full disk,
-    /dev/full) is a UsageError of one line, and a file it began is removed."""
+def _write_csv(path: Path, write, option: str = "--output") -> None:
+    """Call write(file) for a new file beside ``path`` (its folder made first), then rename it to
+    ``path``: a write that fails (a full disk, /dev/full) is a UsageError of one line, one that is
+    interrupted (Ctrl-C) a KeyboardInterrupt that says so; either way ``path`` is as it was (no
+    truncated file that looks complete) and the new file is removed. The file gets the
+    permissions a new file of the user gets (the umask)."""
+    import os
+    import tempfile
     path = Path(path)
-    existed = path.exists()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        write(path)
+        fd, part = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name[:40]}.", suffix=".part")
+        os.close(fd)
     except OSError as exc:
-        if not existed and path.is_file():
-            path.unlink()
-        raise UsageError(f"--output {path}: cannot be written ({exc.strerror or exc})") from None
+        raise UsageError(f"{option} {path}: cannot be written ({exc.strerror or exc})") from None
+    try:
+        write(Path(part))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(part, 0o666 & ~umask)
+        os.replace(part, path)
+    except OSError as exc:
+        _remove(part)
+        raise UsageError(f"{option} {path}: cannot be written ({exc.strerror or exc})") from None
+    except KeyboardInterrupt:
+        _remove(part)
+        raise KeyboardInterrupt(f"while {path} was written: it was left as it was") from None
+    except BaseException:
+        _remove(part)
+        raise
+
+
+def _remove(path) -> None:
+    import os
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
 
 
 def _fmu_file(path: str, name: str = "WallClimbingRobot.fmu") -> Path:
@@ -252,18 +349,18 @@ def _simulate(args):
 
     from .physics.cases import CASES
     from .physics.parameters import INPUT_NAMES
-    from .fmi.runner import (EarlyEnd, case_input, check_request, compile_notice, ensure_robot_fmu,
-                             not_holding, simulate_fmu, unpack)
+    from .fmi.runner import (ROBOT_FMU, EarlyEnd, case_input, check_request, compile_notice, ensure_robot_fmu,
+                             not_holding, simulate_fmu, start_value_range_problem, unpack)
     from .studies.reproduction import write_result_csv
 
     if args.case and args.input:
         raise UsageError(f"--case {args.case} and --input {args.input}: a run takes one input table, "
                          "the case's or the file's (give one of them)")
-    output = _output_file(args.output)
     start_values = _start_values(args.start_values)
     fmu = _fmu_file(args.fmu) if args.fmu else None
     if args.input:
         _existing(args.input, "input file")
+    output = _output_file(args.output, inputs={"the FMU": fmu or ROBOT_FMU, "the input table": args.input})
     if fmu is None:
         fmu = ensure_robot_fmu()
     if args.case:
@@ -276,11 +373,9 @@ def _simulate(args):
     else:
         table = _input_table(args.input, fmu) if args.input else None
         source = f"the input file {args.input}"
-        if table is not None and args.F_a is not None:
-            if "F_a" not in table.dtype.names:
-                raise UsageError(f"--F-a: {args.input} has no F_a column to replace")
+        if table is not None and args.F_a is not None and "F_a" in table.dtype.names:
             table["F_a"] = args.F_a
-        elif args.F_a is not None:
+        elif args.F_a is not None:        # held from the start, as for a table without F_a
             start_values["F_a"] = args.F_a
         stop = 20.0 if args.stop_time is None else args.stop_time
     for name in start_values:
@@ -293,6 +388,10 @@ def _simulate(args):
         md = unpack(fmu)[1]
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    if args.F_a is not None:              # in the option's words, before the run
+        problem = start_value_range_problem(md, "F_a", args.F_a)
+        if problem:
+            raise UsageError(f"--F-a {args.F_a:g}: {problem}")
     _check_start_types(md, start_values)  # in the option's words, before check_request's
     try:
         check_request(md, stop, args.output_interval, start_values)
@@ -311,11 +410,11 @@ def _simulate(args):
         raise UsageError(str(exc)) from None
     except EarlyEnd as exc:
         result, code = exc.result, 2
-        print(f"error: {exc}", file=sys.stderr)
-        if result is None or not len(result):   # refused before the first communication point
-            if output is not None:
-                print(f"nothing written to {output} (no result)", file=sys.stderr)
+        if result is None or not _moved(result):   # refused before the first step
+            print(f"error: {exc}" + (f" (nothing written to {output})" if output is not None else ""),
+                  file=sys.stderr)
             return code
+        print(f"error: {exc}", file=sys.stderr)
     warning = not_holding(result)
     if warning:
         print(f"warning: {warning}", file=sys.stderr)
@@ -467,7 +566,15 @@ def _cosim(args):
     from .cosim.master import CosimError, check_record, load, signals, simulate, steps
     from .cosim.mission import RECORD
     from .fmi.runner import Interrupts
-    _output_file(args.output)
+    if args.master == "fmpy" and args.algorithm != "jacobi":
+        raise UsageError("--master fmpy: fmpy's simulate_ssp has one algorithm, Jacobi (each component gets the "
+                         f"outputs of the step before); --algorithm {args.algorithm} needs --master wcr")
+    if not (math.isfinite(args.step) and args.step > 0):
+        raise UsageError(f"--step {args.step:g}: the communication step must be finite and positive")
+    if args.stop_time is not None and not math.isfinite(args.stop_time):
+        raise UsageError(f"--stop-time {args.stop_time:g}: it must be finite")
+    given = args.ssp if args.ssp is not None and Path(args.ssp).is_file() else None
+    _output_file(args.output, inputs={"the SSP": given})
     if args.ssp is not None and Path(args.ssp).is_dir():   # a folder of FMUs (wcr build --out DIR)
         ssp = _mission_in(Path(args.ssp))
     elif args.ssp is None:                  # the mission: written (and its FMUs built) on demand
@@ -478,11 +585,7 @@ def _cosim(args):
         ssp = mission.write(sweep=_mission_paths()[Path(args.ssp).resolve()])
     else:
         ssp = _existing(args.ssp, "SSP file")
-    if args.master == "fmpy" and args.algorithm != "jacobi":
-        raise UsageError("--master fmpy: fmpy's simulate_ssp has one algorithm, Jacobi (each component gets the "
-                         f"outputs of the step before); --algorithm {args.algorithm} needs --master wcr")
-    if not (math.isfinite(args.step) and args.step > 0):
-        raise UsageError(f"--step {args.step:g}: the communication step must be finite and positive")
+    _output_file(args.output, inputs={"the SSP": ssp})
     _say_running("cosim", ssp)
     result, code = None, 0
     try:
@@ -549,9 +652,11 @@ def _cosim(args):
     except CosimError as exc:
         if Interrupts.seen:               # Ctrl-C caught by an FMU's callback: no error
             _interrupted_with(exc.result, args.output, args.master)
-        print(f"error: {exc}", file=sys.stderr)
-        if exc.result is None or not len(exc.result):
+        if exc.result is None or not _moved(exc.result):     # refused before the first step
+            print(f"error: {exc}" + (f" (nothing written to {args.output})" if args.output else ""),
+                  file=sys.stderr)
             return 2
+        print(f"error: {exc}", file=sys.stderr)
         result, code = exc.result, 2
     except KeyboardInterrupt as exc:      # keep the rows finished so far, then end as main() ends
         _interrupted_with(getattr(exc, "result", None), args.output, args.master)
@@ -594,10 +699,17 @@ def _not_held(result) -> str | None:
     return not_holding({"time": result["time"], **{n.split(".", 1)[1]: result[n] for n in columns}})
 
 
+def _moved(result) -> bool:
+    """True if ``result`` (rows with a time column) reaches past its first time: a run refused at
+    its start has one or two rows at t0 and nothing to keep (an --output of it replaced the user's
+    file with a header and a row)."""
+    return result is not None and len(result) > 0 and float(result["time"][-1]) > float(result["time"][0])
+
+
 def _interrupted_with(partial, output, master="wcr"):
     """End an interrupted run as main() ends one (KeyboardInterrupt), keeping the rows finished so
     far in ``output`` and saying so in its one line."""
-    if output and partial is not None and len(partial):
+    if output and partial is not None and _moved(partial):
         _write_result(partial, output)
         raise KeyboardInterrupt(f"the result up to t = {partial['time'][-1]:.6g} s written to {output}") from None
     if master == "fmpy":                  # not "before the first step": fmpy returns no rows of a cut run
@@ -627,13 +739,17 @@ class _Progress:
 
 
 def _write_result(result, path):
+    """The co-simulation's result as CSV at ``path`` (_write_csv: all or nothing); the header in
+    CSV's quoting, so that a name with a comma or a quote (a user's component) stays one column."""
+    import csv
+
     import numpy as np
-    try:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        np.savetxt(path, np.column_stack([result[n] for n in result.dtype.names]), delimiter=",",
-                   header=",".join(result.dtype.names), comments="")
-    except OSError as exc:
-        raise UsageError(f"--output {path}: cannot be written ({exc.strerror or exc})") from None
+
+    def write(file):
+        with open(file, "w", newline="") as f:
+            csv.writer(f).writerow(result.dtype.names)
+            np.savetxt(f, np.column_stack([result[n] for n in result.dtype.names]), delimiter=",")
+    _write_csv(Path(path), write)
 
 
 def _host_env(args):
@@ -663,6 +779,15 @@ class _Once(argparse.Action):
 class _Parser(argparse.ArgumentParser):
     """argparse's parser, but a mistake is one line and exit 2, as every refusal of the command
     (argparse printed its usage, up to 12 lines, before the error)."""
+
+    def __init__(self, *args, **kwargs):
+        import re
+        super().__init__(*args, **kwargs)
+        # a value that begins with '-' and is a number (-1e-3, -.5, -2E+3, -inf) is the option's
+        # value, not an option: argparse's own rule takes only -1 and -1.5 (no option of the
+        # command looks like a number)
+        self._negative_number_matcher = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$|^-inf(?:inity)?$",
+                                                   re.IGNORECASE)
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())} (--help lists the options)\n")
@@ -842,8 +967,20 @@ def main(argv=None):
     """The wcr command: every refusal is one line on stderr and exit 2, Ctrl-C one line and exit
     130 (with what was kept), an unexpected error one line and exit 1 (WCR_TRACEBACK=1 shows its
     traceback); never a traceback otherwise."""
-    parser = build_parser()
-    args = parser.parse_args(_values_of_options(sys.argv[1:] if argv is None else list(argv)))
+    try:
+        parser = build_parser()
+        given = sys.argv[1:] if argv is None else list(argv)
+        empty = next((k for k, a in enumerate(given) if a == "" or (a.startswith("--") and a.endswith("="))), None)
+        if empty is not None:             # an unset shell variable: '' ran the default before
+            what = given[empty - 1] if given[empty] == "" and empty and given[empty - 1].startswith("-") \
+                else given[empty].rstrip("=") if given[empty] else "an argument"
+            who = f"wcr {given[0]}" if given and given[0] and not given[0].startswith("-") else "wcr"
+            parser.exit(2, f"{who}: error: {what} '': an empty value (an unset shell variable?); give one or "
+                           "leave the option out\n")
+        args = parser.parse_args(_values_of_options(given))
+    except KeyboardInterrupt:             # Ctrl-C before the command began: nothing was done
+        print("wcr: interrupted (Ctrl-C)", file=sys.stderr, flush=True)
+        return 130
     return run_guarded(f"wcr {args.command}", lambda: args.run(args), argv)
 
 

@@ -568,7 +568,8 @@ def simulate(ssp: Path, stop_time: float, step: float, algorithm: str = "jacobi"
                     for i, link in maps:
                         key = bool(view[i]) if kind == "Boolean" else int(view[i])
                         if key not in link.transformation.map:
-                            raise CosimError(f"connection {link.connection} at t = {t:.9g} s: the value {key} has no "
+                            shown = str(key).lower() if kind == "Boolean" else key
+                            raise CosimError(f"connection {link.connection} at t = {t:.9g} s: the value {shown} has no "
                                              f"entry in its {kind} mapping", c.name, t)
                         view[i] = link.transformation.map[key]
                 try:

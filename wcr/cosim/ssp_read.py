@@ -381,7 +381,7 @@ def read_system(archive: Archive) -> System:
         if start is None or end is None:
             raise CosimError(f"{text}: connections to the system's own connectors are not supported")
         connections.append(Connection(start, c.get("startConnector"), end, c.get("endConnector"),
-                                      _transformation(c, text), c.get("suppressUnitConversion") == "true"))
+                                      _transformation(c, text), c.get("suppressUnitConversion", "").strip() in ("true", "1")))
     system_parameters = _bindings(system, archive, f"system {sname!r}", units)
     start = stop = None
     experiment = root.find("ssd:DefaultExperiment", NS)

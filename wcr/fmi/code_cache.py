@@ -174,7 +174,7 @@ def private_cache() -> Path:
     else:
         _private = Path(tempfile.mkdtemp(prefix="wcr-cache-"))
         # this process's alone: removed when the process ends (it held 107 leftovers in /tmp here)
-        atexit.register(shutil.rmtree, str(_private), True)
+        atexit.register(remove_at_exit, str(_private))
         NOTES.append(f"the code cache {configured} cannot be used ({reason}); this process uses "
                      f"the private folder {_private} instead, so a model compiled by Numba is not "
                      f"kept for the next process")
@@ -182,6 +182,16 @@ def private_cache() -> Path:
 
 
 _private = None
+
+
+def remove_at_exit(folder: str) -> None:
+    """shutil.rmtree(folder, ignore_errors) as an exit handler: a second Ctrl-C while it runs ends
+    it without a word (as an exception in an exit handler, Python printed "Exception ignored in
+    atexit callback" and a traceback; red team 13, 4 of 32 double Ctrl-Cs)."""
+    try:
+        shutil.rmtree(folder, True)
+    except BaseException:
+        pass
 
 
 # --- importing from verified bytes ----------------------------------------------------------

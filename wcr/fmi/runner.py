@@ -22,6 +22,7 @@ from ..physics.parameters import INPUT_NAMES
 
 from .archive import MAX_XML, unpack_fmu_file
 from .build import BUILD_DIR
+from .code_cache import remove_at_exit
 
 ROBOT_FMU = BUILD_DIR / "WallClimbingRobot.fmu"
 
@@ -213,7 +214,7 @@ def unpack(fmu: Path):
             said = " ".join(str(exc).split()) or type(exc).__name__
             raise ValueError(f"{fmu}: its modelDescription.xml cannot be read ({said[:300]})") from None
         folder = stack_defects.uri_safe_temporary_folder("wcr_fmu_")
-        atexit.register(shutil.rmtree, folder, True)
+        atexit.register(remove_at_exit, folder)
         try:
             unpack_fmu_file(Path(key), Path(folder))
         except BaseException:
@@ -349,13 +350,31 @@ def check_request(md, stop_time: float, output_interval: float, start_values: di
             difflib.get_close_matches(name, settable, 1)
         hint = f" (did you mean {close[0]}?)" if close else ""
         if name in variables:
-            raise ValueError(f"{name} is an {variables[name].causality} of {md.modelName}: only "
-                             f"parameters and inputs take start values{hint}")
+            causality = variables[name].causality
+            raise ValueError(f"{name} is {'an' if causality[0] in 'aeiou' else 'a'} {causality} of "
+                             f"{md.modelName}: only parameters and inputs take start values{hint}")
         raise ValueError(f"{md.modelName} has no variable {name!r}{hint}")
     for name, value in start_values.items():
-        problem = start_value_type_problem(md, name, value)
+        problem = start_value_type_problem(md, name, value) or start_value_range_problem(md, name, value)
         if problem:
             raise ValueError(f"start value {name} = {value!r}: {problem}")
+
+
+def start_value_range_problem(md, name: str, value) -> str | None:
+    """Why ``value`` cannot be the start value of the Real ``name`` of ``md`` (not a finite number, or
+    outside the range its modelDescription.xml declares: the FMU would refuse it once the run has
+    begun), or None."""
+    v = next((v for v in md.modelVariables if v.name == name), None)
+    if v is None or v.type != "Real" or isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    if not math.isfinite(value):
+        return "it must be a finite number"
+    low, high = (float(b) if b not in (None, "") else None for b in (v.min, v.max))
+    if (low is not None and value < low) or (high is not None and value > high):
+        unit = f" {v.unit}" if getattr(v, "unit", None) else ""
+        return (f"outside the range of {name}, [{_number(low) if low is not None else '-inf'}, "
+                f"{_number(high) if high is not None else 'inf'}]{unit}, that {md.modelName} declares")
+    return None
 
 
 def start_value_type_problem(md, name: str, value) -> str | None:
@@ -402,8 +421,9 @@ def check_input_table(md, table: np.ndarray, source: str = "the input table", fi
         if name in inputs:
             continue
         if name in variables:
-            raise ValueError(f"{source}: column {name!r}: {name} is an {variables[name].causality} of "
-                             f"{md.modelName}, not an input (its inputs: {', '.join(inputs)})")
+            causality = variables[name].causality
+            raise ValueError(f"{source}: column {name!r}: {name} is {'an' if causality[0] in 'aeiou' else 'a'} "
+                             f"{causality} of {md.modelName}, not an input (its inputs: {', '.join(inputs)})")
         bare = name.strip()
         close = [bare] if bare in inputs else \
             [n for n in inputs if n.lower() == bare.lower().replace(" ", "_")] or \
