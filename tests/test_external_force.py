@@ -334,3 +334,42 @@ def test_a_constant_pull_beyond_the_wheels_friction_at_the_largest_thrust_is_ref
     errors = [line for line in done.stderr.splitlines() if "error" in line]
     assert len(errors) == 1 and "robot.F_dX = -60 N" in errors[0] and "77.17 N" in errors[0], done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_a_pull_across_the_wall_that_makes_a_hold_drift_more_than_its_radius_is_refused_before_the_run():
+    # The guide holds facing up or down, so F_dY lies across the robot: the wheels' sideways
+    # friction carries it only while they slide, at least tan(pi |F_dY| / (2 mu_s F_a_max)) / k_s.
+    # Paper robot: mu_s = 0.9, k_s = 90 s/m, F_a_max = 137.34 N. 20 N: 2.887 mm/s, 14.4 mm over a
+    # 5 s hold, more than the 10 mm a hold within 5 mm may drift (red team 13: it ran into "no
+    # progress" at 34 s); 5 N: 0.70 mm/s, 3.5 mm: not refused.
+    import math
+    from wcr.cosim import master, mission
+    ssp = mission.write()
+    one = {"guide.waypoints": "0.3,0,5"}
+    creep = math.tan(math.pi * 20 / (2 * 0.9 * 137.34)) / 90
+    assert creep == pytest.approx(2.887e-3, rel=1e-3)
+    for F_dY, refused in ((20, True), (-20, True), (5, False), (0, False)):
+        given = {**one, "robot.F_dY": str(F_dY)}
+        why = mission.creeps_at_holds(ssp, given, master.load(ssp, given))
+        assert (why is not None) == refused, (F_dY, why)
+    why = mission.creeps_at_holds(ssp, {**one, "robot.F_dY": "20"}, master.load(ssp, {**one, "robot.F_dY": "20"}))
+    assert "at least 2.9 mm/s" in why and "14 mm over the 5 s hold at waypoint 1 (0.3, 0) m" in why, why
+    # without holds nothing is held in place: not judged; nor without the plan (whose guide it is)
+    assert mission.creeps_at_holds(ssp, {"guide.waypoints": "0.3,0,0", "robot.F_dY": "20"},
+                                   master.load(ssp, {"guide.waypoints": "0.3,0,0", "robot.F_dY": "20"})) is None
+    assert mission.creeps_at_holds(ssp, {**one, "robot.F_dY": "20"}) is None
+
+
+def test_a_pull_down_the_wall_beyond_the_friction_of_the_starting_thrust_is_refused_before_the_run():
+    # Before the first step the robot gets the adhesion controller's F_a_start (92.92 N in the
+    # mission): mu_r F_a_start = 46.46 N must carry |F_dX - m g| from the first step. F_dX = -29 N:
+    # 46.17 N, held; -30 N: 47.17 N, slides (red team 13: 5.7 cm off the path).
+    from wcr.cosim import master, mission
+    ssp = mission.write()
+    for F_dX, refused in ((-29, False), (-30, True), (10, False)):
+        given = {"robot.F_dX": str(F_dX)}
+        why = mission.slides_at_the_start(ssp, given, master.load(ssp, given))
+        assert (why is not None) == refused, (F_dX, why)
+    given = {"robot.F_dX": "-30"}
+    why = mission.slides_at_the_start(ssp, given, master.load(ssp, given))
+    assert "47.17 N" in why and "mu_r F_a_start = 46.46 N" in why and "at least 94.34 N" in why, why

@@ -599,8 +599,9 @@ def _cosim(args):
                 raise UsageError(f"--set: {exc}") from None
         if parameters:
             plan = load(ssp, parameters)
-        from .cosim.mission import held_against_external_force
-        cannot = held_against_external_force(ssp, parameters)
+        from .cosim.mission import creeps_at_holds, held_against_external_force, slides_at_the_start
+        cannot = held_against_external_force(ssp, parameters) or creeps_at_holds(ssp, parameters, plan) or \
+            slides_at_the_start(ssp, parameters, plan)
         if cannot:                        # physics, not the controllers: refused before the run
             raise UsageError(f"refused before the run: {cannot}")
         system = plan.system

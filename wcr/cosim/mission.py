@@ -694,6 +694,95 @@ def held_against_external_force(ssp_path, parameters: dict | None = None) -> str
             "hold anywhere on the wall, whatever its controllers do")
 
 
+def creeps_at_holds(ssp_path, parameters: dict | None = None, plan=None) -> str | None:
+    """Why the project's guide cannot keep the robot of the SSP's mission (with ``parameters``
+    over its bindings) at a holding waypoint against its constant sideways external force
+    (robot.F_dY, as bound or set and fed by no connection), or None where it can, where the
+    guide is not the project's (``plan``, the checked system: its FMU's model name and
+    description; None: not known, not judged), or where nothing is known of it.
+
+    The guide holds facing up or down (psi = 0 or pi), so a force across the wall, F_dY, lies
+    across the robot and only the wheels' sideways friction can carry it. Sideways friction
+    pushes back only while the contacts slide: the friction of a wheel is at most
+    mu_s F_N s_f(|s|) s_y / |s| <= mu_s F_N (2/pi) atan(k_s s_y), so carrying |F_dY| with the
+    largest thrust (sum F_N = F_a_max) takes a sideways creep of at least
+    s_y = tan(pi |F_dY| / (2 mu_s F_a_max)) / k_s. A hold of T seconds then drifts at least
+    s_y T; beyond 2 HOLD_RADIUS it misses the hold whatever the controllers do (red team 13: a
+    20 N pull across the wall, under half the friction, ran 34 s and ended in "no progress")."""
+    if plan is None:
+        return None
+    try:
+        m = mission_of(ssp_path, parameters)
+        values = parameter_values(ssp_path, parameters)
+        md = plan.model(m["guide"]).md
+    except (OSError, ValueError, KeyError, StopIteration):
+        return None
+    if md.modelName != "WaypointGuide" or not (md.description or "").startswith("Waypoint guide for WallClimbingRobot (wcr)"):
+        return None                          # a guide of one's own: its way of holding is not known
+    if "F_dY" in {b_c for _, _, b, b_c in values["<connections>"] if b == "robot"}:
+        return None
+    try:
+        p = robot_of({k: v for k, v in values.items() if k.startswith("robot.")})
+        F_dY = float(values.get("robot.F_dY", 0.0))
+    except (TypeError, ValueError):
+        return None
+    F_a_max = float(m["F_a_bounds"][1])
+    holds = [(k, w) for k, w in enumerate(m["waypoints"], 1) if w[2] > 0]
+    if F_dY == 0 or not holds or not (math.isfinite(F_a_max) and F_a_max > 0 and p.k_s > 0):
+        return None
+    use = abs(F_dY) / (p.mu_s * F_a_max)
+    said = (f"robot.F_dY = {F_dY:g} N across the wall: the guide holds facing up or down, so only the wheels' "
+            "sideways friction carries it")
+    if use >= 1.0:
+        return (f"{said}, and that is at most mu_s F_a_max = {p.mu_s:g} x {F_a_max:g} N = {p.mu_s * F_a_max:.4g} N "
+                "with the largest thrust: the robot slides off every hold")
+    creep = math.tan(0.5 * math.pi * use) / p.k_s
+    k, (X, Y, hold) = max(holds, key=lambda item: item[1][2])
+    if creep * hold <= 2 * HOLD_RADIUS:
+        return None
+    return (f"{said}, which pushes back only while the wheels slide sideways: at least {creep * 1e3:.2g} mm/s with "
+            f"the largest thrust (F_a_max = {F_a_max:g} N, mu_s = {p.mu_s:g}, k_s = {p.k_s:g} s/m), so "
+            f"{creep * hold * 1e3:.2g} mm over the {hold:g} s hold at waypoint {k} ({X:g}, {Y:g}) m, more than "
+            f"the {2 * HOLD_RADIUS * 1e3:g} mm a hold within {HOLD_RADIUS * 1e3:g} mm of its waypoint allows")
+
+
+def slides_at_the_start(ssp_path, parameters: dict | None = None, plan=None) -> str | None:
+    """Why the project's adhesion controller lets the robot of the SSP's mission slide down the
+    wall at its start against its constant external force along the wall (robot.F_dX, as bound or
+    set and fed by no connection), or None where it does not, where the component feeding
+    robot.F_a is not the project's AdhesionController (``plan``: its FMU's model name and
+    description; None: not judged), or where nothing is known of it.
+
+    Before the first step the robot gets the controller's F_a_start (docs/controllers.md), which
+    then rises through a first-order lag: the wheels' lengthways friction at that thrust,
+    mu_r F_a_start, must carry the load along the wall |F_dX - m g| from the first step, else the
+    robot slides until the thrust has risen (red team 13: F_dX = -30 N, within the friction at
+    F_a_max, ran off the path by 5.7 cm; -45 N slid 2.15 m down the wall)."""
+    if plan is None:
+        return None
+    try:
+        values = parameter_values(ssp_path, parameters)
+        feeds = [a for a, _, b, b_c in values["<connections>"] if (b, b_c) == ("robot", "F_a")]
+        if not feeds or "F_dX" in {b_c for _, _, b, b_c in values["<connections>"] if b == "robot"}:
+            return None
+        md = plan.model(feeds[0]).md
+        if md.modelName != "AdhesionController" or \
+                not (md.description or "").startswith("Adhesion (thrust) controller for WallClimbingRobot (wcr)"):
+            return None                      # a thrust law of one's own: its start is not known
+        p = robot_of({k: v for k, v in values.items() if k.startswith("robot.")})
+        F_dX = float(values.get("robot.F_dX", 0.0))
+        F_a_start = float(values[f"{feeds[0]}.F_a_start"])
+    except (OSError, ValueError, KeyError, TypeError, StopIteration):
+        return None
+    load = abs(F_dX - p.m * p.g)
+    if F_dX == 0 or not math.isfinite(F_a_start) or p.mu_r * F_a_start >= load:
+        return None
+    return (f"robot.F_dX = {F_dX:g} N: with the weight m g = {p.m * p.g:.4g} N the wheels must hold {load:.4g} N "
+            f"along the wall from the first step, but the thrust starts at {feeds[0]}.F_a_start = {F_a_start:g} N, "
+            f"whose friction is mu_r F_a_start = {p.mu_r * F_a_start:.4g} N: the robot slides until the thrust has "
+            f"risen (set {feeds[0]}.F_a_start to at least {load / p.mu_r:.4g} N)")
+
+
 def judge(result, ssp_path, parameters: dict | None = None) -> list:
     """What a run of the SSP ``ssp_path`` (with ``parameters``, 'component.variable' -> value,
     over its bindings) missed of its mission, one line each in the user's terms; empty: the
