@@ -368,17 +368,30 @@ def test_wcr_cosim_takes_a_mission_whose_first_waypoint_lies_below_the_start():
     assert out[0] == out[1]
 
 
-def test_wcr_cosim_says_when_the_robot_slides_down_the_wall():
+def test_wcr_cosim_refuses_a_pull_the_starting_thrust_cannot_hold_and_says_when_the_robot_slides():
     # A 50 N pull down the wall on the paper robot: at F_a_max = 137.34 N the friction would hold
-    # mu_r F_a_max = 68.67 N of m g + 50 N = 67.17 N (so the run is not refused before it starts:
-    # a 60 N pull is, tests/test_external_force.py), but the thrust starts at F_a_start and the
-    # robot slides before it has risen, and then has 1.5 N to stop with: it slides on, at most at
-    # (9.81 + 50 / 1.75) m/s2 with no friction at all (2.82 m/s at 3 s measured). Before, a
-    # co-simulation said nothing of it until a controller's input range refused the robot's speed.
+    # mu_r F_a_max = 68.67 N of m g + 50 N = 67.17 N (so held_against_external_force passes it: a
+    # 60 N pull is refused there, tests/test_external_force.py), but the thrust starts at
+    # F_a_start = 92.92 N, whose friction is 46.46 N: the robot slides before the thrust has risen,
+    # and then has 1.5 N to stop with. The command refuses it before the run (red team 13), naming
+    # the F_a_start that would hold it (67.17 / 0.5 = 134.34 N).
     done = wcr("--waypoints", "0.6,0,2", "--set", "robot.F_dX=-50", "--stop-time", "3", "--step", "0.05")
-    assert done.returncode == 0, done.stderr
-    line = done.stderr.strip()
-    assert line.startswith("warning: the robot is not holding: from t = 0.1 s every wheel slides at full friction; "
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines()[-1] == (
+        "wcr cosim: error: refused before the run: robot.F_dX = -50 N: with the weight m g = 17.17 N the wheels "
+        "must hold 67.17 N along the wall from the first step, but the thrust starts at adhesion.F_a_start = "
+        "92.92 N, whose friction is mu_r F_a_start = 46.46 N: the robot slides until the thrust has risen (set "
+        "adhesion.F_a_start to at least 134.3 N)"), done.stderr
+    # run anyway (the master has no such check): it slides at full friction, which the command's
+    # warning says (before, a co-simulation said nothing of it until a controller's input range
+    # refused the robot's speed): at most (9.81 + 50 / 1.75) m/s2 with no friction at all
+    from wcr.cli import _not_held
+    from wcr.cosim import mission
+    ssp = mission.write()
+    given = mission.follow_robot_in(ssp, {"guide.waypoints": "0.6,0,2", "robot.F_dX": "-50"})
+    result = master.simulate(ssp, 3.0, 0.05, parameters=given)
+    line = _not_held(result)
+    assert line.startswith("the robot is not holding: from t = 0.1 s every wheel slides at full friction; "
                            "at t = 3 s it moves at "), line
     speed = float(line.split("moves at ")[1].split(" m/s")[0])
     assert "down the wall" in line and 0 < speed <= (9.81 + 50 / 1.75) * 3, line
