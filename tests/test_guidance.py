@@ -187,6 +187,14 @@ def test_a_guide_without_progress_reports_stalled_after_stall_time_and_says_why(
     assert g.stall_reason.startswith("no progress for 5.0 s towards the end of the leg to waypoint 1 (1, 0) m")
     g.step(0.05, 0.002, 0.0, 0.0)                    # 2 mm closer: progress again
     assert not g.stalled
+    # a step longer than stall_time / HOLD_SLACK (120 s at stall_time = 30 s) stalls
+    # after one step without progress, for that step's length, not at its first "for 0.0 s"
+    # (red team 13, --step 1000)
+    g = WaypointGuide([(1.0, 0.0, 0.0)], stall_time=30.0)
+    g.step(1000.0, 0.0, 0.0, 0.0)
+    assert not g.stalled and g.stall_reason == ""
+    g.step(1000.0, 0.0, 0.0, 0.0)
+    assert g.stalled and g.stall_reason.startswith("no progress for 1000.0 s towards the end of the leg to waypoint 1")
 
 
 def test_the_guide_fmu_reports_stalled_in_its_output_and_message():

@@ -559,3 +559,16 @@ def test_an_fmus_own_unit_with_factor_0_is_refused_in_one_line_not_a_division_by
         master._model(archive, "resources/robot.fmu", "component robot")
     assert str(refused.value) == ("component robot: resources/robot.fmu: its unit 'm' has factor 0.0: a unit's "
                                   "factor must be a finite number other than 0")
+
+
+def test_wcr_cosim_warns_of_a_step_longer_than_the_controllers_are_checked_at():
+    # red team 13: at 0.5 s the robot fell 1.3 m and the run ended in "no progress", naming no
+    # cause; the controllers are checked up to 100 ms (met every number; 200 ms missed by 1.4 cm)
+    long = wcr("--step", "0.5", "--stop-time", "1")
+    assert long.returncode == 0, long.stderr
+    warnings = [line for line in long.stderr.splitlines() if line.startswith("warning: ")]
+    assert warnings == ["warning: --step 0.5 s is longer than the 100 ms the project's controllers are checked at "
+                        "(tuned for 1-50 ms: their one-step-delayed loops lose the robot at long steps; at 0.5 s it "
+                        "fell 1.3 m): a miss or a stall of this run may be the step's"], long.stderr
+    checked = wcr("--step", "0.1", "--stop-time", "1")
+    assert checked.returncode == 0 and "warning" not in checked.stderr, checked.stderr

@@ -604,6 +604,10 @@ def _cosim(args):
             slides_at_the_start(ssp, parameters, plan)
         if cannot:                        # physics, not the controllers: refused before the run
             raise UsageError(f"refused before the run: {cannot}")
+        from .cosim.mission import step_beyond_the_controllers
+        long_step = step_beyond_the_controllers(plan, args.step)
+        if long_step:
+            print(f"warning: {long_step}", file=sys.stderr)
         system = plan.system
         start = system.start_time if system.start_time is not None else 0.0
         if args.stop_time is not None:

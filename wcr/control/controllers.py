@@ -901,7 +901,9 @@ class WaypointGuide:
             self.best, self.since = error if self.best < 0 else min(error, self.best), 0.0
         else:
             self.since += h
-        self.stalled = self.since >= self.stall_time - HOLD_SLACK * h
+        # (a step without progress first: a step of more than stall_time / HOLD_SLACK made the
+        # bound negative, and the guide stalled at its first step "for 0.0 s"; red team 13)
+        self.stalled = self.since > 0.0 and self.since >= self.stall_time - HOLD_SLACK * h
 
     @property
     def stall_reason(self) -> str:

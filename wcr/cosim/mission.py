@@ -783,6 +783,30 @@ def slides_at_the_start(ssp_path, parameters: dict | None = None, plan=None) -> 
             f"risen (set {feeds[0]}.F_a_start to at least {load / p.mu_r:.4g} N)")
 
 
+#: The longest communication step the project's controllers are checked at (the missions met
+#: every number at 1, 10, 50 and 100 ms; at 200 ms the path missed by 1.4 cm and at 500 ms the
+#: robot fell 1.3 m: red team 13): their gains are tuned for 1-50 ms (docs/cosimulation.md).
+CHECKED_STEP = 0.1
+
+
+def step_beyond_the_controllers(plan, step: float) -> str | None:
+    """A warning for a communication step longer than CHECKED_STEP where the component driving the
+    robot's wheels is the project's MotionController (``plan``: the checked system), or None."""
+    if not step > CHECKED_STEP:
+        return None
+    try:
+        feeds = [c for c in plan.system.connections if (c.end, c.end_connector) == ("robot", "u_r1")]
+        md = plan.model(feeds[0].start).md if feeds else None
+    except (AttributeError, KeyError, StopIteration):
+        return None
+    if md is None or md.modelName != "MotionController" or \
+            not (md.description or "").startswith("Speed and heading controller for WallClimbingRobot (wcr)"):
+        return None
+    return (f"--step {step:g} s is longer than the {CHECKED_STEP * 1e3:g} ms the project's controllers are checked "
+            "at (tuned for 1-50 ms: their one-step-delayed loops lose the robot at long steps; at 0.5 s it "
+            "fell 1.3 m): a miss or a stall of this run may be the step's")
+
+
 def judge(result, ssp_path, parameters: dict | None = None) -> list:
     """What a run of the SSP ``ssp_path`` (with ``parameters``, 'component.variable' -> value,
     over its bindings) missed of its mission, one line each in the user's terms; empty: the
