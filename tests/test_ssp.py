@@ -568,7 +568,7 @@ def test_wcr_cosim_warns_of_a_step_longer_than_the_controllers_are_checked_at():
     assert long.returncode == 0, long.stderr
     warnings = [line for line in long.stderr.splitlines() if line.startswith("warning: ")]
     assert warnings == ["warning: --step 0.5 s is longer than the 100 ms the project's controllers are checked at "
-                        "(tuned for 1-50 ms: their one-step-delayed loops lose the robot at long steps; at 0.5 s it "
-                        "fell 1.3 m): a miss or a stall of this run may be the step's"], long.stderr
+                        "(tuned for 1-50 ms: their one-step-delayed loops lose the robot at long steps): a miss or a "
+                        "stall of this run may be the step's"], long.stderr
     checked = wcr("--step", "0.1", "--stop-time", "1")
     assert checked.returncode == 0 and "warning" not in checked.stderr, checked.stderr

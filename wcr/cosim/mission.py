@@ -783,9 +783,9 @@ def slides_at_the_start(ssp_path, parameters: dict | None = None, plan=None) -> 
             f"risen (set {feeds[0]}.F_a_start to at least {load / p.mu_r:.4g} N)")
 
 
-#: The longest communication step the project's controllers are checked at (the missions met
-#: every number at 1, 10, 50 and 100 ms; at 200 ms the path missed by 1.4 cm and at 500 ms the
-#: robot fell 1.3 m: red team 13): their gains are tuned for 1-50 ms (docs/cosimulation.md).
+#: The longest communication step the project's controllers are checked at (the mission met
+#: every number at 100 ms, missed the path at 200 ms and fell at 500 ms in red team 13's and
+#: this session's runs): their gains are tuned for 1-50 ms (docs/cosimulation.md).
 CHECKED_STEP = 0.1
 
 
@@ -803,8 +803,8 @@ def step_beyond_the_controllers(plan, step: float) -> str | None:
             not (md.description or "").startswith("Speed and heading controller for WallClimbingRobot (wcr)"):
         return None
     return (f"--step {step:g} s is longer than the {CHECKED_STEP * 1e3:g} ms the project's controllers are checked "
-            "at (tuned for 1-50 ms: their one-step-delayed loops lose the robot at long steps; at 0.5 s it "
-            "fell 1.3 m): a miss or a stall of this run may be the step's")
+            "at (tuned for 1-50 ms: their one-step-delayed loops lose the robot at long steps): a miss or a "
+            "stall of this run may be the step's")
 
 
 def judge(result, ssp_path, parameters: dict | None = None) -> list:
