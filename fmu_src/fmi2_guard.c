@@ -208,9 +208,9 @@ typedef struct guard_instance {
     unsigned char *is_kept;
     double noise_level;
     int any_kept;
-    double caught_up_to;                  /* the time those steps reached, told (NAN: none since) */
-    int time_unknown;                     /* fmi2Reset or fmi2SetFMUstate since the last OK step:
-                                             pythonfmu's fmi2LastSuccessfulTime is stale then */
+    int time_unknown;                     /* the instance was reset or its FMU state set: with no
+                                             OK step since (last_ok_end NAN), pythonfmu's
+                                             fmi2LastSuccessfulTime is stale */
     double last_ok_end;                   /* currentCommunicationPoint + communicationStepSize of the
                                              last doStep that returned OK (NAN: none since the
                                              instance was made, reset or its state set):
@@ -744,10 +744,12 @@ static void settle(guard_instance *inst, call_frame *frame) {
         }
         frame->catch_up = NAN;
         frame->status = fmi2OK;              /* the catching-up is no part of the call's status */
-        if (s == fmi2OK) inst->caught_up_to = to, inst->time_unknown = 0;
-        else forget_set_locked(inst), inst->last_ok_end = from;   /* the model stayed there */
-        if (s != fmi2OK) guard_logf(inst, fmi2Error, "the steps to t = %.17g s, done by the FMU's binary, could not "
-                        "be told to the model (doStep status %d): it stays at t = %.17g s", to, (int)s, from);
+        if (s != fmi2OK) {
+            forget_set_locked(inst);
+            inst->last_ok_end = from;        /* the model stayed there */
+            guard_logf(inst, fmi2Error, "the steps to t = %.17g s, done by the FMU's binary, could not "
+                       "be told to the model (doStep status %d): it stays at t = %.17g s", to, (int)s, from);
+        }
     }
     /* then the inputs kept here (fmi2SetReal), as the master set them */
     fmi2ValueReference vrs[64];
@@ -988,7 +990,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->logging_on = loggingOn != fmi2False;
     inst->window[0] = NAN;
     inst->window[1] = -INFINITY;
-    inst->deferred_to = inst->caught_up_to = inst->last_ok_end = NAN;
+    inst->deferred_to = inst->last_ok_end = NAN;
     inst->magic = INSTANCE_MAGIC;
 
     call_frame frame = {inst, fmi2OK, 0, NAN, 0}, *previous = current;
@@ -1124,7 +1126,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     python_references(old, 0);
     if (s == fmi2OK) {
         inst->cannot_go_on = inst->last_step_refused = 0;
-        inst->caught_up_to = inst->last_ok_end = NAN;
+        inst->last_ok_end = NAN;
         inst->time_unknown = 1;
     }
     return s;
@@ -1174,9 +1176,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     fmi2Status s = END(inner.GetReal(inst->inner, vr, nvr, value));
     if (!isnan(to)) {
         pthread_mutex_lock(&lock);
-        if (inst->window[0] == to) {
-            inst->caught_up_to = to;                  /* fmi2LastSuccessfulTime */
-        } else {
+        if (inst->window[0] != to) {         /* the slave did not move there: told later */
             inst->window[0] = from;
             inst->deferred_to = to;
         }
@@ -1304,8 +1304,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     fmi2Status status = END(inner.SetFMUstate(inst->inner, s->inner));
     if (status == fmi2OK) {
         inst->last_step_refused = 0;
-        inst->caught_up_to = NAN;            /* the steps done here were before the state's time */
-        inst->last_ok_end = NAN;
+        inst->last_ok_end = NAN;             /* the steps done here were before the state's time */
         inst->time_unknown = 1;
     }
     return status;
@@ -1456,13 +1455,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     pthread_mutex_unlock(&lock);
     if (here) {
         inst->last_step_refused = 0;
-        inst->time_unknown = 0;
         inst->last_ok_end = end;
         return fmi2OK;
     }
     OPEN_AS_IS("fmi2DoStep")
     if (!handing) settle(inst, &frame);
-    inst->caught_up_to = NAN;
     fmi2Status forwarded = frame.settle_interrupted ? fmi2Fatal :
         counted(inst, inner.DoStep(inst->inner, currentCommunicationPoint, communicationStepSize,
                                    noSetFMUStatePriorToCurrentPoint));
@@ -1485,7 +1482,6 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         }
     }
     fmi2Status s = END(forwarded);
-    if (s == fmi2OK) inst->time_unknown = 0;
     if (handing) {
         fmi2ValueReference vrs[64];
         double values[64];
@@ -1496,8 +1492,6 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                 /* the slave did not move there (interrupted twice, or refused before): told later */
                 inst->window[0] = handed_from;
                 inst->deferred_to = handed;
-            } else if (s != fmi2OK) {
-                inst->caught_up_to = handed;         /* fmi2LastSuccessfulTime */
             }
         }
         if (inst->noise) {
@@ -1549,18 +1543,14 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
         *value = inst->last_ok_end;
         return END(fmi2OK);
     }
-    if (inst->time_unknown && isnan(inst->caught_up_to)) {
+    if (inst->time_unknown) {
         /* pythonfmu keeps the end of the last doStep it made through fmi2Reset and fmi2SetFMUstate
            (red team 12: OK with 0.02 s for an FMU restored to t = 0): not answered with it */
         guard_logf(inst, fmi2Warning, "fmi2GetRealStatus(fmi2LastSuccessfulTime): no step since the instance "
                    "was reset or its FMU state set, so no last successful time is known here (ask after a doStep)");
         return END(fmi2Discard);
     }
-    if (!isnan(inst->caught_up_to)) {        /* steps done here last (pythonfmu saw none of them) */
-        *value = inst->caught_up_to;
-        return END(fmi2OK);
-    }
-    return END(inner.GetRealStatus(inst->inner, s, value));
+    return END(inner.GetRealStatus(inst->inner, s, value));       /* no step yet */
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
