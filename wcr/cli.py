@@ -44,14 +44,38 @@ def _existing(path: str, what: str) -> Path:
     return Path(path)
 
 
+def _nearest_existing(path) -> Path:
+    """``path`` itself or its nearest parent that exists (a name too long to look up counts as
+    missing)."""
+    existing = Path(path)
+    while existing != existing.parent:
+        try:
+            if existing.exists():
+                break
+        except OSError:               # a name too long to look up
+            pass
+        existing = existing.parent
+    return existing
+
+
+def _cannot_make_in(folder: Path) -> str | None:
+    """Why nothing can be made in the existing ``folder`` (tried: root passes os.access where the
+    file system refuses, /proc, /sys), or None."""
+    import os
+    import tempfile
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=folder, prefix=".wcr-probe-"))
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return None
+
+
 def _writable_folder(path) -> None:
     """UsageError unless ``path`` is a folder that exists or can be made (its nearest existing
     parent is a folder this user can write): checked before a run, so no result is lost."""
     import os
     path = Path(path)
-    existing = path
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
+    existing = _nearest_existing(path)
     if not existing.is_dir():
         raise UsageError(f"{path}: {existing} is a file, not a folder")
     if not os.access(existing, os.W_OK | os.X_OK):
@@ -62,8 +86,6 @@ def _output_folder(path: str, option: str = "--out") -> Path:
     """The output folder ``path`` of ``option``, checked before the run (it is made when written):
     a name the file system takes, not a file, below a folder in which a folder can be made
     (tried: /proc passes os.access for root, and refuses)."""
-    import os
-    import tempfile
     out = Path(path)
     problem = _name_problem(out / "x")
     if problem:
@@ -72,14 +94,13 @@ def _output_folder(path: str, option: str = "--out") -> Path:
         if out.exists() and not out.is_dir():
             raise UsageError(f"{path}: a file, not a folder")
         _writable_folder(path)
-        existing = out
-        while not existing.exists() and existing != existing.parent:
-            existing = existing.parent
-        os.rmdir(tempfile.mkdtemp(dir=existing, prefix=".wcr-probe-"))
     except UsageError as exc:
         raise UsageError(f"{option} {exc}") from None
     except OSError as exc:
         raise UsageError(f"{option} {path}: cannot be made ({exc.strerror or exc})") from None
+    problem = _cannot_make_in(_nearest_existing(out))
+    if problem:
+        raise UsageError(f"{option} {path}: cannot be made ({problem})")
     return out
 
 
@@ -88,14 +109,7 @@ def _name_problem(path: Path) -> str | None:
     None: asked of its nearest existing folder before a run, so a result is never lost at the end
     to "File name too long"."""
     import os
-    existing = path.absolute().parent
-    while existing != existing.parent:
-        try:
-            if existing.exists():
-                break
-        except OSError:               # a name too long to look up
-            pass
-        existing = existing.parent
+    existing = _nearest_existing(path.absolute().parent)
     try:
         longest = os.pathconf(existing, "PC_NAME_MAX")
         whole = os.pathconf(existing, "PC_PATH_MAX")
@@ -122,8 +136,6 @@ def _output_file(path: str | None, option: str = "--output", inputs: dict | None
     would replace), a name the file system takes, in a folder that exists or can be made and in
     which a file can be made (tried: root may write where os.access says it can but the file
     system refuses, /sys)."""
-    import os
-    import tempfile
     if path is None:
         return None
     out = Path(path)
@@ -144,13 +156,9 @@ def _output_file(path: str | None, option: str = "--output", inputs: dict | None
         _writable_folder(out.parent)
     except UsageError as exc:
         raise UsageError(f"{option} {path}: {str(exc).split(': ', 1)[1]}") from None
-    if out.parent.is_dir():
-        try:
-            fd, probe = tempfile.mkstemp(dir=out.parent, prefix=".wcr-probe-")
-            os.close(fd)
-            os.unlink(probe)
-        except OSError as exc:
-            raise UsageError(f"{option} {path}: cannot be written ({exc.strerror or exc})") from None
+    problem = _cannot_make_in(_nearest_existing(out.parent))
+    if problem:
+        raise UsageError(f"{option} {path}: cannot be written ({problem})")
     return out
 
 
@@ -574,7 +582,7 @@ def _cosim(args):
     if args.stop_time is not None and not math.isfinite(args.stop_time):
         raise UsageError(f"--stop-time {args.stop_time:g}: it must be finite")
     given = args.ssp if args.ssp is not None and Path(args.ssp).is_file() else None
-    _output_file(args.output, inputs={"the SSP": given})
+    _output_file(args.output, inputs={"the SSP": given})     # before a mission is written
     if args.ssp is not None and Path(args.ssp).is_dir():   # a folder of FMUs (wcr build --out DIR)
         ssp = _mission_in(Path(args.ssp))
     elif args.ssp is None:                  # the mission: written (and its FMUs built) on demand
@@ -585,7 +593,8 @@ def _cosim(args):
         ssp = mission.write(sweep=_mission_paths()[Path(args.ssp).resolve()])
     else:
         ssp = _existing(args.ssp, "SSP file")
-    _output_file(args.output, inputs={"the SSP": ssp})
+    if given is None:                     # the SSP just written or found in a folder
+        _output_file(args.output, inputs={"the SSP": ssp})
     _say_running("cosim", ssp)
     result, code = None, 0
     try:
@@ -977,8 +986,9 @@ def main(argv=None):
         given = sys.argv[1:] if argv is None else list(argv)
         empty = next((k for k, a in enumerate(given) if a == "" or (a.startswith("--") and a.endswith("="))), None)
         if empty is not None:             # an unset shell variable: '' ran the default before
-            what = given[empty - 1] if given[empty] == "" and empty and given[empty - 1].startswith("-") \
-                else given[empty].rstrip("=") if given[empty] else "an argument"
+            arg = given[empty]
+            what = arg[:-1] if arg else given[empty - 1] if empty and given[empty - 1].startswith("-") \
+                else "an argument"
             who = f"wcr {given[0]}" if given and given[0] and not given[0].startswith("-") else "wcr"
             parser.exit(2, f"{who}: error: {what} '': an empty value (an unset shell variable?); give one or "
                            "leave the option out\n")
