@@ -659,6 +659,25 @@ def mission_of(ssp_path, parameters: dict | None = None) -> dict:
     return {"waypoints": points, "start": start, "F_a_bounds": bounds, "guide": guide}
 
 
+def _fed_robot_inputs(values: dict) -> set:
+    """The robot's connectors that a connection feeds, in the ``values`` of parameter_values."""
+    return {b_c for _, _, b, b_c in values["<connections>"] if b == "robot"}
+
+
+def _robot_in(values: dict) -> Parameters:
+    """robot_of the robot's values among ``values`` (parameter_values)."""
+    return robot_of({k: v for k, v in values.items() if k.startswith("robot.")})
+
+
+def _is_projects(md, model_name: str) -> bool:
+    """True if ``md`` (a component's model description) is the project's controller FMU
+    ``model_name``: its model name and the description its slave class gives it."""
+    from ..fmi.controller_slaves import AdhesionSlave, GuideSlave, MotionSlave
+    slave = {"MotionController": MotionSlave, "WaypointGuide": GuideSlave,
+             "AdhesionController": AdhesionSlave}[model_name]
+    return md.modelName == model_name and md.description == slave.description
+
+
 def held_against_external_force(ssp_path, parameters: dict | None = None) -> str | None:
     """Why the robot of the SSP's mission (with ``parameters`` over its bindings) cannot hold on
     the wall at all against its constant external force (robot.F_dX, robot.F_dY: world frame, N,
@@ -675,11 +694,10 @@ def held_against_external_force(ssp_path, parameters: dict | None = None) -> str
         bounds = mission_of(ssp_path, parameters)["F_a_bounds"]
     except (OSError, ValueError):
         return None                          # no mission (or an SSP the run refuses by itself)
-    fed = {b_c for _, _, b, b_c in values["<connections>"] if b == "robot"}
-    if {"F_dX", "F_dY"} & fed:
+    if {"F_dX", "F_dY"} & _fed_robot_inputs(values):
         return None
     try:
-        p = robot_of({k: v for k, v in values.items() if k.startswith("robot.")})
+        p = _robot_in(values)
     except (TypeError, ValueError):
         return None                          # a robot the run refuses by itself, in its own words
     F_dX, F_dY = (float(values.get(f"robot.{n}", 0.0)) for n in ("F_dX", "F_dY"))
@@ -717,12 +735,12 @@ def creeps_at_holds(ssp_path, parameters: dict | None = None, plan=None) -> str 
         md = plan.model(m["guide"]).md
     except (OSError, ValueError, KeyError, StopIteration):
         return None
-    if md.modelName != "WaypointGuide" or not (md.description or "").startswith("Waypoint guide for WallClimbingRobot (wcr)"):
+    if not _is_projects(md, "WaypointGuide"):
         return None                          # a guide of one's own: its way of holding is not known
-    if "F_dY" in {b_c for _, _, b, b_c in values["<connections>"] if b == "robot"}:
+    if "F_dY" in _fed_robot_inputs(values):
         return None
     try:
-        p = robot_of({k: v for k, v in values.items() if k.startswith("robot.")})
+        p = _robot_in(values)
         F_dY = float(values.get("robot.F_dY", 0.0))
     except (TypeError, ValueError):
         return None
@@ -763,13 +781,11 @@ def slides_at_the_start(ssp_path, parameters: dict | None = None, plan=None) -> 
     try:
         values = parameter_values(ssp_path, parameters)
         feeds = [a for a, _, b, b_c in values["<connections>"] if (b, b_c) == ("robot", "F_a")]
-        if not feeds or "F_dX" in {b_c for _, _, b, b_c in values["<connections>"] if b == "robot"}:
+        if not feeds or "F_dX" in _fed_robot_inputs(values):
             return None
-        md = plan.model(feeds[0]).md
-        if md.modelName != "AdhesionController" or \
-                not (md.description or "").startswith("Adhesion (thrust) controller for WallClimbingRobot (wcr)"):
+        if not _is_projects(plan.model(feeds[0]).md, "AdhesionController"):
             return None                      # a thrust law of one's own: its start is not known
-        p = robot_of({k: v for k, v in values.items() if k.startswith("robot.")})
+        p = _robot_in(values)
         F_dX = float(values.get("robot.F_dX", 0.0))
         F_a_start = float(values[f"{feeds[0]}.F_a_start"])
     except (OSError, ValueError, KeyError, TypeError, StopIteration):
@@ -799,8 +815,7 @@ def step_beyond_the_controllers(plan, step: float) -> str | None:
         md = plan.model(feeds[0].start).md if feeds else None
     except (AttributeError, KeyError, StopIteration):
         return None
-    if md is None or md.modelName != "MotionController" or \
-            not (md.description or "").startswith("Speed and heading controller for WallClimbingRobot (wcr)"):
+    if md is None or not _is_projects(md, "MotionController"):
         return None
     return (f"--step {step:g} s is longer than the {CHECKED_STEP * 1e3:g} ms the project's controllers are checked "
             "at (tuned for 1-50 ms: their one-step-delayed loops lose the robot at long steps): a miss or a "
