@@ -393,11 +393,14 @@ class Integrator:
             raise
         self._move(s, t_end)
 
+    def _stiffness_bound(self, t_end: float) -> float:
+        """max_steps plus max_step_rate per simulated second from t to t_end."""
+        return self.max_steps + min(self.max_step_rate * (t_end - self.t), 2.0 ** 62)
+
     def _work_limit(self, t_end: float) -> int:
-        """How many solver steps an advance from t to t_end may take: the stiffness bound
-        (max_steps plus max_step_rate per simulated second), at most max_call_steps."""
-        rate = self.max_steps + min(self.max_step_rate * (t_end - self.t), 2.0 ** 62)
-        return int(min(math.ceil(rate), self.max_call_steps))
+        """How many solver steps an advance from t to t_end may take: the stiffness bound, at
+        most max_call_steps."""
+        return int(min(math.ceil(self._stiffness_bound(t_end)), self.max_call_steps))
 
     def _check_work(self, t_end: float, taken: int, keep: bool = False) -> None:
         """Raise TooStiff if ``taken`` solver steps exceed the bound for advancing to t_end
@@ -405,7 +408,7 @@ class Integrator:
         if taken < self._work_limit(t_end):
             return
         s = self._solver
-        if self.max_steps + self.max_step_rate * (t_end - self.t) > self.max_call_steps:
+        if self._stiffness_bound(t_end) > self.max_call_steps:
             if not keep:
                 self._solver = None
             raise TooStiff(
