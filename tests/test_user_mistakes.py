@@ -87,6 +87,12 @@ def test_each_mistake_on_the_command_line_is_refused_in_one_line_before_anything
     (work / "empty.csv").write_text("")
     (work / "binary.csv").write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\xff")
     (work / "folder").mkdir()
+    import shutil
+    shutil.copy(ROOT / "examples" / "closed_loop.ssp", work / "my.ssp")
+    ssp_bytes = (work / "my.ssp").read_bytes()
+    shutil.copy(robot_fmu(), work / "robot.fmu")
+    (work / "in.csv").write_text("time,F_a\n0,40\n1,40\n")
+    long = "a" * 300
     cases = {
         ("simulate", "--case", "2", "--input", "nosuch.csv"):
             ["--case 2 and --input nosuch.csv: a run takes one input table"],
@@ -125,17 +131,9 @@ def test_each_mistake_on_the_command_line_is_refused_in_one_line_before_anything
         ("cosim", "--step"): ["argument --step: expected one argument"],
         # 100,000 digits and an 'x': the number rule backtracked quadratically (26 s for 30,000)
         ("cosim", "--waypoints", "1" * 100000 + "x,0,0"): ["--waypoints: waypoint 1", "is not a number"],
-    }
-    # red team 13: the run's own files as its output (each was replaced by the result), names the
-    # file system does not take, folders nothing can be made in, empty values (an unset shell
-    # variable ran the default), numbers in exponent form after a '-', values outside the range
-    import shutil
-    shutil.copy(ROOT / "examples" / "closed_loop.ssp", work / "my.ssp")
-    ssp_bytes = (work / "my.ssp").read_bytes()
-    shutil.copy(robot_fmu(), work / "robot.fmu")
-    (work / "in.csv").write_text("time,F_a\n0,40\n1,40\n")
-    long = "a" * 300
-    cases.update({
+        # red team 13: the run's own files as its output (each was replaced by the result), names the
+        # file system does not take, folders nothing can be made in, empty values (an unset shell
+        # variable ran the default), numbers in exponent form after a '-', values outside the range
         ("cosim", "my.ssp", "--output", "my.ssp"): ["--output my.ssp: it is the SSP of this run"],
         ("simulate", "--input", "in.csv", "--output", "in.csv"): ["--output in.csv: it is the input table of this run"],
         ("simulate", "--fmu", "robot.fmu", "--output", "./robot.fmu"): ["--output ./robot.fmu: it is the FMU of this run"],
@@ -153,7 +151,7 @@ def test_each_mistake_on_the_command_line_is_refused_in_one_line_before_anything
         ("simulate", "--start-values", "u_r1", "100"): ["start value u_r1 = 100.0: outside the range of u_r1, [-50, 50] N.m"],
         ("cosim", "--step", "0", "--master", "fmpy", "--algorithm", "gauss-seidel", "--output", "x.csv"):
             ["--master fmpy: fmpy's simulate_ssp has one algorithm"],
-    })
+    }
     before = sorted(p.name for p in work.iterdir())
     done = subprocess.run([sys.executable, "-c", BATCH, json.dumps([list(c) for c in cases])], cwd=work,
                           env=_env(tmp_path), capture_output=True, text=True, timeout=300)
