@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..fmi.variables import article
 from .errors import CosimError
 
 #: Units known without a definition in the SSD or the FMU: name -> (kg, m, s, A, K, mol, cd, rad)
@@ -88,7 +89,7 @@ def check_types(connection, type_s, type_t, transformation):
     """Refuse a type change and a transformation on a type it does not apply to."""
     if type_s != type_t:
         raise CosimError(f"{connection}: {type_s} into {type_t}: SSP 1.0 connects variables of one type "
-                         f"({'an' if type_s[0] in 'AEIOU' else 'a'} {type_s} would be {'truncated' if type_t == 'Integer' else 'reinterpreted'})")
+                         f"({article(type_s)} {type_s} would be {'truncated' if type_t == 'Integer' else 'reinterpreted'})")
     if type_s in ("Enumeration", "Binary", "String"):
         raise CosimError(f"{connection}: {type_s} connections are not supported (Real, Integer and Boolean "
                          f"values are exchanged)")

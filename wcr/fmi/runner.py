@@ -23,6 +23,7 @@ from ..physics.parameters import INPUT_NAMES
 from .archive import MAX_XML, unpack_fmu_file
 from .build import BUILD_DIR
 from .code_cache import remove_at_exit
+from .variables import article
 
 ROBOT_FMU = BUILD_DIR / "WallClimbingRobot.fmu"
 
@@ -351,7 +352,7 @@ def check_request(md, stop_time: float, output_interval: float, start_values: di
         hint = f" (did you mean {close[0]}?)" if close else ""
         if name in variables:
             causality = variables[name].causality
-            raise ValueError(f"{name} is {'an' if causality[0] in 'aeiou' else 'a'} {causality} of "
+            raise ValueError(f"{name} is {article(causality)} {causality} of "
                              f"{md.modelName}: only parameters and inputs take start values{hint}")
         raise ValueError(f"{md.modelName} has no variable {name!r}{hint}")
     for name, value in start_values.items():
@@ -422,7 +423,7 @@ def check_input_table(md, table: np.ndarray, source: str = "the input table", fi
             continue
         if name in variables:
             causality = variables[name].causality
-            raise ValueError(f"{source}: column {name!r}: {name} is {'an' if causality[0] in 'aeiou' else 'a'} "
+            raise ValueError(f"{source}: column {name!r}: {name} is {article(causality)} "
                              f"{causality} of {md.modelName}, not an input (its inputs: {', '.join(inputs)})")
         bare = name.strip()
         close = [bare] if bare in inputs else \
@@ -449,8 +450,7 @@ def check_input_table(md, table: np.ndarray, source: str = "the input table", fi
         if len(wrong):
             k = int(wrong[0])
             wanted = "a whole number" if v.type != "Boolean" else "0 or 1"
-            article = "an" if v.type[0] in "AEIOU" else "a"
-            raise ValueError(f"{source}: {name} = {_number(column[k])} at {_row(k, file)}: {name} is {article} "
+            raise ValueError(f"{source}: {name} = {_number(column[k])} at {_row(k, file)}: {name} is {article(v.type)} "
                              f"{v.type} input of {md.modelName}: give {wanted}")
     back = np.flatnonzero(np.diff(time) < 0)
     if len(back):

@@ -13,6 +13,12 @@ from ..physics.model import OUTPUT_NAMES
 from ..physics.parameters import (INPUT_RANGES, INPUTS, PARAMETERS, RTOL_RANGE, STATE, STATE_NAMES, STATE_RANGES,
                                   WHEELS)
 
+
+def article(word: str) -> str:
+    """'an' or 'a' before ``word`` (a variable's type or causality: an Integer, a parameter)."""
+    return "an" if word[:1].lower() in "aeiou" else "a"
+
+
 #: SI units used by the FMUs, as exponents of the SI base units (and rad), for UnitDefinitions.
 UNITS = {
     "1": {},
