@@ -111,8 +111,9 @@ def test_the_fmu_carries_its_own_privately_named_copy_of_wcr_as_one_checked_arch
     assert set(kinds.values()) == {zipfile.ZIP_DEFLATED}
     closure = {p.relative_to(PACKAGE_DIR).as_posix(): p.read_bytes()
                for p in module_closure(("fmi.robot_slave", "fmi.code_cache", "fmi.host_env"))}
-    import pythonfmu
-    bundled = {f"pythonfmu/{p.name}": p.read_bytes() for p in Path(pythonfmu.__file__).parent.glob("*.py")}
+    from wcr.fmi.code_cache import installed_pythonfmu      # not the module loaded as pythonfmu: an
+    # FMU run in this process before may have loaded a copy from its folder (gone since)
+    bundled = {f"pythonfmu/{p.name}": p.read_bytes() for p in installed_pythonfmu().glob("*.py")}
     compiled = {n: d for n, d in packed.items() if n.startswith("solver/_radau_aot.")}
     assert {n: d for n, d in packed.items() if n not in compiled} == {**closure, **bundled}
     assert "physics/model.py" in packed and "pythonfmu/fmi2slave.py" in packed
